@@ -1,0 +1,72 @@
+//! # grancool (the command)
+//!
+//! The edge of the pipeline that knows about files, paths and terminals: each
+//! subcommand reads its inputs (Parquet files, YAML parameter files), calls
+//! the pure stage crates and writes its outputs atomically.
+//!
+//! Errors are printed as one message naming the file, the field and the
+//! problem, with exit status 2; no panics or backtraces reach the user.
+
+mod cmd_init;
+mod paramfile;
+mod progress;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "grancool",
+    version,
+    about = "Free cooling of frictional granular gases: MD, coarse-graining, ordering analysis"
+)]
+struct Cli {
+    /// Show progress bars even when stderr is not a terminal.
+    #[arg(long, global = true)]
+    progress: bool,
+    /// Print nothing but errors.
+    #[arg(long, short, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Initial state: random non-overlapping placement, equal speeds (SPEC §3, steps 1-2).
+    Init(cmd_init::InitArgs),
+}
+
+/// How a command talks to the user.
+#[derive(Clone, Copy)]
+pub struct Ui {
+    pub progress: bool,
+    pub quiet: bool,
+}
+
+impl Ui {
+    pub fn say(&self, msg: impl AsRef<str>) {
+        if !self.quiet {
+            println!("{}", msg.as_ref());
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let ui = Ui {
+        progress: progress::wanted(cli.progress, cli.quiet),
+        quiet: cli.quiet,
+    };
+    let result = match cli.command {
+        Command::Init(a) => cmd_init::run(a, ui),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+    }
+}

@@ -1,0 +1,26 @@
+//! # grancool-core
+//!
+//! The pure core that every stage of the grancool pipeline shares
+//! (init → md → coarse → correlate → scale → report). It holds data and
+//! closed-form physics only; it reads and writes no files.
+//!
+//! - [`Model`]: the pair potential of SPEC §1 (hard core `r1`, soft shell up to
+//!   `r2`, amplitude `v0_shell`, mass `mass`) with its energy and force.
+//! - [`SimBox`]: the cubic periodic box of side `l` (minimum image).
+//! - [`Particles`]: structure-of-arrays storage of ids, positions, velocities.
+//! - [`RunMeta`]: the identity of a state (time, step, seed, parameters,
+//!   provenance) that travels with every snapshot file.
+//!
+//! Units are the paper's: lengths in R1, energies in V0 (numerically, since
+//! `v0_shell` = 10 is kept as given), time in sqrt(m R1² / V0), k_B = 1.
+
+mod model;
+mod particles;
+mod simbox;
+
+pub use model::{Model, ParamError, validate_positive};
+pub use particles::{Particles, RunMeta};
+pub use simbox::SimBox;
+
+/// The grancool version, written into every output's provenance.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

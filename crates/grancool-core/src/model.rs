@@ -1,0 +1,162 @@
+//! The thin-shell pair potential of SPEC §1 and parameter validation.
+
+use thiserror::Error;
+
+/// A parameter that cannot be used, with the field it belongs to.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[error("parameter `{field}`: {problem}")]
+pub struct ParamError {
+    pub field: String,
+    pub problem: String,
+}
+
+impl ParamError {
+    pub fn new(field: impl Into<String>, problem: impl Into<String>) -> Self {
+        Self {
+            field: field.into(),
+            problem: problem.into(),
+        }
+    }
+}
+
+/// Checks that `value` is finite and strictly positive.
+pub fn validate_positive(field: &str, value: f64) -> Result<(), ParamError> {
+    if !value.is_finite() {
+        return Err(ParamError::new(
+            field,
+            format!("must be finite, got {value}"),
+        ));
+    }
+    if value <= 0.0 {
+        return Err(ParamError::new(field, format!("must be > 0, got {value}")));
+    }
+    Ok(())
+}
+
+/// The frictional soft-shell sphere model.
+///
+/// V(r) = ∞ for r < r1; `v0_shell` (r − r2)² / (r − r1)² for r1 ≤ r < r2;
+/// 0 beyond. Friction (coefficient `mu`) acts only inside the shell.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Model {
+    /// Hard-core diameter R1 (length unit).
+    pub r1: f64,
+    /// Outer radius of the repulsive shell R2 (> r1).
+    pub r2: f64,
+    /// Shell amplitude V0 (the paper's V0 = 10).
+    pub v0_shell: f64,
+    /// Particle mass m.
+    pub mass: f64,
+    /// Coefficient of solid friction μ (0 = elastic).
+    pub mu: f64,
+}
+
+impl Default for Model {
+    fn default() -> Self {
+        Self {
+            r1: 1.0,
+            r2: 1.1,
+            v0_shell: 10.0,
+            mass: 1.0,
+            mu: 0.0,
+        }
+    }
+}
+
+impl Model {
+    pub fn validate(&self) -> Result<(), ParamError> {
+        validate_positive("r1", self.r1)?;
+        validate_positive("r2", self.r2)?;
+        if self.r2 <= self.r1 {
+            return Err(ParamError::new(
+                "r2",
+                format!("must be larger than r1 = {}, got {}", self.r1, self.r2),
+            ));
+        }
+        validate_positive("v0_shell", self.v0_shell)?;
+        validate_positive("mass", self.mass)?;
+        if !self.mu.is_finite() || self.mu < 0.0 {
+            return Err(ParamError::new(
+                "mu",
+                format!("must be finite and >= 0, got {}", self.mu),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Pair energy V(r); infinite inside the hard core.
+    #[inline]
+    pub fn energy(&self, r: f64) -> f64 {
+        if r >= self.r2 {
+            0.0
+        } else if r < self.r1 {
+            f64::INFINITY
+        } else {
+            let a = r - self.r2;
+            let b = r - self.r1;
+            self.v0_shell * a * a / (b * b)
+        }
+    }
+
+    /// −dV/dr = 2 V0 (r2 − r)(r2 − r1) / (r − r1)³ inside the shell (> 0,
+    /// repulsive), 0 outside. Meaningless for r < r1.
+    #[inline]
+    pub fn force(&self, r: f64) -> f64 {
+        if r >= self.r2 {
+            0.0
+        } else {
+            let b = r - self.r1;
+            2.0 * self.v0_shell * (self.r2 - r) * (self.r2 - self.r1) / (b * b * b)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn force_is_minus_derivative_of_energy() {
+        let m = Model::default();
+        for i in 1..100 {
+            let r = m.r1 + (m.r2 - m.r1) * i as f64 / 100.0;
+            let h = 1e-7;
+            let numeric = -(m.energy(r + h) - m.energy(r - h)) / (2.0 * h);
+            let exact = m.force(r);
+            assert!(
+                (numeric - exact).abs() <= 1e-5 * exact.abs().max(1.0),
+                "r = {r}: numeric {numeric}, exact {exact}"
+            );
+        }
+    }
+
+    #[test]
+    fn energy_vanishes_at_and_beyond_r2_and_is_positive_inside() {
+        let m = Model::default();
+        assert_eq!(m.energy(m.r2), 0.0);
+        assert_eq!(m.force(m.r2), 0.0);
+        assert_eq!(m.energy(5.0), 0.0);
+        assert!(m.energy(1.05) > 0.0 && m.force(1.05) > 0.0);
+        assert!(m.energy(0.99).is_infinite());
+    }
+
+    #[test]
+    fn validation_names_the_field() {
+        let bad = Model {
+            r2: 0.9,
+            ..Model::default()
+        };
+        assert_eq!(bad.validate().unwrap_err().field, "r2");
+        let bad = Model {
+            mu: -0.1,
+            ..Model::default()
+        };
+        assert_eq!(bad.validate().unwrap_err().field, "mu");
+        let bad = Model {
+            mass: f64::NAN,
+            ..Model::default()
+        };
+        assert_eq!(bad.validate().unwrap_err().field, "mass");
+        assert!(Model::default().validate().is_ok());
+    }
+}

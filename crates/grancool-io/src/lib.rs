@@ -1,0 +1,27 @@
+//! # grancool-io
+//!
+//! The file edge of the grancool pipeline. Every stage passes its data to the
+//! next as Parquet files written here: particle snapshots (init → md → coarse)
+//! and long tables (thermo, grids, correlations, scaling results). The pure
+//! crates (core, init, md, coarse, correlate, scaling) never touch files.
+//!
+//! - [`Table`]: a column table with key-value metadata, written with the
+//!   `arrow` and `parquet` crates and read back with type and presence checks.
+//! - [`write_snapshot`] / [`read_snapshot`]: the snapshot format documented in
+//!   `docs/schemas.md` (columns `id x y z vx vy vz`, keys below).
+//! - [`atomic_write`]: every file goes to a temporary name in the same folder
+//!   and is renamed into place, so a crash never leaves a half-written file
+//!   under the final name.
+//!
+//! Every error names the file, the column or key (where there is one) and the
+//! problem.
+
+mod atomic;
+mod error;
+mod snapshot;
+mod table;
+
+pub use atomic::atomic_write;
+pub use error::FileError;
+pub use snapshot::{SNAPSHOT_SCHEMA, read_snapshot, write_snapshot};
+pub use table::{Column, Table};

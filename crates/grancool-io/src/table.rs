@@ -1,0 +1,341 @@
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::path::Path;
+use std::sync::Arc;
+
+use arrow_array::{
+    Array, ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray, UInt32Array, UInt64Array,
+};
+use arrow_schema::{DataType, Field, Schema};
+use parquet::arrow::ArrowWriter;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::basic::Compression;
+use parquet::file::metadata::KeyValue;
+use parquet::file::properties::WriterProperties;
+
+use crate::{FileError, atomic_write};
+
+/// One column of a [`Table`].
+#[derive(Debug, Clone, PartialEq)]
+pub enum Column {
+    F64(Vec<f64>),
+    U32(Vec<u32>),
+    U64(Vec<u64>),
+    I64(Vec<i64>),
+    Str(Vec<String>),
+}
+
+impl Column {
+    pub fn len(&self) -> usize {
+        match self {
+            Column::F64(v) => v.len(),
+            Column::U32(v) => v.len(),
+            Column::U64(v) => v.len(),
+            Column::I64(v) => v.len(),
+            Column::Str(v) => v.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    fn type_name(&self) -> &'static str {
+        match self {
+            Column::F64(_) => "f64",
+            Column::U32(_) => "u32",
+            Column::U64(_) => "u64",
+            Column::I64(_) => "i64",
+            Column::Str(_) => "string",
+        }
+    }
+
+    fn data_type(&self) -> DataType {
+        match self {
+            Column::F64(_) => DataType::Float64,
+            Column::U32(_) => DataType::UInt32,
+            Column::U64(_) => DataType::UInt64,
+            Column::I64(_) => DataType::Int64,
+            Column::Str(_) => DataType::Utf8,
+        }
+    }
+
+    fn to_arrow(&self) -> ArrayRef {
+        match self {
+            Column::F64(v) => Arc::new(Float64Array::from(v.clone())),
+            Column::U32(v) => Arc::new(UInt32Array::from(v.clone())),
+            Column::U64(v) => Arc::new(UInt64Array::from(v.clone())),
+            Column::I64(v) => Arc::new(Int64Array::from(v.clone())),
+            Column::Str(v) => Arc::new(StringArray::from(v.clone())),
+        }
+    }
+
+    fn empty_like(dt: &DataType) -> Option<Column> {
+        Some(match dt {
+            DataType::Float64 => Column::F64(vec![]),
+            DataType::UInt32 => Column::U32(vec![]),
+            DataType::UInt64 => Column::U64(vec![]),
+            DataType::Int64 => Column::I64(vec![]),
+            DataType::Utf8 => Column::Str(vec![]),
+            _ => return None,
+        })
+    }
+
+    /// Appends an arrow array of the same type; false on a null value.
+    fn extend_from(&mut self, a: &dyn Array) -> bool {
+        if a.null_count() > 0 {
+            return false;
+        }
+        let any = a.as_any();
+        match self {
+            Column::F64(v) => v.extend(any.downcast_ref::<Float64Array>().unwrap().values()),
+            Column::U32(v) => v.extend(any.downcast_ref::<UInt32Array>().unwrap().values()),
+            Column::U64(v) => v.extend(any.downcast_ref::<UInt64Array>().unwrap().values()),
+            Column::I64(v) => v.extend(any.downcast_ref::<Int64Array>().unwrap().values()),
+            Column::Str(v) => {
+                let s = any.downcast_ref::<StringArray>().unwrap();
+                v.extend((0..s.len()).map(|i| s.value(i).to_string()))
+            }
+        }
+        true
+    }
+}
+
+/// A column table with string key-value metadata, the unit every grancool
+/// Parquet file is made of. Remembers the file it was read from, so that the
+/// typed getters can name it in their errors.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Table {
+    pub columns: Vec<(String, Column)>,
+    pub meta: BTreeMap<String, String>,
+    pub source: Option<std::path::PathBuf>,
+}
+
+impl Table {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    pub fn with(mut self, name: &str, col: Column) -> Self {
+        self.push(name, col);
+        self
+    }
+
+    pub fn push(&mut self, name: &str, col: Column) {
+        self.columns.push((name.to_string(), col));
+    }
+
+    pub fn set_meta(&mut self, key: &str, value: impl ToString) {
+        self.meta.insert(key.to_string(), value.to_string());
+    }
+
+    pub fn n_rows(&self) -> usize {
+        self.columns.first().map_or(0, |(_, c)| c.len())
+    }
+
+    fn path(&self) -> &Path {
+        self.source.as_deref().unwrap_or(Path::new("<table>"))
+    }
+
+    pub fn column(&self, name: &str) -> Result<&Column, FileError> {
+        self.columns
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, c)| c)
+            .ok_or_else(|| FileError::field(self.path(), name, "missing column"))
+    }
+
+    fn wrong_type(&self, name: &str, want: &str, got: &Column) -> FileError {
+        FileError::field(
+            self.path(),
+            name,
+            format!("column has type {}, expected {want}", got.type_name()),
+        )
+    }
+
+    pub fn f64(&self, name: &str) -> Result<&[f64], FileError> {
+        match self.column(name)? {
+            Column::F64(v) => Ok(v),
+            c => Err(self.wrong_type(name, "f64", c)),
+        }
+    }
+
+    pub fn u32(&self, name: &str) -> Result<&[u32], FileError> {
+        match self.column(name)? {
+            Column::U32(v) => Ok(v),
+            c => Err(self.wrong_type(name, "u32", c)),
+        }
+    }
+
+    pub fn u64(&self, name: &str) -> Result<&[u64], FileError> {
+        match self.column(name)? {
+            Column::U64(v) => Ok(v),
+            c => Err(self.wrong_type(name, "u64", c)),
+        }
+    }
+
+    pub fn str(&self, name: &str) -> Result<&[String], FileError> {
+        match self.column(name)? {
+            Column::Str(v) => Ok(v),
+            c => Err(self.wrong_type(name, "string", c)),
+        }
+    }
+
+    /// A metadata value, or an error naming the missing key.
+    pub fn meta_str(&self, key: &str) -> Result<&str, FileError> {
+        self.meta
+            .get(key)
+            .map(String::as_str)
+            .ok_or_else(|| FileError::field(self.path(), key, "missing metadata key"))
+    }
+
+    /// A metadata value parsed as `T`, or an error naming the key and value.
+    pub fn meta_parse<T: std::str::FromStr>(&self, key: &str) -> Result<T, FileError> {
+        let s = self.meta_str(key)?;
+        s.parse().map_err(|_| {
+            FileError::field(
+                self.path(),
+                key,
+                format!(
+                    "metadata value {s:?} is not a valid {}",
+                    std::any::type_name::<T>()
+                ),
+            )
+        })
+    }
+
+    /// Writes the table atomically as one Parquet file (snappy), metadata both
+    /// as Parquet key-value pairs and as Arrow schema metadata.
+    pub fn write(&self, path: &Path) -> Result<(), FileError> {
+        let n = self.n_rows();
+        if let Some((name, _)) = self.columns.iter().find(|(_, c)| c.len() != n) {
+            return Err(FileError::field(
+                path,
+                name,
+                "column length differs from the first column",
+            ));
+        }
+        let fields: Vec<Field> = self
+            .columns
+            .iter()
+            .map(|(name, c)| Field::new(name, c.data_type(), false))
+            .collect();
+        let schema = Arc::new(Schema::new_with_metadata(
+            fields,
+            self.meta
+                .clone()
+                .into_iter()
+                .collect::<std::collections::HashMap<_, _>>(),
+        ));
+        let arrays: Vec<ArrayRef> = self.columns.iter().map(|(_, c)| c.to_arrow()).collect();
+        let batch = RecordBatch::try_new(schema.clone(), arrays)
+            .map_err(|e| FileError::new(path, format!("cannot build record batch: {e}")))?;
+        let kv = self
+            .meta
+            .iter()
+            .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
+            .collect();
+        let props = WriterProperties::builder()
+            .set_compression(Compression::SNAPPY)
+            .set_key_value_metadata(Some(kv))
+            .build();
+        atomic_write(path, |file| {
+            let mut w =
+                ArrowWriter::try_new(file, schema, Some(props)).map_err(|e| e.to_string())?;
+            w.write(&batch).map_err(|e| e.to_string())?;
+            w.close().map_err(|e| e.to_string())?;
+            Ok(())
+        })
+    }
+
+    /// Reads a Parquet file written by [`Table::write`] (or any file with
+    /// non-null columns of the supported types).
+    pub fn read(path: &Path) -> Result<Table, FileError> {
+        let file =
+            File::open(path).map_err(|e| FileError::new(path, format!("cannot open: {e}")))?;
+        let builder = ParquetRecordBatchReaderBuilder::try_new(file)
+            .map_err(|e| FileError::new(path, format!("not a readable Parquet file: {e}")))?;
+        let mut meta: BTreeMap<String, String> = builder
+            .schema()
+            .metadata()
+            .iter()
+            .map(|(k, v)| (k.clone(), v.clone()))
+            .collect();
+        if let Some(kv) = builder.metadata().file_metadata().key_value_metadata() {
+            for e in kv {
+                if e.key != "ARROW:schema"
+                    && let Some(v) = &e.value
+                {
+                    meta.insert(e.key.clone(), v.clone());
+                }
+            }
+        }
+        let mut columns = Vec::new();
+        for f in builder.schema().fields() {
+            let col = Column::empty_like(f.data_type()).ok_or_else(|| {
+                FileError::field(
+                    path,
+                    f.name(),
+                    format!("unsupported column type {}", f.data_type()),
+                )
+            })?;
+            columns.push((f.name().clone(), col));
+        }
+        let reader = builder
+            .build()
+            .map_err(|e| FileError::new(path, format!("cannot read: {e}")))?;
+        for batch in reader {
+            let batch = batch.map_err(|e| FileError::new(path, format!("corrupt data: {e}")))?;
+            for (k, (name, col)) in columns.iter_mut().enumerate() {
+                if !col.extend_from(batch.column(k).as_ref()) {
+                    return Err(FileError::field(path, name, "column holds null values"));
+                }
+            }
+        }
+        Ok(Table {
+            columns,
+            meta,
+            source: Some(path.to_path_buf()),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_trip_all_types() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("t.parquet");
+        let mut t = Table::new()
+            .with("a", Column::F64(vec![1.5, f64::MIN_POSITIVE, -0.0]))
+            .with("b", Column::U32(vec![1, 2, u32::MAX]))
+            .with("c", Column::U64(vec![0, 1 << 40, 3]))
+            .with("d", Column::I64(vec![-1, 0, 1]))
+            .with("e", Column::Str(vec!["x".into(), "".into(), "zz".into()]));
+        t.set_meta("k", "v");
+        t.write(&p).unwrap();
+        let mut back = Table::read(&p).unwrap();
+        assert_eq!(back.source.take().unwrap(), p);
+        assert_eq!(back, t);
+        assert_eq!(back.f64("b").unwrap_err().field.as_deref(), Some("b"));
+        assert!(
+            back.f64("nope")
+                .unwrap_err()
+                .to_string()
+                .contains("missing column")
+        );
+    }
+
+    #[test]
+    fn rejects_ragged_columns() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("t.parquet");
+        let t = Table::new()
+            .with("a", Column::F64(vec![1.0]))
+            .with("b", Column::F64(vec![]));
+        assert_eq!(t.write(&p).unwrap_err().field.as_deref(), Some("b"));
+        assert!(!p.exists());
+    }
+}
