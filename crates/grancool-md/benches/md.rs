@@ -1,0 +1,186 @@
+//! `cargo bench -p grancool-md`: particle-steps per second of the engine on 1
+//! and 2 threads at N = 50000 and 400000 (number density 0.514, T ≈ 1,
+//! mu = 0.1), against a plain cell-list MD written here as the baseline and
+//! measured in the same run; the time breakdown; memory per particle.
+
+use std::time::Instant;
+
+use grancool_core::{Model, Particles, SimBox};
+use grancool_init::{InitParams, initial_state};
+use grancool_md::{Engine, MdParams};
+
+/// Plain single-threaded MD: cells rebuilt every step, all 27 cells searched,
+/// forces and friction evaluated per particle (no Newton's third law, no
+/// Verlet list), velocity Verlet with friction from the half-step velocity.
+fn baseline_steps(p: &Particles, b: SimBox, mu: f64, steps: usize) -> f64 {
+    let m = Model::default();
+    let n = p.len();
+    let (mut x, mut v) = (vec![[0.0; 3]; n], vec![[0.0; 3]; n]);
+    for i in 0..n {
+        x[i] = p.pos(i);
+        v[i] = p.vel(i);
+    }
+    let nc = (b.l / m.r2).floor() as usize;
+    let side = b.l / nc as f64;
+    let mut a = vec![[0.0; 3]; n];
+    let dt = 0.0005;
+    let t = Instant::now();
+    for _ in 0..steps {
+        for i in 0..n {
+            for k in 0..3 {
+                v[i][k] += 0.5 * dt * a[i][k];
+                x[i][k] = b.wrap(x[i][k] + dt * v[i][k]);
+            }
+        }
+        let mut head = vec![u32::MAX; nc * nc * nc];
+        let mut next = vec![u32::MAX; n];
+        let cell = |r: [f64; 3]| r.map(|c| ((c / side) as usize).min(nc - 1));
+        for i in 0..n {
+            let c = cell(x[i]);
+            let ci = (c[0] * nc + c[1]) * nc + c[2];
+            next[i] = head[ci];
+            head[ci] = i as u32;
+        }
+        for i in 0..n {
+            let c = cell(x[i]);
+            let mut f = [0.0; 3];
+            for dx in 0..3 {
+                for dy in 0..3 {
+                    for dz in 0..3 {
+                        let q = [
+                            (c[0] + nc + dx - 1) % nc,
+                            (c[1] + nc + dy - 1) % nc,
+                            (c[2] + nc + dz - 1) % nc,
+                        ];
+                        let mut j = head[(q[0] * nc + q[1]) * nc + q[2]];
+                        while j != u32::MAX {
+                            let ju = j as usize;
+                            if ju != i {
+                                let d = [0, 1, 2].map(|k| b.min_image(x[i][k] - x[ju][k]));
+                                let r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                                if r2 < m.r2 * m.r2 {
+                                    let r = r2.sqrt();
+                                    let fm = m.force(r);
+                                    let w = [0, 1, 2].map(|k| v[ju][k] - v[i][k]);
+                                    let s = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+                                        .sqrt()
+                                        .max(1e-300);
+                                    for k in 0..3 {
+                                        f[k] += fm * d[k] / r + mu * fm * w[k] / s;
+                                    }
+                                }
+                            }
+                            j = next[ju];
+                        }
+                    }
+                }
+            }
+            a[i] = f;
+        }
+        for i in 0..n {
+            for k in 0..3 {
+                v[i][k] += 0.5 * dt * a[i][k];
+            }
+        }
+    }
+    (n * steps) as f64 / t.elapsed().as_secs_f64()
+}
+
+fn rss_bytes() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("VmRSS:"))
+                .and_then(|l| l.split_whitespace().nth(1)?.parse::<f64>().ok())
+        })
+        .map_or(f64::NAN, |kb| kb * 1024.0)
+}
+
+fn main() {
+    let quick = std::env::args().any(|a| a == "--quick");
+    for &(n, steps) in &[(50_000usize, 2000usize), (400_000, 300)] {
+        let (n, steps) = if quick {
+            (n / 10, steps / 4)
+        } else {
+            (n, steps)
+        };
+        // A lattice melted only briefly is enough for timing; 1000 MD steps
+        // then bring the contact count to its T = 1 level.
+        let (p, b) = initial_state(&InitParams {
+            n,
+            density: 0.514,
+            max_sweeps: 10,
+            melt_bragg: 0.0,
+            ..InitParams::default()
+        })
+        .unwrap_or_else(|_| {
+            initial_state(&InitParams {
+                n,
+                ..InitParams::default()
+            })
+            .unwrap()
+        });
+        let params = MdParams::new(
+            Model {
+                mu: 0.0,
+                ..Model::default()
+            },
+            0.0005,
+        );
+        let mut warm = Engine::new(p, b, params).unwrap();
+        for _ in 0..1000 {
+            warm.step_once().unwrap();
+        }
+        let state = warm.state();
+        let t_warm = 2.0 * warm.kinetic_energy() / (3.0 * n as f64);
+        drop(warm);
+        let base_steps = (steps / 10).max(5);
+        let base = baseline_steps(&state.particles, b, 0.1, base_steps);
+        println!(
+            "N = {n}: T = {t_warm:.3}; baseline (plain cell list, 1 thread): {:.2} M particle-steps/s",
+            base / 1e6
+        );
+        for threads in [1usize, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let rss0 = rss_bytes();
+                let params = MdParams::new(Model { mu: 0.1, ..Model::default() }, 0.0005);
+                let mut e = Engine::from_state(state.clone(), b, params).unwrap();
+                let rss1 = rss_bytes();
+                let c0 = e.contacts().len();
+                let r0 = e.n_rebuilds();
+                let t = Instant::now();
+                for _ in 0..steps {
+                    e.step_once().unwrap();
+                }
+                let el = t.elapsed().as_secs_f64();
+                let rate = (n * steps) as f64 / el;
+                let tm = e.timings();
+                let total = tm.kick + tm.drift + tm.rebuild + tm.forces + tm.friction;
+                println!(
+                    "  {threads} thread(s): {:7.2} M particle-steps/s = {:5.2}x baseline; contacts/N {:.3}, \
+                     {} rebuilds in {steps} steps",
+                    rate / 1e6,
+                    rate / base,
+                    c0 as f64 / n as f64,
+                    e.n_rebuilds() - r0
+                );
+                println!(
+                    "     time: drift {:.0}%, forces {:.0}%, rebuild {:.0}%, kicks {:.0}%, friction {:.0}%; \
+                     memory {:.0} B/particle (arrays), RSS growth {:.0} B/particle",
+                    100.0 * tm.drift / total,
+                    100.0 * tm.forces / total,
+                    100.0 * tm.rebuild / total,
+                    100.0 * tm.kick / total,
+                    100.0 * tm.friction / total,
+                    e.bytes_per_particle(),
+                    (rss1 - rss0) / n as f64
+                );
+            });
+        }
+    }
+}

@@ -1,0 +1,272 @@
+//! The protocol of SPEC §3: elastic relaxation, then frictional cooling, with
+//! thermo rows, snapshots and checkpoints handed to an [`Observer`].
+
+use grancool_core::{ParamError, validate_positive};
+
+use crate::{Engine, MdError};
+
+/// Times, friction and output schedule of one run.
+///
+/// Steps 0..n_relax are the elastic relaxation (μ = 0, t < 0); steps after
+/// n_relax are the cooling with `mu`; t = (step − n_relax) dt.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Protocol {
+    pub t_relax: f64,
+    pub t_end: f64,
+    pub mu: f64,
+    pub dt: f64,
+    /// Steps between thermo rows.
+    pub thermo_every: u64,
+    /// Snapshots per decade of t during the cooling, besides t = 0 and t_end.
+    pub snapshots_per_decade: u32,
+    /// Earliest logarithmic snapshot time.
+    pub snapshot_t_min: f64,
+    /// A thermo row whose |E_kin + E_pot + W − E_0| exceeds this fraction of
+    /// E_0 stops the run.
+    pub blowup: f64,
+}
+
+impl Default for Protocol {
+    fn default() -> Self {
+        Self {
+            t_relax: 50.0,
+            t_end: 300.0,
+            mu: 0.1,
+            dt: 0.0005,
+            thermo_every: 200,
+            snapshots_per_decade: 4,
+            snapshot_t_min: 0.1,
+            blowup: 0.05,
+        }
+    }
+}
+
+impl Protocol {
+    pub fn validate(&self) -> Result<(), ParamError> {
+        validate_positive("dt", self.dt)?;
+        if !self.t_relax.is_finite() || self.t_relax < 0.0 {
+            return Err(ParamError::new(
+                "t_relax",
+                format!("must be >= 0, got {}", self.t_relax),
+            ));
+        }
+        if !self.t_end.is_finite() || self.t_end < 0.0 {
+            return Err(ParamError::new(
+                "t_end",
+                format!("must be >= 0, got {}", self.t_end),
+            ));
+        }
+        if !self.mu.is_finite() || self.mu < 0.0 {
+            return Err(ParamError::new(
+                "mu",
+                format!("must be >= 0, got {}", self.mu),
+            ));
+        }
+        if self.thermo_every == 0 {
+            return Err(ParamError::new("thermo_every", "must be at least 1"));
+        }
+        validate_positive("snapshot_t_min", self.snapshot_t_min)?;
+        validate_positive("blowup", self.blowup)?;
+        Ok(())
+    }
+
+    pub fn n_relax(&self) -> u64 {
+        (self.t_relax / self.dt).round() as u64
+    }
+
+    pub fn n_total(&self) -> u64 {
+        self.n_relax() + (self.t_end / self.dt).round() as u64
+    }
+
+    /// Simulation time after `step` steps.
+    pub fn time_of(&self, step: u64) -> f64 {
+        (step as f64 - self.n_relax() as f64) * self.dt
+    }
+
+    pub fn phase_of(&self, step: u64) -> &'static str {
+        if step == 0 {
+            "init"
+        } else if step <= self.n_relax() {
+            "relax"
+        } else {
+            "cool"
+        }
+    }
+
+    /// Steps of the snapshots: t = 0, t_end and `snapshots_per_decade`
+    /// logarithmically spaced times from `snapshot_t_min` (rounded to steps,
+    /// no duplicates), ascending.
+    pub fn snapshot_steps(&self) -> Vec<u64> {
+        let n0 = self.n_relax();
+        let mut steps = vec![n0, self.n_total()];
+        if self.snapshots_per_decade > 0 && self.t_end > 0.0 {
+            let k0 = (self.snapshot_t_min.log10() * self.snapshots_per_decade as f64).ceil() as i64;
+            let mut k = k0;
+            loop {
+                let t = 10f64.powf(k as f64 / self.snapshots_per_decade as f64);
+                if t > self.t_end {
+                    break;
+                }
+                steps.push(n0 + (t / self.dt).round() as u64);
+                k += 1;
+            }
+        }
+        steps.sort_unstable();
+        steps.dedup();
+        steps
+    }
+}
+
+/// One row of the thermo table.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ThermoRow {
+    pub t: f64,
+    pub step: u64,
+    pub e_kin: f64,
+    pub e_pot: f64,
+    pub w_friction: f64,
+    /// E_kin + E_pot + W_friction − E_0.
+    pub residual: f64,
+    pub temperature: f64,
+    pub momentum: [f64; 3],
+    /// Pairs inside the shell.
+    pub contacts: u64,
+    pub min_distance: f64,
+    pub rebuilds: u64,
+}
+
+impl ThermoRow {
+    pub fn of(engine: &Engine, proto: &Protocol) -> Self {
+        let e_kin = engine.kinetic_energy();
+        let e_pot = engine.potential_energy();
+        let w = engine.w_friction();
+        Self {
+            t: proto.time_of(engine.step()),
+            step: engine.step(),
+            e_kin,
+            e_pot,
+            w_friction: w,
+            residual: e_kin + e_pot + w - engine.e0(),
+            temperature: 2.0 * e_kin / (3.0 * engine.particles().len() as f64),
+            momentum: engine.momentum(),
+            contacts: engine.contacts().len() as u64,
+            min_distance: engine.min_pair_distance(),
+            rebuilds: engine.n_rebuilds(),
+        }
+    }
+}
+
+/// Receives what a run produces. Errors are strings that the caller wraps.
+pub trait Observer {
+    fn thermo(&mut self, row: &ThermoRow) -> Result<(), String>;
+    /// A scheduled snapshot; `index` counts the schedule from 0.
+    fn snapshot(&mut self, engine: &Engine, index: usize, t: f64) -> Result<(), String>;
+    /// Asked after every step's outputs; true writes a checkpoint now.
+    fn checkpoint_due(&mut self, step: u64) -> bool;
+    fn checkpoint(&mut self, engine: &Engine) -> Result<(), String>;
+    /// Called every few steps.
+    fn progress(&mut self, _engine: &Engine, _step: u64, _total: u64) {}
+}
+
+/// Runs the protocol from the engine's current step to the end.
+///
+/// The outputs of a step are emitted after it: thermo (every `thermo_every`
+/// steps and at the end), then its snapshot, then a checkpoint if due. A run
+/// resumed from a checkpoint of step K therefore starts emitting at K + 1, so
+/// nothing is written twice.
+pub fn run(engine: &mut Engine, proto: &Protocol, obs: &mut dyn Observer) -> Result<(), RunError> {
+    proto
+        .validate()
+        .map_err(|e| RunError::Md(MdError::Input(e.to_string())))?;
+    let total = proto.n_total();
+    let n_relax = proto.n_relax();
+    let snaps = proto.snapshot_steps();
+    let mut next_snap = snaps.partition_point(|&s| s <= engine.step());
+    if engine.step() == 0 {
+        emit(engine, proto, &snaps, &mut next_snap, obs)?;
+    }
+    while engine.step() < total {
+        engine.set_mu(if engine.step() < n_relax {
+            0.0
+        } else {
+            proto.mu
+        });
+        engine.step_once().map_err(|e| RunError::at(e, proto))?;
+        emit(engine, proto, &snaps, &mut next_snap, obs)?;
+        if engine.step() % 64 == 0 {
+            obs.progress(engine, engine.step(), total);
+        }
+    }
+    obs.progress(engine, engine.step(), total);
+    Ok(())
+}
+
+fn emit(
+    engine: &Engine,
+    proto: &Protocol,
+    snaps: &[u64],
+    next_snap: &mut usize,
+    obs: &mut dyn Observer,
+) -> Result<(), RunError> {
+    let step = engine.step();
+    if step % proto.thermo_every == 0 || step == proto.n_total() {
+        let row = ThermoRow::of(engine, proto);
+        if !row.e_kin.is_finite() {
+            return Err(RunError::at(
+                MdError::NonFinite {
+                    what: "kinetic energy".into(),
+                    id: None,
+                    step,
+                },
+                proto,
+            ));
+        }
+        let limit = proto.blowup * engine.e0().abs().max(f64::MIN_POSITIVE);
+        if !(row.residual.abs() <= limit) {
+            return Err(RunError::at(
+                MdError::Blowup {
+                    residual: row.residual.abs(),
+                    limit,
+                    step,
+                },
+                proto,
+            ));
+        }
+        obs.thermo(&row).map_err(RunError::Output)?;
+    }
+    if *next_snap < snaps.len() && snaps[*next_snap] == step {
+        obs.snapshot(engine, *next_snap, proto.time_of(step))
+            .map_err(RunError::Output)?;
+        *next_snap += 1;
+    }
+    if obs.checkpoint_due(step) {
+        obs.checkpoint(engine).map_err(RunError::Output)?;
+    }
+    Ok(())
+}
+
+/// A run that stopped: the engine's error with the time, or an output error.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RunError {
+    #[error("{0}")]
+    Md(MdError),
+    #[error("at t = {t:.6}: {err}")]
+    MdAt { err: MdError, t: f64 },
+    #[error("output: {0}")]
+    Output(String),
+}
+
+impl RunError {
+    fn at(err: MdError, proto: &Protocol) -> Self {
+        let step = match &err {
+            MdError::Overlap { step, .. }
+            | MdError::NonFinite { step, .. }
+            | MdError::Blowup { step, .. } => *step,
+            MdError::Input(_) => 0,
+        };
+        RunError::MdAt {
+            t: proto.time_of(step),
+            err,
+        }
+    }
+}

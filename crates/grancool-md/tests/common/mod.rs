@@ -1,0 +1,40 @@
+#![allow(dead_code)]
+
+use grancool_core::{Model, Particles, SimBox};
+use grancool_init::{InitParams, initial_state};
+use grancool_md::{Engine, MdParams};
+
+/// A random dense state whose pairs may sit inside the shell (min distance
+/// `dmin` < r2), speeds from the equal-speed start.
+pub fn dense(n: usize, dmin: f64, seed: u64) -> (Particles, SimBox) {
+    initial_state(&InitParams {
+        n,
+        density: 0.514,
+        seed,
+        min_distance: dmin,
+        ..InitParams::default()
+    })
+    .unwrap()
+}
+
+pub fn engine(p: Particles, b: SimBox, mu: f64) -> Engine {
+    let model = Model {
+        mu,
+        ..Model::default()
+    };
+    Engine::new(p, b, MdParams::new(model, 0.0005)).unwrap()
+}
+
+pub fn two(l: f64, r: [[f64; 3]; 2], v: [[f64; 3]; 2]) -> (Particles, SimBox) {
+    let mut p = Particles::default();
+    p.push(0, r[0], v[0]);
+    p.push(1, r[1], v[1]);
+    (p, SimBox::new(l).unwrap())
+}
+
+/// Velocity of the particle with `id`.
+pub fn vel_of(e: &Engine, id: u32) -> [f64; 3] {
+    let p = e.particles();
+    let k = p.id.iter().position(|&i| i == id).unwrap();
+    p.vel(k)
+}

@@ -1,0 +1,210 @@
+//! Many-body dynamics: energy, determinism, resumption, relaxation, schemes.
+
+mod common;
+use common::*;
+
+use grancool_core::Model;
+use grancool_md::{Engine, EngineState, MdParams, Scheme};
+
+fn bits(e: &Engine) -> Vec<u64> {
+    let p = e.particles();
+    let mut out: Vec<u64> = p.id.iter().map(|&i| i as u64).collect();
+    for c in [&p.x, &p.y, &p.z, &p.vx, &p.vy, &p.vz] {
+        out.extend(c.iter().map(|v| v.to_bits()));
+    }
+    out.push(e.w_friction().to_bits());
+    out.push(e.kinetic_energy().to_bits());
+    out
+}
+
+#[test]
+fn energy_is_conserved_at_mu_zero_and_balanced_with_friction() {
+    // Paper density, T = 1, no pair inside the shell at the start.
+    for (mu, bound) in [(0.0, 1e-4), (0.1, 5e-4)] {
+        let (p, b) = dense(4000, 1.1, 21);
+        let mut e = engine(p, b, mu);
+        let e0 = e.e0();
+        let mut worst: f64 = 0.0;
+        for s in 1..=20_000 {
+            e.step_once().unwrap();
+            if s % 100 == 0 {
+                let res = e.kinetic_energy() + e.potential_energy() + e.w_friction() - e0;
+                worst = worst.max(res.abs() / e0);
+            }
+        }
+        // Measured 2.2e-5 at mu = 0 and 1.6e-4 at mu = 0.1, both Verlet's
+        // O(dt²) error (4x smaller at dt / 2); the bounds leave a factor 3-4.
+        eprintln!("mu {mu}: worst relative energy residual over 20000 steps {worst:.3e}");
+        assert!(
+            worst < bound,
+            "mu {mu}: relative energy residual {worst:.3e}"
+        );
+        if mu > 0.0 {
+            assert!(
+                e.w_friction() > 0.3 * e0,
+                "W = {} of E0 = {e0}",
+                e.w_friction()
+            );
+        }
+    }
+}
+
+#[test]
+fn bit_identical_for_one_and_two_threads() {
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let (p, b) = dense(9000, 1.1, 3);
+            let mut e = engine(p, b, 0.1);
+            for _ in 0..1500 {
+                e.step_once().unwrap();
+            }
+            assert!(e.n_rebuilds() > 2);
+            bits(&e)
+        })
+    };
+    assert_eq!(run(1), run(2));
+}
+
+#[test]
+fn restored_state_continues_bit_identically() {
+    let (p, b) = dense(6000, 1.1, 4);
+    let params = MdParams::new(
+        Model {
+            mu: 0.15,
+            ..Model::default()
+        },
+        0.0005,
+    );
+    let mut a = Engine::new(p.clone(), b, params).unwrap();
+    for _ in 0..2000 {
+        a.step_once().unwrap();
+    }
+    let mut c = Engine::new(p, b, params).unwrap();
+    for _ in 0..1037 {
+        c.step_once().unwrap();
+    }
+    let state: EngineState = c.state();
+    drop(c);
+    let mut d = Engine::from_state(state, b, params).unwrap();
+    for _ in 1037..2000 {
+        d.step_once().unwrap();
+    }
+    assert_eq!(d.step(), 2000);
+    assert_eq!(d.n_rebuilds(), a.n_rebuilds());
+    assert_eq!(bits(&a), bits(&d));
+}
+
+/// Kolmogorov-Smirnov distance of `x` against the standard normal.
+fn ks_normal(mut x: Vec<f64>) -> f64 {
+    x.sort_by(f64::total_cmp);
+    let n = x.len() as f64;
+    // Phi by the Abramowitz-Stegun 7.1.26 erf approximation (|err| < 1.5e-7).
+    let phi = |z: f64| {
+        let t = 1.0 / (1.0 + 0.3275911 * z.abs() / 2f64.sqrt());
+        let y = 1.0
+            - (((((1.061405429 * t - 1.453152027) * t) + 1.421413741) * t - 0.284496736) * t
+                + 0.254829592)
+                * t
+                * (-(z * z) / 2.0).exp();
+        0.5 * (1.0 + z.signum() * y)
+    };
+    x.iter()
+        .enumerate()
+        .map(|(k, &z)| {
+            let f = phi(z);
+            (f - k as f64 / n).abs().max(((k + 1) as f64 / n - f).abs())
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn relaxation_makes_velocities_maxwell_boltzmann() {
+    let n = 20_000;
+    let (p, b) = dense(n, 1.1, 12);
+    let mut e = engine(p, b, 0.0);
+    let comps = |e: &Engine| {
+        let p = e.particles();
+        let t = 2.0 * e.kinetic_energy() / (3.0 * n as f64);
+        let s = t.sqrt();
+        [&p.vx, &p.vy, &p.vz].map(|c| c.iter().map(|v| v / s).collect::<Vec<f64>>())
+    };
+    // At the start (equal speeds) a component is uniform on [-v0, v0]: the
+    // test must reject it.
+    let d0 = ks_normal(comps(&e)[0].clone());
+    let crit = 1.95 / (n as f64).sqrt(); // alpha = 0.001
+    assert!(
+        d0 > crit,
+        "equal-speed start passed as Maxwellian: D = {d0}"
+    );
+    // t = 5 is about 15 collisions per particle at this density.
+    for _ in 0..10_000 {
+        e.step_once().unwrap();
+    }
+    for c in comps(&e) {
+        let d = ks_normal(c.clone());
+        assert!(d < crit, "KS D = {d} >= {crit}");
+        let m = c.len() as f64;
+        let kurt = c.iter().map(|z| z.powi(4)).sum::<f64>() / m;
+        // Gaussian kurtosis 3, standard error sqrt(96 / n) ≈ 0.07.
+        assert!((kurt - 3.0).abs() < 0.25, "kurtosis {kurt}");
+    }
+}
+
+#[test]
+fn schemes_and_time_steps_agree_on_observables() {
+    // Cooling from the same relaxed state with Split, HalfStep and dt / 2:
+    // T(t) must agree while T falls 3x. Measured: at most 0.4 % between the
+    // schemes and 0.08 % between dt and dt / 2; chaos alone allows more, so
+    // the bound is 1.5 %.
+    let (p, b) = dense(12_000, 1.1, 30);
+    let mut relax = engine(p, b, 0.0);
+    for _ in 0..4000 {
+        relax.step_once().unwrap();
+    }
+    let state = relax.state();
+    let t0 = 2.0 * relax.kinetic_energy() / (3.0 * 12_000.0);
+    let cool = |scheme: Scheme, dt: f64| {
+        let params = MdParams {
+            scheme,
+            ..MdParams::new(
+                Model {
+                    mu: 0.1,
+                    ..Model::default()
+                },
+                dt,
+            )
+        };
+        let mut e = Engine::from_state(state.clone(), b, params).unwrap();
+        let mut temps = Vec::new();
+        for s in 1..=(2.0 / dt).round() as usize {
+            e.step_once().unwrap();
+            if s % (0.5 / dt).round() as usize == 0 {
+                temps.push(2.0 * e.kinetic_energy() / (3.0 * 12_000.0));
+            }
+        }
+        temps
+    };
+    let a = cool(Scheme::Split, 0.0005);
+    let h = cool(Scheme::HalfStep, 0.0005);
+    let s = cool(Scheme::Split, 0.00025);
+    assert!(a[3] < 0.5 * t0, "must cool: {t0} -> {}", a[3]);
+    for k in 0..a.len() {
+        for (name, other) in [("half-step", &h), ("dt/2", &s)] {
+            let rel = (other[k] - a[k]).abs() / a[k];
+            eprintln!(
+                "{name}: T at sample {k}: {:.5} vs {:.5} ({rel:.4})",
+                other[k], a[k]
+            );
+            assert!(
+                rel < 0.015,
+                "{name}: T at sample {k}: {} vs {} ({rel:.3})",
+                other[k],
+                a[k]
+            );
+        }
+    }
+}

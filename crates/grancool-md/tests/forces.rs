@@ -1,0 +1,159 @@
+//! Forces, energies and momentum against independent references.
+
+mod common;
+use common::*;
+
+use grancool_core::Model;
+
+/// All-pairs O(N²) normal forces and potential energy.
+fn brute(e: &grancool_md::Engine) -> (Vec<[f64; 3]>, f64) {
+    let p = e.particles();
+    let b = e.simbox();
+    let m = Model::default();
+    let mut f = vec![[0.0; 3]; p.len()];
+    let mut u = 0.0;
+    for i in 0..p.len() {
+        for j in 0..p.len() {
+            if i == j {
+                continue;
+            }
+            let d = [0, 1, 2].map(|k| b.min_image(p.pos(j)[k] - p.pos(i)[k]));
+            let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            if r < m.r2 {
+                // Force on j from i, added to j.
+                for k in 0..3 {
+                    f[j][k] += m.force(r) * d[k] / r;
+                }
+                u += 0.5 * m.energy(r);
+            }
+        }
+    }
+    (f, u)
+}
+
+fn compare(e: &grancool_md::Engine) {
+    let (fb, ub) = brute(e);
+    let f = e.forces();
+    let scale = fb.iter().flatten().fold(0.0f64, |a, &x| a.max(x.abs()));
+    assert!(scale > 1.0, "configuration has no contacts");
+    for i in 0..fb.len() {
+        for k in 0..3 {
+            assert!(
+                (f[k][i] - fb[i][k]).abs() <= 1e-12 * scale,
+                "particle {i} component {k}: list {} brute {}",
+                f[k][i],
+                fb[i][k]
+            );
+        }
+    }
+    assert!(
+        (e.potential_energy() - ub).abs() <= 1e-12 * ub.abs(),
+        "{} vs {ub}",
+        e.potential_energy()
+    );
+}
+
+#[test]
+fn list_forces_equal_all_pairs_forces() {
+    for seed in 0..3 {
+        let (p, b) = dense(1500, 1.02, seed);
+        let mut e = engine(p, b, 0.2);
+        compare(&e);
+        // After some steps the list is no longer fresh and particles wrapped.
+        for _ in 0..300 {
+            e.step_once().unwrap();
+        }
+        assert!(e.n_rebuilds() > 0 || e.step() == 300);
+        compare(&e);
+    }
+}
+
+#[test]
+fn momentum_is_conserved_with_friction() {
+    let (p, b) = dense(3000, 1.02, 5);
+    let mut e = engine(p, b, 0.3);
+    let p0 = e.momentum();
+    let mut max_contacts = 0;
+    for _ in 0..3000 {
+        e.step_once().unwrap();
+        max_contacts = max_contacts.max(e.contacts().len());
+    }
+    assert!(max_contacts > 100);
+    let p1 = e.momentum();
+    for k in 0..3 {
+        // Round-off of sums of O(1) velocities over 3000 particles and steps.
+        assert!(
+            (p1[k] - p0[k]).abs() < 1e-10,
+            "P_{k}: {} -> {}",
+            p0[k],
+            p1[k]
+        );
+    }
+    assert!(e.w_friction() > 0.0);
+}
+
+#[test]
+fn friction_never_adds_energy_and_energy_balances() {
+    // The physical start (no pair inside the shell, T = 1); a large mu so that
+    // the stick cap is hit often.
+    let (p, b) = dense(2000, 1.1, 8);
+    let mut e = engine(p, b, 1.0);
+    let mut w_prev = e.w_friction();
+    let e0 = e.e0();
+    let mut worst: f64 = 0.0;
+    for _ in 0..4000 {
+        e.step_once().unwrap();
+        assert!(e.w_friction() >= w_prev, "friction added energy");
+        w_prev = e.w_friction();
+        let res = e.kinetic_energy() + e.potential_energy() + e.w_friction() - e0;
+        worst = worst.max(res.abs() / e0);
+    }
+    assert!(
+        e.w_friction() > 0.1 * e0,
+        "mu = 1 should dissipate: W = {}",
+        e.w_friction()
+    );
+    // Measured 1.6e-4 here, falling 4x when dt is halved (Verlet's dt²).
+    assert!(worst < 1e-3, "energy-balance residual {worst}");
+}
+
+#[test]
+fn stick_cap_never_reverses_relative_velocity() {
+    // Two particles inside the shell, sliding tangentially so slowly that
+    // mu |F_n| dt is far more than the relative momentum.
+    let (p, b) = two(
+        10.0,
+        [[5.0, 5.0, 5.0], [6.02, 5.0, 5.0]],
+        [[0.0, 1e-4, 0.0], [0.0, -1e-4, 0.0]],
+    );
+    let mut e = engine(p, b, 0.5);
+    let f = Model::default().force(1.02);
+    assert!(
+        0.5 * f * 0.0005 > 1e-3,
+        "impulse must exceed the relative momentum"
+    );
+    let ke0 = e.kinetic_energy();
+    e.step_once().unwrap();
+    let rel = vel_of(&e, 0)[1] - vel_of(&e, 1)[1];
+    assert!(rel >= 0.0, "tangential relative velocity reversed: {rel}");
+    assert!(rel < 2e-4);
+    assert!(e.w_friction() > 0.0 && e.w_friction() <= ke0 + e.potential_energy());
+}
+
+#[test]
+fn overlap_is_a_clear_error() {
+    let (p, b) = two(
+        10.0,
+        [[4.0, 5.0, 5.0], [5.2, 5.0, 5.0]],
+        [[2000.0, 0.0, 0.0], [-2000.0, 0.0, 0.0]],
+    );
+    let mut e = engine(p, b, 0.0);
+    let err = (0..100)
+        .find_map(|_| e.step_once().err())
+        .expect("must overlap");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("particles 0 and 1") && msg.contains("step"),
+        "{msg}"
+    );
+}
