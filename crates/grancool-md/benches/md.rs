@@ -148,10 +148,13 @@ fn main() {
                 .unwrap();
             pool.install(|| {
                 let rss0 = rss_bytes();
-                let params = MdParams::new(Model { mu: 0.1, ..Model::default() }, 0.0005);
+                let mut params = MdParams::new(Model { mu: 0.1, ..Model::default() }, 0.0005);
+                if let Some(skin) = std::env::var("GRANCOOL_SKIN").ok().and_then(|s| s.parse().ok()) {
+                    params.skin = skin;
+                }
                 let mut e = Engine::from_state(state.clone(), b, params).unwrap();
                 let rss1 = rss_bytes();
-                let c0 = e.contacts().len();
+                let c0 = e.n_contacts();
                 let r0 = e.n_rebuilds();
                 let t = Instant::now();
                 for _ in 0..steps {
@@ -160,7 +163,7 @@ fn main() {
                 let el = t.elapsed().as_secs_f64();
                 let rate = (n * steps) as f64 / el;
                 let tm = e.timings();
-                let total = tm.kick + tm.drift + tm.rebuild + tm.forces + tm.friction;
+                let total = tm.drift + tm.rebuild + tm.forces + tm.friction;
                 println!(
                     "  {threads} thread(s): {:7.2} M particle-steps/s = {:5.2}x baseline; contacts/N {:.3}, \
                      {} rebuilds in {steps} steps",
@@ -170,12 +173,11 @@ fn main() {
                     e.n_rebuilds() - r0
                 );
                 println!(
-                    "     time: drift {:.0}%, forces {:.0}%, rebuild {:.0}%, kicks {:.0}%, friction {:.0}%; \
+                    "     time: kick+drift {:.0}%, forces+kick {:.0}%, rebuild {:.0}%, friction {:.0}%; \
                      memory {:.0} B/particle (arrays), RSS growth {:.0} B/particle",
                     100.0 * tm.drift / total,
                     100.0 * tm.forces / total,
                     100.0 * tm.rebuild / total,
-                    100.0 * tm.kick / total,
                     100.0 * tm.friction / total,
                     e.bytes_per_particle(),
                     (rss1 - rss0) / n as f64

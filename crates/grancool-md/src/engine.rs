@@ -55,7 +55,7 @@ impl MdParams {
         Self {
             model,
             dt,
-            skin: 0.3,
+            skin: 0.2,
             scheme: Scheme::Split,
         }
     }
@@ -100,7 +100,8 @@ pub enum MdError {
     Input(String),
 }
 
-/// A pair inside the shell at the current positions.
+/// A pair inside the shell at the current positions, seen from particle `i`
+/// (every pair is held twice, once from each side).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contact {
     pub i: u32,
@@ -110,6 +111,16 @@ pub struct Contact {
     pub r: f64,
     /// |F_n| = −dV/dr at r.
     pub f: f64,
+}
+
+/// What the force pass leaves for one chunk of particles: its contacts
+/// (grouped by i, ascending), the total normal force on each of its
+/// contacted particles, and its share of the potential energy.
+#[derive(Debug, Clone, Default)]
+struct ChunkForces {
+    contacts: Vec<Contact>,
+    force: Vec<(u32, [f64; 3])>,
+    e_pot: f64,
 }
 
 /// Everything needed to continue a run bit-identically: the particles in
@@ -136,10 +147,12 @@ pub struct StepCost {
 /// Wall time spent in each part of the step since the engine was made.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Timings {
-    pub kick: f64,
+    /// The first half-kick and the drift.
     pub drift: f64,
     pub rebuild: f64,
+    /// The force pass, with the second half-kick (Split scheme).
     pub forces: f64,
+    /// The friction sub-step (and the second half-kick in HalfStep).
     pub friction: f64,
 }
 
@@ -153,14 +166,13 @@ pub struct Engine {
     simbox: SimBox,
     params: MdParams,
     p: Particles,
-    f: [Vec<f64>; 3],
     xr: [Vec<f64>; 3],
-    dv: [Vec<f64>; 3],
+    /// Shell contacts of each particle at the current positions.
     ncont: Vec<u32>,
-    touched: Vec<u32>,
-    contacts: Vec<Contact>,
+    /// Full Verlet list (each pair from both sides), CSR.
     start: Vec<u32>,
     nbr: Vec<u32>,
+    chunks: Vec<ChunkForces>,
     grid: Option<Grid>,
     step: u64,
     w_friction: f64,
@@ -194,10 +206,19 @@ fn chunked_sum<F: Fn(usize) -> f64 + Sync>(n: usize, term: F) -> f64 {
     parts.iter().sum()
 }
 
+/// Splits three arrays into aligned chunks of CHUNK, for parallel writes.
+fn chunks3(a: &mut [Vec<f64>; 3]) -> Vec<[&mut [f64]; 3]> {
+    let [x, y, z] = a;
+    x.chunks_mut(CHUNK)
+        .zip(y.chunks_mut(CHUNK))
+        .zip(z.chunks_mut(CHUNK))
+        .map(|((x, y), z)| [x, y, z])
+        .collect()
+}
+
 impl Engine {
     /// A fresh engine at step 0; E_0 is the energy of this state.
     pub fn new(particles: Particles, simbox: SimBox, params: MdParams) -> Result<Self, MdError> {
-        let n = particles.len();
         let state = EngineState {
             x_ref: [
                 particles.x.clone(),
@@ -211,9 +232,7 @@ impl Engine {
             n_rebuilds: 0,
         };
         let mut e = Self::from_state(state, simbox, params)?;
-        e.n_rebuilds = 0;
         e.e0 = e.kinetic_energy() + e.potential_energy();
-        debug_assert_eq!(e.p.len(), n);
         Ok(e)
     }
 
@@ -229,6 +248,11 @@ impl Engine {
         let n = state.particles.len();
         if n == 0 {
             return Err(MdError::Input("no particles".into()));
+        }
+        if n > u32::MAX as usize / 64 {
+            return Err(MdError::Input(format!(
+                "{n} particles is more than the engine indexes"
+            )));
         }
         if state.x_ref.iter().any(|c| c.len() != n) {
             return Err(MdError::Input(
@@ -248,14 +272,11 @@ impl Engine {
             simbox,
             params,
             p: state.particles,
-            f: [vec![0.0; n], vec![0.0; n], vec![0.0; n]],
             xr: state.x_ref,
-            dv: [vec![0.0; n], vec![0.0; n], vec![0.0; n]],
             ncont: vec![0; n],
-            touched: Vec::new(),
-            contacts: Vec::new(),
             start: Vec::new(),
             nbr: Vec::new(),
+            chunks: Vec::new(),
             grid,
             step: state.step,
             w_friction: state.w_friction,
@@ -265,7 +286,7 @@ impl Engine {
             timings: Timings::default(),
         };
         e.build_list();
-        e.compute_forces()?;
+        e.compute_forces(false)?;
         Ok(e)
     }
 
@@ -302,19 +323,35 @@ impl Engine {
     pub fn n_rebuilds(&self) -> u64 {
         self.n_rebuilds
     }
-    pub fn contacts(&self) -> &[Contact] {
-        &self.contacts
-    }
     pub fn last_cost(&self) -> StepCost {
         self.last
     }
     pub fn timings(&self) -> Timings {
         self.timings
     }
-    /// Normal forces at the current positions, indexed like the particles.
-    pub fn forces(&self) -> &[Vec<f64>; 3] {
-        &self.f
+
+    /// Pairs inside the shell at the current positions.
+    pub fn n_contacts(&self) -> usize {
+        self.chunks.iter().map(|c| c.contacts.len()).sum::<usize>() / 2
     }
+
+    /// Every contact, from both sides, in particle order.
+    pub fn contacts(&self) -> impl Iterator<Item = &Contact> {
+        self.chunks.iter().flat_map(|c| c.contacts.iter())
+    }
+
+    /// Normal forces at the current positions, indexed like the particles.
+    pub fn forces(&self) -> [Vec<f64>; 3] {
+        let n = self.p.len();
+        let mut f = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+        for (i, fi) in self.chunks.iter().flat_map(|c| c.force.iter()) {
+            for k in 0..3 {
+                f[k][*i as usize] = fi[k];
+            }
+        }
+        f
+    }
+
     /// Sets the friction coefficient (the protocol switches it at t = 0).
     pub fn set_mu(&mut self, mu: f64) {
         self.params.model.mu = mu;
@@ -322,15 +359,20 @@ impl Engine {
 
     /// Bytes held per particle by the engine's arrays (capacity, not length).
     pub fn bytes_per_particle(&self) -> f64 {
-        let f64s = 3 * (self.f[0].capacity() + self.xr[0].capacity() + self.dv[0].capacity())
-            + self.p.x.capacity() * 6;
+        let f64s = 3 * self.xr[0].capacity() + 6 * self.p.x.capacity();
         let u32s = self.p.id.capacity()
             + self.ncont.capacity()
-            + self.touched.capacity()
             + self.start.capacity()
             + self.nbr.capacity();
-        let bytes = 8 * f64s + 4 * u32s + self.contacts.capacity() * std::mem::size_of::<Contact>();
-        bytes as f64 / self.p.len() as f64
+        let chunk_bytes: usize = self
+            .chunks
+            .iter()
+            .map(|c| {
+                c.contacts.capacity() * std::mem::size_of::<Contact>()
+                    + c.force.capacity() * std::mem::size_of::<(u32, [f64; 3])>()
+            })
+            .sum();
+        (8 * f64s + 4 * u32s + chunk_bytes) as f64 / self.p.len() as f64
     }
 
     pub fn kinetic_energy(&self) -> f64 {
@@ -341,12 +383,9 @@ impl Engine {
             })
     }
 
-    /// Potential energy of the current contacts.
+    /// Potential energy at the current positions.
     pub fn potential_energy(&self) -> f64 {
-        self.contacts
-            .iter()
-            .map(|c| self.params.model.energy(c.r))
-            .sum()
+        self.chunks.iter().map(|c| c.e_pot).sum()
     }
 
     pub fn momentum(&self) -> [f64; 3] {
@@ -395,24 +434,26 @@ impl Engine {
     }
 
     /// Sorts the particles by the cell of their reference position and builds
-    /// the half list from the reference positions. A state restored from a
+    /// the full list from the reference positions. A state restored from a
     /// checkpoint is already in this order, so the sort is the identity.
+    /// Invalidates the per-chunk force records (their indices).
     fn build_list(&mut self) {
         let n = self.p.len();
         let r_cut = self.params.model.r2 + self.params.skin;
         let rc2 = r_cut * r_cut;
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
+        self.chunks.clear();
         let Some(grid) = &self.grid else {
             // Tiny box: all pairs.
             self.start.clear();
             self.nbr.clear();
             self.start.push(0);
             for i in 0..n {
-                for j in i + 1..n {
+                for j in 0..n {
                     let dx = min_image(self.xr[0][j] - self.xr[0][i], l, half);
                     let dy = min_image(self.xr[1][j] - self.xr[1][i], l, half);
                     let dz = min_image(self.xr[2][j] - self.xr[2][i], l, half);
-                    if dx * dx + dy * dy + dz * dz < rc2 {
+                    if i != j && dx * dx + dy * dy + dz * dz < rc2 {
                         self.nbr.push(j as u32);
                     }
                 }
@@ -422,11 +463,10 @@ impl Engine {
         };
         let (nc, side) = (grid.nc, grid.side);
         let coord = |x: f64| ((x / side) as usize).min(nc - 1);
+        let xr = &self.xr;
         let cell: Vec<u32> = (0..n)
-            .map(|i| {
-                ((coord(self.xr[0][i]) * nc + coord(self.xr[1][i])) * nc + coord(self.xr[2][i]))
-                    as u32
-            })
+            .into_par_iter()
+            .map(|i| ((coord(xr[0][i]) * nc + coord(xr[1][i])) * nc + coord(xr[2][i])) as u32)
             .collect();
         // Stable counting sort by cell.
         let ncell = nc * nc * nc;
@@ -446,23 +486,13 @@ impl Engine {
         drop(fill);
         if perm.iter().enumerate().any(|(k, &p)| k as u32 != p) {
             self.p.permute(&perm);
-            for a in self.xr.iter_mut().chain(self.f.iter_mut()) {
+            for a in self.xr.iter_mut() {
                 *a = perm.iter().map(|&q| a[q as usize]).collect();
             }
         }
         let cell_sorted: Vec<u32> = perm.iter().map(|&q| cell[q as usize]).collect();
         drop(cell);
-        // The 13 forward neighbour cells: each pair of cells is visited once.
-        let mut fwd = Vec::with_capacity(13);
-        for dx in -1i64..=1 {
-            for dy in -1i64..=1 {
-                for dz in -1i64..=1 {
-                    if (dx, dy, dz) > (0, 0, 0) {
-                        fwd.push([dx, dy, dz]);
-                    }
-                }
-            }
-        }
+        drop(perm);
         let xr = &self.xr;
         let parts: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
             .into_par_iter()
@@ -470,28 +500,33 @@ impl Engine {
                 let lo = ch * CHUNK;
                 let hi = ((ch + 1) * CHUNK).min(n);
                 let mut counts = Vec::with_capacity(hi - lo);
-                let mut list = Vec::with_capacity(8 * (hi - lo));
+                let mut list = Vec::with_capacity(12 * (hi - lo));
                 for i in lo..hi {
                     let before = list.len();
                     let (xi, yi, zi) = (xr[0][i], xr[1][i], xr[2][i]);
                     let c = cell_sorted[i] as usize;
                     let (cx, cy, cz) = (c / (nc * nc), (c / nc) % nc, c % nc);
-                    let visit = |cell: usize, from: usize, list: &mut Vec<u32>| {
-                        let end = cstart[cell + 1] as usize;
-                        for j in from..end {
-                            let dx = min_image(xr[0][j] - xi, l, half);
-                            let dy = min_image(xr[1][j] - yi, l, half);
-                            let dz = min_image(xr[2][j] - zi, l, half);
-                            if dx * dx + dy * dy + dz * dz < rc2 {
-                                list.push(j as u32);
+                    for ox in [nc - 1, 0, 1] {
+                        for oy in [nc - 1, 0, 1] {
+                            for oz in [nc - 1, 0, 1] {
+                                let nb =
+                                    (((cx + ox) % nc) * nc + (cy + oy) % nc) * nc + (cz + oz) % nc;
+                                let (a, b) = (cstart[nb] as usize, cstart[nb + 1] as usize);
+                                for (j, ((&xj, &yj), &zj)) in xr[0][a..b]
+                                    .iter()
+                                    .zip(&xr[1][a..b])
+                                    .zip(&xr[2][a..b])
+                                    .enumerate()
+                                {
+                                    let dx = min_image(xj - xi, l, half);
+                                    let dy = min_image(yj - yi, l, half);
+                                    let dz = min_image(zj - zi, l, half);
+                                    if dx * dx + dy * dy + dz * dz < rc2 && a + j != i {
+                                        list.push((a + j) as u32);
+                                    }
+                                }
                             }
                         }
-                    };
-                    visit(c, i + 1, &mut list);
-                    for d in &fwd {
-                        let q = |a: usize, d: i64| ((a as i64 + d + nc as i64) as usize) % nc;
-                        let nb = (q(cx, d[0]) * nc + q(cy, d[1])) * nc + q(cz, d[2]);
-                        visit(nb, cstart[nb] as usize, &mut list);
                     }
                     counts.push((list.len() - before) as u32);
                 }
@@ -511,29 +546,41 @@ impl Engine {
         }
     }
 
-    /// Finds the contacts at the current positions and scatters their normal
-    /// forces; resets the forces and contact counts of the previous ones.
-    fn compute_forces(&mut self) -> Result<(), MdError> {
-        for &i in &self.touched {
-            let i = i as usize;
-            self.f[0][i] = 0.0;
-            self.f[1][i] = 0.0;
-            self.f[2][i] = 0.0;
-            self.ncont[i] = 0;
-        }
-        self.touched.clear();
-        let n = self.p.len();
+    /// Finds every particle's contacts at the current positions (each
+    /// particle gathers its own: no scatter, so chunks run in parallel) and
+    /// its total normal force; with `kick`, applies the half-kick at once.
+    fn compute_forces(&mut self, kick: bool) -> Result<(), MdError> {
         let model = self.params.model;
         let r2sq = model.r2 * model.r2;
+        let h = 0.5 * self.params.dt / model.mass;
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
-        let (x, y, z) = (&self.p.x, &self.p.y, &self.p.z);
+        let Particles {
+            x,
+            y,
+            z,
+            vx,
+            vy,
+            vz,
+            ..
+        } = &mut self.p;
+        let (x, y, z) = (&*x, &*y, &*z);
         let (start, nbr) = (&self.start, &self.nbr);
-        let parts: Vec<Vec<Contact>> = (0..n.div_ceil(CHUNK))
+        let mut v = [std::mem::take(vx), std::mem::take(vy), std::mem::take(vz)];
+        let lanes: Vec<_> = chunks3(&mut v)
+            .into_iter()
+            .zip(self.ncont.chunks_mut(CHUNK))
+            .collect();
+        let results: Vec<Result<ChunkForces, (u32, u32, f64)>> = lanes
             .into_par_iter()
-            .map(|ch| {
-                let mut out = Vec::new();
-                for i in ch * CHUNK..((ch + 1) * CHUNK).min(n) {
+            .enumerate()
+            .map(|(ch, (vc, nc))| {
+                let lo = ch * CHUNK;
+                let mut out = ChunkForces::default();
+                for (k, ncont) in nc.iter_mut().enumerate() {
+                    let i = lo + k;
                     let (xi, yi, zi) = (x[i], y[i], z[i]);
+                    let first = out.contacts.len();
+                    let mut fi = [0.0; 3];
                     for &j in &nbr[start[i] as usize..start[i + 1] as usize] {
                         let ju = j as usize;
                         let dx = min_image(x[ju] - xi, l, half);
@@ -542,129 +589,210 @@ impl Engine {
                         let rsq = dx * dx + dy * dy + dz * dz;
                         if rsq < r2sq {
                             let r = rsq.sqrt();
+                            if r.is_nan() || r < model.r1 {
+                                return Err((i as u32, j, r));
+                            }
                             let inv = 1.0 / r;
-                            out.push(Contact {
+                            let nv = [dx * inv, dy * inv, dz * inv];
+                            let f = model.force(r);
+                            // The force on i from j points from j to i.
+                            for q in 0..3 {
+                                fi[q] -= f * nv[q];
+                            }
+                            out.e_pot += 0.5 * model.energy(r);
+                            out.contacts.push(Contact {
                                 i: i as u32,
                                 j,
-                                n: [dx * inv, dy * inv, dz * inv],
+                                n: nv,
                                 r,
-                                f: model.force(r),
+                                f,
                             });
                         }
                     }
+                    *ncont = (out.contacts.len() - first) as u32;
+                    if *ncont > 0 {
+                        out.force.push((i as u32, fi));
+                        if kick {
+                            for q in 0..3 {
+                                vc[q][k] += h * fi[q];
+                            }
+                        }
+                    }
                 }
-                out
+                Ok(out)
             })
             .collect();
-        self.contacts.clear();
-        for part in parts {
-            self.contacts.extend_from_slice(&part);
-        }
-        if let Some(c) = self.contacts.iter().find(|c| !(c.r >= model.r1)) {
-            return Err(MdError::Overlap {
-                id_i: self.p.id[c.i as usize],
-                id_j: self.p.id[c.j as usize],
-                r: c.r,
-                r1: model.r1,
-                step: self.step,
-            });
-        }
-        for c in &self.contacts {
-            let (i, j) = (c.i as usize, c.j as usize);
-            for k in 0..3 {
-                let fk = c.f * c.n[k];
-                self.f[k][j] += fk;
-                self.f[k][i] -= fk;
-            }
-            for q in [c.i, c.j] {
-                if self.ncont[q as usize] == 0 {
-                    self.touched.push(q);
+        let [a, b, c] = v;
+        (*vx, *vy, *vz) = (a, b, c);
+        self.chunks.clear();
+        for r in results {
+            match r {
+                Ok(c) => self.chunks.push(c),
+                Err((i, j, r)) => {
+                    return Err(MdError::Overlap {
+                        id_i: self.p.id[i as usize],
+                        id_j: self.p.id[j as usize],
+                        r,
+                        r1: model.r1,
+                        step: self.step,
+                    });
                 }
-                self.ncont[q as usize] += 1;
             }
         }
-        self.last.contacts = self.contacts.len();
-        self.last.list_pairs = self.nbr.len();
+        self.last.contacts = self.n_contacts();
+        self.last.list_pairs = self.nbr.len() / 2;
         Ok(())
     }
 
-    fn half_kick(&mut self) {
-        let h = 0.5 * self.params.dt / self.params.model.mass;
-        for &i in &self.touched {
-            let i = i as usize;
-            self.p.vx[i] += h * self.f[0][i];
-            self.p.vy[i] += h * self.f[1][i];
-            self.p.vz[i] += h * self.f[2][i];
-        }
-    }
-
-    /// Drifts every particle; returns the largest squared displacement since
-    /// the last list build.
-    fn drift(&mut self) -> f64 {
+    /// The first half-kick (forces of the last force pass) fused with the
+    /// drift; returns the largest squared displacement since the list build.
+    fn kick_drift(&mut self) -> f64 {
         let dt = self.params.dt;
+        let h = 0.5 * dt / self.params.model.mass;
         let simbox = self.simbox;
         let (l, half) = (simbox.l, 0.5 * simbox.l);
-        let p = &mut self.p;
+        let Particles {
+            x,
+            y,
+            z,
+            vx,
+            vy,
+            vz,
+            ..
+        } = &mut self.p;
+        let mut pos = [std::mem::take(x), std::mem::take(y), std::mem::take(z)];
+        let mut vel = [std::mem::take(vx), std::mem::take(vy), std::mem::take(vz)];
         let xr = &self.xr;
-        let parts: Vec<f64> =
-            p.x.par_chunks_mut(CHUNK)
-                .zip(p.y.par_chunks_mut(CHUNK))
-                .zip(p.z.par_chunks_mut(CHUNK))
-                .enumerate()
-                .map(|(ch, ((x, y), z))| {
-                    let o = ch * CHUNK;
-                    let mut m: f64 = 0.0;
-                    for k in 0..x.len() {
-                        let i = o + k;
-                        x[k] = simbox.wrap(x[k] + p.vx[i] * dt);
-                        y[k] = simbox.wrap(y[k] + p.vy[i] * dt);
-                        z[k] = simbox.wrap(z[k] + p.vz[i] * dt);
-                        let dx = min_image(x[k] - xr[0][i], l, half);
-                        let dy = min_image(y[k] - xr[1][i], l, half);
-                        let dz = min_image(z[k] - xr[2][i], l, half);
-                        m = m.max(dx * dx + dy * dy + dz * dz);
+        let chunks = &self.chunks;
+        let lanes: Vec<_> = chunks3(&mut pos)
+            .into_iter()
+            .zip(chunks3(&mut vel))
+            .collect();
+        let parts: Vec<f64> = lanes
+            .into_par_iter()
+            .enumerate()
+            .map(|(ch, (pc, vc))| {
+                let lo = ch * CHUNK;
+                if let Some(cf) = chunks.get(ch) {
+                    for (i, fi) in &cf.force {
+                        let k = *i as usize - lo;
+                        for q in 0..3 {
+                            vc[q][k] += h * fi[q];
+                        }
                     }
-                    m
-                })
-                .collect();
-        parts.into_iter().fold(0.0, f64::max)
+                }
+                let mut m: f64 = 0.0;
+                for k in 0..pc[0].len() {
+                    let i = lo + k;
+                    let mut d2 = 0.0;
+                    for q in 0..3 {
+                        let c = simbox.wrap(pc[q][k] + vc[q][k] * dt);
+                        pc[q][k] = c;
+                        let d = min_image(c - xr[q][i], l, half);
+                        d2 += d * d;
+                    }
+                    m = m.max(d2);
+                }
+                m
+            })
+            .collect();
+        let [a, b, c] = pos;
+        (*x, *y, *z) = (a, b, c);
+        let [a, b, c] = vel;
+        (*vx, *vy, *vz) = (a, b, c);
+        parts
+            .into_iter()
+            .fold(0.0, |a, b| if b > a || b.is_nan() { b } else { a })
+    }
+
+    /// The second half-kick alone (HalfStep scheme).
+    fn kick(&mut self) {
+        let h = 0.5 * self.params.dt / self.params.model.mass;
+        let chunks = &self.chunks;
+        let mut vel = [
+            std::mem::take(&mut self.p.vx),
+            std::mem::take(&mut self.p.vy),
+            std::mem::take(&mut self.p.vz),
+        ];
+        chunks3(&mut vel)
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(ch, vc)| {
+                if let Some(cf) = chunks.get(ch) {
+                    for (i, fi) in &cf.force {
+                        let k = *i as usize - ch * CHUNK;
+                        for q in 0..3 {
+                            vc[q][k] += h * fi[q];
+                        }
+                    }
+                }
+            });
+        let [a, b, c] = vel;
+        (self.p.vx, self.p.vy, self.p.vz) = (a, b, c);
     }
 
     /// The friction sub-step over time `h`; returns the kinetic energy removed.
     fn friction(&mut self, h: f64) -> f64 {
         let mu = self.params.model.mu;
-        if mu == 0.0 || self.contacts.is_empty() {
+        if mu == 0.0 || self.chunks.iter().all(|c| c.contacts.is_empty()) {
             return 0.0;
         }
         let m = self.params.model.mass;
-        let p = &self.p;
-        for c in &self.contacts {
-            let (i, j) = (c.i as usize, c.j as usize);
-            let vr = [p.vx[i] - p.vx[j], p.vy[i] - p.vy[j], p.vz[i] - p.vz[j]];
-            let s = (vr[0] * vr[0] + vr[1] * vr[1] + vr[2] * vr[2]).sqrt();
-            if s == 0.0 {
-                continue;
-            }
-            // Stick limit, shared among the contacts of both particles.
-            let cap = m * s / (self.ncont[i] + self.ncont[j]) as f64;
-            let jm = (mu * c.f * h).min(cap) / (m * s);
-            for k in 0..3 {
-                self.dv[k][j] += jm * vr[k];
-                self.dv[k][i] -= jm * vr[k];
-            }
-        }
-        let mut de = 0.0;
-        for &i in &self.touched {
-            let i = i as usize;
-            let v = [&mut self.p.vx[i], &mut self.p.vy[i], &mut self.p.vz[i]];
-            for (k, vk) in v.into_iter().enumerate() {
-                let d = self.dv[k][i];
-                de += d * (2.0 * *vk + d);
-                *vk += d;
-                self.dv[k][i] = 0.0;
-            }
-        }
-        let removed = -0.5 * m * de;
+        let (vx, vy, vz) = (&self.p.vx, &self.p.vy, &self.p.vz);
+        let ncont = &self.ncont;
+        // Impulses from the velocities before the sub-step (all pairs at once).
+        // J_ij is computed with the same bits from both sides, so the pair's
+        // two changes are exactly opposite.
+        let dv: Vec<Vec<(u32, [f64; 3])>> = self
+            .chunks
+            .par_iter()
+            .map(|cf| {
+                let mut out: Vec<(u32, [f64; 3])> = Vec::with_capacity(cf.force.len());
+                for c in &cf.contacts {
+                    let (i, j) = (c.i as usize, c.j as usize);
+                    let vr = [vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]];
+                    let s = (vr[0] * vr[0] + vr[1] * vr[1] + vr[2] * vr[2]).sqrt();
+                    if out.last().is_none_or(|e| e.0 != c.i) {
+                        out.push((c.i, [0.0; 3]));
+                    }
+                    if s == 0.0 {
+                        continue;
+                    }
+                    // Stick limit, shared among the contacts of both particles.
+                    let cap = m * s / (ncont[i] + ncont[j]) as f64;
+                    let jm = (mu * c.f * h).min(cap) / (m * s);
+                    let acc = &mut out.last_mut().expect("pushed above").1;
+                    for (a, r) in acc.iter_mut().zip(vr) {
+                        *a -= jm * r;
+                    }
+                }
+                out
+            })
+            .collect();
+        let mut vel = [
+            std::mem::take(&mut self.p.vx),
+            std::mem::take(&mut self.p.vy),
+            std::mem::take(&mut self.p.vz),
+        ];
+        let de: Vec<f64> = chunks3(&mut vel)
+            .into_par_iter()
+            .zip(dv.par_iter())
+            .enumerate()
+            .map(|(ch, (vc, d))| {
+                let mut de = 0.0;
+                for (i, dvi) in d {
+                    let k = *i as usize - ch * CHUNK;
+                    for q in 0..3 {
+                        de += dvi[q] * (2.0 * vc[q][k] + dvi[q]);
+                        vc[q][k] += dvi[q];
+                    }
+                }
+                de
+            })
+            .collect();
+        let [a, b, c] = vel;
+        (self.p.vx, self.p.vy, self.p.vz) = (a, b, c);
+        let removed = -0.5 * m * de.iter().sum::<f64>();
         self.w_friction += removed;
         removed
     }
@@ -672,61 +800,43 @@ impl Engine {
     /// One velocity-Verlet step with the friction sub-step.
     pub fn step_once(&mut self) -> Result<(), MdError> {
         let t0 = Instant::now();
-        self.half_kick();
+        let max_d2 = self.kick_drift();
         let t1 = Instant::now();
-        let max_d2 = self.drift();
-        let t2 = Instant::now();
         let half_skin = 0.5 * self.params.skin;
         self.last.rebuilt = false;
-        if !(max_d2 <= half_skin * half_skin) {
+        if max_d2.is_nan() || max_d2 > half_skin * half_skin {
             if !max_d2.is_finite() {
-                let i = (0..self.p.len())
-                    .find(|&i| !self.p.x[i].is_finite() || !self.p.vx[i].is_finite());
+                let p = &self.p;
+                let i = (0..p.len()).find(|&i| {
+                    ![p.x[i], p.y[i], p.z[i], p.vx[i], p.vy[i], p.vz[i]]
+                        .iter()
+                        .all(|v| v.is_finite())
+                });
                 return Err(MdError::NonFinite {
-                    what: "position".into(),
-                    id: i.map(|i| self.p.id[i]),
+                    what: "position or velocity".into(),
+                    id: i.map(|i| p.id[i]),
                     step: self.step + 1,
                 });
             }
-            // Forces were already used by the first half-kick: drop them
-            // before the arrays are re-sorted.
-            for &i in &self.touched {
-                let i = i as usize;
-                for k in 0..3 {
-                    self.f[k][i] = 0.0;
-                }
-                self.ncont[i] = 0;
-            }
-            self.touched.clear();
             self.rebuild();
             self.last.rebuilt = true;
         }
-        let t3 = Instant::now();
+        let t2 = Instant::now();
         self.step += 1;
-        self.compute_forces()?;
-        let t4 = Instant::now();
-        let (t5, t6);
-        match self.params.scheme {
-            Scheme::Split => {
-                self.half_kick();
-                t5 = Instant::now();
-                self.friction(self.params.dt);
-                t6 = Instant::now();
-            }
-            Scheme::HalfStep => {
-                t5 = Instant::now();
-                self.friction(self.params.dt);
-                t6 = Instant::now();
-                self.half_kick();
-            }
+        let split = self.params.scheme == Scheme::Split;
+        self.compute_forces(split)?;
+        let t3 = Instant::now();
+        self.friction(self.params.dt);
+        if !split {
+            self.kick();
         }
+        let t4 = Instant::now();
         let s = |a: Instant, b: Instant| (b - a).as_secs_f64();
         let tm = &mut self.timings;
-        tm.kick += s(t0, t1) + s(t4, t5) + s(t6, Instant::now());
-        tm.drift += s(t1, t2);
-        tm.rebuild += s(t2, t3);
-        tm.forces += s(t3, t4);
-        tm.friction += s(t5, t6);
+        tm.drift += s(t0, t1);
+        tm.rebuild += s(t1, t2);
+        tm.forces += s(t2, t3);
+        tm.friction += s(t3, t4);
         Ok(())
     }
 }

@@ -149,7 +149,7 @@ impl ThermoRow {
             residual: e_kin + e_pot + w - engine.e0(),
             temperature: 2.0 * e_kin / (3.0 * engine.particles().len() as f64),
             momentum: engine.momentum(),
-            contacts: engine.contacts().len() as u64,
+            contacts: engine.n_contacts() as u64,
             min_distance: engine.min_pair_distance(),
             rebuilds: engine.n_rebuilds(),
         }
@@ -193,7 +193,7 @@ pub fn run(engine: &mut Engine, proto: &Protocol, obs: &mut dyn Observer) -> Res
         });
         engine.step_once().map_err(|e| RunError::at(e, proto))?;
         emit(engine, proto, &snaps, &mut next_snap, obs)?;
-        if engine.step() % 64 == 0 {
+        if engine.step().is_multiple_of(64) {
             obs.progress(engine, engine.step(), total);
         }
     }
@@ -209,7 +209,7 @@ fn emit(
     obs: &mut dyn Observer,
 ) -> Result<(), RunError> {
     let step = engine.step();
-    if step % proto.thermo_every == 0 || step == proto.n_total() {
+    if step.is_multiple_of(proto.thermo_every) || step == proto.n_total() {
         let row = ThermoRow::of(engine, proto);
         if !row.e_kin.is_finite() {
             return Err(RunError::at(
@@ -222,7 +222,7 @@ fn emit(
             ));
         }
         let limit = proto.blowup * engine.e0().abs().max(f64::MIN_POSITIVE);
-        if !(row.residual.abs() <= limit) {
+        if row.residual.is_nan() || row.residual.abs() > limit {
             return Err(RunError::at(
                 MdError::Blowup {
                     residual: row.residual.abs(),

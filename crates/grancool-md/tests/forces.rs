@@ -13,7 +13,7 @@ fn brute(e: &grancool_md::Engine) -> (Vec<[f64; 3]>, f64) {
     let mut f = vec![[0.0; 3]; p.len()];
     let mut u = 0.0;
     for i in 0..p.len() {
-        for j in 0..p.len() {
+        for (j, fj) in f.iter_mut().enumerate() {
             if i == j {
                 continue;
             }
@@ -22,7 +22,7 @@ fn brute(e: &grancool_md::Engine) -> (Vec<[f64; 3]>, f64) {
             if r < m.r2 {
                 // Force on j from i, added to j.
                 for k in 0..3 {
-                    f[j][k] += m.force(r) * d[k] / r;
+                    fj[k] += m.force(r) * d[k] / r;
                 }
                 u += 0.5 * m.energy(r);
             }
@@ -76,7 +76,7 @@ fn momentum_is_conserved_with_friction() {
     let mut max_contacts = 0;
     for _ in 0..3000 {
         e.step_once().unwrap();
-        max_contacts = max_contacts.max(e.contacts().len());
+        max_contacts = max_contacts.max(e.n_contacts());
     }
     assert!(max_contacts > 100);
     let p1 = e.momentum();
