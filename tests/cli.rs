@@ -98,3 +98,172 @@ fn init_bad_input_gets_clear_errors() {
     );
     assert!(!Path::new(o).exists());
 }
+
+fn init(dir: &Path, n: &str) -> std::path::PathBuf {
+    let out = dir.join("init.parquet");
+    let o = grancool(&[
+        "init",
+        "--n",
+        n,
+        "--seed",
+        "3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    out
+}
+
+fn md_args<'a>(input: &'a str, out: &'a str) -> Vec<&'a str> {
+    vec![
+        "md",
+        "--input",
+        input,
+        "--out",
+        out,
+        "--t-relax",
+        "1",
+        "--t-end",
+        "4",
+        "--mu",
+        "0.1",
+        "--thermo-every",
+        "50",
+        "--checkpoint-steps",
+        "400",
+        "--snapshot-t-min",
+        "0.5",
+    ]
+}
+
+/// Every file of an md output folder, read back: snapshots and thermo.
+fn md_outputs(dir: &Path) -> Vec<(String, grancool_io::Table)> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".parquet"))
+        .collect();
+    names.sort();
+    names
+        .into_iter()
+        .map(|n| {
+            let mut t = grancool_io::Table::read(&dir.join(&n)).unwrap();
+            t.source = None;
+            (n, t)
+        })
+        .collect()
+}
+
+#[test]
+fn md_killed_and_resumed_equals_uninterrupted() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "4000");
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let i = input.to_str().unwrap();
+    let o = grancool(&md_args(i, a.to_str().unwrap()));
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(a.join("md.done").exists() && !a.join("checkpoint.parquet").exists());
+    // Kill -9 mid-run, as often as it takes to catch it between checkpoints.
+    let mut killed = 0;
+    for wait_ms in [700u64, 1400, 2100] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_grancool"))
+            .args(md_args(i, b.to_str().unwrap()))
+            .arg("--resume")
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(wait_ms));
+        if child.try_wait().unwrap().is_none() {
+            child.kill().unwrap();
+            killed += 1;
+        }
+        child.wait().unwrap();
+    }
+    assert!(killed > 0, "the run was never caught alive; make it longer");
+    let o = grancool(&[md_args(i, b.to_str().unwrap()), vec!["--resume"]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (ra, rb) = (md_outputs(&a), md_outputs(&b));
+    assert_eq!(ra.len(), rb.len());
+    assert!(ra.iter().any(|(n, _)| n == "thermo.parquet") && ra.len() > 5);
+    for ((na, ta), (nb, tb)) in ra.iter().zip(&rb) {
+        assert_eq!(na, nb);
+        assert_eq!(ta, tb, "{na} differs after kill and resume");
+    }
+    // Thermo: one row per 50 steps, none lost, none twice.
+    let t = &ra.iter().find(|(n, _)| n == "thermo.parquet").unwrap().1;
+    let steps = t.u64("step").unwrap();
+    assert!(
+        steps.iter().enumerate().all(|(k, &s)| s == 50 * k as u64),
+        "{steps:?}"
+    );
+}
+
+#[test]
+fn md_refuses_to_overwrite_a_checkpoint_and_bad_inputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("m");
+    std::fs::create_dir_all(&out).unwrap();
+    let input = init(dir.path(), "300");
+    std::fs::copy(&input, out.join("checkpoint.parquet")).unwrap();
+    let (i, o) = (input.to_str().unwrap(), out.to_str().unwrap());
+    assert_fails(
+        &["md", "--input", i, "--out", o, "--t-end", "1"],
+        &["checkpoint", "--resume"],
+    );
+    // A checkpoint from other parameters is refused on resume.
+    assert_fails(
+        &["md", "--input", i, "--out", o, "--t-end", "1", "--resume"],
+        &["checkpoint.parquet"],
+    );
+    let bad = dir.path().join("bad.parquet");
+    std::fs::write(&bad, b"PAR1 not really").unwrap();
+    assert_fails(
+        &["md", "--input", bad.to_str().unwrap(), "--out", o],
+        &["bad.parquet"],
+    );
+    assert_fails(&["md", "--input", i, "--out", o, "--mu=-1"], &["`mu`"]);
+    assert_fails(
+        &["md", "--input", i, "--out", o, "--scheme", "leapfrog"],
+        &["`scheme`"],
+    );
+}
+
+#[test]
+fn md_runs_a_users_two_particle_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut p = grancool_core::Particles::default();
+    p.push(7, [4.0, 5.0, 5.0], [0.5, 0.0, 0.0]);
+    p.push(9, [6.0, 5.2, 5.0], [-0.5, 0.0, 0.0]);
+    let meta = grancool_core::RunMeta::new(
+        grancool_core::SimBox::new(10.0).unwrap(),
+        1,
+        grancool_core::Model::default(),
+        0.0005,
+        "a user",
+    );
+    let input = dir.path().join("two.parquet");
+    grancool_io::write_snapshot(&input, &p, &meta).unwrap();
+    let out = dir.path().join("m");
+    let o = grancool(&[
+        "md",
+        "--input",
+        input.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--t-relax",
+        "0",
+        "--t-end",
+        "4",
+        "--mu",
+        "0.2",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let rows = grancool_io::Table::read(&out.join("thermo.parquet")).unwrap();
+    let w = rows.f64("w_friction").unwrap();
+    let ek = rows.f64("e_kin").unwrap();
+    // They collide once (impact parameter 0.2 < r2): friction did work, and
+    // the energy balance holds to the Verlet error.
+    assert!(*w.last().unwrap() > 0.0);
+    let e0 = ek[0];
+    let res = rows.f64("residual").unwrap();
+    assert!(res.iter().all(|r| r.abs() < 1e-3 * e0), "{res:?}");
+}

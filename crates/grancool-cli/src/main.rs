@@ -8,6 +8,7 @@
 //! problem, with exit status 2; no panics or backtraces reach the user.
 
 mod cmd_init;
+mod cmd_md;
 mod paramfile;
 mod progress;
 
@@ -36,6 +37,8 @@ struct Cli {
 enum Command {
     /// Initial state: random non-overlapping placement, equal speeds (SPEC §3, steps 1-2).
     Init(cmd_init::InitArgs),
+    /// Elastic relaxation then frictional cooling, with snapshots, thermo and checkpoints (SPEC §3).
+    Md(cmd_md::MdArgs),
 }
 
 /// How a command talks to the user.
@@ -61,6 +64,7 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::Init(a) => cmd_init::run(a, ui),
+        Command::Md(a) => cmd_md::run(a, ui),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -23,5 +23,7 @@ mod table;
 
 pub use atomic::atomic_write;
 pub use error::FileError;
-pub use snapshot::{SNAPSHOT_SCHEMA, read_snapshot, write_snapshot};
+pub use snapshot::{
+    SNAPSHOT_SCHEMA, read_snapshot, snapshot_from_table, snapshot_table, write_snapshot,
+};
 pub use table::{Column, Table};

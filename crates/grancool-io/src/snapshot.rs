@@ -30,6 +30,12 @@ const KEYS: [&str; 15] = [
 
 /// Writes particles and their metadata as one snapshot file, atomically.
 pub fn write_snapshot(path: &Path, p: &Particles, meta: &RunMeta) -> Result<(), FileError> {
+    snapshot_table(p, meta).write(path)
+}
+
+/// The snapshot as a [`Table`], so that a stage can add columns (the MD
+/// checkpoint adds its reference positions) before writing it.
+pub fn snapshot_table(p: &Particles, meta: &RunMeta) -> Table {
     let mut t = Table::new()
         .with("id", Column::U32(p.id.clone()))
         .with("x", Column::F64(p.x.clone()))
@@ -57,14 +63,20 @@ pub fn write_snapshot(path: &Path, p: &Particles, meta: &RunMeta) -> Result<(), 
     t.set_meta("v0_shell", meta.model.v0_shell);
     t.set_meta("mass", meta.model.mass);
     t.set_meta("mu", meta.model.mu);
-    t.write(path)
+    t
 }
 
 /// Reads and validates a snapshot: every column present with its type, every
 /// key present and parseable, the parameters valid, `n` equal to the row
 /// count, ids unique, values finite and positions inside [0, l).
 pub fn read_snapshot(path: &Path) -> Result<(Particles, RunMeta), FileError> {
-    let t = Table::read(path)?;
+    snapshot_from_table(&Table::read(path)?)
+}
+
+/// Validates a table read from a file as a snapshot (see [`read_snapshot`]);
+/// extra columns are allowed and left in the table.
+pub fn snapshot_from_table(t: &Table) -> Result<(Particles, RunMeta), FileError> {
+    let path = t.source.as_deref().unwrap_or(Path::new("<table>"));
     let schema = t.meta_str("grancool.schema")?;
     if schema != SNAPSHOT_SCHEMA {
         return Err(FileError::field(

@@ -1,0 +1,464 @@
+//! `grancool md`: the protocol of SPEC §3 on a snapshot, with snapshots,
+//! thermo, checkpoints and `--resume`.
+//!
+//! Files in `--out`:
+//! - `snap_NNN.parquet`: snapshots (schema `snapshot/1`) at the scheduled
+//!   times, NNN counting the schedule;
+//! - `thermo.parquet`: the thermo table (schema `thermo/1`, docs/schemas.md);
+//! - `checkpoint.parquet`: the last checkpoint, a snapshot plus the reference
+//!   positions `xr yr zr` of the neighbour list and the run's counters; a
+//!   resumed run continues from it bit-identically;
+//! - `md.done`: written last; its presence means the run finished.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use grancool_core::{Particles, RunMeta, SimBox};
+use grancool_io::{Column, Table, snapshot_from_table, snapshot_table, write_snapshot};
+use grancool_md::{Engine, EngineState, MdParams, Observer, Protocol, Scheme, ThermoRow};
+use indicatif::ProgressBar;
+use serde::Deserialize;
+
+use crate::{Ui, paramfile, progress};
+
+#[derive(Args, Default)]
+pub struct MdArgs {
+    /// Input snapshot (from `grancool init`, or any valid snapshot file).
+    #[arg(long)]
+    pub input: PathBuf,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// YAML file with any of the keys below (flags win).
+    #[arg(long)]
+    pub params: Option<PathBuf>,
+    /// Friction coefficient of the cooling stage [default: 0.1].
+    #[arg(long)]
+    pub mu: Option<f64>,
+    /// Elastic relaxation time before t = 0 [default: 50].
+    #[arg(long)]
+    pub t_relax: Option<f64>,
+    /// End of the cooling [default: 300].
+    #[arg(long)]
+    pub t_end: Option<f64>,
+    /// Time step [default: the input's dt].
+    #[arg(long)]
+    pub dt: Option<f64>,
+    /// Steps between thermo rows [default: 200].
+    #[arg(long)]
+    pub thermo_every: Option<u64>,
+    /// Snapshots per decade of t [default: 4].
+    #[arg(long)]
+    pub snapshots_per_decade: Option<u32>,
+    /// Earliest logarithmic snapshot time [default: 0.1].
+    #[arg(long)]
+    pub snapshot_t_min: Option<f64>,
+    /// Verlet skin [default: 0.2].
+    #[arg(long)]
+    pub skin: Option<f64>,
+    /// Friction scheme: split or half-step [default: split].
+    #[arg(long)]
+    pub scheme: Option<String>,
+    /// Wall seconds between checkpoints [default: 60].
+    #[arg(long)]
+    pub checkpoint_secs: Option<f64>,
+    /// Steps between checkpoints (in addition to the wall-time rule).
+    #[arg(long)]
+    pub checkpoint_steps: Option<u64>,
+    /// Continue from the checkpoint in --out, if there is one.
+    #[arg(long)]
+    pub resume: bool,
+}
+
+#[derive(Deserialize, Default)]
+#[serde(deny_unknown_fields)]
+struct MdFile {
+    mu: Option<f64>,
+    t_relax: Option<f64>,
+    t_end: Option<f64>,
+    dt: Option<f64>,
+    thermo_every: Option<u64>,
+    snapshots_per_decade: Option<u32>,
+    snapshot_t_min: Option<f64>,
+    skin: Option<f64>,
+    scheme: Option<String>,
+    checkpoint_secs: Option<f64>,
+    checkpoint_steps: Option<u64>,
+}
+
+pub fn run(a: MdArgs, ui: Ui) -> Result<()> {
+    let f: MdFile = match &a.params {
+        Some(p) => paramfile::read(p)?,
+        None => MdFile::default(),
+    };
+    let (p0, meta0) = grancool_io::read_snapshot(&a.input)?;
+    let d = Protocol::default();
+    let proto = Protocol {
+        t_relax: a.t_relax.or(f.t_relax).unwrap_or(d.t_relax),
+        t_end: a.t_end.or(f.t_end).unwrap_or(d.t_end),
+        mu: a.mu.or(f.mu).unwrap_or(d.mu),
+        dt: a.dt.or(f.dt).unwrap_or(meta0.dt),
+        thermo_every: a.thermo_every.or(f.thermo_every).unwrap_or(d.thermo_every),
+        snapshots_per_decade: a
+            .snapshots_per_decade
+            .or(f.snapshots_per_decade)
+            .unwrap_or(d.snapshots_per_decade),
+        snapshot_t_min: a
+            .snapshot_t_min
+            .or(f.snapshot_t_min)
+            .unwrap_or(d.snapshot_t_min),
+        ..d
+    };
+    proto.validate()?;
+    let mut params = MdParams::new(meta0.model, proto.dt);
+    params.skin = a.skin.or(f.skin).unwrap_or(params.skin);
+    params.scheme = Scheme::parse(
+        a.scheme
+            .as_deref()
+            .or(f.scheme.as_deref())
+            .unwrap_or("split"),
+    )?;
+    params.validate()?;
+    let ckpt_secs = a.checkpoint_secs.or(f.checkpoint_secs).unwrap_or(60.0);
+    let ckpt_steps = a.checkpoint_steps.or(f.checkpoint_steps);
+    let stage = MdStage {
+        out: a.out.clone(),
+        proto,
+        params,
+        base: meta0,
+    };
+    stage.execute(p0, a.resume, ckpt_secs, ckpt_steps, ui)
+}
+
+/// One MD run: its protocol and where its files go.
+pub struct MdStage {
+    pub out: PathBuf,
+    pub proto: Protocol,
+    pub params: MdParams,
+    /// Metadata of the input snapshot (seed, box, model).
+    pub base: RunMeta,
+}
+
+impl MdStage {
+    fn protocol_meta(&self) -> Vec<(&'static str, String)> {
+        let p = &self.proto;
+        vec![
+            ("md.t_relax", p.t_relax.to_string()),
+            ("md.t_end", p.t_end.to_string()),
+            ("md.mu", p.mu.to_string()),
+            ("md.dt", p.dt.to_string()),
+            ("md.skin", self.params.skin.to_string()),
+            ("md.scheme", self.params.scheme.name().to_string()),
+            ("md.thermo_every", p.thermo_every.to_string()),
+            (
+                "md.snapshots_per_decade",
+                p.snapshots_per_decade.to_string(),
+            ),
+            ("md.snapshot_t_min", p.snapshot_t_min.to_string()),
+        ]
+    }
+
+    pub fn checkpoint_path(&self) -> PathBuf {
+        self.out.join("checkpoint.parquet")
+    }
+
+    pub fn done_path(&self) -> PathBuf {
+        self.out.join("md.done")
+    }
+
+    pub fn execute(
+        &self,
+        p0: Particles,
+        resume: bool,
+        ckpt_secs: f64,
+        ckpt_steps: Option<u64>,
+        ui: Ui,
+    ) -> Result<()> {
+        std::fs::create_dir_all(&self.out)
+            .with_context(|| format!("{}: cannot create", self.out.display()))?;
+        let ckpt = self.checkpoint_path();
+        let _ = std::fs::remove_file(self.done_path());
+        let simbox = self.base.simbox;
+        let (mut engine, rows) = if ckpt.exists() {
+            if !resume {
+                bail!(
+                    "{}: a checkpoint of an unfinished run is there; pass --resume to continue it, \
+                     or remove it to start again",
+                    ckpt.display()
+                );
+            }
+            let (state, rows) = self.load_checkpoint(&ckpt, simbox, p0.len())?;
+            ui.say(format!(
+                "resuming {} at step {}",
+                self.out.display(),
+                state.step
+            ));
+            (Engine::from_state(state, simbox, self.params)?, rows)
+        } else {
+            (Engine::new(p0, simbox, self.params)?, Vec::new())
+        };
+        let total = self.proto.n_total();
+        let pb = progress::bar(
+            ui.progress,
+            total,
+            "md [{bar:30}] {percent}% {msg} ETA {eta} [{elapsed_precise}]",
+        );
+        pb.set_position(engine.step());
+        let n = engine.particles().len() as f64;
+        let mut obs = Files {
+            stage: self,
+            rows,
+            pb,
+            ckpt_every: Duration::from_secs_f64(ckpt_secs.max(0.0)),
+            ckpt_steps,
+            last_ckpt: Instant::now(),
+            rate: (Instant::now(), engine.step()),
+            n,
+        };
+        let started = Instant::now();
+        let step0 = engine.step();
+        match grancool_md::run(&mut engine, &self.proto, &mut obs) {
+            Ok(()) => {}
+            Err(e) => {
+                obs.pb.abandon();
+                bail!(
+                    "md run in {} stopped: {e}; the last good checkpoint is {}",
+                    self.out.display(),
+                    ckpt.display()
+                );
+            }
+        }
+        obs.pb.finish_and_clear();
+        obs.write_thermo().map_err(anyhow::Error::msg)?;
+        std::fs::write(self.done_path(), format!("step {}\n", engine.step()))
+            .with_context(|| format!("{}: cannot write", self.done_path().display()))?;
+        let _ = std::fs::remove_file(&ckpt);
+        let secs = started.elapsed().as_secs_f64();
+        let last = obs.rows.last().copied();
+        ui.say(format!(
+            "md {}: {} steps in {:.1} s ({:.2} M particle-steps/s), {} snapshots, final T = {:.4e}, \
+             energy residual {:.2e} of E0",
+            self.out.display(),
+            engine.step() - step0,
+            secs,
+            (engine.step() - step0) as f64 * n / secs.max(1e-9) / 1e6,
+            self.proto.snapshot_steps().len(),
+            last.map_or(f64::NAN, |r| r.temperature),
+            last.map_or(f64::NAN, |r| r.residual / engine.e0().abs())
+        ));
+        Ok(())
+    }
+
+    /// The checkpoint's state and the thermo rows up to its step; every
+    /// protocol key must match this run's.
+    fn load_checkpoint(
+        &self,
+        path: &Path,
+        simbox: SimBox,
+        n: usize,
+    ) -> Result<(EngineState, Vec<ThermoRow>)> {
+        let t = Table::read(path)?;
+        for (k, v) in self.protocol_meta() {
+            let have = t.meta_str(k)?;
+            if have != v {
+                bail!(
+                    "{}: `{k}` is {have} in the checkpoint but {v} in this run; resume with the same \
+                     parameters or remove the checkpoint",
+                    path.display()
+                );
+            }
+        }
+        let (particles, meta) = snapshot_from_table(&t)?;
+        if meta.simbox != simbox || particles.len() != n {
+            bail!(
+                "{}: the checkpoint does not belong to this input",
+                path.display()
+            );
+        }
+        let state = EngineState {
+            particles,
+            x_ref: [
+                t.f64("xr")?.to_vec(),
+                t.f64("yr")?.to_vec(),
+                t.f64("zr")?.to_vec(),
+            ],
+            step: meta.step,
+            w_friction: t.meta_parse("md.w_friction")?,
+            e0: t.meta_parse("md.e0")?,
+            n_rebuilds: t.meta_parse("md.n_rebuilds")?,
+        };
+        let thermo = self.out.join("thermo.parquet");
+        let rows = if state.step == 0 {
+            Vec::new()
+        } else {
+            read_thermo(&thermo)?
+                .into_iter()
+                .filter(|r| r.step <= state.step)
+                .collect()
+        };
+        Ok((state, rows))
+    }
+
+    fn meta_at(&self, engine: &Engine, phase: &str) -> RunMeta {
+        let mut m = self.base.clone();
+        m.t = self.proto.time_of(engine.step());
+        m.step = engine.step();
+        m.model = engine.params().model;
+        m.dt = self.proto.dt;
+        m.phase = phase.to_string();
+        m.writer = "grancool md".into();
+        m.extra.clear();
+        for (k, v) in self.protocol_meta() {
+            m.extra.insert(k.into(), v);
+        }
+        m
+    }
+}
+
+struct Files<'a> {
+    stage: &'a MdStage,
+    rows: Vec<ThermoRow>,
+    pb: ProgressBar,
+    ckpt_every: Duration,
+    ckpt_steps: Option<u64>,
+    last_ckpt: Instant,
+    rate: (Instant, u64),
+    n: f64,
+}
+
+impl Files<'_> {
+    fn write_thermo(&self) -> Result<(), String> {
+        let s = self.stage;
+        let mut t = thermo_table(&self.rows);
+        t.set_meta("seed", s.base.seed);
+        t.set_meta("n", self.n);
+        t.set_meta("l", s.base.simbox.l);
+        for (k, v) in s.protocol_meta() {
+            t.set_meta(k, v);
+        }
+        t.write(&s.out.join("thermo.parquet"))
+            .map_err(|e| e.to_string())
+    }
+}
+
+impl Observer for Files<'_> {
+    fn thermo(&mut self, row: &ThermoRow) -> Result<(), String> {
+        self.rows.push(*row);
+        Ok(())
+    }
+
+    fn snapshot(&mut self, engine: &Engine, index: usize, _t: f64) -> Result<(), String> {
+        let phase = self.stage.proto.phase_of(engine.step());
+        let path = self.stage.out.join(format!("snap_{index:03}.parquet"));
+        write_snapshot(
+            &path,
+            engine.particles(),
+            &self.stage.meta_at(engine, phase),
+        )
+        .map_err(|e| e.to_string())
+    }
+
+    fn checkpoint_due(&mut self, step: u64) -> bool {
+        self.ckpt_steps
+            .is_some_and(|k| k > 0 && step.is_multiple_of(k))
+            || self.last_ckpt.elapsed() >= self.ckpt_every
+    }
+
+    fn checkpoint(&mut self, engine: &Engine) -> Result<(), String> {
+        // Thermo first: a crash between the two writes leaves thermo rows
+        // past the checkpoint, which the resume drops.
+        self.write_thermo()?;
+        let state = engine.state();
+        let phase = self.stage.proto.phase_of(engine.step());
+        let mut t = snapshot_table(&state.particles, &self.stage.meta_at(engine, phase));
+        let [xr, yr, zr] = state.x_ref;
+        t.push("xr", Column::F64(xr));
+        t.push("yr", Column::F64(yr));
+        t.push("zr", Column::F64(zr));
+        t.set_meta("md.w_friction", state.w_friction);
+        t.set_meta("md.e0", state.e0);
+        t.set_meta("md.n_rebuilds", state.n_rebuilds);
+        t.write(&self.stage.checkpoint_path())
+            .map_err(|e| e.to_string())?;
+        self.last_ckpt = Instant::now();
+        Ok(())
+    }
+
+    fn progress(&mut self, engine: &Engine, step: u64, _total: u64) {
+        self.pb.set_position(step);
+        let (t0, s0) = self.rate;
+        let el = t0.elapsed().as_secs_f64();
+        if el > 0.5 {
+            let rate = (step - s0) as f64 * self.n / el;
+            let t = self.stage.proto.time_of(step);
+            let temp = 2.0 * engine.kinetic_energy() / (3.0 * self.n);
+            self.pb.set_message(format!(
+                "t = {t:.2}, T = {temp:.3e}, {} contacts, {:.1} M particle-steps/s",
+                engine.n_contacts(),
+                rate / 1e6
+            ));
+            self.rate = (Instant::now(), step);
+        }
+    }
+}
+
+/// The thermo rows as a table (schema `thermo/1`).
+pub fn thermo_table(rows: &[ThermoRow]) -> Table {
+    let f = |g: fn(&ThermoRow) -> f64| Column::F64(rows.iter().map(g).collect());
+    let u = |g: fn(&ThermoRow) -> u64| Column::U64(rows.iter().map(g).collect());
+    let mut t = Table::new()
+        .with("t", f(|r| r.t))
+        .with("step", u(|r| r.step))
+        .with("e_kin", f(|r| r.e_kin))
+        .with("e_pot", f(|r| r.e_pot))
+        .with("w_friction", f(|r| r.w_friction))
+        .with("residual", f(|r| r.residual))
+        .with("temperature", f(|r| r.temperature))
+        .with("px", f(|r| r.momentum[0]))
+        .with("py", f(|r| r.momentum[1]))
+        .with("pz", f(|r| r.momentum[2]))
+        .with("contacts", u(|r| r.contacts))
+        .with("min_distance", f(|r| r.min_distance))
+        .with("rebuilds", u(|r| r.rebuilds));
+    t.set_meta("grancool.schema", "thermo/1");
+    t
+}
+
+/// Reads a thermo table back into rows.
+pub fn read_thermo(path: &Path) -> Result<Vec<ThermoRow>> {
+    let t = Table::read(path)?;
+    let (tt, step, ek, ep, w, res, temp) = (
+        t.f64("t")?,
+        t.u64("step")?,
+        t.f64("e_kin")?,
+        t.f64("e_pot")?,
+        t.f64("w_friction")?,
+        t.f64("residual")?,
+        t.f64("temperature")?,
+    );
+    let (px, py, pz, c, md, rb) = (
+        t.f64("px")?,
+        t.f64("py")?,
+        t.f64("pz")?,
+        t.u64("contacts")?,
+        t.f64("min_distance")?,
+        t.u64("rebuilds")?,
+    );
+    Ok((0..t.n_rows())
+        .map(|k| ThermoRow {
+            t: tt[k],
+            step: step[k],
+            e_kin: ek[k],
+            e_pot: ep[k],
+            w_friction: w[k],
+            residual: res[k],
+            temperature: temp[k],
+            momentum: [px[k], py[k], pz[k]],
+            contacts: c[k],
+            min_distance: md[k],
+            rebuilds: rb[k],
+        })
+        .collect())
+}
