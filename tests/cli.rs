@@ -267,3 +267,67 @@ fn md_runs_a_users_two_particle_file() {
     let res = rows.f64("residual").unwrap();
     assert!(res.iter().all(|r| r.abs() < 1e-3 * e0), "{res:?}");
 }
+
+#[test]
+fn coarse_and_correlate_stages_write_their_tables() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "3000");
+    let grid = dir.path().join("grid.parquet");
+    let o = grancool(&[
+        "coarse",
+        "--input",
+        input.to_str().unwrap(),
+        "--out",
+        grid.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let t = grancool_io::Table::read(&grid).unwrap();
+    let m: usize = t.meta_parse("m").unwrap();
+    // L = (3000 / 0.514)^(1/3) = 18.0: the cell side nearest 1.4375 gives M = 13.
+    assert_eq!(m, 13);
+    assert_eq!(t.n_rows(), m * m * m);
+    assert_eq!(
+        t.u32("n").unwrap().iter().map(|&c| c as u64).sum::<u64>(),
+        3000
+    );
+    assert!(t.meta_str("void_policy").unwrap().contains("psi = 0"));
+    let out = dir.path().join("corr");
+    let o = grancool(&[
+        "correlate",
+        "--input",
+        grid.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let c = grancool_io::Table::read(&out.join("correlation.parquet")).unwrap();
+    let (f, r, cv) = (
+        c.str("field").unwrap(),
+        c.f64("r").unwrap(),
+        c.f64("c").unwrap(),
+    );
+    let first = (0..c.n_rows())
+        .find(|&k| f[k] == "velocity" && r[k] == 0.0)
+        .unwrap();
+    assert_eq!(cv[first], 1.0);
+    let l = grancool_io::Table::read(&out.join("lengths.parquet")).unwrap();
+    // Random velocities at the start: L_v below one cell.
+    assert!(l.f64("l_v").unwrap()[0] < 18.0 / 13.0);
+    let s = grancool_io::Table::read(&out.join("structure.parquet")).unwrap();
+    assert!(
+        s.f64("s")
+            .unwrap()
+            .iter()
+            .all(|v| v.is_finite() && *v >= 0.0)
+    );
+    assert_fails(
+        &[
+            "correlate",
+            "--input",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &["grancool.schema", "grid/1"],
+    );
+}

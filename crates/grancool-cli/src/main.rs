@@ -7,6 +7,8 @@
 //! Errors are printed as one message naming the file, the field and the
 //! problem, with exit status 2; no panics or backtraces reach the user.
 
+mod cmd_coarse;
+mod cmd_correlate;
 mod cmd_init;
 mod cmd_md;
 mod paramfile;
@@ -39,6 +41,10 @@ enum Command {
     Init(cmd_init::InitArgs),
     /// Elastic relaxation then frictional cooling, with snapshots, thermo and checkpoints (SPEC §3).
     Md(cmd_md::MdArgs),
+    /// Snapshots onto the M³ grid: counts, mean velocities, order parameter (SPEC §4).
+    Coarse(cmd_coarse::CoarseArgs),
+    /// C(r), S(k) and L_v of grid files, by FFT (SPEC §5).
+    Correlate(cmd_correlate::CorrelateArgs),
 }
 
 /// How a command talks to the user.
@@ -65,6 +71,8 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Init(a) => cmd_init::run(a, ui),
         Command::Md(a) => cmd_md::run(a, ui),
+        Command::Coarse(a) => cmd_coarse::run(a, ui),
+        Command::Correlate(a) => cmd_correlate::run(a, ui),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

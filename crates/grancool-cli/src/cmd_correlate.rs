@@ -1,0 +1,136 @@
+//! `grancool correlate`: C(r), S(k) and the lengths of grid files, as the
+//! long tables `correlation.parquet`, `structure.parquet`, `lengths.parquet`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use clap::Args;
+use grancool_correlate::{Analysis, analyse};
+use grancool_io::{Column, Table};
+use ndarray::Axis;
+
+use crate::Ui;
+use crate::cmd_coarse::{GridFile, read_grid};
+
+#[derive(Args)]
+pub struct CorrelateArgs {
+    /// Grid files (from `grancool coarse`).
+    #[arg(long, num_args = 1.., required = true)]
+    pub input: Vec<PathBuf>,
+    /// Output folder.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Rows of the three tables, accumulated over grid files.
+#[derive(Default)]
+pub struct Tables {
+    corr: Vec<(String, f64, u64, f64, u64, f64, f64, u64)>,
+    strc: Vec<(String, f64, u64, f64, u64, f64, f64, u64)>,
+    lens: Vec<(f64, u64, f64, u64, f64, f64, u64, u64)>,
+}
+
+impl Tables {
+    pub fn add(&mut self, g: &GridFile) {
+        let f = &g.field;
+        let psi: Vec<Vec<f64>> = (0..3)
+            .map(|k| f.psi.index_axis(Axis(0), k).iter().copied().collect())
+            .collect();
+        let psi_refs: Vec<&[f64]> = psi.iter().map(|v| v.as_slice()).collect();
+        let rho: Vec<f64> = f.count.iter().map(|&c| c as f64).collect();
+        let v = analyse(&psi_refs, f.m, f.l);
+        let d = analyse(&[&rho], f.m, f.l);
+        for (name, a) in [("velocity", &v), ("density", &d)] {
+            self.push(name, g, a);
+        }
+        self.lens.push((
+            g.t,
+            g.step,
+            g.mu,
+            g.seed,
+            v.length.unwrap_or(f64::NAN),
+            d.length.unwrap_or(f64::NAN),
+            f.n_void() as u64,
+            f.m as u64,
+        ));
+    }
+
+    fn push(&mut self, name: &str, g: &GridFile, a: &Analysis) {
+        for b in 0..a.c.x.len() {
+            self.corr.push((
+                name.into(),
+                g.t,
+                g.step,
+                g.mu,
+                g.seed,
+                a.c.x[b],
+                a.c.y[b],
+                a.c.count[b],
+            ));
+        }
+        for b in 0..a.s.x.len() {
+            self.strc.push((
+                name.into(),
+                g.t,
+                g.step,
+                g.mu,
+                g.seed,
+                a.s.x[b],
+                a.s.y[b],
+                a.s.count[b],
+            ));
+        }
+    }
+
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        let long = |rows: &[(String, f64, u64, f64, u64, f64, f64, u64)],
+                    x: &str,
+                    y: &str,
+                    schema: &str| {
+            let mut t = Table::new()
+                .with(
+                    "field",
+                    Column::Str(rows.iter().map(|r| r.0.clone()).collect()),
+                )
+                .with("t", Column::F64(rows.iter().map(|r| r.1).collect()))
+                .with("step", Column::U64(rows.iter().map(|r| r.2).collect()))
+                .with("mu", Column::F64(rows.iter().map(|r| r.3).collect()))
+                .with("seed", Column::U64(rows.iter().map(|r| r.4).collect()))
+                .with(x, Column::F64(rows.iter().map(|r| r.5).collect()))
+                .with(y, Column::F64(rows.iter().map(|r| r.6).collect()))
+                .with("count", Column::U64(rows.iter().map(|r| r.7).collect()));
+            t.set_meta("grancool.schema", schema);
+            t
+        };
+        long(&self.corr, "r", "c", "corr/1").write(&dir.join("correlation.parquet"))?;
+        long(&self.strc, "k", "s", "struct/1").write(&dir.join("structure.parquet"))?;
+        let l = &self.lens;
+        let mut t = Table::new()
+            .with("t", Column::F64(l.iter().map(|r| r.0).collect()))
+            .with("step", Column::U64(l.iter().map(|r| r.1).collect()))
+            .with("mu", Column::F64(l.iter().map(|r| r.2).collect()))
+            .with("seed", Column::U64(l.iter().map(|r| r.3).collect()))
+            .with("l_v", Column::F64(l.iter().map(|r| r.4).collect()))
+            .with("l_rho", Column::F64(l.iter().map(|r| r.5).collect()))
+            .with("n_void", Column::U64(l.iter().map(|r| r.6).collect()))
+            .with("m", Column::U64(l.iter().map(|r| r.7).collect()));
+        t.set_meta("grancool.schema", "lengths/1");
+        t.write(&dir.join("lengths.parquet"))?;
+        Ok(())
+    }
+}
+
+pub fn run(a: CorrelateArgs, ui: Ui) -> Result<()> {
+    let mut tables = Tables::default();
+    for input in &a.input {
+        let g = read_grid(input)?;
+        tables.add(&g);
+    }
+    tables.write(&a.out)?;
+    ui.say(format!(
+        "wrote correlation, structure and lengths of {} grids to {}",
+        a.input.len(),
+        a.out.display()
+    ));
+    Ok(())
+}

@@ -1,0 +1,247 @@
+use super::*;
+use rand::{RngExt, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+fn random_field(m: usize, comps: usize, seed: u64) -> Vec<Vec<f64>> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    (0..comps)
+        .map(|_| {
+            (0..m * m * m)
+                .map(|_| rng.random_range(-1.0..1.0) + 0.3)
+                .collect()
+        })
+        .collect()
+}
+
+/// C(r) by the double sum over all pairs of grid points, normalised.
+fn brute_c(f: &[Vec<f64>], m: usize) -> Vec<f64> {
+    let n = m * m * m;
+    let mean: Vec<f64> = f.iter().map(|c| c.iter().sum::<f64>() / n as f64).collect();
+    let mut c = vec![0.0; n];
+    for di in 0..m {
+        for dj in 0..m {
+            for dk in 0..m {
+                let mut s = 0.0;
+                for i in 0..m {
+                    for j in 0..m {
+                        for k in 0..m {
+                            let (p, q) = (
+                                idx(m, i, j, k),
+                                idx(m, (i + di) % m, (j + dj) % m, (k + dk) % m),
+                            );
+                            for comp in f {
+                                s += comp[p] * comp[q];
+                            }
+                        }
+                    }
+                }
+                let mm: f64 = mean.iter().map(|x| x * x).sum();
+                c[idx(m, di, dj, dk)] = s / n as f64 - mm;
+            }
+        }
+    }
+    let c0 = c[0];
+    c.iter().map(|x| x / c0).collect()
+}
+
+/// S(k) = a³ Σ_r C(r) e^{-ik·r} by the direct sum.
+fn brute_s(c: &[f64], m: usize, l: f64) -> Vec<f64> {
+    let a = l / m as f64;
+    let mut s = vec![0.0; m * m * m];
+    let w = std::f64::consts::TAU / m as f64;
+    for p in 0..m {
+        for q in 0..m {
+            for r in 0..m {
+                let mut re = 0.0;
+                for i in 0..m {
+                    for j in 0..m {
+                        for k in 0..m {
+                            re += c[idx(m, i, j, k)] * (w * (p * i + q * j + r * k) as f64).cos();
+                        }
+                    }
+                }
+                s[idx(m, p, q, r)] = a * a * a * re;
+            }
+        }
+    }
+    s
+}
+
+#[test]
+fn fft_correlation_equals_brute_force() {
+    for (m, comps) in [(6, 3), (8, 1), (5, 2)] {
+        let f = random_field(m, comps, m as u64);
+        let refs: Vec<&[f64]> = f.iter().map(|v| v.as_slice()).collect();
+        let l = 1.4375 * m as f64;
+        let (c, s, _) = correlate_3d(&refs, m, l);
+        let cb = brute_c(&f, m);
+        assert_eq!(c[0], 1.0);
+        for p in 0..c.len() {
+            assert!(
+                (c[p] - cb[p]).abs() < 1e-12,
+                "m {m} C[{p}]: fft {} brute {}",
+                c[p],
+                cb[p]
+            );
+        }
+        let sb = brute_s(&cb, m, l);
+        for p in 0..s.len() {
+            assert!(
+                (s[p] - sb[p]).abs() < 1e-10 * sb[p].abs().max(1.0),
+                "m {m} S[{p}]: fft {} brute {}",
+                s[p],
+                sb[p]
+            );
+        }
+        // Parseval: Σ_k S(k) / (N a³) = C(0) = 1.
+        let a = l / m as f64;
+        let total: f64 = s.iter().sum::<f64>() / ((m * m * m) as f64 * a * a * a);
+        assert!((total - 1.0).abs() < 1e-12, "Parseval {total}");
+    }
+}
+
+#[test]
+fn fft_round_trip_and_single_mode() {
+    let m = 8;
+    let f = random_field(m, 1, 3).remove(0);
+    let mut z: Vec<Complex64> = f.iter().map(|&v| Complex64::new(v, 0.0)).collect();
+    fft3(&mut z, m, false);
+    fft3(&mut z, m, true);
+    for (a, b) in f.iter().zip(&z) {
+        assert!((a - b.re / 512.0).abs() < 1e-13);
+    }
+    // cos(2π x/M) along x only: all power at k = (±1, 0, 0).
+    let mut z: Vec<Complex64> = (0..512)
+        .map(|p| Complex64::new((std::f64::consts::TAU * (p / 64) as f64 / 8.0).cos(), 0.0))
+        .collect();
+    fft3(&mut z, m, false);
+    for (p, v) in z.iter().enumerate() {
+        let expect = if p == idx(m, 1, 0, 0) || p == idx(m, 7, 0, 0) {
+            256.0
+        } else {
+            0.0
+        };
+        assert!((v.norm() - expect).abs() < 1e-9, "mode {p}: {}", v.norm());
+    }
+}
+
+#[test]
+fn shell_average_of_radial_function() {
+    let m = 16;
+    let mut v = vec![0.0; m * m * m];
+    for i in 0..m {
+        for j in 0..m {
+            for k in 0..m {
+                let (a, b, c) = (signed(i, m), signed(j, m), signed(k, m));
+                v[idx(m, i, j, k)] = ((a * a + b * b + c * c) as f64).sqrt();
+            }
+        }
+    }
+    let sh = shell_average(&v, m, 2.0);
+    assert_eq!(sh.x[0], 0.0);
+    assert_eq!(sh.count[0], 1);
+    assert_eq!(sh.count[1], 6 + 12); // |n| = 1 and sqrt 2 (1.41 < 1.5)
+    for b in 0..sh.x.len() {
+        // The value is |n|, and x = |n| * unit.
+        assert!((sh.x[b] - 2.0 * sh.y[b]).abs() < 1e-12);
+        assert!((sh.y[b] - b as f64).abs() <= 0.5);
+    }
+}
+
+/// Uniform domains of side d (in cells): ψ constant in each cubic block,
+/// random unit vectors between blocks.
+fn domains(m: usize, d: usize, seed: u64) -> Vec<Vec<f64>> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let nb = m / d;
+    let dirs: Vec<[f64; 3]> = (0..nb * nb * nb)
+        .map(|_| {
+            let z: f64 = rng.random_range(-1.0..1.0);
+            let phi: f64 = rng.random_range(0.0..std::f64::consts::TAU);
+            let s = (1.0 - z * z).sqrt();
+            [s * phi.cos(), s * phi.sin(), z]
+        })
+        .collect();
+    (0..3)
+        .map(|c| {
+            let mut v = vec![0.0; m * m * m];
+            for i in 0..m {
+                for j in 0..m {
+                    for k in 0..m {
+                        v[idx(m, i, j, k)] = dirs[((i / d) * nb + j / d) * nb + k / d][c];
+                    }
+                }
+            }
+            v
+        })
+        .collect()
+}
+
+#[test]
+fn domains_of_known_size_give_the_known_length() {
+    // For random cubic domains of side D the correlation along a direction
+    // is the probability that both points share a block: for a displacement
+    // r (grid units) along one axis, 1 − r/D; averaged over directions
+    // C(r) = Π_axes (1 − |r_k|/D). C = 0.5 at |r| = D/2 along an axis and a
+    // bit less on average: the spherical average of Π(1 − |r_k|/D) crosses
+    // 0.5 near 0.40 D (computed below by quadrature, independently of the FFT).
+    let m = 64;
+    for d in [8usize, 16] {
+        let mut acc = Vec::new();
+        for seed in 0..3 {
+            let f = domains(m, d, seed);
+            let refs: Vec<&[f64]> = f.iter().map(|v| v.as_slice()).collect();
+            acc.push(analyse(&refs, m, m as f64).length.unwrap());
+        }
+        let got = acc.iter().sum::<f64>() / acc.len() as f64;
+        // Reference: solve <Π (1 − |r n_k| / D)>_directions = 0.5.
+        let avg = |r: f64| {
+            let (mut s, mut w) = (0.0, 0.0);
+            let nt = 200;
+            for a in 0..nt {
+                let ct = -1.0 + (a as f64 + 0.5) * 2.0 / nt as f64;
+                for b in 0..nt {
+                    let ph = (b as f64 + 0.5) * std::f64::consts::TAU / nt as f64;
+                    let st = (1.0 - ct * ct).sqrt();
+                    let n = [st * ph.cos(), st * ph.sin(), ct];
+                    s += n
+                        .iter()
+                        .map(|c| (1.0 - (r * c).abs() / d as f64).max(0.0))
+                        .product::<f64>();
+                    w += 1.0;
+                }
+            }
+            s / w
+        };
+        let (mut lo, mut hi) = (0.0, d as f64);
+        for _ in 0..50 {
+            let mid = 0.5 * (lo + hi);
+            if avg(mid) > 0.5 { lo = mid } else { hi = mid }
+        }
+        let expect = 0.5 * (lo + hi);
+        assert!(
+            (got - expect).abs() < 0.1 * expect,
+            "D = {d}: L = {got}, expected {expect}"
+        );
+    }
+}
+
+#[test]
+fn uncorrelated_field_has_length_below_one_cell() {
+    let m = 32;
+    let f = random_field(m, 3, 77);
+    let refs: Vec<&[f64]> = f.iter().map(|v| v.as_slice()).collect();
+    let a = analyse(&refs, m, 1.4375 * m as f64);
+    let len = a.length.unwrap();
+    assert!(len < 1.4375, "L = {len}");
+    assert!(a.c.y[1].abs() < 0.05);
+}
+
+#[test]
+fn uniform_field_has_no_length() {
+    let m = 8;
+    let f = vec![vec![0.5; 512]; 3];
+    let refs: Vec<&[f64]> = f.iter().map(|v| v.as_slice()).collect();
+    let a = analyse(&refs, m, 8.0);
+    assert_eq!(a.c0_raw, 0.0);
+    assert_eq!(a.length, None);
+}
