@@ -22,12 +22,17 @@ pub struct CorrelateArgs {
     pub out: PathBuf,
 }
 
+/// (field, t, step, mu, seed, r or k, c or s, count).
+type ShellRow = (String, f64, u64, f64, u64, f64, f64, u64);
+/// (t, step, mu, seed, l_v, l_rho, n_void, m).
+type LengthRow = (f64, u64, f64, u64, f64, f64, u64, u64);
+
 /// Rows of the three tables, accumulated over grid files.
 #[derive(Default)]
 pub struct Tables {
-    corr: Vec<(String, f64, u64, f64, u64, f64, f64, u64)>,
-    strc: Vec<(String, f64, u64, f64, u64, f64, f64, u64)>,
-    lens: Vec<(f64, u64, f64, u64, f64, f64, u64, u64)>,
+    corr: Vec<ShellRow>,
+    strc: Vec<ShellRow>,
+    lens: Vec<LengthRow>,
 }
 
 impl Tables {
