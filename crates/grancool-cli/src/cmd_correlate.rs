@@ -88,10 +88,7 @@ impl Tables {
     }
 
     pub fn write(&self, dir: &Path) -> Result<()> {
-        let long = |rows: &[(String, f64, u64, f64, u64, f64, f64, u64)],
-                    x: &str,
-                    y: &str,
-                    schema: &str| {
+        let long = |rows: &[ShellRow], x: &str, y: &str, schema: &str| {
             let mut t = Table::new()
                 .with(
                     "field",
