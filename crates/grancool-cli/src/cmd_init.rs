@@ -87,13 +87,18 @@ pub fn run(a: InitArgs, ui: Ui) -> Result<()> {
         max_sweeps: f.max_sweeps.unwrap_or(d.max_sweeps),
         ..d
     };
+    make(&p, model, dt, &a.out, ui)
+}
+
+/// Makes the initial state of `p` and writes it to `out`.
+pub fn make(p: &InitParams, model: Model, dt: f64, out: &std::path::Path, ui: Ui) -> Result<()> {
     let start = Instant::now();
     let pb = progress::bar(
         ui.progress,
         p.max_sweeps as u64,
         "init {spinner} melting lattice: sweep {pos} ({per_sec}) {msg} [{elapsed_precise}]",
     );
-    let (parts, simbox, melt) = initial_state_with_progress(&p, &mut |m| {
+    let (parts, simbox, melt) = initial_state_with_progress(p, &mut |m| {
         pb.set_position(m.sweeps as u64);
         pb.set_message(format!("Bragg {:.1} -> {}", m.bragg, p.melt_bragg));
     })?;
@@ -106,10 +111,10 @@ pub fn run(a: InitArgs, ui: Ui) -> Result<()> {
         .insert("init.mc_sweeps".into(), melt.sweeps.to_string());
     meta.extra
         .insert("init.bragg".into(), melt.bragg.to_string());
-    grancool_io::write_snapshot(&a.out, &parts, &meta)?;
+    grancool_io::write_snapshot(out, &parts, &meta)?;
     ui.say(format!(
         "wrote {}: N = {}, L = {:.4}, T = {:.4}, {} melting sweeps (Bragg {:.2}), {:.2} s",
-        a.out.display(),
+        out.display(),
         parts.len(),
         simbox.l,
         parts.temperature(model.mass),

@@ -305,7 +305,9 @@ impl MdStage {
         let mut m = self.base.clone();
         m.t = self.proto.time_of(engine.step());
         m.step = engine.step();
+        // The run's friction coefficient; `phase` tells whether it acts yet.
         m.model = engine.params().model;
+        m.model.mu = self.proto.mu;
         m.dt = self.proto.dt;
         m.phase = phase.to_string();
         m.writer = "grancool md".into();
@@ -416,6 +418,7 @@ pub fn thermo_table(rows: &[ThermoRow]) -> Table {
         .with("w_friction", f(|r| r.w_friction))
         .with("residual", f(|r| r.residual))
         .with("temperature", f(|r| r.temperature))
+        .with("kurtosis", f(|r| r.kurtosis))
         .with("px", f(|r| r.momentum[0]))
         .with("py", f(|r| r.momentum[1]))
         .with("pz", f(|r| r.momentum[2]))
@@ -438,6 +441,7 @@ pub fn read_thermo(path: &Path) -> Result<Vec<ThermoRow>> {
         t.f64("residual")?,
         t.f64("temperature")?,
     );
+    let kurt = t.f64("kurtosis")?;
     let (px, py, pz, c, md, rb) = (
         t.f64("px")?,
         t.f64("py")?,
@@ -455,6 +459,7 @@ pub fn read_thermo(path: &Path) -> Result<Vec<ThermoRow>> {
             w_friction: w[k],
             residual: res[k],
             temperature: temp[k],
+            kurtosis: kurt[k],
             momentum: [px[k], py[k], pz[k]],
             contacts: c[k],
             min_distance: md[k],

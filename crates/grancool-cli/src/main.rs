@@ -11,7 +11,9 @@ mod cmd_coarse;
 mod cmd_correlate;
 mod cmd_init;
 mod cmd_md;
+mod cmd_scale;
 mod paramfile;
+mod pipeline;
 mod progress;
 
 use std::process::ExitCode;
@@ -45,6 +47,21 @@ enum Command {
     Coarse(cmd_coarse::CoarseArgs),
     /// C(r), S(k) and L_v of grid files, by FFT (SPEC §5).
     Correlate(cmd_correlate::CorrelateArgs),
+    /// Growth exponent, collapse, Porod tail and cooling law of an ensemble (SPEC §6).
+    Scale(cmd_scale::ScaleArgs),
+    /// Run a pipeline file: every stage of every member that is not cached, then the ensemble analysis.
+    Run {
+        /// The pipeline YAML file.
+        pipeline: std::path::PathBuf,
+        /// Recompute only this stage (init, md, coarse, correlate, scale) from cached inputs.
+        #[arg(long)]
+        stage: Option<String>,
+        /// Recompute this stage and every stage after it.
+        #[arg(long)]
+        force: Option<String>,
+    },
+    /// Show every stage of every member of a pipeline as fresh, stale or missing.
+    Status { pipeline: std::path::PathBuf },
 }
 
 /// How a command talks to the user.
@@ -73,6 +90,28 @@ fn main() -> ExitCode {
         Command::Md(a) => cmd_md::run(a, ui),
         Command::Coarse(a) => cmd_coarse::run(a, ui),
         Command::Correlate(a) => cmd_correlate::run(a, ui),
+        Command::Scale(a) => cmd_scale::run(a, ui),
+        Command::Run {
+            pipeline,
+            stage,
+            force,
+        } => {
+            let start = std::time::Instant::now();
+            pipeline::run(&pipeline, &pipeline::RunOpts { stage, force }, ui).map(
+                |(computed, cached)| {
+                    ui.say(format!(
+                        "{}: {computed} stages computed, {cached} taken from the cache, {:.1} s",
+                        pipeline.display(),
+                        start.elapsed().as_secs_f64()
+                    ))
+                },
+            )
+        }
+        Command::Status { pipeline } => pipeline::status(&pipeline).map(|lines| {
+            for l in lines {
+                println!("{l}");
+            }
+        }),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

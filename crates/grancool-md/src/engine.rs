@@ -388,6 +388,20 @@ impl Engine {
         self.chunks.iter().map(|c| c.e_pot).sum()
     }
 
+    /// ⟨v_k⁴⟩ / ⟨v_k²⟩² averaged over the components k (about the mean
+    /// velocity, which is zero up to round-off).
+    pub fn velocity_kurtosis(&self) -> f64 {
+        let p = &self.p;
+        let n = p.len();
+        let mut k = 0.0;
+        for c in [&p.vx, &p.vy, &p.vz] {
+            let m2 = chunked_sum(n, |i| c[i] * c[i]) / n as f64;
+            let m4 = chunked_sum(n, |i| c[i].powi(4)) / n as f64;
+            k += m4 / (m2 * m2) / 3.0;
+        }
+        k
+    }
+
     pub fn momentum(&self) -> [f64; 3] {
         let m = self.params.model.mass;
         let p = &self.p;

@@ -128,6 +128,9 @@ pub struct ThermoRow {
     /// E_kin + E_pot + W_friction − E_0.
     pub residual: f64,
     pub temperature: f64,
+    /// ⟨v_k⁴⟩ / ⟨v_k²⟩² averaged over the three components (3 for a
+    /// Maxwell-Boltzmann gas at rest).
+    pub kurtosis: f64,
     pub momentum: [f64; 3],
     /// Pairs inside the shell.
     pub contacts: u64,
@@ -148,6 +151,7 @@ impl ThermoRow {
             w_friction: w,
             residual: e_kin + e_pot + w - engine.e0(),
             temperature: 2.0 * e_kin / (3.0 * engine.particles().len() as f64),
+            kurtosis: engine.velocity_kurtosis(),
             momentum: engine.momentum(),
             contacts: engine.n_contacts() as u64,
             min_distance: engine.min_pair_distance(),

@@ -1,0 +1,508 @@
+//! `grancool scale`: the headline numbers of SPEC §6 from the correlation
+//! tables of an ensemble (and its thermo tables), per μ, as one results
+//! table (`scaling/1`) and a summary on stdout.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Result, bail};
+use clap::Args;
+use grancool_io::{Column, Table};
+use grancool_scaling::{
+    Curve, Series, best_collapse_exponent, collapse_quality, growth, haff_fit, local_exponent,
+    power_fit,
+};
+
+use crate::Ui;
+
+#[derive(Args, Clone)]
+pub struct ScaleArgs {
+    /// Correlation folders (from `grancool correlate`), one per run.
+    #[arg(long, num_args = 1.., required = true)]
+    pub input: Vec<PathBuf>,
+    /// Thermo tables (from `grancool md`), one per run, for the cooling law.
+    #[arg(long, num_args = 0..)]
+    pub thermo: Vec<PathBuf>,
+    /// Output results table.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Growth-fit window start [default: 1].
+    #[arg(long, default_value_t = 1.0)]
+    pub t_min: f64,
+    /// Growth-fit window end [default: the last time].
+    #[arg(long)]
+    pub t_max: Option<f64>,
+    /// Porod window in k L_v.
+    #[arg(long, default_value_t = 4.0)]
+    pub porod_min: f64,
+    #[arg(long, default_value_t = 12.0)]
+    pub porod_max: f64,
+    /// Haff-law fit window end.
+    #[arg(long, default_value_t = 5.0)]
+    pub haff_t_max: f64,
+    /// Bootstrap resamplings.
+    #[arg(long, default_value_t = 1000)]
+    pub n_boot: usize,
+}
+
+/// One result row.
+#[derive(Debug, Clone)]
+pub struct Row {
+    pub quantity: String,
+    pub mu: f64,
+    pub value: f64,
+    pub error: f64,
+    pub window: (f64, f64),
+    pub method: String,
+    pub note: String,
+    pub n_runs: usize,
+}
+
+struct Run {
+    t: Vec<f64>,
+    l_v: Vec<f64>,
+    /// (t, r, c) of the velocity field.
+    corr: Vec<(f64, f64, f64)>,
+    /// (t, k, s) of the velocity field.
+    strc: Vec<(f64, f64, f64)>,
+}
+
+fn read_run(dir: &Path) -> Result<(f64, Run)> {
+    let l = Table::read(&dir.join("lengths.parquet"))?;
+    let mu = l.f64("mu")?.first().copied().unwrap_or(f64::NAN);
+    let mut pairs: Vec<(f64, f64)> = l
+        .f64("t")?
+        .iter()
+        .copied()
+        .zip(l.f64("l_v")?.iter().copied())
+        .collect();
+    pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let long = |name: &str, x: &str, y: &str| -> Result<Vec<(f64, f64, f64)>> {
+        let t = Table::read(&dir.join(name))?;
+        let (f, tt, xx, yy) = (t.str("field")?, t.f64("t")?, t.f64(x)?, t.f64(y)?);
+        Ok((0..t.n_rows())
+            .filter(|&k| f[k] == "velocity")
+            .map(|k| (tt[k], xx[k], yy[k]))
+            .collect())
+    };
+    Ok((
+        mu,
+        Run {
+            t: pairs.iter().map(|p| p.0).collect(),
+            l_v: pairs.iter().map(|p| p.1).collect(),
+            corr: long("correlation.parquet", "r", "c")?,
+            strc: long("structure.parquet", "k", "s")?,
+        },
+    ))
+}
+
+fn mean_err(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    if v.len() < 2 {
+        return (m, f64::NAN);
+    }
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+    (m, (var / n).sqrt())
+}
+
+/// Ensemble-mean curve at time t: x values shared by the runs (they are,
+/// for equal grids), mean y and its standard error.
+fn mean_curve(runs: &[&Run], t: f64, pick: fn(&Run) -> &Vec<(f64, f64, f64)>) -> Option<Curve> {
+    let per: Vec<Vec<(f64, f64)>> = runs
+        .iter()
+        .map(|r| {
+            pick(r)
+                .iter()
+                .filter(|p| p.0 == t)
+                .map(|p| (p.1, p.2))
+                .collect()
+        })
+        .collect();
+    let n = per.first()?.len();
+    if n == 0 || per.iter().any(|p| p.len() != n) {
+        return None;
+    }
+    let mut c = Curve {
+        x: vec![],
+        y: vec![],
+        dy: vec![],
+    };
+    for k in 0..n {
+        let ys: Vec<f64> = per.iter().map(|p| p[k].1).collect();
+        let (m, e) = mean_err(&ys);
+        c.x.push(per[0][k].0);
+        c.y.push(m);
+        c.dy.push(e);
+    }
+    Some(c)
+}
+
+pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
+    let mut by_mu: BTreeMap<String, (f64, Vec<Run>)> = BTreeMap::new();
+    for d in &a.input {
+        let (mu, run) = read_run(d)?;
+        by_mu
+            .entry(format!("{mu}"))
+            .or_insert((mu, Vec::new()))
+            .1
+            .push(run);
+    }
+    // Per mu: each run's (t, T).
+    type Temps = Vec<(Vec<f64>, Vec<f64>)>;
+    let mut thermo_by_mu: BTreeMap<String, Temps> = BTreeMap::new();
+    for f in &a.thermo {
+        let t = Table::read(f)?;
+        let mu: f64 = t.meta_parse("md.mu")?;
+        thermo_by_mu
+            .entry(format!("{mu}"))
+            .or_default()
+            .push((t.f64("t")?.to_vec(), t.f64("temperature")?.to_vec()));
+    }
+    let mut rows = Vec::new();
+    for (key, (mu, runs)) in &by_mu {
+        let nr = runs.len();
+        let row = |q: &str, v: f64, e: f64, w: (f64, f64), m: &str, note: String| Row {
+            quantity: q.into(),
+            mu: *mu,
+            value: v,
+            error: e,
+            window: w,
+            method: m.into(),
+            note,
+            n_runs: nr,
+        };
+        let t_all = runs[0].t.clone();
+        let t_max = a
+            .t_max
+            .unwrap_or_else(|| t_all.iter().cloned().fold(f64::NAN, f64::max));
+        let window = (a.t_min, t_max);
+        let series: Vec<Series> = runs
+            .iter()
+            .map(|r| Series {
+                t: r.t.clone(),
+                y: r.l_v.clone(),
+            })
+            .collect();
+        match growth(&series, window, a.n_boot, 7) {
+            Ok(g) => rows.push(row(
+                "alpha",
+                g.alpha,
+                g.alpha_err,
+                window,
+                "least squares of mean ln L_v on ln t; error: bootstrap over runs",
+                format!(
+                    "{} times; regression error {:.3}",
+                    g.n_times, g.alpha_fit_err
+                ),
+            )),
+            Err(e) => rows.push(row(
+                "alpha",
+                f64::NAN,
+                f64::NAN,
+                window,
+                "not computed",
+                e.to_string(),
+            )),
+        }
+        // Ensemble-mean L_v at each time (mean of ln L over runs).
+        let mean_l: Vec<f64> = (0..t_all.len())
+            .map(|k| (runs.iter().map(|r| r.l_v[k].ln()).sum::<f64>() / nr as f64).exp())
+            .collect();
+        for (tm, s) in local_exponent(&t_all, &mean_l) {
+            rows.push(row(
+                "local_alpha",
+                s,
+                f64::NAN,
+                (tm, tm),
+                "d ln L_v / d ln t between successive snapshots",
+                String::new(),
+            ));
+        }
+        for (k, &t) in t_all.iter().enumerate() {
+            rows.push(row(
+                "l_v",
+                mean_l[k],
+                f64::NAN,
+                (t, t),
+                "geometric mean over runs",
+                String::new(),
+            ));
+        }
+        // Collapse of C(r / L_v) and S L^-3 (k L_v) over the growth window.
+        let refs: Vec<&Run> = runs.iter().collect();
+        let times: Vec<usize> = (0..t_all.len())
+            .filter(|&k| {
+                t_all[k] >= window.0
+                    && t_all[k] <= window.1
+                    && mean_l[k].is_finite()
+                    && t_all[k] > 0.0
+            })
+            .collect();
+        let c_curves: Vec<(f64, Curve)> = times
+            .iter()
+            .filter_map(|&k| mean_curve(&refs, t_all[k], |r| &r.corr).map(|c| (k, c)))
+            .map(|(k, c)| (mean_l[k], c))
+            .collect();
+        let scaled_c: Vec<Curve> = c_curves
+            .iter()
+            .map(|(l, c)| {
+                let keep: Vec<usize> = (0..c.x.len()).filter(|&i| c.x[i] / l <= 3.0).collect();
+                Curve {
+                    x: keep.iter().map(|&i| c.x[i] / l).collect(),
+                    y: keep.iter().map(|&i| c.y[i]).collect(),
+                    dy: keep.iter().map(|&i| c.dy[i]).collect(),
+                }
+            })
+            .collect();
+        let note_err = if nr < 2 {
+            "needs 2 runs for error bars".to_string()
+        } else {
+            String::new()
+        };
+        match collapse_quality(&scaled_c) {
+            Ok((q, n)) if q.is_finite() => rows.push(row(
+                "collapse_c",
+                q,
+                f64::NAN,
+                window,
+                "Houdayer-Hartmann S of C(r/L_v), r/L_v <= 3",
+                format!("{n} points"),
+            )),
+            Ok(_) => rows.push(row(
+                "collapse_c",
+                f64::NAN,
+                f64::NAN,
+                window,
+                "not computed",
+                note_err.clone(),
+            )),
+            Err(e) => rows.push(row(
+                "collapse_c",
+                f64::NAN,
+                f64::NAN,
+                window,
+                "not computed",
+                e.to_string(),
+            )),
+        }
+        let raw_c: Vec<Curve> = c_curves
+            .iter()
+            .map(|(_, c)| {
+                let keep: Vec<usize> = (0..c.x.len()).filter(|&i| c.x[i] <= 12.0).collect();
+                Curve {
+                    x: keep.iter().map(|&i| c.x[i]).collect(),
+                    y: keep.iter().map(|&i| c.y[i]).collect(),
+                    dy: keep.iter().map(|&i| c.dy[i]).collect(),
+                }
+            })
+            .collect();
+        let ctimes: Vec<f64> = times.iter().map(|&k| t_all[k]).collect();
+        if nr >= 2 && raw_c.len() == ctimes.len() {
+            match best_collapse_exponent(&ctimes, &raw_c, 0.0, 1.0, 201) {
+                Ok((ab, err, smin)) => rows.push(row(
+                    "alpha_collapse",
+                    ab,
+                    err,
+                    window,
+                    "alpha minimising Houdayer-Hartmann S of C(r / t^alpha); error: S_min + 1 rule",
+                    format!("S_min {smin:.2}"),
+                )),
+                Err(e) => rows.push(row(
+                    "alpha_collapse",
+                    f64::NAN,
+                    f64::NAN,
+                    window,
+                    "not computed",
+                    e.to_string(),
+                )),
+            }
+        } else {
+            rows.push(row(
+                "alpha_collapse",
+                f64::NAN,
+                f64::NAN,
+                window,
+                "not computed",
+                note_err.clone(),
+            ));
+        }
+        // Porod tail: pooled (k L, S / L³) over the window's times.
+        let (mut px, mut py) = (Vec::new(), Vec::new());
+        let mut s_curves = Vec::new();
+        for &k in &times {
+            if let Some(c) = mean_curve(&refs, t_all[k], |r| &r.strc) {
+                let l = mean_l[k];
+                let kmax = c.x.iter().cloned().fold(0.0, f64::max);
+                let keep: Vec<usize> = (0..c.x.len())
+                    .filter(|&i| c.x[i] > 0.0 && c.y[i] > 0.0)
+                    .collect();
+                for &i in &keep {
+                    if c.x[i] <= 0.5 * kmax {
+                        px.push(c.x[i] * l);
+                        py.push(c.y[i] / l.powi(3));
+                    }
+                }
+                s_curves.push(Curve {
+                    x: keep.iter().map(|&i| (c.x[i] * l).ln()).collect(),
+                    y: keep.iter().map(|&i| (c.y[i] / l.powi(3)).ln()).collect(),
+                    dy: keep.iter().map(|&i| c.dy[i] / c.y[i]).collect(),
+                });
+            }
+        }
+        let pw = (a.porod_min, a.porod_max);
+        match power_fit(&px, &py, pw.0, pw.1) {
+            Ok(f) => rows.push(row(
+                "porod_exponent",
+                f.slope,
+                f.slope_err,
+                pw,
+                "log-log fit of S L_v^-3 against k L_v (window in k L_v, k <= k_max/2); generalized Porod: -6",
+                format!("{} points", f.n),
+            )),
+            Err(e) => rows.push(row("porod_exponent", f64::NAN, f64::NAN, pw, "not computed", e.to_string())),
+        }
+        match collapse_quality(&s_curves) {
+            Ok((q, n)) if q.is_finite() => rows.push(row(
+                "collapse_s",
+                q,
+                f64::NAN,
+                window,
+                "Houdayer-Hartmann S of ln(S L^-3) against ln(k L_v)",
+                format!("{n} points"),
+            )),
+            Ok(_) => rows.push(row(
+                "collapse_s",
+                f64::NAN,
+                f64::NAN,
+                window,
+                "not computed",
+                note_err.clone(),
+            )),
+            Err(e) => rows.push(row(
+                "collapse_s",
+                f64::NAN,
+                f64::NAN,
+                window,
+                "not computed",
+                e.to_string(),
+            )),
+        }
+        // Cooling law.
+        if let Some(th) = thermo_by_mu.get(key) {
+            let t = &th[0].0;
+            if th.iter().all(|(tt, _)| tt == t) {
+                let temp: Vec<f64> = (0..t.len())
+                    .map(|k| th.iter().map(|r| r.1[k]).sum::<f64>() / th.len() as f64)
+                    .collect();
+                let hw = (0.0, a.haff_t_max);
+                match haff_fit(t, &temp, a.haff_t_max, 0.1) {
+                    Ok(h) => {
+                        rows.push(row(
+                            "haff_tau",
+                            h.tau,
+                            f64::NAN,
+                            hw,
+                            "least squares of ln T = ln T0 - 2 ln(1 + t/tau)",
+                            format!("T0 {:.4}, rms log residual {:.3}", h.t0, h.rms_log_residual),
+                        ));
+                        rows.push(row(
+                            "haff_t0",
+                            h.t0,
+                            f64::NAN,
+                            hw,
+                            "same fit",
+                            String::new(),
+                        ));
+                        rows.push(row(
+                            "haff_t_leave",
+                            h.t_leave.unwrap_or(f64::NAN),
+                            f64::NAN,
+                            hw,
+                            "first t where |T/T_Haff - 1| > 0.1",
+                            if h.t_leave.is_none() {
+                                "never leaves".into()
+                            } else {
+                                String::new()
+                            },
+                        ));
+                    }
+                    Err(e) => rows.push(row(
+                        "haff_tau",
+                        f64::NAN,
+                        f64::NAN,
+                        hw,
+                        "not computed",
+                        e.to_string(),
+                    )),
+                }
+            }
+        }
+    }
+    Ok(rows)
+}
+
+pub fn rows_table(rows: &[Row]) -> Table {
+    let s = |g: fn(&Row) -> String| Column::Str(rows.iter().map(g).collect());
+    let f = |g: fn(&Row) -> f64| Column::F64(rows.iter().map(g).collect());
+    let mut t = Table::new()
+        .with("quantity", s(|r| r.quantity.clone()))
+        .with("mu", f(|r| r.mu))
+        .with("value", f(|r| r.value))
+        .with("error", f(|r| r.error))
+        .with("window_lo", f(|r| r.window.0))
+        .with("window_hi", f(|r| r.window.1))
+        .with("method", s(|r| r.method.clone()))
+        .with("note", s(|r| r.note.clone()))
+        .with(
+            "n_runs",
+            Column::U64(rows.iter().map(|r| r.n_runs as u64).collect()),
+        );
+    t.set_meta("grancool.schema", "scaling/1");
+    t
+}
+
+pub fn summary(rows: &[Row]) -> String {
+    let mut out = String::new();
+    for r in rows
+        .iter()
+        .filter(|r| !matches!(r.quantity.as_str(), "local_alpha" | "l_v"))
+    {
+        let paper = match r.quantity.as_str() {
+            "alpha" | "alpha_collapse" => " (paper: 1/3)",
+            "porod_exponent" => " (generalized Porod: -6)",
+            "collapse_c" | "collapse_s" => " (ideal: about 1)",
+            _ => "",
+        };
+        if r.value.is_nan() && r.quantity != "haff_t_leave" {
+            out.push_str(&format!(
+                "mu {:<5} {:<15} not computed: {}\n",
+                r.mu, r.quantity, r.note
+            ));
+        } else if r.error.is_finite() {
+            out.push_str(&format!(
+                "mu {:<5} {:<15} {:9.4} ± {:.4}{paper}  [window {:.3}..{:.3}, {} runs]\n",
+                r.mu, r.quantity, r.value, r.error, r.window.0, r.window.1, r.n_runs
+            ));
+        } else {
+            out.push_str(&format!(
+                "mu {:<5} {:<15} {:9.4}{paper}  [window {:.3}..{:.3}, {} runs] {}\n",
+                r.mu, r.quantity, r.value, r.window.0, r.window.1, r.n_runs, r.note
+            ));
+        }
+    }
+    out
+}
+
+pub fn run(a: ScaleArgs, ui: Ui) -> Result<()> {
+    if a.input.is_empty() {
+        bail!("give at least one correlation folder with --input");
+    }
+    let rows = analyse(&a)?;
+    rows_table(&rows).write(&a.out)?;
+    if !ui.quiet {
+        print!("{}", summary(&rows));
+        println!("wrote {}", a.out.display());
+    }
+    Ok(())
+}

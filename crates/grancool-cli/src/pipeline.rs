@@ -1,0 +1,756 @@
+//! The pipeline runner: a YAML file → per member init → md → coarse →
+//! correlate, then scale across the ensemble, with a content-addressed cache
+//! under `data/cache/` and results under `data/results/<name>/`.
+//!
+//! Cache entries live in `data/cache/<stage>/<key>/`; the key is a SHA-256 of
+//! the stage's name, the grancool version, the stage's canonical parameters
+//! and the keys of its inputs (so a key names exactly what was computed).
+//! A stage runs in `<key>.partial/` and is renamed into place after its
+//! `manifest.txt` (the SHA-256 of every output file) is written; a killed
+//! stage therefore leaves no entry that looks finished, and a killed MD
+//! resumes from the checkpoint in its partial folder. A cached entry whose
+//! files do not match its manifest is recomputed.
+
+use std::collections::BTreeMap;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, anyhow, bail};
+use grancool_core::{Model, VERSION};
+use grancool_init::InitParams;
+use grancool_md::{MdParams, Protocol, Scheme};
+use serde::Deserialize;
+use sha2::{Digest, Sha256};
+
+use crate::{Ui, cmd_coarse, cmd_correlate, cmd_init, cmd_md, cmd_scale};
+
+fn d_density() -> f64 {
+    0.514
+}
+fn d_v0() -> f64 {
+    3f64.sqrt()
+}
+fn d_sweeps() -> usize {
+    2000
+}
+fn d_r1() -> f64 {
+    1.0
+}
+fn d_r2() -> f64 {
+    1.1
+}
+fn d_v0_shell() -> f64 {
+    10.0
+}
+fn d_mass() -> f64 {
+    1.0
+}
+fn d_data() -> PathBuf {
+    "data".into()
+}
+
+/// The pipeline file. Every key and its default: docs/pipeline.md.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Pipeline {
+    pub name: String,
+    #[serde(default)]
+    pub model: ModelCfg,
+    pub init: InitCfg,
+    pub ensemble: EnsembleCfg,
+    #[serde(default)]
+    pub protocol: ProtocolCfg,
+    #[serde(default)]
+    pub grid: GridCfg,
+    #[serde(default)]
+    pub analysis: AnalysisCfg,
+    /// Root of the cache and the results.
+    #[serde(default = "d_data")]
+    pub data: PathBuf,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelCfg {
+    #[serde(default = "d_r1")]
+    pub r1: f64,
+    #[serde(default = "d_r2")]
+    pub r2: f64,
+    #[serde(default = "d_v0_shell")]
+    pub v0_shell: f64,
+    #[serde(default = "d_mass")]
+    pub mass: f64,
+}
+
+impl Default for ModelCfg {
+    fn default() -> Self {
+        Self {
+            r1: 1.0,
+            r2: 1.1,
+            v0_shell: 10.0,
+            mass: 1.0,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitCfg {
+    pub n: usize,
+    #[serde(default = "d_density")]
+    pub density: f64,
+    #[serde(default = "d_v0")]
+    pub v0: f64,
+    #[serde(default = "d_sweeps")]
+    pub max_sweeps: usize,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EnsembleCfg {
+    pub mu: Vec<f64>,
+    pub seeds: Vec<u64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ProtocolCfg {
+    pub t_relax: f64,
+    pub t_end: f64,
+    pub dt: f64,
+    pub thermo_every: u64,
+    pub snapshots_per_decade: u32,
+    pub snapshot_t_min: f64,
+    pub skin: f64,
+    pub scheme: String,
+    pub checkpoint_secs: f64,
+}
+
+impl Default for ProtocolCfg {
+    fn default() -> Self {
+        let p = Protocol::default();
+        Self {
+            t_relax: p.t_relax,
+            t_end: p.t_end,
+            dt: p.dt,
+            thermo_every: p.thermo_every,
+            snapshots_per_decade: p.snapshots_per_decade,
+            snapshot_t_min: p.snapshot_t_min,
+            skin: 0.2,
+            scheme: "split".into(),
+            checkpoint_secs: 60.0,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct GridCfg {
+    pub m: Option<usize>,
+    pub cell_side: f64,
+}
+
+impl Default for GridCfg {
+    fn default() -> Self {
+        Self {
+            m: None,
+            cell_side: grancool_coarse::PAPER_CELL_SIDE,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AnalysisCfg {
+    pub t_min: f64,
+    pub t_max: Option<f64>,
+    pub porod_min: f64,
+    pub porod_max: f64,
+    pub haff_t_max: f64,
+    pub n_boot: usize,
+}
+
+impl Default for AnalysisCfg {
+    fn default() -> Self {
+        Self {
+            t_min: 1.0,
+            t_max: None,
+            porod_min: 4.0,
+            porod_max: 12.0,
+            haff_t_max: 5.0,
+            n_boot: 1000,
+        }
+    }
+}
+
+pub const STAGES: [&str; 5] = ["init", "md", "coarse", "correlate", "scale"];
+
+/// Reads and validates a pipeline file; errors name the file, line and key.
+pub fn load(path: &Path) -> Result<Pipeline> {
+    let p: Pipeline = crate::paramfile::read(path)?;
+    let bad = |key: &str, e: String| anyhow!("{}: `{key}`: {e}", path.display());
+    if p.name.is_empty()
+        || !p
+            .name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+    {
+        return Err(bad(
+            "name",
+            format!("{:?} must be letters, digits, - or _", p.name),
+        ));
+    }
+    if p.ensemble.mu.is_empty() {
+        return Err(bad("ensemble.mu", "give at least one value".into()));
+    }
+    if p.ensemble.seeds.is_empty() {
+        return Err(bad("ensemble.seeds", "give at least one seed".into()));
+    }
+    model(&p)
+        .validate()
+        .map_err(|e| bad(&format!("model.{}", e.field), e.problem))?;
+    init_params(&p, 1)
+        .validate()
+        .map_err(|e| bad(&format!("init.{}", e.field), e.problem))?;
+    for &mu in &p.ensemble.mu {
+        protocol(&p, mu)
+            .validate()
+            .map_err(|e| bad(&format!("protocol.{}", e.field), e.problem))?;
+    }
+    Scheme::parse(&p.protocol.scheme).map_err(|e| bad("protocol.scheme", e.problem))?;
+    md_params(&p)?
+        .validate()
+        .map_err(|e| bad(&format!("protocol.{}", e.field), e.problem))?;
+    if p.grid.m == Some(0) {
+        return Err(bad("grid.m", "must be at least 1".into()));
+    }
+    grancool_core::validate_positive("cell_side", p.grid.cell_side)
+        .map_err(|e| bad("grid.cell_side", e.problem))?;
+    Ok(p)
+}
+
+fn model(p: &Pipeline) -> Model {
+    Model {
+        r1: p.model.r1,
+        r2: p.model.r2,
+        v0_shell: p.model.v0_shell,
+        mass: p.model.mass,
+        mu: 0.0,
+    }
+}
+
+fn init_params(p: &Pipeline, seed: u64) -> InitParams {
+    InitParams {
+        n: p.init.n,
+        density: p.init.density,
+        seed,
+        v0: p.init.v0,
+        min_distance: p.model.r2,
+        max_sweeps: p.init.max_sweeps,
+        ..InitParams::default()
+    }
+}
+
+fn protocol(p: &Pipeline, mu: f64) -> Protocol {
+    let c = &p.protocol;
+    Protocol {
+        t_relax: c.t_relax,
+        t_end: c.t_end,
+        mu,
+        dt: c.dt,
+        thermo_every: c.thermo_every,
+        snapshots_per_decade: c.snapshots_per_decade,
+        snapshot_t_min: c.snapshot_t_min,
+        ..Protocol::default()
+    }
+}
+
+fn md_params(p: &Pipeline) -> Result<MdParams> {
+    let mut m = MdParams::new(model(p), p.protocol.dt);
+    m.skin = p.protocol.skin;
+    m.scheme = Scheme::parse(&p.protocol.scheme)?;
+    Ok(m)
+}
+
+fn sha_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// One ensemble member and the cache keys of its stages.
+pub struct Member {
+    pub mu: f64,
+    pub seed: u64,
+    pub keys: BTreeMap<&'static str, String>,
+}
+
+impl Member {
+    pub fn label(&self) -> String {
+        format!("mu={} seed={}", self.mu, self.seed)
+    }
+}
+
+fn key(stage: &str, params: &str, inputs: &[&str]) -> String {
+    sha_hex(format!("{stage}\n{VERSION}\n{params}\n{}", inputs.join("\n")).as_bytes())
+}
+
+pub fn members(p: &Pipeline) -> Result<Vec<Member>> {
+    let mut out = Vec::new();
+    for &mu in &p.ensemble.mu {
+        for &seed in &p.ensemble.seeds {
+            let mut keys = BTreeMap::new();
+            let ki = key(
+                "init",
+                &format!(
+                    "{:?} {:?} {}",
+                    init_params(p, seed),
+                    model(p),
+                    p.protocol.dt
+                ),
+                &[],
+            );
+            let km = key(
+                "md",
+                &format!("{:?} {:?}", protocol(p, mu), md_params(p)?),
+                &[&ki],
+            );
+            let kc = key("coarse", &format!("{:?}", p.grid), &[&km]);
+            let kr = key("correlate", "", &[&kc]);
+            keys.insert("init", ki);
+            keys.insert("md", km);
+            keys.insert("coarse", kc);
+            keys.insert("correlate", kr);
+            out.push(Member { mu, seed, keys });
+        }
+    }
+    Ok(out)
+}
+
+fn scale_key(p: &Pipeline, members: &[Member]) -> String {
+    let inputs: Vec<&str> = members
+        .iter()
+        .flat_map(|m| [m.keys["md"].as_str(), m.keys["correlate"].as_str()])
+        .collect();
+    key("scale", &format!("{:?}", p.analysis), &inputs)
+}
+
+/// The cache under `data/cache/`.
+pub struct Cache {
+    root: PathBuf,
+}
+
+#[derive(Debug, PartialEq)]
+pub enum Entry {
+    Fresh,
+    Missing,
+    /// Present but its files do not match the manifest.
+    Corrupt(String),
+}
+
+impl Cache {
+    pub fn new(data: &Path) -> Self {
+        Self {
+            root: data.join("cache"),
+        }
+    }
+
+    pub fn dir(&self, stage: &str, key: &str) -> PathBuf {
+        self.root.join(stage).join(&key[..24])
+    }
+
+    pub fn check(&self, stage: &str, key: &str) -> Entry {
+        let dir = self.dir(stage, key);
+        let Ok(text) = fs::read_to_string(dir.join("manifest.txt")) else {
+            return Entry::Missing;
+        };
+        if !text.lines().any(|l| l == format!("key {key}")) {
+            return Entry::Corrupt("manifest key differs".into());
+        }
+        for line in text.lines().filter_map(|l| l.strip_prefix("file ")) {
+            let Some((name, hash)) = line.rsplit_once(' ') else {
+                return Entry::Corrupt(format!("bad manifest line {line:?}"));
+            };
+            match fs::read(dir.join(name)) {
+                Ok(bytes) if sha_hex(&bytes) == hash => {}
+                Ok(_) => return Entry::Corrupt(format!("{name} does not match its hash")),
+                Err(_) => return Entry::Corrupt(format!("{name} is missing")),
+            }
+        }
+        Entry::Fresh
+    }
+
+    /// Runs `work` in a partial folder (kept between attempts) and commits it.
+    pub fn compute(
+        &self,
+        stage: &str,
+        key: &str,
+        work: impl FnOnce(&Path) -> Result<()>,
+    ) -> Result<PathBuf> {
+        let dir = self.dir(stage, key);
+        let partial = dir.with_extension("partial");
+        fs::create_dir_all(&partial)
+            .with_context(|| format!("{}: cannot create", partial.display()))?;
+        work(&partial)?;
+        let mut manifest = format!("key {key}\nstage {stage}\nversion {VERSION}\n");
+        let mut names: Vec<String> = fs::read_dir(&partial)?
+            .filter_map(|e| e.ok())
+            .filter(|e| e.path().is_file())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n != "manifest.txt" && !n.starts_with('.'))
+            .collect();
+        names.sort();
+        for n in names {
+            let bytes = fs::read(partial.join(&n))?;
+            manifest.push_str(&format!("file {n} {}\n", sha_hex(&bytes)));
+        }
+        grancool_io::atomic_write(&partial.join("manifest.txt"), |mut w| {
+            std::io::Write::write_all(&mut w, manifest.as_bytes()).map_err(|e| e.to_string())
+        })?;
+        if dir.exists() {
+            fs::remove_dir_all(&dir)
+                .with_context(|| format!("{}: cannot replace", dir.display()))?;
+        }
+        fs::rename(&partial, &dir).with_context(|| format!("{}: cannot commit", dir.display()))?;
+        Ok(dir)
+    }
+}
+
+/// An exclusive lock on a pipeline's cache, released on drop.
+pub struct Lock(PathBuf);
+
+impl Lock {
+    pub fn take(data: &Path, name: &str) -> Result<Self> {
+        fs::create_dir_all(data.join("cache"))?;
+        let path = data.join("cache").join(format!("{name}.lock"));
+        match fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&path)
+        {
+            Ok(mut f) => {
+                std::io::Write::write_all(
+                    &mut f,
+                    format!("pid {}\n", std::process::id()).as_bytes(),
+                )?;
+                Ok(Lock(path))
+            }
+            Err(_) => {
+                let holder = fs::read_to_string(&path).unwrap_or_default();
+                bail!(
+                    "{}: another grancool run of this pipeline holds the lock ({}); wait for it, or \
+                     remove the file if no such process is running",
+                    path.display(),
+                    holder.trim()
+                )
+            }
+        }
+    }
+}
+
+impl Drop for Lock {
+    fn drop(&mut self) {
+        let _ = fs::remove_file(&self.0);
+    }
+}
+
+/// What `run` should do.
+#[derive(Default)]
+pub struct RunOpts {
+    /// Recompute only this stage, from cached inputs.
+    pub stage: Option<String>,
+    /// Recompute this stage and everything after it.
+    pub force: Option<String>,
+}
+
+fn stage_index(name: &str) -> Result<usize> {
+    STAGES
+        .iter()
+        .position(|s| *s == name)
+        .ok_or_else(|| anyhow!("no stage {name:?}; the stages are {}", STAGES.join(", ")))
+}
+
+/// Runs the pipeline; returns (stages computed, stages taken from the cache).
+pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
+    let p = load(path)?;
+    let only = opts.stage.as_deref().map(stage_index).transpose()?;
+    let force_from = opts.force.as_deref().map(stage_index).transpose()?;
+    let _lock = Lock::take(&p.data, &p.name)?;
+    let cache = Cache::new(&p.data);
+    let members = members(&p)?;
+    let (mut computed, mut cached) = (0, 0);
+    let md = md_params(&p)?;
+    for m in &members {
+        for (si, stage) in STAGES[..4].iter().enumerate() {
+            let key = &m.keys[stage];
+            let wanted = only.is_none_or(|o| o == si);
+            let forced = only == Some(si) || force_from.is_some_and(|f| si >= f);
+            let state = cache.check(stage, key);
+            if !wanted {
+                if only.is_some_and(|o| si < o) && state != Entry::Fresh {
+                    bail!(
+                        "stage {stage} of {} is not cached: run it first (grancool run {} --stage {stage})",
+                        m.label(),
+                        path.display()
+                    );
+                }
+                continue;
+            }
+            if state == Entry::Fresh && !forced {
+                cached += 1;
+                continue;
+            }
+            if let Entry::Corrupt(why) = &state {
+                ui.say(format!(
+                    "{stage} of {}: cached entry is corrupt ({why}); recomputing",
+                    m.label()
+                ));
+            }
+            let prev = |s: &str| cache.dir(s, &m.keys[s]);
+            ui.say(format!("{stage} of {} ...", m.label()));
+            cache.compute(stage, key, |dir| match *stage {
+                "init" => cmd_init::make(
+                    &init_params(&p, m.seed),
+                    model(&p),
+                    p.protocol.dt,
+                    &dir.join("init.parquet"),
+                    ui,
+                ),
+                "md" => {
+                    let input = prev("init").join("init.parquet");
+                    let (p0, base) = grancool_io::read_snapshot(&input)?;
+                    let stage = cmd_md::MdStage {
+                        out: dir.to_path_buf(),
+                        proto: protocol(&p, m.mu),
+                        params: md,
+                        base,
+                    };
+                    stage.execute(p0, true, p.protocol.checkpoint_secs, None, ui)
+                }
+                "coarse" => {
+                    for snap in sorted_files(&prev("md"), "snap_")? {
+                        let name = snap
+                            .file_name()
+                            .unwrap()
+                            .to_string_lossy()
+                            .replace("snap_", "grid_");
+                        cmd_coarse::coarse_file(
+                            &snap,
+                            &dir.join(name),
+                            p.grid.m,
+                            p.grid.cell_side,
+                        )?;
+                    }
+                    Ok(())
+                }
+                _ => {
+                    let mut t = cmd_correlate::Tables::default();
+                    for g in sorted_files(&prev("coarse"), "grid_")? {
+                        t.add(&cmd_coarse::read_grid(&g)?);
+                    }
+                    t.write(dir)
+                }
+            })?;
+            computed += 1;
+        }
+    }
+    if only.is_none_or(|o| o == 4) {
+        let key = scale_key(&p, &members);
+        let forced = only == Some(4) || force_from.is_some();
+        if cache.check("scale", &key) == Entry::Fresh && !forced {
+            cached += 1;
+        } else {
+            let args = cmd_scale::ScaleArgs {
+                input: members
+                    .iter()
+                    .map(|m| cache.dir("correlate", &m.keys["correlate"]))
+                    .collect(),
+                thermo: members
+                    .iter()
+                    .map(|m| cache.dir("md", &m.keys["md"]).join("thermo.parquet"))
+                    .collect(),
+                out: PathBuf::new(),
+                t_min: p.analysis.t_min,
+                t_max: p.analysis.t_max,
+                porod_min: p.analysis.porod_min,
+                porod_max: p.analysis.porod_max,
+                haff_t_max: p.analysis.haff_t_max,
+                n_boot: p.analysis.n_boot,
+            };
+            for d in &args.input {
+                if !d.join("manifest.txt").exists() {
+                    bail!(
+                        "stage correlate is not cached for every member: run the pipeline without --stage first"
+                    );
+                }
+            }
+            cache.compute("scale", &key, |dir| {
+                let rows = cmd_scale::analyse(&args)?;
+                cmd_scale::rows_table(&rows).write(&dir.join("scaling.parquet"))?;
+                Ok(())
+            })?;
+            computed += 1;
+        }
+        publish(&p, &cache, &members, &key, ui)?;
+    }
+    Ok((computed, cached))
+}
+
+fn sorted_files(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
+    let mut v: Vec<PathBuf> = fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot list", dir.display()))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with(prefix))
+                && p.extension().is_some_and(|e| e == "parquet")
+        })
+        .collect();
+    v.sort();
+    Ok(v)
+}
+
+/// Concatenates the members' tables into `data/results/<name>/`.
+fn publish(p: &Pipeline, cache: &Cache, members: &[Member], scale_key: &str, ui: Ui) -> Result<()> {
+    use grancool_io::{Column, Table};
+    let out = p.data.join("results").join(&p.name);
+    let concat = |parts: Vec<Table>| -> Table {
+        let mut t = Table::new();
+        for part in parts {
+            if t.columns.is_empty() {
+                t.columns = part.columns;
+                t.meta.insert(
+                    "grancool.schema".into(),
+                    part.meta
+                        .get("grancool.schema")
+                        .cloned()
+                        .unwrap_or_default(),
+                );
+                continue;
+            }
+            for ((_, a), (_, b)) in t.columns.iter_mut().zip(part.columns) {
+                match (a, b) {
+                    (Column::F64(a), Column::F64(b)) => a.extend(b),
+                    (Column::U32(a), Column::U32(b)) => a.extend(b),
+                    (Column::U64(a), Column::U64(b)) => a.extend(b),
+                    (Column::I64(a), Column::I64(b)) => a.extend(b),
+                    (Column::Str(a), Column::Str(b)) => a.extend(b),
+                    _ => {}
+                }
+            }
+        }
+        t
+    };
+    for name in ["lengths", "correlation", "structure"] {
+        let parts = members
+            .iter()
+            .map(|m| {
+                Table::read(
+                    &cache
+                        .dir("correlate", &m.keys["correlate"])
+                        .join(format!("{name}.parquet")),
+                )
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        concat(parts).write(&out.join(format!("{name}.parquet")))?;
+    }
+    let mut parts = Vec::new();
+    for m in members {
+        let mut t = Table::read(&cache.dir("md", &m.keys["md"]).join("thermo.parquet"))?;
+        let n = t.n_rows();
+        t.columns
+            .insert(0, ("seed".into(), Column::U64(vec![m.seed; n])));
+        t.columns
+            .insert(0, ("mu".into(), Column::F64(vec![m.mu; n])));
+        parts.push(t);
+    }
+    concat(parts).write(&out.join("thermo.parquet"))?;
+    let scaling = Table::read(&cache.dir("scale", scale_key).join("scaling.parquet"))?;
+    scaling.write(&out.join("scaling.parquet"))?;
+    let rows = read_rows(&scaling)?;
+    if !ui.quiet {
+        print!("{}", cmd_scale::summary(&rows));
+    }
+    ui.say(format!("results in {}", out.display()));
+    Ok(())
+}
+
+fn read_rows(t: &grancool_io::Table) -> Result<Vec<cmd_scale::Row>> {
+    let (q, mu, v, e, lo, hi, me, no, nr) = (
+        t.str("quantity")?,
+        t.f64("mu")?,
+        t.f64("value")?,
+        t.f64("error")?,
+        t.f64("window_lo")?,
+        t.f64("window_hi")?,
+        t.str("method")?,
+        t.str("note")?,
+        t.u64("n_runs")?,
+    );
+    Ok((0..t.n_rows())
+        .map(|k| cmd_scale::Row {
+            quantity: q[k].clone(),
+            mu: mu[k],
+            value: v[k],
+            error: e[k],
+            window: (lo[k], hi[k]),
+            method: me[k].clone(),
+            note: no[k].clone(),
+            n_runs: nr[k] as usize,
+        })
+        .collect())
+}
+
+/// Every stage of every member: fresh, corrupt or missing.
+pub fn status(path: &Path) -> Result<Vec<String>> {
+    let p = load(path)?;
+    let cache = Cache::new(&p.data);
+    let members = members(&p)?;
+    let mut lines = Vec::new();
+    for m in &members {
+        for stage in &STAGES[..4] {
+            let key = &m.keys[stage];
+            let s = match cache.check(stage, key) {
+                Entry::Fresh => "fresh".to_string(),
+                Entry::Missing => {
+                    let partial = cache.dir(stage, key).with_extension("partial");
+                    let other = fs::read_dir(cache.root.join(stage))
+                        .map(|d| d.count())
+                        .unwrap_or(0);
+                    if partial.exists() {
+                        "missing (partial work present: will resume)".into()
+                    } else if other > 0 {
+                        "missing (stale: the cache holds this stage for other parameters or inputs)"
+                            .into()
+                    } else {
+                        "missing".into()
+                    }
+                }
+                Entry::Corrupt(why) => format!("stale ({why})"),
+            };
+            lines.push(format!(
+                "{:<22} {:<10} {} [{}]",
+                m.label(),
+                stage,
+                s,
+                &key[..12]
+            ));
+        }
+    }
+    let key = scale_key(&p, &members);
+    let s = match cache.check("scale", &key) {
+        Entry::Fresh => "fresh".to_string(),
+        Entry::Missing => "missing".into(),
+        Entry::Corrupt(w) => format!("stale ({w})"),
+    };
+    lines.push(format!(
+        "{:<22} {:<10} {} [{}]",
+        "ensemble",
+        "scale",
+        s,
+        &key[..12]
+    ));
+    Ok(lines)
+}

@@ -1,0 +1,243 @@
+//! End-to-end tests of the pipeline runner on a tiny pipeline.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn grancool(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_grancool"))
+        .args(args)
+        .output()
+        .expect("run grancool")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// A tiny pipeline writing under `data`, with `extra` YAML appended.
+fn pipeline(dir: &Path, name: &str, t_end: f64, extra: &str) -> PathBuf {
+    let p = dir.join(format!("{name}.yaml"));
+    std::fs::write(
+        &p,
+        format!(
+            "name: {name}\ndata: {}\ninit:\n  n: 1200\nensemble:\n  mu: [0.2]\n  seeds: [1, 2]\n\
+             protocol:\n  t_relax: 0.5\n  t_end: {t_end}\n  thermo_every: 100\n  checkpoint_secs: 0.3\n\
+             analysis:\n  t_min: 0.3\n  haff_t_max: 1.0\n  n_boot: 100\n{extra}",
+            dir.join("data").display()
+        ),
+    )
+    .unwrap();
+    p
+}
+
+/// Compares result tables, naming the first table and column that differ.
+fn assert_same(a: &[grancool_io::Table], b: &[grancool_io::Table]) {
+    for (ta, tb) in a.iter().zip(b) {
+        for ((na, ca), (nb, cb)) in ta.columns.iter().zip(&tb.columns) {
+            assert_eq!(na, nb);
+            // Debug strings: NaN equals NaN, and floats print exactly.
+            assert!(
+                format!("{ca:?}") == format!("{cb:?}"),
+                "table {:?}, column {na} differs",
+                ta.meta.get("grancool.schema")
+            );
+        }
+        assert_eq!(ta.meta, tb.meta);
+    }
+}
+
+fn run(args: &[&str]) -> String {
+    let o = grancool(args);
+    assert!(o.status.success(), "{args:?}: {}", text(&o));
+    text(&o)
+}
+
+fn computed(out: &str) -> usize {
+    let line = out
+        .lines()
+        .find(|l| l.contains("stages computed"))
+        .expect("summary line");
+    line.split(": ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap()
+}
+
+fn results(dir: &Path, name: &str) -> Vec<grancool_io::Table> {
+    ["thermo", "lengths", "correlation", "structure", "scaling"]
+        .iter()
+        .map(|t| {
+            let mut t = grancool_io::Table::read(
+                &dir.join("data/results")
+                    .join(name)
+                    .join(format!("{t}.parquet")),
+            )
+            .unwrap();
+            t.source = None;
+            t
+        })
+        .collect()
+}
+
+#[test]
+fn cache_reuse_invalidation_stage_and_force() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "t1", 2.0, "");
+    let ps = p.to_str().unwrap();
+    let first = run(&["run", ps]);
+    assert_eq!(computed(&first), 9, "{first}");
+    let second = run(&["run", ps]);
+    assert_eq!(computed(&second), 0, "{second}");
+    assert!(run(&["status", ps]).lines().all(|l| l.contains("fresh")));
+    // A coarse-graining parameter: coarse, correlate and scale again; never init or md.
+    let p2 = pipeline(dir.path(), "t1", 2.0, "grid:\n  cell_side: 2.0\n");
+    let third = run(&["run", p2.to_str().unwrap()]);
+    assert_eq!(computed(&third), 5, "{third}");
+    assert!(
+        !third.contains("init of") && !third.contains("md of"),
+        "{third}"
+    );
+    // --stage reruns one stage from cached inputs; --force a stage and what follows.
+    let stage = run(&["run", ps, "--stage", "coarse"]);
+    assert_eq!(computed(&stage), 2);
+    assert!(stage.contains("coarse of") && !stage.contains("correlate of"));
+    let force = run(&["run", ps, "--force", "correlate"]);
+    assert_eq!(computed(&force), 3, "{force}");
+    assert!(!force.contains("md of"));
+    let o = grancool(&["run", ps, "--stage", "nonsense"]);
+    assert!(!o.status.success() && text(&o).contains("the stages are"));
+}
+
+#[test]
+fn stage_without_cached_inputs_says_what_to_run_first() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "t2", 1.0, "");
+    let o = grancool(&["run", p.to_str().unwrap(), "--stage", "md"]);
+    assert_eq!(o.status.code(), Some(2));
+    let t = text(&o);
+    assert!(
+        t.contains("stage init") && t.contains("run it first"),
+        "{t}"
+    );
+}
+
+#[test]
+fn corrupted_cache_entry_is_recomputed() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "t3", 1.0, "");
+    let ps = p.to_str().unwrap();
+    run(&["run", ps]);
+    let before = results(dir.path(), "t3");
+    // Flip a byte in one member's cached lengths table.
+    let corr = dir.path().join("data/cache/correlate");
+    let entry = std::fs::read_dir(&corr)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let f = entry.join("lengths.parquet");
+    let mut bytes = std::fs::read(&f).unwrap();
+    let k = bytes.len() / 2;
+    bytes[k] ^= 0xff;
+    std::fs::write(&f, bytes).unwrap();
+    assert!(run(&["status", ps]).contains("stale"));
+    let again = run(&["run", ps]);
+    assert!(again.contains("corrupt"), "{again}");
+    assert_eq!(computed(&again), 1);
+    assert_same(&results(dir.path(), "t3"), &before);
+}
+
+#[test]
+fn killed_md_resumes_to_the_same_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let pa = pipeline(&a, "t4", 8.0, "");
+    let pb = pipeline(&b, "t4", 8.0, "");
+    run(&["run", pa.to_str().unwrap()]);
+    let mut killed = false;
+    for wait in [1500u64, 2500] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_grancool"))
+            .args(["run", pb.to_str().unwrap()])
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(wait));
+        if child.try_wait().unwrap().is_none() {
+            child.kill().unwrap();
+            killed = true;
+        }
+        child.wait().unwrap();
+        // A killed run leaves its lock behind; the user removes it.
+        let _ = std::fs::remove_file(b.join("data/cache/t4.lock"));
+    }
+    assert!(killed, "never caught the run alive");
+    run(&["run", pb.to_str().unwrap()]);
+    assert_same(&results(&a, "t4"), &results(&b, "t4"));
+}
+
+#[test]
+fn bad_pipeline_files_get_clear_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        (
+            "name: x\ninit:\n  n: 10\n  nn: 3\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
+            &["bad.yaml", "line 4", "nn"][..],
+        ),
+        (
+            "name: x\ninit:\n  n: ten\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
+            &["bad.yaml", "line 3"][..],
+        ),
+        (
+            "name: x\ninit:\n  n: 10\nensemble:\n  mu: [-0.1]\n  seeds: [1]\n",
+            &["bad.yaml", "protocol.mu"][..],
+        ),
+        (
+            "name: x\ninit:\n  n: 10\n  density: 0.9\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
+            &["init.density", "freezing"][..],
+        ),
+        (
+            "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.1]\n  seeds: []\n",
+            &["ensemble.seeds"][..],
+        ),
+        (
+            "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.1]\n  seeds: [1]\nprotocol:\n  scheme: rk4\n",
+            &["protocol.scheme"][..],
+        ),
+        (
+            "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.1]\n  seeds: [1]\nprotocol:\n  dt: 0\n",
+            &["protocol.dt"][..],
+        ),
+    ];
+    for (yaml, needles) in cases {
+        let p = dir.path().join("bad.yaml");
+        std::fs::write(&p, yaml).unwrap();
+        let o = grancool(&["run", p.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{yaml}");
+        let t = text(&o);
+        assert!(!t.contains("panicked"), "{t}");
+        for n in needles {
+            assert!(t.contains(n), "{yaml:?}: {t:?} lacks {n:?}");
+        }
+    }
+}
+
+#[test]
+fn a_second_run_at_once_is_refused_by_the_lock() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "t5", 1.0, "");
+    std::fs::create_dir_all(dir.path().join("data/cache")).unwrap();
+    std::fs::write(dir.path().join("data/cache/t5.lock"), "pid 1\n").unwrap();
+    let o = grancool(&["run", p.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("holds the lock"), "{}", text(&o));
+}
