@@ -241,3 +241,82 @@ fn a_second_run_at_once_is_refused_by_the_lock() {
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).contains("holds the lock"), "{}", text(&o));
 }
+
+/// Width, height and the number of distinct pixel values of a PNG.
+fn png_info(path: &Path) -> (u32, u32, usize) {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let dec = png::Decoder::new(std::io::BufReader::new(file));
+    let mut reader = dec.read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let px = info.color_type.samples();
+    let mut seen = std::collections::HashSet::new();
+    for c in buf[..info.buffer_size()].chunks(px) {
+        seen.insert(c.to_vec());
+        if seen.len() > 50 {
+            break;
+        }
+    }
+    (info.width, info.height, seen.len())
+}
+
+#[test]
+fn report_draws_every_figure_and_quotes_the_scaling_table() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "t6", 3.0, "");
+    run(&["run", p.to_str().unwrap()]);
+    let rep = dir.path().join("data/results/t6/report");
+    for (f, w, h) in [
+        ("fig1_density.png", 1600, 430),
+        ("fig2_velocity.png", 800, 800),
+        ("fig3_growth.png", 900, 900),
+        ("fig4a_collapse_c.png", 900, 650),
+        ("fig4b_collapse_s.png", 900, 650),
+        ("cooling.png", 900, 650),
+        ("energy.png", 900, 650),
+        ("velocity_distribution.png", 900, 650),
+    ] {
+        let (pw, ph, colours) = png_info(&rep.join(f));
+        assert_eq!((pw, ph), (w, h), "{f}");
+        assert!(colours > 5, "{f} looks blank ({colours} colours)");
+    }
+    let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
+    let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
+    assert!(html.contains("<img src=\"fig3_growth.png\""));
+    let scaling =
+        grancool_io::Table::read(&dir.path().join("data/results/t6/scaling.parquet")).unwrap();
+    let (q, v) = (
+        scaling.str("quantity").unwrap(),
+        scaling.f64("value").unwrap(),
+    );
+    let alpha = v[q.iter().position(|x| x == "alpha").unwrap()];
+    assert!(
+        md.contains(&format!("| 0.2 | alpha | {alpha:.4} |")),
+        "{md}"
+    );
+    // The query command over the same tables.
+    let out = run(&[
+        "query",
+        p.to_str().unwrap(),
+        "SELECT quantity, value FROM scaling WHERE quantity = 'alpha'",
+    ]);
+    assert!(
+        out.contains("alpha") && out.contains(&format!("{alpha}")),
+        "{out}"
+    );
+    let csv = dir.path().join("q.csv");
+    run(&[
+        "query",
+        p.to_str().unwrap(),
+        "SELECT mu, t, l_v_mean, l_v_n FROM lengths_mean ORDER BY t",
+        "--out",
+        csv.to_str().unwrap(),
+    ]);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    assert!(
+        text.starts_with("mu,t,l_v_mean,l_v_n\n") && text.lines().count() > 5,
+        "{text}"
+    );
+    let o = grancool(&["query", p.to_str().unwrap(), "SELECT nope FROM scaling"]);
+    assert_eq!(o.status.code(), Some(2));
+}

@@ -33,9 +33,9 @@ pub struct ScaleArgs {
     #[arg(long)]
     pub t_max: Option<f64>,
     /// Porod window in k L_v.
-    #[arg(long, default_value_t = 4.0)]
+    #[arg(long, default_value_t = 2.5)]
     pub porod_min: f64,
-    #[arg(long, default_value_t = 12.0)]
+    #[arg(long, default_value_t = 10.0)]
     pub porod_max: f64,
     /// Haff-law fit window end.
     #[arg(long, default_value_t = 5.0)]
@@ -338,7 +338,8 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                     .filter(|&i| c.x[i] > 0.0 && c.y[i] > 0.0)
                     .collect();
                 for &i in &keep {
-                    if c.x[i] <= 0.5 * kmax {
+                    // Below 0.6 k_max: away from the grid scale.
+                    if c.x[i] <= 0.6 * kmax {
                         px.push(c.x[i] * l);
                         py.push(c.y[i] / l.powi(3));
                     }
@@ -357,7 +358,7 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                 f.slope,
                 f.slope_err,
                 pw,
-                "log-log fit of S L_v^-3 against k L_v (window in k L_v, k <= k_max/2); generalized Porod: -6",
+                "log-log fit of S L_v^-3 against k L_v (window in k L_v, k <= 0.6 k_max); generalized Porod: -6",
                 format!("{} points", f.n),
             )),
             Err(e) => rows.push(row("porod_exponent", f64::NAN, f64::NAN, pw, "not computed", e.to_string())),

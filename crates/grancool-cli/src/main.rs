@@ -11,6 +11,7 @@ mod cmd_coarse;
 mod cmd_correlate;
 mod cmd_init;
 mod cmd_md;
+mod cmd_report;
 mod cmd_scale;
 mod paramfile;
 mod pipeline;
@@ -62,6 +63,17 @@ enum Command {
     },
     /// Show every stage of every member of a pipeline as fresh, stale or missing.
     Status { pipeline: std::path::PathBuf },
+    /// Draw the figures and write report.md and index.html from a pipeline's results.
+    Report { pipeline: std::path::PathBuf },
+    /// A polars SQL query over a pipeline's result tables (thermo, lengths,
+    /// correlation, structure, scaling, lengths_mean, correlation_mean, structure_mean).
+    Query {
+        pipeline: std::path::PathBuf,
+        sql: String,
+        /// Write the result to a .csv or .parquet file instead of printing it.
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+    },
 }
 
 /// How a command talks to the user.
@@ -77,6 +89,38 @@ impl Ui {
             println!("{}", msg.as_ref());
         }
     }
+}
+
+fn query(
+    yaml: &std::path::Path,
+    sql: &str,
+    out: Option<&std::path::Path>,
+    ui: Ui,
+) -> anyhow::Result<()> {
+    let p = pipeline::load(yaml)?;
+    let frames = pipeline::result_frames(&p)?;
+    let named: Vec<(&str, _)> = frames
+        .iter()
+        .map(|(n, f)| (n.as_str(), f.clone()))
+        .collect();
+    let df = grancool_ensemble::query(&named, sql).map_err(|e| anyhow::anyhow!("query: {e}"))?;
+    match out {
+        None => print!("{}", grancool_ensemble::render(&df, false)),
+        Some(path) if path.extension().is_some_and(|e| e == "csv") => {
+            let text = grancool_ensemble::render(&df, true);
+            grancool_io::atomic_write(path, |mut w| {
+                std::io::Write::write_all(&mut w, text.as_bytes()).map_err(|e| e.to_string())
+            })?;
+            ui.say(format!("wrote {} ({} rows)", path.display(), df.height()));
+        }
+        Some(path) => {
+            let t =
+                grancool_ensemble::from_frame(&df).map_err(|e| anyhow::anyhow!("query: {e}"))?;
+            t.write(path)?;
+            ui.say(format!("wrote {} ({} rows)", path.display(), df.height()));
+        }
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {
@@ -107,6 +151,8 @@ fn main() -> ExitCode {
                 },
             )
         }
+        Command::Report { pipeline } => cmd_report::run(&pipeline, ui),
+        Command::Query { pipeline, sql, out } => query(&pipeline, &sql, out.as_deref(), ui),
         Command::Status { pipeline } => pipeline::status(&pipeline).map(|lines| {
             for l in lines {
                 println!("{l}");

@@ -18,6 +18,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, anyhow, bail};
 use grancool_core::{Model, VERSION};
 use grancool_init::InitParams;
+use grancool_io::{Column, Table};
 use grancool_md::{MdParams, Protocol, Scheme};
 use serde::Deserialize;
 use sha2::{Digest, Sha256};
@@ -175,8 +176,8 @@ impl Default for AnalysisCfg {
         Self {
             t_min: 1.0,
             t_max: None,
-            porod_min: 4.0,
-            porod_max: 12.0,
+            porod_min: 2.5,
+            porod_max: 10.0,
             haff_t_max: 5.0,
             n_boot: 1000,
         }
@@ -417,6 +418,15 @@ impl Cache {
     }
 }
 
+/// Wall seconds the stage in `dir` took (from its manifest; the last
+/// attempt only, for a resumed MD).
+pub fn stage_seconds(dir: &Path) -> Option<f64> {
+    fs::read_to_string(dir.join("manifest.txt"))
+        .ok()?
+        .lines()
+        .find_map(|l| l.strip_prefix("seconds ")?.parse().ok())
+}
+
 /// An exclusive lock on a pipeline's cache, released on drop.
 pub struct Lock(PathBuf);
 
@@ -593,11 +603,12 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
             computed += 1;
         }
         publish(&p, &cache, &members, &key, ui)?;
+        crate::cmd_report::report(&p, path, ui)?;
     }
     Ok((computed, cached))
 }
 
-fn sorted_files(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
+pub fn sorted_files(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
     let mut v: Vec<PathBuf> = fs::read_dir(dir)
         .with_context(|| format!("{}: cannot list", dir.display()))?
         .filter_map(|e| e.ok())
@@ -614,7 +625,6 @@ fn sorted_files(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
 
 /// Concatenates the members' tables into `data/results/<name>/`.
 fn publish(p: &Pipeline, cache: &Cache, members: &[Member], scale_key: &str, ui: Ui) -> Result<()> {
-    use grancool_io::{Column, Table};
     let out = p.data.join("results").join(&p.name);
     let concat = |parts: Vec<Table>| -> Table {
         let mut t = Table::new();
@@ -667,6 +677,36 @@ fn publish(p: &Pipeline, cache: &Cache, members: &[Member], scale_key: &str, ui:
         parts.push(t);
     }
     concat(parts).write(&out.join("thermo.parquet"))?;
+    // Means and errors across runs, by polars.
+    let frame = |n: &str| -> Result<_> {
+        let t = Table::read(&out.join(format!("{n}.parquet")))?;
+        grancool_ensemble::to_frame(&t).map_err(|e| anyhow!("{n}: {e}"))
+    };
+    let write = |df: polars::prelude::PolarsResult<polars::prelude::DataFrame>,
+                 n: &str,
+                 schema: &str|
+     -> Result<()> {
+        let mut t = grancool_ensemble::from_frame(&df.map_err(|e| anyhow!("{n}: {e}"))?)
+            .map_err(|e| anyhow!("{n}: {e}"))?;
+        t.set_meta("grancool.schema", schema);
+        t.write(&out.join(format!("{n}.parquet")))?;
+        Ok(())
+    };
+    write(
+        grancool_ensemble::aggregate_lengths(&frame("lengths")?),
+        "lengths_mean",
+        "lengths_mean/1",
+    )?;
+    write(
+        grancool_ensemble::aggregate_curves(&frame("correlation")?, "r", "c"),
+        "correlation_mean",
+        "corr_mean/1",
+    )?;
+    write(
+        grancool_ensemble::aggregate_curves(&frame("structure")?, "k", "s"),
+        "structure_mean",
+        "struct_mean/1",
+    )?;
     let scaling = Table::read(&cache.dir("scale", scale_key).join("scaling.parquet"))?;
     scaling.write(&out.join("scaling.parquet"))?;
     let rows = read_rows(&scaling)?;
@@ -677,7 +717,37 @@ fn publish(p: &Pipeline, cache: &Cache, members: &[Member], scale_key: &str, ui:
     Ok(())
 }
 
-fn read_rows(t: &grancool_io::Table) -> Result<Vec<cmd_scale::Row>> {
+/// The result tables of a pipeline as named polars frames, for `query`.
+pub fn result_frames(p: &Pipeline) -> Result<Vec<(String, polars::prelude::DataFrame)>> {
+    let dir = p.data.join("results").join(&p.name);
+    let mut out = Vec::new();
+    for n in [
+        "thermo",
+        "lengths",
+        "correlation",
+        "structure",
+        "scaling",
+        "lengths_mean",
+        "correlation_mean",
+        "structure_mean",
+    ] {
+        let path = dir.join(format!("{n}.parquet"));
+        if !path.exists() {
+            bail!(
+                "{}: missing; run the pipeline first (grancool run PIPELINE.yaml)",
+                path.display()
+            );
+        }
+        let t = Table::read(&path)?;
+        out.push((
+            n.to_string(),
+            grancool_ensemble::to_frame(&t).map_err(|e| anyhow!("{}: {e}", path.display()))?,
+        ));
+    }
+    Ok(out)
+}
+
+pub fn read_rows(t: &grancool_io::Table) -> Result<Vec<cmd_scale::Row>> {
     let (q, mu, v, e, lo, hi, me, no, nr) = (
         t.str("quantity")?,
         t.f64("mu")?,

@@ -1,0 +1,557 @@
+//! `grancool report PIPELINE.yaml`: figures (PNG), `report.md` and
+//! `index.html` under `<data>/results/<name>/report/`, from the results
+//! tables and the cached snapshots and grids of the first member.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use grancool_io::Table;
+use grancool_report::{
+    Cell, Chart, PowerLine, Series, chart, chart_pair, density_slices, velocity_field,
+};
+
+use crate::Ui;
+use crate::pipeline::{self, Pipeline};
+
+struct Fig {
+    file: &'static str,
+    caption: String,
+}
+
+fn by_mu(t: &Table) -> Result<Vec<f64>> {
+    let mut mus: Vec<f64> = t.f64("mu")?.to_vec();
+    mus.sort_by(f64::total_cmp);
+    mus.dedup();
+    Ok(mus)
+}
+
+fn headline(rows: &[crate::cmd_scale::Row], q: &str, mu: f64) -> Option<(f64, f64, String)> {
+    rows.iter()
+        .find(|r| r.quantity == q && r.mu == mu)
+        .map(|r| {
+            (
+                r.value,
+                r.error,
+                if r.value.is_nan() {
+                    r.note.clone()
+                } else {
+                    r.method.clone()
+                },
+            )
+        })
+}
+
+/// Draws every figure and writes the report; returns the report folder.
+pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
+    let res = p.data.join("results").join(&p.name);
+    let out = res.join("report");
+    std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
+    let read = |n: &str| Table::read(&res.join(format!("{n}.parquet")));
+    let lengths = read("lengths_mean")?;
+    let corr = read("correlation_mean")?;
+    let strc = read("structure_mean")?;
+    let thermo = read("thermo")?;
+    let scaling = read("scaling")?;
+    let rows = pipeline::read_rows(&scaling)?;
+    let mut figs: Vec<Fig> = Vec::new();
+    let mus = by_mu(&lengths)?;
+
+    // Fig. 3: L_v(t) with the fit and t^(1/3), local exponent below.
+    let (lt, lmu, lm, le) = (
+        lengths.f64("t")?,
+        lengths.f64("mu")?,
+        lengths.f64("l_v_mean")?,
+        lengths.f64("l_v_err")?,
+    );
+    let mut growth = Vec::new();
+    let mut lines = Vec::new();
+    let mut local = Vec::new();
+    for &mu in &mus {
+        let idx: Vec<usize> = (0..lt.len())
+            .filter(|&k| lmu[k] == mu && lt[k] > 0.0)
+            .collect();
+        growth.push(Series {
+            label: format!("mu = {mu}"),
+            points: idx.iter().map(|&k| (lt[k], lm[k])).collect(),
+            errors: idx.iter().map(|&k| le[k]).collect(),
+        });
+        local.push(Series {
+            label: format!("mu = {mu}"),
+            points: rows
+                .iter()
+                .filter(|r| r.quantity == "local_alpha" && r.mu == mu)
+                .map(|r| (r.window.0, r.value))
+                .collect(),
+            errors: vec![],
+        });
+        if let Some((alpha, err, _)) = headline(&rows, "alpha", mu).filter(|h| h.0.is_finite()) {
+            let w = rows
+                .iter()
+                .find(|r| r.quantity == "alpha" && r.mu == mu)
+                .map(|r| r.window)
+                .unwrap_or((0.0, f64::INFINITY));
+            let inw: Vec<usize> = idx
+                .iter()
+                .copied()
+                .filter(|&k| lt[k] >= w.0 && lt[k] <= w.1 && lm[k] > 0.0)
+                .collect();
+            let a = (inw
+                .iter()
+                .map(|&k| lm[k].ln() - alpha * lt[k].ln())
+                .sum::<f64>()
+                / inw.len().max(1) as f64)
+                .exp();
+            lines.push(PowerLine {
+                label: format!("fit mu={mu}: alpha = {alpha:.3} +- {err:.3}"),
+                prefactor: a,
+                exponent: alpha,
+            });
+        }
+    }
+    if let Some(last) = growth.first().and_then(|s| s.points.last()) {
+        lines.push(PowerLine {
+            label: "t^(1/3)".into(),
+            prefactor: last.1 / last.0.powf(1.0 / 3.0),
+            exponent: 1.0 / 3.0,
+        });
+    }
+    chart_pair(
+        &out.join("fig3_growth.png"),
+        &Chart {
+            title: "L_v(t), ensemble mean",
+            x_label: "t",
+            y_label: "L_v / R1",
+            log_x: true,
+            log_y: true,
+            series: &growth,
+            lines: &lines,
+            join: false,
+        },
+        &Chart {
+            title: "local exponent d ln L_v / d ln t",
+            x_label: "t",
+            y_label: "exponent",
+            log_x: true,
+            log_y: false,
+            series: &local,
+            lines: &[],
+            join: true,
+        },
+    )?;
+    figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) on log-log axes, ensemble mean with standard errors, the fitted power law and t^(1/3); below, the local exponent.".into() });
+
+    // Fig. 4: collapse of C and S at several times for the first mu.
+    let mu0 = mus.first().copied().unwrap_or(f64::NAN);
+    let lmap: Vec<(f64, f64)> = (0..lt.len())
+        .filter(|&k| lmu[k] == mu0 && lt[k] > 0.0 && lm[k].is_finite())
+        .map(|k| (lt[k], lm[k]))
+        .collect();
+    let pick: Vec<(f64, f64)> = {
+        let n = lmap.len();
+        let want = 5.min(n);
+        (0..want)
+            .map(|i| {
+                lmap[if want > 1 {
+                    (n - 1) - (want - 1 - i) * ((n - 1) / (want - 1).max(1)).max(1)
+                } else {
+                    n - 1
+                }
+                .min(n - 1)]
+            })
+            .collect()
+    };
+    let curves = |t: &Table,
+                  x: &str,
+                  y: &str,
+                  scale: &dyn Fn(f64, f64, f64) -> (f64, f64)|
+     -> Result<Vec<Series>> {
+        let (f, tt, mm, xx, yy) = (
+            t.str("field")?,
+            t.f64("t")?,
+            t.f64("mu")?,
+            t.f64(x)?,
+            t.f64(&format!("{y}_mean"))?,
+        );
+        Ok(pick
+            .iter()
+            .map(|&(ti, li)| Series {
+                label: format!("t = {ti:.3}"),
+                points: (0..t.n_rows())
+                    .filter(|&k| f[k] == "velocity" && tt[k] == ti && mm[k] == mu0)
+                    .map(|k| scale(xx[k], yy[k], li))
+                    .collect(),
+                errors: vec![],
+            })
+            .collect())
+    };
+    let cs = curves(&corr, "r", "c", &|r, c, l| (r / l, c))?;
+    chart(
+        &out.join("fig4a_collapse_c.png"),
+        &Chart {
+            title: &format!("C(r, t) against r / L_v (mu = {mu0})"),
+            x_label: "r / L_v",
+            y_label: "C",
+            log_x: false,
+            log_y: false,
+            series: &cs,
+            lines: &[],
+            join: true,
+        },
+    )?;
+    let ss: Vec<Series> = curves(&strc, "k", "s", &|k, s, l| (k * l, s / l.powi(3)))?;
+    let anchor = ss
+        .last()
+        .and_then(|s| s.points.iter().rfind(|p| p.0 > 0.0 && p.1 > 0.0).copied());
+    let porod: Vec<PowerLine> = anchor
+        .map(|(x, y)| {
+            vec![PowerLine {
+                label: "k^-6".into(),
+                prefactor: y * x.powi(6),
+                exponent: -6.0,
+            }]
+        })
+        .unwrap_or_default();
+    chart(
+        &out.join("fig4b_collapse_s.png"),
+        &Chart {
+            title: &format!("S(k, t) L_v^-3 against k L_v (mu = {mu0})"),
+            x_label: "k L_v",
+            y_label: "S / L_v^3",
+            log_x: true,
+            log_y: true,
+            series: &ss,
+            lines: &porod,
+            join: true,
+        },
+    )?;
+    figs.push(Fig {
+        file: "fig4a_collapse_c.png",
+        caption: "Fig. 4(a): the velocity correlation C against r / L_v at several times.".into(),
+    });
+    figs.push(Fig { file: "fig4b_collapse_s.png", caption: "Fig. 4(b): S L_v^-3 against k L_v on log-log axes with the k^-6 (generalized Porod) line.".into() });
+
+    // Cooling: T(t) per member with the Haff fit; energy-balance residual.
+    let (tt, tmu, tseed, temp, res, ek) = (
+        thermo.f64("t")?,
+        thermo.f64("mu")?,
+        thermo.u64("seed")?,
+        thermo.f64("temperature")?,
+        thermo.f64("residual")?,
+        thermo.f64("e_kin")?,
+    );
+    let mut members: Vec<(f64, u64)> = (0..tt.len()).map(|k| (tmu[k], tseed[k])).collect();
+    members.dedup();
+    let mut tser = Vec::new();
+    let mut rser = Vec::new();
+    for &(mu, seed) in &members {
+        let idx: Vec<usize> = (0..tt.len())
+            .filter(|&k| tmu[k] == mu && tseed[k] == seed)
+            .collect();
+        let e0 = idx.first().map_or(1.0, |&k| ek[k]);
+        tser.push(Series {
+            label: format!("mu={mu} seed={seed}"),
+            points: idx
+                .iter()
+                .filter(|&&k| tt[k] > 0.0)
+                .map(|&k| (tt[k], temp[k]))
+                .step_by(5)
+                .collect(),
+            errors: vec![],
+        });
+        rser.push(Series {
+            label: format!("mu={mu} seed={seed}"),
+            points: idx
+                .iter()
+                .map(|&k| (tt[k], res[k] / e0))
+                .step_by(5)
+                .collect(),
+            errors: vec![],
+        });
+    }
+    for &mu in &mus {
+        if let (Some((tau, _, _)), Some((t0, _, _))) = (
+            headline(&rows, "haff_tau", mu),
+            headline(&rows, "haff_t0", mu),
+        ) && tau.is_finite()
+        {
+            let pts: Vec<(f64, f64)> = (0..60)
+                .map(|i| 10f64.powf(-2.0 + 5.0 * i as f64 / 59.0))
+                .map(|t| (t, t0 / (1.0 + t / tau).powi(2)))
+                .collect();
+            tser.push(Series {
+                label: format!("Haff fit mu={mu}: tau = {tau:.3}"),
+                points: pts,
+                errors: vec![],
+            });
+        }
+    }
+    chart(
+        &out.join("cooling.png"),
+        &Chart {
+            title: "T(t) and the Haff law T0 / (1 + t/tau)^2",
+            x_label: "t",
+            y_label: "T",
+            log_x: true,
+            log_y: true,
+            series: &tser,
+            lines: &[],
+            join: true,
+        },
+    )?;
+    chart(
+        &out.join("energy.png"),
+        &Chart {
+            title: "energy balance (E_kin + E_pot + W - E0) / E0",
+            x_label: "t",
+            y_label: "relative residual",
+            log_x: false,
+            log_y: false,
+            series: &rser,
+            lines: &[],
+            join: true,
+        },
+    )?;
+    figs.push(Fig { file: "cooling.png", caption: "Granular temperature per run (log-log) with the Haff-law fit over the homogeneous stage.".into() });
+    figs.push(Fig {
+        file: "energy.png",
+        caption:
+            "Energy-balance residual per run, relative to E0 (t < 0 is the elastic relaxation)."
+                .into(),
+    });
+
+    // Snapshots and grids of the first member.
+    let members_k = pipeline::members(p)?;
+    let cache = pipeline::Cache::new(&p.data);
+    let first = &members_k[0];
+    let md_dir = cache.dir("md", &first.keys["md"]);
+    let snaps = pipeline::sorted_files(&md_dir, "snap_")?;
+    let mut chosen: Vec<PathBuf> = Vec::new();
+    if !snaps.is_empty() {
+        let n = snaps.len();
+        for f in [0.0, 0.5, 0.8, 1.0] {
+            let k = ((n - 1) as f64 * f).round() as usize;
+            if !chosen.contains(&snaps[k]) {
+                chosen.push(snaps[k].clone());
+            }
+        }
+    }
+    let mut panels = Vec::new();
+    let mut dist = Vec::new();
+    let mut l_box = 1.0;
+    for (k, s) in chosen.iter().enumerate() {
+        let (parts, meta) = grancool_io::read_snapshot(s)?;
+        l_box = meta.simbox.l;
+        let (z0, z1) = (0.3413 * l_box, 0.3543 * l_box);
+        panels.push((
+            format!("t = {:.2}", meta.t),
+            (0..parts.len())
+                .filter(|&i| parts.z[i] > z0 && parts.z[i] < z1)
+                .map(|i| (parts.x[i], parts.y[i]))
+                .collect(),
+        ));
+        if k == 0 || k + 1 == chosen.len() {
+            let t = parts.temperature(meta.model.mass);
+            let sd = t.sqrt();
+            let bins = 40;
+            let mut h = vec![0.0; bins];
+            let total = 3 * parts.len();
+            for c in [&parts.vx, &parts.vy, &parts.vz] {
+                for v in c.iter() {
+                    let z = v / sd;
+                    let b = ((z + 5.0) / 10.0 * bins as f64).floor();
+                    if b >= 0.0 && (b as usize) < bins {
+                        h[b as usize] += 1.0;
+                    }
+                }
+            }
+            let w = 10.0 / bins as f64;
+            dist.push(Series {
+                label: format!("t = {:.2} (T = {t:.2e})", meta.t),
+                points: (0..bins)
+                    .map(|b| (-5.0 + (b as f64 + 0.5) * w, h[b] / (total as f64 * w)))
+                    .collect(),
+                errors: vec![],
+            });
+        }
+    }
+    let gauss: Vec<(f64, f64)> = (0..101)
+        .map(|i| -5.0 + 0.1 * i as f64)
+        .map(|z| (z, (-z * z / 2.0).exp() / (std::f64::consts::TAU).sqrt()))
+        .collect();
+    dist.push(Series {
+        label: "Maxwell-Boltzmann".into(),
+        points: gauss,
+        errors: vec![],
+    });
+    chart(
+        &out.join("velocity_distribution.png"),
+        &Chart {
+            title: "velocity components v_k / sqrt(T)",
+            x_label: "v / sqrt(T)",
+            y_label: "probability density",
+            log_x: false,
+            log_y: true,
+            series: &dist,
+            lines: &[],
+            join: true,
+        },
+    )?;
+    figs.push(Fig { file: "velocity_distribution.png", caption: "Distribution of the velocity components at t = 0 and at the last snapshot (first member), against the Maxwell-Boltzmann Gaussian.".into() });
+    density_slices(&out.join("fig1_density.png"), l_box, &panels)?;
+    figs.insert(0, Fig { file: "fig1_density.png", caption: format!("Fig. 1: particle centres with z in ({:.2}, {:.2}) (the paper's slab as a fraction of L) at several times, first member.", 0.3413 * l_box, 0.3543 * l_box) });
+    let grids = pipeline::sorted_files(&cache.dir("coarse", &first.keys["coarse"]), "grid_")?;
+    if let Some(g) = grids.last() {
+        let gf = crate::cmd_coarse::read_grid(g)?;
+        let f = &gf.field;
+        let kz = f.m / 2;
+        let cells: Vec<Cell> = (0..f.m)
+            .flat_map(|ix| (0..f.m).map(move |iy| (ix, iy)))
+            .map(|(ix, iy)| {
+                let u = [
+                    f.u[(0, ix, iy, kz)],
+                    f.u[(1, ix, iy, kz)],
+                    f.u[(2, ix, iy, kz)],
+                ];
+                Cell {
+                    ix,
+                    iy,
+                    ux: u[0],
+                    uy: u[1],
+                    speed: (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt(),
+                    empty: f.count[(ix, iy, kz)] == 0,
+                }
+            })
+            .collect();
+        let shown = (f.m * 3 / 4).max(1);
+        velocity_field(
+            &out.join("fig2_velocity.png"),
+            &format!(
+                "coarse-grained velocity, layer z = {kz}, t = {:.2} ({shown}² of {}²)",
+                gf.t, f.m
+            ),
+            &cells,
+            shown,
+        )?;
+        figs.insert(1, Fig { file: "fig2_velocity.png", caption: "Fig. 2: direction of the mean velocity of each cell of one layer (arrows), its magnitude as grey (darker is slower), voids blank.".into() });
+    }
+
+    // report.md and index.html.
+    let mut md = String::new();
+    writeln!(md, "# grancool report: {}\n", p.name)?;
+    writeln!(
+        md,
+        "Pipeline file `{}`:\n\n```yaml\n{}```\n",
+        yaml.display(),
+        std::fs::read_to_string(yaml).unwrap_or_default()
+    )?;
+    writeln!(md, "## What was run\n")?;
+    writeln!(md, "| member | stage | seconds |\n|---|---|---|")?;
+    for m in &members_k {
+        for s in &pipeline::STAGES[..4] {
+            let secs = pipeline::stage_seconds(&cache.dir(s, &m.keys[s]))
+                .map_or("?".into(), |v| format!("{v:.1}"));
+            writeln!(md, "| {} | {s} | {secs} |", m.label())?;
+        }
+    }
+    writeln!(md, "\n## Headline numbers\n")?;
+    writeln!(
+        md,
+        "| mu | quantity | value | error | paper / ideal | method |\n|---|---|---|---|---|---|"
+    )?;
+    let mut warnings = Vec::new();
+    for &mu in &mus {
+        for (q, refv) in [
+            ("alpha", "1/3"),
+            ("alpha_collapse", "1/3"),
+            ("porod_exponent", "-6"),
+            ("collapse_c", "about 1"),
+            ("collapse_s", "about 1"),
+            ("haff_tau", "-"),
+            ("haff_t_leave", "-"),
+        ] {
+            if let Some((v, e, m)) = headline(&rows, q, mu) {
+                let fmt = |x: f64| {
+                    if x.is_finite() {
+                        format!("{x:.4}")
+                    } else {
+                        "-".into()
+                    }
+                };
+                writeln!(
+                    md,
+                    "| {mu} | {q} | {} | {} | {refv} | {m} |",
+                    fmt(v),
+                    fmt(e)
+                )?;
+                if v.is_nan() && q != "haff_t_leave" {
+                    warnings.push(format!("mu = {mu}: {q} not computed: {m}"));
+                }
+            }
+        }
+        let ls: Vec<f64> = (0..lt.len())
+            .filter(|&k| lmu[k] == mu && lt[k] > 0.0 && lm[k].is_finite())
+            .map(|k| lm[k])
+            .collect();
+        if let (Some(a), Some(b)) = (ls.first(), ls.last()) {
+            if b / a < 3.0 {
+                warnings.push(format!(
+                    "mu = {mu}: L_v grew only {:.1}-fold; too short a run to pin an exponent",
+                    b / a
+                ));
+            }
+            if *b > l_box / 4.0 {
+                warnings.push(format!("mu = {mu}: L_v = {b:.2} exceeds L/4 = {:.2}: the box limits the late-time growth", l_box / 4.0));
+            }
+        }
+        let nr = rows.iter().find(|r| r.mu == mu).map_or(0, |r| r.n_runs);
+        if nr < 5 {
+            warnings.push(format!("mu = {mu}: {nr} runs; error bars from so few runs are rough and collapse measures use their spread"));
+        }
+    }
+    writeln!(md, "\n## Notes\n")?;
+    if warnings.is_empty() {
+        writeln!(md, "None.")?;
+    }
+    for w in &warnings {
+        writeln!(md, "- {w}")?;
+    }
+    writeln!(md, "\n## Figures\n")?;
+    for f in &figs {
+        writeln!(md, "![{}]({})\n\n{}\n", f.file, f.file, f.caption)?;
+    }
+    grancool_io::atomic_write(&out.join("report.md"), |mut w| {
+        std::io::Write::write_all(&mut w, md.as_bytes()).map_err(|e| e.to_string())
+    })?;
+    let mut html = format!(
+        "<!doctype html><meta charset=utf-8><title>grancool report: {}</title><body style=\"font-family:sans-serif;max-width:960px;margin:auto\">\n<pre>{}</pre>\n",
+        p.name,
+        md.split("## Figures")
+            .next()
+            .unwrap_or("")
+            .replace('&', "&amp;")
+            .replace('<', "&lt;")
+    );
+    for f in &figs {
+        writeln!(
+            html,
+            "<figure><img src=\"{}\" style=\"max-width:100%\"><figcaption>{}</figcaption></figure>",
+            f.file, f.caption
+        )?;
+    }
+    html.push_str("</body>\n");
+    grancool_io::atomic_write(&out.join("index.html"), |mut w| {
+        std::io::Write::write_all(&mut w, html.as_bytes()).map_err(|e| e.to_string())
+    })?;
+    ui.say(format!(
+        "report: {} ({} figures)",
+        out.join("report.md").display(),
+        figs.len()
+    ));
+    Ok(out)
+}
+
+pub fn run(yaml: &Path, ui: Ui) -> Result<()> {
+    let p = pipeline::load(yaml)?;
+    report(&p, yaml, ui).map(|_| ())
+}

@@ -1,0 +1,234 @@
+//! # grancool-ensemble
+//!
+//! The ensemble edge of the pipeline (… → correlate → **aggregate** → scale →
+//! report): the only crate that uses polars, so that everything else builds
+//! and tests without it. Tables come in as [`grancool_io::Table`]s (read with
+//! arrow-rs) and go out the same way; polars does the group-bys and SQL.
+//!
+//! - [`aggregate_lengths`]: mean, standard deviation, standard error and count
+//!   of L_v and L_rho over runs, per (μ, t).
+//! - [`aggregate_curves`]: the same for C(r) or S(k), per (field, μ, t, r|k).
+//! - [`query`]: a polars SQL query over named tables.
+
+use grancool_io::{Column as TCol, Table};
+use polars::prelude::*;
+use polars::sql::SQLContext;
+
+/// A grancool table as a polars DataFrame (same column names and types).
+pub fn to_frame(t: &Table) -> PolarsResult<DataFrame> {
+    let cols: Vec<Column> = t
+        .columns
+        .iter()
+        .map(|(name, c)| {
+            let name: PlSmallStr = name.as_str().into();
+            match c {
+                TCol::F64(v) => Column::new(name, v),
+                TCol::U32(v) => Column::new(name, v),
+                TCol::U64(v) => Column::new(name, v),
+                TCol::I64(v) => Column::new(name, v),
+                TCol::Str(v) => Column::new(name, v),
+            }
+        })
+        .collect();
+    DataFrame::new_infer_height(cols)
+}
+
+/// A DataFrame back as a grancool table (f64, u32, u64, i64 and string
+/// columns; other types are cast to f64 or string).
+pub fn from_frame(df: &DataFrame) -> PolarsResult<Table> {
+    let mut t = Table::new();
+    for c in df.columns() {
+        let s = c.as_materialized_series();
+        let name = c.name().as_str();
+        let col = match s.dtype() {
+            DataType::UInt32 => TCol::U32(s.u32()?.into_no_null_iter().collect()),
+            DataType::UInt64 => TCol::U64(s.u64()?.into_no_null_iter().collect()),
+            DataType::Int64 => TCol::I64(s.i64()?.into_no_null_iter().collect()),
+            DataType::String => TCol::Str(
+                s.str()?
+                    .iter()
+                    .map(|v| v.unwrap_or("").to_string())
+                    .collect(),
+            ),
+            DataType::Float64 => {
+                TCol::F64(s.f64()?.iter().map(|v| v.unwrap_or(f64::NAN)).collect())
+            }
+            _ => {
+                let f = s.cast(&DataType::Float64)?;
+                TCol::F64(f.f64()?.iter().map(|v| v.unwrap_or(f64::NAN)).collect())
+            }
+        };
+        t.push(name, col);
+    }
+    Ok(t)
+}
+
+fn stats(name: &str) -> [Expr; 4] {
+    [
+        col(name).mean().alias(format!("{name}_mean")),
+        col(name).std(1).alias(format!("{name}_std")),
+        (col(name).std(1) / col(name).count().cast(DataType::Float64).sqrt())
+            .alias(format!("{name}_err")),
+        col(name)
+            .count()
+            .cast(DataType::UInt64)
+            .alias(format!("{name}_n")),
+    ]
+}
+
+/// Per (μ, t): statistics of `l_v` and `l_rho` over runs (NaN lengths, where
+/// C never fell to 0.5, are left out of the statistics).
+pub fn aggregate_lengths(lengths: &DataFrame) -> PolarsResult<DataFrame> {
+    let mut aggs: Vec<Expr> = Vec::new();
+    for n in ["l_v", "l_rho"] {
+        aggs.extend(stats(n));
+    }
+    lengths
+        .clone()
+        .lazy()
+        .with_columns([
+            col("l_v").fill_nan(lit(NULL)).alias("l_v"),
+            col("l_rho").fill_nan(lit(NULL)).alias("l_rho"),
+        ])
+        .group_by([col("mu"), col("t")])
+        .agg(aggs)
+        .sort(["mu", "t"], SortMultipleOptions::default())
+        .collect()
+}
+
+/// Per (field, μ, t, x): statistics of y over runs; x is `r` or `k`, y is
+/// `c` or `s`.
+pub fn aggregate_curves(curves: &DataFrame, x: &str, y: &str) -> PolarsResult<DataFrame> {
+    curves
+        .clone()
+        .lazy()
+        .group_by([col("field"), col("mu"), col("t"), col(x)])
+        .agg(stats(y))
+        .sort(["field", "mu", "t", x], SortMultipleOptions::default())
+        .collect()
+}
+
+/// Runs a polars SQL query over the named tables.
+pub fn query(tables: &[(&str, DataFrame)], sql: &str) -> PolarsResult<DataFrame> {
+    let mut ctx = SQLContext::new();
+    for (name, df) in tables {
+        ctx.register(name, df.clone().lazy());
+    }
+    ctx.execute(sql)?.collect()
+}
+
+/// A DataFrame as aligned text (or CSV with `csv`), every row.
+pub fn render(df: &DataFrame, csv: bool) -> String {
+    let names: Vec<String> = df
+        .get_column_names()
+        .iter()
+        .map(|n| n.to_string())
+        .collect();
+    let cells: Vec<Vec<String>> = (0..df.height())
+        .map(|r| {
+            df.columns()
+                .iter()
+                .map(|c| match c.get(r) {
+                    Ok(AnyValue::String(s)) => s.to_string(),
+                    Ok(AnyValue::StringOwned(s)) => s.to_string(),
+                    Ok(AnyValue::Null) => String::new(),
+                    Ok(AnyValue::Float64(v)) => format!("{v}"),
+                    Ok(v) => format!("{v}"),
+                    Err(_) => "?".into(),
+                })
+                .collect()
+        })
+        .collect();
+    if csv {
+        let mut out = names.join(",") + "\n";
+        for row in cells {
+            out.push_str(&row.join(","));
+            out.push('\n');
+        }
+        return out;
+    }
+    let width: Vec<usize> = (0..names.len())
+        .map(|k| {
+            cells
+                .iter()
+                .map(|r| r[k].len())
+                .chain([names[k].len()])
+                .max()
+                .unwrap_or(0)
+        })
+        .collect();
+    let line = |row: &[String]| -> String {
+        row.iter()
+            .zip(&width)
+            .map(|(c, w)| format!("{c:>w$}"))
+            .collect::<Vec<_>>()
+            .join("  ")
+            + "\n"
+    };
+    let mut out = line(&names);
+    for row in &cells {
+        out.push_str(&line(row));
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lengths() -> Table {
+        // Two runs at two times; run 2 has no length at t = 1.
+        Table::new()
+            .with("t", TCol::F64(vec![1.0, 2.0, 1.0, 2.0]))
+            .with("mu", TCol::F64(vec![0.1; 4]))
+            .with("seed", TCol::U64(vec![1, 1, 2, 2]))
+            .with("l_v", TCol::F64(vec![1.0, 2.0, f64::NAN, 4.0]))
+            .with("l_rho", TCol::F64(vec![1.0, 1.0, 3.0, 1.0]))
+    }
+
+    #[test]
+    fn lengths_aggregate_by_hand() {
+        let df = aggregate_lengths(&to_frame(&lengths()).unwrap()).unwrap();
+        let t = from_frame(&df).unwrap();
+        assert_eq!(t.f64("t").unwrap(), &[1.0, 2.0]);
+        assert_eq!(t.f64("l_v_mean").unwrap(), &[1.0, 3.0]);
+        assert_eq!(t.u64("l_v_n").unwrap(), &[1, 2]);
+        // std of (2, 4) with ddof 1 = sqrt 2; error sqrt 2 / sqrt 2 = 1.
+        assert!((t.f64("l_v_std").unwrap()[1] - 2f64.sqrt()).abs() < 1e-12);
+        assert!((t.f64("l_v_err").unwrap()[1] - 1.0).abs() < 1e-12);
+        assert_eq!(t.f64("l_rho_mean").unwrap(), &[2.0, 1.0]);
+    }
+
+    #[test]
+    fn sql_over_tables_and_round_trip() {
+        let df = to_frame(&lengths()).unwrap();
+        let out = query(
+            &[("lengths", df.clone())],
+            "SELECT seed, MAX(l_rho) AS m FROM lengths GROUP BY seed ORDER BY seed",
+        )
+        .unwrap();
+        let t = from_frame(&out).unwrap();
+        assert_eq!(t.u64("seed").unwrap(), &[1, 2]);
+        assert_eq!(t.f64("m").unwrap(), &[1.0, 3.0]);
+        let back = from_frame(&df).unwrap();
+        assert_eq!(back.u64("seed").unwrap(), lengths().u64("seed").unwrap());
+        let text = render(&out, true);
+        assert_eq!(text, "seed,m\n1,1\n2,3\n");
+        assert!(query(&[("lengths", df)], "SELECT nope FROM lengths").is_err());
+    }
+
+    #[test]
+    fn curves_aggregate() {
+        let t = Table::new()
+            .with("field", TCol::Str(vec!["velocity".into(); 4]))
+            .with("t", TCol::F64(vec![1.0; 4]))
+            .with("mu", TCol::F64(vec![0.1; 4]))
+            .with("seed", TCol::U64(vec![1, 1, 2, 2]))
+            .with("r", TCol::F64(vec![0.0, 1.0, 0.0, 1.0]))
+            .with("c", TCol::F64(vec![1.0, 0.5, 1.0, 0.7]));
+        let out = from_frame(&aggregate_curves(&to_frame(&t).unwrap(), "r", "c").unwrap()).unwrap();
+        assert_eq!(out.f64("r").unwrap(), &[0.0, 1.0]);
+        assert!((out.f64("c_mean").unwrap()[1] - 0.6).abs() < 1e-12);
+        assert_eq!(out.u64("c_n").unwrap(), &[2, 2]);
+    }
+}
