@@ -480,9 +480,10 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
                 };
                 writeln!(
                     md,
-                    "| {mu} | {q} | {} | {} | {refv} | {m} |",
+                    "| {mu} | {q} | {} | {} | {refv} | {} |",
                     fmt(v),
-                    fmt(e)
+                    fmt(e),
+                    m.replace('|', "\\|")
                 )?;
                 if v.is_nan() && q != "haff_t_leave" {
                     warnings.push(format!("mu = {mu}: {q} not computed: {m}"));
