@@ -35,16 +35,16 @@ fn d_sweeps() -> usize {
     2000
 }
 fn d_r1() -> f64 {
-    1.0
+    Model::default().r1
 }
 fn d_r2() -> f64 {
-    1.1
+    Model::default().r2
 }
 fn d_v0_shell() -> f64 {
-    10.0
+    Model::default().v0_shell
 }
 fn d_mass() -> f64 {
-    1.0
+    Model::default().mass
 }
 fn d_data() -> PathBuf {
     "data".into()
@@ -86,10 +86,10 @@ pub struct ModelCfg {
 impl Default for ModelCfg {
     fn default() -> Self {
         Self {
-            r1: 1.0,
-            r2: 1.1,
-            v0_shell: 10.0,
-            mass: 1.0,
+            r1: d_r1(),
+            r2: d_r2(),
+            v0_shell: d_v0_shell(),
+            mass: d_mass(),
         }
     }
 }
