@@ -33,14 +33,19 @@
 //! Verlet error alone.
 //!
 //! ## Neighbours
-//! A cell list (cells of side ≥ r2 + skin) feeds a half Verlet list (each pair
-//! once) rebuilt when some particle has moved more than skin / 2 since the
-//! last build. At every build the particles are re-sorted by cell, so that
-//! neighbours in space are neighbours in memory.
+//! A cell list (cells of side ≥ r2 + skin) feeds a full Verlet list (each
+//! pair from both sides) rebuilt when some particle has moved more than
+//! skin / 2 since the last build. Each particle gathers its own force and
+//! friction impulse from its list, so every pass runs in parallel with no
+//! scatter; a pair's two sides are computed from the same bits, so Newton's
+//! third law holds exactly. At every build the particles are re-sorted by
+//! cell, so that neighbours in space are neighbours in memory. Only
+//! particles with contacts are kicked and get friction: the cost of those
+//! passes falls as the gas cools, and list rebuilds grow rarer.
 //!
 //! ## Determinism
 //! Work is split into fixed chunks of particles whatever the thread count;
-//! contacts are gathered in chunk order and scattered sequentially, and sums
+//! each particle's sums run over its list in a fixed order, and global sums
 //! are taken chunk by chunk in a fixed order. Trajectories and thermo are
 //! bit-identical for any `RAYON_NUM_THREADS`, and a state restored with its
 //! reference positions ([`EngineState`]) continues bit-identically.
