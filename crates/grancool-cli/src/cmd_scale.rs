@@ -138,6 +138,39 @@ fn mean_curve(runs: &[&Run], t: f64, pick: fn(&Run) -> &Vec<(f64, f64, f64)>) ->
     Some(c)
 }
 
+/// The row of a collapse quality: its value, or why it was not computed
+/// (NaN quality: the errors needed 2 runs).
+fn collapse_row(
+    row: impl Fn(&str, f64, f64, (f64, f64), &str, String) -> Row,
+    quantity: &str,
+    method: &str,
+    q: Result<(f64, usize), grancool_scaling::ScaleError>,
+    window: (f64, f64),
+    note_err: &str,
+) -> Row {
+    match q {
+        Ok((q, n)) if q.is_finite() => {
+            row(quantity, q, f64::NAN, window, method, format!("{n} points"))
+        }
+        Ok(_) => row(
+            quantity,
+            f64::NAN,
+            f64::NAN,
+            window,
+            "not computed",
+            note_err.to_string(),
+        ),
+        Err(e) => row(
+            quantity,
+            f64::NAN,
+            f64::NAN,
+            window,
+            "not computed",
+            e.to_string(),
+        ),
+    }
+}
+
 pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
     let mut by_mu: BTreeMap<String, (f64, Vec<Run>)> = BTreeMap::new();
     for d in &a.input {
@@ -260,32 +293,14 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
         } else {
             String::new()
         };
-        match collapse_quality(&scaled_c) {
-            Ok((q, n)) if q.is_finite() => rows.push(row(
-                "collapse_c",
-                q,
-                f64::NAN,
-                window,
-                "Houdayer-Hartmann S of C(r/L_v), r/L_v <= 3",
-                format!("{n} points"),
-            )),
-            Ok(_) => rows.push(row(
-                "collapse_c",
-                f64::NAN,
-                f64::NAN,
-                window,
-                "not computed",
-                note_err.clone(),
-            )),
-            Err(e) => rows.push(row(
-                "collapse_c",
-                f64::NAN,
-                f64::NAN,
-                window,
-                "not computed",
-                e.to_string(),
-            )),
-        }
+        rows.push(collapse_row(
+            row,
+            "collapse_c",
+            "Houdayer-Hartmann S of C(r/L_v), r/L_v <= 3",
+            collapse_quality(&scaled_c),
+            window,
+            &note_err,
+        ));
         let raw_c: Vec<Curve> = c_curves
             .iter()
             .map(|(_, c)| {
@@ -363,32 +378,14 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
             )),
             Err(e) => rows.push(row("porod_exponent", f64::NAN, f64::NAN, pw, "not computed", e.to_string())),
         }
-        match collapse_quality(&s_curves) {
-            Ok((q, n)) if q.is_finite() => rows.push(row(
-                "collapse_s",
-                q,
-                f64::NAN,
-                window,
-                "Houdayer-Hartmann S of ln(S L^-3) against ln(k L_v)",
-                format!("{n} points"),
-            )),
-            Ok(_) => rows.push(row(
-                "collapse_s",
-                f64::NAN,
-                f64::NAN,
-                window,
-                "not computed",
-                note_err.clone(),
-            )),
-            Err(e) => rows.push(row(
-                "collapse_s",
-                f64::NAN,
-                f64::NAN,
-                window,
-                "not computed",
-                e.to_string(),
-            )),
-        }
+        rows.push(collapse_row(
+            row,
+            "collapse_s",
+            "Houdayer-Hartmann S of ln(S L^-3) against ln(k L_v)",
+            collapse_quality(&s_curves),
+            window,
+            &note_err,
+        ));
         // Cooling law.
         if let Some(th) = thermo_by_mu.get(key) {
             let t = &th[0].0;
