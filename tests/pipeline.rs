@@ -164,9 +164,13 @@ fn killed_md_resumes_to_the_same_results() {
     std::fs::create_dir_all(&b).unwrap();
     let pa = pipeline(&a, "t4", 8.0, "");
     let pb = pipeline(&b, "t4", 8.0, "");
+    let t0 = std::time::Instant::now();
     run(&["run", pa.to_str().unwrap()]);
+    // Kill at fixed fractions of the uninterrupted run's time, whatever the
+    // speed of the machine and the engine.
+    let full = t0.elapsed().as_millis() as u64;
     let mut killed = false;
-    for wait in [1500u64, 2500] {
+    for wait in [full * 2 / 5, full * 3 / 10] {
         let mut child = Command::new(env!("CARGO_BIN_EXE_grancool"))
             .args(["run", pb.to_str().unwrap()])
             .spawn()

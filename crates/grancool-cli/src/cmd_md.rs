@@ -6,8 +6,8 @@
 //!   times, NNN counting the schedule;
 //! - `thermo.parquet`: the thermo table (schema `thermo/1`, docs/schemas.md);
 //! - `checkpoint.parquet`: the last checkpoint, a snapshot plus the reference
-//!   positions `xr yr zr` of the neighbour list and the run's counters; a
-//!   resumed run continues from it bit-identically;
+//!   positions `xr yr zr` of the neighbour list, the run's counters and the
+//!   displacement bound; a resumed run continues from it bit-identically;
 //! - `md.done`: written last; its presence means the run finished.
 
 use std::path::{Path, PathBuf};
@@ -288,6 +288,7 @@ impl MdStage {
             w_friction: t.meta_parse("md.w_friction")?,
             e0: t.meta_parse("md.e0")?,
             n_rebuilds: t.meta_parse("md.n_rebuilds")?,
+            disp_bound: t.meta_parse("md.disp_bound")?,
         };
         let thermo = self.out.join("thermo.parquet");
         let rows = if state.step == 0 {
@@ -382,6 +383,7 @@ impl Observer for Files<'_> {
         t.set_meta("md.w_friction", state.w_friction);
         t.set_meta("md.e0", state.e0);
         t.set_meta("md.n_rebuilds", state.n_rebuilds);
+        t.set_meta("md.disp_bound", state.disp_bound);
         t.write(&self.stage.checkpoint_path())
             .map_err(|e| e.to_string())?;
         self.last_ckpt = Instant::now();

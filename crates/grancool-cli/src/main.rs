@@ -129,7 +129,9 @@ fn main() -> ExitCode {
         progress: progress::wanted(cli.progress, cli.quiet),
         quiet: cli.quiet,
     };
-    let result = match cli.command {
+    // Everything runs on a worker of one rayon pool, so the engine's short
+    // parallel passes don't each pay a wake-up of the main thread.
+    let work = move || match cli.command {
         Command::Init(a) => cmd_init::run(a, ui),
         Command::Md(a) => cmd_md::run(a, ui),
         Command::Coarse(a) => cmd_coarse::run(a, ui),
@@ -158,6 +160,10 @@ fn main() -> ExitCode {
                 println!("{l}");
             }
         }),
+    };
+    let result = match rayon::ThreadPoolBuilder::new().build() {
+        Ok(pool) => pool.install(work),
+        Err(_) => work(),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -44,17 +44,13 @@ impl SimBox {
     /// Wraps a coordinate into [0, l) (valid for |x| < 2 l).
     #[inline]
     pub fn wrap(&self, x: f64) -> f64 {
-        let mut y = x;
-        if y >= self.l {
-            y -= self.l;
-        } else if y < 0.0 {
-            y += self.l;
-            // x = -tiny gives y = l after rounding; keep the half-open interval.
-            if y >= self.l {
-                y = 0.0;
-            }
-        }
-        y
+        // Selects rather than jumps: the MD drift calls this 3 times a
+        // particle-step.
+        let down = if x >= self.l { self.l } else { 0.0 };
+        let up = if x < 0.0 { self.l } else { 0.0 };
+        let y = x - down + up;
+        // x = -tiny gives y = l after rounding; keep the half-open interval.
+        if y >= self.l { 0.0 } else { y }
     }
 
     /// Minimum-image distance squared between two points.

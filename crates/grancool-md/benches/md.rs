@@ -99,7 +99,7 @@ fn rss_bytes() -> f64 {
 
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
-    for &(n, steps) in &[(50_000usize, 2000usize), (400_000, 300)] {
+    for &(n, steps) in &[(50_000usize, 2000usize), (400_000, 600)] {
         let (n, steps) = if quick {
             (n / 10, steps / 4)
         } else {
@@ -156,9 +156,13 @@ fn main() {
                 let rss1 = rss_bytes();
                 let c0 = e.n_contacts();
                 let r0 = e.n_rebuilds();
+                let (mut checked, mut listed) = (0usize, 0usize);
                 let t = Instant::now();
                 for _ in 0..steps {
                     e.step_once().unwrap();
+                    let c = e.last_cost();
+                    checked += c.pairs_checked;
+                    listed += c.list_pairs;
                 }
                 let el = t.elapsed().as_secs_f64();
                 let rate = (n * steps) as f64 / el;
@@ -166,17 +170,20 @@ fn main() {
                 let total = tm.drift + tm.rebuild + tm.forces + tm.friction;
                 println!(
                     "  {threads} thread(s): {:7.2} M particle-steps/s = {:5.2}x baseline; contacts/N {:.3}, \
-                     {} rebuilds in {steps} steps",
+                     {} rebuilds in {steps} steps; list pairs/N {:.2}, of which checked {:.0}%",
                     rate / 1e6,
                     rate / base,
                     c0 as f64 / n as f64,
-                    e.n_rebuilds() - r0
+                    e.n_rebuilds() - r0,
+                    listed as f64 / (steps * n) as f64,
+                    100.0 * checked as f64 / listed as f64
                 );
                 println!(
-                    "     time: kick+drift {:.0}%, forces+kick {:.0}%, rebuild {:.0}%, friction {:.0}%; \
-                     memory {:.0} B/particle (arrays), RSS growth {:.0} B/particle",
+                    "     time: kick+drift {:.0}%, contact search {:.0}%, force gather+kick {:.0}%, \
+                     rebuild {:.0}%, friction {:.0}%; memory {:.0} B/particle (arrays), RSS growth {:.0} B/particle",
                     100.0 * tm.drift / total,
-                    100.0 * tm.forces / total,
+                    100.0 * (tm.forces - tm.gather) / total,
+                    100.0 * tm.gather / total,
                     100.0 * tm.rebuild / total,
                     100.0 * tm.friction / total,
                     e.bytes_per_particle(),

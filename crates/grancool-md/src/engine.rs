@@ -6,9 +6,21 @@ use std::time::Instant;
 use rayon::prelude::*;
 use thiserror::Error;
 
-/// Particles per unit of parallel work. Fixed, so that results do not depend
-/// on the number of threads.
-const CHUNK: usize = 2048;
+/// Particles per unit of parallel work in the global sums. Fixed, so that
+/// results do not depend on the number of threads.
+const SUM_CHUNK: usize = 2048;
+
+/// Particles per unit of parallel work in the step: a power of two from
+/// N alone (never from the thread count), so results stay bit-identical
+/// for any number of threads. Large chunks keep the task overhead and the
+/// cross-chunk contacts down; at least about six chunks keep both cores
+/// busy. Measured on 2 threads (M particle-steps/s): N = 50000: 56, 64,
+/// 73, 51 for 2048, 4096, 8192, 16384; N = 400000: 27, 30, 34, 38, 32 for
+/// 2048 to 32768.
+fn chunk_for(n: usize) -> usize {
+    let target = (n / 6).max(1);
+    (1usize << target.ilog2()).clamp(2048, 16384)
+}
 
 /// Where the friction sub-step sits in the step (see the crate docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -100,8 +112,8 @@ pub enum MdError {
     Input(String),
 }
 
-/// A pair inside the shell at the current positions, seen from particle `i`
-/// (every pair is held twice, once from each side).
+/// A pair inside the shell at the current positions, held once, from its
+/// lower index `i` (i < j in the engine's current particle order).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Contact {
     pub i: u32,
@@ -111,16 +123,6 @@ pub struct Contact {
     pub r: f64,
     /// |F_n| = −dV/dr at r.
     pub f: f64,
-}
-
-/// What the force pass leaves for one chunk of particles: its contacts
-/// (grouped by i, ascending), the total normal force on each of its
-/// contacted particles, and its share of the potential energy.
-#[derive(Debug, Clone, Default)]
-struct ChunkForces {
-    contacts: Vec<Contact>,
-    force: Vec<(u32, [f64; 3])>,
-    e_pot: f64,
 }
 
 /// Everything needed to continue a run bit-identically: the particles in
@@ -134,14 +136,22 @@ pub struct EngineState {
     pub w_friction: f64,
     pub e0: f64,
     pub n_rebuilds: u64,
+    /// Upper bound on any particle's displacement since the last list build
+    /// (decides when the exact displacement check runs).
+    pub disp_bound: f64,
 }
 
 /// Work done in the last step, for cost accounting.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StepCost {
     pub rebuilt: bool,
+    /// Pairs inside the shell.
     pub contacts: usize,
+    /// Pairs held in the (half) Verlet list.
     pub list_pairs: usize,
+    /// List pairs whose distance was computed (the rest were skipped by the
+    /// build-distance bound).
+    pub pairs_checked: usize,
 }
 
 /// Wall time spent in each part of the step since the engine was made.
@@ -149,16 +159,138 @@ pub struct StepCost {
 pub struct Timings {
     /// The first half-kick and the drift.
     pub drift: f64,
+    /// The displacement check and the list builds.
     pub rebuild: f64,
-    /// The force pass, with the second half-kick (Split scheme).
+    /// The force pass, with the second half-kick (Split scheme): the
+    /// contact search and the per-particle gather.
     pub forces: f64,
+    /// The gather part of `forces` alone.
+    pub gather: f64,
     /// The friction sub-step (and the second half-kick in HalfStep).
     pub friction: f64,
 }
 
+/// The cell grid of the list build. Cells are numbered row by row, z
+/// fastest: the sweep over particles then reads its neighbours as nine
+/// sequential streams, which the hardware prefetches (a Morton order was
+/// measured 10 % slower at N = 400000).
 struct Grid {
     nc: usize,
     side: f64,
+}
+
+/// Per-chunk records of the last force pass. Chunk c holds the contacts
+/// whose lower index lies in c; `foreign` indexes those whose upper index
+/// lies in another chunk, and `sources[c]` says where the contacts reaching
+/// into c from other chunks are, so each chunk can gather its particles'
+/// sums itself, in a fixed order, without a scatter.
+struct Records {
+    chunk: usize,
+    contacts: Vec<Vec<Contact>>,
+    /// (chunk of j, index into `contacts[c]`), sorted.
+    foreign: Vec<Vec<(u32, u32)>>,
+    /// (source chunk, range of its `foreign`) for the contacts reaching in.
+    sources: Vec<Vec<(u32, u32, u32)>>,
+    /// Total normal force on each contacted particle of the chunk.
+    force: Vec<Vec<(u32, [f64; 3])>>,
+    /// Friction velocity change of j per contact (i gets the opposite).
+    impulse: Vec<Vec<[f64; 3]>>,
+}
+
+impl Records {
+    fn new(n: usize, chunk: usize) -> Self {
+        let nchunks = n.div_ceil(chunk);
+        fn v<T>(n: usize) -> Vec<Vec<T>> {
+            (0..n).map(|_| Vec::new()).collect()
+        }
+        Self {
+            chunk,
+            contacts: v(nchunks),
+            foreign: v(nchunks),
+            sources: v(nchunks),
+            force: v(nchunks),
+            impulse: v(nchunks),
+        }
+    }
+
+    fn bytes(&self) -> usize {
+        fn cap<T>(v: &[Vec<T>]) -> usize {
+            v.iter()
+                .map(|x| x.capacity() * std::mem::size_of::<T>())
+                .sum()
+        }
+        cap(&self.contacts)
+            + cap(&self.foreign)
+            + cap(&self.sources)
+            + cap(&self.force)
+            + cap(&self.impulse)
+    }
+
+    /// Rebuilds `sources` from `foreign` (cheap: one entry per pair of
+    /// chunks that share contacts).
+    fn link(&mut self) {
+        for s in &mut self.sources {
+            s.clear();
+        }
+        for (src, f) in self.foreign.iter().enumerate() {
+            let mut a = 0;
+            while a < f.len() {
+                let jc = f[a].0;
+                let b = a + f[a..].partition_point(|e| e.0 == jc);
+                self.sources[jc as usize].push((src as u32, a as u32, b as u32));
+                a = b;
+            }
+        }
+    }
+
+    /// Adds, for every contact touching chunk `c`, `−w` to particle i and
+    /// `+w` to particle j in `acc` (the chunk's slice, starting at particle
+    /// `lo`); with `count`, also counts each particle's contacts.
+    /// The order of the terms is fixed by the records, not by the threads.
+    fn gather<W: Fn(usize, usize) -> [f64; 3]>(
+        &self,
+        c: usize,
+        acc: &mut [[f64; 3]],
+        mut count: Option<&mut [u32]>,
+        w: W,
+    ) {
+        let lo = c * self.chunk;
+        let hi = lo + acc.len();
+        for (k, ct) in self.contacts[c].iter().enumerate() {
+            let wv = w(c, k);
+            let a = ct.i as usize - lo;
+            for q in 0..3 {
+                acc[a][q] -= wv[q];
+            }
+            let jb = ct.j as usize;
+            let inside = jb < hi;
+            if inside {
+                for q in 0..3 {
+                    acc[jb - lo][q] += wv[q];
+                }
+            }
+            if let Some(n) = count.as_deref_mut() {
+                n[a] += 1;
+                if inside {
+                    n[jb - lo] += 1;
+                }
+            }
+        }
+        for &(src, a, b) in &self.sources[c] {
+            let src = src as usize;
+            for &(_, k) in &self.foreign[src][a as usize..b as usize] {
+                let k = k as usize;
+                let wv = w(src, k);
+                let jb = self.contacts[src][k].j as usize - lo;
+                for q in 0..3 {
+                    acc[jb][q] += wv[q];
+                }
+                if let Some(n) = count.as_deref_mut() {
+                    n[jb] += 1;
+                }
+            }
+        }
+    }
 }
 
 /// The MD engine.
@@ -169,36 +301,51 @@ pub struct Engine {
     xr: [Vec<f64>; 3],
     /// Shell contacts of each particle at the current positions.
     ncont: Vec<u32>,
-    /// Full Verlet list (each pair from both sides), CSR.
+    /// Half Verlet list (j > i), CSR, each particle's entries sorted by their
+    /// squared distance at the build, `d0sq`.
     start: Vec<u32>,
     nbr: Vec<u32>,
-    chunks: Vec<ChunkForces>,
+    d0sq: Vec<f32>,
+    /// Per chunk, the list pairs (i, j) that can touch under the current
+    /// displacement bound, rounded up to a level (see `reach_level`).
+    active: Vec<Vec<[u32; 2]>>,
+    active_level: Option<u32>,
+    rec: Records,
+    /// Particles per chunk of the step's parallel passes ([`chunk_for`]).
+    chunk: usize,
+    /// Per-particle accumulator of the gathers; all zero between passes.
+    scratch: Vec<[f64; 3]>,
     grid: Option<Grid>,
     step: u64,
     w_friction: f64,
     e0: f64,
     n_rebuilds: u64,
+    disp_bound: f64,
     last: StepCost,
     timings: Timings,
 }
 
-#[inline]
+/// Branch-free (selects, not jumps): the list and force loops call it three
+/// times a pair.
+#[inline(always)]
 fn min_image(d: f64, l: f64, half: f64) -> f64 {
-    if d > half {
-        d - l
-    } else if d < -half {
-        d + l
-    } else {
-        d
-    }
+    let up = if d > half { l } else { 0.0 };
+    let down = if d < -half { l } else { 0.0 };
+    d - up + down
+}
+
+/// max that keeps a NaN once it has seen one.
+#[inline]
+fn max_nan(a: f64, b: f64) -> f64 {
+    if b > a || b.is_nan() { b } else { a }
 }
 
 /// Sums per fixed chunk, then the partial sums in order: deterministic.
 fn chunked_sum<F: Fn(usize) -> f64 + Sync>(n: usize, term: F) -> f64 {
-    let parts: Vec<f64> = (0..n.div_ceil(CHUNK))
+    let parts: Vec<f64> = (0..n.div_ceil(SUM_CHUNK))
         .into_par_iter()
         .map(|c| {
-            (c * CHUNK..((c + 1) * CHUNK).min(n))
+            (c * SUM_CHUNK..((c + 1) * SUM_CHUNK).min(n))
                 .map(&term)
                 .sum::<f64>()
         })
@@ -206,12 +353,12 @@ fn chunked_sum<F: Fn(usize) -> f64 + Sync>(n: usize, term: F) -> f64 {
     parts.iter().sum()
 }
 
-/// Splits three arrays into aligned chunks of CHUNK, for parallel writes.
-fn chunks3(a: &mut [Vec<f64>; 3]) -> Vec<[&mut [f64]; 3]> {
+/// Splits three arrays into aligned chunks of `cl`, for parallel writes.
+fn chunks3(a: &mut [Vec<f64>; 3], cl: usize) -> Vec<[&mut [f64]; 3]> {
     let [x, y, z] = a;
-    x.chunks_mut(CHUNK)
-        .zip(y.chunks_mut(CHUNK))
-        .zip(z.chunks_mut(CHUNK))
+    x.chunks_mut(cl)
+        .zip(y.chunks_mut(cl))
+        .zip(z.chunks_mut(cl))
         .map(|((x, y), z)| [x, y, z])
         .collect()
 }
@@ -230,6 +377,7 @@ impl Engine {
             w_friction: 0.0,
             e0: f64::NAN,
             n_rebuilds: 0,
+            disp_bound: 0.0,
         };
         let mut e = Self::from_state(state, simbox, params)?;
         e.e0 = e.kinetic_energy() + e.potential_energy();
@@ -259,6 +407,12 @@ impl Engine {
                 "reference positions do not match the particles".into(),
             ));
         }
+        if state.disp_bound.is_nan() || state.disp_bound < 0.0 {
+            return Err(MdError::Input(format!(
+                "displacement bound must be >= 0, got {}",
+                state.disp_bound
+            )));
+        }
         let l = simbox.l;
         let r_cut = params.model.r2 + params.skin;
         // Cells of side >= r_cut, at most about 2N of them, at least 3 a side.
@@ -276,12 +430,18 @@ impl Engine {
             ncont: vec![0; n],
             start: Vec::new(),
             nbr: Vec::new(),
-            chunks: Vec::new(),
+            d0sq: Vec::new(),
+            active: (0..n.div_ceil(chunk_for(n))).map(|_| Vec::new()).collect(),
+            active_level: None,
+            rec: Records::new(n, chunk_for(n)),
+            chunk: chunk_for(n),
+            scratch: vec![[0.0; 3]; n],
             grid,
             step: state.step,
             w_friction: state.w_friction,
             e0: state.e0,
             n_rebuilds: state.n_rebuilds,
+            disp_bound: state.disp_bound,
             last: StepCost::default(),
             timings: Timings::default(),
         };
@@ -299,6 +459,7 @@ impl Engine {
             w_friction: self.w_friction,
             e0: self.e0,
             n_rebuilds: self.n_rebuilds,
+            disp_bound: self.disp_bound,
         }
     }
 
@@ -332,19 +493,19 @@ impl Engine {
 
     /// Pairs inside the shell at the current positions.
     pub fn n_contacts(&self) -> usize {
-        self.chunks.iter().map(|c| c.contacts.len()).sum::<usize>() / 2
+        self.rec.contacts.iter().map(Vec::len).sum()
     }
 
-    /// Every contact, from both sides, in particle order.
+    /// Every contact, once, in the order of its lower index.
     pub fn contacts(&self) -> impl Iterator<Item = &Contact> {
-        self.chunks.iter().flat_map(|c| c.contacts.iter())
+        self.rec.contacts.iter().flatten()
     }
 
     /// Normal forces at the current positions, indexed like the particles.
     pub fn forces(&self) -> [Vec<f64>; 3] {
         let n = self.p.len();
         let mut f = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
-        for (i, fi) in self.chunks.iter().flat_map(|c| c.force.iter()) {
+        for (i, fi) in self.rec.force.iter().flatten() {
             for k in 0..3 {
                 f[k][*i as usize] = fi[k];
             }
@@ -363,16 +524,10 @@ impl Engine {
         let u32s = self.p.id.capacity()
             + self.ncont.capacity()
             + self.start.capacity()
-            + self.nbr.capacity();
-        let chunk_bytes: usize = self
-            .chunks
-            .iter()
-            .map(|c| {
-                c.contacts.capacity() * std::mem::size_of::<Contact>()
-                    + c.force.capacity() * std::mem::size_of::<(u32, [f64; 3])>()
-            })
-            .sum();
-        (8 * f64s + 4 * u32s + chunk_bytes) as f64 / self.p.len() as f64
+            + self.nbr.capacity()
+            + self.d0sq.capacity();
+        let scratch = self.scratch.capacity() * std::mem::size_of::<[f64; 3]>();
+        (8 * f64s + 4 * u32s + scratch + self.rec.bytes()) as f64 / self.p.len() as f64
     }
 
     pub fn kinetic_energy(&self) -> f64 {
@@ -383,9 +538,17 @@ impl Engine {
             })
     }
 
-    /// Potential energy at the current positions.
+    /// Potential energy at the current positions (from the contacts, chunk
+    /// by chunk in order).
     pub fn potential_energy(&self) -> f64 {
-        self.chunks.iter().map(|c| c.e_pot).sum()
+        let model = self.params.model;
+        let parts: Vec<f64> = self
+            .rec
+            .contacts
+            .par_iter()
+            .map(|cs| cs.iter().map(|c| model.energy(c.r)).sum::<f64>())
+            .collect();
+        parts.iter().sum()
     }
 
     /// ⟨v_k⁴⟩ / ⟨v_k²⟩² averaged over the components k (about the mean
@@ -415,14 +578,15 @@ impl Engine {
     /// Smallest distance among neighbour-list pairs (exact whenever it is
     /// below r2; infinite when the list is empty).
     pub fn min_pair_distance(&self) -> f64 {
+        let cl = self.chunk;
         let n = self.p.len();
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
         let p = &self.p;
-        let parts: Vec<f64> = (0..n.div_ceil(CHUNK))
+        let parts: Vec<f64> = (0..n.div_ceil(cl))
             .into_par_iter()
             .map(|c| {
                 let mut m = f64::INFINITY;
-                for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+                for i in c * cl..((c + 1) * cl).min(n) {
                     for &j in &self.nbr[self.start[i] as usize..self.start[i + 1] as usize] {
                         let j = j as usize;
                         let dx = min_image(p.x[j] - p.x[i], l, half);
@@ -437,6 +601,30 @@ impl Engine {
         parts.into_iter().fold(f64::INFINITY, f64::min).sqrt()
     }
 
+    /// Largest displacement of any particle since the list build (NaN if
+    /// some position is not finite).
+    fn max_displacement(&self) -> f64 {
+        let cl = self.chunk;
+        let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
+        let (p, xr) = (&self.p, &self.xr);
+        let n = p.len();
+        let parts: Vec<f64> = (0..n.div_ceil(cl))
+            .into_par_iter()
+            .map(|c| {
+                let mut m: f64 = 0.0;
+                #[allow(clippy::needless_range_loop)] // six arrays, one index
+                for i in c * cl..((c + 1) * cl).min(n) {
+                    let dx = min_image(p.x[i] - xr[0][i], l, half);
+                    let dy = min_image(p.y[i] - xr[1][i], l, half);
+                    let dz = min_image(p.z[i] - xr[2][i], l, half);
+                    m = max_nan(m, dx * dx + dy * dy + dz * dz);
+                }
+                m
+            })
+            .collect();
+        parts.into_iter().fold(0.0, max_nan).sqrt()
+    }
+
     /// Rebuilds the Verlet list from the current positions.
     pub fn rebuild(&mut self) {
         for k in 0..3 {
@@ -444,33 +632,55 @@ impl Engine {
             self.xr[k].copy_from_slice(src);
         }
         self.build_list();
+        self.disp_bound = 0.0;
         self.n_rebuilds += 1;
     }
 
     /// Sorts the particles by the cell of their reference position and builds
-    /// the full list from the reference positions. A state restored from a
-    /// checkpoint is already in this order, so the sort is the identity.
-    /// Invalidates the per-chunk force records (their indices).
+    /// the half list (j > i) from the reference positions, each particle's
+    /// entries by increasing distance. A state restored from a checkpoint is
+    /// already in this order, so the sort is the identity. Invalidates the
+    /// per-chunk records (their indices).
     fn build_list(&mut self) {
+        let cl = self.chunk;
         let n = self.p.len();
         let r_cut = self.params.model.r2 + self.params.skin;
         let rc2 = r_cut * r_cut;
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
-        self.chunks.clear();
+        self.clear_records();
+        self.active_level = None;
+        let dist2 = |xr: &[Vec<f64>; 3], i: usize, j: usize| {
+            let dx = min_image(xr[0][j] - xr[0][i], l, half);
+            let dy = min_image(xr[1][j] - xr[1][i], l, half);
+            let dz = min_image(xr[2][j] - xr[2][i], l, half);
+            dx * dx + dy * dy + dz * dz
+        };
+        // Each particle's candidates (j, d²), sorted by d² then j: the order
+        // the force pass scans them in, so it can stop at the first pair that
+        // is too far to touch.
+        let sort_push = |cand: &mut Vec<(f64, u32)>, list: &mut Vec<u32>, d0: &mut Vec<f32>| {
+            cand.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            for &(d2, j) in cand.iter() {
+                list.push(j);
+                d0.push(d2 as f32);
+            }
+            cand.clear();
+        };
         let Some(grid) = &self.grid else {
             // Tiny box: all pairs.
             self.start.clear();
             self.nbr.clear();
+            self.d0sq.clear();
             self.start.push(0);
+            let mut cand = Vec::new();
             for i in 0..n {
-                for j in 0..n {
-                    let dx = min_image(self.xr[0][j] - self.xr[0][i], l, half);
-                    let dy = min_image(self.xr[1][j] - self.xr[1][i], l, half);
-                    let dz = min_image(self.xr[2][j] - self.xr[2][i], l, half);
-                    if i != j && dx * dx + dy * dy + dz * dz < rc2 {
-                        self.nbr.push(j as u32);
+                for j in i + 1..n {
+                    let d2 = dist2(&self.xr, i, j);
+                    if d2 < rc2 {
+                        cand.push((d2, j as u32));
                     }
                 }
+                sort_push(&mut cand, &mut self.nbr, &mut self.d0sq);
                 self.start.push(self.nbr.len() as u32);
             }
             return;
@@ -508,140 +718,184 @@ impl Engine {
         drop(cell);
         drop(perm);
         let xr = &self.xr;
-        let parts: Vec<(Vec<u32>, Vec<u32>)> = (0..n.div_ceil(CHUNK))
+        type Part = (Vec<u32>, Vec<u32>, Vec<f32>);
+        let parts: Vec<Part> = (0..n.div_ceil(cl))
             .into_par_iter()
             .map(|ch| {
-                let lo = ch * CHUNK;
-                let hi = ((ch + 1) * CHUNK).min(n);
+                let lo = ch * cl;
+                let hi = ((ch + 1) * cl).min(n);
                 let mut counts = Vec::with_capacity(hi - lo);
-                let mut list = Vec::with_capacity(12 * (hi - lo));
-                for i in lo..hi {
+                let mut list = Vec::with_capacity(6 * (hi - lo));
+                let mut d0 = Vec::with_capacity(6 * (hi - lo));
+                let mut cand = Vec::with_capacity(32);
+                for (i, &c) in cell_sorted.iter().enumerate().take(hi).skip(lo) {
                     let before = list.len();
-                    let (xi, yi, zi) = (xr[0][i], xr[1][i], xr[2][i]);
-                    let c = cell_sorted[i] as usize;
+                    let c = c as usize;
                     let (cx, cy, cz) = (c / (nc * nc), (c / nc) % nc, c % nc);
                     for ox in [nc - 1, 0, 1] {
                         for oy in [nc - 1, 0, 1] {
                             for oz in [nc - 1, 0, 1] {
                                 let nb =
                                     (((cx + ox) % nc) * nc + (cy + oy) % nc) * nc + (cz + oz) % nc;
-                                let (a, b) = (cstart[nb] as usize, cstart[nb + 1] as usize);
-                                for (j, ((&xj, &yj), &zj)) in xr[0][a..b]
-                                    .iter()
-                                    .zip(&xr[1][a..b])
-                                    .zip(&xr[2][a..b])
-                                    .enumerate()
-                                {
-                                    let dx = min_image(xj - xi, l, half);
-                                    let dy = min_image(yj - yi, l, half);
-                                    let dz = min_image(zj - zi, l, half);
-                                    if dx * dx + dy * dy + dz * dz < rc2 && a + j != i {
-                                        list.push((a + j) as u32);
+                                // Particles are sorted by cell: only j > i.
+                                let a = (cstart[nb] as usize).max(i + 1);
+                                let b = cstart[nb + 1] as usize;
+                                for j in a..b {
+                                    let d2 = dist2(xr, i, j);
+                                    if d2 < rc2 {
+                                        cand.push((d2, j as u32));
                                     }
                                 }
                             }
                         }
                     }
+                    sort_push(&mut cand, &mut list, &mut d0);
                     counts.push((list.len() - before) as u32);
                 }
-                (counts, list)
+                (counts, list, d0)
             })
             .collect();
         self.start.clear();
         self.nbr.clear();
+        self.d0sq.clear();
         self.start.push(0);
         let mut acc = 0u32;
-        for (counts, list) in parts {
+        for (counts, list, d0) in parts {
             for c in counts {
                 acc += c;
                 self.start.push(acc);
             }
             self.nbr.extend_from_slice(&list);
+            self.d0sq.extend_from_slice(&d0);
         }
     }
 
-    /// Finds every particle's contacts at the current positions (each
-    /// particle gathers its own: no scatter, so chunks run in parallel) and
-    /// its total normal force; with `kick`, applies the half-kick at once.
+    fn clear_records(&mut self) {
+        let r = &mut self.rec;
+        for c in 0..r.contacts.len() {
+            r.contacts[c].clear();
+            r.foreign[c].clear();
+            r.sources[c].clear();
+            r.force[c].clear();
+            r.impulse[c].clear();
+        }
+    }
+
+    /// Levels of the active-pair filter: level k admits pairs whose build
+    /// distance is below r2 + k·skin/8; the current level is the smallest
+    /// one that covers r2 + 2·disp_bound (a pair can touch only if its build
+    /// distance is below r2 plus both particles' displacements).
+    fn reach_level(&self) -> u32 {
+        let k = (16.0 * self.disp_bound / self.params.skin).ceil();
+        if k.is_nan() {
+            8
+        } else {
+            k.clamp(0.0, 8.0) as u32
+        }
+    }
+
+    /// Refilters the active pairs when the level has changed (at most 9
+    /// times per list build). Filtering keeps the list order, so the contacts
+    /// come out in the same order whatever the level.
+    fn refresh_active(&mut self) {
+        let cl = self.chunk;
+        let level = self.reach_level();
+        if self.active_level == Some(level) {
+            return;
+        }
+        let model = self.params.model;
+        let reach = model.r2 + self.params.skin * level as f64 / 8.0;
+        // The margin covers rounding and the f32 distances.
+        let thr2 = (reach * reach * (1.0 + 1e-5)) as f32;
+        let (start, nbr, d0sq) = (&self.start, &self.nbr, &self.d0sq);
+        let n = self.p.len();
+        self.active
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(ch, act)| {
+                act.clear();
+                for i in ch * cl..((ch + 1) * cl).min(n) {
+                    let (a, b) = (start[i] as usize, start[i + 1] as usize);
+                    for k in a..b {
+                        if d0sq[k] >= thr2 {
+                            break;
+                        }
+                        act.push([i as u32, nbr[k]]);
+                    }
+                }
+            });
+        self.active_level = Some(level);
+    }
+
+    /// Finds the contacts at the current positions, then gathers each
+    /// particle's contact count and total normal force; with `kick`, applies
+    /// the half-kick at once.
     fn compute_forces(&mut self, kick: bool) -> Result<(), MdError> {
+        let cl = self.chunk;
         let model = self.params.model;
         let r2sq = model.r2 * model.r2;
         let h = 0.5 * self.params.dt / model.mass;
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
-        let Particles {
-            x,
-            y,
-            z,
-            vx,
-            vy,
-            vz,
-            ..
-        } = &mut self.p;
-        let (x, y, z) = (&*x, &*y, &*z);
-        let (start, nbr) = (&self.start, &self.nbr);
-        let mut v = [std::mem::take(vx), std::mem::take(vy), std::mem::take(vz)];
-        let lanes: Vec<_> = chunks3(&mut v)
-            .into_iter()
-            .zip(self.ncont.chunks_mut(CHUNK))
-            .collect();
-        let results: Vec<Result<ChunkForces, (u32, u32, f64)>> = lanes
-            .into_par_iter()
+        self.refresh_active();
+        let (x, y, z) = (&self.p.x, &self.p.y, &self.p.z);
+        let n = x.len();
+        let active = &self.active;
+        let found: Vec<Result<usize, (u32, u32, f64)>> = self
+            .rec
+            .contacts
+            .par_iter_mut()
+            .zip(self.rec.foreign.par_iter_mut())
+            .zip(active.par_iter())
             .enumerate()
-            .map(|(ch, (vc, nc))| {
-                let lo = ch * CHUNK;
-                let mut out = ChunkForces::default();
-                for (k, ncont) in nc.iter_mut().enumerate() {
-                    let i = lo + k;
-                    let (xi, yi, zi) = (x[i], y[i], z[i]);
-                    let first = out.contacts.len();
-                    let mut fi = [0.0; 3];
-                    for &j in &nbr[start[i] as usize..start[i + 1] as usize] {
-                        let ju = j as usize;
-                        let dx = min_image(x[ju] - xi, l, half);
-                        let dy = min_image(y[ju] - yi, l, half);
-                        let dz = min_image(z[ju] - zi, l, half);
-                        let rsq = dx * dx + dy * dy + dz * dz;
-                        if rsq < r2sq {
-                            let r = rsq.sqrt();
-                            if r.is_nan() || r < model.r1 {
-                                return Err((i as u32, j, r));
-                            }
-                            let inv = 1.0 / r;
-                            let nv = [dx * inv, dy * inv, dz * inv];
-                            let f = model.force(r);
-                            // The force on i from j points from j to i.
-                            for q in 0..3 {
-                                fi[q] -= f * nv[q];
-                            }
-                            out.e_pot += 0.5 * model.energy(r);
-                            out.contacts.push(Contact {
-                                i: i as u32,
-                                j,
-                                n: nv,
-                                r,
-                                f,
-                            });
-                        }
-                    }
-                    *ncont = (out.contacts.len() - first) as u32;
-                    if *ncont > 0 {
-                        out.force.push((i as u32, fi));
-                        if kick {
-                            for q in 0..3 {
-                                vc[q][k] += h * fi[q];
-                            }
-                        }
+            .map(|(ch, ((cs, fr), act))| {
+                let hi = ((ch + 1) * cl).min(n);
+                cs.clear();
+                // One flat loop over the chunk's pairs: no per-particle loop
+                // exits to mispredict.
+                for &[i, j] in act {
+                    let (iu, ju) = (i as usize, j as usize);
+                    let dx = min_image(x[ju] - x[iu], l, half);
+                    let dy = min_image(y[ju] - y[iu], l, half);
+                    let dz = min_image(z[ju] - z[iu], l, half);
+                    let rsq = dx * dx + dy * dy + dz * dz;
+                    if rsq < r2sq {
+                        cs.push(Contact {
+                            i,
+                            j,
+                            n: [dx, dy, dz],
+                            r: rsq,
+                            f: 0.0,
+                        });
                     }
                 }
-                Ok(out)
+                let checked = act.len();
+                for c in cs.iter_mut() {
+                    let r = c.r.sqrt();
+                    if r.is_nan() || r < model.r1 {
+                        return Err((c.i, c.j, r));
+                    }
+                    let inv = 1.0 / r;
+                    for q in 0..3 {
+                        c.n[q] *= inv;
+                    }
+                    c.r = r;
+                    c.f = model.force(r);
+                }
+                fr.clear();
+                fr.extend(
+                    cs.iter()
+                        .enumerate()
+                        .filter(|(_, c)| c.j as usize >= hi)
+                        .map(|(k, c)| ((c.j as usize / cl) as u32, k as u32)),
+                );
+                fr.sort_unstable();
+                Ok(checked)
             })
             .collect();
-        let [a, b, c] = v;
-        (*vx, *vy, *vz) = (a, b, c);
-        self.chunks.clear();
-        for r in results {
+        let mut checked = 0;
+        for r in found {
             match r {
-                Ok(c) => self.chunks.push(c),
+                Ok(c) => checked += c,
                 Err((i, j, r)) => {
                     return Err(MdError::Overlap {
                         id_i: self.p.id[i as usize],
@@ -653,18 +907,70 @@ impl Engine {
                 }
             }
         }
+        let tq = Instant::now();
+        self.rec.link();
+        let Particles { vx, vy, vz, .. } = &mut self.p;
+        let mut v = [std::mem::take(vx), std::mem::take(vy), std::mem::take(vz)];
+        let mut force = std::mem::take(&mut self.rec.force);
+        let rec = &self.rec;
+        let lanes: Vec<_> = chunks3(&mut v, cl)
+            .into_iter()
+            .zip(self.ncont.chunks_mut(cl))
+            .zip(self.scratch.chunks_mut(cl))
+            .zip(force.iter_mut())
+            .collect();
+        lanes
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(ch, (((vc, nc), acc), fc))| {
+                nc.fill(0);
+                rec.gather(ch, acc, Some(nc), |c, k| {
+                    let ct = &rec.contacts[c][k];
+                    [ct.f * ct.n[0], ct.f * ct.n[1], ct.f * ct.n[2]]
+                });
+                // The contacted particles in index order, so that the kicks
+                // stream through memory: a bit mask per 64 particles, then
+                // its set bits (no branch per particle).
+                let lo = ch * cl;
+                fc.clear();
+                for (w, n64) in nc.chunks(64).enumerate() {
+                    let mut mask = n64
+                        .iter()
+                        .enumerate()
+                        .fold(0u64, |m, (b, &c)| m | (((c != 0) as u64) << b));
+                    while mask != 0 {
+                        let k = w * 64 + mask.trailing_zeros() as usize;
+                        mask &= mask - 1;
+                        fc.push(((lo + k) as u32, std::mem::take(&mut acc[k])));
+                    }
+                }
+                if kick {
+                    for (i, fi) in fc.iter() {
+                        let k = *i as usize - lo;
+                        for q in 0..3 {
+                            vc[q][k] += h * fi[q];
+                        }
+                    }
+                }
+            });
+        self.rec.force = force;
+        let [a, b, c] = v;
+        (*vx, *vy, *vz) = (a, b, c);
         self.last.contacts = self.n_contacts();
-        self.last.list_pairs = self.nbr.len() / 2;
+        self.last.list_pairs = self.nbr.len();
+        self.last.pairs_checked = checked;
+        self.timings.gather += tq.elapsed().as_secs_f64();
         Ok(())
     }
 
     /// The first half-kick (forces of the last force pass) fused with the
-    /// drift; returns the largest squared displacement since the list build.
+    /// drift; returns the largest squared speed of the drift (NaN if any
+    /// velocity is not finite).
     fn kick_drift(&mut self) -> f64 {
+        let cl = self.chunk;
         let dt = self.params.dt;
         let h = 0.5 * dt / self.params.model.mass;
         let simbox = self.simbox;
-        let (l, half) = (simbox.l, 0.5 * simbox.l);
         let Particles {
             x,
             y,
@@ -676,68 +982,62 @@ impl Engine {
         } = &mut self.p;
         let mut pos = [std::mem::take(x), std::mem::take(y), std::mem::take(z)];
         let mut vel = [std::mem::take(vx), std::mem::take(vy), std::mem::take(vz)];
-        let xr = &self.xr;
-        let chunks = &self.chunks;
-        let lanes: Vec<_> = chunks3(&mut pos)
+        let force = &self.rec.force;
+        let lanes: Vec<_> = chunks3(&mut pos, cl)
             .into_iter()
-            .zip(chunks3(&mut vel))
+            .zip(chunks3(&mut vel, cl))
             .collect();
         let parts: Vec<f64> = lanes
             .into_par_iter()
             .enumerate()
             .map(|(ch, (pc, vc))| {
-                let lo = ch * CHUNK;
-                if let Some(cf) = chunks.get(ch) {
-                    for (i, fi) in &cf.force {
-                        let k = *i as usize - lo;
-                        for q in 0..3 {
-                            vc[q][k] += h * fi[q];
-                        }
-                    }
-                }
-                let mut m: f64 = 0.0;
-                for k in 0..pc[0].len() {
-                    let i = lo + k;
-                    let mut d2 = 0.0;
+                let lo = ch * cl;
+                for (i, fi) in &force[ch] {
+                    let k = *i as usize - lo;
                     for q in 0..3 {
-                        let c = simbox.wrap(pc[q][k] + vc[q][k] * dt);
-                        pc[q][k] = c;
-                        let d = min_image(c - xr[q][i], l, half);
-                        d2 += d * d;
+                        vc[q][k] += h * fi[q];
                     }
-                    m = m.max(d2);
                 }
-                m
+                let (mut m, mut sum) = (0.0f64, 0.0);
+                for k in 0..pc[0].len() {
+                    let mut v2 = 0.0;
+                    for q in 0..3 {
+                        let v = vc[q][k];
+                        pc[q][k] = simbox.wrap(pc[q][k] + v * dt);
+                        v2 += v * v;
+                    }
+                    m = if v2 > m { v2 } else { m };
+                    sum += v2;
+                }
+                // The sum is NaN or infinite whenever some speed is.
+                if sum.is_finite() { m } else { f64::NAN }
             })
             .collect();
         let [a, b, c] = pos;
         (*x, *y, *z) = (a, b, c);
         let [a, b, c] = vel;
         (*vx, *vy, *vz) = (a, b, c);
-        parts
-            .into_iter()
-            .fold(0.0, |a, b| if b > a || b.is_nan() { b } else { a })
+        parts.into_iter().fold(0.0, max_nan)
     }
 
     /// The second half-kick alone (HalfStep scheme).
     fn kick(&mut self) {
+        let cl = self.chunk;
         let h = 0.5 * self.params.dt / self.params.model.mass;
-        let chunks = &self.chunks;
+        let force = &self.rec.force;
         let mut vel = [
             std::mem::take(&mut self.p.vx),
             std::mem::take(&mut self.p.vy),
             std::mem::take(&mut self.p.vz),
         ];
-        chunks3(&mut vel)
+        chunks3(&mut vel, cl)
             .into_par_iter()
             .enumerate()
             .for_each(|(ch, vc)| {
-                if let Some(cf) = chunks.get(ch) {
-                    for (i, fi) in &cf.force {
-                        let k = *i as usize - ch * CHUNK;
-                        for q in 0..3 {
-                            vc[q][k] += h * fi[q];
-                        }
+                for (i, fi) in &force[ch] {
+                    let k = *i as usize - ch * cl;
+                    for q in 0..3 {
+                        vc[q][k] += h * fi[q];
                     }
                 }
             });
@@ -747,58 +1047,59 @@ impl Engine {
 
     /// The friction sub-step over time `h`; returns the kinetic energy removed.
     fn friction(&mut self, h: f64) -> f64 {
+        let cl = self.chunk;
         let mu = self.params.model.mu;
-        if mu == 0.0 || self.chunks.iter().all(|c| c.contacts.is_empty()) {
+        if mu == 0.0 || self.rec.contacts.iter().all(Vec::is_empty) {
             return 0.0;
         }
         let m = self.params.model.mass;
         let (vx, vy, vz) = (&self.p.vx, &self.p.vy, &self.p.vz);
         let ncont = &self.ncont;
         // Impulses from the velocities before the sub-step (all pairs at once).
-        // J_ij is computed with the same bits from both sides, so the pair's
-        // two changes are exactly opposite.
-        let dv: Vec<Vec<(u32, [f64; 3])>> = self
-            .chunks
-            .par_iter()
-            .map(|cf| {
-                let mut out: Vec<(u32, [f64; 3])> = Vec::with_capacity(cf.force.len());
-                for c in &cf.contacts {
+        let mut impulse = std::mem::take(&mut self.rec.impulse);
+        impulse
+            .par_iter_mut()
+            .zip(self.rec.contacts.par_iter())
+            .for_each(|(imp, cs)| {
+                imp.clear();
+                imp.extend(cs.iter().map(|c| {
                     let (i, j) = (c.i as usize, c.j as usize);
                     let vr = [vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]];
                     let s = (vr[0] * vr[0] + vr[1] * vr[1] + vr[2] * vr[2]).sqrt();
-                    if out.last().is_none_or(|e| e.0 != c.i) {
-                        out.push((c.i, [0.0; 3]));
-                    }
                     if s == 0.0 {
-                        continue;
+                        return [0.0; 3];
                     }
                     // Stick limit, shared among the contacts of both particles.
                     let cap = m * s / (ncont[i] + ncont[j]) as f64;
                     let jm = (mu * c.f * h).min(cap) / (m * s);
-                    let acc = &mut out.last_mut().expect("pushed above").1;
-                    for (a, r) in acc.iter_mut().zip(vr) {
-                        *a -= jm * r;
-                    }
-                }
-                out
-            })
-            .collect();
+                    vr.map(|r| jm * r)
+                }));
+            });
+        self.rec.impulse = impulse;
+        let rec = &self.rec;
         let mut vel = [
             std::mem::take(&mut self.p.vx),
             std::mem::take(&mut self.p.vy),
             std::mem::take(&mut self.p.vz),
         ];
-        let de: Vec<f64> = chunks3(&mut vel)
+        let lanes: Vec<_> = chunks3(&mut vel, cl)
+            .into_iter()
+            .zip(self.scratch.chunks_mut(cl))
+            .collect();
+        let de: Vec<f64> = lanes
             .into_par_iter()
-            .zip(dv.par_iter())
             .enumerate()
-            .map(|(ch, (vc, d))| {
+            .map(|(ch, (vc, acc))| {
+                rec.gather(ch, acc, None, |c, k| rec.impulse[c][k]);
+                let lo = ch * cl;
                 let mut de = 0.0;
-                for (i, dvi) in d {
-                    let k = *i as usize - ch * CHUNK;
+                // The contacted particles: those with a force record.
+                for &(i, _) in &rec.force[ch] {
+                    let k = i as usize - lo;
+                    let dv = std::mem::take(&mut acc[k]);
                     for q in 0..3 {
-                        de += dvi[q] * (2.0 * vc[q][k] + dvi[q]);
-                        vc[q][k] += dvi[q];
+                        de += dv[q] * (2.0 * vc[q][k] + dv[q]);
+                        vc[q][k] += dv[q];
                     }
                 }
                 de
@@ -814,12 +1115,17 @@ impl Engine {
     /// One velocity-Verlet step with the friction sub-step.
     pub fn step_once(&mut self) -> Result<(), MdError> {
         let t0 = Instant::now();
-        let max_d2 = self.kick_drift();
+        let v2max = self.kick_drift();
         let t1 = Instant::now();
         let half_skin = 0.5 * self.params.skin;
         self.last.rebuilt = false;
-        if max_d2.is_nan() || max_d2 > half_skin * half_skin {
-            if !max_d2.is_finite() {
+        // The bound grows by the fastest speed each step; the exact check
+        // (which reads the reference positions) runs only when it passes
+        // half the skin. NaN fails every comparison and lands in the check.
+        self.disp_bound += v2max.sqrt() * self.params.dt;
+        if self.disp_bound.is_nan() || self.disp_bound > half_skin {
+            let d = self.max_displacement();
+            if !d.is_finite() {
                 let p = &self.p;
                 let i = (0..p.len()).find(|&i| {
                     ![p.x[i], p.y[i], p.z[i], p.vx[i], p.vy[i], p.vz[i]]
@@ -832,8 +1138,12 @@ impl Engine {
                     step: self.step + 1,
                 });
             }
-            self.rebuild();
-            self.last.rebuilt = true;
+            if d > half_skin {
+                self.rebuild();
+                self.last.rebuilt = true;
+            } else {
+                self.disp_bound = d;
+            }
         }
         let t2 = Instant::now();
         self.step += 1;

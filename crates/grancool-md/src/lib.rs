@@ -33,22 +33,45 @@
 //! Verlet error alone.
 //!
 //! ## Neighbours
-//! A cell list (cells of side ≥ r2 + skin) feeds a full Verlet list (each
-//! pair from both sides) rebuilt when some particle has moved more than
-//! skin / 2 since the last build. Each particle gathers its own force and
-//! friction impulse from its list, so every pass runs in parallel with no
-//! scatter; a pair's two sides are computed from the same bits, so Newton's
-//! third law holds exactly. At every build the particles are re-sorted by
-//! cell, so that neighbours in space are neighbours in memory. Only
-//! particles with contacts are kicked and get friction: the cost of those
-//! passes falls as the gas cools, and list rebuilds grow rarer.
+//! A cell list (cells of side ≥ r2 + skin) feeds a half Verlet list (each
+//! pair once, from its lower index) rebuilt when some particle has moved more
+//! than skin / 2 since the last build. The exact displacement check runs only
+//! when a running bound (the fastest speed times dt, summed) passes skin / 2.
+//! At every build the particles are re-sorted by cell, so that neighbours in
+//! space are neighbours in memory, and each particle's list entries are
+//! sorted by their build distance d0. A pair can touch only if
+//! d0 < r2 + 2·(displacement bound), so the force pass scans only those
+//! pairs (the "active" pairs, refiltered when the bound passes one of eight
+//! levels): just after a build it checks pairs within r2, later up to
+//! r2 + skin. Cold, slow gases thus check few pairs and rebuild rarely.
+//!
+//! ## Passes of a step
+//! Particles are split into fixed chunks. 1. kick + drift (per particle).
+//! 2. Contact search over the chunk's active pairs (distance, normal, |F_n|),
+//! each contact stored once, in the chunk of its lower index; contacts whose
+//! upper index lies in another chunk are indexed for that chunk. 3. Gather:
+//! each chunk sums the forces and counts the contacts of its own particles
+//! from its contacts and those reaching in, in a fixed order, and kicks the
+//! contacted ones. 4. Friction impulses per contact. 5. Gather of the
+//! impulses. No pass scatters into another chunk's particles, so the passes
+//! run in parallel without atomics; a pair's force and impulse are computed
+//! once and enter its two particles with opposite signs, so Newton's third
+//! law holds exactly. Only contacted particles are kicked and get friction,
+//! so those passes cost less as the gas cools.
 //!
 //! ## Determinism
-//! Work is split into fixed chunks of particles whatever the thread count;
-//! each particle's sums run over its list in a fixed order, and global sums
+//! The chunk size is a function of N alone (never of the thread count); each
+//! particle's sums run over the records in a fixed order, and global sums
 //! are taken chunk by chunk in a fixed order. Trajectories and thermo are
 //! bit-identical for any `RAYON_NUM_THREADS`, and a state restored with its
-//! reference positions ([`EngineState`]) continues bit-identically.
+//! reference positions and displacement bound ([`EngineState`]) continues
+//! bit-identically.
+//!
+//! ## Threads
+//! A step runs five short parallel passes. Drive the engine from inside a
+//! rayon pool (`ThreadPool::install`), as the CLI does: called from outside,
+//! every pass pays a wake-up of the caller, measured at 20 % of the step time
+//! at N = 50000.
 
 mod engine;
 mod protocol;

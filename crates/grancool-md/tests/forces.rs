@@ -59,12 +59,24 @@ fn list_forces_equal_all_pairs_forces() {
         let (p, b) = dense(1500, 1.02, seed);
         let mut e = engine(p, b, 0.2);
         compare(&e);
-        // After some steps the list is no longer fresh and particles wrapped.
-        for _ in 0..300 {
+        // Along a trajectory the list ages, particles wrap and the active-pair
+        // filter moves through its levels: the forces must stay exact.
+        let (mut skipped, mut full) = (false, false);
+        for s in 1..=300 {
             e.step_once().unwrap();
+            let c = e.last_cost();
+            assert!(c.pairs_checked <= c.list_pairs);
+            skipped |= c.pairs_checked < c.list_pairs;
+            full |= c.pairs_checked == c.list_pairs;
+            if s % 25 == 0 {
+                compare(&e);
+            }
         }
-        assert!(e.n_rebuilds() > 0 || e.step() == 300);
-        compare(&e);
+        assert!(e.n_rebuilds() > 0, "no list rebuild in 300 steps");
+        assert!(
+            skipped && full,
+            "filter never skipped ({skipped}) or never reached the full list ({full})"
+        );
     }
 }
 
