@@ -658,13 +658,12 @@ impl Engine {
         // Each particle's candidates (j, d²), sorted by d² then j: the order
         // the force pass scans them in, so it can stop at the first pair that
         // is too far to touch.
-        let sort_push = |cand: &mut Vec<(f64, u32)>, list: &mut Vec<u32>, d0: &mut Vec<f32>| {
+        let sort_push = |cand: &mut [(f64, u32)], list: &mut Vec<u32>, d0: &mut Vec<f32>| {
             cand.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
             for &(d2, j) in cand.iter() {
                 list.push(j);
                 d0.push(d2 as f32);
             }
-            cand.clear();
         };
         let Some(grid) = &self.grid else {
             // Tiny box: all pairs.
@@ -681,6 +680,7 @@ impl Engine {
                     }
                 }
                 sort_push(&mut cand, &mut self.nbr, &mut self.d0sq);
+                cand.clear();
                 self.start.push(self.nbr.len() as u32);
             }
             return;
@@ -709,9 +709,18 @@ impl Engine {
         }
         drop(fill);
         if perm.iter().enumerate().any(|(k, &p)| k as u32 != p) {
-            self.p.permute(&perm);
+            fn gather<T: Copy + Send + Sync>(v: &mut Vec<T>, perm: &[u32]) {
+                *v = perm.par_iter().map(|&q| v[q as usize]).collect();
+            }
+            let p = &mut self.p;
+            gather(&mut p.id, &perm);
+            for a in [
+                &mut p.x, &mut p.y, &mut p.z, &mut p.vx, &mut p.vy, &mut p.vz,
+            ] {
+                gather(a, &perm);
+            }
             for a in self.xr.iter_mut() {
-                *a = perm.iter().map(|&q| a[q as usize]).collect();
+                gather(a, &perm);
             }
         }
         let cell_sorted: Vec<u32> = perm.iter().map(|&q| cell[q as usize]).collect();
@@ -727,29 +736,55 @@ impl Engine {
                 let mut counts = Vec::with_capacity(hi - lo);
                 let mut list = Vec::with_capacity(6 * (hi - lo));
                 let mut d0 = Vec::with_capacity(6 * (hi - lo));
-                let mut cand = Vec::with_capacity(32);
+                // Room for every particle of the 27 cells, plus one slot.
+                let max_cell = cstart.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
+                let mut cand = vec![(0.0, 0u32); 27 * max_cell as usize + 1];
+                // The particle ranges of the 27 cells around the current cell,
+                // z-neighbours merged where they are adjacent in memory;
+                // recomputed when the cell changes (no divisions per pair).
+                let wrap3 = |c: usize| {
+                    [
+                        if c == 0 { nc - 1 } else { c - 1 },
+                        c,
+                        if c + 1 == nc { 0 } else { c + 1 },
+                    ]
+                };
+                let mut ranges: Vec<(usize, usize)> = Vec::with_capacity(27);
+                let mut cur = usize::MAX;
                 for (i, &c) in cell_sorted.iter().enumerate().take(hi).skip(lo) {
                     let before = list.len();
                     let c = c as usize;
-                    let (cx, cy, cz) = (c / (nc * nc), (c / nc) % nc, c % nc);
-                    for ox in [nc - 1, 0, 1] {
-                        for oy in [nc - 1, 0, 1] {
-                            for oz in [nc - 1, 0, 1] {
-                                let nb =
-                                    (((cx + ox) % nc) * nc + (cy + oy) % nc) * nc + (cz + oz) % nc;
-                                // Particles are sorted by cell: only j > i.
-                                let a = (cstart[nb] as usize).max(i + 1);
-                                let b = cstart[nb + 1] as usize;
-                                for j in a..b {
-                                    let d2 = dist2(xr, i, j);
-                                    if d2 < rc2 {
-                                        cand.push((d2, j as u32));
+                    if c != cur {
+                        cur = c;
+                        ranges.clear();
+                        let (cx, cy, cz) = (c / (nc * nc), (c / nc) % nc, c % nc);
+                        for xx in wrap3(cx) {
+                            for yy in wrap3(cy) {
+                                let base = (xx * nc + yy) * nc;
+                                for zz in wrap3(cz) {
+                                    let (a, b) = (
+                                        cstart[base + zz] as usize,
+                                        cstart[base + zz + 1] as usize,
+                                    );
+                                    match ranges.last_mut() {
+                                        Some(last) if last.1 == a => last.1 = b,
+                                        _ => ranges.push((a, b)),
                                     }
                                 }
                             }
                         }
                     }
-                    sort_push(&mut cand, &mut list, &mut d0);
+                    let mut kept = 0;
+                    for &(a, b) in &ranges {
+                        // Particles are sorted by cell: only j > i. Branch-
+                        // free: every candidate is written, kept if close.
+                        for j in a.max(i + 1)..b {
+                            let d2 = dist2(xr, i, j);
+                            cand[kept] = (d2, j as u32);
+                            kept += (d2 < rc2) as usize;
+                        }
+                    }
+                    sort_push(&mut cand[..kept], &mut list, &mut d0);
                     counts.push((list.len() - before) as u32);
                 }
                 (counts, list, d0)
