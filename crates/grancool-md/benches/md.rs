@@ -1,13 +1,14 @@
 //! `cargo bench -p grancool-md`: particle-steps per second of the engine on 1
 //! and 2 threads at N = 50000 and 400000 (number density 0.514, T ≈ 1,
 //! mu = 0.1), against a plain cell-list MD written here as the baseline and
-//! measured in the same run; the time breakdown; memory per particle.
+//! measured in the same run; the time breakdown; memory per particle. Each
+//! figure is the median of three runs, engine and baseline interleaved.
 
 use std::time::Instant;
 
 use grancool_core::{Model, Particles, SimBox};
 use grancool_init::{InitParams, initial_state};
-use grancool_md::{Engine, MdParams};
+use grancool_md::{Engine, EngineState, MdParams, Timings};
 
 /// Plain single-threaded MD: cells rebuilt every step, all 27 cells searched,
 /// forces and friction evaluated per particle (no Newton's third law, no
@@ -136,60 +137,153 @@ fn main() {
         let t_warm = 2.0 * warm.kinetic_energy() / (3.0 * n as f64);
         drop(warm);
         let base_steps = (steps / 10).max(5);
-        let base = baseline_steps(&state.particles, b, 0.1, base_steps);
-        println!(
-            "N = {n}: T = {t_warm:.3}; baseline (plain cell list, 1 thread): {:.2} M particle-steps/s",
-            base / 1e6
-        );
-        for threads in [1usize, 2] {
-            let pool = rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()
-                .unwrap();
-            pool.install(|| {
-                let rss0 = rss_bytes();
-                let mut params = MdParams::new(Model { mu: 0.1, ..Model::default() }, 0.0005);
-                if let Some(skin) = std::env::var("GRANCOOL_SKIN").ok().and_then(|s| s.parse().ok()) {
-                    params.skin = skin;
-                }
-                let mut e = Engine::from_state(state.clone(), b, params).unwrap();
-                let rss1 = rss_bytes();
-                let c0 = e.n_contacts();
-                let r0 = e.n_rebuilds();
-                let (mut checked, mut listed) = (0usize, 0usize);
-                let t = Instant::now();
-                for _ in 0..steps {
-                    e.step_once().unwrap();
-                    let c = e.last_cost();
-                    checked += c.pairs_checked;
-                    listed += c.list_pairs;
-                }
-                let el = t.elapsed().as_secs_f64();
-                let rate = (n * steps) as f64 / el;
-                let tm = e.timings();
-                let total = tm.drift + tm.rebuild + tm.forces + tm.friction;
-                println!(
-                    "  {threads} thread(s): {:7.2} M particle-steps/s = {:5.2}x baseline; contacts/N {:.3}, \
-                     {} rebuilds in {steps} steps; list pairs/N {:.2}, of which checked {:.0}%",
-                    rate / 1e6,
-                    rate / base,
-                    c0 as f64 / n as f64,
-                    e.n_rebuilds() - r0,
-                    listed as f64 / (steps * n) as f64,
-                    100.0 * checked as f64 / listed as f64
-                );
-                println!(
-                    "     time: kick+drift {:.0}%, contact search {:.0}%, force gather+kick {:.0}%, \
-                     rebuild {:.0}%, friction {:.0}%; memory {:.0} B/particle (arrays), RSS growth {:.0} B/particle",
-                    100.0 * tm.drift / total,
-                    100.0 * (tm.forces - tm.gather) / total,
-                    100.0 * tm.gather / total,
-                    100.0 * tm.rebuild / total,
-                    100.0 * tm.friction / total,
-                    e.bytes_per_particle(),
-                    (rss1 - rss0) / n as f64
-                );
-            });
+        // The machine is shared: every figure is the median of REPS runs,
+        // engine and baseline interleaved, with the spread beside it.
+        let pools: Vec<_> = [1usize, 2]
+            .iter()
+            .map(|&t| {
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(t)
+                    .build()
+                    .unwrap()
+            })
+            .collect();
+        let mut base = Vec::new();
+        let mut runs: [Vec<Run>; 2] = [Vec::new(), Vec::new()];
+        for _ in 0..REPS {
+            base.push(baseline_steps(&state.particles, b, 0.1, base_steps));
+            for (k, pool) in pools.iter().enumerate() {
+                runs[k].push(pool.install(|| measure(&state, b, steps)));
+            }
         }
+        // The same gas with every velocity scaled by 0.1 (T = 0.01): what a
+        // cooled gas costs per step (fewer list rebuilds, a narrower filter).
+        let mut cold = state.clone();
+        for v in [
+            &mut cold.particles.vx,
+            &mut cold.particles.vy,
+            &mut cold.particles.vz,
+        ] {
+            v.iter_mut().for_each(|c| *c *= 0.1);
+        }
+        let cold_runs: Vec<Run> = (0..REPS)
+            .map(|_| pools[1].install(|| measure(&cold, b, steps)))
+            .collect();
+        let base_med = median(&base);
+        println!(
+            "N = {n}: T = {t_warm:.3}; baseline (plain cell list, 1 thread): {:.2} M particle-steps/s \
+             (median of {REPS}, {:.2}-{:.2})",
+            base_med / 1e6,
+            base.iter().cloned().fold(f64::INFINITY, f64::min) / 1e6,
+            base.iter().cloned().fold(0.0, f64::max) / 1e6,
+        );
+        for (k, rs) in runs.iter().enumerate() {
+            let rates: Vec<f64> = rs.iter().map(|r| r.rate).collect();
+            let med = median(&rates);
+            let r = &rs[0];
+            let tm = rs.iter().fold(Timings::default(), |a, r| Timings {
+                drift: a.drift + r.timings.drift,
+                rebuild: a.rebuild + r.timings.rebuild,
+                forces: a.forces + r.timings.forces,
+                gather: a.gather + r.timings.gather,
+                friction: a.friction + r.timings.friction,
+            });
+            let total = tm.drift + tm.rebuild + tm.forces + tm.friction;
+            println!(
+                "  {} thread(s): {:7.2} M particle-steps/s (median of {REPS}, {:.2}-{:.2}) = {:5.2}x baseline; \
+                 contacts/N {:.3}, {} rebuilds in {steps} steps; list pairs/N {:.2}, of which checked {:.0}%",
+                k + 1,
+                med / 1e6,
+                rates.iter().cloned().fold(f64::INFINITY, f64::min) / 1e6,
+                rates.iter().cloned().fold(0.0, f64::max) / 1e6,
+                med / base_med,
+                r.contacts as f64 / n as f64,
+                r.rebuilds,
+                r.listed as f64 / (steps * n) as f64,
+                100.0 * r.checked as f64 / r.listed as f64
+            );
+            println!(
+                "     time: kick+drift {:.0}%, contact search {:.0}%, force gather+kick {:.0}%, \
+                 rebuild {:.0}%, friction {:.0}%; memory {:.0} B/particle (arrays), RSS growth {:.0} B/particle",
+                100.0 * tm.drift / total,
+                100.0 * (tm.forces - tm.gather) / total,
+                100.0 * tm.gather / total,
+                100.0 * tm.rebuild / total,
+                100.0 * tm.friction / total,
+                r.bytes,
+                r.rss_growth / n as f64
+            );
+        }
+        let rates: Vec<f64> = cold_runs.iter().map(|r| r.rate).collect();
+        let r = &cold_runs[0];
+        println!(
+            "  cooled to T = 0.01, 2 threads: {:7.2} M particle-steps/s (median of {REPS}); contacts/N {:.3}, \
+             {} rebuilds in {steps} steps; list pairs checked {:.0}%",
+            median(&rates) / 1e6,
+            r.contacts as f64 / n as f64,
+            r.rebuilds,
+            100.0 * r.checked as f64 / r.listed as f64
+        );
+    }
+}
+
+const REPS: usize = 3;
+
+struct Run {
+    rate: f64,
+    timings: Timings,
+    contacts: usize,
+    rebuilds: u64,
+    checked: usize,
+    listed: usize,
+    bytes: f64,
+    rss_growth: f64,
+}
+
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    s[s.len() / 2]
+}
+
+/// `steps` steps at mu = 0.1 from `state`, on the current rayon pool.
+fn measure(state: &EngineState, b: SimBox, steps: usize) -> Run {
+    let n = state.particles.len();
+    let rss0 = rss_bytes();
+    let mut params = MdParams::new(
+        Model {
+            mu: 0.1,
+            ..Model::default()
+        },
+        0.0005,
+    );
+    if let Some(skin) = std::env::var("GRANCOOL_SKIN")
+        .ok()
+        .and_then(|s| s.parse().ok())
+    {
+        params.skin = skin;
+    }
+    let mut e = Engine::from_state(state.clone(), b, params).unwrap();
+    let rss_growth = rss_bytes() - rss0;
+    let contacts = e.n_contacts();
+    let r0 = e.n_rebuilds();
+    let (mut checked, mut listed) = (0usize, 0usize);
+    let t = Instant::now();
+    for _ in 0..steps {
+        e.step_once().unwrap();
+        let c = e.last_cost();
+        checked += c.pairs_checked;
+        listed += c.list_pairs;
+    }
+    let el = t.elapsed().as_secs_f64();
+    Run {
+        rate: (n * steps) as f64 / el,
+        timings: e.timings(),
+        contacts,
+        rebuilds: e.n_rebuilds() - r0,
+        checked,
+        listed,
+        bytes: e.bytes_per_particle(),
+        rss_growth,
     }
 }
