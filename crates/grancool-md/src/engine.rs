@@ -14,9 +14,10 @@ const SUM_CHUNK: usize = 2048;
 /// N alone (never from the thread count), so results stay bit-identical
 /// for any number of threads. Large chunks keep the task overhead and the
 /// cross-chunk contacts down; at least about six chunks keep both cores
-/// busy. Measured on 2 threads (M particle-steps/s): N = 50000: 56, 64,
-/// 73, 51 for 2048, 4096, 8192, 16384; N = 400000: 27, 30, 34, 38, 32 for
-/// 2048 to 32768.
+/// busy. Single runs on 2 threads while tuning (M particle-steps/s):
+/// N = 50000: 56, 64, 73, 51 for 2048, 4096, 8192, 16384; N = 400000: 27,
+/// 30, 34, 38, 32 for 2048 to 32768 (later repeats at 400000 put 4096 to
+/// 16384 within the machine's noise of each other).
 fn chunk_for(n: usize) -> usize {
     let target = (n / 6).max(1);
     (1usize << target.ilog2()).clamp(2048, 16384)
