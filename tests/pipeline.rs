@@ -323,4 +323,13 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
     );
     let o = grancool(&["query", p.to_str().unwrap(), "SELECT nope FROM scaling"]);
     assert_eq!(o.status.code(), Some(2));
+    // An integer literal against a float column gets a hint.
+    let o = grancool(&[
+        "query",
+        p.to_str().unwrap(),
+        "SELECT t FROM lengths_mean WHERE t IN (0.1, 5)",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("decimal point"), "{err}");
 }

@@ -103,7 +103,16 @@ fn query(
         .iter()
         .map(|(n, f)| (n.as_str(), f.clone()))
         .collect();
-    let df = grancool_ensemble::query(&named, sql).map_err(|e| anyhow::anyhow!("query: {e}"))?;
+    let df = grancool_ensemble::query(&named, sql).map_err(|e| {
+        let msg = e.to_string();
+        // polars does not widen integer literals in a float IN list.
+        let hint = if msg.contains("of type Float64") && msg.contains("of type Int64") {
+            " (write numbers compared with a float column with a decimal point: 5.0, not 5)"
+        } else {
+            ""
+        };
+        anyhow::anyhow!("query: {msg}{hint}")
+    })?;
     match out {
         None => print!("{}", grancool_ensemble::render(&df, false)),
         Some(path) if path.extension().is_some_and(|e| e == "csv") => {
