@@ -310,6 +310,8 @@ pub struct Engine {
     /// Per chunk, the list pairs (i, j) that can touch under the current
     /// displacement bound, rounded up to a level (see `reach_level`).
     active: Vec<Vec<[u32; 2]>>,
+    /// How many entries of each `active` buffer are in use.
+    active_len: Vec<usize>,
     active_level: Option<u32>,
     rec: Records,
     /// Particles per chunk of the step's parallel passes ([`chunk_for`]).
@@ -433,6 +435,7 @@ impl Engine {
             nbr: Vec::new(),
             d0sq: Vec::new(),
             active: (0..n.div_ceil(chunk_for(n))).map(|_| Vec::new()).collect(),
+            active_len: vec![0; n.div_ceil(chunk_for(n))],
             active_level: None,
             rec: Records::new(n, chunk_for(n)),
             chunk: chunk_for(n),
@@ -528,7 +531,8 @@ impl Engine {
             + self.nbr.capacity()
             + self.d0sq.capacity();
         let scratch = self.scratch.capacity() * std::mem::size_of::<[f64; 3]>();
-        (8 * f64s + 4 * u32s + scratch + self.rec.bytes()) as f64 / self.p.len() as f64
+        let active: usize = self.active.iter().map(|a| 8 * a.capacity()).sum();
+        (8 * f64s + 4 * u32s + scratch + active + self.rec.bytes()) as f64 / self.p.len() as f64
     }
 
     pub fn kinetic_energy(&self) -> f64 {
@@ -847,18 +851,25 @@ impl Engine {
         let n = self.p.len();
         self.active
             .par_iter_mut()
+            .zip(self.active_len.par_iter_mut())
             .enumerate()
-            .for_each(|(ch, act)| {
-                act.clear();
-                for i in ch * cl..((ch + 1) * cl).min(n) {
+            .for_each(|(ch, (act, len))| {
+                let (lo, hi) = (ch * cl, ((ch + 1) * cl).min(n));
+                let total = (start[hi] - start[lo]) as usize;
+                if act.len() <= total {
+                    act.resize(total + 1, [0, 0]);
+                }
+                // Branch-free compaction: every entry is written, kept if
+                // close enough (the buffer has one spare slot).
+                let mut kept = 0;
+                for i in lo..hi {
                     let (a, b) = (start[i] as usize, start[i + 1] as usize);
                     for k in a..b {
-                        if d0sq[k] >= thr2 {
-                            break;
-                        }
-                        act.push([i as u32, nbr[k]]);
+                        act[kept] = [i as u32, nbr[k]];
+                        kept += (d0sq[k] < thr2) as usize;
                     }
                 }
+                *len = kept;
             });
         self.active_level = Some(level);
     }
@@ -875,7 +886,7 @@ impl Engine {
         self.refresh_active();
         let (x, y, z) = (&self.p.x, &self.p.y, &self.p.z);
         let n = x.len();
-        let active = &self.active;
+        let (active, active_len) = (&self.active, &self.active_len);
         let found: Vec<Result<usize, (u32, u32, f64)>> = self
             .rec
             .contacts
@@ -885,6 +896,7 @@ impl Engine {
             .enumerate()
             .map(|(ch, ((cs, fr), act))| {
                 let hi = ((ch + 1) * cl).min(n);
+                let act = &act[..active_len[ch]];
                 cs.clear();
                 // One flat loop over the chunk's pairs: no per-particle loop
                 // exits to mispredict.
