@@ -81,6 +81,20 @@ fn list_forces_equal_all_pairs_forces() {
 }
 
 #[test]
+fn list_forces_equal_all_pairs_forces_across_chunks() {
+    // 6000 particles make three chunks of the step's passes, so contacts
+    // whose two particles lie in different chunks reach their upper particle
+    // through the cross-chunk gather.
+    let (p, b) = dense(6000, 1.02, 7);
+    let mut e = engine(p, b, 0.2);
+    compare(&e);
+    for _ in 0..120 {
+        e.step_once().unwrap();
+    }
+    compare(&e);
+}
+
+#[test]
 fn momentum_is_conserved_with_friction() {
     let (p, b) = dense(3000, 1.02, 5);
     let mut e = engine(p, b, 0.3);
