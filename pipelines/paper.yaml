@@ -1,5 +1,7 @@
 # The paper's study: N = 400000 at number density 0.514 (L = 92, a 64³
-# grid), mu = 0.10 and 0.15, ten runs each. Days of CPU time on 2 cores.
+# grid), mu = 0.10 and 0.15, ten runs each. 2.8e11 particle-steps a run: at
+# the engine rates measured on a 2-core machine (42 M particle-steps/s hot,
+# 85 M cooled, at N = 400000) about an hour a run, a day for all twenty.
 name: paper
 init:
   n: 400000
