@@ -99,7 +99,7 @@ fn init_bad_input_gets_clear_errors() {
     assert!(!Path::new(o).exists());
 }
 
-fn init(dir: &Path, n: &str) -> std::path::PathBuf {
+fn init(dir: &Path, n: &str, v0: &str) -> std::path::PathBuf {
     let out = dir.join("init.parquet");
     let o = grancool(&[
         "init",
@@ -107,6 +107,8 @@ fn init(dir: &Path, n: &str) -> std::path::PathBuf {
         n,
         "--seed",
         "3",
+        "--v0",
+        v0,
         "--out",
         out.to_str().unwrap(),
     ]);
@@ -154,24 +156,41 @@ fn md_outputs(dir: &Path) -> Vec<(String, grancool_io::Table)> {
         .collect()
 }
 
-#[test]
-fn md_killed_and_resumed_equals_uninterrupted() {
-    let dir = tempfile::tempdir().unwrap();
-    let input = init(dir.path(), "4000");
-    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
-    let i = input.to_str().unwrap();
-    let o = grancool(&md_args(i, a.to_str().unwrap()));
+/// `args` with the flag-value pairs of `extra` replacing or added.
+fn with_flags<'a>(mut args: Vec<&'a str>, extra: &[&'a str]) -> Vec<&'a str> {
+    for pair in extra.chunks(2) {
+        match args.iter().position(|a| *a == pair[0]) {
+            Some(k) => args[k + 1] = pair[1],
+            None => args.extend_from_slice(pair),
+        }
+    }
+    args
+}
+
+/// Runs md uninterrupted into `a`, and killed (-9) and resumed into `b`;
+/// every output file must be equal. Returns the uninterrupted outputs.
+fn killed_and_resumed<'a>(
+    dir: &Path,
+    i: &'a str,
+    extra: &[&'a str],
+) -> Vec<(String, grancool_io::Table)> {
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let (sa, sb) = (a.to_str().unwrap(), b.to_str().unwrap());
+    let args = |out| with_flags(md_args(i, out), extra);
+    let started = std::time::Instant::now();
+    let o = grancool(&args(sa));
+    let whole = started.elapsed();
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(a.join("md.done").exists() && !a.join("checkpoint.parquet").exists());
-    // Kill -9 mid-run, as often as it takes to catch it between checkpoints.
+    // Kill -9 mid-run, at fractions of the uninterrupted run's time.
     let mut killed = 0;
-    for wait_ms in [700u64, 1400, 2100] {
+    for frac in [0.3, 0.55, 0.8] {
         let mut child = Command::new(env!("CARGO_BIN_EXE_grancool"))
-            .args(md_args(i, b.to_str().unwrap()))
+            .args(args(sb))
             .arg("--resume")
             .spawn()
             .unwrap();
-        std::thread::sleep(std::time::Duration::from_millis(wait_ms));
+        std::thread::sleep(whole.mul_f64(frac));
         if child.try_wait().unwrap().is_none() {
             child.kill().unwrap();
             killed += 1;
@@ -179,7 +198,7 @@ fn md_killed_and_resumed_equals_uninterrupted() {
         child.wait().unwrap();
     }
     assert!(killed > 0, "the run was never caught alive; make it longer");
-    let o = grancool(&[md_args(i, b.to_str().unwrap()), vec!["--resume"]].concat());
+    let o = grancool(&[args(sb), vec!["--resume"]].concat());
     assert!(o.status.success(), "{}", stderr(&o));
     let (ra, rb) = (md_outputs(&a), md_outputs(&b));
     assert_eq!(ra.len(), rb.len());
@@ -188,6 +207,14 @@ fn md_killed_and_resumed_equals_uninterrupted() {
         assert_eq!(na, nb);
         assert_eq!(ta, tb, "{na} differs after kill and resume");
     }
+    ra
+}
+
+#[test]
+fn md_killed_and_resumed_equals_uninterrupted() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "4000", "1.732");
+    let ra = killed_and_resumed(dir.path(), input.to_str().unwrap(), &[]);
     // Thermo: one row per 50 steps, none lost, none twice.
     let t = &ra.iter().find(|(n, _)| n == "thermo.parquet").unwrap().1;
     let steps = t.u64("step").unwrap();
@@ -198,11 +225,63 @@ fn md_killed_and_resumed_equals_uninterrupted() {
 }
 
 #[test]
+fn md_with_the_adaptive_step_lands_on_every_output_time_and_resumes_bit_identically() {
+    // A cold start (v0 = 0.15, T about 0.0075), where the rule lengthens the step.
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "4000", "0.15");
+    let extra = ["--dt-max", "0.002", "--t-end", "12"];
+    let ra = killed_and_resumed(dir.path(), input.to_str().unwrap(), &extra);
+    let t = &ra.iter().find(|(n, _)| n == "thermo.parquet").unwrap().1;
+    let (steps, dts, taken) = (
+        t.u64("step").unwrap(),
+        t.f64("dt").unwrap(),
+        t.u64("n_steps").unwrap(),
+    );
+    // Thermo rows on every multiple of 50 base steps, as at the fixed step.
+    assert!(
+        steps.iter().enumerate().all(|(k, &s)| s == 50 * k as u64),
+        "{steps:?}"
+    );
+    let longest = dts.iter().cloned().fold(0.0, f64::max);
+    assert!(
+        longest > 0.0012,
+        "the rule never lengthened the step: {longest}"
+    );
+    assert!(dts.iter().all(|&d| d <= 0.002 + 1e-12));
+    let last = *taken.last().unwrap();
+    assert!(
+        last * 2 < *steps.last().unwrap(),
+        "{last} steps for {} base steps",
+        steps.last().unwrap()
+    );
+    // Snapshots exactly on the schedule: t = k / 4 decades from 0.5, 0, t_end.
+    let mut times: Vec<f64> = ra
+        .iter()
+        .filter(|(n, _)| n.starts_with("snap_"))
+        .map(|(_, s)| s.meta_parse::<f64>("t").unwrap())
+        .collect();
+    times.sort_by(f64::total_cmp);
+    let mut want = vec![0.0, 12.0];
+    for k in -1..=4 {
+        let t = 10f64.powf(k as f64 / 4.0);
+        if (0.5..=12.0).contains(&t) {
+            want.push(((t / 0.0005).round()) * 0.0005);
+        }
+    }
+    want.sort_by(f64::total_cmp);
+    want.dedup();
+    assert_eq!(times.len(), want.len(), "{times:?} vs {want:?}");
+    for (a, b) in times.iter().zip(&want) {
+        assert!((a - b).abs() < 1e-9, "snapshot at t = {a}, scheduled {b}");
+    }
+}
+
+#[test]
 fn md_refuses_to_overwrite_a_checkpoint_and_bad_inputs() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("m");
     std::fs::create_dir_all(&out).unwrap();
-    let input = init(dir.path(), "300");
+    let input = init(dir.path(), "300", "1.732");
     std::fs::copy(&input, out.join("checkpoint.parquet")).unwrap();
     let (i, o) = (input.to_str().unwrap(), out.to_str().unwrap());
     assert_fails(
@@ -271,7 +350,7 @@ fn md_runs_a_users_two_particle_file() {
 #[test]
 fn coarse_and_correlate_stages_write_their_tables() {
     let dir = tempfile::tempdir().unwrap();
-    let input = init(dir.path(), "3000");
+    let input = init(dir.path(), "3000", "1.732");
     let grid = dir.path().join("grid.parquet");
     let o = grancool(&[
         "coarse",

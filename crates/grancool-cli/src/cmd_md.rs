@@ -43,9 +43,16 @@ pub struct MdArgs {
     /// End of the cooling [default: 300].
     #[arg(long)]
     pub t_end: Option<f64>,
-    /// Time step [default: the input's dt].
+    /// Time step [default: the input's dt]; with --dt-max, the base step.
     #[arg(long)]
     pub dt: Option<f64>,
+    /// Longest step of the adaptive step rule, a whole multiple of dt
+    /// [default: none: every step is dt, the paper's protocol].
+    #[arg(long)]
+    pub dt_max: Option<f64>,
+    /// Steps per contact of the adaptive rule [default: 12].
+    #[arg(long)]
+    pub dt_steps_per_contact: Option<f64>,
     /// Steps between thermo rows [default: 200].
     #[arg(long)]
     pub thermo_every: Option<u64>,
@@ -79,6 +86,8 @@ struct MdFile {
     t_relax: Option<f64>,
     t_end: Option<f64>,
     dt: Option<f64>,
+    dt_max: Option<f64>,
+    dt_steps_per_contact: Option<f64>,
     thermo_every: Option<u64>,
     snapshots_per_decade: Option<u32>,
     snapshot_t_min: Option<f64>,
@@ -100,6 +109,11 @@ pub fn run(a: MdArgs, ui: Ui) -> Result<()> {
         t_end: a.t_end.or(f.t_end).unwrap_or(d.t_end),
         mu: a.mu.or(f.mu).unwrap_or(d.mu),
         dt: a.dt.or(f.dt).unwrap_or(meta0.dt),
+        dt_max: a.dt_max.or(f.dt_max),
+        dt_steps_per_contact: a
+            .dt_steps_per_contact
+            .or(f.dt_steps_per_contact)
+            .unwrap_or(d.dt_steps_per_contact),
         thermo_every: a.thermo_every.or(f.thermo_every).unwrap_or(d.thermo_every),
         snapshots_per_decade: a
             .snapshots_per_decade
@@ -113,6 +127,7 @@ pub fn run(a: MdArgs, ui: Ui) -> Result<()> {
     };
     proto.validate()?;
     let mut params = MdParams::new(meta0.model, proto.dt);
+    params.dt_rule = proto.dt_rule()?;
     params.skin = a.skin.or(f.skin).unwrap_or(params.skin);
     params.scheme = Scheme::parse(
         a.scheme
@@ -149,6 +164,14 @@ impl MdStage {
             ("md.t_end", p.t_end.to_string()),
             ("md.mu", p.mu.to_string()),
             ("md.dt", p.dt.to_string()),
+            (
+                "md.dt_max",
+                p.dt_max.map_or("none".to_string(), |m| m.to_string()),
+            ),
+            (
+                "md.dt_steps_per_contact",
+                p.dt_steps_per_contact.to_string(),
+            ),
             ("md.skin", self.params.skin.to_string()),
             ("md.scheme", self.params.scheme.name().to_string()),
             ("md.thermo_every", p.thermo_every.to_string()),
@@ -214,11 +237,12 @@ impl MdStage {
             ckpt_every: Duration::from_secs_f64(ckpt_secs.max(0.0)),
             ckpt_steps,
             last_ckpt: Instant::now(),
-            rate: (Instant::now(), engine.step()),
+            last_ckpt_step: engine.step(),
+            rate: (Instant::now(), engine.n_steps()),
             n,
         };
         let started = Instant::now();
-        let step0 = engine.step();
+        let (step0, taken0) = (engine.step(), engine.n_steps());
         match grancool_md::run(&mut engine, &self.proto, &mut obs) {
             Ok(()) => {}
             Err(e) => {
@@ -237,13 +261,16 @@ impl MdStage {
         let _ = std::fs::remove_file(&ckpt);
         let secs = started.elapsed().as_secs_f64();
         let last = obs.rows.last().copied();
+        let taken = engine.n_steps() - taken0;
         ui.say(format!(
-            "md {}: {} steps in {:.1} s ({:.2} M particle-steps/s), {} snapshots, final T = {:.4e}, \
-             energy residual {:.2e} of E0",
+            "md {}: {} steps ({} of dt = {}) in {:.1} s ({:.2} M particle-steps/s), {} snapshots, \
+             final T = {:.4e}, energy residual {:.2e} of E0",
             self.out.display(),
+            taken,
             engine.step() - step0,
+            self.proto.dt,
             secs,
-            (engine.step() - step0) as f64 * n / secs.max(1e-9) / 1e6,
+            taken as f64 * n / secs.max(1e-9) / 1e6,
             self.proto.snapshot_steps().len(),
             last.map_or(f64::NAN, |r| r.temperature),
             last.map_or(f64::NAN, |r| r.residual / engine.e0().abs())
@@ -285,6 +312,8 @@ impl MdStage {
                 t.f64("zr")?.to_vec(),
             ],
             step: meta.step,
+            n_steps: t.meta_parse("md.n_steps")?,
+            dt_level: t.meta_parse("md.dt_level")?,
             w_friction: t.meta_parse("md.w_friction")?,
             e0: t.meta_parse("md.e0")?,
             n_rebuilds: t.meta_parse("md.n_rebuilds")?,
@@ -327,6 +356,7 @@ struct Files<'a> {
     ckpt_every: Duration,
     ckpt_steps: Option<u64>,
     last_ckpt: Instant,
+    last_ckpt_step: u64,
     rate: (Instant, u64),
     n: f64,
 }
@@ -364,8 +394,9 @@ impl Observer for Files<'_> {
     }
 
     fn checkpoint_due(&mut self, step: u64) -> bool {
+        // Steps of the adaptive rule may jump over a multiple of k.
         self.ckpt_steps
-            .is_some_and(|k| k > 0 && step.is_multiple_of(k))
+            .is_some_and(|k| k > 0 && step / k > self.last_ckpt_step / k)
             || self.last_ckpt.elapsed() >= self.ckpt_every
     }
 
@@ -384,9 +415,12 @@ impl Observer for Files<'_> {
         t.set_meta("md.e0", state.e0);
         t.set_meta("md.n_rebuilds", state.n_rebuilds);
         t.set_meta("md.disp_bound", state.disp_bound);
+        t.set_meta("md.n_steps", state.n_steps);
+        t.set_meta("md.dt_level", state.dt_level);
         t.write(&self.stage.checkpoint_path())
             .map_err(|e| e.to_string())?;
         self.last_ckpt = Instant::now();
+        self.last_ckpt_step = engine.step();
         Ok(())
     }
 
@@ -395,15 +429,16 @@ impl Observer for Files<'_> {
         let (t0, s0) = self.rate;
         let el = t0.elapsed().as_secs_f64();
         if el > 0.5 {
-            let rate = (step - s0) as f64 * self.n / el;
+            let rate = (engine.n_steps() - s0) as f64 * self.n / el;
             let t = self.stage.proto.time_of(step);
             let temp = 2.0 * engine.kinetic_energy() / (3.0 * self.n);
+            let dt = self.stage.proto.dt * engine.last_cost().stride as f64;
             self.pb.set_message(format!(
-                "t = {t:.2}, T = {temp:.3e}, {} contacts, {:.1} M particle-steps/s",
+                "t = {t:.2}, T = {temp:.3e}, dt = {dt:.2e}, {} contacts, {:.1} M particle-steps/s",
                 engine.n_contacts(),
                 rate / 1e6
             ));
-            self.rate = (Instant::now(), step);
+            self.rate = (Instant::now(), engine.n_steps());
         }
     }
 }
@@ -426,7 +461,10 @@ pub fn thermo_table(rows: &[ThermoRow]) -> Table {
         .with("pz", f(|r| r.momentum[2]))
         .with("contacts", u(|r| r.contacts))
         .with("min_distance", f(|r| r.min_distance))
-        .with("rebuilds", u(|r| r.rebuilds));
+        .with("rebuilds", u(|r| r.rebuilds))
+        .with("dt", f(|r| r.dt))
+        .with("n_steps", u(|r| r.n_steps))
+        .with("stuck", u(|r| r.stuck));
     t.set_meta("grancool.schema", "thermo/1");
     t
 }
@@ -444,6 +482,7 @@ pub fn read_thermo(path: &Path) -> Result<Vec<ThermoRow>> {
         t.f64("temperature")?,
     );
     let kurt = t.f64("kurtosis")?;
+    let (dt, n_steps, stuck) = (t.f64("dt")?, t.u64("n_steps")?, t.u64("stuck")?);
     let (px, py, pz, c, md, rb) = (
         t.f64("px")?,
         t.f64("py")?,
@@ -466,6 +505,9 @@ pub fn read_thermo(path: &Path) -> Result<Vec<ThermoRow>> {
             contacts: c[k],
             min_distance: md[k],
             rebuilds: rb[k],
+            dt: dt[k],
+            n_steps: n_steps[k],
+            stuck: stuck[k],
         })
         .collect())
 }

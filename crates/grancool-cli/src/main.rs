@@ -8,6 +8,7 @@
 //! problem, with exit status 2; no panics or backtraces reach the user.
 
 mod cmd_coarse;
+mod cmd_compare;
 mod cmd_correlate;
 mod cmd_init;
 mod cmd_md;
@@ -65,6 +66,17 @@ enum Command {
     Status { pipeline: std::path::PathBuf },
     /// Draw the figures and write report.md and index.html from a pipeline's results.
     Report { pipeline: std::path::PathBuf },
+    /// Two pipelines' ensembles side by side: T, kurtosis and L_v per time with
+    /// Welch's two-sample test, alpha, energy residuals, steps taken.
+    Compare {
+        /// The first pipeline YAML file (its results must exist).
+        a: std::path::PathBuf,
+        /// The second pipeline YAML file.
+        b: std::path::PathBuf,
+        /// Output folder [default: <data of a>/results/compare-<a>-<b>/].
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+    },
     /// A polars SQL query over a pipeline's result tables (thermo, lengths,
     /// correlation, structure, scaling, lengths_mean, correlation_mean, structure_mean).
     Query {
@@ -163,6 +175,7 @@ fn main() -> ExitCode {
             )
         }
         Command::Report { pipeline } => cmd_report::run(&pipeline, ui),
+        Command::Compare { a, b, out } => cmd_compare::run(&a, &b, out, ui),
         Command::Query { pipeline, sql, out } => query(&pipeline, &sql, out.as_deref(), ui),
         Command::Status { pipeline } => pipeline::status(&pipeline).map(|lines| {
             for l in lines {

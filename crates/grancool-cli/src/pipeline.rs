@@ -119,6 +119,9 @@ pub struct ProtocolCfg {
     pub t_relax: f64,
     pub t_end: f64,
     pub dt: f64,
+    /// Longest step of the adaptive step rule (None: fixed `dt`).
+    pub dt_max: Option<f64>,
+    pub dt_steps_per_contact: f64,
     pub thermo_every: u64,
     pub snapshots_per_decade: u32,
     pub snapshot_t_min: f64,
@@ -134,6 +137,8 @@ impl Default for ProtocolCfg {
             t_relax: p.t_relax,
             t_end: p.t_end,
             dt: p.dt,
+            dt_max: p.dt_max,
+            dt_steps_per_contact: p.dt_steps_per_contact,
             thermo_every: p.thermo_every,
             snapshots_per_decade: p.snapshots_per_decade,
             snapshot_t_min: p.snapshot_t_min,
@@ -259,6 +264,8 @@ fn protocol(p: &Pipeline, mu: f64) -> Protocol {
         t_end: c.t_end,
         mu,
         dt: c.dt,
+        dt_max: c.dt_max,
+        dt_steps_per_contact: c.dt_steps_per_contact,
         thermo_every: c.thermo_every,
         snapshots_per_decade: c.snapshots_per_decade,
         snapshot_t_min: c.snapshot_t_min,
@@ -270,6 +277,7 @@ fn md_params(p: &Pipeline) -> Result<MdParams> {
     let mut m = MdParams::new(model(p), p.protocol.dt);
     m.skin = p.protocol.skin;
     m.scheme = Scheme::parse(&p.protocol.scheme)?;
+    m.dt_rule = protocol(p, 0.0).dt_rule()?;
     Ok(m)
 }
 

@@ -1,6 +1,8 @@
 //! The engine: state, forces, neighbour lists, one integration step.
 
 use grancool_core::{Model, ParamError, Particles, SimBox, validate_positive};
+
+use crate::timestep::DtRule;
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -61,6 +63,8 @@ pub struct MdParams {
     /// Verlet-list skin: the list holds pairs closer than r2 + skin.
     pub skin: f64,
     pub scheme: Scheme,
+    /// The adaptive step (None: every step is `dt`, the paper's protocol).
+    pub dt_rule: Option<DtRule>,
 }
 
 impl MdParams {
@@ -70,13 +74,18 @@ impl MdParams {
             dt,
             skin: 0.2,
             scheme: Scheme::Split,
+            dt_rule: None,
         }
     }
 
     pub fn validate(&self) -> Result<(), ParamError> {
         self.model.validate()?;
         validate_positive("dt", self.dt)?;
-        validate_positive("skin", self.skin)
+        validate_positive("skin", self.skin)?;
+        match &self.dt_rule {
+            Some(r) => r.validate(),
+            None => Ok(()),
+        }
     }
 }
 
@@ -133,7 +142,12 @@ pub struct Contact {
 pub struct EngineState {
     pub particles: Particles,
     pub x_ref: [Vec<f64>; 3],
+    /// Time in base steps: t = step · dt (a step of stride s adds s).
     pub step: u64,
+    /// Integration steps actually taken (equal to `step` at a fixed step).
+    pub n_steps: u64,
+    /// The adaptive rule's current stride (1 at a fixed step).
+    pub dt_level: u64,
     pub w_friction: f64,
     pub e0: f64,
     pub n_rebuilds: u64,
@@ -146,6 +160,10 @@ pub struct EngineState {
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StepCost {
     pub rebuilt: bool,
+    /// Length of the step in base steps.
+    pub stride: u64,
+    /// Contacts whose friction impulse was capped at the stick limit.
+    pub stuck: usize,
     /// Pairs inside the shell.
     pub contacts: usize,
     /// Pairs held in the (half) Verlet list.
@@ -320,6 +338,12 @@ pub struct Engine {
     scratch: Vec<[f64; 3]>,
     grid: Option<Grid>,
     step: u64,
+    n_steps: u64,
+    dt_level: u64,
+    /// Length of the current step (dt · stride).
+    cur_dt: f64,
+    /// Largest squared speed seen by the last drift.
+    v2max: f64,
     w_friction: f64,
     e0: f64,
     n_rebuilds: u64,
@@ -377,6 +401,8 @@ impl Engine {
             ],
             particles,
             step: 0,
+            n_steps: 0,
+            dt_level: 1,
             w_friction: 0.0,
             e0: f64::NAN,
             n_rebuilds: 0,
@@ -410,6 +436,13 @@ impl Engine {
                 "reference positions do not match the particles".into(),
             ));
         }
+        let max_level = params.dt_rule.map_or(1, |r| r.max_stride);
+        if state.dt_level == 0 || state.dt_level > max_level {
+            return Err(MdError::Input(format!(
+                "step level {} is outside 1..={max_level} for this time-step rule",
+                state.dt_level
+            )));
+        }
         if state.disp_bound.is_nan() || state.disp_bound < 0.0 {
             return Err(MdError::Input(format!(
                 "displacement bound must be >= 0, got {}",
@@ -442,6 +475,10 @@ impl Engine {
             scratch: vec![[0.0; 3]; n],
             grid,
             step: state.step,
+            n_steps: state.n_steps,
+            dt_level: state.dt_level,
+            cur_dt: params.dt,
+            v2max: 0.0,
             w_friction: state.w_friction,
             e0: state.e0,
             n_rebuilds: state.n_rebuilds,
@@ -460,6 +497,8 @@ impl Engine {
             particles: self.p.clone(),
             x_ref: self.xr.clone(),
             step: self.step,
+            n_steps: self.n_steps,
+            dt_level: self.dt_level,
             w_friction: self.w_friction,
             e0: self.e0,
             n_rebuilds: self.n_rebuilds,
@@ -476,8 +515,18 @@ impl Engine {
     pub fn params(&self) -> &MdParams {
         &self.params
     }
+    /// Time in base steps (t = step · dt).
     pub fn step(&self) -> u64 {
         self.step
+    }
+    /// Integration steps taken.
+    pub fn n_steps(&self) -> u64 {
+        self.n_steps
+    }
+    /// The stride the adaptive rule asks for the next step (1 at a fixed
+    /// step); the protocol shortens it to land on its output times.
+    pub fn dt_level(&self) -> u64 {
+        self.dt_level
     }
     pub fn w_friction(&self) -> f64 {
         self.w_friction
@@ -881,7 +930,7 @@ impl Engine {
         let cl = self.chunk;
         let model = self.params.model;
         let r2sq = model.r2 * model.r2;
-        let h = 0.5 * self.params.dt / model.mass;
+        let h = 0.5 * self.cur_dt / model.mass;
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
         self.refresh_active();
         let (x, y, z) = (&self.p.x, &self.p.y, &self.p.z);
@@ -1016,7 +1065,7 @@ impl Engine {
     /// velocity is not finite).
     fn kick_drift(&mut self) -> f64 {
         let cl = self.chunk;
-        let dt = self.params.dt;
+        let dt = self.cur_dt;
         let h = 0.5 * dt / self.params.model.mass;
         let simbox = self.simbox;
         let Particles {
@@ -1071,7 +1120,7 @@ impl Engine {
     /// The second half-kick alone (HalfStep scheme).
     fn kick(&mut self) {
         let cl = self.chunk;
-        let h = 0.5 * self.params.dt / self.params.model.mass;
+        let h = 0.5 * self.cur_dt / self.params.model.mass;
         let force = &self.rec.force;
         let mut vel = [
             std::mem::take(&mut self.p.vx),
@@ -1097,6 +1146,7 @@ impl Engine {
     fn friction(&mut self, h: f64) -> f64 {
         let cl = self.chunk;
         let mu = self.params.model.mu;
+        self.last.stuck = 0;
         if mu == 0.0 || self.rec.contacts.iter().all(Vec::is_empty) {
             return 0.0;
         }
@@ -1105,24 +1155,31 @@ impl Engine {
         let ncont = &self.ncont;
         // Impulses from the velocities before the sub-step (all pairs at once).
         let mut impulse = std::mem::take(&mut self.rec.impulse);
-        impulse
+        let stuck: usize = impulse
             .par_iter_mut()
             .zip(self.rec.contacts.par_iter())
-            .for_each(|(imp, cs)| {
+            .map(|(imp, cs)| {
                 imp.clear();
+                let mut stuck = 0;
                 imp.extend(cs.iter().map(|c| {
                     let (i, j) = (c.i as usize, c.j as usize);
                     let vr = [vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]];
                     let s = (vr[0] * vr[0] + vr[1] * vr[1] + vr[2] * vr[2]).sqrt();
                     if s == 0.0 {
+                        stuck += 1;
                         return [0.0; 3];
                     }
                     // Stick limit, shared among the contacts of both particles.
                     let cap = m * s / (ncont[i] + ncont[j]) as f64;
-                    let jm = (mu * c.f * h).min(cap) / (m * s);
+                    let slide = mu * c.f * h;
+                    stuck += (slide >= cap) as usize;
+                    let jm = slide.min(cap) / (m * s);
                     vr.map(|r| jm * r)
                 }));
-            });
+                stuck
+            })
+            .sum();
+        self.last.stuck = stuck;
         self.rec.impulse = impulse;
         let rec = &self.rec;
         let mut vel = [
@@ -1160,17 +1217,55 @@ impl Engine {
         removed
     }
 
-    /// One velocity-Verlet step with the friction sub-step.
+    /// The largest normal-motion energy of a collision the next step can
+    /// meet (crate `timestep`): each contact's V(r) plus the kinetic energy
+    /// of its normal relative velocity (reduced mass m/2), and a head-on
+    /// meeting of two particles at the fastest speed of the last drift.
+    pub fn collision_energy(&self) -> f64 {
+        let model = self.params.model;
+        let (vx, vy, vz) = (&self.p.vx, &self.p.vy, &self.p.vz);
+        let quarter_m = 0.25 * model.mass;
+        let contacts = self
+            .rec
+            .contacts
+            .par_iter()
+            .map(|cs| {
+                cs.iter().fold(0.0f64, |e, c| {
+                    let (i, j) = (c.i as usize, c.j as usize);
+                    let vn = (vx[j] - vx[i]) * c.n[0]
+                        + (vy[j] - vy[i]) * c.n[1]
+                        + (vz[j] - vz[i]) * c.n[2];
+                    max_nan(e, model.energy(c.r) + quarter_m * vn * vn)
+                })
+            })
+            .reduce(|| 0.0, max_nan);
+        max_nan(contacts, model.mass * self.v2max)
+    }
+
+    /// One velocity-Verlet step of the base length dt, with the friction
+    /// sub-step.
     pub fn step_once(&mut self) -> Result<(), MdError> {
+        self.step_by(1)
+    }
+
+    /// One velocity-Verlet step of length `stride` · dt, with the friction
+    /// sub-step; then, with a time-step rule, the rule's next stride
+    /// ([`Engine::dt_level`]). Velocity Verlet is self-starting, so the step
+    /// may change between any two steps.
+    pub fn step_by(&mut self, stride: u64) -> Result<(), MdError> {
+        let stride = stride.max(1);
+        self.cur_dt = self.params.dt * stride as f64;
+        self.last.stride = stride;
         let t0 = Instant::now();
         let v2max = self.kick_drift();
+        self.v2max = v2max;
         let t1 = Instant::now();
         let half_skin = 0.5 * self.params.skin;
         self.last.rebuilt = false;
         // The bound grows by the fastest speed each step; the exact check
         // (which reads the reference positions) runs only when it passes
         // half the skin. NaN fails every comparison and lands in the check.
-        self.disp_bound += v2max.sqrt() * self.params.dt;
+        self.disp_bound += v2max.sqrt() * self.cur_dt;
         if self.disp_bound.is_nan() || self.disp_bound > half_skin {
             let d = self.max_displacement();
             if !d.is_finite() {
@@ -1183,7 +1278,7 @@ impl Engine {
                 return Err(MdError::NonFinite {
                     what: "position or velocity".into(),
                     id: i.map(|i| p.id[i]),
-                    step: self.step + 1,
+                    step: self.step + stride,
                 });
             }
             if d > half_skin {
@@ -1194,13 +1289,19 @@ impl Engine {
             }
         }
         let t2 = Instant::now();
-        self.step += 1;
+        self.step += stride;
+        self.n_steps += 1;
         let split = self.params.scheme == Scheme::Split;
         self.compute_forces(split)?;
         let t3 = Instant::now();
-        self.friction(self.params.dt);
+        self.friction(self.cur_dt);
         if !split {
             self.kick();
+        }
+        if let Some(rule) = self.params.dt_rule {
+            let allowed =
+                rule.allowed_stride(&self.params.model, self.params.dt, self.collision_energy());
+            self.dt_level = rule.next_level(self.dt_level, allowed);
         }
         let t4 = Instant::now();
         let s = |a: Instant, b: Instant| (b - a).as_secs_f64();

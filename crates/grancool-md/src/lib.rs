@@ -32,6 +32,18 @@
 //! exactly into `W_friction`, so E_kin + E_pot + W_friction − E_0 measures the
 //! Verlet error alone.
 //!
+//! ## Time step
+//! The paper's protocol is a fixed dt = 0.0005 ([`Protocol::dt`]). With
+//! [`Protocol::dt_max`] set, an adaptive rule ([`timestep`]) lengthens the
+//! step as the gas cools, in whole multiples of dt (so every output time is
+//! still exact): dt_allowed = π / (n_c ω), ω the frequency of the relative
+//! motion at the turning point of the stiffest collision the next step can
+//! meet (every current contact, and a head-on meeting of two particles at
+//! the fastest speed). Velocity Verlet is self-starting, so the kick, the
+//! drift, the friction impulse μ |F_n| dt and its stick cap all use the
+//! current step; friction work stays exact. [`Engine::step`] counts base
+//! steps of dt, [`Engine::n_steps`] the integration steps taken.
+//!
 //! ## Neighbours
 //! A cell list (cells of side ≥ r2 + skin) feeds a half Verlet list (each
 //! pair once, from its lower index) rebuilt when some particle has moved more
@@ -75,6 +87,8 @@
 
 mod engine;
 mod protocol;
+pub mod timestep;
 
 pub use engine::{Contact, Engine, EngineState, MdError, MdParams, Scheme, StepCost, Timings};
-pub use protocol::{Observer, Protocol, RunError, ThermoRow, run};
+pub use protocol::{DEFAULT_STEPS_PER_CONTACT, Observer, Protocol, RunError, ThermoRow, run};
+pub use timestep::DtRule;

@@ -3,18 +3,27 @@
 
 use grancool_core::{ParamError, validate_positive};
 
-use crate::{Engine, MdError};
+use crate::{DtRule, Engine, MdError};
 
 /// Times, friction and output schedule of one run.
 ///
 /// Steps 0..n_relax are the elastic relaxation (μ = 0, t < 0); steps after
-/// n_relax are the cooling with `mu`; t = (step − n_relax) dt.
+/// n_relax are the cooling with `mu`; t = (step − n_relax) dt. "Step" counts
+/// base steps of length `dt`: with the adaptive rule (`dt_max`) one
+/// integration step may span several, and every output time stays a whole
+/// number of base steps.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Protocol {
     pub t_relax: f64,
     pub t_end: f64,
     pub mu: f64,
+    /// The base step (the paper's 0.0005), and the only step without `dt_max`.
     pub dt: f64,
+    /// Longest step of the adaptive rule (a whole multiple of `dt`); None
+    /// keeps every step at `dt`.
+    pub dt_max: Option<f64>,
+    /// Steps per contact n_c of the adaptive rule (module `timestep`).
+    pub dt_steps_per_contact: f64,
     /// Steps between thermo rows.
     pub thermo_every: u64,
     /// Snapshots per decade of t during the cooling, besides t = 0 and t_end.
@@ -33,6 +42,8 @@ impl Default for Protocol {
             t_end: 300.0,
             mu: 0.1,
             dt: 0.0005,
+            dt_max: None,
+            dt_steps_per_contact: DEFAULT_STEPS_PER_CONTACT,
             thermo_every: 200,
             snapshots_per_decade: 4,
             snapshot_t_min: 0.1,
@@ -41,9 +52,21 @@ impl Default for Protocol {
     }
 }
 
+/// Steps per contact of the adaptive rule unless set (chosen from the
+/// measurements in the crate docs).
+pub const DEFAULT_STEPS_PER_CONTACT: f64 = 24.0;
+
 impl Protocol {
+    /// The adaptive step rule, if `dt_max` asks for one.
+    pub fn dt_rule(&self) -> Result<Option<DtRule>, ParamError> {
+        self.dt_max
+            .map(|m| DtRule::new(self.dt, m, self.dt_steps_per_contact))
+            .transpose()
+    }
+
     pub fn validate(&self) -> Result<(), ParamError> {
         validate_positive("dt", self.dt)?;
+        self.dt_rule()?;
         if !self.t_relax.is_finite() || self.t_relax < 0.0 {
             return Err(ParamError::new(
                 "t_relax",
@@ -136,6 +159,13 @@ pub struct ThermoRow {
     pub contacts: u64,
     pub min_distance: f64,
     pub rebuilds: u64,
+    /// Length of the last integration step.
+    pub dt: f64,
+    /// Integration steps taken so far.
+    pub n_steps: u64,
+    /// Contacts of the last step whose friction was capped at the stick
+    /// limit.
+    pub stuck: u64,
 }
 
 impl ThermoRow {
@@ -156,6 +186,9 @@ impl ThermoRow {
             contacts: engine.n_contacts() as u64,
             min_distance: engine.min_pair_distance(),
             rebuilds: engine.n_rebuilds(),
+            dt: proto.dt * engine.last_cost().stride.max(1) as f64,
+            n_steps: engine.n_steps(),
+            stuck: engine.last_cost().stuck as u64,
         }
     }
 }
@@ -179,9 +212,17 @@ pub trait Observer {
 /// resumed from a checkpoint of step K therefore starts emitting at K + 1, so
 /// nothing is written twice.
 pub fn run(engine: &mut Engine, proto: &Protocol, obs: &mut dyn Observer) -> Result<(), RunError> {
-    proto
-        .validate()
-        .map_err(|e| RunError::Md(MdError::Input(e.to_string())))?;
+    let input = |e: String| RunError::Md(MdError::Input(e));
+    proto.validate().map_err(|e| input(e.to_string()))?;
+    let rule = proto.dt_rule().map_err(|e| input(e.to_string()))?;
+    if engine.params().dt_rule != rule || engine.params().dt != proto.dt {
+        return Err(input(format!(
+            "the engine's step (dt {}, rule {:?}) is not the protocol's (dt {}, rule {rule:?})",
+            engine.params().dt,
+            engine.params().dt_rule,
+            proto.dt
+        )));
+    }
     let total = proto.n_total();
     let n_relax = proto.n_relax();
     let snaps = proto.snapshot_steps();
@@ -189,15 +230,23 @@ pub fn run(engine: &mut Engine, proto: &Protocol, obs: &mut dyn Observer) -> Res
     if engine.step() == 0 {
         emit(engine, proto, &snaps, &mut next_snap, obs)?;
     }
+    let mut taken = 0u64;
     while engine.step() < total {
-        engine.set_mu(if engine.step() < n_relax {
-            0.0
-        } else {
-            proto.mu
-        });
-        engine.step_once().map_err(|e| RunError::at(e, proto))?;
+        let step = engine.step();
+        engine.set_mu(if step < n_relax { 0.0 } else { proto.mu });
+        // The next output or phase change: a step never jumps over one.
+        let mut event = total.min(step - step % proto.thermo_every + proto.thermo_every);
+        if step < n_relax {
+            event = event.min(n_relax);
+        }
+        if let Some(&s) = snaps.get(next_snap) {
+            event = event.min(s);
+        }
+        let stride = engine.dt_level().min(event - step);
+        engine.step_by(stride).map_err(|e| RunError::at(e, proto))?;
         emit(engine, proto, &snaps, &mut next_snap, obs)?;
-        if engine.step().is_multiple_of(64) {
+        taken += 1;
+        if taken.is_multiple_of(64) {
             obs.progress(engine, engine.step(), total);
         }
     }

@@ -4,7 +4,7 @@ mod common;
 use common::*;
 
 use grancool_core::Model;
-use grancool_md::{Engine, MdParams, Scheme};
+use grancool_md::{DtRule, Engine, MdParams, Scheme};
 
 /// Relative motion of a pair: r'' = (2/m) F(|r|) (r̂ − μ ṙ/|ṙ|) inside the
 /// shell (force on j from i, r = r_j − r_i), free flight outside. Classical
@@ -148,4 +148,96 @@ fn oblique_collision_matches_rk4() {
         let err2 = norm([w2[0] - rk[0], w2[1] - rk[1], w2[2] - rk[2]]) / norm(rk);
         assert!(err2 < 3e-3, "half-step scheme: {err2:.2e}");
     }
+}
+
+/// Engine run of a two-particle collision with the adaptive step rule
+/// (each step takes the stride the rule asks for, up to 64 base steps);
+/// returns v_1 − v_0 at the end and the longest stride taken.
+fn engine_relative_rule(b: f64, v: f64, mu: f64, n_c: f64, t_end: f64) -> ([f64; 3], u64) {
+    let (p, bx) = two(
+        20.0,
+        [[9.0, 10.0, 10.0], [11.0, 10.0 + b, 10.0]],
+        [[v / 2.0, 0.0, 0.0], [-v / 2.0, 0.0, 0.0]],
+    );
+    let dt = 0.0005;
+    let params = MdParams {
+        dt_rule: Some(DtRule::new(dt, 64.0 * dt, n_c).unwrap()),
+        ..MdParams::new(
+            Model {
+                mu,
+                ..Model::default()
+            },
+            dt,
+        )
+    };
+    let mut e = Engine::new(p, bx, params).unwrap();
+    let total = (t_end / dt).round() as u64;
+    let mut longest = 0;
+    while e.step() < total {
+        let s = e.dt_level().min(total - e.step());
+        e.step_by(s).unwrap();
+        longest = longest.max(s);
+    }
+    let (v0, v1) = (vel_of(&e, 0), vel_of(&e, 1));
+    ([v1[0] - v0[0], v1[1] - v0[1], v1[2] - v0[2]], longest)
+}
+
+#[test]
+fn adaptive_step_keeps_two_body_collisions_within_2e3() {
+    // At the longest step the rule allows for each speed (a cold gas's
+    // 0.02 to a hot gas's 3, 16 speeds), head on against the closed form
+    // and oblique (b = 0.3, 0.6, 0.9) against RK4. Measured with the
+    // default n_c = 24: worst 9.3e-4 head on, 1.1e-3 oblique (the fixed
+    // step itself reaches 1.0e-3 for b = 0.9 at v = 1).
+    let mu: f64 = 0.1;
+    let n_c = grancool_md::DEFAULT_STEPS_PER_CONTACT;
+    let mut longest_cold = 0;
+    for k in 0..16 {
+        let v = 0.02 * 1.4f64.powi(k);
+        let exact = v * ((1.0 - mu) / (1.0 + mu)).sqrt();
+        let (w, longest) = engine_relative_rule(0.0, v, mu, n_c, 4.0 / v);
+        let err = (norm(w) - exact).abs() / exact;
+        assert!(
+            err < 2e-3,
+            "v {v}: head-on error {err:.2e} at stride {longest}"
+        );
+        if v < 0.3 {
+            longest_cold = longest_cold.max(longest);
+        }
+        for b in [0.3, 0.6, 0.9] {
+            let rk = rk4_relative(
+                [2.0, b, 0.0],
+                [-v, 0.0, 0.0],
+                mu,
+                6.0 / v,
+                2e-5 / v.max(1.0),
+            );
+            let (w, longest) = engine_relative_rule(b, v, mu, n_c, 6.0 / v);
+            let err = norm([w[0] - rk[0], w[1] - rk[1], w[2] - rk[2]]) / norm(rk);
+            assert!(
+                err < 2e-3,
+                "b {b} v {v}: error {err:.2e} against RK4 at stride {longest}"
+            );
+        }
+    }
+    assert!(
+        longest_cold >= 3,
+        "the rule should lengthen slow collisions' steps: {longest_cold}"
+    );
+}
+
+#[test]
+fn adaptive_step_error_shrinks_with_more_steps_per_contact() {
+    // The rule's parameter is a real accuracy knob: n_c = 48 beats n_c = 12.
+    let (mu, v): (f64, f64) = (0.1, 0.2);
+    let exact = v * ((1.0 - mu) / (1.0 + mu)).sqrt();
+    let err = |n_c: f64| {
+        let (w, _) = engine_relative_rule(0.0, v, mu, n_c, 4.0 / v);
+        (norm(w) - exact).abs() / exact
+    };
+    let (coarse, fine) = (err(12.0), err(48.0));
+    assert!(
+        fine < 0.5 * coarse,
+        "n_c 12: {coarse:.2e}, n_c 48: {fine:.2e}"
+    );
 }

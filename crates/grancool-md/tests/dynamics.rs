@@ -4,7 +4,7 @@ mod common;
 use common::*;
 
 use grancool_core::Model;
-use grancool_md::{Engine, EngineState, MdParams, Scheme};
+use grancool_md::{DtRule, Engine, EngineState, MdParams, Scheme};
 
 fn bits(e: &Engine) -> Vec<u64> {
     let p = e.particles();
@@ -207,4 +207,99 @@ fn schemes_and_time_steps_agree_on_observables() {
             );
         }
     }
+}
+
+#[test]
+fn adaptive_step_balances_energy_and_follows_the_fixed_step_in_a_cold_gas() {
+    // A relaxed gas with its velocities scaled to T ≈ 0.01 (where the rule
+    // lengthens the step), cooled for t = 20 with mu = 0.1 at the fixed
+    // step and with the rule (dt_max = 4 dt), sampled at the same times.
+    let n = 4000;
+    let (p, b) = dense(n, 1.1, 41);
+    let mut relax = engine(p, b, 0.0);
+    for _ in 0..2000 {
+        relax.step_once().unwrap();
+    }
+    let mut cold = relax.particles().clone();
+    for c in [&mut cold.vx, &mut cold.vy, &mut cold.vz] {
+        c.iter_mut().for_each(|v| *v *= 0.1);
+    }
+    let dt = 0.0005;
+    let model = Model {
+        mu: 0.1,
+        ..Model::default()
+    };
+    let sample = 2000u64;
+    let total = 40_000u64;
+    let run = |rule: Option<DtRule>| {
+        let params = MdParams {
+            dt_rule: rule,
+            ..MdParams::new(model, dt)
+        };
+        let mut e = Engine::new(cold.clone(), b, params).unwrap();
+        let e0 = e.e0();
+        let (mut temps, mut worst) = (Vec::new(), 0.0f64);
+        while e.step() < total {
+            let next = (e.step() / sample + 1) * sample;
+            e.step_by(e.dt_level().min(next - e.step())).unwrap();
+            if e.step().is_multiple_of(sample) {
+                let res = e.kinetic_energy() + e.potential_energy() + e.w_friction() - e0;
+                worst = worst.max(res.abs() / e0);
+                temps.push(2.0 * e.kinetic_energy() / (3.0 * n as f64));
+            }
+        }
+        (temps, worst, e.n_steps())
+    };
+    let (tf, wf, nf) = run(None);
+    let (ta, wa, na) = run(Some(
+        DtRule::new(dt, 4.0 * dt, grancool_md::DEFAULT_STEPS_PER_CONTACT).unwrap(),
+    ));
+    eprintln!(
+        "fixed: {nf} steps, worst residual {wf:.3e}; rule: {na} steps, worst residual {wa:.3e}"
+    );
+    assert_eq!(nf, total);
+    // Measured: 20719 steps against 40000 (stride 2 at T = 0.01, 3 later),
+    // worst residual 4.1e-4 against 3.4e-4.
+    assert!(na * 10 < nf * 6, "the rule took {na} steps of {nf}");
+    assert!(tf[tf.len() - 1] < 0.5 * tf[0], "must cool: {tf:?}");
+    assert!(
+        wa <= 2.0 * wf,
+        "rule residual {wa:.3e} against the fixed step's {wf:.3e}"
+    );
+    for (k, (a, f)) in ta.iter().zip(&tf).enumerate() {
+        let rel = (a - f).abs() / f;
+        eprintln!("sample {k}: T {a:.5e} (rule) vs {f:.5e} (fixed), {rel:.4}");
+        assert!(rel < 0.03, "sample {k}: T {a} vs {f}");
+    }
+}
+
+#[test]
+fn adaptive_step_restores_bit_identically() {
+    let (p, b) = dense(3000, 1.1, 5);
+    let mut cold = p.clone();
+    for c in [&mut cold.vx, &mut cold.vy, &mut cold.vz] {
+        c.iter_mut().for_each(|v| *v *= 0.05);
+    }
+    let params = MdParams {
+        dt_rule: Some(DtRule::new(0.0005, 0.002, 24.0).unwrap()),
+        ..MdParams::new(
+            Model {
+                mu: 0.1,
+                ..Model::default()
+            },
+            0.0005,
+        )
+    };
+    let mut a = Engine::new(cold, b, params).unwrap();
+    for _ in 0..500 {
+        a.step_by(a.dt_level()).unwrap();
+    }
+    assert!(a.dt_level() > 1, "the rule never lengthened the step");
+    let mut c = Engine::from_state(a.state(), b, params).unwrap();
+    for _ in 0..500 {
+        a.step_by(a.dt_level()).unwrap();
+        c.step_by(c.dt_level()).unwrap();
+    }
+    assert_eq!(bits(&a), bits(&c));
+    assert_eq!((a.step(), a.n_steps()), (c.step(), c.n_steps()));
 }

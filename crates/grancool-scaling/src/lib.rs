@@ -15,6 +15,10 @@
 //! - [`power_fit`]: exponent of y ∝ x^p with its regression error (Porod).
 //! - [`haff_fit`]: T(t) = T0 / (1 + t/τ)² by least squares in ln T, and the
 //!   first time the data leave the law by more than a given fraction.
+//! - [`compare`]: two ensembles side by side, Welch's two-sample test per
+//!   time (used to validate the adaptive time step against the fixed one).
+
+pub mod compare;
 
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;

@@ -1,0 +1,369 @@
+//! `grancool compare A.yaml B.yaml`: two pipelines' published ensembles side
+//! by side (made to validate the adaptive time step against the fixed one,
+//! but any two pipelines on the same base step compare).
+//!
+//! Reads `thermo`, `lengths` and `scaling` of both results folders; writes
+//! `compare.parquet` (schema `compare/1`, docs/schemas.md) and `compare.png`
+//! (T and L_v of both ensembles with their errors) into `--out` (default
+//! `<data of A>/results/compare-<A>-<B>/`), and prints a summary.
+//!
+//! Times are matched by their base-step count (`step`), exact in both runs
+//! when they share `dt` and `t_relax`. T and the kurtosis are compared at
+//! the thermo rows nearest to 5 log-spaced times a decade from t = 0.1,
+//! L_v at every snapshot both have.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use grancool_io::{Column, Table};
+use grancool_scaling::compare::{Welch, welch};
+
+use crate::{Ui, pipeline};
+
+/// Per seed, per base step: a value.
+type BySeed = BTreeMap<u64, BTreeMap<u64, f64>>;
+
+struct Ensemble {
+    name: String,
+    /// Per mu (as bits): quantity -> seed -> step -> value.
+    quantities: BTreeMap<u64, BTreeMap<&'static str, BySeed>>,
+    /// step -> t.
+    times: BTreeMap<u64, f64>,
+    /// Per mu: per seed, worst |residual| / E0 and integration steps taken.
+    runs: BTreeMap<u64, BTreeMap<u64, (f64, u64)>>,
+    /// Per mu: alpha and its error from the scaling table.
+    alpha: BTreeMap<u64, (f64, f64)>,
+}
+
+fn read(p: &pipeline::Pipeline) -> Result<Ensemble> {
+    let dir = p.data.join("results").join(&p.name);
+    let open = |n: &str| -> Result<Table> {
+        let path = dir.join(format!("{n}.parquet"));
+        if !path.exists() {
+            bail!(
+                "{}: missing; run the pipeline first (grancool run for `{}`)",
+                path.display(),
+                p.name
+            );
+        }
+        Ok(Table::read(&path)?)
+    };
+    let mut e = Ensemble {
+        name: p.name.clone(),
+        quantities: BTreeMap::new(),
+        times: BTreeMap::new(),
+        runs: BTreeMap::new(),
+        alpha: BTreeMap::new(),
+    };
+    let th = open("thermo")?;
+    let (mu, seed, step, t) = (
+        th.f64("mu")?,
+        th.u64("seed")?,
+        th.u64("step")?,
+        th.f64("t")?,
+    );
+    let (temp, kurt, res) = (
+        th.f64("temperature")?,
+        th.f64("kurtosis")?,
+        th.f64("residual")?,
+    );
+    let (ek, ep, w, taken) = (
+        th.f64("e_kin")?,
+        th.f64("e_pot")?,
+        th.f64("w_friction")?,
+        th.u64("n_steps")?,
+    );
+    let mut e0: BTreeMap<(u64, u64), f64> = BTreeMap::new();
+    for k in 0..th.n_rows() {
+        let m = mu[k].to_bits();
+        let q = e.quantities.entry(m).or_default();
+        if t[k] > 0.0 {
+            q.entry("temperature")
+                .or_default()
+                .entry(seed[k])
+                .or_default()
+                .insert(step[k], temp[k]);
+            q.entry("kurtosis")
+                .or_default()
+                .entry(seed[k])
+                .or_default()
+                .insert(step[k], kurt[k]);
+        }
+        e.times.insert(step[k], t[k]);
+        let e0 = *e0
+            .entry((m, seed[k]))
+            .or_insert(ek[k] + ep[k] + w[k] - res[k]);
+        let run = e
+            .runs
+            .entry(m)
+            .or_default()
+            .entry(seed[k])
+            .or_insert((0.0, 0));
+        run.0 = run.0.max(res[k].abs() / e0.abs());
+        run.1 = run.1.max(taken[k]);
+    }
+    let le = open("lengths")?;
+    let (mu, seed, step, t, lv) = (
+        le.f64("mu")?,
+        le.u64("seed")?,
+        le.u64("step")?,
+        le.f64("t")?,
+        le.f64("l_v")?,
+    );
+    for k in 0..le.n_rows() {
+        if t[k] > 0.0 && lv[k].is_finite() {
+            e.quantities
+                .entry(mu[k].to_bits())
+                .or_default()
+                .entry("l_v")
+                .or_default()
+                .entry(seed[k])
+                .or_default()
+                .insert(step[k], lv[k]);
+            e.times.insert(step[k], t[k]);
+        }
+    }
+    let sc = open("scaling")?;
+    let (q, mu, v, err) = (
+        sc.str("quantity")?,
+        sc.f64("mu")?,
+        sc.f64("value")?,
+        sc.f64("error")?,
+    );
+    for k in 0..sc.n_rows() {
+        if q[k] == "alpha" {
+            e.alpha.insert(mu[k].to_bits(), (v[k], err[k]));
+        }
+    }
+    Ok(e)
+}
+
+/// Values of every seed at `step`, if every seed has one.
+fn at(by_seed: &BySeed, step: u64) -> Option<Vec<f64>> {
+    by_seed.values().map(|s| s.get(&step).copied()).collect()
+}
+
+/// The steps of `by_seed` (of its first seed) nearest to 5 log-spaced
+/// times a decade from t = 0.1.
+fn log_steps(by_seed: &BySeed, times: &BTreeMap<u64, f64>) -> Vec<u64> {
+    let Some(first) = by_seed.values().next() else {
+        return Vec::new();
+    };
+    let steps: Vec<(u64, f64)> = first.keys().map(|&s| (s, times[&s])).collect();
+    let Some(&(_, t_last)) = steps.last() else {
+        return Vec::new();
+    };
+    let mut out = Vec::new();
+    let mut k = -5;
+    loop {
+        let target = 10f64.powf(k as f64 / 5.0);
+        if target > t_last * 1.0001 {
+            break;
+        }
+        let best = steps.iter().min_by(|a, b| {
+            (a.1.ln() - target.ln())
+                .abs()
+                .total_cmp(&(b.1.ln() - target.ln()).abs())
+        });
+        if let Some(&(s, _)) = best
+            && out.last() != Some(&s)
+        {
+            out.push(s);
+        }
+        k += 1;
+    }
+    out
+}
+
+struct Row {
+    mu: f64,
+    quantity: &'static str,
+    t: f64,
+    step: u64,
+    w: Welch,
+}
+
+pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
+    let (pa, pb) = (pipeline::load(a)?, pipeline::load(b)?);
+    for (key, va, vb) in [
+        ("protocol.dt", pa.protocol.dt, pb.protocol.dt),
+        ("protocol.t_relax", pa.protocol.t_relax, pb.protocol.t_relax),
+    ] {
+        if va != vb {
+            bail!(
+                "{} and {}: `{key}` is {va} in one and {vb} in the other; times match only on a \
+                 common base step",
+                a.display(),
+                b.display()
+            );
+        }
+    }
+    let (ea, eb) = (read(&pa)?, read(&pb)?);
+    let out = out.unwrap_or_else(|| {
+        pa.data
+            .join("results")
+            .join(format!("compare-{}-{}", ea.name, eb.name))
+    });
+    let mut rows = Vec::new();
+    for (&mu_bits, qa) in &ea.quantities {
+        let Some(qb) = eb.quantities.get(&mu_bits) else {
+            continue;
+        };
+        let mu = f64::from_bits(mu_bits);
+        for quantity in ["temperature", "kurtosis", "l_v"] {
+            let (Some(sa), Some(sb)) = (qa.get(quantity), qb.get(quantity)) else {
+                continue;
+            };
+            let steps: Vec<u64> = if quantity == "l_v" {
+                sa.values()
+                    .next()
+                    .map(|s| s.keys().copied().collect())
+                    .unwrap_or_default()
+            } else {
+                log_steps(sa, &ea.times)
+            };
+            for step in steps {
+                let (Some(xa), Some(xb)) = (at(sa, step), at(sb, step)) else {
+                    continue;
+                };
+                let w = welch(&xa, &xb).with_context(|| {
+                    format!("{quantity} at t = {} (mu = {mu})", ea.times[&step])
+                })?;
+                rows.push(Row {
+                    mu,
+                    quantity,
+                    t: ea.times[&step],
+                    step,
+                    w,
+                });
+            }
+        }
+    }
+    if rows.is_empty() {
+        bail!(
+            "{} and {}: no mu and time in common to compare",
+            a.display(),
+            b.display()
+        );
+    }
+    std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
+    let f = |g: fn(&Row) -> f64| Column::F64(rows.iter().map(g).collect());
+    let u = |g: fn(&Row) -> u64| Column::U64(rows.iter().map(g).collect());
+    let mut t = Table::new()
+        .with("mu", f(|r| r.mu))
+        .with(
+            "quantity",
+            Column::Str(rows.iter().map(|r| r.quantity.to_string()).collect()),
+        )
+        .with("t", f(|r| r.t))
+        .with("step", u(|r| r.step))
+        .with("mean_a", f(|r| r.w.a.mean))
+        .with("err_a", f(|r| r.w.a.err))
+        .with("n_a", u(|r| r.w.a.n as u64))
+        .with("mean_b", f(|r| r.w.b.mean))
+        .with("err_b", f(|r| r.w.b.err))
+        .with("n_b", u(|r| r.w.b.n as u64))
+        .with("z", f(|r| r.w.z))
+        .with("df", f(|r| r.w.df))
+        .with("p", f(|r| r.w.p));
+    t.set_meta("grancool.schema", "compare/1");
+    t.set_meta("a", &ea.name);
+    t.set_meta("b", &eb.name);
+    t.write(&out.join("compare.parquet"))?;
+    let mut text = format!("compare a = {} with b = {}\n", ea.name, eb.name);
+    for (&mu_bits, runs_a) in &ea.runs {
+        let mu = f64::from_bits(mu_bits);
+        let Some(runs_b) = eb.runs.get(&mu_bits) else {
+            continue;
+        };
+        let mean = |r: &BTreeMap<u64, (f64, u64)>, g: fn(&(f64, u64)) -> f64| {
+            r.values().map(g).sum::<f64>() / r.len() as f64
+        };
+        let worst = |r: &BTreeMap<u64, (f64, u64)>| r.values().map(|v| v.0).fold(0.0, f64::max);
+        text += &format!(
+            "mu = {mu}: integration steps per run a {:.0}, b {:.0} (b/a = {:.3}); worst energy \
+             residual / E0 a {:.2e}, b {:.2e} (b/a = {:.2})\n",
+            mean(runs_a, |v| v.1 as f64),
+            mean(runs_b, |v| v.1 as f64),
+            mean(runs_b, |v| v.1 as f64) / mean(runs_a, |v| v.1 as f64),
+            worst(runs_a),
+            worst(runs_b),
+            worst(runs_b) / worst(runs_a)
+        );
+        for quantity in ["temperature", "kurtosis", "l_v"] {
+            let rs: Vec<&Row> = rows
+                .iter()
+                .filter(|r| r.quantity == quantity && r.mu.to_bits() == mu_bits)
+                .collect();
+            let Some(max) = rs.iter().max_by(|x, y| x.w.z.abs().total_cmp(&y.w.z.abs())) else {
+                continue;
+            };
+            let below = rs.iter().filter(|r| r.w.p < 0.05).count();
+            text += &format!(
+                "  {quantity}: {} times, largest |difference| {:.2} errors (t = {:.3}), {below} \
+                 with p < 0.05 (chance alone: {:.1})\n",
+                rs.len(),
+                max.w.z.abs(),
+                max.t,
+                0.05 * rs.len() as f64
+            );
+        }
+        if let (Some(&(va, sa)), Some(&(vb, sb))) = (ea.alpha.get(&mu_bits), eb.alpha.get(&mu_bits))
+        {
+            text += &format!(
+                "  alpha: a {va:.3} ± {sa:.3}, b {vb:.3} ± {sb:.3}, difference {:.2} errors\n",
+                (vb - va) / (sa * sa + sb * sb).sqrt()
+            );
+        }
+    }
+    figure(&out.join("compare.png"), &rows, &ea.name, &eb.name)?;
+    grancool_io::atomic_write(&out.join("compare.txt"), |mut w| {
+        std::io::Write::write_all(&mut w, text.as_bytes()).map_err(|e| e.to_string())
+    })?;
+    if !ui.quiet {
+        print!("{text}");
+    }
+    ui.say(format!("comparison in {}", out.display()));
+    Ok(())
+}
+
+fn figure(path: &Path, rows: &[Row], a: &str, b: &str) -> Result<()> {
+    use grancool_report::{Chart, Series};
+    let series = |quantity: &str| -> Vec<Series> {
+        let mut out = Vec::new();
+        for (name, pick) in [(a, 0), (b, 1)] {
+            let rs: Vec<&Row> = rows.iter().filter(|r| r.quantity == quantity).collect();
+            let m = |r: &Row| if pick == 0 { r.w.a } else { r.w.b };
+            out.push(Series {
+                label: name.to_string(),
+                points: rs.iter().map(|r| (r.t, m(r).mean)).collect(),
+                errors: rs.iter().map(|r| m(r).err).collect(),
+            });
+        }
+        out
+    };
+    let (st, sl) = (series("temperature"), series("l_v"));
+    let top = Chart {
+        title: "temperature, both ensembles (mean ± standard error)",
+        x_label: "t",
+        y_label: "T",
+        log_x: true,
+        log_y: true,
+        series: &st,
+        lines: &[],
+        join: true,
+    };
+    let bottom = Chart {
+        title: "L_v (C = 1/2), both ensembles",
+        x_label: "t",
+        y_label: "L_v / R1",
+        log_x: true,
+        log_y: true,
+        series: &sl,
+        lines: &[],
+        join: true,
+    };
+    grancool_report::chart_pair(path, &top, &bottom)?;
+    Ok(())
+}
