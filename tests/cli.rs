@@ -393,12 +393,26 @@ fn coarse_and_correlate_stages_write_their_tables() {
     // Random velocities at the start: L_v below one cell.
     assert!(l.f64("l_v").unwrap()[0] < 18.0 / 13.0);
     let s = grancool_io::Table::read(&out.join("structure.parquet")).unwrap();
-    assert!(
-        s.f64("s")
-            .unwrap()
-            .iter()
-            .all(|v| v.is_finite() && *v >= 0.0)
-    );
+    // |F|² for the plain fields; the masked C is a ratio of correlations,
+    // not positive definite, so its S may dip below 0 at some k.
+    let (sf, sv) = (s.str("field").unwrap(), s.f64("s").unwrap());
+    assert!(sv.iter().all(|v| v.is_finite()));
+    assert!((0..s.n_rows()).all(|k| sf[k] == "velocity_masked" || sv[k] >= 0.0));
+    assert!(sf.iter().any(|f| f == "velocity_masked"));
+    // Every estimator column is there; the masked field sees no voids.
+    for col in [
+        "l_v_zero",
+        "l_v_int",
+        "l_v_k",
+        "l_v_norm",
+        "amp_v",
+        "l_vm",
+        "l_rho_norm",
+    ] {
+        assert!(l.f64(col).is_ok(), "lengths table lacks {col}");
+    }
+    let vf = l.f64("void_fraction").unwrap()[0];
+    assert!(vf > 0.05 && vf < 0.5, "void fraction {vf}");
     assert_fails(
         &[
             "correlate",

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use clap::Args;
-use grancool_correlate::{Analysis, analyse};
+use grancool_correlate::{Analysis, Lengths, analyse, analyse_masked};
 use grancool_io::{Column, Table};
 use ndarray::Axis;
 
@@ -24,8 +24,25 @@ pub struct CorrelateArgs {
 
 /// (field, t, step, mu, seed, r or k, c or s, count).
 type ShellRow = (String, f64, u64, f64, u64, f64, f64, u64);
-/// (t, step, mu, seed, l_v, l_rho, n_void, m).
-type LengthRow = (f64, u64, f64, u64, f64, f64, u64, u64);
+/// One row of the lengths table: a snapshot's estimators of each field.
+struct LengthRow {
+    t: f64,
+    step: u64,
+    mu: f64,
+    seed: u64,
+    /// velocity (ψ, voids as 0: the paper's), velocity_masked, density.
+    fields: [Lengths; 3],
+    n_void: u64,
+    void_fraction: f64,
+    m: u64,
+}
+
+/// The lengths table's schema; part of the correlate stage's cache key, so
+/// a new schema recomputes the stage without rerunning md.
+pub const LENGTHS_SCHEMA: &str = "lengths/2";
+
+/// Column prefixes of the three fields in the lengths table.
+const PREFIX: [&str; 3] = ["v", "vm", "rho"];
 
 /// Rows of the three tables, accumulated over grid files.
 #[derive(Default)]
@@ -43,21 +60,23 @@ impl Tables {
             .collect();
         let psi_refs: Vec<&[f64]> = psi.iter().map(|v| v.as_slice()).collect();
         let rho: Vec<f64> = f.count.iter().map(|&c| c as f64).collect();
+        let mask: Vec<bool> = f.count.iter().map(|&c| c > 0).collect();
         let v = analyse(&psi_refs, f.m, f.l);
+        let vm = analyse_masked(&psi_refs, &mask, f.m, f.l);
         let d = analyse(&[&rho], f.m, f.l);
-        for (name, a) in [("velocity", &v), ("density", &d)] {
+        for (name, a) in [("velocity", &v), ("velocity_masked", &vm), ("density", &d)] {
             self.push(name, g, a);
         }
-        self.lens.push((
-            g.t,
-            g.step,
-            g.mu,
-            g.seed,
-            v.length.unwrap_or(f64::NAN),
-            d.length.unwrap_or(f64::NAN),
-            f.n_void() as u64,
-            f.m as u64,
-        ));
+        self.lens.push(LengthRow {
+            t: g.t,
+            step: g.step,
+            mu: g.mu,
+            seed: g.seed,
+            fields: [v.lengths, vm.lengths, d.lengths],
+            n_void: f.n_void() as u64,
+            void_fraction: f.n_void() as f64 / mask.len() as f64,
+            m: f.m as u64,
+        });
     }
 
     fn push(&mut self, name: &str, g: &GridFile, a: &Analysis) {
@@ -107,16 +126,25 @@ impl Tables {
         long(&self.corr, "r", "c", "corr/1").write(&dir.join("correlation.parquet"))?;
         long(&self.strc, "k", "s", "struct/1").write(&dir.join("structure.parquet"))?;
         let l = &self.lens;
+        let f = |g: &dyn Fn(&LengthRow) -> f64| Column::F64(l.iter().map(g).collect());
         let mut t = Table::new()
-            .with("t", Column::F64(l.iter().map(|r| r.0).collect()))
-            .with("step", Column::U64(l.iter().map(|r| r.1).collect()))
-            .with("mu", Column::F64(l.iter().map(|r| r.2).collect()))
-            .with("seed", Column::U64(l.iter().map(|r| r.3).collect()))
-            .with("l_v", Column::F64(l.iter().map(|r| r.4).collect()))
-            .with("l_rho", Column::F64(l.iter().map(|r| r.5).collect()))
-            .with("n_void", Column::U64(l.iter().map(|r| r.6).collect()))
-            .with("m", Column::U64(l.iter().map(|r| r.7).collect()));
-        t.set_meta("grancool.schema", "lengths/1");
+            .with("t", f(&|r| r.t))
+            .with("step", Column::U64(l.iter().map(|r| r.step).collect()))
+            .with("mu", f(&|r| r.mu))
+            .with("seed", Column::U64(l.iter().map(|r| r.seed).collect()));
+        let nan = |x: Option<f64>| x.unwrap_or(f64::NAN);
+        for (k, p) in PREFIX.iter().enumerate() {
+            t.push(&format!("l_{p}"), f(&|r| nan(r.fields[k].half)));
+            t.push(&format!("l_{p}_zero"), f(&|r| nan(r.fields[k].zero)));
+            t.push(&format!("l_{p}_int"), f(&|r| nan(r.fields[k].integral)));
+            t.push(&format!("l_{p}_k"), f(&|r| nan(r.fields[k].k_moment)));
+            t.push(&format!("l_{p}_norm"), f(&|r| nan(r.fields[k].norm)));
+            t.push(&format!("amp_{p}"), f(&|r| r.fields[k].amplitude));
+        }
+        t.push("n_void", Column::U64(l.iter().map(|r| r.n_void).collect()));
+        t.push("void_fraction", f(&|r| r.void_fraction));
+        t.push("m", Column::U64(l.iter().map(|r| r.m).collect()));
+        t.set_meta("grancool.schema", LENGTHS_SCHEMA);
         t.write(&dir.join("lengths.parquet"))?;
         Ok(())
     }

@@ -10,8 +10,26 @@ use clap::Args;
 use grancool_io::{Column, Table};
 use grancool_scaling::{
     Curve, Series, best_collapse_exponent, collapse_quality, growth, haff_fit, local_exponent,
-    power_fit,
+    offset_growth, porod_window, power_fit,
 };
+
+/// Length estimators fitted besides the paper's `l_v` (columns of the
+/// lengths table): their growth exponents enter the scaling table as
+/// `alpha_<column>`.
+const ESTIMATORS: [&str; 9] = [
+    "l_v_zero",
+    "l_v_int",
+    "l_v_k",
+    "l_v_norm",
+    "l_vm",
+    "l_vm_zero",
+    "l_vm_int",
+    "l_vm_norm",
+    "l_rho_k",
+];
+
+/// Estimators also fitted with a finite initial length, L0 + A t^alpha.
+const OFFSET_FITS: [&str; 3] = ["l_v", "l_v_norm", "l_vm_norm"];
 
 use crate::Ui;
 
@@ -61,6 +79,9 @@ pub struct Row {
 struct Run {
     t: Vec<f64>,
     l_v: Vec<f64>,
+    /// Every column of the lengths table named in ESTIMATORS or OFFSET_FITS,
+    /// in the order of `t`.
+    est: BTreeMap<&'static str, Vec<f64>>,
     /// (t, r, c) of the velocity field.
     corr: Vec<(f64, f64, f64)>,
     /// (t, k, s) of the velocity field.
@@ -70,13 +91,19 @@ struct Run {
 fn read_run(dir: &Path) -> Result<(f64, Run)> {
     let l = Table::read(&dir.join("lengths.parquet"))?;
     let mu = l.f64("mu")?.first().copied().unwrap_or(f64::NAN);
-    let mut pairs: Vec<(f64, f64)> = l
-        .f64("t")?
+    let tt = l.f64("t")?;
+    let mut order: Vec<usize> = (0..tt.len()).collect();
+    order.sort_by(|&a, &b| tt[a].total_cmp(&tt[b]));
+    let mut pairs: Vec<(f64, f64)> = order
         .iter()
-        .copied()
-        .zip(l.f64("l_v")?.iter().copied())
+        .map(|&k| (tt[k], l.f64("l_v").map(|v| v[k]).unwrap_or(f64::NAN)))
         .collect();
     pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut est = BTreeMap::new();
+    for name in ESTIMATORS.iter().chain(OFFSET_FITS.iter()) {
+        let col = l.f64(name)?;
+        est.insert(*name, order.iter().map(|&k| col[k]).collect());
+    }
     let long = |name: &str, x: &str, y: &str| -> Result<Vec<(f64, f64, f64)>> {
         let t = Table::read(&dir.join(name))?;
         let (f, tt, xx, yy) = (t.str("field")?, t.f64("t")?, t.f64(x)?, t.f64(y)?);
@@ -90,6 +117,7 @@ fn read_run(dir: &Path) -> Result<(f64, Run)> {
         Run {
             t: pairs.iter().map(|p| p.0).collect(),
             l_v: pairs.iter().map(|p| p.1).collect(),
+            est,
             corr: long("correlation.parquet", "r", "c")?,
             strc: long("structure.parquet", "k", "s")?,
         },
@@ -238,17 +266,125 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                 e.to_string(),
             )),
         }
+        // The other estimators: when they disagree, the regime is not yet
+        // scaling.
+        let mut alphas: Vec<(String, f64, f64)> = rows
+            .iter()
+            .filter(|r| r.quantity == "alpha" && r.value.is_finite())
+            .map(|r| ("l_v".to_string(), r.value, r.error))
+            .collect();
+        for name in ESTIMATORS {
+            let series: Vec<Series> = runs
+                .iter()
+                .map(|r| Series {
+                    t: r.t.clone(),
+                    y: r.est[name].clone(),
+                })
+                .collect();
+            let q = format!("alpha_{name}");
+            match growth(&series, window, a.n_boot, 7) {
+                Ok(g) => {
+                    alphas.push((name.to_string(), g.alpha, g.alpha_err));
+                    rows.push(row(
+                        &q,
+                        g.alpha,
+                        g.alpha_err,
+                        window,
+                        &format!("as alpha, on {name}"),
+                        format!("{} times", g.n_times),
+                    ))
+                }
+                Err(e) => rows.push(row(
+                    &q,
+                    f64::NAN,
+                    f64::NAN,
+                    window,
+                    "not computed",
+                    e.to_string(),
+                )),
+            }
+        }
+        if alphas.len() >= 2 {
+            let lo = alphas.iter().min_by(|x, y| x.1.total_cmp(&y.1)).unwrap();
+            let hi = alphas.iter().max_by(|x, y| x.1.total_cmp(&y.1)).unwrap();
+            let err = alphas
+                .iter()
+                .map(|x| x.2)
+                .filter(|e| e.is_finite())
+                .fold(0.0, f64::max);
+            let spread = hi.1 - lo.1;
+            rows.push(row(
+                "alpha_spread",
+                spread,
+                f64::NAN,
+                window,
+                "largest minus smallest growth exponent over the length estimators",
+                format!(
+                    "{} ({:.3}) to {} ({:.3}) over {} estimators; {}",
+                    lo.0,
+                    lo.1,
+                    hi.0,
+                    hi.1,
+                    alphas.len(),
+                    if spread > 2.0 * err {
+                        "they disagree beyond twice the largest error: no common scaling regime"
+                    } else {
+                        "within twice the largest error"
+                    }
+                ),
+            ));
+        }
+        for name in OFFSET_FITS {
+            let series: Vec<Series> = runs
+                .iter()
+                .map(|r| Series {
+                    t: r.t.clone(),
+                    y: r.est[name].clone(),
+                })
+                .collect();
+            let q = format!("alpha_offset_{name}");
+            match offset_growth(&series, window, a.n_boot.min(400), 7) {
+                Ok((f, l0_err, al_err)) => rows.push(row(
+                    &q,
+                    f.alpha,
+                    al_err,
+                    window,
+                    &format!("least squares of {name} = L0 + A t^alpha on the ensemble mean; error: bootstrap over runs"),
+                    format!(
+                        "L0 {:.3} ± {:.3}, A {:.3}, rms residual {:.1} % of L, {} times",
+                        f.l0,
+                        l0_err,
+                        f.amplitude,
+                        100.0 * f.rms_rel,
+                        f.n
+                    ),
+                )),
+                Err(e) => rows.push(row(&q, f64::NAN, f64::NAN, window, "not computed", e.to_string())),
+            }
+        }
         // Ensemble-mean L_v at each time (mean of ln L over runs).
         let mean_l: Vec<f64> = (0..t_all.len())
             .map(|k| (runs.iter().map(|r| r.l_v[k].ln()).sum::<f64>() / nr as f64).exp())
             .collect();
+        let per_run: Vec<Vec<(f64, f64)>> =
+            runs.iter().map(|r| local_exponent(&r.t, &r.l_v)).collect();
         for (tm, s) in local_exponent(&t_all, &mean_l) {
+            // Its error: the standard error over runs of each run's own.
+            let own: Vec<f64> = per_run
+                .iter()
+                .filter_map(|p| p.iter().find(|q| q.0 == tm).map(|q| q.1))
+                .collect();
+            let err = if own.len() == nr {
+                mean_err(&own).1
+            } else {
+                f64::NAN
+            };
             rows.push(row(
                 "local_alpha",
                 s,
-                f64::NAN,
+                err,
                 (tm, tm),
-                "d ln L_v / d ln t between successive snapshots",
+                "d ln L_v / d ln t between successive snapshots; error: over runs",
                 String::new(),
             ));
         }
@@ -342,22 +478,35 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                 note_err.clone(),
             ));
         }
-        // Porod tail: pooled (k L, S / L³) over the window's times.
+        // Porod tail: pooled (k L, S / L³) over the window's times, only
+        // where S stands a decade above its large-k floor and k is below
+        // 2π over two cells.
         let (mut px, mut py) = (Vec::new(), Vec::new());
         let mut s_curves = Vec::new();
+        let cell = runs[0]
+            .corr
+            .iter()
+            .map(|p| p.1)
+            .filter(|&r| r > 0.0)
+            .fold(f64::INFINITY, f64::min);
+        let k_cut = std::f64::consts::PI / cell;
+        let (mut most_shells, mut floor_last) = (0usize, f64::NAN);
         for &k in &times {
             if let Some(c) = mean_curve(&refs, t_all[k], |r| &r.strc) {
                 let l = mean_l[k];
-                let kmax = c.x.iter().cloned().fold(0.0, f64::max);
                 let keep: Vec<usize> = (0..c.x.len())
                     .filter(|&i| c.x[i] > 0.0 && c.y[i] > 0.0)
                     .collect();
-                for &i in &keep {
-                    // Below 0.6 k_max: away from the grid scale.
-                    if c.x[i] <= 0.6 * kmax {
-                        px.push(c.x[i] * l);
-                        py.push(c.y[i] / l.powi(3));
-                    }
+                let (resolved, floor) = porod_window(&c.x, &c.y, k_cut);
+                let in_window: Vec<usize> = resolved
+                    .into_iter()
+                    .filter(|&i| (a.porod_min..=a.porod_max).contains(&(c.x[i] * l)))
+                    .collect();
+                most_shells = most_shells.max(in_window.len());
+                floor_last = floor;
+                for &i in &in_window {
+                    px.push(c.x[i] * l);
+                    py.push(c.y[i] / l.powi(3));
                 }
                 s_curves.push(Curve {
                     x: keep.iter().map(|&i| (c.x[i] * l).ln()).collect(),
@@ -367,16 +516,40 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
             }
         }
         let pw = (a.porod_min, a.porod_max);
-        match power_fit(&px, &py, pw.0, pw.1) {
-            Ok(f) => rows.push(row(
+        if most_shells < 5 {
+            rows.push(row(
                 "porod_exponent",
-                f.slope,
-                f.slope_err,
+                f64::NAN,
+                f64::NAN,
                 pw,
-                "log-log fit of S L_v^-3 against k L_v (window in k L_v, k <= 0.6 k_max); generalized Porod: -6",
-                format!("{} points", f.n),
-            )),
-            Err(e) => rows.push(row("porod_exponent", f64::NAN, f64::NAN, pw, "not computed", e.to_string())),
+                "not resolved",
+                format!(
+                    "at most {most_shells} shells of S per time lie a decade above the large-k \
+                     floor ({floor_last:.3} at the last time), below k = pi / a = {k_cut:.3} and in \
+                     k L_v {}..{}; 5 needed",
+                    pw.0, pw.1
+                ),
+            ));
+        } else {
+            match power_fit(&px, &py, pw.0, pw.1) {
+                Ok(f) => rows.push(row(
+                    "porod_exponent",
+                    f.slope,
+                    f.slope_err,
+                    pw,
+                    "log-log fit of S L_v^-3 against k L_v where S is a decade above its large-k \
+                     floor and k <= pi / a (window in k L_v); generalized Porod: -6",
+                    format!("{} points, at most {most_shells} shells a time", f.n),
+                )),
+                Err(e) => rows.push(row(
+                    "porod_exponent",
+                    f64::NAN,
+                    f64::NAN,
+                    pw,
+                    "not computed",
+                    e.to_string(),
+                )),
+            }
         }
         rows.push(collapse_row(
             row,
@@ -465,9 +638,16 @@ pub fn summary(rows: &[Row]) -> String {
     for r in rows
         .iter()
         .filter(|r| !matches!(r.quantity.as_str(), "local_alpha" | "l_v"))
+        .filter(|r| !r.quantity.starts_with("alpha_l_") || r.value.is_finite())
     {
         let paper = match r.quantity.as_str() {
-            "alpha" | "alpha_collapse" => " (paper: 1/3)",
+            q if q == "alpha"
+                || q.starts_with("alpha_l")
+                || q.starts_with("alpha_offset")
+                || q == "alpha_collapse" =>
+            {
+                " (paper: 1/3)"
+            }
             "porod_exponent" => " (generalized Porod: -6)",
             "collapse_c" | "collapse_s" => " (ideal: about 1)",
             _ => "",

@@ -326,7 +326,7 @@ pub fn members(p: &Pipeline) -> Result<Vec<Member>> {
                 &[&ki],
             );
             let kc = key("coarse", &format!("{:?}", p.grid), &[&km]);
-            let kr = key("correlate", "", &[&kc]);
+            let kr = key("correlate", cmd_correlate::LENGTHS_SCHEMA, &[&kc]);
             keys.insert("init", ki);
             keys.insert("md", km);
             keys.insert("coarse", kc);
@@ -342,7 +342,8 @@ fn scale_key(p: &Pipeline, members: &[Member]) -> String {
         .iter()
         .flat_map(|m| [m.keys["md"].as_str(), m.keys["correlate"].as_str()])
         .collect();
-    key("scale", &format!("{:?}", p.analysis), &inputs)
+    // The tag changes whenever the analysis adds or changes rows.
+    key("scale", &format!("scaling/2 {:?}", p.analysis), &inputs)
 }
 
 /// The cache under `data/cache/`.

@@ -245,3 +245,207 @@ fn uniform_field_has_no_length() {
     assert_eq!(a.c0_raw, 0.0);
     assert_eq!(a.length, None);
 }
+
+/// C_m(r) by the double sum over pairs of occupied cells.
+fn brute_masked(f: &[Vec<f64>], mask: &[bool], m: usize) -> Vec<f64> {
+    let n = m * m * m;
+    let occ = mask.iter().filter(|&&b| b).count() as f64;
+    let mean2: f64 = f
+        .iter()
+        .map(|c| {
+            let s: f64 = c
+                .iter()
+                .zip(mask)
+                .filter(|(_, b)| **b)
+                .map(|(v, _)| v)
+                .sum();
+            (s / occ).powi(2)
+        })
+        .sum();
+    let mut c = vec![0.0; n];
+    for di in 0..m {
+        for dj in 0..m {
+            for dk in 0..m {
+                let (mut s, mut pairs) = (0.0, 0.0);
+                for i in 0..m {
+                    for j in 0..m {
+                        for k in 0..m {
+                            let (p, q) = (
+                                idx(m, i, j, k),
+                                idx(m, (i + di) % m, (j + dj) % m, (k + dk) % m),
+                            );
+                            if mask[p] && mask[q] {
+                                pairs += 1.0;
+                                for comp in f {
+                                    s += comp[p] * comp[q];
+                                }
+                            }
+                        }
+                    }
+                }
+                c[idx(m, di, dj, dk)] = if pairs > 0.0 { s / pairs - mean2 } else { 0.0 };
+            }
+        }
+    }
+    let c0 = c[0];
+    c.iter().map(|x| x / c0).collect()
+}
+
+#[test]
+fn masked_correlation_equals_the_double_sum() {
+    let m = 6;
+    let f = random_field(m, 3, 11);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+    let mask: Vec<bool> = (0..m * m * m)
+        .map(|_| rng.random_range(0.0..1.0) > 0.3)
+        .collect();
+    let refs: Vec<&[f64]> = f.iter().map(|v| v.as_slice()).collect();
+    let (c, s, _) = correlate_3d_masked(&refs, &mask, m, 9.0);
+    let want = brute_masked(&f, &mask, m);
+    for (a, b) in c.iter().zip(&want) {
+        assert!((a - b).abs() < 1e-10, "{a} vs {b}");
+    }
+    let ws = brute_s(&want, m, 9.0);
+    for (a, b) in s.iter().zip(&ws) {
+        assert!((a - b).abs() < 1e-9, "S {a} vs {b}");
+    }
+    // A full mask is the plain correlation.
+    let full = vec![true; m * m * m];
+    let (cf, _, _) = correlate_3d_masked(&refs, &full, m, 9.0);
+    let (cp, _, _) = correlate_3d(&refs, m, 9.0);
+    for (a, b) in cf.iter().zip(&cp) {
+        assert!((a - b).abs() < 1e-10);
+    }
+}
+
+/// A unit-vector field with one length scale: the direction of a smooth
+/// Gaussian-filtered random vector field (filter width `w` cells).
+fn smooth_unit_field(m: usize, w: f64, seed: u64) -> Vec<Vec<f64>> {
+    let n = m * m * m;
+    let raw = random_field(m, 3, seed);
+    let mut out = Vec::new();
+    for comp in &raw {
+        let mut f: Vec<Complex64> = comp.iter().map(|&v| Complex64::new(v, 0.0)).collect();
+        fft3(&mut f, m, false);
+        for i in 0..m {
+            for j in 0..m {
+                for k in 0..m {
+                    let q2 = [i, j, k]
+                        .iter()
+                        .map(|&a| (std::f64::consts::TAU * signed(a, m) as f64 / m as f64).powi(2))
+                        .sum::<f64>();
+                    f[idx(m, i, j, k)] *= (-0.5 * q2 * w * w).exp();
+                }
+            }
+        }
+        fft3(&mut f, m, true);
+        out.push(f.iter().map(|z| z.re / n as f64).collect::<Vec<f64>>());
+    }
+    for p in 0..n {
+        let norm = (0..3).map(|c| out[c][p].powi(2)).sum::<f64>().sqrt();
+        for c in out.iter_mut() {
+            c[p] /= norm;
+        }
+    }
+    out
+}
+
+#[test]
+fn masked_length_ignores_voids_that_shift_the_plain_one() {
+    // 30 % of the cells emptied (ψ = 0): the paper's C drops by the void
+    // fraction at every r > 0, so its C = 0.5 length shrinks; the masked C
+    // keeps the unemptied field's length within 5 %.
+    let (m, l) = (32, 46.0);
+    let f = smooth_unit_field(m, 2.5, 3);
+    let refs: Vec<&[f64]> = f.iter().map(|v| v.as_slice()).collect();
+    let full = analyse(&refs, m, l).length.unwrap();
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(9);
+    let mask: Vec<bool> = (0..m * m * m)
+        .map(|_| rng.random_range(0.0..1.0) >= 0.3)
+        .collect();
+    let voided: Vec<Vec<f64>> = f
+        .iter()
+        .map(|c| {
+            c.iter()
+                .zip(&mask)
+                .map(|(&v, &b)| if b { v } else { 0.0 })
+                .collect()
+        })
+        .collect();
+    let vrefs: Vec<&[f64]> = voided.iter().map(|v| v.as_slice()).collect();
+    let plain = analyse(&vrefs, m, l).length.unwrap();
+    let masked = analyse_masked(&vrefs, &mask, m, l).length.unwrap();
+    eprintln!("L: unemptied {full:.3}, plain with voids {plain:.3}, masked {masked:.3}");
+    assert!(
+        (masked - full).abs() < 0.05 * full,
+        "masked {masked} vs {full}"
+    );
+    assert!(
+        (plain - full).abs() > 0.1 * full,
+        "voids should move the plain length: {plain} vs {full}"
+    );
+}
+
+#[test]
+fn estimators_of_an_exponential_correlation() {
+    // C(r) = A e^{−r/ξ} for r > 0 with a nugget (C(0) = 1 > A): closed forms
+    // for every estimator but the zero (never reached: None).
+    let (a, xi) = (0.6, 3.0);
+    let x: Vec<f64> = (0..40).map(|b| 0.25 * b as f64).collect();
+    let y: Vec<f64> = x
+        .iter()
+        .map(|&r| if r == 0.0 { 1.0 } else { a * (-r / xi).exp() })
+        .collect();
+    let c = Shells {
+        count: vec![1; x.len()],
+        x: x.clone(),
+        y,
+    };
+    let s = Shells::default();
+    let e = lengths(&c, &s);
+    // The first two shells' line, back to 0: within 1 % of A (curvature).
+    assert!(
+        (e.amplitude - a).abs() < 0.01 * a,
+        "amplitude {}",
+        e.amplitude
+    );
+    // C / A = 0.5 at ξ ln 2, moved by the amplitude's error only.
+    let want = xi * 2f64.ln();
+    assert!(
+        (e.norm.unwrap() - want).abs() < 0.03 * want,
+        "norm {:?} vs {want}",
+        e.norm
+    );
+    // C = 0.5 at ξ ln(A / 0.5): amplitude-dependent.
+    let want_half = xi * (a / 0.5f64).ln();
+    assert!(
+        (e.half.unwrap() - want_half).abs() < 0.02,
+        "half {:?}",
+        e.half
+    );
+    assert_eq!(e.zero, None);
+    assert_eq!(e.integral, None);
+}
+
+#[test]
+fn zero_integral_and_k_moment_by_hand() {
+    // C = 1 − r / 4 on shells 0..6 (zero at r = 4): ∫ = 2.
+    let x: Vec<f64> = (0..7).map(|b| b as f64).collect();
+    let c = Shells {
+        y: x.iter().map(|r| 1.0 - r / 4.0).collect(),
+        count: vec![1; 7],
+        x,
+    };
+    // S on three shells, the k = 0 one left out of the moment.
+    let s = Shells {
+        x: vec![0.0, 0.5, 1.0],
+        y: vec![9.0, 2.0, 1.0],
+        count: vec![1, 6, 12],
+    };
+    let e = lengths(&c, &s);
+    assert!((e.zero.unwrap() - 4.0).abs() < 1e-12);
+    assert!((e.integral.unwrap() - 2.0).abs() < 1e-12);
+    // ⟨k⟩ = (6·2·0.5 + 12·1·1) / (6·2 + 12·1) = 18 / 24, k = 0 left out.
+    let want = std::f64::consts::TAU * 24.0 / 18.0;
+    assert!((e.k_moment.unwrap() - want).abs() < 1e-12);
+}

@@ -76,20 +76,29 @@ fn stats(name: &str) -> [Expr; 4] {
     ]
 }
 
-/// Per (μ, t): statistics of `l_v` and `l_rho` over runs (NaN lengths, where
-/// C never fell to 0.5, are left out of the statistics).
+/// Per (μ, t): statistics over runs of every length estimator (`l_*`), the
+/// amplitudes (`amp_*`) and the void fraction (NaN values, where an
+/// estimator is undefined, are left out of the statistics).
 pub fn aggregate_lengths(lengths: &DataFrame) -> PolarsResult<DataFrame> {
+    let names: Vec<String> = lengths
+        .get_column_names()
+        .iter()
+        .map(|n| n.to_string())
+        .filter(|n| n.starts_with("l_") || n.starts_with("amp_") || n == "void_fraction")
+        .collect();
     let mut aggs: Vec<Expr> = Vec::new();
-    for n in ["l_v", "l_rho"] {
+    for n in &names {
         aggs.extend(stats(n));
     }
     lengths
         .clone()
         .lazy()
-        .with_columns([
-            col("l_v").fill_nan(lit(NULL)).alias("l_v"),
-            col("l_rho").fill_nan(lit(NULL)).alias("l_rho"),
-        ])
+        .with_columns(
+            names
+                .iter()
+                .map(|n| col(n.as_str()).fill_nan(lit(NULL)).alias(n.as_str()))
+                .collect::<Vec<_>>(),
+        )
         .group_by([col("mu"), col("t")])
         .agg(aggs)
         .sort(["mu", "t"], SortMultipleOptions::default())

@@ -15,10 +15,16 @@
 //! - [`power_fit`]: exponent of y ∝ x^p with its regression error (Porod).
 //! - [`haff_fit`]: T(t) = T0 / (1 + t/τ)² by least squares in ln T, and the
 //!   first time the data leave the law by more than a given fraction.
+//! - [`offset_growth`]: L = L0 + A t^α (a finite initial length) with
+//!   bootstrap errors; [`porod_window`]: the k range where S stands a decade
+//!   above its large-k floor.
 //! - [`compare`]: two ensembles side by side, Welch's two-sample test per
 //!   time (used to validate the adaptive time step against the fixed one).
 
 pub mod compare;
+mod growth_offset;
+
+pub use growth_offset::{OffsetFit, offset_growth, offset_power_fit, porod_window};
 
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
