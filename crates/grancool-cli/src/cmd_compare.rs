@@ -3,8 +3,9 @@
 //! but any two pipelines on the same base step compare).
 //!
 //! Reads `thermo`, `lengths` and `scaling` of both results folders; writes
-//! `compare.parquet` (schema `compare/1`, docs/schemas.md) and `compare.png`
-//! (T and L_v of both ensembles with their errors) into `--out` (default
+//! `compare.parquet` (schema `compare/1`, docs/pipeline.md), `compare.png`
+//! (T and L_v of both ensembles with their errors), `compare_diff.png` (the
+//! relative differences with their errors) and `compare.txt` into `--out` (default
 //! `<data of A>/results/compare-<A>-<B>/`), and prints a summary.
 //!
 //! Times are matched by their base-step count (`step`), exact in both runs
@@ -17,9 +18,13 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use grancool_io::{Column, Table};
-use grancool_scaling::compare::{Welch, welch};
+use grancool_scaling::compare::{Paired, Welch, paired, welch};
 
 use crate::{Ui, pipeline};
+
+/// The length estimators compared (columns of the lengths table): the
+/// paper's, the amplitude-free one and the masked field's.
+const LENGTHS: [&str; 3] = ["l_v", "l_v_norm", "l_vm"];
 
 /// Per seed, per base step: a value.
 type BySeed = BTreeMap<u64, BTreeMap<u64, f64>>;
@@ -104,24 +109,26 @@ fn read(p: &pipeline::Pipeline) -> Result<Ensemble> {
         run.1 = run.1.max(taken[k]);
     }
     let le = open("lengths")?;
-    let (mu, seed, step, t, lv) = (
+    let (mu, seed, step, t) = (
         le.f64("mu")?,
         le.u64("seed")?,
         le.u64("step")?,
         le.f64("t")?,
-        le.f64("l_v")?,
     );
-    for k in 0..le.n_rows() {
-        if t[k] > 0.0 && lv[k].is_finite() {
-            e.quantities
-                .entry(mu[k].to_bits())
-                .or_default()
-                .entry("l_v")
-                .or_default()
-                .entry(seed[k])
-                .or_default()
-                .insert(step[k], lv[k]);
-            e.times.insert(step[k], t[k]);
+    for name in LENGTHS {
+        let lv = le.f64(name)?;
+        for k in 0..le.n_rows() {
+            if t[k] > 0.0 && lv[k].is_finite() {
+                e.quantities
+                    .entry(mu[k].to_bits())
+                    .or_default()
+                    .entry(name)
+                    .or_default()
+                    .entry(seed[k])
+                    .or_default()
+                    .insert(step[k], lv[k]);
+                e.times.insert(step[k], t[k]);
+            }
         }
     }
     let sc = open("scaling")?;
@@ -182,6 +189,8 @@ struct Row {
     t: f64,
     step: u64,
     w: Welch,
+    /// When both ensembles have the same seeds (shared initial states).
+    pair: Option<Paired>,
 }
 
 pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
@@ -211,11 +220,11 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
             continue;
         };
         let mu = f64::from_bits(mu_bits);
-        for quantity in ["temperature", "kurtosis", "l_v"] {
+        for quantity in ["temperature", "kurtosis", "l_v", "l_v_norm", "l_vm"] {
             let (Some(sa), Some(sb)) = (qa.get(quantity), qb.get(quantity)) else {
                 continue;
             };
-            let steps: Vec<u64> = if quantity == "l_v" {
+            let steps: Vec<u64> = if quantity.starts_with("l_") {
                 sa.values()
                     .next()
                     .map(|s| s.keys().copied().collect())
@@ -230,12 +239,21 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
                 let w = welch(&xa, &xb).with_context(|| {
                     format!("{quantity} at t = {} (mu = {mu})", ea.times[&step])
                 })?;
+                let same_seeds = sa.keys().eq(sb.keys());
+                let pair = if same_seeds {
+                    Some(paired(&xa, &xb).with_context(|| {
+                        format!("{quantity} at t = {} (mu = {mu})", ea.times[&step])
+                    })?)
+                } else {
+                    None
+                };
                 rows.push(Row {
                     mu,
                     quantity,
                     t: ea.times[&step],
                     step,
                     w,
+                    pair,
                 });
             }
         }
@@ -266,7 +284,9 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
         .with("n_b", u(|r| r.w.b.n as u64))
         .with("z", f(|r| r.w.z))
         .with("df", f(|r| r.w.df))
-        .with("p", f(|r| r.w.p));
+        .with("p", f(|r| r.w.p))
+        .with("z_paired", f(|r| r.pair.map_or(f64::NAN, |p| p.z)))
+        .with("p_paired", f(|r| r.pair.map_or(f64::NAN, |p| p.p)));
     t.set_meta("grancool.schema", "compare/1");
     t.set_meta("a", &ea.name);
     t.set_meta("b", &eb.name);
@@ -291,7 +311,7 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
             worst(runs_b),
             worst(runs_b) / worst(runs_a)
         );
-        for quantity in ["temperature", "kurtosis", "l_v"] {
+        for quantity in ["temperature", "kurtosis", "l_v", "l_v_norm", "l_vm"] {
             let rs: Vec<&Row> = rows
                 .iter()
                 .filter(|r| r.quantity == quantity && r.mu.to_bits() == mu_bits)
@@ -308,6 +328,20 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
                 max.t,
                 0.05 * rs.len() as f64
             );
+            let pairs: Vec<(&Row, Paired)> =
+                rs.iter().filter_map(|r| r.pair.map(|p| (*r, p))).collect();
+            if let Some((r, p)) = pairs
+                .iter()
+                .max_by(|x, y| x.1.z.abs().total_cmp(&y.1.z.abs()))
+            {
+                let below = pairs.iter().filter(|x| x.1.p < 0.05).count();
+                text += &format!(
+                    "    paired by seed: largest |mean difference| {:.2} of its error (t = {:.3}), \
+                     {below} with p < 0.05\n",
+                    p.z.abs(),
+                    r.t
+                );
+            }
         }
         if let (Some(&(va, sa)), Some(&(vb, sb))) = (ea.alpha.get(&mu_bits), eb.alpha.get(&mu_bits))
         {
@@ -333,17 +367,19 @@ fn figure(path: &Path, rows: &[Row], a: &str, b: &str) -> Result<()> {
     let series = |quantity: &str| -> Vec<Series> {
         let mut out = Vec::new();
         for (name, pick) in [(a, 0), (b, 1)] {
+            let name = format!("{name} {quantity}");
             let rs: Vec<&Row> = rows.iter().filter(|r| r.quantity == quantity).collect();
             let m = |r: &Row| if pick == 0 { r.w.a } else { r.w.b };
             out.push(Series {
-                label: name.to_string(),
+                label: name,
                 points: rs.iter().map(|r| (r.t, m(r).mean)).collect(),
                 errors: rs.iter().map(|r| m(r).err).collect(),
             });
         }
         out
     };
-    let (st, sl) = (series("temperature"), series("l_v"));
+    let st = series("temperature");
+    let sl = [series("l_v"), series("l_v_norm")].concat();
     let top = Chart {
         title: "temperature, both ensembles (mean ± standard error)",
         x_label: "t",
@@ -355,7 +391,7 @@ fn figure(path: &Path, rows: &[Row], a: &str, b: &str) -> Result<()> {
         join: true,
     };
     let bottom = Chart {
-        title: "L_v (C = 1/2), both ensembles",
+        title: "L_v (C = 1/2) and L_v,norm (C / A = 1/2), both ensembles",
         x_label: "t",
         y_label: "L_v / R1",
         log_x: true,
@@ -365,5 +401,39 @@ fn figure(path: &Path, rows: &[Row], a: &str, b: &str) -> Result<()> {
         join: true,
     };
     grancool_report::chart_pair(path, &top, &bottom)?;
+    // The relative differences (b − a) / a with their combined errors.
+    let diff: Vec<Series> = ["temperature", "kurtosis", "l_v", "l_v_norm"]
+        .iter()
+        .map(|q| {
+            let rs: Vec<&Row> = rows
+                .iter()
+                .filter(|r| r.quantity == *q && r.w.a.mean != 0.0)
+                .collect();
+            Series {
+                label: q.to_string(),
+                points: rs
+                    .iter()
+                    .map(|r| (r.t, (r.w.b.mean - r.w.a.mean) / r.w.a.mean))
+                    .collect(),
+                errors: rs
+                    .iter()
+                    .map(|r| r.w.a.err.hypot(r.w.b.err) / r.w.a.mean.abs())
+                    .collect(),
+            }
+        })
+        .collect();
+    grancool_report::chart(
+        &path.with_file_name("compare_diff.png"),
+        &Chart {
+            title: &format!("({b} - {a}) / {a}, with the combined standard error"),
+            x_label: "t",
+            y_label: "relative difference",
+            log_x: true,
+            log_y: false,
+            series: &diff,
+            lines: &[],
+            join: true,
+        },
+    )?;
     Ok(())
 }

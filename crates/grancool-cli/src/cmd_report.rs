@@ -35,8 +35,10 @@ fn headline(rows: &[crate::cmd_scale::Row], q: &str, mu: f64) -> Option<(f64, f6
                 r.error,
                 if r.value.is_nan() {
                     r.note.clone()
-                } else {
+                } else if r.note.is_empty() {
                     r.method.clone()
+                } else {
+                    format!("{}; {}", r.method, r.note)
                 },
             )
         })
@@ -72,7 +74,7 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
             .filter(|&k| lmu[k] == mu && lt[k] > 0.0)
             .collect();
         growth.push(Series {
-            label: format!("mu = {mu}"),
+            label: format!("L_v (C = 1/2), mu = {mu}"),
             points: idx.iter().map(|&k| (lt[k], lm[k])).collect(),
             errors: idx.iter().map(|&k| le[k]).collect(),
         });
@@ -83,7 +85,11 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
                 .filter(|r| r.quantity == "local_alpha" && r.mu == mu)
                 .map(|r| (r.window.0, r.value))
                 .collect(),
-            errors: vec![],
+            errors: rows
+                .iter()
+                .filter(|r| r.quantity == "local_alpha" && r.mu == mu)
+                .map(|r| r.error)
+                .collect(),
         });
         if let Some((alpha, err, _)) = headline(&rows, "alpha", mu).filter(|h| h.0.is_finite()) {
             let w = rows
@@ -109,6 +115,32 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
             });
         }
     }
+    // The other length estimators of the first mu: where they disagree,
+    // the growth is not yet a scaling regime.
+    if let Some(&mu) = mus.first() {
+        for (col, label) in [
+            ("l_v_norm", "L_v,norm (C/A = 1/2)"),
+            ("l_vm", "L_vm (masked C = 1/2)"),
+            ("l_v_zero", "first zero of C"),
+            ("l_v_int", "integral of C"),
+            ("l_v_k", "2 pi / <k>"),
+        ] {
+            let (Ok(m), Ok(e)) = (
+                lengths.f64(&format!("{col}_mean")),
+                lengths.f64(&format!("{col}_err")),
+            ) else {
+                continue;
+            };
+            let idx: Vec<usize> = (0..lt.len())
+                .filter(|&k| lmu[k] == mu && lt[k] > 0.0 && m[k].is_finite())
+                .collect();
+            growth.push(Series {
+                label: format!("{label}, mu = {mu}"),
+                points: idx.iter().map(|&k| (lt[k], m[k])).collect(),
+                errors: idx.iter().map(|&k| e[k]).collect(),
+            });
+        }
+    }
     if let Some(last) = growth.first().and_then(|s| s.points.last()) {
         lines.push(PowerLine {
             label: "t^(1/3)".into(),
@@ -119,7 +151,7 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
     chart_pair(
         &out.join("fig3_growth.png"),
         &Chart {
-            title: "L_v(t), ensemble mean",
+            title: "length estimators, ensemble mean",
             x_label: "t",
             y_label: "L_v / R1",
             log_x: true,
@@ -139,7 +171,7 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
             join: true,
         },
     )?;
-    figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) on log-log axes, ensemble mean with standard errors, the fitted power law and t^(1/3); below, the local exponent.".into() });
+    figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) (C = 1/2, the paper's) and, for the first mu, the other length estimators (amplitude-normalised, masked, first zero, integral, 2 pi / <k>) on log-log axes, ensemble means with standard errors, the fitted power law and t^(1/3); below, the local exponent of L_v with its error over runs.".into() });
 
     // Fig. 4: collapse of C and S at several times for the first mu.
     let mu0 = mus.first().copied().unwrap_or(f64::NAN);
@@ -463,6 +495,15 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
     for &mu in &mus {
         for (q, refv) in [
             ("alpha", "1/3"),
+            ("alpha_l_v_norm", "1/3"),
+            ("alpha_l_vm", "1/3"),
+            ("alpha_l_vm_norm", "1/3"),
+            ("alpha_l_v_zero", "1/3"),
+            ("alpha_l_v_int", "1/3"),
+            ("alpha_l_v_k", "1/3"),
+            ("alpha_offset_l_v", "1/3"),
+            ("alpha_offset_l_v_norm", "1/3"),
+            ("alpha_spread", "0"),
             ("alpha_collapse", "1/3"),
             ("porod_exponent", "-6"),
             ("collapse_c", "about 1"),

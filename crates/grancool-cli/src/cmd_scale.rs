@@ -654,8 +654,8 @@ pub fn summary(rows: &[Row]) -> String {
         };
         if r.value.is_nan() && r.quantity != "haff_t_leave" {
             out.push_str(&format!(
-                "mu {:<5} {:<15} not computed: {}\n",
-                r.mu, r.quantity, r.note
+                "mu {:<5} {:<15} {}: {}\n",
+                r.mu, r.quantity, r.method, r.note
             ));
         } else if r.error.is_finite() {
             out.push_str(&format!(

@@ -159,7 +159,8 @@ pub struct ThermoRow {
     pub contacts: u64,
     pub min_distance: f64,
     pub rebuilds: u64,
-    /// Length of the last integration step.
+    /// The step the time-step rule asks for now (dt · stride; `dt` at a fixed
+    /// step). Steps that land on an output time are shorter.
     pub dt: f64,
     /// Integration steps taken so far.
     pub n_steps: u64,
@@ -186,7 +187,7 @@ impl ThermoRow {
             contacts: engine.n_contacts() as u64,
             min_distance: engine.min_pair_distance(),
             rebuilds: engine.n_rebuilds(),
-            dt: proto.dt * engine.last_cost().stride.max(1) as f64,
+            dt: proto.dt * engine.dt_level() as f64,
             n_steps: engine.n_steps(),
             stuck: engine.last_cost().stuck as u64,
         }

@@ -94,6 +94,50 @@ pub fn welch(a: &[f64], b: &[f64]) -> Result<Welch, ScaleError> {
     })
 }
 
+/// The paired test of runs that share their initial states (run k of
+/// `a` and of `b` from the same seed): the mean of the differences
+/// b_k − a_k in units of its standard error, with n − 1 degrees of
+/// freedom. It sees a systematic shift that the scatter between seeds
+/// hides from [`welch`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Paired {
+    pub diff: Moments,
+    pub z: f64,
+    pub p: f64,
+}
+
+pub fn paired(a: &[f64], b: &[f64]) -> Result<Paired, ScaleError> {
+    if a.len() != b.len() || a.len() < 2 {
+        return Err(ScaleError::Bad(format!(
+            "paired test: needs two equal samples of at least 2, got {} and {}",
+            a.len(),
+            b.len()
+        )));
+    }
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| y - x).collect();
+    let m = moments(&d);
+    if m.err.is_nan() || m.err <= 0.0 {
+        let same = m.mean == 0.0;
+        return Ok(Paired {
+            diff: m,
+            z: if same {
+                0.0
+            } else {
+                m.mean.signum() * f64::INFINITY
+            },
+            p: if same { 1.0 } else { 0.0 },
+        });
+    }
+    let z = m.mean / m.err;
+    let dist = StudentsT::new(0.0, 1.0, (d.len() - 1) as f64)
+        .map_err(|e| ScaleError::Bad(format!("paired test: {e}")))?;
+    Ok(Paired {
+        diff: m,
+        z,
+        p: 2.0 * (1.0 - dist.cdf(z.abs())),
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -129,6 +173,21 @@ mod tests {
         assert!((w.p - 0.05).abs() < 2e-4, "p {}", w.p);
         let same = welch(&[0.0; 3], &[0.0; 3]).unwrap();
         assert_eq!((same.z, same.p), (0.0, 1.0));
+    }
+
+    #[test]
+    fn paired_sees_a_shift_that_welch_misses() {
+        // Large scatter between runs, a small common shift: b = a + 0.1 + tiny noise.
+        let a = [1.0, 5.0, 9.0, 13.0];
+        let b = [1.11, 5.09, 9.1, 13.1];
+        let w = welch(&a, &b).unwrap();
+        let p = paired(&a, &b).unwrap();
+        assert!(w.p > 0.9, "welch p {}", w.p);
+        assert!(p.p < 1e-3, "paired p {}", p.p);
+        // d = 0.11, 0.09, 0.1, 0.1: mean 0.1, s = sqrt(0.0002/3).
+        assert!((p.diff.mean - 0.1).abs() < 1e-12);
+        assert!((p.diff.err - (0.0002f64 / 3.0).sqrt() / 2.0).abs() < 1e-12);
+        assert!(paired(&a, &b[..3]).is_err());
     }
 
     #[test]
