@@ -333,3 +333,24 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("decimal point"), "{err}");
 }
+
+#[test]
+fn a_closed_stdout_ends_quietly_without_a_panic() {
+    // `grancool status p.yaml | head -1`: the reader goes away before the
+    // lines are written. Five tries, as the race varies.
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "pipe", 1.0, "");
+    for _ in 0..5 {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_grancool"))
+            .args(["status", p.to_str().unwrap()])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        drop(child.stdout.take());
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!err.contains("panicked"), "{err}");
+        assert!(o.status.success(), "status {:?}: {err}", o.status);
+    }
+}

@@ -356,7 +356,7 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
         std::io::Write::write_all(&mut w, text.as_bytes()).map_err(|e| e.to_string())
     })?;
     if !ui.quiet {
-        print!("{text}");
+        crate::out(&text);
     }
     ui.say(format!("comparison in {}", out.display()));
     Ok(())

@@ -469,24 +469,54 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
     }
 
     // report.md and index.html.
-    let mut md = String::new();
-    writeln!(md, "# grancool report: {}\n", p.name)?;
-    writeln!(
-        md,
-        "Pipeline file `{}`:\n\n```yaml\n{}```\n",
-        yaml.display(),
-        std::fs::read_to_string(yaml).unwrap_or_default()
-    )?;
-    writeln!(md, "## What was run\n")?;
-    writeln!(md, "| member | stage | seconds |\n|---|---|---|")?;
+    // Sections, assembled below in reading order: headline, notes,
+    // figures, every number, what was run.
+    let mut setup = String::new();
+    writeln!(setup, "## What was run\n")?;
+    writeln!(setup, "| member | stage | seconds |\n|---|---|---|")?;
     for m in &members_k {
         for s in &pipeline::STAGES[..4] {
             let secs = pipeline::stage_seconds(&cache.dir(s, &m.keys[s]))
                 .map_or("?".into(), |v| format!("{v:.1}"));
-            writeln!(md, "| {} | {s} | {secs} |", m.label())?;
+            writeln!(setup, "| {} | {s} | {secs} |", m.label())?;
         }
     }
-    writeln!(md, "\n## Headline numbers\n")?;
+    writeln!(
+        setup,
+        "\nPipeline file `{}`:\n\n```yaml\n{}```\n",
+        yaml.display(),
+        std::fs::read_to_string(yaml).unwrap_or_default()
+    )?;
+    let mut head = String::new();
+    writeln!(head, "# grancool report: {}\n", p.name)?;
+    writeln!(head, "## Headline\n")?;
+    writeln!(
+        head,
+        "| mu | growth exponent of L_v (C = 1/2) | of L_v,norm (C/A = 1/2) | spread over estimators | Porod exponent | collapse of C | Haff tau |\n|---|---|---|---|---|---|---|"
+    )?;
+    for &mu in &mus {
+        let pm = |q: &str| match headline(&rows, q, mu) {
+            Some((v, e, _)) if v.is_finite() && e.is_finite() => format!("{v:.3} ± {e:.3}"),
+            Some((v, _, _)) if v.is_finite() => format!("{v:.3}"),
+            Some(_) => rows
+                .iter()
+                .find(|r| r.quantity == q && r.mu == mu)
+                .map_or("-".into(), |r| r.method.clone()),
+            None => "-".into(),
+        };
+        writeln!(
+            head,
+            "| {mu} | {} (paper: 1/3) | {} | {} | {} (paper: -6) | {} (ideal: about 1) | {} |",
+            pm("alpha"),
+            pm("alpha_l_v_norm"),
+            pm("alpha_spread"),
+            pm("porod_exponent"),
+            pm("collapse_c"),
+            pm("haff_tau")
+        )?;
+    }
+    let mut md = String::new();
+    writeln!(md, "\n## Every number\n")?;
     writeln!(
         md,
         "| mu | quantity | value | error | paper / ideal | method |\n|---|---|---|---|---|---|"
@@ -527,7 +557,18 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
                     m.replace('|', "\\|")
                 )?;
                 if v.is_nan() && q != "haff_t_leave" {
-                    warnings.push(format!("mu = {mu}: {q} not computed: {m}"));
+                    let how = rows
+                        .iter()
+                        .find(|r| r.quantity == q && r.mu == mu)
+                        .map_or("not computed".to_string(), |r| r.method.clone());
+                    warnings.push(format!("mu = {mu}: {q} {how}: {m}"));
+                }
+                if q == "alpha_spread" && m.contains("disagree") {
+                    warnings.push(format!(
+                        "mu = {mu}: the length estimators' growth exponents span {v:.3} ({}); the \
+                         growth is not yet one scaling regime at this size and time",
+                        m.split("; ").nth(1).unwrap_or("")
+                    ));
                 }
             }
         }
@@ -551,37 +592,22 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
             warnings.push(format!("mu = {mu}: {nr} runs; error bars from so few runs are rough and collapse measures use their spread"));
         }
     }
-    writeln!(md, "\n## Notes\n")?;
+    writeln!(head, "\n## Notes\n")?;
     if warnings.is_empty() {
-        writeln!(md, "None.")?;
+        writeln!(head, "None.")?;
     }
     for w in &warnings {
-        writeln!(md, "- {w}")?;
+        writeln!(head, "- {w}")?;
     }
-    writeln!(md, "\n## Figures\n")?;
+    writeln!(head, "\n## Figures\n")?;
     for f in &figs {
-        writeln!(md, "![{}]({})\n\n{}\n", f.file, f.file, f.caption)?;
+        writeln!(head, "![{}]({})\n\n{}\n", f.file, f.file, f.caption)?;
     }
+    let md = format!("{head}{md}\n{setup}");
     grancool_io::atomic_write(&out.join("report.md"), |mut w| {
         std::io::Write::write_all(&mut w, md.as_bytes()).map_err(|e| e.to_string())
     })?;
-    let mut html = format!(
-        "<!doctype html><meta charset=utf-8><title>grancool report: {}</title><body style=\"font-family:sans-serif;max-width:960px;margin:auto\">\n<pre>{}</pre>\n",
-        p.name,
-        md.split("## Figures")
-            .next()
-            .unwrap_or("")
-            .replace('&', "&amp;")
-            .replace('<', "&lt;")
-    );
-    for f in &figs {
-        writeln!(
-            html,
-            "<figure><img src=\"{}\" style=\"max-width:100%\"><figcaption>{}</figcaption></figure>",
-            f.file, f.caption
-        )?;
-    }
-    html.push_str("</body>\n");
+    let html = html_page(&format!("grancool report: {}", p.name), &md);
     grancool_io::atomic_write(&out.join("index.html"), |mut w| {
         std::io::Write::write_all(&mut w, html.as_bytes()).map_err(|e| e.to_string())
     })?;
@@ -591,6 +617,28 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
         figs.len()
     ));
     Ok(out)
+}
+
+/// A self-contained HTML page of the report's markdown (CommonMark with
+/// tables, by pulldown-cmark): no external resources, figures at their
+/// natural size (wide ones scroll).
+fn html_page(title: &str, md: &str) -> String {
+    use pulldown_cmark::{Options, Parser, html};
+    let mut body = String::new();
+    html::push_html(&mut body, Parser::new_ext(md, Options::ENABLE_TABLES));
+    let esc = title.replace('&', "&amp;").replace('<', "&lt;");
+    format!(
+        "<!doctype html>\n<html lang=en><head><meta charset=utf-8><title>{esc}</title>\n<style>\n\
+         body {{ font-family: sans-serif; max-width: 1660px; margin: 1em auto; padding: 0 1em; line-height: 1.4 }}\n\
+         table {{ border-collapse: collapse; margin: 0.5em 0 1.5em }}\n\
+         th, td {{ border: 1px solid #999; padding: 0.25em 0.6em; text-align: left; vertical-align: top }}\n\
+         th {{ background: #eee }}\n\
+         td {{ max-width: 40em }}\n\
+         p:has(> img) {{ overflow-x: auto }}\n\
+         img {{ max-width: none; display: block }}\n\
+         pre {{ background: #f6f6f6; padding: 0.5em; overflow-x: auto }}\n\
+         </style></head><body>\n{body}</body></html>\n"
+    )
 }
 
 pub fn run(yaml: &Path, ui: Ui) -> Result<()> {

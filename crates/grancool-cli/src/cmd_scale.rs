@@ -284,7 +284,10 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
             let q = format!("alpha_{name}");
             match growth(&series, window, a.n_boot, 7) {
                 Ok(g) => {
-                    alphas.push((name.to_string(), g.alpha, g.alpha_err));
+                    // The spread is over the velocity field's estimators.
+                    if !name.starts_with("l_rho") {
+                        alphas.push((name.to_string(), g.alpha, g.alpha_err));
+                    }
                     rows.push(row(
                         &q,
                         g.alpha,
@@ -318,7 +321,7 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                 spread,
                 f64::NAN,
                 window,
-                "largest minus smallest growth exponent over the length estimators",
+                "largest minus smallest growth exponent over the velocity field's length estimators",
                 format!(
                     "{} ({:.3}) to {} ({:.3}) over {} estimators; {}",
                     lo.0,
@@ -679,8 +682,8 @@ pub fn run(a: ScaleArgs, ui: Ui) -> Result<()> {
     let rows = analyse(&a)?;
     rows_table(&rows).write(&a.out)?;
     if !ui.quiet {
-        print!("{}", summary(&rows));
-        println!("wrote {}", a.out.display());
+        crate::out(&summary(&rows));
+        crate::out(&format!("wrote {}\n", a.out.display()));
     }
     Ok(())
 }

@@ -98,8 +98,23 @@ pub struct Ui {
 impl Ui {
     pub fn say(&self, msg: impl AsRef<str>) {
         if !self.quiet {
-            println!("{}", msg.as_ref());
+            out(&format!("{}\n", msg.as_ref()));
         }
+    }
+}
+
+/// Writes to stdout. A reader that went away (`grancool status | head -1`)
+/// ends the program quietly with status 0, as `head` expects, instead of the
+/// panic of `print!`.
+pub fn out(text: &str) {
+    use std::io::Write;
+    let mut o = std::io::stdout().lock();
+    if let Err(e) = o.write_all(text.as_bytes()).and_then(|()| o.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: writing to stdout: {e}");
+        std::process::exit(2);
     }
 }
 
@@ -126,7 +141,7 @@ fn query(
         anyhow::anyhow!("query: {msg}{hint}")
     })?;
     match out {
-        None => print!("{}", grancool_ensemble::render(&df, false)),
+        None => crate::out(&grancool_ensemble::render(&df, false)),
         Some(path) if path.extension().is_some_and(|e| e == "csv") => {
             let text = grancool_ensemble::render(&df, true);
             grancool_io::atomic_write(path, |mut w| {
@@ -179,7 +194,7 @@ fn main() -> ExitCode {
         Command::Query { pipeline, sql, out } => query(&pipeline, &sql, out.as_deref(), ui),
         Command::Status { pipeline } => pipeline::status(&pipeline).map(|lines| {
             for l in lines {
-                println!("{l}");
+                out(&format!("{l}\n"));
             }
         }),
     };

@@ -343,7 +343,7 @@ fn scale_key(p: &Pipeline, members: &[Member]) -> String {
         .flat_map(|m| [m.keys["md"].as_str(), m.keys["correlate"].as_str()])
         .collect();
     // The tag changes whenever the analysis adds or changes rows.
-    key("scale", &format!("scaling/2 {:?}", p.analysis), &inputs)
+    key("scale", &format!("scaling/3 {:?}", p.analysis), &inputs)
 }
 
 /// The cache under `data/cache/`.
@@ -402,8 +402,13 @@ impl Cache {
         let partial = dir.with_extension("partial");
         fs::create_dir_all(&partial)
             .with_context(|| format!("{}: cannot create", partial.display()))?;
+        let started = std::time::Instant::now();
         work(&partial)?;
-        let mut manifest = format!("key {key}\nstage {stage}\nversion {VERSION}\n");
+        // Read back by `stage_seconds` (the report's "What was run").
+        let mut manifest = format!(
+            "key {key}\nstage {stage}\nversion {VERSION}\nseconds {:.3}\n",
+            started.elapsed().as_secs_f64()
+        );
         let mut names: Vec<String> = fs::read_dir(&partial)?
             .filter_map(|e| e.ok())
             .filter(|e| e.path().is_file())
@@ -720,7 +725,7 @@ fn publish(p: &Pipeline, cache: &Cache, members: &[Member], scale_key: &str, ui:
     scaling.write(&out.join("scaling.parquet"))?;
     let rows = read_rows(&scaling)?;
     if !ui.quiet {
-        print!("{}", cmd_scale::summary(&rows));
+        crate::out(&cmd_scale::summary(&rows));
     }
     ui.say(format!("results in {}", out.display()));
     Ok(())
