@@ -271,14 +271,14 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
     run(&["run", p.to_str().unwrap()]);
     let rep = dir.path().join("data/results/t6/report");
     for (f, w, h) in [
-        ("fig1_density.png", 1600, 430),
-        ("fig2_velocity.png", 800, 800),
-        ("fig3_growth.png", 900, 900),
-        ("fig4a_collapse_c.png", 900, 650),
-        ("fig4b_collapse_s.png", 900, 650),
-        ("cooling.png", 900, 650),
-        ("energy.png", 900, 650),
-        ("velocity_distribution.png", 900, 650),
+        ("fig1_density.png", 4 * 420, 470),
+        ("fig2_velocity.png", 3 * 640 + 130, 700),
+        ("fig3_growth.png", 1100, 960),
+        ("fig4a_collapse_c.png", 1100, 650),
+        ("fig4b_collapse_s.png", 1100, 650),
+        ("cooling.png", 1100, 650),
+        ("energy.png", 1100, 650),
+        ("velocity_distribution.png", 1100, 650),
     ] {
         let (pw, ph, colours) = png_info(&rep.join(f));
         assert_eq!((pw, ph), (w, h), "{f}");
@@ -287,6 +287,12 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
     let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
     let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
     assert!(html.contains("<img src=\"fig3_growth.png\""));
+    // Real tables, the headline first, nothing fetched from elsewhere.
+    assert!(html.contains("<table>") && html.contains("<th>growth exponent of L_v"));
+    assert!(html.find("Headline") < html.find("Every number"));
+    assert!(!html.contains("http://") && !html.contains("https://"));
+    // Every stage's time is recorded (no "?").
+    assert!(!md.contains("| ? |"), "{md}");
     let scaling =
         grancool_io::Table::read(&dir.path().join("data/results/t6/scaling.parquet")).unwrap();
     let (q, v) = (
@@ -353,4 +359,61 @@ fn a_closed_stdout_ends_quietly_without_a_panic() {
         assert!(!err.contains("panicked"), "{err}");
         assert!(o.status.success(), "status {:?}: {err}", o.status);
     }
+}
+
+/// Pixels of a PNG whose channels differ by more than 100 (blue, orange...:
+/// the figures; text and tables are grey).
+fn coloured_pixels(path: &Path) -> usize {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    buf[..info.buffer_size()]
+        .chunks(info.color_type.samples())
+        .filter(|c| c.len() >= 3 && (c[0] as i32 - c[2] as i32).abs() > 100)
+        .count()
+}
+
+#[test]
+fn report_page_renders_in_a_browser() {
+    // Headless Chromium opens index.html offline and draws its figures.
+    // .ci/run installs Chromium; elsewhere the test says it is skipped.
+    let browser = ["chromium", "chromium-browser"].into_iter().find(|b| {
+        Command::new(b)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    });
+    let Some(browser) = browser else {
+        assert!(std::env::var_os("CI").is_none(), "CI must install chromium");
+        eprintln!("skipped: no chromium on this machine");
+        return;
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "web", 3.0, "");
+    run(&["run", p.to_str().unwrap()]);
+    let page = dir.path().join("data/results/web/report/index.html");
+    let shot = dir.path().join("shot.png");
+    let o = Command::new(browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--hide-scrollbars",
+            "--window-size=1280,3000",
+            &format!("--screenshot={}", shot.display()),
+            &format!("file://{}", page.display()),
+        ])
+        .output()
+        .unwrap();
+    assert!(shot.exists(), "{}", text(&o));
+    let (w, h, colours) = png_info(&shot);
+    assert_eq!((w, h), (1280, 3000));
+    assert!(colours > 50, "the page looks blank");
+    assert!(
+        coloured_pixels(&shot) > 2000,
+        "no figure was drawn in the page"
+    );
 }

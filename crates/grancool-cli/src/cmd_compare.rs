@@ -374,6 +374,7 @@ fn figure(path: &Path, rows: &[Row], a: &str, b: &str) -> Result<()> {
                 label: name,
                 points: rs.iter().map(|r| (r.t, m(r).mean)).collect(),
                 errors: rs.iter().map(|r| m(r).err).collect(),
+                ..Default::default()
             });
         }
         out
@@ -389,6 +390,7 @@ fn figure(path: &Path, rows: &[Row], a: &str, b: &str) -> Result<()> {
         series: &st,
         lines: &[],
         join: true,
+        ..Default::default()
     };
     let bottom = Chart {
         title: "L_v (C = 1/2) and L_v,norm (C / A = 1/2), both ensembles",
@@ -399,6 +401,7 @@ fn figure(path: &Path, rows: &[Row], a: &str, b: &str) -> Result<()> {
         series: &sl,
         lines: &[],
         join: true,
+        ..Default::default()
     };
     grancool_report::chart_pair(path, &top, &bottom)?;
     // The relative differences (b − a) / a with their combined errors.
@@ -419,6 +422,7 @@ fn figure(path: &Path, rows: &[Row], a: &str, b: &str) -> Result<()> {
                     .iter()
                     .map(|r| r.w.a.err.hypot(r.w.b.err) / r.w.a.mean.abs())
                     .collect(),
+                ..Default::default()
             }
         })
         .collect();
@@ -433,6 +437,7 @@ fn figure(path: &Path, rows: &[Row], a: &str, b: &str) -> Result<()> {
             series: &diff,
             lines: &[],
             join: true,
+            ..Default::default()
         },
     )?;
     Ok(())

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use grancool_io::Table;
 use grancool_report::{
-    Cell, Chart, PowerLine, Series, chart, chart_pair, density_slices, velocity_field,
+    Band, Cell, Chart, Layer, PowerLine, Series, chart, chart_pair, density_slices, velocity_field,
 };
 
 use crate::Ui;
@@ -58,6 +58,22 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
     let rows = pipeline::read_rows(&scaling)?;
     let mut figs: Vec<Fig> = Vec::new();
     let mus = by_mu(&lengths)?;
+    // Snapshots and grids of the first member; the box and the cell side.
+    let members_k = pipeline::members(p)?;
+    let cache = pipeline::Cache::new(&p.data);
+    let first = &members_k[0];
+    let md_dir = cache.dir("md", &first.keys["md"]);
+    let snaps = pipeline::sorted_files(&md_dir, "snap_")?;
+    let l_box = match snaps.first() {
+        Some(s) => grancool_io::read_snapshot(s)?.1.simbox.l,
+        None => f64::NAN,
+    };
+    let m_cells = read("lengths")?.u64("m")?.first().copied().unwrap_or(0);
+    let cell = l_box / m_cells as f64;
+    let window = rows
+        .iter()
+        .find(|r| r.quantity == "alpha")
+        .map_or((0.0, f64::INFINITY), |r| r.window);
 
     // Fig. 3: L_v(t) with the fit and t^(1/3), local exponent below.
     let (lt, lmu, lm, le) = (
@@ -77,6 +93,7 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
             label: format!("L_v (C = 1/2), mu = {mu}"),
             points: idx.iter().map(|&k| (lt[k], lm[k])).collect(),
             errors: idx.iter().map(|&k| le[k]).collect(),
+            ..Default::default()
         });
         local.push(Series {
             label: format!("mu = {mu}"),
@@ -90,6 +107,7 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
                 .filter(|r| r.quantity == "local_alpha" && r.mu == mu)
                 .map(|r| r.error)
                 .collect(),
+            ..Default::default()
         });
         if let Some((alpha, err, _)) = headline(&rows, "alpha", mu).filter(|h| h.0.is_finite()) {
             let w = rows
@@ -109,9 +127,10 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
                 / inw.len().max(1) as f64)
                 .exp();
             lines.push(PowerLine {
-                label: format!("fit mu={mu}: alpha = {alpha:.3} +- {err:.3}"),
+                label: format!("fit of L_v, mu = {mu}: alpha = {alpha:.3} ± {err:.3}"),
                 prefactor: a,
                 exponent: alpha,
+                x_range: Some(w),
             });
         }
     }
@@ -138,37 +157,49 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
                 label: format!("{label}, mu = {mu}"),
                 points: idx.iter().map(|&k| (lt[k], m[k])).collect(),
                 errors: idx.iter().map(|&k| e[k]).collect(),
+                ..Default::default()
             });
         }
     }
     if let Some(last) = growth.first().and_then(|s| s.points.last()) {
         lines.push(PowerLine {
-            label: "t^(1/3)".into(),
+            label: "t^(1/3) (the paper's law)".into(),
             prefactor: last.1 / last.0.powf(1.0 / 3.0),
             exponent: 1.0 / 3.0,
+            x_range: None,
         });
     }
+    let fit_band = Band::X(
+        window.0,
+        window.1,
+        format!("fit window t = {}..{}", window.0, window.1),
+    );
+    let growth_bands = [
+        fit_band.clone(),
+        Band::Y(0.0, cell, format!("below one cell ({cell:.3}): unresolved")),
+    ];
     chart_pair(
         &out.join("fig3_growth.png"),
         &Chart {
-            title: "length estimators, ensemble mean",
+            title: "length estimators, ensemble mean ± standard error",
             x_label: "t",
-            y_label: "L_v / R1",
+            y_label: "L / R1",
             log_x: true,
             log_y: true,
             series: &growth,
             lines: &lines,
-            join: false,
+            bands: &growth_bands,
+            ..Default::default()
         },
         &Chart {
-            title: "local exponent d ln L_v / d ln t",
+            title: "local exponent d ln L_v / d ln t (± error over runs)",
             x_label: "t",
             y_label: "exponent",
             log_x: true,
-            log_y: false,
             series: &local,
-            lines: &[],
+            bands: std::slice::from_ref(&fit_band),
             join: true,
+            ..Default::default()
         },
     )?;
     figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) (C = 1/2, the paper's) and, for the first mu, the other length estimators (amplitude-normalised, masked, first zero, integral, 2 pi / <k>) on log-log axes, ensemble means with standard errors, the fitted power law and t^(1/3); below, the local exponent of L_v with its error over runs.".into() });
@@ -198,22 +229,37 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
                   y: &str,
                   scale: &dyn Fn(f64, f64, f64) -> (f64, f64)|
      -> Result<Vec<Series>> {
-        let (f, tt, mm, xx, yy) = (
+        let (f, tt, mm, xx, yy, ee) = (
             t.str("field")?,
             t.f64("t")?,
             t.f64("mu")?,
             t.f64(x)?,
             t.f64(&format!("{y}_mean"))?,
+            t.f64(&format!("{y}_err"))?,
         );
         Ok(pick
             .iter()
-            .map(|&(ti, li)| Series {
-                label: format!("t = {ti:.3}"),
-                points: (0..t.n_rows())
+            .map(|&(ti, li)| {
+                let idx: Vec<usize> = (0..t.n_rows())
                     .filter(|&k| f[k] == "velocity" && tt[k] == ti && mm[k] == mu0)
-                    .map(|k| scale(xx[k], yy[k], li))
-                    .collect(),
-                errors: vec![],
+                    .collect();
+                Series {
+                    label: format!("t = {ti:.1}, L_v = {li:.2}"),
+                    points: idx.iter().map(|&k| scale(xx[k], yy[k], li)).collect(),
+                    // The error scales as the value does.
+                    errors: idx
+                        .iter()
+                        .map(|&k| {
+                            let (_, v) = scale(xx[k], yy[k], li);
+                            if yy[k] != 0.0 {
+                                ee[k] * v / yy[k]
+                            } else {
+                                f64::NAN
+                            }
+                        })
+                        .collect(),
+                    line_only: false,
+                }
             })
             .collect())
     };
@@ -221,47 +267,81 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
     chart(
         &out.join("fig4a_collapse_c.png"),
         &Chart {
-            title: &format!("C(r, t) against r / L_v (mu = {mu0})"),
+            title: &format!("C(r, t) against r / L_v (mu = {mu0}), mean ± error"),
             x_label: "r / L_v",
             y_label: "C",
-            log_x: false,
-            log_y: false,
             series: &cs,
-            lines: &[],
+            bands: &[Band::X(
+                0.0,
+                3.0,
+                "collapse measured over r / L_v <= 3".into(),
+            )],
             join: true,
+            x_max: Some(4.0),
+            ..Default::default()
         },
     )?;
     let ss: Vec<Series> = curves(&strc, "k", "s", &|k, s, l| (k * l, s / l.powi(3)))?;
-    let anchor = ss
-        .last()
-        .and_then(|s| s.points.iter().rfind(|p| p.0 > 0.0 && p.1 > 0.0).copied());
-    let porod: Vec<PowerLine> = anchor
-        .map(|(x, y)| {
-            vec![PowerLine {
-                label: "k^-6".into(),
-                prefactor: y * x.powi(6),
-                exponent: -6.0,
-            }]
-        })
-        .unwrap_or_default();
+    // The k^-6 line through the last time's point nearest the start of the
+    // Porod window, drawn over the window.
+    let pw = rows
+        .iter()
+        .find(|r| r.quantity == "porod_exponent" && r.mu == mu0)
+        .map_or((2.5, 10.0), |r| r.window);
+    let anchor = ss.last().and_then(|s| {
+        s.points
+            .iter()
+            .filter(|p| p.0 > 0.0 && p.1 > 0.0)
+            .min_by(|a, b| {
+                (a.0.ln() - pw.0.ln())
+                    .abs()
+                    .total_cmp(&(b.0.ln() - pw.0.ln()).abs())
+            })
+            .copied()
+    });
+    let mut porod: Vec<PowerLine> = Vec::new();
+    if let Some((x, y)) = anchor {
+        porod.push(PowerLine {
+            label: "k^-6 (generalized Porod)".into(),
+            prefactor: y * x.powi(6),
+            exponent: -6.0,
+            x_range: Some(pw),
+        });
+        if let Some((slope, err, _)) =
+            headline(&rows, "porod_exponent", mu0).filter(|h| h.0.is_finite())
+        {
+            porod.push(PowerLine {
+                label: format!("fitted tail: {slope:.2} ± {err:.2}"),
+                prefactor: y * x.powf(-slope),
+                exponent: slope,
+                x_range: Some(pw),
+            });
+        }
+    }
     chart(
         &out.join("fig4b_collapse_s.png"),
         &Chart {
-            title: &format!("S(k, t) L_v^-3 against k L_v (mu = {mu0})"),
+            title: &format!("S(k, t) L_v^-3 against k L_v (mu = {mu0}), mean ± error"),
             x_label: "k L_v",
             y_label: "S / L_v^3",
             log_x: true,
             log_y: true,
             series: &ss,
             lines: &porod,
+            bands: &[Band::X(
+                pw.0,
+                pw.1,
+                format!("Porod window k L_v = {}..{}", pw.0, pw.1),
+            )],
             join: true,
+            ..Default::default()
         },
     )?;
     figs.push(Fig {
         file: "fig4a_collapse_c.png",
-        caption: "Fig. 4(a): the velocity correlation C against r / L_v at several times.".into(),
+        caption: "Fig. 4(a): the velocity correlation C against r / L_v at several times, ensemble mean with standard errors; the shaded range is where the collapse quality is measured.".into(),
     });
-    figs.push(Fig { file: "fig4b_collapse_s.png", caption: "Fig. 4(b): S L_v^-3 against k L_v on log-log axes with the k^-6 (generalized Porod) line.".into() });
+    figs.push(Fig { file: "fig4b_collapse_s.png", caption: "Fig. 4(b): S L_v^-3 against k L_v on log-log axes with the k^-6 (generalized Porod) line through the last time's data at the start of the Porod window, and the fitted tail where it is resolved.".into() });
 
     // Cooling: T(t) per member with the Haff fit; energy-balance residual.
     let (tt, tmu, tseed, temp, res, ek) = (
@@ -290,6 +370,7 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
                 .step_by(5)
                 .collect(),
             errors: vec![],
+            ..Default::default()
         });
         rser.push(Series {
             label: format!("mu={mu} seed={seed}"),
@@ -299,36 +380,53 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
                 .step_by(5)
                 .collect(),
             errors: vec![],
+            ..Default::default()
         });
     }
+    let t_pos: Vec<f64> = tt.iter().copied().filter(|&t| t > 0.0).collect();
+    let (t_lo, t_hi) = (
+        t_pos.iter().copied().fold(f64::INFINITY, f64::min),
+        t_pos.iter().copied().fold(0.0, f64::max),
+    );
+    let mut haff_w = (0.0, 0.0);
     for &mu in &mus {
         if let (Some((tau, _, _)), Some((t0, _, _))) = (
             headline(&rows, "haff_tau", mu),
             headline(&rows, "haff_t0", mu),
         ) && tau.is_finite()
+            && t_lo < t_hi
         {
+            haff_w = rows
+                .iter()
+                .find(|r| r.quantity == "haff_tau" && r.mu == mu)
+                .map_or(haff_w, |r| r.window);
             let pts: Vec<(f64, f64)> = (0..60)
-                .map(|i| 10f64.powf(-2.0 + 5.0 * i as f64 / 59.0))
+                .map(|i| t_lo * (t_hi / t_lo).powf(i as f64 / 59.0))
                 .map(|t| (t, t0 / (1.0 + t / tau).powi(2)))
                 .collect();
             tser.push(Series {
-                label: format!("Haff fit mu={mu}: tau = {tau:.3}"),
+                label: format!("Haff law, mu = {mu}: tau = {tau:.3}"),
                 points: pts,
                 errors: vec![],
+                line_only: true,
             });
         }
     }
     chart(
         &out.join("cooling.png"),
         &Chart {
-            title: "T(t) and the Haff law T0 / (1 + t/tau)^2",
+            title: "T(t) per run and the Haff law T0 / (1 + t/tau)^2",
             x_label: "t",
             y_label: "T",
             log_x: true,
             log_y: true,
             series: &tser,
-            lines: &[],
-            join: true,
+            bands: &[Band::X(
+                haff_w.0,
+                haff_w.1,
+                format!("Haff fit window t <= {}", haff_w.1),
+            )],
+            ..Default::default()
         },
     )?;
     chart(
@@ -337,14 +435,12 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
             title: "energy balance (E_kin + E_pot + W - E0) / E0",
             x_label: "t",
             y_label: "relative residual",
-            log_x: false,
-            log_y: false,
             series: &rser,
-            lines: &[],
             join: true,
+            ..Default::default()
         },
     )?;
-    figs.push(Fig { file: "cooling.png", caption: "Granular temperature per run (log-log) with the Haff-law fit over the homogeneous stage.".into() });
+    figs.push(Fig { file: "cooling.png", caption: "Granular temperature per run (log-log, every fifth thermo row) with the Haff law fitted over the shaded homogeneous stage.".into() });
     figs.push(Fig {
         file: "energy.png",
         caption:
@@ -352,12 +448,6 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
                 .into(),
     });
 
-    // Snapshots and grids of the first member.
-    let members_k = pipeline::members(p)?;
-    let cache = pipeline::Cache::new(&p.data);
-    let first = &members_k[0];
-    let md_dir = cache.dir("md", &first.keys["md"]);
-    let snaps = pipeline::sorted_files(&md_dir, "snap_")?;
     let mut chosen: Vec<PathBuf> = Vec::new();
     if !snaps.is_empty() {
         let n = snaps.len();
@@ -370,11 +460,10 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
     }
     let mut panels = Vec::new();
     let mut dist = Vec::new();
-    let mut l_box = 1.0;
     for (k, s) in chosen.iter().enumerate() {
         let (parts, meta) = grancool_io::read_snapshot(s)?;
-        l_box = meta.simbox.l;
-        let (z0, z1) = (0.3413 * l_box, 0.3543 * l_box);
+        // Two cells thick, about 2 N a / L particles: enough to see clusters.
+        let (z0, z1) = (0.5 * l_box - cell, 0.5 * l_box + cell);
         panels.push((
             format!("t = {:.2}", meta.t),
             (0..parts.len())
@@ -404,6 +493,7 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
                     .map(|b| (-5.0 + (b as f64 + 0.5) * w, h[b] / (total as f64 * w)))
                     .collect(),
                 errors: vec![],
+                line_only: false,
             });
         }
     }
@@ -415,6 +505,7 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
         label: "Maxwell-Boltzmann".into(),
         points: gauss,
         errors: vec![],
+        line_only: true,
     });
     chart(
         &out.join("velocity_distribution.png"),
@@ -422,21 +513,33 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
             title: "velocity components v_k / sqrt(T)",
             x_label: "v / sqrt(T)",
             y_label: "probability density",
-            log_x: false,
             log_y: true,
             series: &dist,
-            lines: &[],
-            join: true,
+            ..Default::default()
         },
     )?;
     figs.push(Fig { file: "velocity_distribution.png", caption: "Distribution of the velocity components at t = 0 and at the last snapshot (first member), against the Maxwell-Boltzmann Gaussian.".into() });
     density_slices(&out.join("fig1_density.png"), l_box, &panels)?;
-    figs.insert(0, Fig { file: "fig1_density.png", caption: format!("Fig. 1: particle centres with z in ({:.2}, {:.2}) (the paper's slab as a fraction of L) at several times, first member.", 0.3413 * l_box, 0.3543 * l_box) });
+    figs.insert(0, Fig { file: "fig1_density.png", caption: format!("Fig. 1: particle centres with z in ({:.2}, {:.2}) (a slab two cells thick at L/2; the paper's slab, 0.013 L thick, holds too few particles in a small box) at four times, first member.", 0.5 * l_box - cell, 0.5 * l_box + cell) });
     let grids = pipeline::sorted_files(&cache.dir("coarse", &first.keys["coarse"]), "grid_")?;
-    if let Some(g) = grids.last() {
+    // Fig. 2 at three times: the middle layer of the grids at about half,
+    // four fifths and all of the log-spaced schedule.
+    let mut picked: Vec<&PathBuf> = Vec::new();
+    for frac in [0.5, 0.8, 1.0] {
+        if let Some(g) = grids.get(((grids.len().max(1) - 1) as f64 * frac).round() as usize)
+            && !picked.contains(&g)
+        {
+            picked.push(g);
+        }
+    }
+    let mut layers = Vec::new();
+    let (mut m_grid, mut side) = (0, 1.0);
+    for g in picked {
         let gf = crate::cmd_coarse::read_grid(g)?;
         let f = &gf.field;
         let kz = f.m / 2;
+        m_grid = f.m;
+        side = f.l / f.m as f64;
         let cells: Vec<Cell> = (0..f.m)
             .flat_map(|ix| (0..f.m).map(move |iy| (ix, iy)))
             .map(|(ix, iy)| {
@@ -455,17 +558,19 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
                 }
             })
             .collect();
-        let shown = (f.m * 3 / 4).max(1);
-        velocity_field(
-            &out.join("fig2_velocity.png"),
-            &format!(
-                "coarse-grained velocity, layer z = {kz}, t = {:.2} ({shown}² of {}²)",
-                gf.t, f.m
+        layers.push(Layer {
+            title: format!(
+                "t = {:.1}, layer z = {:.1} to {:.1}",
+                gf.t,
+                kz as f64 * side,
+                (kz + 1) as f64 * side
             ),
-            &cells,
-            shown,
-        )?;
-        figs.insert(1, Fig { file: "fig2_velocity.png", caption: "Fig. 2: direction of the mean velocity of each cell of one layer (arrows), its magnitude as grey (darker is slower), voids blank.".into() });
+            cells,
+        });
+    }
+    if !layers.is_empty() {
+        velocity_field(&out.join("fig2_velocity.png"), &layers, m_grid, side)?;
+        figs.insert(1, Fig { file: "fig2_velocity.png", caption: format!("Fig. 2: the coarse-grained velocity of the middle grid layer ({m_grid}² cells of side {side:.3}) at three times, first member: arrows along the x-y direction of each cell's mean velocity, grey for its magnitude relative to the layer's fastest cell (darker is slower), voids white.") });
     }
 
     // report.md and index.html.

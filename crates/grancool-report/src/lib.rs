@@ -4,7 +4,7 @@
 //! §7 and a few more, drawn with plotters into PNG files. Inputs are plain
 //! vectors (the CLI reads them from the results tables); every function
 //! writes one PNG of the size it states. Text uses an embedded DejaVu Sans
-//! Mono, so no system font is needed.
+//! (assets/, with its licence), so no system font is needed.
 
 use std::path::Path;
 use std::sync::Once;
@@ -15,7 +15,7 @@ use thiserror::Error;
 
 /// Font family registered from the embedded TTF.
 const FONT: &str = "grancool";
-static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSansMono.ttf");
+static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
 /// A figure that could not be drawn.
@@ -39,8 +39,10 @@ fn font() {
     });
 }
 
-/// Size of the single-panel figures.
-pub const SIZE: (u32, u32) = (900, 650);
+/// Size of the single-panel figures (the legend column included).
+pub const SIZE: (u32, u32) = (1100, 650);
+/// Size of the two-panel figures.
+pub const PAIR_SIZE: (u32, u32) = (1100, 960);
 
 const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
@@ -81,17 +83,30 @@ pub struct Series {
     pub label: String,
     pub points: Vec<(f64, f64)>,
     pub errors: Vec<f64>,
+    /// Draw as a line without markers (a model curve, not data).
+    pub line_only: bool,
 }
 
-/// A reference line y = a x^p drawn dashed-grey over the x range.
-#[derive(Debug, Clone)]
+/// A reference line y = a x^p, over `x_range` (or the whole axis).
+#[derive(Debug, Clone, Default)]
 pub struct PowerLine {
     pub label: String,
     pub prefactor: f64,
     pub exponent: f64,
+    pub x_range: Option<(f64, f64)>,
 }
 
-/// One log-log or linear chart: markers with error bars, lines, legends.
+/// A shaded band across the chart: an x range (a fit window) or a y range
+/// (an unresolved region).
+#[derive(Debug, Clone)]
+pub enum Band {
+    X(f64, f64, String),
+    Y(f64, f64, String),
+}
+
+/// One log-log or linear chart: markers with error bars, lines, bands, and
+/// a legend beside the data (never over it).
+#[derive(Default)]
 pub struct Chart<'a> {
     pub title: &'a str,
     pub x_label: &'a str,
@@ -100,8 +115,45 @@ pub struct Chart<'a> {
     pub log_y: bool,
     pub series: &'a [Series],
     pub lines: &'a [PowerLine],
+    pub bands: &'a [Band],
     /// Join the markers of each series with a line.
     pub join: bool,
+    /// Cut the x axis here (data beyond are not drawn).
+    pub x_max: Option<f64>,
+}
+
+/// Width of the legend column beside each chart.
+const LEGEND_W: u32 = 270;
+
+/// Tick labels in one format per axis: plain decimals with the digits the
+/// spacing needs, or powers of ten on a log axis that spans beyond
+/// 1e-3..1e4.
+fn tick_format(lo: f64, hi: f64, log: bool) -> impl Fn(&f64) -> String {
+    let sci = log && (lo < 1e-3 || hi >= 1e4);
+    let digits = if log {
+        (-(lo.max(1e-300).log10().floor())).clamp(0.0, 3.0) as usize
+    } else {
+        let step = (hi - lo).abs() / 6.0;
+        (-(step.max(1e-300).log10().floor())).clamp(0.0, 6.0) as usize
+    };
+    move |v: &f64| {
+        if sci {
+            let e = v.abs().log10().round();
+            let m = v / 10f64.powf(e);
+            if (m - 1.0).abs() < 1e-6 {
+                format!("1e{}", e as i64)
+            } else {
+                format!("{m:.0}e{}", e as i64)
+            }
+        } else {
+            let t = format!("{v:.digits$}");
+            if t.contains('.') {
+                t.trim_end_matches('0').trim_end_matches('.').to_string()
+            } else {
+                t
+            }
+        }
+    }
 }
 
 fn draw_chart<DB: DrawingBackend>(
@@ -111,15 +163,30 @@ fn draw_chart<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    let xs = c.series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
-    let ys = c.series.iter().flat_map(|s| s.points.iter().map(|p| p.1));
-    let (x0, x1) = range(xs, c.log_x);
+    let keep = |p: &(f64, f64)| c.x_max.is_none_or(|m| p.0 <= m);
+    let xs = c
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter().filter(|p| keep(p)).map(|p| p.0));
+    let ys = c
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter().filter(|p| keep(p)).map(|p| p.1));
+    let (x0, mut x1) = range(xs, c.log_x);
+    if let Some(m) = c.x_max {
+        x1 = x1.min(m);
+    }
     let (y0, y1) = range(ys, c.log_y);
-    let mut b = ChartBuilder::on(area);
+    let (w, _) = area.dim_in_pixel();
+    let (plot, legend) = area.split_horizontally(w.saturating_sub(LEGEND_W));
+    let mut b = ChartBuilder::on(&plot);
     b.caption(c.title, (FONT, 20))
         .margin(12)
-        .x_label_area_size(45)
-        .y_label_area_size(70);
+        .x_label_area_size(50)
+        .y_label_area_size(80);
+    let (fx, fy) = (tick_format(x0, x1, c.log_x), tick_format(y0, y1, c.log_y));
+    // Legend entries: (label, colour, marker or line).
+    let mut entries: Vec<(String, RGBColor, bool)> = Vec::new();
     macro_rules! body {
         ($chart:expr) => {{
             let mut chart = $chart.map_err(|e| e.to_string())?;
@@ -127,10 +194,35 @@ where
                 .configure_mesh()
                 .x_desc(c.x_label)
                 .y_desc(c.y_label)
-                .label_style((FONT, 14))
-                .axis_desc_style((FONT, 16))
+                .x_labels(8)
+                .y_labels(8)
+                .x_label_formatter(&fx)
+                .y_label_formatter(&fy)
+                .label_style((FONT, 15))
+                .axis_desc_style((FONT, 17))
+                .light_line_style(RGBColor(235, 235, 235))
+                .bold_line_style(RGBColor(205, 205, 205))
                 .draw()
                 .map_err(|e| e.to_string())?;
+            for band in c.bands {
+                let (rect, label) = match band {
+                    Band::X(a, b, l) => ([(a.max(x0), y0), (b.min(x1), y1)], l),
+                    Band::Y(a, b, l) => ([(x0, a.max(y0)), (x1, b.min(y1))], l),
+                };
+                if rect[0].0 < rect[1].0 && rect[0].1 < rect[1].1 {
+                    let col = match band {
+                        Band::X(..) => RGBColor(255, 235, 170),
+                        Band::Y(..) => RGBColor(215, 215, 215),
+                    };
+                    chart
+                        .draw_series(std::iter::once(Rectangle::new(
+                            rect,
+                            col.mix(0.55).filled(),
+                        )))
+                        .map_err(|e| e.to_string())?;
+                    entries.push((label.clone(), col, false));
+                }
+            }
             for (k, s) in c.series.iter().enumerate() {
                 let col = colour(k);
                 let pts: Vec<(f64, f64)> = s
@@ -140,22 +232,24 @@ where
                     .filter(|p| {
                         p.0.is_finite()
                             && p.1.is_finite()
+                            && keep(p)
                             && (!c.log_x || p.0 > 0.0)
                             && (!c.log_y || p.1 > 0.0)
                     })
                     .collect();
-                if c.join {
+                if c.join || s.line_only {
                     chart
                         .draw_series(LineSeries::new(pts.clone(), col.stroke_width(2)))
                         .map_err(|e| e.to_string())?;
                 }
-                chart
-                    .draw_series(pts.iter().map(|p| Circle::new(*p, 3, col.filled())))
-                    .map_err(|e| e.to_string())?
-                    .label(s.label.clone())
-                    .legend(move |(x, y)| Circle::new((x + 10, y), 4, col.filled()));
+                if !s.line_only {
+                    chart
+                        .draw_series(pts.iter().map(|p| Circle::new(*p, 3, col.filled())))
+                        .map_err(|e| e.to_string())?;
+                }
+                entries.push((s.label.clone(), col, !s.line_only));
                 for (p, e) in s.points.iter().zip(&s.errors) {
-                    if e.is_finite() && *e > 0.0 && p.1.is_finite() {
+                    if e.is_finite() && *e > 0.0 && p.1.is_finite() && keep(p) {
                         let lo = if c.log_y {
                             (p.1 - e).max(p.1 * 0.05)
                         } else {
@@ -172,35 +266,28 @@ where
             }
             for (k, l) in c.lines.iter().enumerate() {
                 let n = 50;
+                let (a, b) = l.x_range.map_or((x0, x1), |(a, b)| (a.max(x0), b.min(x1)));
                 let pts: Vec<(f64, f64)> = (0..=n)
                     .map(|i| {
                         let x = if c.log_x {
-                            x0 * (x1 / x0).powf(i as f64 / n as f64)
+                            a * (b / a).powf(i as f64 / n as f64)
                         } else {
-                            x0 + (x1 - x0) * i as f64 / n as f64
+                            a + (b - a) * i as f64 / n as f64
                         };
                         (x, l.prefactor * x.powf(l.exponent))
                     })
                     .filter(|p| p.1 >= y0 && p.1 <= y1)
                     .collect();
-                let style = if k == 0 {
-                    BLACK.stroke_width(2)
+                let col = if k == 0 {
+                    BLACK
                 } else {
-                    RGBColor(110, 110, 110).stroke_width(2)
+                    RGBColor(110, 110, 110)
                 };
                 chart
-                    .draw_series(LineSeries::new(pts, style))
-                    .map_err(|e| e.to_string())?
-                    .label(l.label.clone())
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], style));
+                    .draw_series(LineSeries::new(pts, col.stroke_width(2)))
+                    .map_err(|e| e.to_string())?;
+                entries.push((l.label.clone(), col, false));
             }
-            chart
-                .configure_series_labels()
-                .label_font((FONT, 14))
-                .background_style(WHITE.mix(0.85))
-                .border_style(BLACK)
-                .draw()
-                .map_err(|e| e.to_string())?;
         }};
     }
     match (c.log_x, c.log_y) {
@@ -209,7 +296,50 @@ where
         (false, true) => body!(b.build_cartesian_2d(x0..x1, (y0..y1).log_scale())),
         (false, false) => body!(b.build_cartesian_2d(x0..x1, y0..y1)),
     }
+    // The legend column: one entry a line, wrapped at about 30 characters.
+    let mut y = 60i32;
+    for (label, col, marker) in entries {
+        if marker {
+            legend
+                .draw(&Circle::new((16, y + 8), 4, col.filled()))
+                .map_err(|e| e.to_string())?;
+        } else {
+            legend
+                .draw(&Rectangle::new([(6, y + 6), (28, y + 10)], col.filled()))
+                .map_err(|e| e.to_string())?;
+        }
+        for (i, part) in wrap(&label, 30).iter().enumerate() {
+            legend
+                .draw(&Text::new(
+                    part.clone(),
+                    (36, y + 18 * i as i32),
+                    (FONT, 14),
+                ))
+                .map_err(|e| e.to_string())?;
+            if i > 0 {
+                y += 18;
+            }
+        }
+        y += 24;
+    }
     Ok(())
+}
+
+/// Splits a label into lines of at most about `width` characters at spaces.
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut lines: Vec<String> = vec![String::new()];
+    for word in text.split(' ') {
+        let cur = lines.last_mut().unwrap();
+        if !cur.is_empty() && cur.chars().count() + 1 + word.chars().count() > width {
+            lines.push(word.to_string());
+        } else {
+            if !cur.is_empty() {
+                cur.push(' ');
+            }
+            cur.push_str(word);
+        }
+    }
+    lines
 }
 
 /// One chart as a PNG of [`SIZE`].
@@ -221,10 +351,10 @@ pub fn chart(path: &Path, c: &Chart) -> Result<(), DrawError> {
     root.present().map_err(err(path))
 }
 
-/// Two charts stacked (the upper taller), as a PNG of 900 x 900.
+/// Two charts stacked (the upper taller), as a PNG of [`PAIR_SIZE`].
 pub fn chart_pair(path: &Path, top: &Chart, bottom: &Chart) -> Result<(), DrawError> {
     font();
-    let root = BitMapBackend::new(path, (900, 900)).into_drawing_area();
+    let root = BitMapBackend::new(path, PAIR_SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(err(path))?;
     let (a, b) = root.split_vertically(560);
     draw_chart(&a, top).map_err(err(path))?;
@@ -233,7 +363,7 @@ pub fn chart_pair(path: &Path, top: &Chart, bottom: &Chart) -> Result<(), DrawEr
 }
 
 /// Fig. 1: particles of a slab, x-y plane, one panel per time; a PNG of
-/// 400 n x 430.
+/// 420 n x 470.
 pub fn density_slices(
     path: &Path,
     l: f64,
@@ -241,24 +371,32 @@ pub fn density_slices(
 ) -> Result<(), DrawError> {
     font();
     let n = panels.len().max(1) as u32;
-    let root = BitMapBackend::new(path, (400 * n, 430)).into_drawing_area();
+    let root = BitMapBackend::new(path, (420 * n, 470)).into_drawing_area();
     root.fill(&WHITE).map_err(err(path))?;
+    let f = tick_format(0.0, l, false);
     for (area, (title, pts)) in root.split_evenly((1, n as usize)).iter().zip(panels) {
         let mut chart = ChartBuilder::on(area)
-            .caption(title, (FONT, 16))
-            .margin(8)
-            .x_label_area_size(25)
-            .y_label_area_size(35)
+            .caption(title, (FONT, 17))
+            .margin(10)
+            .x_label_area_size(45)
+            .y_label_area_size(55)
             .build_cartesian_2d(0.0..l, 0.0..l)
             .map_err(err(path))?;
         chart
             .configure_mesh()
             .disable_mesh()
-            .label_style((FONT, 11))
+            .x_desc("x / R1")
+            .y_desc("y / R1")
+            .x_labels(5)
+            .y_labels(5)
+            .x_label_formatter(&f)
+            .y_label_formatter(&f)
+            .label_style((FONT, 13))
+            .axis_desc_style((FONT, 14))
             .draw()
             .map_err(err(path))?;
         chart
-            .draw_series(pts.iter().map(|p| Circle::new(*p, 2, BLACK.filled())))
+            .draw_series(pts.iter().map(|p| Circle::new(*p, 1, BLACK.filled())))
             .map_err(err(path))?;
     }
     root.present().map_err(err(path))
@@ -276,71 +414,113 @@ pub struct Cell {
     pub empty: bool,
 }
 
-/// Fig. 2: a grid layer, arrows along (ux, uy), grey shade for |u| (darker
-/// is slower), voids blank; a PNG of 800 x 800.
-pub fn velocity_field(
-    path: &Path,
-    title: &str,
-    cells: &[Cell],
-    shown: usize,
-) -> Result<(), DrawError> {
+/// One panel of Fig. 2: a title and the cells of one grid layer.
+pub struct Layer {
+    pub title: String,
+    pub cells: Vec<Cell>,
+}
+
+/// Fig. 2: grid layers (one panel each, all M² cells, axes in units of R1
+/// with `cell` the cell side), arrows along (ux, uy), grey for |u| relative
+/// to the layer's fastest cell (darker is slower), voids white, and a grey
+/// key; a PNG of (640 n + 130) x 700.
+pub fn velocity_field(path: &Path, layers: &[Layer], m: usize, cell: f64) -> Result<(), DrawError> {
     font();
-    let root = BitMapBackend::new(path, (800, 800)).into_drawing_area();
+    let n = layers.len().max(1) as u32;
+    let root = BitMapBackend::new(path, (640 * n + 130, 700)).into_drawing_area();
     root.fill(&WHITE).map_err(err(path))?;
-    let s = shown as f64;
-    let mut chart = ChartBuilder::on(&root)
-        .caption(title, (FONT, 18))
-        .margin(10)
-        .x_label_area_size(30)
-        .y_label_area_size(40)
-        .build_cartesian_2d(0.0..s, 0.0..s)
+    let (panels, key) = root.split_horizontally(640 * n);
+    let side = m as f64 * cell;
+    let f = tick_format(0.0, side, false);
+    let grey = |frac: f64| {
+        let g = (40.0 + 160.0 * frac.clamp(0.0, 1.0)) as u8;
+        RGBColor(g, g, g)
+    };
+    for (area, layer) in panels.split_evenly((1, n as usize)).iter().zip(layers) {
+        let mut chart = ChartBuilder::on(area)
+            .caption(&layer.title, (FONT, 17))
+            .margin(10)
+            .x_label_area_size(45)
+            .y_label_area_size(55)
+            .build_cartesian_2d(0.0..side, 0.0..side)
+            .map_err(err(path))?;
+        chart
+            .configure_mesh()
+            .disable_mesh()
+            .x_desc("x / R1")
+            .y_desc("y / R1")
+            .x_labels(6)
+            .y_labels(6)
+            .x_label_formatter(&f)
+            .y_label_formatter(&f)
+            .label_style((FONT, 13))
+            .axis_desc_style((FONT, 14))
+            .draw()
+            .map_err(err(path))?;
+        let vmax = layer
+            .cells
+            .iter()
+            .filter(|c| !c.empty)
+            .map(|c| c.speed)
+            .fold(0.0, f64::max)
+            .max(1e-300);
+        let full: Vec<&Cell> = layer.cells.iter().filter(|c| !c.empty).collect();
+        chart
+            .draw_series(full.iter().map(|c| {
+                let (x, y) = (c.ix as f64 * cell, c.iy as f64 * cell);
+                Rectangle::new(
+                    [(x, y), (x + cell, y + cell)],
+                    grey(c.speed / vmax).filled(),
+                )
+            }))
+            .map_err(err(path))?;
+        chart
+            .draw_series(full.iter().map(|c| {
+                let h = (c.ux * c.ux + c.uy * c.uy).sqrt().max(1e-300);
+                let (cx, cy) = ((c.ix as f64 + 0.5) * cell, (c.iy as f64 + 0.5) * cell);
+                let (dx, dy) = (0.45 * cell * c.ux / h, 0.45 * cell * c.uy / h);
+                PathElement::new(
+                    vec![
+                        (cx - dx, cy - dy),
+                        (cx + dx, cy + dy),
+                        (
+                            cx + dx - 0.35 * (dx - 0.6 * dy),
+                            cy + dy - 0.35 * (dy + 0.6 * dx),
+                        ),
+                        (cx + dx, cy + dy),
+                        (
+                            cx + dx - 0.35 * (dx + 0.6 * dy),
+                            cy + dy - 0.35 * (dy - 0.6 * dx),
+                        ),
+                    ],
+                    RGBColor(20, 60, 200).stroke_width(1),
+                )
+            }))
+            .map_err(err(path))?;
+    }
+    // The grey key: |u| / max |u| of the layer, 0 at the bottom.
+    let (x0, y0, y1) = (20, 120, 580);
+    for i in 0..(y1 - y0) {
+        let frac = 1.0 - i as f64 / (y1 - y0) as f64;
+        key.draw(&Rectangle::new(
+            [(x0, y0 + i), (x0 + 30, y0 + i + 1)],
+            grey(frac).filled(),
+        ))
         .map_err(err(path))?;
-    chart
-        .configure_mesh()
-        .disable_mesh()
-        .label_style((FONT, 12))
-        .draw()
+    }
+    key.draw(&Rectangle::new(
+        [(x0, y0), (x0 + 30, y1)],
+        BLACK.stroke_width(1),
+    ))
+    .map_err(err(path))?;
+    for (frac, label) in [(1.0, "1"), (0.5, "0.5"), (0.0, "0")] {
+        let y = y1 - ((y1 - y0) as f64 * frac) as i32;
+        key.draw(&Text::new(label, (x0 + 36, y - 7), (FONT, 14)))
+            .map_err(err(path))?;
+    }
+    key.draw(&Text::new("|u| / max", (x0 - 10, y0 - 40), (FONT, 14)))
         .map_err(err(path))?;
-    let vmax = cells
-        .iter()
-        .filter(|c| !c.empty)
-        .map(|c| c.speed)
-        .fold(0.0, f64::max)
-        .max(1e-300);
-    let inside: Vec<&Cell> = cells
-        .iter()
-        .filter(|c| c.ix < shown && c.iy < shown)
-        .collect();
-    chart
-        .draw_series(inside.iter().filter(|c| !c.empty).map(|c| {
-            // Light grey for the fastest cell, dark for the slowest.
-            let g = (60.0 + 180.0 * (c.speed / vmax)) as u8;
-            let (x, y) = (c.ix as f64, c.iy as f64);
-            Rectangle::new([(x, y), (x + 1.0, y + 1.0)], RGBColor(g, g, g).filled())
-        }))
-        .map_err(err(path))?;
-    chart
-        .draw_series(inside.iter().filter(|c| !c.empty).map(|c| {
-            let h = (c.ux * c.ux + c.uy * c.uy).sqrt().max(1e-300);
-            let (cx, cy) = (c.ix as f64 + 0.5, c.iy as f64 + 0.5);
-            let (dx, dy) = (0.45 * c.ux / h, 0.45 * c.uy / h);
-            PathElement::new(
-                vec![
-                    (cx - dx, cy - dy),
-                    (cx + dx, cy + dy),
-                    (
-                        cx + dx - 0.35 * (dx - 0.6 * dy),
-                        cy + dy - 0.35 * (dy + 0.6 * dx),
-                    ),
-                    (cx + dx, cy + dy),
-                    (
-                        cx + dx - 0.35 * (dx + 0.6 * dy),
-                        cy + dy - 0.35 * (dy - 0.6 * dx),
-                    ),
-                ],
-                BLUE.stroke_width(1),
-            )
-        }))
+    key.draw(&Text::new("white: void", (x0 - 10, y1 + 20), (FONT, 13)))
         .map_err(err(path))?;
     root.present().map_err(err(path))
 }
