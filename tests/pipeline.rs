@@ -417,3 +417,39 @@ fn report_page_renders_in_a_browser() {
         "no figure was drawn in the page"
     );
 }
+
+#[test]
+fn progress_lines_reach_a_log_when_stderr_is_not_a_terminal() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "log", 3.0, "");
+    let o = grancool(&["run", p.to_str().unwrap(), "--progress-every", "0.02"]);
+    assert!(o.status.success(), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr);
+    // One line per stage from the pipeline, with its member and an ETA once
+    // a stage of that kind has been timed.
+    assert!(
+        err.contains("progress: pipeline: stage 1 of 8: init of mu=0.2 seed=1"),
+        "{err}"
+    );
+    assert!(
+        err.contains("stage 8 of 8: correlate of mu=0.2 seed=2"),
+        "{err}"
+    );
+    assert!(
+        err.contains("md of mu=0.2 seed=2, ETA") && !err.contains("md of mu=0.2 seed=2, ETA ?"),
+        "{err}"
+    );
+    // Periodic lines from inside md, naming the member, with t, T and a rate.
+    let md_line = err
+        .lines()
+        .find(|l| l.starts_with("progress: md of mu=0.2 seed=1:"))
+        .unwrap_or_else(|| panic!("no md progress line in {err}"));
+    assert!(
+        md_line.contains("T = ") && md_line.contains("particle-steps/s") && md_line.contains("ETA"),
+        "{md_line}"
+    );
+    // --progress-every 0 writes none.
+    let q = pipeline(dir.path(), "quiet", 3.0, "");
+    let o = grancool(&["run", q.to_str().unwrap(), "--progress-every", "0"]);
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("progress:"));
+}

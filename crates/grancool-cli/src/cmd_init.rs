@@ -93,14 +93,17 @@ pub fn run(a: InitArgs, ui: Ui) -> Result<()> {
 /// Makes the initial state of `p` and writes it to `out`.
 pub fn make(p: &InitParams, model: Model, dt: f64, out: &std::path::Path, ui: Ui) -> Result<()> {
     let start = Instant::now();
-    let pb = progress::bar(
-        ui.progress,
+    let mut pb = progress::bar(
+        "init",
         p.max_sweeps as u64,
-        "init {spinner} melting lattice: sweep {pos} ({per_sec}) {msg} [{elapsed_precise}]",
+        "{prefix} init {spinner} melting the lattice: sweep {pos} of at most {len}, {msg} [{elapsed_precise}]",
     );
     let (parts, simbox, melt) = initial_state_with_progress(p, &mut |m| {
         pb.set_position(m.sweeps as u64);
-        pb.set_message(format!("Bragg {:.1} -> {}", m.bragg, p.melt_bragg));
+        pb.set_message(format!(
+            "Bragg intensity {:.1} (melted below {})",
+            m.bragg, p.melt_bragg
+        ));
     })?;
     pb.finish_and_clear();
     let mut meta = RunMeta::new(simbox, p.seed, model, dt, "grancool init");

@@ -18,7 +18,6 @@ use clap::Args;
 use grancool_core::{Particles, RunMeta, SimBox};
 use grancool_io::{Column, Table, snapshot_from_table, snapshot_table, write_snapshot};
 use grancool_md::{Engine, EngineState, MdParams, Observer, Protocol, Scheme, ThermoRow};
-use indicatif::ProgressBar;
 use serde::Deserialize;
 
 use crate::{Ui, paramfile, progress};
@@ -223,10 +222,10 @@ impl MdStage {
             (Engine::new(p0, simbox, self.params)?, Vec::new())
         };
         let total = self.proto.n_total();
-        let pb = progress::bar(
-            ui.progress,
+        let mut pb = progress::bar(
+            "md",
             total,
-            "md [{bar:30}] {percent}% {msg} ETA {eta} [{elapsed_precise}]",
+            "{prefix} md [{bar:30}] {percent}% {msg} ETA {eta} [{elapsed_precise}]",
         );
         pb.set_position(engine.step());
         let n = engine.particles().len() as f64;
@@ -239,6 +238,7 @@ impl MdStage {
             last_ckpt: Instant::now(),
             last_ckpt_step: engine.step(),
             rate: (Instant::now(), engine.n_steps()),
+            fresh: true,
             n,
         };
         let started = Instant::now();
@@ -352,12 +352,13 @@ impl MdStage {
 struct Files<'a> {
     stage: &'a MdStage,
     rows: Vec<ThermoRow>,
-    pb: ProgressBar,
+    pb: progress::Bar,
     ckpt_every: Duration,
     ckpt_steps: Option<u64>,
     last_ckpt: Instant,
     last_ckpt_step: u64,
     rate: (Instant, u64),
+    fresh: bool,
     n: f64,
 }
 
@@ -428,7 +429,9 @@ impl Observer for Files<'_> {
         self.pb.set_position(step);
         let (t0, s0) = self.rate;
         let el = t0.elapsed().as_secs_f64();
-        if el > 0.5 {
+        // The first call sets a message at once (a log's first line has one).
+        if el > 0.5 || (self.fresh && el > 0.0) {
+            self.fresh = false;
             let rate = (engine.n_steps() - s0) as f64 * self.n / el;
             let t = self.stage.proto.time_of(step);
             let temp = 2.0 * engine.kinetic_energy() / (3.0 * self.n);

@@ -29,9 +29,13 @@ use clap::{Parser, Subcommand};
     about = "Free cooling of frictional granular gases: MD, coarse-graining, ordering analysis"
 )]
 struct Cli {
-    /// Show progress bars even when stderr is not a terminal.
+    /// Draw progress bars even when stderr is not a terminal.
     #[arg(long, global = true)]
     progress: bool,
+    /// When stderr is not a terminal (a batch log), write a progress line at
+    /// most every this many seconds; 0 writes none.
+    #[arg(long, global = true, default_value_t = 60.0, value_name = "SECS")]
+    progress_every: f64,
     /// Print nothing but errors.
     #[arg(long, short, global = true)]
     quiet: bool,
@@ -88,10 +92,9 @@ enum Command {
     },
 }
 
-/// How a command talks to the user.
+/// How a command talks to the user (progress goes through `progress`).
 #[derive(Clone, Copy)]
 pub struct Ui {
-    pub progress: bool,
     pub quiet: bool,
 }
 
@@ -161,10 +164,8 @@ fn query(
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let ui = Ui {
-        progress: progress::wanted(cli.progress, cli.quiet),
-        quiet: cli.quiet,
-    };
+    progress::init(cli.progress, cli.quiet, cli.progress_every);
+    let ui = Ui { quiet: cli.quiet };
     // Everything runs on a worker of one rayon pool, so the engine's short
     // parallel passes don't each pay a wake-up of the main thread.
     let work = move || match cli.command {

@@ -505,6 +505,19 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
     let members = members(&p)?;
     let (mut computed, mut cached) = (0, 0);
     let md = md_params(&p)?;
+    // The stages this run will compute, for the pipeline's progress bar.
+    let mut pending: Vec<&str> = Vec::new();
+    for m in &members {
+        for (si, stage) in STAGES[..4].iter().enumerate() {
+            let forced = only == Some(si) || force_from.is_some_and(|f| si >= f);
+            if only.is_none_or(|o| o == si)
+                && (forced || cache.check(stage, &m.keys[stage]) != Entry::Fresh)
+            {
+                pending.push(stage);
+            }
+        }
+    }
+    let mut bar = crate::progress::Pipeline::new(&pending);
     for m in &members {
         for (si, stage) in STAGES[..4].iter().enumerate() {
             let key = &m.keys[stage];
@@ -533,6 +546,7 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
             }
             let prev = |s: &str| cache.dir(s, &m.keys[s]);
             ui.say(format!("{stage} of {} ...", m.label()));
+            bar.start(stage, &m.label());
             cache.compute(stage, key, |dir| match *stage {
                 "init" => cmd_init::make(
                     &init_params(&p, m.seed),
@@ -577,8 +591,10 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
                 }
             })?;
             computed += 1;
+            bar.finish_stage();
         }
     }
+    bar.finish();
     if only.is_none_or(|o| o == 4) {
         let key = scale_key(&p, &members);
         let forced = only == Some(4) || force_from.is_some();

@@ -1,28 +1,272 @@
-//! Progress bars: drawn on a terminal, silent in non-interactive use unless
-//! `--progress` asks for them.
+//! Progress: bars on a terminal (or with `--progress`), plain lines every
+//! `--progress-every` seconds when stderr is not a terminal (a batch or
+//! Slurm log that `tail -f` can follow), nothing with `--quiet`.
+//!
+//! The pipeline runner holds one bar for the whole run (stages computed of
+//! stages to compute, with an ETA from the stages already timed) and labels
+//! each stage's own bar, drawn under it, with its member.
 
 use std::io::IsTerminal;
+use std::sync::{Mutex, OnceLock};
+use std::time::{Duration, Instant};
 
-use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
 
-pub fn wanted(forced: bool, quiet: bool) -> bool {
-    !quiet && (forced || std::io::stderr().is_terminal())
+/// How progress reaches the user.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Mode {
+    Bars,
+    /// A line on stderr at most every this often.
+    Lines(Duration),
+    Off,
 }
 
-/// A bar of `len` units with rate and ETA, or a hidden one.
-pub fn bar(show: bool, len: u64, template: &str) -> ProgressBar {
-    let pb = ProgressBar::with_draw_target(
-        Some(len),
-        if show {
-            ProgressDrawTarget::stderr()
-        } else {
-            ProgressDrawTarget::hidden()
-        },
-    );
+static MODE: OnceLock<Mode> = OnceLock::new();
+static MULTI: OnceLock<MultiProgress> = OnceLock::new();
+/// The member the current stage works for, as the pipeline says it.
+static LABEL: Mutex<String> = Mutex::new(String::new());
+
+/// Chooses the mode once, from the flags and whether stderr is a terminal.
+pub fn init(forced: bool, quiet: bool, every_secs: f64) -> Mode {
+    let mode = if quiet {
+        Mode::Off
+    } else if forced || std::io::stderr().is_terminal() {
+        Mode::Bars
+    } else if every_secs > 0.0 && every_secs.is_finite() {
+        Mode::Lines(Duration::from_secs_f64(every_secs))
+    } else {
+        Mode::Off
+    };
+    *MODE.get_or_init(|| mode)
+}
+
+pub fn mode() -> Mode {
+    *MODE.get().unwrap_or(&Mode::Off)
+}
+
+/// Names the member of the stages that follow ("mu=0.1 seed=2").
+pub fn set_label(label: &str) {
+    if let Ok(mut l) = LABEL.lock() {
+        *l = label.to_string();
+    }
+}
+
+fn label() -> String {
+    LABEL.lock().map(|l| l.clone()).unwrap_or_default()
+}
+
+/// One unit of work with a length: an indicatif bar, or periodic lines.
+pub struct Bar {
+    pb: ProgressBar,
+    name: String,
+    lines: Option<Lines>,
+}
+
+struct Lines {
+    every: Duration,
+    last: Instant,
+    started: Instant,
+    start_pos: u64,
+    msg: String,
+}
+
+fn fmt_secs(s: f64) -> String {
+    if !s.is_finite() {
+        return "?".into();
+    }
+    let s = s.round() as u64;
+    if s >= 3600 {
+        format!("{}h{:02}m", s / 3600, (s % 3600) / 60)
+    } else if s >= 60 {
+        format!("{}m{:02}s", s / 60, s % 60)
+    } else {
+        format!("{s}s")
+    }
+}
+
+/// A bar named `name` (the stage) of `len` units; `template` is indicatif's.
+pub fn bar(name: &str, len: u64, template: &str) -> Bar {
+    let mode = mode();
+    let target = if mode == Mode::Bars {
+        ProgressDrawTarget::stderr()
+    } else {
+        ProgressDrawTarget::hidden()
+    };
+    let mut pb = ProgressBar::with_draw_target(Some(len), target);
     pb.set_style(
         ProgressStyle::with_template(template)
             .unwrap_or_else(|_| ProgressStyle::default_bar())
             .progress_chars("=> "),
     );
-    pb
+    let label = label();
+    if mode == Mode::Bars {
+        if let Some(m) = MULTI.get() {
+            pb = m.add(pb);
+        }
+        if !label.is_empty() {
+            pb.set_prefix(label.clone());
+        }
+    }
+    let lines = match mode {
+        Mode::Lines(every) => Some(Lines {
+            every,
+            last: Instant::now(),
+            started: Instant::now(),
+            start_pos: 0,
+            msg: String::new(),
+        }),
+        _ => None,
+    };
+    let name = if label.is_empty() {
+        name.to_string()
+    } else {
+        format!("{name} of {label}")
+    };
+    Bar { pb, name, lines }
+}
+
+impl Bar {
+    pub fn set_position(&mut self, pos: u64) {
+        self.pb.set_position(pos);
+        if let Some(l) = &mut self.lines {
+            if l.start_pos == 0 && pos > 0 && l.started.elapsed() < Duration::from_millis(50) {
+                // A resumed run starts its rate from where it resumed.
+                l.start_pos = pos;
+            }
+            if l.last.elapsed() >= l.every {
+                l.last = Instant::now();
+                let len = self.pb.length().unwrap_or(0).max(1);
+                let el = l.started.elapsed().as_secs_f64();
+                let done = pos.saturating_sub(l.start_pos) as f64;
+                let eta = if done > 0.0 {
+                    (len.saturating_sub(pos)) as f64 * el / done
+                } else {
+                    f64::NAN
+                };
+                eprintln!(
+                    "progress: {}: {:.1} % ({pos} of {len}), {}, elapsed {}, ETA {}",
+                    self.name,
+                    100.0 * pos as f64 / len as f64,
+                    l.msg,
+                    fmt_secs(el),
+                    fmt_secs(eta)
+                );
+            }
+        }
+    }
+
+    pub fn set_message(&mut self, msg: String) {
+        if let Some(l) = &mut self.lines {
+            l.msg.clone_from(&msg);
+        }
+        self.pb.set_message(msg);
+    }
+
+    pub fn finish_and_clear(&self) {
+        self.pb.finish_and_clear();
+    }
+
+    pub fn abandon(&self) {
+        self.pb.abandon();
+    }
+}
+
+/// The pipeline's own bar: stages computed of those to compute, the ETA
+/// from the mean time of each kind of stage already done.
+pub struct Pipeline {
+    pb: ProgressBar,
+    total: usize,
+    done: usize,
+    started: Instant,
+    /// Per stage kind: (seconds spent, stages done, stages left).
+    kinds: Vec<(String, f64, usize, usize)>,
+    current: Option<(String, Instant)>,
+}
+
+impl Pipeline {
+    /// `pending`: the kind of each stage to compute, in order.
+    pub fn new(pending: &[&str]) -> Self {
+        let mut kinds: Vec<(String, f64, usize, usize)> = Vec::new();
+        for k in pending {
+            match kinds.iter_mut().find(|e| e.0 == *k) {
+                Some(e) => e.3 += 1,
+                None => kinds.push((k.to_string(), 0.0, 0, 1)),
+            }
+        }
+        let mode = mode();
+        let pb = if mode == Mode::Bars {
+            let m = MULTI.get_or_init(MultiProgress::new);
+            let pb = m.add(ProgressBar::new(pending.len() as u64));
+            pb.set_style(
+                ProgressStyle::with_template(
+                    "pipeline [{bar:30}] {pos}/{len} stages [{elapsed_precise}] {msg}",
+                )
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("=> "),
+            );
+            pb
+        } else {
+            ProgressBar::hidden()
+        };
+        Self {
+            pb,
+            total: pending.len(),
+            done: 0,
+            started: Instant::now(),
+            kinds,
+            current: None,
+        }
+    }
+
+    /// Seconds the stages still to do should take, from the mean of each
+    /// kind so far (NaN while a kind left to do has none timed).
+    fn eta(&self) -> f64 {
+        self.kinds
+            .iter()
+            .map(|(_, secs, done, left)| {
+                if *left == 0 {
+                    0.0
+                } else if *done == 0 {
+                    f64::NAN
+                } else {
+                    secs / *done as f64 * *left as f64
+                }
+            })
+            .sum()
+    }
+
+    /// A stage of `kind` for `member` begins.
+    pub fn start(&mut self, kind: &str, member: &str) {
+        set_label(member);
+        self.current = Some((kind.to_string(), Instant::now()));
+        let eta = self.eta();
+        let msg = format!("{kind} of {member}, ETA {}", fmt_secs(eta));
+        self.pb.set_message(msg.clone());
+        if let Mode::Lines(_) = mode() {
+            eprintln!(
+                "progress: pipeline: stage {} of {}: {msg}, elapsed {}",
+                self.done + 1,
+                self.total,
+                fmt_secs(self.started.elapsed().as_secs_f64())
+            );
+        }
+    }
+
+    /// The stage begun last has finished.
+    pub fn finish_stage(&mut self) {
+        if let Some((kind, t0)) = self.current.take()
+            && let Some(e) = self.kinds.iter_mut().find(|e| e.0 == kind)
+        {
+            e.1 += t0.elapsed().as_secs_f64();
+            e.2 += 1;
+            e.3 = e.3.saturating_sub(1);
+        }
+        self.done += 1;
+        self.pb.set_position(self.done as u64);
+        set_label("");
+    }
+
+    pub fn finish(&self) {
+        self.pb.finish_and_clear();
+    }
 }
