@@ -424,3 +424,64 @@ fn coarse_and_correlate_stages_write_their_tables() {
         &["grancool.schema", "grid/1"],
     );
 }
+
+#[test]
+fn scale_refuses_runs_with_different_snapshot_times() {
+    // Two runs, one with a snapshot more: an error naming both folders, no
+    // index panic.
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "300", "1.732");
+    let md = dir.path().join("md");
+    let o = grancool(&[
+        "md",
+        "--input",
+        input.to_str().unwrap(),
+        "--out",
+        md.to_str().unwrap(),
+        "--t-relax",
+        "0.1",
+        "--t-end",
+        "0.5",
+        "--snapshot-t-min",
+        "0.2",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let grids = dir.path().join("grids");
+    let snaps: Vec<String> = ["snap_000.parquet", "snap_001.parquet"]
+        .iter()
+        .map(|s| md.join(s).to_str().unwrap().to_string())
+        .collect();
+    let o = grancool(&[
+        "coarse",
+        "--input",
+        &snaps[0],
+        &snaps[1],
+        "--out",
+        grids.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let g: Vec<String> = ["grid_000.parquet", "grid_001.parquet"]
+        .iter()
+        .map(|s| grids.join(s).to_str().unwrap().to_string())
+        .collect();
+    let (c1, c2) = (dir.path().join("c1"), dir.path().join("c2"));
+    for (out, inputs) in [(&c1, &g[..1]), (&c2, &g[..])] {
+        let mut args = vec!["correlate", "--input"];
+        args.extend(inputs.iter().map(|s| s.as_str()));
+        args.extend(["--out", out.to_str().unwrap()]);
+        let o = grancool(&args);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let out = dir.path().join("s.parquet");
+    assert_fails(
+        &[
+            "scale",
+            "--input",
+            c1.to_str().unwrap(),
+            c2.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        &["snapshot times differ", "c1", "c2"],
+    );
+}

@@ -77,6 +77,8 @@ pub struct Row {
 }
 
 struct Run {
+    /// The correlation folder it was read from.
+    dir: PathBuf,
     t: Vec<f64>,
     l_v: Vec<f64>,
     /// Every column of the lengths table named in ESTIMATORS or OFFSET_FITS,
@@ -115,6 +117,7 @@ fn read_run(dir: &Path) -> Result<(f64, Run)> {
     Ok((
         mu,
         Run {
+            dir: dir.to_path_buf(),
             t: pairs.iter().map(|p| p.0).collect(),
             l_v: pairs.iter().map(|p| p.1).collect(),
             est,
@@ -234,6 +237,17 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
             n_runs: nr,
         };
         let t_all = runs[0].t.clone();
+        // Everything below indexes every run by the first run's times.
+        if let Some(k) = runs.iter().position(|r| r.t != t_all) {
+            bail!(
+                "mu = {mu}: the runs' snapshot times differ ({} in {}, {} in {}); an ensemble \
+                 needs one schedule",
+                t_all.len(),
+                runs[0].dir.display(),
+                runs[k].t.len(),
+                runs[k].dir.display()
+            );
+        }
         let t_max = a
             .t_max
             .unwrap_or_else(|| t_all.iter().cloned().fold(f64::NAN, f64::max));
