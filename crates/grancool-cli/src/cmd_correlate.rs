@@ -35,11 +35,13 @@ struct LengthRow {
     n_void: u64,
     void_fraction: f64,
     m: u64,
+    /// Box side L.
+    box_l: f64,
 }
 
 /// The lengths table's schema; part of the correlate stage's cache key, so
 /// a new schema recomputes the stage without rerunning md.
-pub const LENGTHS_SCHEMA: &str = "lengths/2";
+pub const LENGTHS_SCHEMA: &str = "lengths/3";
 
 /// Column prefixes of the three fields in the lengths table.
 const PREFIX: [&str; 3] = ["v", "vm", "rho"];
@@ -76,6 +78,7 @@ impl Tables {
             n_void: f.n_void() as u64,
             void_fraction: f.n_void() as f64 / mask.len() as f64,
             m: f.m as u64,
+            box_l: f.l,
         });
     }
 
@@ -144,6 +147,7 @@ impl Tables {
         t.push("n_void", Column::U64(l.iter().map(|r| r.n_void).collect()));
         t.push("void_fraction", f(&|r| r.void_fraction));
         t.push("m", Column::U64(l.iter().map(|r| r.m).collect()));
+        t.push("box_l", f(&|r| r.box_l));
         t.set_meta("grancool.schema", LENGTHS_SCHEMA);
         t.write(&dir.join("lengths.parquet"))?;
         Ok(())

@@ -636,6 +636,8 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
             ("alpha_l_v_zero", "1/3"),
             ("alpha_l_v_int", "1/3"),
             ("alpha_l_v_k", "1/3"),
+            ("alpha_auto_l_v", "1/3"),
+            ("alpha_auto_l_v_norm", "1/3"),
             ("alpha_offset_l_v", "1/3"),
             ("alpha_offset_l_v_norm", "1/3"),
             ("alpha_spread", "0"),

@@ -28,6 +28,13 @@ const ESTIMATORS: [&str; 9] = [
     "l_rho_k",
 ];
 
+/// Estimators also fitted over a window chosen from the data (`alpha_auto_*`).
+const AUTO_FITS: [&str; 3] = ["l_v", "l_v_norm", "l_vm_norm"];
+
+/// The box limits the growth beyond L = box_l / BOX_LIMIT (about L / 5.5 in
+/// reference runs of this model).
+const BOX_LIMIT: f64 = 5.5;
+
 /// Estimators also fitted with a finite initial length, L0 + A t^alpha.
 const OFFSET_FITS: [&str; 3] = ["l_v", "l_v_norm", "l_vm_norm"];
 
@@ -79,6 +86,8 @@ pub struct Row {
 struct Run {
     /// The correlation folder it was read from.
     dir: PathBuf,
+    /// Box side L.
+    box_l: f64,
     t: Vec<f64>,
     l_v: Vec<f64>,
     /// Every column of the lengths table named in ESTIMATORS or OFFSET_FITS,
@@ -118,6 +127,7 @@ fn read_run(dir: &Path) -> Result<(f64, Run)> {
         mu,
         Run {
             dir: dir.to_path_buf(),
+            box_l: l.f64("box_l")?.first().copied().unwrap_or(f64::NAN),
             t: pairs.iter().map(|p| p.0).collect(),
             l_v: pairs.iter().map(|p| p.1).collect(),
             est,
@@ -626,6 +636,68 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                 }
             }
         }
+        // Growth over a window from the data: after T leaves Haff's law (the
+        // homogeneous stage ends) and while the ensemble-mean length stays
+        // below the box limit.
+        let t_leave = rows
+            .iter()
+            .find(|r| r.quantity == "haff_t_leave" && r.mu == *mu)
+            .map(|r| r.value);
+        let box_l = runs[0].box_l;
+        for name in AUTO_FITS {
+            let q = format!("alpha_auto_{name}");
+            let series: Vec<Series> = runs
+                .iter()
+                .map(|r| Series {
+                    t: r.t.clone(),
+                    y: if name == "l_v" {
+                        r.l_v.clone()
+                    } else {
+                        r.est[name].clone()
+                    },
+                })
+                .collect();
+            let lo = a
+                .t_min
+                .max(t_leave.filter(|v| v.is_finite()).unwrap_or(a.t_min));
+            let cap = box_l / BOX_LIMIT;
+            // The last time before the mean first reaches the box limit.
+            let mut hi = lo;
+            for (k, &t) in t_all.iter().enumerate() {
+                let mean = series.iter().map(|s| s.y[k]).sum::<f64>() / nr as f64;
+                if t < lo {
+                    continue;
+                }
+                if mean.is_nan() || mean >= cap || t > window.1 {
+                    break;
+                }
+                hi = t;
+            }
+            let w = (lo, hi);
+            match growth(&series, w, a.n_boot, 7) {
+                Ok(g) => rows.push(row(
+                    &q,
+                    g.alpha,
+                    g.alpha_err,
+                    w,
+                    &format!("as alpha, on {name}, over a window from the data"),
+                    format!(
+                        "t = {lo:.3}..{hi:.3}: from T leaving Haff's law (t = {}) to the last time \
+                         with mean {name} below L / {BOX_LIMIT} = {cap:.2}; {} times",
+                        t_leave.map_or("?".into(), |v| format!("{v:.3}")),
+                        g.n_times
+                    ),
+                )),
+                Err(e) => rows.push(row(
+                    &q,
+                    f64::NAN,
+                    f64::NAN,
+                    w,
+                    "not computed",
+                    format!("window t = {lo:.3}..{hi:.3} (from the data): {e}"),
+                )),
+            }
+        }
     }
     Ok(rows)
 }
@@ -661,6 +733,7 @@ pub fn summary(rows: &[Row]) -> String {
             q if q == "alpha"
                 || q.starts_with("alpha_l")
                 || q.starts_with("alpha_offset")
+                || q.starts_with("alpha_auto")
                 || q == "alpha_collapse" =>
             {
                 " (paper: 1/3)"

@@ -4,7 +4,7 @@
 //! SPEC §5 as pure data in, data out, for any field on a periodic M³ grid
 //! with one or more components (the order parameter ψ has three, the density
 //! one). The CLI's `correlate` stage reads grid files and writes the long
-//! tables (`corr/1`, `struct/1`, `lengths/2`, docs/schemas.md).
+//! tables (`corr/1`, `struct/1`, `lengths/3`, docs/schemas.md).
 //!
 //! With a = L / M the cell side and N = M³ grid points:
 //!
