@@ -5,7 +5,7 @@
 //! Reads `thermo`, `lengths` and `scaling` of both results folders; writes
 //! `compare.parquet` (schema `compare/1`, docs/pipeline.md), `compare.png`
 //! (T and L_v of both ensembles with their errors), `compare_diff.png` (the
-//! relative differences with their errors) and `compare.txt` into `--out` (default
+//! differences in units of their combined error) and `compare.txt` into `--out` (default
 //! `<data of A>/results/compare-<A>-<B>/`), and prints a summary.
 //!
 //! Times are matched by their base-step count (`step`), exact in both runs
@@ -404,39 +404,35 @@ fn figure(path: &Path, rows: &[Row], a: &str, b: &str) -> Result<()> {
         ..Default::default()
     };
     grancool_report::chart_pair(path, &top, &bottom)?;
-    // The relative differences (b − a) / a with their combined errors.
-    let diff: Vec<Series> = ["temperature", "kurtosis", "l_v", "l_v_norm"]
+    // The differences in units of their combined standard error (Welch's
+    // t), with the band of two errors.
+    let diff: Vec<Series> = ["temperature", "kurtosis", "l_v", "l_v_norm", "l_vm"]
         .iter()
-        .map(|q| {
-            let rs: Vec<&Row> = rows
+        .map(|q| Series {
+            label: q.to_string(),
+            points: rows
                 .iter()
-                .filter(|r| r.quantity == *q && r.w.a.mean != 0.0)
-                .collect();
-            Series {
-                label: q.to_string(),
-                points: rs
-                    .iter()
-                    .map(|r| (r.t, (r.w.b.mean - r.w.a.mean) / r.w.a.mean))
-                    .collect(),
-                errors: rs
-                    .iter()
-                    .map(|r| r.w.a.err.hypot(r.w.b.err) / r.w.a.mean.abs())
-                    .collect(),
-                ..Default::default()
-            }
+                .filter(|r| r.quantity == *q && r.w.z.is_finite())
+                .map(|r| (r.t, r.w.z))
+                .collect(),
+            ..Default::default()
         })
         .collect();
     grancool_report::chart(
         &path.with_file_name("compare_diff.png"),
         &Chart {
-            title: &format!("({b} - {a}) / {a}, with the combined standard error"),
+            title: &format!("({b} - {a}) in units of the combined standard error"),
             x_label: "t",
-            y_label: "relative difference",
+            y_label: "difference / error",
             log_x: true,
-            log_y: false,
             series: &diff,
-            lines: &[],
+            bands: &[grancool_report::Band::Y(
+                -2.0,
+                2.0,
+                "within two errors".into(),
+            )],
             join: true,
+            y_span: Some((-2.5, 2.5)),
             ..Default::default()
         },
     )?;

@@ -120,6 +120,8 @@ pub struct Chart<'a> {
     pub join: bool,
     /// Cut the x axis here (data beyond are not drawn).
     pub x_max: Option<f64>,
+    /// A y range the axis covers whatever the data.
+    pub y_span: Option<(f64, f64)>,
 }
 
 /// Width of the legend column beside each chart.
@@ -176,7 +178,10 @@ where
     if let Some(m) = c.x_max {
         x1 = x1.min(m);
     }
-    let (y0, y1) = range(ys, c.log_y);
+    let (mut y0, mut y1) = range(ys, c.log_y);
+    if let Some((a, b)) = c.y_span {
+        (y0, y1) = (y0.min(a), y1.max(b));
+    }
     let (w, _) = area.dim_in_pixel();
     let (plot, legend) = area.split_horizontally(w.saturating_sub(LEGEND_W));
     let mut b = ChartBuilder::on(&plot);
