@@ -221,6 +221,27 @@ fn bad_pipeline_files_get_clear_errors() {
             "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.1]\n  seeds: [1]\nprotocol:\n  dt: 0\n",
             &["protocol.dt"][..],
         ),
+        // A value twice would count a run twice and shrink the errors.
+        (
+            "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.1]\n  seeds: [1, 1]\n",
+            &["ensemble.seeds", "1 is listed twice"][..],
+        ),
+        (
+            "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.2, 0.2]\n  seeds: [1]\n",
+            &["ensemble.mu", "0.2 is listed twice"][..],
+        ),
+        (
+            "name: x\ninit:\n  n: 10\nensemble:\n  n: [100, 100]\n  mu: [0.2]\n  seeds: [1]\n",
+            &["ensemble.n", "100 is listed twice"][..],
+        ),
+        (
+            "name: x\ninit:\n  n: 10\nensemble:\n  n: [100, 0]\n  mu: [0.2]\n  seeds: [1]\n",
+            &["ensemble.n", "n = 0"][..],
+        ),
+        (
+            "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.1]\n  seeds: [1]\nprotocol:\n  dt_max: 0.0012\n",
+            &["protocol.dt_max", "whole multiple"][..],
+        ),
     ];
     for (yaml, needles) in cases {
         let p = dir.path().join("bad.yaml");
@@ -452,4 +473,47 @@ fn progress_lines_reach_a_log_when_stderr_is_not_a_terminal() {
     let q = pipeline(dir.path(), "quiet", 3.0, "");
     let o = grancool(&["run", q.to_str().unwrap(), "--progress-every", "0"]);
     assert!(!String::from_utf8_lossy(&o.stderr).contains("progress:"));
+}
+
+#[test]
+fn a_size_axis_analyses_each_box_and_compares_them() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "sz", 3.0, "");
+    // The size axis: N = 800 and 1200, each analysed on its own.
+    let yaml = std::fs::read_to_string(&p)
+        .unwrap()
+        .replace("ensemble:\n", "ensemble:\n  n: [800, 1200]\n");
+    std::fs::write(&p, yaml).unwrap();
+    run(&["run", p.to_str().unwrap()]);
+    let res = dir.path().join("data/results/sz");
+    for n in [800, 1200] {
+        let l = grancool_io::Table::read(&res.join(format!("n{n}/lengths.parquet"))).unwrap();
+        let box_l = l.f64("box_l").unwrap()[0];
+        // L = (N / 0.514)^(1/3): each folder holds its own size.
+        assert!(
+            (box_l - (n as f64 / 0.514).cbrt()).abs() < 1e-9,
+            "n{n}: L = {box_l}"
+        );
+        assert!(res.join(format!("n{n}/report/index.html")).exists());
+    }
+    let md = std::fs::read_to_string(res.join("sizes/sizes.md")).unwrap();
+    assert!(md.contains("| 800 |") && md.contains("| 1200 |"), "{md}");
+    assert!(res.join("sizes/sizes.png").exists() && res.join("sizes/index.html").exists());
+    // Status names the size of each member; query needs --n.
+    let st = run(&["status", p.to_str().unwrap()]);
+    assert!(
+        st.contains("n=800 mu=0.2 seed=1") && st.contains("ensemble n=1200"),
+        "{st}"
+    );
+    let o = grancool(&["query", p.to_str().unwrap(), "SELECT * FROM scaling"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("--n"), "{}", text(&o));
+    let q = run(&[
+        "query",
+        p.to_str().unwrap(),
+        "--n",
+        "800",
+        "SELECT quantity FROM scaling WHERE quantity = 'alpha'",
+    ]);
+    assert!(q.contains("alpha"), "{q}");
 }

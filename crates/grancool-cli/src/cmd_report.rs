@@ -45,8 +45,8 @@ fn headline(rows: &[crate::cmd_scale::Row], q: &str, mu: f64) -> Option<(f64, f6
 }
 
 /// Draws every figure and writes the report; returns the report folder.
-pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
-    let res = p.data.join("results").join(&p.name);
+pub fn report(p: &Pipeline, yaml: &Path, n: usize, ui: Ui) -> Result<PathBuf> {
+    let res = pipeline::results_dir(p, n);
     let out = res.join("report");
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
     let read = |n: &str| Table::read(&res.join(format!("{n}.parquet")));
@@ -59,9 +59,14 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
     let mut figs: Vec<Fig> = Vec::new();
     let mus = by_mu(&lengths)?;
     // Snapshots and grids of the first member; the box and the cell side.
-    let members_k = pipeline::members(p)?;
+    let members_k: Vec<pipeline::Member> = pipeline::members(p)?
+        .into_iter()
+        .filter(|m| m.n == n)
+        .collect();
     let cache = pipeline::Cache::new(&p.data);
-    let first = &members_k[0];
+    let Some(first) = members_k.first() else {
+        anyhow::bail!("{}: no member has n = {n}", yaml.display());
+    };
     let md_dir = cache.dir("md", &first.keys["md"]);
     let snaps = pipeline::sorted_files(&md_dir, "snap_")?;
     let l_box = match snaps.first() {
@@ -131,6 +136,7 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
                 prefactor: a,
                 exponent: alpha,
                 x_range: Some(w),
+                ..Default::default()
             });
         }
     }
@@ -167,6 +173,7 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
             prefactor: last.1 / last.0.powf(1.0 / 3.0),
             exponent: 1.0 / 3.0,
             x_range: None,
+            ..Default::default()
         });
     }
     let fit_band = Band::X(
@@ -306,6 +313,7 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
             prefactor: y * x.powi(6),
             exponent: -6.0,
             x_range: Some(pw),
+            ..Default::default()
         });
         if let Some((slope, err, _)) =
             headline(&rows, "porod_exponent", mu0).filter(|h| h.0.is_finite())
@@ -315,6 +323,7 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
                 prefactor: y * x.powf(-slope),
                 exponent: slope,
                 x_range: Some(pw),
+                ..Default::default()
             });
         }
     }
@@ -593,7 +602,11 @@ pub fn report(p: &Pipeline, yaml: &Path, ui: Ui) -> Result<PathBuf> {
         std::fs::read_to_string(yaml).unwrap_or_default()
     )?;
     let mut head = String::new();
-    writeln!(head, "# grancool report: {}\n", p.name)?;
+    if pipeline::sizes(p).len() > 1 {
+        writeln!(head, "# grancool report: {}, N = {n}\n", p.name)?;
+    } else {
+        writeln!(head, "# grancool report: {}\n", p.name)?;
+    }
     writeln!(head, "## Headline\n")?;
     writeln!(
         head,
@@ -748,7 +761,185 @@ fn html_page(title: &str, md: &str) -> String {
     )
 }
 
-pub fn run(yaml: &Path, ui: Ui) -> Result<()> {
+pub fn run(yaml: &Path, n: Option<usize>, ui: Ui) -> Result<()> {
     let p = pipeline::load(yaml)?;
-    report(&p, yaml, ui).map(|_| ())
+    let all = pipeline::sizes(&p);
+    match n {
+        Some(n) if !all.contains(&n) => anyhow::bail!(
+            "--n {n}: the pipeline's sizes are {}",
+            all.iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        Some(n) => report(&p, yaml, n, ui).map(|_| ()),
+        None => {
+            for &n in &all {
+                report(&p, yaml, n, ui)?;
+            }
+            if all.len() > 1 {
+                sizes_report(&p, ui)?;
+            }
+            Ok(())
+        }
+    }
+}
+
+/// One size's published lengths: (t, mean, error) of an estimator, t > 0.
+fn size_curve(p: &Pipeline, n: usize, col: &str) -> Result<Vec<(f64, f64, f64)>> {
+    let t = Table::read(&pipeline::results_dir(p, n).join("lengths_mean.parquet"))?;
+    let (tt, m, e) = (
+        t.f64("t")?,
+        t.f64(&format!("{col}_mean"))?,
+        t.f64(&format!("{col}_err"))?,
+    );
+    Ok((0..tt.len())
+        .filter(|&k| tt[k] > 0.0 && m[k].is_finite())
+        .map(|k| (tt[k], m[k], e[k]))
+        .collect())
+}
+
+/// The box sizes side by side, under `results/<name>/sizes/`: L_v(t) and
+/// L_v,norm(t) per size with the box limits, a table of the growth
+/// exponents per size and where each smaller box leaves the largest box's
+/// curve (the first time their means differ by more than two combined
+/// errors).
+pub fn sizes_report(p: &Pipeline, ui: Ui) -> Result<PathBuf> {
+    let out = p.data.join("results").join(&p.name).join("sizes");
+    std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
+    let mut all = pipeline::sizes(p);
+    all.sort_unstable();
+    let largest = *all.last().unwrap_or(&0);
+    let box_side = |n: usize| -> Result<f64> {
+        let t = Table::read(&pipeline::results_dir(p, n).join("lengths.parquet"))?;
+        Ok(t.f64("box_l")?.first().copied().unwrap_or(f64::NAN))
+    };
+    let mut md = format!("# grancool sizes: {}\n\n", p.name);
+    let mut panels = Vec::new();
+    for (col, what) in [
+        ("l_v", "L_v (C = 1/2)"),
+        ("l_v_norm", "L_v,norm (C / A = 1/2)"),
+    ] {
+        let mut series = Vec::new();
+        let mut lines = Vec::new();
+        for (k, &n) in all.iter().enumerate() {
+            let c = size_curve(p, n, col)?;
+            series.push(Series {
+                label: format!("N = {n}"),
+                points: c.iter().map(|x| (x.0, x.1)).collect(),
+                errors: c.iter().map(|x| x.2).collect(),
+                ..Default::default()
+            });
+            let l = box_side(n)?;
+            lines.push(PowerLine {
+                label: format!("L / 5.5 = {:.2} (N = {n})", l / 5.5),
+                prefactor: l / 5.5,
+                exponent: 0.0,
+                x_range: None,
+                colour: Some(k),
+            });
+        }
+        panels.push((format!("{what} per box size, mean ± error"), series, lines));
+    }
+    chart_pair(
+        &out.join("sizes.png"),
+        &Chart {
+            title: &panels[0].0,
+            x_label: "t",
+            y_label: "L_v / R1",
+            log_x: true,
+            log_y: true,
+            series: &panels[0].1,
+            lines: &panels[0].2,
+            ..Default::default()
+        },
+        &Chart {
+            title: &panels[1].0,
+            x_label: "t",
+            y_label: "L_v,norm / R1",
+            log_x: true,
+            log_y: true,
+            series: &panels[1].1,
+            lines: &panels[1].2,
+            ..Default::default()
+        },
+    )?;
+    writeln!(
+        md,
+        "| N | L | runs | alpha of L_v | L_v, window from the data | L_v,norm | L_v,norm, window from the data | 2 pi / <k> | spread | L_v,norm leaves the N = {largest} curve for good at |\n|---|---|---|---|---|---|---|---|---|---|"
+    )?;
+    let big = size_curve(p, largest, "l_v_norm")?;
+    for &n in &all {
+        let rows = pipeline::read_rows(&Table::read(
+            &pipeline::results_dir(p, n).join("scaling.parquet"),
+        )?)?;
+        let pm = |q: &str| {
+            rows.iter()
+                .find(|r| r.quantity == q)
+                .map_or("-".to_string(), |r| {
+                    if !r.value.is_finite() {
+                        r.method.clone()
+                    } else if r.error.is_finite() {
+                        format!("{:.3} ± {:.3}", r.value, r.error)
+                    } else {
+                        format!("{:.3}", r.value)
+                    }
+                })
+        };
+        let win = |q: &str| {
+            rows.iter()
+                .find(|r| r.quantity == q && r.value.is_finite())
+                .map_or(String::new(), |r| {
+                    format!(" (t = {:.1}-{:.1})", r.window.0, r.window.1)
+                })
+        };
+        let leaves = if n == largest {
+            "-".to_string()
+        } else {
+            // The first time from which the two stay more than two
+            // combined errors apart up to the end.
+            let c = size_curve(p, n, "l_v_norm")?;
+            let apart: Vec<(f64, bool)> = c
+                .iter()
+                .filter_map(|x| {
+                    big.iter()
+                        .find(|b| b.0 == x.0)
+                        .map(|b| (x.0, (x.1 - b.1).abs() > 2.0 * x.2.hypot(b.2)))
+                })
+                .collect();
+            let from = apart.iter().rposition(|a| !a.1).map_or(0, |k| k + 1);
+            apart
+                .get(from)
+                .map_or("not by the last time".to_string(), |a| {
+                    format!("t = {:.1}", a.0)
+                })
+        };
+        let nr = rows.first().map_or(0, |r| r.n_runs);
+        writeln!(
+            md,
+            "| {n} | {:.1} | {nr} | {} | {}{} | {} | {}{} | {} | {} | {leaves} |",
+            box_side(n)?,
+            pm("alpha"),
+            pm("alpha_auto_l_v"),
+            win("alpha_auto_l_v"),
+            pm("alpha_l_v_norm"),
+            pm("alpha_auto_l_v_norm"),
+            win("alpha_auto_l_v_norm"),
+            pm("alpha_l_v_k"),
+            pm("alpha_spread"),
+        )?;
+    }
+    writeln!(
+        md,
+        "\n![sizes.png](sizes.png)\n\nL_v and L_v,norm against t per box size (ensemble means with standard errors), with each box's limit L / 5.5. Each size's full report: `../n<N>/report/index.html`.\n"
+    )?;
+    grancool_io::atomic_write(&out.join("sizes.md"), |mut w| {
+        std::io::Write::write_all(&mut w, md.as_bytes()).map_err(|e| e.to_string())
+    })?;
+    let html = html_page(&format!("grancool sizes: {}", p.name), &md);
+    grancool_io::atomic_write(&out.join("index.html"), |mut w| {
+        std::io::Write::write_all(&mut w, html.as_bytes()).map_err(|e| e.to_string())
+    })?;
+    ui.say(format!("sizes: {}", out.join("sizes.md").display()));
+    Ok(out)
 }

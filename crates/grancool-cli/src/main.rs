@@ -69,7 +69,13 @@ enum Command {
     /// Show every stage of every member of a pipeline as fresh, stale or missing.
     Status { pipeline: std::path::PathBuf },
     /// Draw the figures and write report.md and index.html from a pipeline's results.
-    Report { pipeline: std::path::PathBuf },
+    Report {
+        /// The pipeline YAML file (its results must exist).
+        pipeline: std::path::PathBuf,
+        /// The box size to report, for a pipeline with several (`ensemble.n`).
+        #[arg(long)]
+        n: Option<usize>,
+    },
     /// Two pipelines' ensembles side by side: T, kurtosis and L_v per time with
     /// Welch's two-sample test, alpha, energy residuals, steps taken.
     Compare {
@@ -84,8 +90,13 @@ enum Command {
     /// A polars SQL query over a pipeline's result tables (thermo, lengths,
     /// correlation, structure, scaling, lengths_mean, correlation_mean, structure_mean).
     Query {
+        /// The pipeline YAML file (its results must exist).
         pipeline: std::path::PathBuf,
+        /// The SQL query.
         sql: String,
+        /// The box size to query, for a pipeline with several (`ensemble.n`).
+        #[arg(long)]
+        n: Option<usize>,
         /// Write the result to a .csv or .parquet file instead of printing it.
         #[arg(long)]
         out: Option<std::path::PathBuf>,
@@ -124,11 +135,12 @@ pub fn out(text: &str) {
 fn query(
     yaml: &std::path::Path,
     sql: &str,
+    n: Option<usize>,
     out: Option<&std::path::Path>,
     ui: Ui,
 ) -> anyhow::Result<()> {
     let p = pipeline::load(yaml)?;
-    let frames = pipeline::result_frames(&p)?;
+    let frames = pipeline::result_frames(&p, n)?;
     let named: Vec<(&str, _)> = frames
         .iter()
         .map(|(n, f)| (n.as_str(), f.clone()))
@@ -190,9 +202,14 @@ fn main() -> ExitCode {
                 },
             )
         }
-        Command::Report { pipeline } => cmd_report::run(&pipeline, ui),
+        Command::Report { pipeline, n } => cmd_report::run(&pipeline, n, ui),
         Command::Compare { a, b, out } => cmd_compare::run(&a, &b, out, ui),
-        Command::Query { pipeline, sql, out } => query(&pipeline, &sql, out.as_deref(), ui),
+        Command::Query {
+            pipeline,
+            sql,
+            n,
+            out,
+        } => query(&pipeline, &sql, n, out.as_deref(), ui),
         Command::Status { pipeline } => pipeline::status(&pipeline).map(|lines| {
             for l in lines {
                 out(&format!("{l}\n"));

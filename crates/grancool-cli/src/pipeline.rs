@@ -111,6 +111,11 @@ pub struct InitCfg {
 pub struct EnsembleCfg {
     pub mu: Vec<f64>,
     pub seeds: Vec<u64>,
+    /// Box sizes: an axis over `init.n` (empty: `init.n` alone). Each size
+    /// is analysed on its own and published under `results/<name>/n<N>/`,
+    /// with a comparison of the sizes in `results/<name>/sizes/`.
+    #[serde(default)]
+    pub n: Vec<usize>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -212,12 +217,34 @@ pub fn load(path: &Path) -> Result<Pipeline> {
     if p.ensemble.seeds.is_empty() {
         return Err(bad("ensemble.seeds", "give at least one seed".into()));
     }
+    // A value twice would count one run twice and shrink the errors.
+    fn twice<T: PartialEq + std::fmt::Display>(v: &[T]) -> Option<String> {
+        v.iter()
+            .enumerate()
+            .find(|(k, x)| v[..*k].contains(x))
+            .map(|(_, x)| x.to_string())
+    }
+    for (k, dup) in [
+        ("ensemble.mu", twice(&p.ensemble.mu)),
+        ("ensemble.seeds", twice(&p.ensemble.seeds)),
+        ("ensemble.n", twice(&p.ensemble.n)),
+    ] {
+        if let Some(d) = dup {
+            return Err(bad(k, format!("{d} is listed twice")));
+        }
+    }
+
     model(&p)
         .validate()
         .map_err(|e| bad(&format!("model.{}", e.field), e.problem))?;
-    init_params(&p, 1)
+    init_params(&p, p.init.n, 1)
         .validate()
         .map_err(|e| bad(&format!("init.{}", e.field), e.problem))?;
+    for &n in &p.ensemble.n {
+        init_params(&p, n, 1)
+            .validate()
+            .map_err(|e| bad("ensemble.n", format!("n = {n}: {}", e.problem)))?;
+    }
     for &mu in &p.ensemble.mu {
         protocol(&p, mu)
             .validate()
@@ -245,9 +272,28 @@ fn model(p: &Pipeline) -> Model {
     }
 }
 
-fn init_params(p: &Pipeline, seed: u64) -> InitParams {
+/// The box sizes of the ensemble: `ensemble.n`, or `init.n` alone.
+pub fn sizes(p: &Pipeline) -> Vec<usize> {
+    if p.ensemble.n.is_empty() {
+        vec![p.init.n]
+    } else {
+        p.ensemble.n.clone()
+    }
+}
+
+/// Where the results of size `n` are published.
+pub fn results_dir(p: &Pipeline, n: usize) -> PathBuf {
+    let root = p.data.join("results").join(&p.name);
+    if sizes(p).len() > 1 {
+        root.join(format!("n{n}"))
+    } else {
+        root
+    }
+}
+
+fn init_params(p: &Pipeline, n: usize, seed: u64) -> InitParams {
     InitParams {
-        n: p.init.n,
+        n,
         density: p.init.density,
         seed,
         v0: p.init.v0,
@@ -290,6 +336,10 @@ fn sha_hex(bytes: &[u8]) -> String {
 
 /// One ensemble member and the cache keys of its stages.
 pub struct Member {
+    /// Particles (the `ensemble.n` axis, or `init.n`).
+    pub n: usize,
+    /// Whether the pipeline has several sizes (the label then names n).
+    pub sized: bool,
     pub mu: f64,
     pub seed: u64,
     pub keys: BTreeMap<&'static str, String>,
@@ -297,7 +347,11 @@ pub struct Member {
 
 impl Member {
     pub fn label(&self) -> String {
-        format!("mu={} seed={}", self.mu, self.seed)
+        if self.sized {
+            format!("n={} mu={} seed={}", self.n, self.mu, self.seed)
+        } else {
+            format!("mu={} seed={}", self.mu, self.seed)
+        }
     }
 }
 
@@ -307,37 +361,46 @@ fn key(stage: &str, params: &str, inputs: &[&str]) -> String {
 
 pub fn members(p: &Pipeline) -> Result<Vec<Member>> {
     let mut out = Vec::new();
-    for &mu in &p.ensemble.mu {
-        for &seed in &p.ensemble.seeds {
-            let mut keys = BTreeMap::new();
-            let ki = key(
-                "init",
-                &format!(
-                    "{:?} {:?} {}",
-                    init_params(p, seed),
-                    model(p),
-                    p.protocol.dt
-                ),
-                &[],
-            );
-            let km = key(
-                "md",
-                &format!("{:?} {:?}", protocol(p, mu), md_params(p)?),
-                &[&ki],
-            );
-            let kc = key("coarse", &format!("{:?}", p.grid), &[&km]);
-            let kr = key("correlate", cmd_correlate::LENGTHS_SCHEMA, &[&kc]);
-            keys.insert("init", ki);
-            keys.insert("md", km);
-            keys.insert("coarse", kc);
-            keys.insert("correlate", kr);
-            out.push(Member { mu, seed, keys });
+    let sized = sizes(p).len() > 1;
+    for n in sizes(p) {
+        for &mu in &p.ensemble.mu {
+            for &seed in &p.ensemble.seeds {
+                let mut keys = BTreeMap::new();
+                let ki = key(
+                    "init",
+                    &format!(
+                        "{:?} {:?} {}",
+                        init_params(p, n, seed),
+                        model(p),
+                        p.protocol.dt
+                    ),
+                    &[],
+                );
+                let km = key(
+                    "md",
+                    &format!("{:?} {:?}", protocol(p, mu), md_params(p)?),
+                    &[&ki],
+                );
+                let kc = key("coarse", &format!("{:?}", p.grid), &[&km]);
+                let kr = key("correlate", cmd_correlate::LENGTHS_SCHEMA, &[&kc]);
+                keys.insert("init", ki);
+                keys.insert("md", km);
+                keys.insert("coarse", kc);
+                keys.insert("correlate", kr);
+                out.push(Member {
+                    n,
+                    sized,
+                    mu,
+                    seed,
+                    keys,
+                });
+            }
         }
     }
     Ok(out)
 }
 
-fn scale_key(p: &Pipeline, members: &[Member]) -> String {
+fn scale_key(p: &Pipeline, members: &[&Member]) -> String {
     let inputs: Vec<&str> = members
         .iter()
         .flat_map(|m| [m.keys["md"].as_str(), m.keys["correlate"].as_str()])
@@ -549,7 +612,7 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
             bar.start(stage, &m.label());
             cache.compute(stage, key, |dir| match *stage {
                 "init" => cmd_init::make(
-                    &init_params(&p, m.seed),
+                    &init_params(&p, m.n, m.seed),
                     model(&p),
                     p.protocol.dt,
                     &dir.join("init.parquet"),
@@ -596,44 +659,51 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
     }
     bar.finish();
     if only.is_none_or(|o| o == 4) {
-        let key = scale_key(&p, &members);
-        let forced = only == Some(4) || force_from.is_some();
-        if cache.check("scale", &key) == Entry::Fresh && !forced {
-            cached += 1;
-        } else {
-            let args = cmd_scale::ScaleArgs {
-                input: members
-                    .iter()
-                    .map(|m| cache.dir("correlate", &m.keys["correlate"]))
-                    .collect(),
-                thermo: members
-                    .iter()
-                    .map(|m| cache.dir("md", &m.keys["md"]).join("thermo.parquet"))
-                    .collect(),
-                out: PathBuf::new(),
-                t_min: p.analysis.t_min,
-                t_max: p.analysis.t_max,
-                porod_min: p.analysis.porod_min,
-                porod_max: p.analysis.porod_max,
-                haff_t_max: p.analysis.haff_t_max,
-                n_boot: p.analysis.n_boot,
-            };
-            for d in &args.input {
-                if !d.join("manifest.txt").exists() {
-                    bail!(
-                        "stage correlate is not cached for every member: run the pipeline without --stage first"
-                    );
+        // One analysis per box size.
+        for n in sizes(&p) {
+            let members: Vec<&Member> = members.iter().filter(|m| m.n == n).collect();
+            let key = scale_key(&p, &members);
+            let forced = only == Some(4) || force_from.is_some();
+            if cache.check("scale", &key) == Entry::Fresh && !forced {
+                cached += 1;
+            } else {
+                let args = cmd_scale::ScaleArgs {
+                    input: members
+                        .iter()
+                        .map(|m| cache.dir("correlate", &m.keys["correlate"]))
+                        .collect(),
+                    thermo: members
+                        .iter()
+                        .map(|m| cache.dir("md", &m.keys["md"]).join("thermo.parquet"))
+                        .collect(),
+                    out: PathBuf::new(),
+                    t_min: p.analysis.t_min,
+                    t_max: p.analysis.t_max,
+                    porod_min: p.analysis.porod_min,
+                    porod_max: p.analysis.porod_max,
+                    haff_t_max: p.analysis.haff_t_max,
+                    n_boot: p.analysis.n_boot,
+                };
+                for d in &args.input {
+                    if !d.join("manifest.txt").exists() {
+                        bail!(
+                            "stage correlate is not cached for every member: run the pipeline without --stage first"
+                        );
+                    }
                 }
+                cache.compute("scale", &key, |dir| {
+                    let rows = cmd_scale::analyse(&args)?;
+                    cmd_scale::rows_table(&rows).write(&dir.join("scaling.parquet"))?;
+                    Ok(())
+                })?;
+                computed += 1;
             }
-            cache.compute("scale", &key, |dir| {
-                let rows = cmd_scale::analyse(&args)?;
-                cmd_scale::rows_table(&rows).write(&dir.join("scaling.parquet"))?;
-                Ok(())
-            })?;
-            computed += 1;
+            publish(&cache, &members, &key, &results_dir(&p, n), ui)?;
+            crate::cmd_report::report(&p, path, n, ui)?;
         }
-        publish(&p, &cache, &members, &key, ui)?;
-        crate::cmd_report::report(&p, path, ui)?;
+        if sizes(&p).len() > 1 {
+            crate::cmd_report::sizes_report(&p, ui)?;
+        }
     }
     Ok((computed, cached))
 }
@@ -653,9 +723,9 @@ pub fn sorted_files(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
     Ok(v)
 }
 
-/// Concatenates the members' tables into `data/results/<name>/`.
-fn publish(p: &Pipeline, cache: &Cache, members: &[Member], scale_key: &str, ui: Ui) -> Result<()> {
-    let out = p.data.join("results").join(&p.name);
+/// Concatenates the members' tables into `out` (`results_dir`).
+fn publish(cache: &Cache, members: &[&Member], scale_key: &str, out: &Path, ui: Ui) -> Result<()> {
+    let out = out.to_path_buf();
     let concat = |parts: Vec<Table>| -> Table {
         let mut t = Table::new();
         for part in parts {
@@ -748,8 +818,31 @@ fn publish(p: &Pipeline, cache: &Cache, members: &[Member], scale_key: &str, ui:
 }
 
 /// The result tables of a pipeline as named polars frames, for `query`.
-pub fn result_frames(p: &Pipeline) -> Result<Vec<(String, polars::prelude::DataFrame)>> {
-    let dir = p.data.join("results").join(&p.name);
+/// `n` picks a box size of a pipeline with several (`ensemble.n`).
+pub fn result_frames(
+    p: &Pipeline,
+    n: Option<usize>,
+) -> Result<Vec<(String, polars::prelude::DataFrame)>> {
+    let all = sizes(p);
+    let n = match n {
+        Some(n) if all.contains(&n) => n,
+        Some(n) => bail!(
+            "--n {n}: the pipeline's sizes are {}",
+            all.iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        None if all.len() == 1 => all[0],
+        None => bail!(
+            "the pipeline has several box sizes ({}): pick one with --n",
+            all.iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    };
+    let dir = results_dir(p, n);
     let mut out = Vec::new();
     for n in [
         "thermo",
@@ -839,18 +932,26 @@ pub fn status(path: &Path) -> Result<Vec<String>> {
             ));
         }
     }
-    let key = scale_key(&p, &members);
-    let s = match cache.check("scale", &key) {
-        Entry::Fresh => "fresh".to_string(),
-        Entry::Missing => "missing".into(),
-        Entry::Corrupt(w) => format!("stale ({w})"),
-    };
-    lines.push(format!(
-        "{:<22} {:<10} {} [{}]",
-        "ensemble",
-        "scale",
-        s,
-        &key[..12]
-    ));
+    let sized = sizes(&p).len() > 1;
+    for n in sizes(&p) {
+        let group: Vec<&Member> = members.iter().filter(|m| m.n == n).collect();
+        let key = scale_key(&p, &group);
+        let s = match cache.check("scale", &key) {
+            Entry::Fresh => "fresh".to_string(),
+            Entry::Missing => "missing".into(),
+            Entry::Corrupt(w) => format!("stale ({w})"),
+        };
+        lines.push(format!(
+            "{:<22} {:<10} {} [{}]",
+            if sized {
+                format!("ensemble n={n}")
+            } else {
+                "ensemble".to_string()
+            },
+            "scale",
+            s,
+            &key[..12]
+        ));
+    }
     Ok(lines)
 }

@@ -94,6 +94,8 @@ pub struct PowerLine {
     pub prefactor: f64,
     pub exponent: f64,
     pub x_range: Option<(f64, f64)>,
+    /// Draw in the colour of series k (default: black, then grey).
+    pub colour: Option<usize>,
 }
 
 /// A shaded band across the chart: an x range (a fit window) or a y range
@@ -283,10 +285,10 @@ where
                     })
                     .filter(|p| p.1 >= y0 && p.1 <= y1)
                     .collect();
-                let col = if k == 0 {
-                    BLACK
-                } else {
-                    RGBColor(110, 110, 110)
+                let col = match l.colour {
+                    Some(c) => colour(c),
+                    None if k == 0 => BLACK,
+                    None => RGBColor(110, 110, 110),
                 };
                 chart
                     .draw_series(LineSeries::new(pts, col.stroke_width(2)))
