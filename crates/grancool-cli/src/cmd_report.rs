@@ -101,7 +101,7 @@ pub fn report(p: &Pipeline, yaml: &Path, n: usize, ui: Ui) -> Result<PathBuf> {
             ..Default::default()
         });
         local.push(Series {
-            label: format!("mu = {mu}"),
+            label: format!("d ln L_v / d ln t, mu = {mu}"),
             points: rows
                 .iter()
                 .filter(|r| r.quantity == "local_alpha" && r.mu == mu)
@@ -167,6 +167,55 @@ pub fn report(p: &Pipeline, yaml: &Path, n: usize, ui: Ui) -> Result<PathBuf> {
             });
         }
     }
+    // For the first mu: the local exponent of L_v,norm - L0 below, and the
+    // power laws over the windows from the data, in their series' colours.
+    if let Some(&mu) = mus.first() {
+        let rs: Vec<&crate::cmd_scale::Row> = rows
+            .iter()
+            .filter(|r| r.quantity == "local_alpha_offset_l_v_norm" && r.mu == mu)
+            .collect();
+        if !rs.is_empty() {
+            local.push(Series {
+                label: format!("d ln(L_v,norm - L0) / d ln t, mu = {mu}"),
+                points: rs.iter().map(|r| (r.window.0, r.value)).collect(),
+                errors: rs.iter().map(|r| r.error).collect(),
+                line_only: false,
+            });
+        }
+        for (q, col, colour) in [
+            ("alpha_auto_l_v", "l_v_mean", 0),
+            ("alpha_auto_l_v_norm", "l_v_norm_mean", mus.len()),
+        ] {
+            let (Some(r), Ok(m)) = (
+                rows.iter()
+                    .find(|r| r.quantity == q && r.mu == mu && r.value.is_finite()),
+                lengths.f64(col),
+            ) else {
+                continue;
+            };
+            let inw: Vec<usize> = (0..lt.len())
+                .filter(|&k| {
+                    lmu[k] == mu && lt[k] >= r.window.0 && lt[k] <= r.window.1 && m[k] > 0.0
+                })
+                .collect();
+            let a = (inw
+                .iter()
+                .map(|&k| m[k].ln() - r.value * lt[k].ln())
+                .sum::<f64>()
+                / inw.len().max(1) as f64)
+                .exp();
+            lines.push(PowerLine {
+                label: format!(
+                    "{q}: {:.3} ± {:.3} (t = {:.1}-{:.1})",
+                    r.value, r.error, r.window.0, r.window.1
+                ),
+                prefactor: a,
+                exponent: r.value,
+                x_range: Some(r.window),
+                colour: Some(colour),
+            });
+        }
+    }
     if let Some(last) = growth.first().and_then(|s| s.points.last()) {
         lines.push(PowerLine {
             label: "t^(1/3) (the paper's law)".into(),
@@ -199,7 +248,7 @@ pub fn report(p: &Pipeline, yaml: &Path, n: usize, ui: Ui) -> Result<PathBuf> {
             ..Default::default()
         },
         &Chart {
-            title: "local exponent d ln L_v / d ln t (± error over runs)",
+            title: "local exponents (± error over runs)",
             x_label: "t",
             y_label: "exponent",
             log_x: true,
@@ -209,7 +258,7 @@ pub fn report(p: &Pipeline, yaml: &Path, n: usize, ui: Ui) -> Result<PathBuf> {
             ..Default::default()
         },
     )?;
-    figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) (C = 1/2, the paper's) and, for the first mu, the other length estimators (amplitude-normalised, masked, first zero, integral, 2 pi / <k>) on log-log axes, ensemble means with standard errors, the fitted power law and t^(1/3); below, the local exponent of L_v with its error over runs.".into() });
+    figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) (C = 1/2, the paper's) and, for the first mu, the other length estimators (amplitude-normalised, masked, first zero, integral, 2 pi / <k>) on log-log axes, ensemble means with standard errors; the power law of L_v fitted over the configured window (black), those of L_v and L_v,norm over windows from the data (in their colours), and t^(1/3); the shaded band is below one cell. Below: the local exponents of L_v and of L_v,norm - L0 (L0 from the offset fit) with their errors over runs.".into() });
 
     // Fig. 4: collapse of C and S at several times for the first mu.
     let mu0 = mus.first().copied().unwrap_or(f64::NAN);

@@ -361,6 +361,7 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                 ),
             ));
         }
+        let mut l0_of: BTreeMap<&str, f64> = BTreeMap::new();
         for name in OFFSET_FITS {
             let series: Vec<Series> = runs
                 .iter()
@@ -371,7 +372,9 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                 .collect();
             let q = format!("alpha_offset_{name}");
             match offset_growth(&series, window, a.n_boot.min(400), 7) {
-                Ok((f, l0_err, al_err)) => rows.push(row(
+                Ok((f, l0_err, al_err)) => {
+                    l0_of.insert(name, f.l0);
+                    rows.push(row(
                     &q,
                     f.alpha,
                     al_err,
@@ -385,8 +388,16 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                         100.0 * f.rms_rel,
                         f.n
                     ),
+                ))
+                }
+                Err(e) => rows.push(row(
+                    &q,
+                    f64::NAN,
+                    f64::NAN,
+                    window,
+                    "not computed",
+                    e.to_string(),
                 )),
-                Err(e) => rows.push(row(&q, f64::NAN, f64::NAN, window, "not computed", e.to_string())),
             }
         }
         // Ensemble-mean L_v at each time (mean of ln L over runs).
@@ -414,6 +425,38 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                 "d ln L_v / d ln t between successive snapshots; error: over runs",
                 String::new(),
             ));
+        }
+        // The local exponent of L − L0 (L0 from the offset fit of l_v_norm),
+        // on the arithmetic mean as that fit, with its error over runs.
+        if let Some(&l0) = l0_of.get("l_v_norm") {
+            let shifted: Vec<Vec<f64>> = runs
+                .iter()
+                .map(|r| r.est["l_v_norm"].iter().map(|l| l - l0).collect())
+                .collect();
+            let mean: Vec<f64> = (0..t_all.len())
+                .map(|k| shifted.iter().map(|s| s[k]).sum::<f64>() / nr as f64)
+                .collect();
+            let own_all: Vec<Vec<(f64, f64)>> =
+                shifted.iter().map(|s| local_exponent(&t_all, s)).collect();
+            for (tm, v) in local_exponent(&t_all, &mean) {
+                let own: Vec<f64> = own_all
+                    .iter()
+                    .filter_map(|p| p.iter().find(|q| q.0 == tm).map(|q| q.1))
+                    .collect();
+                let err = if own.len() == nr {
+                    mean_err(&own).1
+                } else {
+                    f64::NAN
+                };
+                rows.push(row(
+                    "local_alpha_offset_l_v_norm",
+                    v,
+                    err,
+                    (tm, tm),
+                    "d ln(L_v,norm - L0) / d ln t between successive snapshots, L0 from alpha_offset_l_v_norm; error: over runs",
+                    format!("L0 {l0:.3}"),
+                ));
+            }
         }
         for (k, &t) in t_all.iter().enumerate() {
             rows.push(row(
@@ -727,6 +770,7 @@ pub fn summary(rows: &[Row]) -> String {
     for r in rows
         .iter()
         .filter(|r| !matches!(r.quantity.as_str(), "local_alpha" | "l_v"))
+        .filter(|r| !r.quantity.starts_with("local_alpha"))
         .filter(|r| !r.quantity.starts_with("alpha_l_") || r.value.is_finite())
     {
         let paper = match r.quantity.as_str() {
