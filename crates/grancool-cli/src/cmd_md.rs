@@ -1,4 +1,4 @@
-//! `grancool md`: the protocol of SPEC §3 on a snapshot, with snapshots,
+//! `grancool md`: the protocol of physics §3 on a snapshot, with snapshots,
 //! thermo, checkpoints and `--resume`.
 //!
 //! Files in `--out`:

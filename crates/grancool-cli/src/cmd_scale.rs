@@ -1,4 +1,4 @@
-//! `grancool scale`: the headline numbers of SPEC §6 from the correlation
+//! `grancool scale`: the headline numbers of physics §6 from the correlation
 //! tables of an ensemble (and its thermo tables), per μ, as one results
 //! table (`scaling/1`) and a summary on stdout.
 

@@ -45,15 +45,15 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Initial state: random non-overlapping placement, equal speeds (SPEC §3, steps 1-2).
+    /// Initial state: random non-overlapping placement, equal speeds (physics §3, steps 1-2).
     Init(cmd_init::InitArgs),
-    /// Elastic relaxation then frictional cooling, with snapshots, thermo and checkpoints (SPEC §3).
+    /// Elastic relaxation then frictional cooling, with snapshots, thermo and checkpoints (physics §3).
     Md(cmd_md::MdArgs),
-    /// Snapshots onto the M³ grid: counts, mean velocities, order parameter (SPEC §4).
+    /// Snapshots onto the M³ grid: counts, mean velocities, order parameter (physics §4).
     Coarse(cmd_coarse::CoarseArgs),
-    /// C(r), S(k) and L_v of grid files, by FFT (SPEC §5).
+    /// C(r), S(k) and L_v of grid files, by FFT (physics §5).
     Correlate(cmd_correlate::CorrelateArgs),
-    /// Growth exponent, collapse, Porod tail and cooling law of an ensemble (SPEC §6).
+    /// Growth exponent, collapse, Porod tail and cooling law of an ensemble (physics §6).
     Scale(cmd_scale::ScaleArgs),
     /// Run a pipeline file: every stage of every member that is not cached, then the ensemble analysis.
     Run {

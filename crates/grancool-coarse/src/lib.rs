@@ -1,7 +1,7 @@
 //! # grancool-coarse
 //!
 //! Third stage of the pipeline (init → md → **coarse** → correlate → scale):
-//! SPEC §4 as pure data in, data out. Takes particles and their box, returns
+//! physics §4 as pure data in, data out. Takes particles and their box, returns
 //! the fields on an M³ grid of non-overlapping cubic cells of side L / M. The
 //! CLI's `coarse` stage reads snapshots and writes the grid files
 //! (`grid/1`, docs/schemas.md).

@@ -4,7 +4,7 @@
 //! (init → md → coarse → correlate → scale → report). It holds data and
 //! closed-form physics only; it reads and writes no files.
 //!
-//! - [`Model`]: the pair potential of SPEC §1 (hard core `r1`, soft shell up to
+//! - [`Model`]: the pair potential of physics §1 (hard core `r1`, soft shell up to
 //!   `r2`, amplitude `v0_shell`, mass `mass`) with its energy and force.
 //! - [`SimBox`]: the cubic periodic box of side `l` (minimum image).
 //! - [`Particles`]: structure-of-arrays storage of ids, positions, velocities.

@@ -1,4 +1,4 @@
-//! The thin-shell pair potential of SPEC §1 and parameter validation.
+//! The thin-shell pair potential of physics §1 and parameter validation.
 
 use thiserror::Error;
 

@@ -1,7 +1,7 @@
 //! # grancool-correlate
 //!
 //! Fourth stage of the pipeline (init → md → coarse → **correlate** → scale):
-//! SPEC §5 as pure data in, data out, for any field on a periodic M³ grid
+//! physics §5 as pure data in, data out, for any field on a periodic M³ grid
 //! with one or more components (the order parameter ψ has three, the density
 //! one). The CLI's `correlate` stage reads grid files and writes the long
 //! tables (`corr/1`, `struct/1`, `lengths/3`, docs/schemas.md).

@@ -1,7 +1,7 @@
 //! # grancool-init
 //!
 //! First stage of the pipeline (**init** → md → coarse → correlate → scale):
-//! the initial state of SPEC §3 steps 1-2, as pure data. It reads nothing and
+//! the initial state of physics §3 steps 1-2, as pure data. It reads nothing and
 //! writes nothing; the CLI stores its result as a snapshot file.
 //!
 //! ## Placement
@@ -40,7 +40,7 @@ pub struct InitParams {
     pub seed: u64,
     /// Initial speed of every particle (default √3, so T0 = 1).
     pub v0: f64,
-    /// Smallest allowed centre distance (SPEC: R2, so the shell starts empty).
+    /// Smallest allowed centre distance (physics §3: R2, so the shell starts empty).
     pub min_distance: f64,
     /// Most hard-sphere Monte Carlo sweeps spent melting the lattice.
     pub max_sweeps: usize,

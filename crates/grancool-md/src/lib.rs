@@ -1,7 +1,7 @@
 //! # grancool-md
 //!
 //! Second stage of the pipeline (init → **md** → coarse → correlate → scale):
-//! the molecular-dynamics engine of SPEC §1-3, as pure data in, data out. It
+//! the molecular-dynamics engine of physics §1-3, as pure data in, data out. It
 //! reads and writes no files; the CLI's `md` stage feeds it a snapshot and
 //! stores what the [`Observer`] hands out (snapshots, thermo rows,
 //! checkpoints).

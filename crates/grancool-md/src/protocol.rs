@@ -1,4 +1,4 @@
-//! The protocol of SPEC §3: elastic relaxation, then frictional cooling, with
+//! The protocol of physics §3: elastic relaxation, then frictional cooling, with
 //! thermo rows, snapshots and checkpoints handed to an [`Observer`].
 
 use grancool_core::{ParamError, validate_positive};

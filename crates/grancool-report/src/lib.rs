@@ -1,6 +1,6 @@
 //! # grancool-report
 //!
-//! Last stage of the pipeline (… → scale → **report**): the figures of SPEC
+//! Last stage of the pipeline (… → scale → **report**): the figures of physics
 //! §7 and a few more, drawn with plotters into PNG files. Inputs are plain
 //! vectors (the CLI reads them from the results tables); every function
 //! writes one PNG of the size it states. Text uses an embedded DejaVu Sans

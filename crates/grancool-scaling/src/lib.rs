@@ -1,7 +1,7 @@
 //! # grancool-scaling
 //!
 //! Fifth stage of the pipeline (init → md → coarse → correlate → **scale**):
-//! SPEC §6 as pure data in, data out. Inputs are per-run series (several runs
+//! physics §6 as pure data in, data out. Inputs are per-run series (several runs
 //! of one μ); outputs are numbers with error bars. The CLI's `scale` stage
 //! reads the correlation tables and writes the results table.
 //!
