@@ -140,10 +140,9 @@ fn corrupted_cache_entry_is_recomputed() {
     let corr = dir.path().join("data/cache/correlate");
     let entry = std::fs::read_dir(&corr)
         .unwrap()
-        .next()
-        .unwrap()
-        .unwrap()
-        .path();
+        .map(|e| e.unwrap().path())
+        .find(|p| p.is_dir())
+        .unwrap();
     let f = entry.join("lengths.parquet");
     let mut bytes = std::fs::read(&f).unwrap();
     let k = bytes.len() / 2;
@@ -181,12 +180,47 @@ fn killed_md_resumes_to_the_same_results() {
             killed = true;
         }
         child.wait().unwrap();
-        // A killed run leaves its lock behind; the user removes it.
-        let _ = std::fs::remove_file(b.join("data/cache/t4.lock"));
+        // No hand repair: the lock files a killed run leaves are no obstacle.
     }
     assert!(killed, "never caught the run alive");
     run(&["run", pb.to_str().unwrap()]);
     assert_same(&results(&a, "t4"), &results(&b, "t4"));
+    // Killed while publishing and reporting (--force scale redoes only
+    // those): the results folder is the old complete one or the new.
+    let t1 = std::time::Instant::now();
+    run(&["run", pb.to_str().unwrap(), "--force", "scale"]);
+    let publish = t1.elapsed().as_millis() as u64;
+    let mut kills = 0;
+    for frac in [0.2, 0.4, 0.6, 0.8, 0.95] {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_grancool"))
+            .args(["run", pb.to_str().unwrap(), "--force", "scale", "-q"])
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(
+            (publish as f64 * frac) as u64,
+        ));
+        if child.try_wait().unwrap().is_none() {
+            child.kill().unwrap();
+            kills += 1;
+        }
+        child.wait().unwrap();
+        let res = b.join("data/results/t4");
+        for f in [
+            "scaling.parquet",
+            "lengths_mean.parquet",
+            "published.txt",
+            "report/index.html",
+            "report/fig3_growth.png",
+        ] {
+            assert!(
+                res.join(f).exists(),
+                "after a kill at {frac} of publishing, {f} is missing"
+            );
+        }
+        assert_same(&results(&a, "t4"), &results(&b, "t4"));
+    }
+    assert!(kills > 0, "never caught the publishing alive");
+    assert!(run(&["status", pb.to_str().unwrap()]).contains("publish    fresh"));
 }
 
 #[test]
@@ -257,14 +291,90 @@ fn bad_pipeline_files_get_clear_errors() {
 }
 
 #[test]
-fn a_second_run_at_once_is_refused_by_the_lock() {
+fn stale_locks_are_no_obstacle_and_concurrent_pipelines_share_the_cache() {
     let dir = tempfile::tempdir().unwrap();
-    let p = pipeline(dir.path(), "t5", 1.0, "");
+    // A lock file from a process long gone.
     std::fs::create_dir_all(dir.path().join("data/cache")).unwrap();
     std::fs::write(dir.path().join("data/cache/t5.lock"), "pid 1\n").unwrap();
-    let o = grancool(&["run", p.to_str().unwrap()]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(text(&o).contains("holds the lock"), "{}", text(&o));
+    let p = pipeline(dir.path(), "t5", 1.0, "");
+    run(&["run", p.to_str().unwrap()]);
+    // Two pipelines with other names and the same parameters, at once, in
+    // one data folder: every entry computed once, both results complete.
+    let (pa, pb) = (
+        pipeline(dir.path(), "c1", 2.0, ""),
+        pipeline(dir.path(), "c2", 2.0, ""),
+    );
+    let spawn = |p: &Path| {
+        Command::new(env!("CARGO_BIN_EXE_grancool"))
+            .args(["run", p.to_str().unwrap()])
+            .output()
+    };
+    let (oa, ob) = std::thread::scope(|s| {
+        let a = s.spawn(|| spawn(&pa).unwrap());
+        let b = s.spawn(|| spawn(&pb).unwrap());
+        (a.join().unwrap(), b.join().unwrap())
+    });
+    assert!(
+        oa.status.success() && ob.status.success(),
+        "{}{}",
+        text(&oa),
+        text(&ob)
+    );
+    let md_runs = |o: &Output| {
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .filter(|l| l.starts_with("md ") && l.contains(" steps ("))
+            .count()
+    };
+    assert_eq!(md_runs(&oa) + md_runs(&ob), 2, "{}{}", text(&oa), text(&ob));
+    assert_same(&results(dir.path(), "c1"), &results(dir.path(), "c2"));
+}
+
+#[test]
+fn incomplete_manifests_and_stray_files_are_detected_and_recomputed() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "t7", 1.0, "");
+    let ps = p.to_str().unwrap();
+    run(&["run", ps]);
+    let before = results(dir.path(), "t7");
+    let entry = |stage: &str| {
+        std::fs::read_dir(dir.path().join("data/cache").join(stage))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .find(|p| p.is_dir() && !p.to_string_lossy().ends_with(".partial"))
+            .unwrap()
+    };
+    type Break = fn(&Path);
+    let cases: [(&str, Break); 3] = [
+        ("md", |e: &Path| {
+            // Cut after its header.
+            let m = std::fs::read_to_string(e.join("manifest.txt")).unwrap();
+            let head: String = m.lines().take(3).map(|l| format!("{l}\n")).collect();
+            std::fs::write(e.join("manifest.txt"), head).unwrap();
+        }),
+        ("coarse", |e: &Path| {
+            // One file line removed (its end marker then fails too).
+            let m = std::fs::read_to_string(e.join("manifest.txt")).unwrap();
+            let kept: String = m
+                .lines()
+                .enumerate()
+                .filter(|(k, l)| !(l.starts_with("file ") && *k == 5))
+                .map(|(_, l)| format!("{l}\n"))
+                .collect();
+            std::fs::write(e.join("manifest.txt"), kept).unwrap();
+        }),
+        ("md", |e: &Path| {
+            // A stray snapshot the manifest does not list.
+            std::fs::copy(e.join("snap_000.parquet"), e.join("snap_099.parquet")).unwrap();
+        }),
+    ];
+    for (stage, breaks) in cases {
+        breaks(&entry(stage));
+        assert!(run(&["status", ps]).contains("stale"), "{stage}");
+        let again = run(&["run", ps]);
+        assert!(again.contains("corrupt"), "{again}");
+        assert_same(&results(dir.path(), "t7"), &before);
+    }
 }
 
 /// Width, height and the number of distinct pixel values of a PNG.

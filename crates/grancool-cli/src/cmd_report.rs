@@ -45,8 +45,10 @@ fn headline(rows: &[crate::cmd_scale::Row], q: &str, mu: f64) -> Option<(f64, f6
 }
 
 /// Draws every figure and writes the report; returns the report folder.
-pub fn report(p: &Pipeline, yaml: &Path, n: usize, ui: Ui) -> Result<PathBuf> {
-    let res = pipeline::results_dir(p, n);
+/// `root`: the results folder to read and write (the live one, or the one
+/// the pipeline is building).
+pub fn report(p: &Pipeline, yaml: &Path, n: usize, root: &Path, ui: Ui) -> Result<PathBuf> {
+    let res = pipeline::results_dir_at(root, p, n);
     let out = res.join("report");
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
     let read = |n: &str| Table::read(&res.join(format!("{n}.parquet")));
@@ -821,13 +823,14 @@ pub fn run(yaml: &Path, n: Option<usize>, ui: Ui) -> Result<()> {
                 .collect::<Vec<_>>()
                 .join(", ")
         ),
-        Some(n) => report(&p, yaml, n, ui).map(|_| ()),
+        Some(n) => report(&p, yaml, n, &pipeline::results_root(&p), ui).map(|_| ()),
         None => {
+            let root = pipeline::results_root(&p);
             for &n in &all {
-                report(&p, yaml, n, ui)?;
+                report(&p, yaml, n, &root, ui)?;
             }
             if all.len() > 1 {
-                sizes_report(&p, ui)?;
+                sizes_report(&p, &root, ui)?;
             }
             Ok(())
         }
@@ -835,8 +838,8 @@ pub fn run(yaml: &Path, n: Option<usize>, ui: Ui) -> Result<()> {
 }
 
 /// One size's published lengths: (t, mean, error) of an estimator, t > 0.
-fn size_curve(p: &Pipeline, n: usize, col: &str) -> Result<Vec<(f64, f64, f64)>> {
-    let t = Table::read(&pipeline::results_dir(p, n).join("lengths_mean.parquet"))?;
+fn size_curve(p: &Pipeline, root: &Path, n: usize, col: &str) -> Result<Vec<(f64, f64, f64)>> {
+    let t = Table::read(&pipeline::results_dir_at(root, p, n).join("lengths_mean.parquet"))?;
     let (tt, m, e) = (
         t.f64("t")?,
         t.f64(&format!("{col}_mean"))?,
@@ -853,14 +856,14 @@ fn size_curve(p: &Pipeline, n: usize, col: &str) -> Result<Vec<(f64, f64, f64)>>
 /// exponents per size and where each smaller box leaves the largest box's
 /// curve (the first time their means differ by more than two combined
 /// errors).
-pub fn sizes_report(p: &Pipeline, ui: Ui) -> Result<PathBuf> {
-    let out = p.data.join("results").join(&p.name).join("sizes");
+pub fn sizes_report(p: &Pipeline, root: &Path, ui: Ui) -> Result<PathBuf> {
+    let out = root.join("sizes");
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
     let mut all = pipeline::sizes(p);
     all.sort_unstable();
     let largest = *all.last().unwrap_or(&0);
     let box_side = |n: usize| -> Result<f64> {
-        let t = Table::read(&pipeline::results_dir(p, n).join("lengths.parquet"))?;
+        let t = Table::read(&pipeline::results_dir_at(root, p, n).join("lengths.parquet"))?;
         Ok(t.f64("box_l")?.first().copied().unwrap_or(f64::NAN))
     };
     let mut md = format!("# grancool sizes: {}\n\n", p.name);
@@ -872,7 +875,7 @@ pub fn sizes_report(p: &Pipeline, ui: Ui) -> Result<PathBuf> {
         let mut series = Vec::new();
         let mut lines = Vec::new();
         for (k, &n) in all.iter().enumerate() {
-            let c = size_curve(p, n, col)?;
+            let c = size_curve(p, root, n, col)?;
             series.push(Series {
                 label: format!("N = {n}"),
                 points: c.iter().map(|x| (x.0, x.1)).collect(),
@@ -917,10 +920,10 @@ pub fn sizes_report(p: &Pipeline, ui: Ui) -> Result<PathBuf> {
         md,
         "| N | L | runs | alpha of L_v | L_v, window from the data | L_v,norm | L_v,norm, window from the data | 2 pi / <k> | spread | L_v,norm leaves the N = {largest} curve for good at |\n|---|---|---|---|---|---|---|---|---|---|"
     )?;
-    let big = size_curve(p, largest, "l_v_norm")?;
+    let big = size_curve(p, root, largest, "l_v_norm")?;
     for &n in &all {
         let rows = pipeline::read_rows(&Table::read(
-            &pipeline::results_dir(p, n).join("scaling.parquet"),
+            &pipeline::results_dir_at(root, p, n).join("scaling.parquet"),
         )?)?;
         let pm = |q: &str| {
             rows.iter()
@@ -947,7 +950,7 @@ pub fn sizes_report(p: &Pipeline, ui: Ui) -> Result<PathBuf> {
         } else {
             // The first time from which the two stay more than two
             // combined errors apart up to the end.
-            let c = size_curve(p, n, "l_v_norm")?;
+            let c = size_curve(p, root, n, "l_v_norm")?;
             let apart: Vec<(f64, bool)> = c
                 .iter()
                 .filter_map(|x| {

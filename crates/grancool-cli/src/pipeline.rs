@@ -281,13 +281,22 @@ pub fn sizes(p: &Pipeline) -> Vec<usize> {
     }
 }
 
+/// The published results of a pipeline: `<data>/results/<name>/`.
+pub fn results_root(p: &Pipeline) -> PathBuf {
+    p.data.join("results").join(&p.name)
+}
+
 /// Where the results of size `n` are published.
 pub fn results_dir(p: &Pipeline, n: usize) -> PathBuf {
-    let root = p.data.join("results").join(&p.name);
+    results_dir_at(&results_root(p), p, n)
+}
+
+/// [`results_dir`] under another root (the results being built).
+pub fn results_dir_at(root: &Path, p: &Pipeline, n: usize) -> PathBuf {
     if sizes(p).len() > 1 {
         root.join(format!("n{n}"))
     } else {
-        root
+        root.to_path_buf()
     }
 }
 
@@ -441,6 +450,27 @@ impl Cache {
         if !text.lines().any(|l| l == format!("key {key}")) {
             return Entry::Corrupt("manifest key differs".into());
         }
+        let body_end = text.trim_end_matches('\n').rfind('\n').map_or(0, |k| k + 1);
+        let (body, last) = text.split_at(body_end);
+        if last.trim_end() != format!("end {}", sha_hex(body.as_bytes())) {
+            return Entry::Corrupt("manifest incomplete (no valid end marker)".into());
+        }
+        let listed: Vec<&str> = body
+            .lines()
+            .filter_map(|l| l.strip_prefix("file "))
+            .filter_map(|l| l.rsplit_once(' ').map(|(n, _)| n))
+            .collect();
+        if let Ok(entries) = fs::read_dir(&dir) {
+            for e in entries.filter_map(|e| e.ok()) {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if name != "manifest.txt"
+                    && !name.starts_with('.')
+                    && !listed.contains(&name.as_str())
+                {
+                    return Entry::Corrupt(format!("{name} is not in the manifest"));
+                }
+            }
+        }
         for line in text.lines().filter_map(|l| l.strip_prefix("file ")) {
             let Some((name, hash)) = line.rsplit_once(' ') else {
                 return Entry::Corrupt(format!("bad manifest line {line:?}"));
@@ -454,17 +484,33 @@ impl Cache {
         Entry::Fresh
     }
 
-    /// Runs `work` in a partial folder (kept between attempts) and commits it.
+    /// Runs `work` in a partial folder (kept between attempts) and commits
+    /// it, holding the entry's lock (`<stage>/<key>.lock`): two runs that
+    /// need the same entry, of any pipelines, never compute it twice. Unless
+    /// `forced`, an entry another run finished while this one waited is
+    /// taken as it is. Returns whether this call computed it.
     pub fn compute(
         &self,
         stage: &str,
         key: &str,
+        forced: bool,
         work: impl FnOnce(&Path) -> Result<()>,
-    ) -> Result<PathBuf> {
+    ) -> Result<bool> {
         let dir = self.dir(stage, key);
+        let _lock = Lock::wait(&dir.with_extension("lock"))?;
+        if !forced && self.check(stage, key) == Entry::Fresh {
+            return Ok(false);
+        }
         let partial = dir.with_extension("partial");
         fs::create_dir_all(&partial)
             .with_context(|| format!("{}: cannot create", partial.display()))?;
+        // Temporary files of writes killed before their rename: nobody else
+        // works here while we hold the lock.
+        for e in fs::read_dir(&partial)?.filter_map(|e| e.ok()) {
+            if e.file_name().to_string_lossy().contains(".tmp-") {
+                let _ = fs::remove_file(e.path());
+            }
+        }
         let started = std::time::Instant::now();
         work(&partial)?;
         // Read back by `stage_seconds` (the report's "What was run").
@@ -483,6 +529,10 @@ impl Cache {
             let bytes = fs::read(partial.join(&n))?;
             manifest.push_str(&format!("file {n} {}\n", sha_hex(&bytes)));
         }
+        // The end marker carries the hash of all that precedes it: a cut or
+        // edited manifest is never complete.
+        let end = sha_hex(manifest.as_bytes());
+        manifest.push_str(&format!("end {end}\n"));
         grancool_io::atomic_write(&partial.join("manifest.txt"), |mut w| {
             std::io::Write::write_all(&mut w, manifest.as_bytes()).map_err(|e| e.to_string())
         })?;
@@ -491,7 +541,7 @@ impl Cache {
                 .with_context(|| format!("{}: cannot replace", dir.display()))?;
         }
         fs::rename(&partial, &dir).with_context(|| format!("{}: cannot commit", dir.display()))?;
-        Ok(dir)
+        Ok(true)
     }
 }
 
@@ -504,41 +554,28 @@ pub fn stage_seconds(dir: &Path) -> Option<f64> {
         .find_map(|l| l.strip_prefix("seconds ")?.parse().ok())
 }
 
-/// An exclusive lock on a pipeline's cache, released on drop.
-pub struct Lock(PathBuf);
-
-impl Lock {
-    pub fn take(data: &Path, name: &str) -> Result<Self> {
-        fs::create_dir_all(data.join("cache"))?;
-        let path = data.join("cache").join(format!("{name}.lock"));
-        match fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&path)
-        {
-            Ok(mut f) => {
-                std::io::Write::write_all(
-                    &mut f,
-                    format!("pid {}\n", std::process::id()).as_bytes(),
-                )?;
-                Ok(Lock(path))
-            }
-            Err(_) => {
-                let holder = fs::read_to_string(&path).unwrap_or_default();
-                bail!(
-                    "{}: another grancool run of this pipeline holds the lock ({}); wait for it, or \
-                     remove the file if no such process is running",
-                    path.display(),
-                    holder.trim()
-                )
-            }
-        }
-    }
+/// An OS advisory lock (flock) on a lock file, held while this value
+/// lives and released by the kernel when the process ends, however it ends:
+/// a lock file left by a killed run is no obstacle and needs no repair.
+pub struct Lock {
+    _file: fs::File,
 }
 
-impl Drop for Lock {
-    fn drop(&mut self) {
-        let _ = fs::remove_file(&self.0);
+impl Lock {
+    /// Waits until the lock on `path` is free and takes it.
+    pub fn wait(path: &Path) -> Result<Self> {
+        if let Some(d) = path.parent() {
+            fs::create_dir_all(d).with_context(|| format!("{}: cannot create", d.display()))?;
+        }
+        let file = fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(path)
+            .with_context(|| format!("{}: cannot open the lock file", path.display()))?;
+        file.lock()
+            .with_context(|| format!("{}: cannot lock", path.display()))?;
+        Ok(Lock { _file: file })
     }
 }
 
@@ -563,7 +600,7 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
     let p = load(path)?;
     let only = opts.stage.as_deref().map(stage_index).transpose()?;
     let force_from = opts.force.as_deref().map(stage_index).transpose()?;
-    let _lock = Lock::take(&p.data, &p.name)?;
+
     let cache = Cache::new(&p.data);
     let members = members(&p)?;
     let (mut computed, mut cached) = (0, 0);
@@ -610,7 +647,7 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
             let prev = |s: &str| cache.dir(s, &m.keys[s]);
             ui.say(format!("{stage} of {} ...", m.label()));
             bar.start(stage, &m.label());
-            cache.compute(stage, key, |dir| match *stage {
+            let did = cache.compute(stage, key, forced, |dir| match *stage {
                 "init" => cmd_init::make(
                     &init_params(&p, m.n, m.seed),
                     model(&p),
@@ -653,12 +690,27 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
                     t.write(dir)
                 }
             })?;
-            computed += 1;
+            if did {
+                computed += 1;
+            } else {
+                ui.say(format!(
+                    "{stage} of {}: computed meanwhile by another run",
+                    m.label()
+                ));
+                cached += 1;
+            }
             bar.finish_stage();
         }
     }
     bar.finish();
     if only.is_none_or(|o| o == 4) {
+        // The results are built under a temporary name and swapped in
+        // whole, holding the pipeline's publishing lock: a kill leaves the
+        // old complete results or the new ones, never a mix.
+        let _publishing = Lock::wait(&p.data.join("cache").join(format!("{}.lock", p.name)))?;
+        let root = results_root(&p);
+        let building = recover_results(&root)?;
+        let mut published = String::new();
         // One analysis per box size.
         for n in sizes(&p) {
             let members: Vec<&Member> = members.iter().filter(|m| m.n == n).collect();
@@ -691,21 +743,82 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
                         );
                     }
                 }
-                cache.compute("scale", &key, |dir| {
+                let did = cache.compute("scale", &key, forced, |dir| {
                     let rows = cmd_scale::analyse(&args)?;
                     cmd_scale::rows_table(&rows).write(&dir.join("scaling.parquet"))?;
                     Ok(())
                 })?;
-                computed += 1;
+                if did {
+                    computed += 1;
+                } else {
+                    cached += 1;
+                }
             }
-            publish(&cache, &members, &key, &results_dir(&p, n), ui)?;
-            crate::cmd_report::report(&p, path, n, ui)?;
+            publish(
+                &cache,
+                &members,
+                &key,
+                &results_dir_at(&building, &p, n),
+                ui,
+            )?;
+            crate::cmd_report::report(&p, path, n, &building, ui)?;
+            published.push_str(&format!("scale n={n} {key}\n"));
         }
         if sizes(&p).len() > 1 {
-            crate::cmd_report::sizes_report(&p, ui)?;
+            crate::cmd_report::sizes_report(&p, &building, ui)?;
         }
+        grancool_io::atomic_write(&building.join(PUBLISHED), |mut w| {
+            std::io::Write::write_all(&mut w, published.as_bytes()).map_err(|e| e.to_string())
+        })?;
+        swap_results(&building, &root)?;
+        ui.say(format!("results in {}", root.display()));
     }
     Ok((computed, cached))
+}
+
+/// Written last into a results folder: the scale entries it was made from
+/// (what `status` compares with the pipeline's current keys).
+const PUBLISHED: &str = "published.txt";
+
+fn sibling(root: &Path, tag: &str) -> PathBuf {
+    let name = root
+        .file_name()
+        .map_or("results".into(), |n| n.to_string_lossy().into_owned());
+    root.with_file_name(format!(".{name}.{tag}"))
+}
+
+/// Undoes what a killed publish left (call holding the publishing lock):
+/// restores the old results if the swap was cut between its two renames,
+/// removes half-built folders. Returns a fresh, empty folder to build in.
+fn recover_results(root: &Path) -> Result<PathBuf> {
+    let old = sibling(root, "old");
+    if !root.exists() && old.exists() {
+        fs::rename(&old, root)
+            .with_context(|| format!("{}: cannot restore the previous results", root.display()))?;
+    }
+    let _ = fs::remove_dir_all(&old);
+    let building = sibling(root, "building");
+    if building.exists() {
+        fs::remove_dir_all(&building)
+            .with_context(|| format!("{}: cannot remove", building.display()))?;
+    }
+    fs::create_dir_all(&building)
+        .with_context(|| format!("{}: cannot create", building.display()))?;
+    Ok(building)
+}
+
+/// Moves the finished `building` folder into `root`, the old results aside
+/// first and removed after.
+fn swap_results(building: &Path, root: &Path) -> Result<()> {
+    let old = sibling(root, "old");
+    if root.exists() {
+        fs::rename(root, &old)
+            .with_context(|| format!("{}: cannot move the old results aside", root.display()))?;
+    }
+    fs::rename(building, root)
+        .with_context(|| format!("{}: cannot put the results in place", root.display()))?;
+    let _ = fs::remove_dir_all(&old);
+    Ok(())
 }
 
 pub fn sorted_files(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
@@ -813,7 +926,6 @@ fn publish(cache: &Cache, members: &[&Member], scale_key: &str, out: &Path, ui: 
     if !ui.quiet {
         crate::out(&cmd_scale::summary(&rows));
     }
-    ui.say(format!("results in {}", out.display()));
     Ok(())
 }
 
@@ -933,6 +1045,7 @@ pub fn status(path: &Path) -> Result<Vec<String>> {
         }
     }
     let sized = sizes(&p).len() > 1;
+    let mut expected = String::new();
     for n in sizes(&p) {
         let group: Vec<&Member> = members.iter().filter(|m| m.n == n).collect();
         let key = scale_key(&p, &group);
@@ -952,6 +1065,20 @@ pub fn status(path: &Path) -> Result<Vec<String>> {
             s,
             &key[..12]
         ));
+        expected.push_str(&format!("scale n={n} {key}\n"));
     }
+    // The published results and report: made from the current entries?
+    let root = results_root(&p);
+    let s = match fs::read_to_string(root.join(PUBLISHED)) {
+        Ok(text) if text == expected => "fresh".to_string(),
+        Ok(_) => "stale (published from other entries: run the pipeline)".to_string(),
+        Err(_) => "missing".to_string(),
+    };
+    lines.push(format!(
+        "{:<22} {:<10} {s} [{}]",
+        "results",
+        "publish",
+        root.display()
+    ));
     Ok(lines)
 }
