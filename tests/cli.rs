@@ -198,8 +198,14 @@ fn killed_and_resumed<'a>(
         child.wait().unwrap();
     }
     assert!(killed > 0, "the run was never caught alive; make it longer");
+    // A run that finished before its kill is complete; resuming it again is
+    // refused (nothing to resume).
     let o = grancool(&[args(sb), vec!["--resume"]].concat());
-    assert!(o.status.success(), "{}", stderr(&o));
+    if b.join("md.done").exists() && !o.status.success() {
+        assert!(stderr(&o).contains("nothing to resume"), "{}", stderr(&o));
+    } else {
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
     let (ra, rb) = (md_outputs(&a), md_outputs(&b));
     assert_eq!(ra.len(), rb.len());
     assert!(ra.iter().any(|(n, _)| n == "thermo.parquet") && ra.len() > 5);
@@ -483,5 +489,84 @@ fn scale_refuses_runs_with_different_snapshot_times() {
             out.to_str().unwrap(),
         ],
         &["snapshot times differ", "c1", "c2"],
+    );
+}
+
+#[test]
+fn md_and_coarse_refuse_inputs_and_folders_they_cannot_use() {
+    let dir = tempfile::tempdir().unwrap();
+    // Two cores overlapping in the input: the input's fault, named with the
+    // pair, not the time step's.
+    let mut p = grancool_core::Particles::default();
+    p.push(7, [4.0, 5.0, 5.0], [0.0; 3]);
+    p.push(9, [4.5, 5.0, 5.0], [0.0; 3]);
+    let meta = grancool_core::RunMeta::new(
+        grancool_core::SimBox::new(10.0).unwrap(),
+        1,
+        grancool_core::Model::default(),
+        0.0005,
+        "a user",
+    );
+    let bad = dir.path().join("overlap.parquet");
+    grancool_io::write_snapshot(&bad, &p, &meta).unwrap();
+    let out = dir.path().join("m");
+    let o = out.to_str().unwrap();
+    let args = [
+        "md",
+        "--input",
+        bad.to_str().unwrap(),
+        "--out",
+        o,
+        "--t-end",
+        "1",
+    ];
+    assert_fails(
+        &args,
+        &[
+            "overlap.parquet",
+            "particles 7 and 9",
+            "inside the hard core",
+        ],
+    );
+    // It names no checkpoint, since none exists.
+    assert!(!stderr(&grancool(&args)).contains("last good checkpoint"));
+    // A negative value reads as a value (was: "unexpected argument").
+    let input = init(dir.path(), "300", "1.732");
+    let i = input.to_str().unwrap();
+    assert_fails(
+        &["md", "--input", i, "--out", o, "--mu", "-1"],
+        &["mu", "must be >= 0"],
+    );
+    // A folder holding a finished run is not reused, with or without --resume.
+    let args = [
+        "md",
+        "--input",
+        i,
+        "--out",
+        o,
+        "--t-relax",
+        "0.1",
+        "--t-end",
+        "0.3",
+    ];
+    let ok = grancool(&args);
+    assert!(ok.status.success(), "{}", stderr(&ok));
+    assert_fails(&args, &["holds a finished run"]);
+    assert_fails(&[&args[..], &["--resume"]].concat(), &["nothing to resume"]);
+    // Another run's files without a checkpoint: refused unless --resume.
+    std::fs::remove_file(out.join("md.done")).unwrap();
+    assert_fails(&args, &["holds another run's files", "--resume"]);
+    // A grid too large for the memory: an error before allocating.
+    assert_fails(
+        &[
+            "coarse",
+            "--input",
+            i,
+            "--out",
+            dir.path().join("g.parquet").to_str().unwrap(),
+            "--grid",
+            "100000",
+        ],
+        &["100000³", "GB", "available"],
     );
 }

@@ -237,7 +237,7 @@ fn bad_pipeline_files_get_clear_errors() {
         ),
         (
             "name: x\ninit:\n  n: 10\nensemble:\n  mu: [-0.1]\n  seeds: [1]\n",
-            &["bad.yaml", "protocol.mu"][..],
+            &["bad.yaml", "ensemble.mu", "must be >= 0"][..],
         ),
         (
             "name: x\ninit:\n  n: 10\n  density: 0.9\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
@@ -275,6 +275,41 @@ fn bad_pipeline_files_get_clear_errors() {
         (
             "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.1]\n  seeds: [1]\nprotocol:\n  dt_max: 0.0012\n",
             &["protocol.dt_max", "whole multiple"][..],
+        ),
+        // Too small a box for the minimum image (was NaN everywhere, exit 0).
+        (
+            "name: x\ninit:\n  n: 1\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
+            &["init.n", "minimum-image"][..],
+        ),
+        (
+            "name: x\ninit:\n  n: 2\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
+            &["init.n", "below 2 (r2 + skin)"][..],
+        ),
+        // Memory needs computed before allocating (were aborts).
+        (
+            "name: x\ninit:\n  n: 4000000000\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
+            &["init.n", "GB", "available"][..],
+        ),
+        (
+            "name: x\ninit:\n  n: 1000\nensemble:\n  mu: [0.1]\n  seeds: [1]\ngrid:\n  m: 5000\n",
+            &["grid.m", "5000³", "GB"][..],
+        ),
+        (
+            "name: x\ninit:\n  n: 1000\nensemble:\n  mu: [0.1]\n  seeds: [1]\ngrid:\n  cell_side: 0.0001\n",
+            &["init.n", "GB"][..],
+        ),
+        // Analysis settings that gave NaN or -0 with exit 0.
+        (
+            "name: x\ninit:\n  n: 100\nensemble:\n  mu: [0.1]\n  seeds: [1]\nanalysis:\n  n_boot: 0\n",
+            &["analysis.n_boot", "at least 50"][..],
+        ),
+        (
+            "name: x\ninit:\n  n: 100\nensemble:\n  mu: [0.1]\n  seeds: [1]\nanalysis:\n  t_min: 5\n  t_max: 2\n",
+            &["analysis.t_max", "above analysis.t_min"][..],
+        ),
+        (
+            "name: x\ninit:\n  n: 100\nensemble:\n  mu: [0.1]\n  seeds: [1]\nprotocol:\n  t_end: 3\nanalysis:\n  t_min: 5\n",
+            &["analysis.t_min", "protocol.t_end"][..],
         ),
     ];
     for (yaml, needles) in cases {
@@ -460,6 +495,25 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
     );
     let o = grancool(&["query", p.to_str().unwrap(), "SELECT nope FROM scaling"]);
     assert_eq!(o.status.code(), Some(2));
+    // Read-only queries, and only the formats --out writes.
+    let o = grancool(&["query", p.to_str().unwrap(), "DROP TABLE scaling"]);
+    assert_eq!(o.status.code(), Some(2));
+    let said = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(said.contains("only SELECT"), "{said}");
+    let json = dir.path().join("q.json");
+    let o = grancool(&[
+        "query",
+        p.to_str().unwrap(),
+        "SELECT * FROM scaling",
+        "--out",
+        json.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    let said = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(
+        said.contains(".csv or .parquet") && !json.exists(),
+        "{said}"
+    );
     // An integer literal against a float column gets a hint.
     let o = grancool(&[
         "query",

@@ -60,6 +60,18 @@ pub fn coarse_file(
 ) -> Result<(usize, usize)> {
     let (p, meta) = grancool_io::read_snapshot(input)?;
     let m = grid.unwrap_or_else(|| grid_size_for(meta.simbox.l, cell_side));
+    // Refuse before allocating: M³ cells of counts, velocities and ψ.
+    let need = crate::pipeline::memory_need(0, m);
+    if let Some(avail) = crate::pipeline::available_memory()
+        && need > avail
+    {
+        bail!(
+            "{}: a {m}³ grid needs about {:.1} GB, and this machine has {:.1} GB available",
+            input.display(),
+            need as f64 / 1e9,
+            avail as f64 / 1e9
+        );
+    }
     let f = coarse_grain(&p, meta.simbox, m);
     let mut t = grid_table(&f, &meta);
     t.set_meta(

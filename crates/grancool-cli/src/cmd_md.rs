@@ -34,20 +34,20 @@ pub struct MdArgs {
     #[arg(long)]
     pub params: Option<PathBuf>,
     /// Friction coefficient of the cooling stage [default: 0.1].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub mu: Option<f64>,
     /// Elastic relaxation time before t = 0 [default: 50].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub t_relax: Option<f64>,
     /// End of the cooling [default: 300].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub t_end: Option<f64>,
     /// Time step [default: the input's dt]; with --dt-max, the base step.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub dt: Option<f64>,
     /// Longest step of the adaptive step rule, a whole multiple of dt
     /// [default: none: every step is dt, the paper's protocol].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub dt_max: Option<f64>,
     /// Steps per contact of the adaptive rule [default: 12].
     #[arg(long)]
@@ -138,6 +138,7 @@ pub fn run(a: MdArgs, ui: Ui) -> Result<()> {
     let ckpt_secs = a.checkpoint_secs.or(f.checkpoint_secs).unwrap_or(60.0);
     let ckpt_steps = a.checkpoint_steps.or(f.checkpoint_steps);
     let stage = MdStage {
+        input: a.input.clone(),
         out: a.out.clone(),
         proto,
         params,
@@ -148,6 +149,8 @@ pub fn run(a: MdArgs, ui: Ui) -> Result<()> {
 
 /// One MD run: its protocol and where its files go.
 pub struct MdStage {
+    /// The input snapshot (named in errors about it).
+    pub input: PathBuf,
     pub out: PathBuf,
     pub proto: Protocol,
     pub params: MdParams,
@@ -201,8 +204,51 @@ impl MdStage {
         std::fs::create_dir_all(&self.out)
             .with_context(|| format!("{}: cannot create", self.out.display()))?;
         let ckpt = self.checkpoint_path();
-        let _ = std::fs::remove_file(self.done_path());
+        // A folder is one run's: refuse to mix a new run into another's files.
+        if self.done_path().exists() {
+            bail!(
+                "{}: holds a finished run{}; choose another folder (extending a finished run is \
+                 not supported)",
+                self.out.display(),
+                if resume {
+                    ", so there is nothing to resume"
+                } else {
+                    ""
+                }
+            );
+        }
+        if !ckpt.exists() && !resume {
+            let other = std::fs::read_dir(&self.out)
+                .with_context(|| format!("{}: cannot list", self.out.display()))?
+                .filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .find(|n| n.starts_with("snap_") || n == "thermo.parquet");
+            if let Some(f) = other {
+                bail!(
+                    "{}: holds another run's files ({f}); choose another folder, or pass --resume \
+                     to continue a run that was interrupted",
+                    self.out.display()
+                );
+            }
+        }
         let simbox = self.base.simbox;
+        // An input that already overlaps is the input's fault, not the step's.
+        let overlap = |e: grancool_md::MdError| -> anyhow::Error {
+            match e {
+                grancool_md::MdError::Overlap {
+                    id_i,
+                    id_j,
+                    r,
+                    r1,
+                    step: 0,
+                } => anyhow::anyhow!(
+                    "{}: particles {id_i} and {id_j} are {r:.6} apart, inside the hard core r1 = \
+                     {r1}: the input state cannot be integrated",
+                    self.input.display()
+                ),
+                e => e.into(),
+            }
+        };
         let (mut engine, rows) = if ckpt.exists() {
             if !resume {
                 bail!(
@@ -219,7 +265,10 @@ impl MdStage {
             ));
             (Engine::from_state(state, simbox, self.params)?, rows)
         } else {
-            (Engine::new(p0, simbox, self.params)?, Vec::new())
+            (
+                Engine::new(p0, simbox, self.params).map_err(overlap)?,
+                Vec::new(),
+            )
         };
         let total = self.proto.n_total();
         let mut pb = progress::bar(
@@ -247,11 +296,13 @@ impl MdStage {
             Ok(()) => {}
             Err(e) => {
                 obs.pb.abandon();
-                bail!(
-                    "md run in {} stopped: {e}; the last good checkpoint is {}",
-                    self.out.display(),
-                    ckpt.display()
-                );
+                // Name the checkpoint only if there is one to resume from.
+                let resume = if ckpt.exists() {
+                    format!("; the last good checkpoint is {}", ckpt.display())
+                } else {
+                    "; no checkpoint was written".to_string()
+                };
+                bail!("md run in {} stopped: {e}{resume}", self.out.display());
             }
         }
         obs.pb.finish_and_clear();

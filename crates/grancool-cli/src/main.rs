@@ -139,6 +139,24 @@ fn query(
     out: Option<&std::path::Path>,
     ui: Ui,
 ) -> anyhow::Result<()> {
+    // Queries read; they never change the results.
+    let head = sql.trim_start().to_ascii_uppercase();
+    if !(head.starts_with("SELECT") || head.starts_with("WITH")) {
+        anyhow::bail!(
+            "query: only SELECT (or WITH ... SELECT) queries run here; the results are read-only"
+        );
+    }
+    if let Some(path) = out {
+        let ext = path
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase());
+        if !matches!(ext.as_deref(), Some("csv") | Some("parquet")) {
+            anyhow::bail!(
+                "{}: --out writes .csv or .parquet files only",
+                path.display()
+            );
+        }
+    }
     let p = pipeline::load(yaml)?;
     let frames = pipeline::result_frames(&p, n)?;
     let named: Vec<(&str, _)> = frames

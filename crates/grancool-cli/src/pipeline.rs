@@ -246,9 +246,15 @@ pub fn load(path: &Path) -> Result<Pipeline> {
             .map_err(|e| bad("ensemble.n", format!("n = {n}: {}", e.problem)))?;
     }
     for &mu in &p.ensemble.mu {
-        protocol(&p, mu)
-            .validate()
-            .map_err(|e| bad(&format!("protocol.{}", e.field), e.problem))?;
+        protocol(&p, mu).validate().map_err(|e| {
+            // mu is the ensemble's key, the others the protocol's.
+            let k = if e.field == "mu" {
+                "ensemble.mu".to_string()
+            } else {
+                format!("protocol.{}", e.field)
+            };
+            bad(&k, e.problem)
+        })?;
     }
     Scheme::parse(&p.protocol.scheme).map_err(|e| bad("protocol.scheme", e.problem))?;
     md_params(&p)?
@@ -259,7 +265,100 @@ pub fn load(path: &Path) -> Result<Pipeline> {
     }
     grancool_core::validate_positive("cell_side", p.grid.cell_side)
         .map_err(|e| bad("grid.cell_side", e.problem))?;
+    if p.analysis.n_boot < MIN_BOOT {
+        return Err(bad(
+            "analysis.n_boot",
+            format!(
+                "{} resamplings give no error bar worth the name; use at least {MIN_BOOT}",
+                p.analysis.n_boot
+            ),
+        ));
+    }
+    if let Some(t_max) = p.analysis.t_max
+        && (t_max.is_nan() || t_max <= p.analysis.t_min)
+    {
+        return Err(bad(
+            "analysis.t_max",
+            format!(
+                "{t_max} must be above analysis.t_min = {}",
+                p.analysis.t_min
+            ),
+        ));
+    }
+    if p.analysis.t_min >= p.protocol.t_end {
+        return Err(bad(
+            "analysis.t_min",
+            format!(
+                "{} leaves no snapshot in the fit window: the run ends at protocol.t_end = {}",
+                p.analysis.t_min, p.protocol.t_end
+            ),
+        ));
+    }
+    // The box, the memory: refuse before allocating.
+    let avail = available_memory();
+    for n in sizes(&p) {
+        let key = if p.ensemble.n.is_empty() {
+            "init.n"
+        } else {
+            "ensemble.n"
+        };
+        let l = (n as f64 / p.init.density).cbrt();
+        let reach = 2.0 * (p.model.r2 + p.protocol.skin);
+        if l < reach {
+            return Err(bad(
+                key,
+                format!(
+                    "N = {n} gives a box of side {l:.3}, below 2 (r2 + skin) = {reach:.3}: the \
+                     minimum-image convention breaks"
+                ),
+            ));
+        }
+        let m = p
+            .grid
+            .m
+            .unwrap_or_else(|| grancool_coarse::grid_size_for(l, p.grid.cell_side));
+        let need = memory_need(n, m);
+        if let Some(avail) = avail
+            && need > avail
+        {
+            return Err(bad(
+                if p.grid.m.is_some() { "grid.m" } else { key },
+                format!(
+                    "N = {n} on a {m}³ grid needs about {:.1} GB, and this machine has {:.1} GB \
+                     available",
+                    need as f64 / 1e9,
+                    avail as f64 / 1e9
+                ),
+            ));
+        }
+    }
     Ok(p)
+}
+
+/// Fewest bootstrap resamplings accepted.
+pub const MIN_BOOT: usize = 50;
+
+/// Bytes a member needs at most: the engine's arrays (measured at about 210
+/// bytes a particle, 400 with the initial placement beside them) and the
+/// correlation's FFT buffers (about 100 bytes a grid cell).
+pub fn memory_need(n: usize, m: usize) -> u64 {
+    (n as u64)
+        .saturating_mul(400)
+        .saturating_add((m as u64).saturating_pow(3).saturating_mul(100))
+}
+
+/// MemAvailable of /proc/meminfo, where there is one.
+pub fn available_memory() -> Option<u64> {
+    let text = fs::read_to_string("/proc/meminfo").ok()?;
+    let kb: u64 = text
+        .lines()
+        .find_map(|l| l.strip_prefix("MemAvailable:"))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()?;
+    Some(kb * 1024)
 }
 
 fn model(p: &Pipeline) -> Model {
@@ -656,9 +755,14 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
                     ui,
                 ),
                 "md" => {
+                    // Killed after md finished and before the commit.
+                    if dir.join("md.done").exists() {
+                        return Ok(());
+                    }
                     let input = prev("init").join("init.parquet");
                     let (p0, base) = grancool_io::read_snapshot(&input)?;
                     let stage = cmd_md::MdStage {
+                        input: input.clone(),
                         out: dir.to_path_buf(),
                         proto: protocol(&p, m.mu),
                         params: md,

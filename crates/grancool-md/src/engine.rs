@@ -451,6 +451,14 @@ impl Engine {
         }
         let l = simbox.l;
         let r_cut = params.model.r2 + params.skin;
+        // Below this the nearest image of a pair within reach is not unique.
+        if l < 2.0 * r_cut {
+            return Err(MdError::Input(format!(
+                "the box side {l:.4} is below 2 (r2 + skin) = {:.4}: the minimum-image \
+                 convention breaks; use more particles or a lower density",
+                2.0 * r_cut
+            )));
+        }
         // Cells of side >= r_cut, at most about 2N of them, at least 3 a side.
         let nc_max = ((2 * n) as f64).cbrt().ceil().max(3.0) as usize;
         let nc = ((l / r_cut).floor() as usize).min(nc_max);

@@ -183,3 +183,16 @@ fn overlap_is_a_clear_error() {
         "{msg}"
     );
 }
+
+#[test]
+fn too_small_a_box_is_a_clear_error() {
+    // L = 2.5 < 2 (r2 + skin) = 2.6: the nearest image of a pair is not
+    // unique within the list's reach.
+    let (p, b) = two(2.5, [[0.5, 0.5, 0.5], [1.8, 0.5, 0.5]], [[0.0; 3]; 2]);
+    let e = grancool_md::Engine::new(p, b, grancool_md::MdParams::new(Model::default(), 0.0005));
+    match e {
+        Err(grancool_md::MdError::Input(msg)) => assert!(msg.contains("minimum-image"), "{msg}"),
+        Err(other) => panic!("wrong error: {other}"),
+        Ok(_) => panic!("a 2.5 box was accepted"),
+    }
+}
