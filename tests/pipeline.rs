@@ -681,3 +681,51 @@ fn a_size_axis_analyses_each_box_and_compares_them() {
     ]);
     assert!(q.contains("alpha"), "{q}");
 }
+
+#[test]
+fn a_full_disk_gives_a_clear_error_and_a_clean_rerun() {
+    // A small tmpfs as the data folder, nearly filled by a ballast file.
+    // Needs the right to mount (root); elsewhere the test says it skipped.
+    let dir = tempfile::tempdir().unwrap();
+    let mnt = dir.path().join("disk");
+    std::fs::create_dir_all(&mnt).unwrap();
+    let mounted = Command::new("mount")
+        .args([
+            "-t",
+            "tmpfs",
+            "-o",
+            "size=24m",
+            "tmpfs",
+            mnt.to_str().unwrap(),
+        ])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !mounted {
+        eprintln!("skipped: cannot mount a tmpfs here");
+        return;
+    }
+    struct Unmount<'a>(&'a Path);
+    impl Drop for Unmount<'_> {
+        fn drop(&mut self) {
+            let _ = Command::new("umount").arg(self.0).output();
+        }
+    }
+    let _guard = Unmount(&mnt);
+    let clean = tempfile::tempdir().unwrap();
+    let pc = pipeline(clean.path(), "full", 1.0, "");
+    run(&["run", pc.to_str().unwrap()]);
+    let p = pipeline(&mnt, "full", 1.0, "");
+    let ballast = mnt.join("ballast");
+    std::fs::write(&ballast, vec![1u8; 23 * 1024 * 1024]).unwrap();
+    let o = grancool(&["run", p.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        err.contains(mnt.to_str().unwrap()),
+        "the error names no path: {err}"
+    );
+    std::fs::remove_file(&ballast).unwrap();
+    run(&["run", p.to_str().unwrap()]);
+    assert_same(&results(clean.path(), "full"), &results(&mnt, "full"));
+}
