@@ -530,6 +530,17 @@ fn md_and_coarse_refuse_inputs_and_folders_they_cannot_use() {
     );
     // It names no checkpoint, since none exists.
     assert!(!stderr(&grancool(&args)).contains("last good checkpoint"));
+    // coarse refuses it too.
+    assert_fails(
+        &[
+            "coarse",
+            "--input",
+            bad.to_str().unwrap(),
+            "--out",
+            dir.path().join("g0.parquet").to_str().unwrap(),
+        ],
+        &["overlap.parquet", "particles 7 and 9", "hard core"],
+    );
     // A negative value reads as a value (was: "unexpected argument").
     let input = init(dir.path(), "300", "1.732");
     let i = input.to_str().unwrap();

@@ -59,6 +59,17 @@ pub fn coarse_file(
     cell_side: f64,
 ) -> Result<(usize, usize)> {
     let (p, meta) = grancool_io::read_snapshot(input)?;
+    // Overlapping hard cores: not a state of this model.
+    if let Some((i, j, r)) = grancool_core::pair_closer_than(&p, meta.simbox, meta.model.r1) {
+        bail!(
+            "{}: particles {} and {} are {r:.6} apart, inside the hard core r1 = {}: not a state \
+             of this model",
+            input.display(),
+            p.id[i],
+            p.id[j],
+            meta.model.r1
+        );
+    }
     let m = grid.unwrap_or_else(|| grid_size_for(meta.simbox.l, cell_side));
     // Refuse before allocating: M³ cells of counts, velocities and ψ.
     let need = crate::pipeline::memory_need(0, m);

@@ -8,6 +8,7 @@
 //!   `r2`, amplitude `v0_shell`, mass `mass`) with its energy and force.
 //! - [`SimBox`]: the cubic periodic box of side `l` (minimum image).
 //! - [`Particles`]: structure-of-arrays storage of ids, positions, velocities.
+//! - [`pair_closer_than`]: the first pair of centres closer than a distance.
 //! - [`RunMeta`]: the identity of a state (time, step, seed, parameters,
 //!   provenance) that travels with every snapshot file.
 //!
@@ -15,10 +16,12 @@
 //! `v0_shell` = 10 is kept as given), time in sqrt(m R1² / V0), k_B = 1.
 
 mod model;
+mod overlap;
 mod particles;
 mod simbox;
 
 pub use model::{Model, ParamError, validate_positive};
+pub use overlap::pair_closer_than;
 pub use particles::{Particles, RunMeta};
 pub use simbox::SimBox;
 
