@@ -35,8 +35,7 @@ pub fn pair_closer_than(p: &Particles, b: SimBox, r: f64) -> Option<(usize, usiz
         head[c] = i;
     }
     let mut best: Option<(usize, usize, f64)> = None;
-    for i in 0..n {
-        let c = cells[i];
+    for (i, &c) in cells.iter().enumerate() {
         for dx in [nc - 1, 0, 1] {
             for dy in [nc - 1, 0, 1] {
                 for dz in [nc - 1, 0, 1] {
