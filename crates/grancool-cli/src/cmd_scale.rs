@@ -137,6 +137,28 @@ fn read_run(dir: &Path) -> Result<(f64, Run)> {
     ))
 }
 
+/// The local exponent of the ensemble curve `mean` at each midpoint, with
+/// the standard error over runs of each run's own local exponent (NaN where
+/// some run has none there).
+fn local_with_errors(t: &[f64], mean: &[f64], runs: &[Vec<f64>]) -> Vec<(f64, f64, f64)> {
+    let own_all: Vec<Vec<(f64, f64)>> = runs.iter().map(|y| local_exponent(t, y)).collect();
+    local_exponent(t, mean)
+        .into_iter()
+        .map(|(tm, v)| {
+            let own: Vec<f64> = own_all
+                .iter()
+                .filter_map(|p| p.iter().find(|q| q.0 == tm).map(|q| q.1))
+                .collect();
+            let err = if own.len() == runs.len() {
+                mean_err(&own).1
+            } else {
+                f64::NAN
+            };
+            (tm, v, err)
+        })
+        .collect()
+}
+
 fn mean_err(v: &[f64]) -> (f64, f64) {
     let n = v.len() as f64;
     let m = v.iter().sum::<f64>() / n;
@@ -404,19 +426,8 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
         let mean_l: Vec<f64> = (0..t_all.len())
             .map(|k| (runs.iter().map(|r| r.l_v[k].ln()).sum::<f64>() / nr as f64).exp())
             .collect();
-        let per_run: Vec<Vec<(f64, f64)>> =
-            runs.iter().map(|r| local_exponent(&r.t, &r.l_v)).collect();
-        for (tm, s) in local_exponent(&t_all, &mean_l) {
-            // Its error: the standard error over runs of each run's own.
-            let own: Vec<f64> = per_run
-                .iter()
-                .filter_map(|p| p.iter().find(|q| q.0 == tm).map(|q| q.1))
-                .collect();
-            let err = if own.len() == nr {
-                mean_err(&own).1
-            } else {
-                f64::NAN
-            };
+        let per_run: Vec<Vec<f64>> = runs.iter().map(|r| r.l_v.clone()).collect();
+        for (tm, s, err) in local_with_errors(&t_all, &mean_l, &per_run) {
             rows.push(row(
                 "local_alpha",
                 s,
@@ -436,18 +447,7 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
             let mean: Vec<f64> = (0..t_all.len())
                 .map(|k| shifted.iter().map(|s| s[k]).sum::<f64>() / nr as f64)
                 .collect();
-            let own_all: Vec<Vec<(f64, f64)>> =
-                shifted.iter().map(|s| local_exponent(&t_all, s)).collect();
-            for (tm, v) in local_exponent(&t_all, &mean) {
-                let own: Vec<f64> = own_all
-                    .iter()
-                    .filter_map(|p| p.iter().find(|q| q.0 == tm).map(|q| q.1))
-                    .collect();
-                let err = if own.len() == nr {
-                    mean_err(&own).1
-                } else {
-                    f64::NAN
-                };
+            for (tm, v, err) in local_with_errors(&t_all, &mean, &shifted) {
                 rows.push(row(
                     "local_alpha_offset_l_v_norm",
                     v,

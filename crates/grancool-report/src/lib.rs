@@ -369,6 +369,43 @@ pub fn chart_pair(path: &Path, top: &Chart, bottom: &Chart) -> Result<(), DrawEr
     root.present().map_err(err(path))
 }
 
+type XyChart<'a> = ChartContext<
+    'a,
+    BitMapBackend<'a>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// An x-y panel of a box of side `l` (axes in R1, `labels` ticks a side).
+fn xy_panel<'a>(
+    area: &DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>,
+    title: &str,
+    l: f64,
+    labels: usize,
+) -> Result<XyChart<'a>, String> {
+    let f = tick_format(0.0, l, false);
+    let mut chart = ChartBuilder::on(area)
+        .caption(title, (FONT, 17))
+        .margin(10)
+        .x_label_area_size(45)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0.0..l, 0.0..l)
+        .map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .disable_mesh()
+        .x_desc("x / R1")
+        .y_desc("y / R1")
+        .x_labels(labels)
+        .y_labels(labels)
+        .x_label_formatter(&f)
+        .y_label_formatter(&f)
+        .label_style((FONT, 13))
+        .axis_desc_style((FONT, 14))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    Ok(chart)
+}
+
 /// Fig. 1: particles of a slab, x-y plane, one panel per time; a PNG of
 /// 420 n x 470.
 pub fn density_slices(
@@ -380,28 +417,8 @@ pub fn density_slices(
     let n = panels.len().max(1) as u32;
     let root = BitMapBackend::new(path, (420 * n, 470)).into_drawing_area();
     root.fill(&WHITE).map_err(err(path))?;
-    let f = tick_format(0.0, l, false);
     for (area, (title, pts)) in root.split_evenly((1, n as usize)).iter().zip(panels) {
-        let mut chart = ChartBuilder::on(area)
-            .caption(title, (FONT, 17))
-            .margin(10)
-            .x_label_area_size(45)
-            .y_label_area_size(55)
-            .build_cartesian_2d(0.0..l, 0.0..l)
-            .map_err(err(path))?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("x / R1")
-            .y_desc("y / R1")
-            .x_labels(5)
-            .y_labels(5)
-            .x_label_formatter(&f)
-            .y_label_formatter(&f)
-            .label_style((FONT, 13))
-            .axis_desc_style((FONT, 14))
-            .draw()
-            .map_err(err(path))?;
+        let mut chart = xy_panel(area, title, l, 5).map_err(err(path))?;
         chart
             .draw_series(pts.iter().map(|p| Circle::new(*p, 1, BLACK.filled())))
             .map_err(err(path))?;
@@ -438,32 +455,12 @@ pub fn velocity_field(path: &Path, layers: &[Layer], m: usize, cell: f64) -> Res
     root.fill(&WHITE).map_err(err(path))?;
     let (panels, key) = root.split_horizontally(640 * n);
     let side = m as f64 * cell;
-    let f = tick_format(0.0, side, false);
     let grey = |frac: f64| {
         let g = (40.0 + 160.0 * frac.clamp(0.0, 1.0)) as u8;
         RGBColor(g, g, g)
     };
     for (area, layer) in panels.split_evenly((1, n as usize)).iter().zip(layers) {
-        let mut chart = ChartBuilder::on(area)
-            .caption(&layer.title, (FONT, 17))
-            .margin(10)
-            .x_label_area_size(45)
-            .y_label_area_size(55)
-            .build_cartesian_2d(0.0..side, 0.0..side)
-            .map_err(err(path))?;
-        chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc("x / R1")
-            .y_desc("y / R1")
-            .x_labels(6)
-            .y_labels(6)
-            .x_label_formatter(&f)
-            .y_label_formatter(&f)
-            .label_style((FONT, 13))
-            .axis_desc_style((FONT, 14))
-            .draw()
-            .map_err(err(path))?;
+        let mut chart = xy_panel(area, &layer.title, side, 6).map_err(err(path))?;
         let vmax = layer
             .cells
             .iter()
