@@ -169,7 +169,11 @@ fn killed_md_resumes_to_the_same_results() {
     // speed of the machine and the engine.
     let full = t0.elapsed().as_millis() as u64;
     let mut killed = false;
-    for wait in [full * 2 / 5, full * 3 / 10] {
+    // Early fractions land in init and the first md, later ones in md,
+    // coarse, correlate, scale and the report (each kill's rerun starts
+    // from what the one before left).
+    let fracs = [0.02, 0.1, 0.25, 0.4, 0.55, 0.7, 0.85, 0.95];
+    for wait in fracs.map(|f| (full as f64 * f) as u64) {
         let mut child = Command::new(env!("CARGO_BIN_EXE_grancool"))
             .args(["run", pb.to_str().unwrap()])
             .spawn()
@@ -237,7 +241,7 @@ fn bad_pipeline_files_get_clear_errors() {
         ),
         (
             "name: x\ninit:\n  n: 10\nensemble:\n  mu: [-0.1]\n  seeds: [1]\n",
-            &["bad.yaml", "ensemble.mu", "must be >= 0"][..],
+            &["bad.yaml", "line 5", "ensemble.mu", "must be >= 0"][..],
         ),
         (
             "name: x\ninit:\n  n: 10\n  density: 0.9\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
@@ -258,7 +262,7 @@ fn bad_pipeline_files_get_clear_errors() {
         // A value twice would count a run twice and shrink the errors.
         (
             "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.1]\n  seeds: [1, 1]\n",
-            &["ensemble.seeds", "1 is listed twice"][..],
+            &["line 6", "ensemble.seeds", "1 is listed twice"][..],
         ),
         (
             "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.2, 0.2]\n  seeds: [1]\n",
@@ -301,7 +305,7 @@ fn bad_pipeline_files_get_clear_errors() {
         // Analysis settings that gave NaN or -0 with exit 0.
         (
             "name: x\ninit:\n  n: 100\nensemble:\n  mu: [0.1]\n  seeds: [1]\nanalysis:\n  n_boot: 0\n",
-            &["analysis.n_boot", "at least 50"][..],
+            &["line 8", "analysis.n_boot", "at least 50"][..],
         ),
         (
             "name: x\ninit:\n  n: 100\nensemble:\n  mu: [0.1]\n  seeds: [1]\nanalysis:\n  t_min: 5\n  t_max: 2\n",

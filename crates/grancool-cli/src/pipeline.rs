@@ -199,7 +199,11 @@ pub const STAGES: [&str; 5] = ["init", "md", "coarse", "correlate", "scale"];
 /// Reads and validates a pipeline file; errors name the file, line and key.
 pub fn load(path: &Path) -> Result<Pipeline> {
     let p: Pipeline = crate::paramfile::read(path)?;
-    let bad = |key: &str, e: String| anyhow!("{}: `{key}`: {e}", path.display());
+    let text = fs::read_to_string(path).unwrap_or_default();
+    let bad = |key: &str, e: String| match line_of(&text, key) {
+        Some(l) => anyhow!("{}: line {l}: `{key}`: {e}", path.display()),
+        None => anyhow!("{}: `{key}`: {e}", path.display()),
+    };
     if p.name.is_empty()
         || !p
             .name
@@ -333,6 +337,25 @@ pub fn load(path: &Path) -> Result<Pipeline> {
         }
     }
     Ok(p)
+}
+
+/// The line (from 1) where `key` ("section.name") is written in a YAML
+/// pipeline file: the section at the start of a line, then the first
+/// indented `name:` under it. None when the key is not written (a default).
+fn line_of(text: &str, key: &str) -> Option<usize> {
+    let (section, name) = key.split_once('.')?;
+    let mut inside = false;
+    for (k, line) in text.lines().enumerate() {
+        let bare = line.trim_end();
+        if !line.starts_with(' ') && !line.starts_with('\t') && !bare.is_empty() {
+            inside = bare.starts_with(&format!("{section}:"));
+            continue;
+        }
+        if inside && line.trim_start().starts_with(&format!("{name}:")) {
+            return Some(k + 1);
+        }
+    }
+    None
 }
 
 /// Fewest bootstrap resamplings accepted.
