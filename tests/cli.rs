@@ -581,3 +581,59 @@ fn md_and_coarse_refuse_inputs_and_folders_they_cannot_use() {
         &["100000³", "GB", "available"],
     );
 }
+
+#[test]
+fn a_finished_run_extends_to_a_later_t_end_bit_identically() {
+    // Like a LAMMPS restart: run to t = 2, then --resume --t-end 4; every
+    // file equals an uninterrupted run to t = 4, at the fixed step and with
+    // the adaptive one.
+    for extra in [&[][..], &["--dt-max", "0.002"][..]] {
+        let dir = tempfile::tempdir().unwrap();
+        let input = init(dir.path(), "800", "0.3");
+        let i = input.to_str().unwrap();
+        let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+        let args = |out: &Path, t_end: &str| {
+            let mut v = vec![
+                "md",
+                "--input",
+                i,
+                "--out",
+                out.to_str().unwrap(),
+                "--t-relax",
+                "0.5",
+                "--t-end",
+                t_end,
+                "--thermo-every",
+                "50",
+                "--snapshot-t-min",
+                "0.1",
+            ]
+            .into_iter()
+            .map(String::from)
+            .collect::<Vec<_>>();
+            v.extend(extra.iter().map(|s| s.to_string()));
+            v
+        };
+        let go = |v: Vec<String>| {
+            let r: Vec<&str> = v.iter().map(|s| s.as_str()).collect();
+            let o = grancool(&r);
+            assert!(o.status.success(), "{}", stderr(&o));
+        };
+        go(args(&a, "4"));
+        go(args(&b, "2"));
+        go([args(&b, "4"), vec!["--resume".to_string()]].concat());
+        let (ra, rb) = (md_outputs(&a), md_outputs(&b));
+        let names =
+            |r: &[(String, grancool_io::Table)]| r.iter().map(|x| x.0.clone()).collect::<Vec<_>>();
+        assert_eq!(names(&ra), names(&rb), "{extra:?}");
+        for ((na, ta), (_, tb)) in ra.iter().zip(&rb) {
+            assert_eq!(ta.meta, tb.meta, "{extra:?}: {na}: metadata");
+            for ((ca, va), (_, vb)) in ta.columns.iter().zip(&tb.columns) {
+                assert!(
+                    va == vb,
+                    "{extra:?}: {na}: column {ca} differs after the extension"
+                );
+            }
+        }
+    }
+}

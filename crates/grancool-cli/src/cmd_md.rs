@@ -8,7 +8,10 @@
 //! - `checkpoint.parquet`: the last checkpoint, a snapshot plus the reference
 //!   positions `xr yr zr` of the neighbour list, the run's counters and the
 //!   displacement bound; a resumed run continues from it bit-identically;
-//! - `md.done`: written last; its presence means the run finished.
+//! - `final.parquet`: the final state (a checkpoint at t_end), from which
+//!   `--resume` with a later `--t-end` extends a finished run;
+//! - `md.done`: written last; its presence means the run finished. A folder
+//!   holds one run: md refuses one that holds another run's files.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -193,6 +196,84 @@ impl MdStage {
         self.out.join("md.done")
     }
 
+    /// The final state of a finished run (a checkpoint at t_end).
+    pub fn final_path(&self) -> PathBuf {
+        self.out.join("final.parquet")
+    }
+
+    /// Turns a finished run into an interrupted one at its t_end, so that
+    /// the run continues to this run's later t_end: the final state becomes
+    /// the checkpoint (with this run's t_end), and the outputs an
+    /// uninterrupted run to the later t_end would not have are removed (the
+    /// old t_end's snapshot unless it is on the new schedule, its thermo
+    /// row unless it is a thermo time).
+    fn prepare_extension(&self) -> Result<()> {
+        let fin = self.final_path();
+        if !fin.exists() {
+            bail!(
+                "{}: holds a finished run without its final state ({}); it cannot be extended",
+                self.out.display(),
+                fin.display()
+            );
+        }
+        let t = Table::read(&fin)?;
+        let old_end: f64 = t.meta_parse("md.t_end")?;
+        if self.proto.t_end <= old_end {
+            bail!(
+                "{}: holds a finished run to t = {old_end}, so there is nothing to resume; pass a \
+                 later --t-end to extend it",
+                self.out.display()
+            );
+        }
+        let mut old = self.proto.clone();
+        old.t_end = old_end;
+        let old_total = old.n_total();
+        if self.params.dt_rule.is_some() && !old_total.is_multiple_of(self.proto.thermo_every) {
+            bail!(
+                "{}: with the adaptive step, a run extends bit-identically only from a t_end on \
+                 the thermo grid (a multiple of thermo_every = {} base steps)",
+                self.out.display(),
+                self.proto.thermo_every
+            );
+        }
+        // Every other protocol key must match: checked when the checkpoint
+        // loads, with t_end rewritten to this run's.
+        let mut t = t;
+        t.set_meta("md.t_end", self.proto.t_end);
+        let (old_snaps, new_snaps) = (old.snapshot_steps(), self.proto.snapshot_steps());
+        let k = old_snaps.len() - 1;
+        if new_snaps.get(k) != Some(&old_total) {
+            let f = self.out.join(format!("snap_{k:03}.parquet"));
+            std::fs::remove_file(&f).with_context(|| format!("{}: cannot remove", f.display()))?;
+        }
+        if !old_total.is_multiple_of(self.proto.thermo_every) {
+            let path = self.out.join("thermo.parquet");
+            let rows: Vec<ThermoRow> = read_thermo(&path)?
+                .into_iter()
+                .filter(|r| r.step != old_total)
+                .collect();
+            let mut th = thermo_table(&rows);
+            th.meta = Table::read(&path)?.meta;
+            th.set_meta("md.t_end", self.proto.t_end);
+            th.write(&path)?;
+        }
+        // The snapshots carry the protocol; theirs is now the longer run's.
+        for e in std::fs::read_dir(&self.out)?.filter_map(|e| e.ok()) {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with("snap_") && name.ends_with(".parquet") {
+                let mut snap = Table::read(&e.path())?;
+                snap.source = None;
+                snap.set_meta("md.t_end", self.proto.t_end);
+                snap.write(&e.path())?;
+            }
+        }
+        t.write(&self.checkpoint_path())?;
+        std::fs::remove_file(self.done_path())
+            .with_context(|| format!("{}: cannot remove", self.done_path().display()))?;
+        std::fs::remove_file(&fin).with_context(|| format!("{}: cannot remove", fin.display()))?;
+        Ok(())
+    }
+
     pub fn execute(
         &self,
         p0: Particles,
@@ -204,18 +285,18 @@ impl MdStage {
         std::fs::create_dir_all(&self.out)
             .with_context(|| format!("{}: cannot create", self.out.display()))?;
         let ckpt = self.checkpoint_path();
-        // A folder is one run's: refuse to mix a new run into another's files.
+        // A folder is one run's: refuse to mix a new run into another's
+        // files. A finished run with --resume and a later t_end is extended
+        // from its final state, as an uninterrupted run to that t_end.
         if self.done_path().exists() {
-            bail!(
-                "{}: holds a finished run{}; choose another folder (extending a finished run is \
-                 not supported)",
-                self.out.display(),
-                if resume {
-                    ", so there is nothing to resume"
-                } else {
-                    ""
-                }
-            );
+            if !resume {
+                bail!(
+                    "{}: holds a finished run; choose another folder, or pass --resume with a \
+                     later --t-end to extend it",
+                    self.out.display()
+                );
+            }
+            self.prepare_extension()?;
         }
         if !ckpt.exists() && !resume {
             let other = std::fs::read_dir(&self.out)
@@ -306,10 +387,13 @@ impl MdStage {
             }
         }
         obs.pb.finish_and_clear();
-        obs.write_thermo().map_err(anyhow::Error::msg)?;
+        // The final state, kept so that a later --resume with a later t_end
+        // continues bit-identically (like a LAMMPS restart file).
+        obs.checkpoint(&engine).map_err(anyhow::Error::msg)?;
+        std::fs::rename(&ckpt, self.final_path())
+            .with_context(|| format!("{}: cannot write", self.final_path().display()))?;
         std::fs::write(self.done_path(), format!("step {}\n", engine.step()))
             .with_context(|| format!("{}: cannot write", self.done_path().display()))?;
-        let _ = std::fs::remove_file(&ckpt);
         let secs = started.elapsed().as_secs_f64();
         let last = obs.rows.last().copied();
         let taken = engine.n_steps() - taken0;
