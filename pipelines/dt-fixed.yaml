@@ -4,6 +4,7 @@
 #   grancool compare pipelines/dt-fixed.yaml pipelines/dt-rule.yaml
 # The two share their initial states (same init cache entries).
 name: dt-fixed
+data: ../data
 init:
   n: 20000
   density: 0.514

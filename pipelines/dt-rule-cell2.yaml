@@ -3,6 +3,7 @@
 # (2.875, a 12^3 grid). If the lengths are the field's and not the grid's,
 # the growth exponents of the two agree within their errors.
 name: dt-rule-cell2
+data: ../data
 init:
   n: 20000
   density: 0.514

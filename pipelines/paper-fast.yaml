@@ -5,6 +5,7 @@
 # speed-up and run time). The initial states are the cache entries of
 # paper.yaml; md and the later stages have their own.
 name: paper-fast
+data: ../data
 init:
   n: 400000
   density: 0.514

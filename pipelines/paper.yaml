@@ -3,6 +3,7 @@
 # the engine rates measured on a 2-core machine (42 M particle-steps/s hot,
 # 85 M cooled, at N = 400000) about an hour a run, a day for all twenty.
 name: paper
+data: ../data
 init:
   n: 400000
   density: 0.514

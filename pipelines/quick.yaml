@@ -1,6 +1,7 @@
 # The README's main job: cooling, clustering and the growth of L_v on a
 # 2-core machine in about ten minutes. Two seeds, so that error bars exist.
 name: quick
+data: ../data
 init:
   n: 12000
   density: 0.514

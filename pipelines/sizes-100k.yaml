@@ -3,6 +3,7 @@
 # the adaptive step. Where the lengths of a smaller box leave the common
 # curve, that box limits the growth.
 name: sizes-100k
+data: ../data
 init:
   n: 100000
   density: 0.514

@@ -6,6 +6,7 @@
 # The md runs of N = 50000 and 100000 are the cache entries of
 # sizes-50k.yaml and sizes-100k.yaml.
 name: sizes
+data: ../data
 init:
   n: 12000
   density: 0.514

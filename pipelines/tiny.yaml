@@ -1,5 +1,6 @@
 # A pipeline small enough for the tests: two members, a few seconds.
 name: tiny
+data: ../data
 init:
   n: 1500
 ensemble:

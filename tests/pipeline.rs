@@ -733,3 +733,36 @@ fn a_full_disk_gives_a_clear_error_and_a_clean_rerun() {
     run(&["run", p.to_str().unwrap()]);
     assert_same(&results(clean.path(), "full"), &results(&mnt, "full"));
 }
+
+#[test]
+fn data_paths_are_relative_to_the_pipeline_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let sub = dir.path().join("p");
+    std::fs::create_dir_all(&sub).unwrap();
+    let yaml = sub.join("rel.yaml");
+    std::fs::write(
+        &yaml,
+        "name: rel\ndata: d\ninit:\n  n: 1000\nensemble:\n  mu: [0.2]\n  seeds: [1]\n\
+         protocol:\n  t_relax: 0.2\n  t_end: 0.5\n  thermo_every: 100\nanalysis:\n  t_min: 0.1\n  n_boot: 50\n",
+    )
+    .unwrap();
+    let at = |cwd: &Path, args: &[&str]| {
+        let o = Command::new(env!("CARGO_BIN_EXE_grancool"))
+            .current_dir(cwd)
+            .args(args)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", text(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    at(dir.path(), &["run", "p/rel.yaml"]);
+    assert!(sub.join("d/results/rel/scaling.parquet").exists());
+    // The same file from its own folder and from elsewhere: all fresh.
+    for (cwd, arg) in [
+        (&sub, "rel.yaml"),
+        (&dir.path().to_path_buf(), "p/rel.yaml"),
+    ] {
+        let st = at(cwd, &["status", arg]);
+        assert!(!st.contains("missing") && !st.contains("stale"), "{st}");
+    }
+}

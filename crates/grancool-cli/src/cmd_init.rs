@@ -117,7 +117,7 @@ pub fn make(p: &InitParams, model: Model, dt: f64, out: &std::path::Path, ui: Ui
     grancool_io::write_snapshot(out, &parts, &meta)?;
     ui.say(format!(
         "wrote {}: N = {}, L = {:.4}, T = {:.4}, {} melting sweeps (Bragg {:.2}), {:.2} s",
-        out.display(),
+        crate::shown(out),
         parts.len(),
         simbox.l,
         parts.temperature(model.mass),

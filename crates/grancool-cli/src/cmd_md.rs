@@ -341,7 +341,7 @@ impl MdStage {
             let (state, rows) = self.load_checkpoint(&ckpt, simbox, p0.len())?;
             ui.say(format!(
                 "resuming {} at step {}",
-                self.out.display(),
+                crate::shown(&self.out),
                 state.step
             ));
             (Engine::from_state(state, simbox, self.params)?, rows)
@@ -400,7 +400,7 @@ impl MdStage {
         ui.say(format!(
             "md {}: {} steps ({} of dt = {}) in {:.1} s ({:.2} M particle-steps/s), {} snapshots, \
              final T = {:.4e}, energy residual {:.2e} of E0",
-            self.out.display(),
+            crate::shown(&self.out),
             taken,
             engine.step() - step0,
             self.proto.dt,

@@ -51,15 +51,16 @@ pub struct ScaleArgs {
     /// Output results table.
     #[arg(long)]
     pub out: PathBuf,
-    /// Growth-fit window start [default: 1].
+    /// Growth-fit window start.
     #[arg(long, default_value_t = 1.0)]
     pub t_min: f64,
     /// Growth-fit window end [default: the last time].
     #[arg(long)]
     pub t_max: Option<f64>,
-    /// Porod window in k L_v.
+    /// Porod window start, in k L_v.
     #[arg(long, default_value_t = 2.5)]
     pub porod_min: f64,
+    /// Porod window end, in k L_v.
     #[arg(long, default_value_t = 10.0)]
     pub porod_max: f64,
     /// Haff-law fit window end.

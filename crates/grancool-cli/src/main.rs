@@ -67,7 +67,10 @@ enum Command {
         force: Option<String>,
     },
     /// Show every stage of every member of a pipeline as fresh, stale or missing.
-    Status { pipeline: std::path::PathBuf },
+    Status {
+        /// The pipeline YAML file.
+        pipeline: std::path::PathBuf,
+    },
     /// Draw the figures and write report.md and index.html from a pipeline's results.
     Report {
         /// The pipeline YAML file (its results must exist).
@@ -115,6 +118,14 @@ impl Ui {
             out(&format!("{}\n", msg.as_ref()));
         }
     }
+}
+
+/// A path as the user will find it: a cache entry's `.partial` working
+/// folder is renamed into place when the stage commits.
+pub fn shown(path: &std::path::Path) -> String {
+    let s = path.display().to_string();
+    let s = s.replace(".partial/", "/");
+    s.strip_suffix(".partial").map_or(s.clone(), str::to_string)
 }
 
 /// Writes to stdout. A reader that went away (`grancool status | head -1`)

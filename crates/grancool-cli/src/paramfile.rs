@@ -10,5 +10,15 @@ use serde::de::DeserializeOwned;
 pub fn read<T: DeserializeOwned>(path: &Path) -> Result<T> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("{}: cannot read", path.display()))?;
-    serde_saphyr::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+    serde_saphyr::from_str(&text).map_err(|e| {
+        // The parser's message says "error:" itself and calls the file
+        // "<input>"; name the file once.
+        let msg = e.to_string();
+        let msg = msg.strip_prefix("error: ").unwrap_or(&msg);
+        anyhow::anyhow!(
+            "{}: {}",
+            path.display(),
+            msg.replace("<input>", &path.display().to_string())
+        )
+    })
 }

@@ -198,7 +198,13 @@ pub const STAGES: [&str; 5] = ["init", "md", "coarse", "correlate", "scale"];
 
 /// Reads and validates a pipeline file; errors name the file, line and key.
 pub fn load(path: &Path) -> Result<Pipeline> {
-    let p: Pipeline = crate::paramfile::read(path)?;
+    let mut p: Pipeline = crate::paramfile::read(path)?;
+    // Paths in a pipeline file are relative to the file, not to the
+    // working directory: the same file means the same data from anywhere.
+    if p.data.is_relative() {
+        let base = path.parent().filter(|d| !d.as_os_str().is_empty());
+        p.data = base.map_or(p.data.clone(), |d| lexical(&d.join(&p.data)));
+    }
     let text = fs::read_to_string(path).unwrap_or_default();
     let bad = |key: &str, e: String| match line_of(&text, key) {
         Some(l) => anyhow!("{}: line {l}: `{key}`: {e}", path.display()),
@@ -337,6 +343,24 @@ pub fn load(path: &Path) -> Result<Pipeline> {
         }
     }
     Ok(p)
+}
+
+/// `a/b/../c` as `a/c`, without touching the file system.
+fn lexical(path: &Path) -> PathBuf {
+    use std::path::Component;
+    let mut out = PathBuf::new();
+    for c in path.components() {
+        match c {
+            Component::ParentDir
+                if matches!(out.components().next_back(), Some(Component::Normal(_))) =>
+            {
+                out.pop();
+            }
+            Component::CurDir => {}
+            c => out.push(c),
+        }
+    }
+    out
 }
 
 /// The line (from 1) where `key` ("section.name") is written in a YAML
