@@ -497,6 +497,29 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
         text.starts_with("mu,t,l_v_mean,l_v_n\n") && text.lines().count() > 5,
         "{text}"
     );
+    // Fields with commas (the methods) are quoted: every record has 3.
+    let csv2 = dir.path().join("m.csv");
+    run(&[
+        "query",
+        p.to_str().unwrap(),
+        "SELECT quantity, method, t FROM scaling",
+        "--out",
+        csv2.to_str().unwrap(),
+    ]);
+    let mut r = csv::Reader::from_path(&csv2).unwrap();
+    let recs: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
+    assert!(recs.len() > 10 && recs.iter().all(|x| x.len() == 3));
+    assert!(
+        recs.iter().any(|x| x[1].contains(',')),
+        "no method with a comma to test"
+    );
+    // Missing values print as null; per-time rows carry their t.
+    let out = run(&[
+        "query",
+        p.to_str().unwrap(),
+        "SELECT quantity, t FROM scaling WHERE quantity IN ('alpha', 'local_alpha')",
+    ]);
+    assert!(out.contains("null") && !out.contains("NaN"), "{out}");
     let o = grancool(&["query", p.to_str().unwrap(), "SELECT nope FROM scaling"]);
     assert_eq!(o.status.code(), Some(2));
     // Read-only queries, and only the formats --out writes.

@@ -756,6 +756,17 @@ pub fn rows_table(rows: &[Row]) -> Table {
         .with("error", f(|r| r.error))
         .with("window_lo", f(|r| r.window.0))
         .with("window_hi", f(|r| r.window.1))
+        // Per-time rows (local exponents, L_v at each time): their time.
+        .with(
+            "t",
+            f(|r| {
+                if r.window.0 == r.window.1 {
+                    r.window.0
+                } else {
+                    f64::NAN
+                }
+            }),
+        )
         .with("method", s(|r| r.method.clone()))
         .with("note", s(|r| r.note.clone()))
         .with(

@@ -561,7 +561,7 @@ fn scale_key(p: &Pipeline, members: &[&Member]) -> String {
         .flat_map(|m| [m.keys["md"].as_str(), m.keys["correlate"].as_str()])
         .collect();
     // The tag changes whenever the analysis adds or changes rows.
-    key("scale", &format!("scaling/5 {:?}", p.analysis), &inputs)
+    key("scale", &format!("scaling/6 {:?}", p.analysis), &inputs)
 }
 
 /// The cache under `data/cache/`.

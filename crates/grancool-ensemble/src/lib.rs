@@ -22,7 +22,14 @@ pub fn to_frame(t: &Table) -> PolarsResult<DataFrame> {
         .map(|(name, c)| {
             let name: PlSmallStr = name.as_str().into();
             match c {
-                TCol::F64(v) => Column::new(name, v),
+                // NaN marks a missing value in the files: null here, as
+                // polars users expect (IS NULL, skipped by aggregations).
+                TCol::F64(v) => Column::new(
+                    name,
+                    v.iter()
+                        .map(|x| (!x.is_nan()).then_some(*x))
+                        .collect::<Vec<Option<f64>>>(),
+                ),
                 TCol::U32(v) => Column::new(name, v),
                 TCol::U64(v) => Column::new(name, v),
                 TCol::I64(v) => Column::new(name, v),
@@ -126,7 +133,19 @@ pub fn query(tables: &[(&str, DataFrame)], sql: &str) -> PolarsResult<DataFrame>
     ctx.execute(sql)?.collect()
 }
 
-/// A DataFrame as aligned text (or CSV with `csv`), every row.
+/// A float in the fewest characters that give it back exactly: plain
+/// decimals between 1e-4 and 1e15, exponent form outside.
+pub fn compact(v: f64) -> String {
+    let a = v.abs();
+    if v == 0.0 || !v.is_finite() || (1e-4..1e15).contains(&a) {
+        format!("{v}")
+    } else {
+        format!("{v:e}")
+    }
+}
+
+/// A DataFrame as aligned text (or CSV with `csv`), every row; nulls as
+/// `null` (empty in CSV).
 pub fn render(df: &DataFrame, csv: bool) -> String {
     let names: Vec<String> = df
         .get_column_names()
@@ -140,8 +159,9 @@ pub fn render(df: &DataFrame, csv: bool) -> String {
                 .map(|c| match c.get(r) {
                     Ok(AnyValue::String(s)) => s.to_string(),
                     Ok(AnyValue::StringOwned(s)) => s.to_string(),
-                    Ok(AnyValue::Null) => String::new(),
-                    Ok(AnyValue::Float64(v)) => format!("{v}"),
+                    Ok(AnyValue::Null) if csv => String::new(),
+                    Ok(AnyValue::Null) => "null".into(),
+                    Ok(AnyValue::Float64(v)) => compact(v),
                     Ok(v) => format!("{v}"),
                     Err(_) => "?".into(),
                 })
@@ -149,12 +169,16 @@ pub fn render(df: &DataFrame, csv: bool) -> String {
         })
         .collect();
     if csv {
-        let mut out = names.join(",") + "\n";
-        for row in cells {
-            out.push_str(&row.join(","));
-            out.push('\n');
+        // A real CSV writer: fields with commas or quotes are quoted.
+        let mut w = csv::Writer::from_writer(Vec::new());
+        let _ = w.write_record(&names);
+        for row in &cells {
+            let _ = w.write_record(row);
         }
-        return out;
+        return w
+            .into_inner()
+            .map(|b| String::from_utf8_lossy(&b).into_owned())
+            .unwrap_or_default();
     }
     let width: Vec<usize> = (0..names.len())
         .map(|k| {
@@ -183,6 +207,28 @@ pub fn render(df: &DataFrame, csv: bool) -> String {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn floats_print_compactly_and_exactly() {
+        for v in [
+            -4.547473508864641e-13,
+            1e-5,
+            0.25,
+            3.0,
+            123456.789,
+            2.5e16,
+            0.0,
+        ] {
+            let s = super::compact(v);
+            assert!(s.len() <= 22, "{s}");
+            assert_eq!(s.parse::<f64>().unwrap(), v, "{s}");
+        }
+        assert_eq!(
+            super::compact(-4.547473508864641e-13),
+            "-4.547473508864641e-13"
+        );
+        assert_eq!(super::compact(0.25), "0.25");
+    }
+
     use super::*;
 
     fn lengths() -> Table {
