@@ -789,3 +789,38 @@ fn data_paths_are_relative_to_the_pipeline_file() {
         assert!(!st.contains("missing") && !st.contains("stale"), "{st}");
     }
 }
+
+#[test]
+fn dry_run_computes_nothing_and_dag_draws_the_stages() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "dry", 1.0, "");
+    let ps = p.to_str().unwrap();
+    let out = run(&["run", ps, "--dry-run"]);
+    assert_eq!(out.matches("would compute").count(), 8, "{out}");
+    assert!(
+        out.contains("would compute md of mu=0.2 seed=2 (about"),
+        "{out}"
+    );
+    assert!(
+        !dir.path().join("data/results").exists() && !dir.path().join("data/cache/md").exists()
+    );
+    let dag = run(&["dag", ps]);
+    assert!(
+        dag.contains("md mu=0.2 seed=1 [missing] -> coarse mu=0.2 seed=1 [missing]"),
+        "{dag}"
+    );
+    assert!(
+        dag.contains("scale -> publish") && dag.contains("publish -> report"),
+        "{dag}"
+    );
+    run(&["run", ps]);
+    let again = run(&["run", ps, "--dry-run"]);
+    assert!(again.contains("0 stages to compute, 8 cached"), "{again}");
+    // The estimate now comes from the cached runs' measured rates.
+    assert!(again.contains("cached md runs"), "{again}");
+    let dot = run(&["dag", ps, "--dot"]);
+    assert!(
+        dot.starts_with("digraph \"dry\"") && dot.contains("palegreen"),
+        "{dot}"
+    );
+}

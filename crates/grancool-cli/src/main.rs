@@ -65,6 +65,17 @@ enum Command {
         /// Recompute this stage and every stage after it.
         #[arg(long)]
         force: Option<String>,
+        /// Say what would be computed, with estimated times; compute nothing.
+        #[arg(long)]
+        dry_run: bool,
+    },
+    /// The stage graph of a pipeline, with each entry's state (text, or DOT for Graphviz).
+    Dag {
+        /// The pipeline YAML file.
+        pipeline: std::path::PathBuf,
+        /// Write Graphviz DOT (`grancool dag p.yaml --dot | dot -Tpng > dag.png`).
+        #[arg(long)]
+        dot: bool,
     },
     /// Show every stage of every member of a pipeline as fresh, stale or missing.
     Status {
@@ -219,19 +230,39 @@ fn main() -> ExitCode {
             pipeline,
             stage,
             force,
+            dry_run: true,
+        } => pipeline::run(
+            &pipeline,
+            &pipeline::RunOpts {
+                stage,
+                force,
+                dry_run: true,
+            },
+            ui,
+        )
+        .map(|_| ()),
+        Command::Run {
+            pipeline,
+            stage,
+            force,
+            dry_run: false,
         } => {
             let start = std::time::Instant::now();
-            pipeline::run(&pipeline, &pipeline::RunOpts { stage, force }, ui).map(
-                |(computed, cached)| {
-                    ui.say(format!(
-                        "{}: {computed} stages computed, {cached} taken from the cache, {:.1} s",
-                        pipeline.display(),
-                        start.elapsed().as_secs_f64()
-                    ))
-                },
-            )
+            let opts = pipeline::RunOpts {
+                stage,
+                force,
+                dry_run: false,
+            };
+            pipeline::run(&pipeline, &opts, ui).map(|(computed, cached)| {
+                ui.say(format!(
+                    "{}: {computed} stages computed, {cached} taken from the cache, {:.1} s",
+                    pipeline.display(),
+                    start.elapsed().as_secs_f64()
+                ))
+            })
         }
         Command::Report { pipeline, n } => cmd_report::run(&pipeline, n, ui),
+        Command::Dag { pipeline, dot } => pipeline::dag(&pipeline, dot).map(|s| out(&s)),
         Command::Compare { a, b, out } => cmd_compare::run(&a, &b, out, ui),
         Command::Query {
             pipeline,

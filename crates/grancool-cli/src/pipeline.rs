@@ -732,6 +732,8 @@ pub struct RunOpts {
     pub stage: Option<String>,
     /// Recompute this stage and everything after it.
     pub force: Option<String>,
+    /// Say what would be computed, with estimated times, and compute nothing.
+    pub dry_run: bool,
 }
 
 fn stage_index(name: &str) -> Result<usize> {
@@ -753,6 +755,7 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
     let md = md_params(&p)?;
     // The stages this run will compute, for the pipeline's progress bar.
     let mut pending: Vec<&str> = Vec::new();
+    let mut todo: Vec<(&Member, &str)> = Vec::new();
     for m in &members {
         for (si, stage) in STAGES[..4].iter().enumerate() {
             let forced = only == Some(si) || force_from.is_some_and(|f| si >= f);
@@ -760,8 +763,13 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
                 && (forced || cache.check(stage, &m.keys[stage]) != Entry::Fresh)
             {
                 pending.push(stage);
+                todo.push((m, stage));
             }
         }
+    }
+    if opts.dry_run {
+        dry_run(&p, &cache, &todo, members.len() * 4 - todo.len(), ui);
+        return Ok((0, members.len() * 4 - todo.len()));
     }
     let mut bar = crate::progress::Pipeline::new(&pending);
     for m in &members {
@@ -925,6 +933,138 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
         ui.say(format!("results in {}", root.display()));
     }
     Ok((computed, cached))
+}
+
+/// The stage graph of a pipeline: each member's chain init → md → coarse →
+/// correlate, each size's scale over its members, publish and report; as
+/// text (one edge a line, with the entries' states) or as Graphviz DOT.
+pub fn dag(path: &Path, dot: bool) -> Result<String> {
+    let p = load(path)?;
+    let cache = Cache::new(&p.data);
+    let members = members(&p)?;
+    let mut edges: Vec<(String, String)> = Vec::new();
+    let mut state: Vec<(String, String)> = Vec::new();
+    for m in &members {
+        for w in STAGES[..4].windows(2) {
+            edges.push((
+                format!("{} {}", w[0], m.label()),
+                format!("{} {}", w[1], m.label()),
+            ));
+        }
+        for s in &STAGES[..4] {
+            let st = match cache.check(s, &m.keys[s]) {
+                Entry::Fresh => "fresh",
+                Entry::Missing => "missing",
+                Entry::Corrupt(_) => "stale",
+            };
+            state.push((format!("{s} {}", m.label()), st.into()));
+        }
+    }
+    for n in sizes(&p) {
+        let scale = if sizes(&p).len() > 1 {
+            format!("scale n={n}")
+        } else {
+            "scale".to_string()
+        };
+        for m in members.iter().filter(|m| m.n == n) {
+            edges.push((format!("correlate {}", m.label()), scale.clone()));
+            edges.push((format!("md {}", m.label()), scale.clone()));
+        }
+        edges.push((scale, "publish".into()));
+    }
+    edges.push(("publish".into(), "report".into()));
+    let mut out = String::new();
+    if dot {
+        out.push_str(&format!("digraph \"{}\" {{\n  rankdir=LR;\n", p.name));
+        for (node, st) in &state {
+            let colour = match st.as_str() {
+                "fresh" => "palegreen",
+                "stale" => "orange",
+                _ => "white",
+            };
+            out.push_str(&format!(
+                "  \"{node}\" [style=filled, fillcolor={colour}];\n"
+            ));
+        }
+        for (a, b) in &edges {
+            out.push_str(&format!("  \"{a}\" -> \"{b}\";\n"));
+        }
+        out.push_str("}\n");
+    } else {
+        for (a, b) in &edges {
+            let st = |x: &str| {
+                state
+                    .iter()
+                    .find(|s| s.0 == x)
+                    .map_or(String::new(), |s| format!(" [{}]", s.1))
+            };
+            out.push_str(&format!("{a}{} -> {b}{}\n", st(a), st(b)));
+        }
+    }
+    Ok(out)
+}
+
+/// Prints what a run would compute, with times estimated from the md
+/// entries already in the cache (particle-steps per second of each, from
+/// its manifest's seconds and its thermo table) or, with none, from 1e8
+/// particle-steps/s (the order measured on a 2-core machine).
+fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, &str)], fresh: usize, ui: Ui) {
+    let mut rates = Vec::new();
+    if let Ok(entries) = fs::read_dir(cache.root.join("md")) {
+        for e in entries.filter_map(|e| e.ok()) {
+            let dir = e.path();
+            let (Some(secs), Ok(t)) = (
+                stage_seconds(&dir),
+                grancool_io::Table::read(&dir.join("thermo.parquet")),
+            ) else {
+                continue;
+            };
+            let (Ok(n), Ok(steps)) = (t.meta_parse::<f64>("n"), t.u64("n_steps")) else {
+                continue;
+            };
+            if let Some(&s) = steps.last()
+                && secs > 0.0
+            {
+                rates.push(n * s as f64 / secs);
+            }
+        }
+    }
+    let (rate, basis) = if rates.is_empty() {
+        (1e8, "an assumed 1e8 particle-steps/s".to_string())
+    } else {
+        let r = rates.iter().sum::<f64>() / rates.len() as f64;
+        (
+            r,
+            format!(
+                "{r:.3e} particle-steps/s, the mean of {} cached md runs",
+                rates.len()
+            ),
+        )
+    };
+    let mut total = 0.0;
+    for (m, stage) in todo {
+        let proto = protocol(p, m.mu);
+        // The adaptive step takes fewer steps: 0.38 of the base steps was
+        // measured for a cooling to t = 300 (README, "Time step").
+        let steps = proto.n_total() as f64 * if proto.dt_max.is_some() { 0.38 } else { 1.0 };
+        let secs = match *stage {
+            "md" => m.n as f64 * steps / rate,
+            "init" => 6.5e-5 * m.n as f64,
+            _ => 1.0,
+        };
+        total += secs;
+        ui.say(format!(
+            "would compute {stage} of {} (about {:.0} s)",
+            m.label(),
+            secs.max(1.0)
+        ));
+    }
+    ui.say(format!(
+        "dry run: {} stages to compute, {fresh} cached; about {:.0} s in all at {basis}, then the \
+         analysis, publishing and report",
+        todo.len(),
+        total
+    ));
 }
 
 /// Written last into a results folder: the scale entries it was made from
