@@ -637,3 +637,50 @@ fn a_finished_run_extends_to_a_later_t_end_bit_identically() {
         }
     }
 }
+
+#[test]
+fn export_writes_extended_xyz_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "300", "1.732");
+    let out = dir.path().join("frames.xyz");
+    assert_fails(
+        &[
+            "export",
+            "--input",
+            input.to_str().unwrap(),
+            "--out",
+            dir.path().join("f.json").to_str().unwrap(),
+        ],
+        &["extended XYZ"],
+    );
+    let o = grancool(&[
+        "export",
+        "--input",
+        input.to_str().unwrap(),
+        input.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&out).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 2 * (300 + 2));
+    assert_eq!(lines[0], "300");
+    let snap = grancool_io::Table::read(&input).unwrap();
+    let l: f64 = snap.meta_parse("l").unwrap();
+    assert!(
+        lines[1].starts_with(&format!("Lattice=\"{l} 0 0 0 {l} 0 0 0 {l}\"")),
+        "{}",
+        lines[1]
+    );
+    assert!(
+        lines[1].contains("Properties=species:S:1:pos:R:3:vel:R:3:id:I:1")
+            && lines[1].contains("pbc=\"T T T\"")
+    );
+    // The first particle, every number as written in the snapshot.
+    let f: Vec<&str> = lines[2].split(' ').collect();
+    assert_eq!(f[0], "X");
+    assert_eq!(f[1].parse::<f64>().unwrap(), snap.f64("x").unwrap()[0]);
+    assert_eq!(f[6].parse::<f64>().unwrap(), snap.f64("vz").unwrap()[0]);
+    assert_eq!(f[7].parse::<u32>().unwrap(), snap.u32("id").unwrap()[0]);
+}

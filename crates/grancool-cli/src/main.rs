@@ -10,6 +10,7 @@
 mod cmd_coarse;
 mod cmd_compare;
 mod cmd_correlate;
+mod cmd_export;
 mod cmd_init;
 mod cmd_md;
 mod cmd_report;
@@ -69,6 +70,8 @@ enum Command {
         #[arg(long)]
         dry_run: bool,
     },
+    /// Snapshots as extended XYZ (OVITO, VMD, ase): a pipeline member's, or given files.
+    Export(cmd_export::ExportArgs),
     /// The stage graph of a pipeline, with each entry's state (text, or DOT for Graphviz).
     Dag {
         /// The pipeline YAML file.
@@ -262,6 +265,7 @@ fn main() -> ExitCode {
             })
         }
         Command::Report { pipeline, n } => cmd_report::run(&pipeline, n, ui),
+        Command::Export(a) => cmd_export::run(a, ui),
         Command::Dag { pipeline, dot } => pipeline::dag(&pipeline, dot).map(|s| out(&s)),
         Command::Compare { a, b, out } => cmd_compare::run(&a, &b, out, ui),
         Command::Query {
