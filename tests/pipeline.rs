@@ -394,10 +394,11 @@ fn incomplete_manifests_and_stray_files_are_detected_and_recomputed() {
         ("coarse", |e: &Path| {
             // One file line removed (its end marker then fails too).
             let m = std::fs::read_to_string(e.join("manifest.txt")).unwrap();
+            let first = m.lines().position(|l| l.starts_with("file ")).unwrap();
             let kept: String = m
                 .lines()
                 .enumerate()
-                .filter(|(k, l)| !(l.starts_with("file ") && *k == 5))
+                .filter(|(k, _)| *k != first)
                 .map(|(_, l)| format!("{l}\n"))
                 .collect();
             std::fs::write(e.join("manifest.txt"), kept).unwrap();
@@ -823,4 +824,55 @@ fn dry_run_computes_nothing_and_dag_draws_the_stages() {
         dot.starts_with("digraph \"dry\"") && dot.contains("palegreen"),
         "{dot}"
     );
+}
+
+#[test]
+fn status_names_changed_keys_and_set_only_json_check_work() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "keys", 1.0, "");
+    let ps = p.to_str().unwrap();
+    // --only computes one member and leaves the analysis for a full run.
+    let o = run(&["run", ps, "--only", "mu=0.2,seed=2"]);
+    assert_eq!(computed(&o), 4, "{o}");
+    assert!(!dir.path().join("data/results/keys").exists());
+    let st = run(&["status", ps]);
+    assert!(
+        st.contains("mu=0.2 seed=2          md         fresh"),
+        "{st}"
+    );
+    assert!(
+        st.contains("mu=0.2 seed=1          md         missing"),
+        "{st}"
+    );
+    run(&["run", ps]);
+    // --check: 0 when nothing is to compute.
+    assert_eq!(grancool(&["status", ps, "--check"]).status.code(), Some(0));
+    // Change a key: status names it, --check says 1, --json says it too.
+    let yaml = std::fs::read_to_string(&p)
+        .unwrap()
+        .replace("t_end: 1", "t_end: 1.5");
+    std::fs::write(&p, &yaml).unwrap();
+    let st = run(&["status", ps]);
+    assert!(
+        st.contains("missing (stale: protocol.t_end: 1 -> 1.5)"),
+        "{st}"
+    );
+    assert_eq!(grancool(&["status", ps, "--check"]).status.code(), Some(1));
+    let js = run(&["status", ps, "--json"]);
+    assert!(
+        js.lines().all(|l| l.starts_with('{') && l.ends_with('}'))
+            && js.contains("\"stage\": \"md\"")
+            && js.contains("\"pending\": true"),
+        "{js}"
+    );
+    // --dry-run shows what --set would compute; --set runs it and says so
+    // in the results' provenance.
+    let dry = run(&["run", ps, "--set", "protocol.t_end=2", "--dry-run"]);
+    assert_eq!(dry.matches("would compute md").count(), 2, "{dry}");
+    run(&["run", ps, "--set", "protocol.t_end=2"]);
+    let published =
+        std::fs::read_to_string(dir.path().join("data/results/keys/published.txt")).unwrap();
+    assert!(published.contains("set protocol.t_end=2"), "{published}");
+    let o = grancool(&["run", ps, "--set", "t_end=2"]);
+    assert_eq!(o.status.code(), Some(2));
 }

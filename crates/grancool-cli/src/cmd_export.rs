@@ -33,38 +33,10 @@ pub struct ExportArgs {
 /// The snapshot files of a pipeline's member given as `mu=..,seed=..`.
 fn member_snapshots(yaml: &std::path::Path, spec: &str) -> Result<Vec<PathBuf>> {
     let p = pipeline::load(yaml)?;
-    let (mut mu, mut seed, mut n) = (None, None, None);
-    for part in spec.split(',') {
-        let (k, v) = part
-            .split_once('=')
-            .with_context(|| format!("--member {spec:?}: write key=value pairs (mu=0.1,seed=1)"))?;
-        let bad = || anyhow::anyhow!("--member {spec:?}: {k} = {v:?} is not a number");
-        match k.trim() {
-            "mu" => mu = Some(v.trim().parse::<f64>().map_err(|_| bad())?),
-            "seed" => seed = Some(v.trim().parse::<u64>().map_err(|_| bad())?),
-            "n" => n = Some(v.trim().parse::<usize>().map_err(|_| bad())?),
-            other => bail!("--member {spec:?}: unknown key {other:?} (mu, seed, n)"),
-        }
-    }
     let members = pipeline::members(&p)?;
-    let m = members
-        .iter()
-        .find(|m| {
-            mu.is_none_or(|x| m.mu == x)
-                && seed.is_none_or(|x| m.seed == x)
-                && n.is_none_or(|x| m.n == x)
-        })
-        .with_context(|| {
-            format!(
-                "{}: no member matches {spec:?}; the members are {}",
-                yaml.display(),
-                members
-                    .iter()
-                    .map(|m| m.label())
-                    .collect::<Vec<_>>()
-                    .join("; ")
-            )
-        })?;
+    let picked = pipeline::select(&members, spec)
+        .with_context(|| format!("{}: --member", yaml.display()))?;
+    let m = picked[0];
     let cache = pipeline::Cache::new(&p.data);
     if cache.check("md", &m.keys["md"]) != pipeline::Entry::Fresh {
         bail!(

@@ -69,6 +69,13 @@ enum Command {
         /// Say what would be computed, with estimated times; compute nothing.
         #[arg(long)]
         dry_run: bool,
+        /// Change a key for this run: `--set protocol.t_end=400` (repeatable;
+        /// recorded in the results' published.txt).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Compute only the members matching `mu=0.1,seed=2` (keys mu, seed, n).
+        #[arg(long)]
+        only: Option<String>,
     },
     /// Snapshots as extended XYZ (OVITO, VMD, ase): a pipeline member's, or given files.
     Export(cmd_export::ExportArgs),
@@ -84,6 +91,12 @@ enum Command {
     Status {
         /// The pipeline YAML file.
         pipeline: std::path::PathBuf,
+        /// One JSON object a line (who, stage, state, key, pending).
+        #[arg(long)]
+        json: bool,
+        /// Exit with status 1 when a run would compute anything (for scripts).
+        #[arg(long)]
+        check: bool,
     },
     /// Draw the figures and write report.md and index.html from a pipeline's results.
     Report {
@@ -234,12 +247,16 @@ fn main() -> ExitCode {
             stage,
             force,
             dry_run: true,
+            sets,
+            only,
         } => pipeline::run(
             &pipeline,
             &pipeline::RunOpts {
                 stage,
                 force,
                 dry_run: true,
+                sets,
+                only,
             },
             ui,
         )
@@ -249,12 +266,16 @@ fn main() -> ExitCode {
             stage,
             force,
             dry_run: false,
+            sets,
+            only,
         } => {
             let start = std::time::Instant::now();
             let opts = pipeline::RunOpts {
                 stage,
                 force,
                 dry_run: false,
+                sets,
+                only,
             };
             pipeline::run(&pipeline, &opts, ui).map(|(computed, cached)| {
                 ui.say(format!(
@@ -274,9 +295,16 @@ fn main() -> ExitCode {
             n,
             out,
         } => query(&pipeline, &sql, n, out.as_deref(), ui),
-        Command::Status { pipeline } => pipeline::status(&pipeline).map(|lines| {
-            for l in lines {
-                out(&format!("{l}\n"));
+        Command::Status {
+            pipeline,
+            json,
+            check,
+        } => pipeline::status(&pipeline).map(|rows| {
+            for r in &rows {
+                out(&format!("{}\n", if json { r.json() } else { r.text() }));
+            }
+            if check && rows.iter().any(|r| r.pending()) {
+                std::process::exit(1);
             }
         }),
     };

@@ -10,7 +10,12 @@ use serde::de::DeserializeOwned;
 pub fn read<T: DeserializeOwned>(path: &Path) -> Result<T> {
     let text = std::fs::read_to_string(path)
         .with_context(|| format!("{}: cannot read", path.display()))?;
-    serde_saphyr::from_str(&text).map_err(|e| {
+    parse(path, &text)
+}
+
+/// Parses `text` (read from `path`, perhaps changed by `--set`) into `T`.
+pub fn parse<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T> {
+    serde_saphyr::from_str(text).map_err(|e| {
         // The parser's message says "error:" itself and calls the file
         // "<input>"; name the file once.
         let msg = e.to_string();

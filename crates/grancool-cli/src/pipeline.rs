@@ -198,14 +198,52 @@ pub const STAGES: [&str; 5] = ["init", "md", "coarse", "correlate", "scale"];
 
 /// Reads and validates a pipeline file; errors name the file, line and key.
 pub fn load(path: &Path) -> Result<Pipeline> {
-    let mut p: Pipeline = crate::paramfile::read(path)?;
+    load_with(path, &[])
+}
+
+/// `section.key=value` set into a pipeline file's text: the key's value
+/// replaced where it is written, added under its section (or a new one)
+/// where it is not. Values are YAML (`protocol.t_end=400`,
+/// `ensemble.seeds=[1, 2, 3]`).
+pub fn apply_set(text: &str, set: &str) -> Result<String> {
+    let (key, value) = set
+        .split_once('=')
+        .with_context(|| format!("--set {set:?}: write section.key=value"))?;
+    let (key, value) = (key.trim(), value.trim());
+    let Some((section, name)) = key.split_once('.') else {
+        bail!("--set {set:?}: the key is section.name (protocol.t_end, ensemble.mu, ...)");
+    };
+    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
+    if let Some(l) = line_of(text, key) {
+        let old = &lines[l - 1];
+        let indent = &old[..old.len() - old.trim_start().len()];
+        lines[l - 1] = format!("{indent}{name}: {value}");
+    } else if let Some(k) = lines
+        .iter()
+        .position(|l| l.trim_end() == format!("{section}:"))
+    {
+        lines.insert(k + 1, format!("  {name}: {value}"));
+    } else {
+        lines.push(format!("{section}:"));
+        lines.push(format!("  {name}: {value}"));
+    }
+    Ok(lines.join("\n") + "\n")
+}
+
+/// [`load`] with `--set` changes applied to the file's text first.
+pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
+    let mut text =
+        fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    for s in sets {
+        text = apply_set(&text, s)?;
+    }
+    let mut p: Pipeline = crate::paramfile::parse(path, &text)?;
     // Paths in a pipeline file are relative to the file, not to the
     // working directory: the same file means the same data from anywhere.
     if p.data.is_relative() {
         let base = path.parent().filter(|d| !d.as_os_str().is_empty());
         p.data = base.map_or(p.data.clone(), |d| lexical(&d.join(&p.data)));
     }
-    let text = fs::read_to_string(path).unwrap_or_default();
     let bad = |key: &str, e: String| match line_of(&text, key) {
         Some(l) => anyhow!("{}: line {l}: `{key}`: {e}", path.display()),
         None => anyhow!("{}: `{key}`: {e}", path.display()),
@@ -361,6 +399,80 @@ fn lexical(path: &Path) -> PathBuf {
         }
     }
     out
+}
+
+/// The pipeline keys a member's stage depends on, through its inputs too
+/// (init: the member and the model; md: + the protocol; coarse: + the
+/// grid), as written into its manifest, so that `status` can name the keys
+/// a stale entry differs in.
+pub fn stage_params(p: &Pipeline, m: &Member, stage: &str) -> Vec<(String, String)> {
+    let mut v: Vec<(String, String)> = vec![
+        ("init.n".into(), m.n.to_string()),
+        ("init.density".into(), p.init.density.to_string()),
+        ("init.v0".into(), p.init.v0.to_string()),
+        ("init.max_sweeps".into(), p.init.max_sweeps.to_string()),
+        ("model.r1".into(), p.model.r1.to_string()),
+        ("model.r2".into(), p.model.r2.to_string()),
+        ("model.v0_shell".into(), p.model.v0_shell.to_string()),
+        ("model.mass".into(), p.model.mass.to_string()),
+        ("ensemble.seeds".into(), m.seed.to_string()),
+        ("protocol.dt".into(), p.protocol.dt.to_string()),
+    ];
+    if stage == "init" {
+        return v;
+    }
+    let c = &p.protocol;
+    v.extend([
+        ("ensemble.mu".into(), m.mu.to_string()),
+        ("protocol.t_relax".into(), c.t_relax.to_string()),
+        ("protocol.t_end".into(), c.t_end.to_string()),
+        (
+            "protocol.dt_max".into(),
+            c.dt_max.map_or("none".into(), |x| x.to_string()),
+        ),
+        (
+            "protocol.dt_steps_per_contact".into(),
+            c.dt_steps_per_contact.to_string(),
+        ),
+        ("protocol.thermo_every".into(), c.thermo_every.to_string()),
+        (
+            "protocol.snapshots_per_decade".into(),
+            c.snapshots_per_decade.to_string(),
+        ),
+        (
+            "protocol.snapshot_t_min".into(),
+            c.snapshot_t_min.to_string(),
+        ),
+        ("protocol.skin".into(), c.skin.to_string()),
+        ("protocol.scheme".into(), c.scheme.clone()),
+    ]);
+    if stage == "md" {
+        return v;
+    }
+    v.extend([
+        (
+            "grid.m".into(),
+            p.grid.m.map_or("none".into(), |x| x.to_string()),
+        ),
+        ("grid.cell_side".into(), p.grid.cell_side.to_string()),
+    ]);
+    v
+}
+
+/// The keys whose values differ between `now` and the `param` lines of a
+/// manifest: "key: old -> new".
+fn changed(now: &[(String, String)], manifest: &str) -> Vec<String> {
+    let old: BTreeMap<&str, &str> = manifest
+        .lines()
+        .filter_map(|l| l.strip_prefix("param "))
+        .filter_map(|l| l.split_once('='))
+        .collect();
+    now.iter()
+        .filter_map(|(k, v)| match old.get(k.as_str()) {
+            Some(o) if *o != v => Some(format!("{k}: {o} -> {v}")),
+            _ => None,
+        })
+        .collect()
 }
 
 /// The line (from 1) where `key` ("section.name") is written in a YAML
@@ -640,6 +752,7 @@ impl Cache {
         stage: &str,
         key: &str,
         forced: bool,
+        params: &[(String, String)],
         work: impl FnOnce(&Path) -> Result<()>,
     ) -> Result<bool> {
         let dir = self.dir(stage, key);
@@ -664,6 +777,9 @@ impl Cache {
             "key {key}\nstage {stage}\nversion {VERSION}\nseconds {:.3}\n",
             started.elapsed().as_secs_f64()
         );
+        for (k, v) in params {
+            manifest.push_str(&format!("param {k}={v}\n"));
+        }
         let mut names: Vec<String> = fs::read_dir(&partial)?
             .filter_map(|e| e.ok())
             .filter(|e| e.path().is_file())
@@ -734,6 +850,48 @@ pub struct RunOpts {
     pub force: Option<String>,
     /// Say what would be computed, with estimated times, and compute nothing.
     pub dry_run: bool,
+    /// `section.key=value` changes to the file for this run (recorded in
+    /// the results' `published.txt`).
+    pub sets: Vec<String>,
+    /// Compute only the member(s) matching `mu=..,seed=..[,n=..]`; the
+    /// ensemble's analysis waits for a run of all members.
+    pub only: Option<String>,
+}
+
+/// The members matching `mu=0.1,seed=2` (any of mu, seed, n).
+pub fn select<'a>(members: &'a [Member], spec: &str) -> Result<Vec<&'a Member>> {
+    let (mut mu, mut seed, mut n) = (None, None, None);
+    for part in spec.split(',') {
+        let (k, v) = part
+            .split_once('=')
+            .with_context(|| format!("{spec:?}: write key=value pairs (mu=0.1,seed=1)"))?;
+        let bad = || anyhow!("{spec:?}: {k} = {v:?} is not a number");
+        match k.trim() {
+            "mu" => mu = Some(v.trim().parse::<f64>().map_err(|_| bad())?),
+            "seed" => seed = Some(v.trim().parse::<u64>().map_err(|_| bad())?),
+            "n" => n = Some(v.trim().parse::<usize>().map_err(|_| bad())?),
+            other => bail!("{spec:?}: unknown key {other:?} (mu, seed, n)"),
+        }
+    }
+    let picked: Vec<&Member> = members
+        .iter()
+        .filter(|m| {
+            mu.is_none_or(|x| m.mu == x)
+                && seed.is_none_or(|x| m.seed == x)
+                && n.is_none_or(|x| m.n == x)
+        })
+        .collect();
+    if picked.is_empty() {
+        bail!(
+            "{spec:?} matches no member; the members are {}",
+            members
+                .iter()
+                .map(|m| m.label())
+                .collect::<Vec<_>>()
+                .join("; ")
+        );
+    }
+    Ok(picked)
 }
 
 fn stage_index(name: &str) -> Result<usize> {
@@ -745,18 +903,22 @@ fn stage_index(name: &str) -> Result<usize> {
 
 /// Runs the pipeline; returns (stages computed, stages taken from the cache).
 pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
-    let p = load(path)?;
+    let p = load_with(path, &opts.sets)?;
     let only = opts.stage.as_deref().map(stage_index).transpose()?;
     let force_from = opts.force.as_deref().map(stage_index).transpose()?;
 
     let cache = Cache::new(&p.data);
-    let members = members(&p)?;
+    let all_members = members(&p)?;
+    let members: Vec<&Member> = match &opts.only {
+        Some(spec) => select(&all_members, spec)?,
+        None => all_members.iter().collect(),
+    };
     let (mut computed, mut cached) = (0, 0);
     let md = md_params(&p)?;
     // The stages this run will compute, for the pipeline's progress bar.
     let mut pending: Vec<&str> = Vec::new();
     let mut todo: Vec<(&Member, &str)> = Vec::new();
-    for m in &members {
+    for &m in &members {
         for (si, stage) in STAGES[..4].iter().enumerate() {
             let forced = only == Some(si) || force_from.is_some_and(|f| si >= f);
             if only.is_none_or(|o| o == si)
@@ -801,7 +963,8 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
             let prev = |s: &str| cache.dir(s, &m.keys[s]);
             ui.say(format!("{stage} of {} ...", m.label()));
             bar.start(stage, &m.label());
-            let did = cache.compute(stage, key, forced, |dir| match *stage {
+            let params = stage_params(&p, m, stage);
+            let did = cache.compute(stage, key, forced, &params, |dir| match *stage {
                 "init" => cmd_init::make(
                     &init_params(&p, m.n, m.seed),
                     model(&p),
@@ -862,6 +1025,13 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
         }
     }
     bar.finish();
+    if opts.only.is_some() {
+        ui.say(
+            "--only: the members asked for are computed; the ensemble's analysis runs when the \
+             pipeline runs without --only",
+        );
+        return Ok((computed, cached));
+    }
     if only.is_none_or(|o| o == 4) {
         // The results are built under a temporary name and swapped in
         // whole, holding the pipeline's publishing lock: a kill leaves the
@@ -872,7 +1042,7 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
         let mut published = String::new();
         // One analysis per box size.
         for n in sizes(&p) {
-            let members: Vec<&Member> = members.iter().filter(|m| m.n == n).collect();
+            let members: Vec<&Member> = members.iter().copied().filter(|m| m.n == n).collect();
             let key = scale_key(&p, &members);
             let forced = only == Some(4) || force_from.is_some();
             if cache.check("scale", &key) == Entry::Fresh && !forced {
@@ -902,7 +1072,7 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
                         );
                     }
                 }
-                let did = cache.compute("scale", &key, forced, |dir| {
+                let did = cache.compute("scale", &key, forced, &[], |dir| {
                     let rows = cmd_scale::analyse(&args)?;
                     cmd_scale::rows_table(&rows).write(&dir.join("scaling.parquet"))?;
                     Ok(())
@@ -925,6 +1095,9 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
         }
         if sizes(&p).len() > 1 {
             crate::cmd_report::sizes_report(&p, &building, ui)?;
+        }
+        for s in &opts.sets {
+            published.push_str(&format!("set {s}\n"));
         }
         grancool_io::atomic_write(&building.join(PUBLISHED), |mut w| {
             std::io::Write::write_all(&mut w, published.as_bytes()).map_err(|e| e.to_string())
@@ -1300,7 +1473,62 @@ pub fn read_rows(t: &grancool_io::Table) -> Result<Vec<cmd_scale::Row>> {
 }
 
 /// Every stage of every member: fresh, corrupt or missing.
-pub fn status(path: &Path) -> Result<Vec<String>> {
+/// The manifest of the newest committed entry of `stage` made for the same
+/// seed and size as `m` (or, with none, of any), to compare parameters with.
+fn nearest_entry(cache: &Cache, stage: &str, m: &Member) -> Option<String> {
+    let mut found: Vec<(std::time::SystemTime, bool, String)> = Vec::new();
+    for e in fs::read_dir(cache.root.join(stage))
+        .ok()?
+        .filter_map(|e| e.ok())
+    {
+        let path = e.path().join("manifest.txt");
+        let (Ok(text), Ok(meta)) = (fs::read_to_string(&path), fs::metadata(&path)) else {
+            continue;
+        };
+        let same = text.contains(&format!("param ensemble.seeds={}\n", m.seed))
+            && text.contains(&format!("param init.n={}\n", m.n));
+        found.push((meta.modified().ok()?, same, text));
+    }
+    found.sort_by_key(|f| (f.1, f.0));
+    found.pop().map(|f| f.2)
+}
+
+/// One line of `status`: who, which stage, its state, and its key (or
+/// folder).
+pub struct StatusRow {
+    pub who: String,
+    pub stage: String,
+    pub state: String,
+    pub key: String,
+}
+
+impl StatusRow {
+    /// Whether a run would compute this.
+    pub fn pending(&self) -> bool {
+        self.state != "fresh"
+    }
+
+    pub fn text(&self) -> String {
+        format!(
+            "{:<22} {:<10} {} [{}]",
+            self.who, self.stage, self.state, self.key
+        )
+    }
+
+    pub fn json(&self) -> String {
+        let q = |s: &str| format!("\"{}\"", s.replace('\\', "\\\\").replace('"', "\\\""));
+        format!(
+            "{{\"who\": {}, \"stage\": {}, \"state\": {}, \"key\": {}, \"pending\": {}}}",
+            q(&self.who),
+            q(&self.stage),
+            q(&self.state),
+            q(&self.key),
+            self.pending()
+        )
+    }
+}
+
+pub fn status(path: &Path) -> Result<Vec<StatusRow>> {
     let p = load(path)?;
     let cache = Cache::new(&p.data);
     let members = members(&p)?;
@@ -1312,27 +1540,30 @@ pub fn status(path: &Path) -> Result<Vec<String>> {
                 Entry::Fresh => "fresh".to_string(),
                 Entry::Missing => {
                     let partial = cache.dir(stage, key).with_extension("partial");
-                    let other = fs::read_dir(cache.root.join(stage))
-                        .map(|d| d.count())
-                        .unwrap_or(0);
+                    let now = stage_params(&p, m, stage);
                     if partial.exists() {
                         "missing (partial work present: will resume)".into()
-                    } else if other > 0 {
-                        "missing (stale: the cache holds this stage for other parameters or inputs)"
-                            .into()
+                    } else if let Some(old) = nearest_entry(&cache, stage, m) {
+                        let diff = changed(&now, &old);
+                        if diff.is_empty() {
+                            "missing (stale: the cache holds this stage for other inputs or \
+                             another version)"
+                                .into()
+                        } else {
+                            format!("missing (stale: {})", diff.join(", "))
+                        }
                     } else {
                         "missing".into()
                     }
                 }
                 Entry::Corrupt(why) => format!("stale ({why})"),
             };
-            lines.push(format!(
-                "{:<22} {:<10} {} [{}]",
-                m.label(),
-                stage,
-                s,
-                &key[..12]
-            ));
+            lines.push(StatusRow {
+                who: m.label(),
+                stage: stage.to_string(),
+                state: s,
+                key: key[..12].to_string(),
+            });
         }
     }
     let sized = sizes(&p).len() > 1;
@@ -1345,17 +1576,16 @@ pub fn status(path: &Path) -> Result<Vec<String>> {
             Entry::Missing => "missing".into(),
             Entry::Corrupt(w) => format!("stale ({w})"),
         };
-        lines.push(format!(
-            "{:<22} {:<10} {} [{}]",
-            if sized {
+        lines.push(StatusRow {
+            who: if sized {
                 format!("ensemble n={n}")
             } else {
                 "ensemble".to_string()
             },
-            "scale",
-            s,
-            &key[..12]
-        ));
+            stage: "scale".into(),
+            state: s,
+            key: key[..12].to_string(),
+        });
         expected.push_str(&format!("scale n={n} {key}\n"));
     }
     // The published results and report: made from the current entries?
@@ -1365,11 +1595,11 @@ pub fn status(path: &Path) -> Result<Vec<String>> {
         Ok(_) => "stale (published from other entries: run the pipeline)".to_string(),
         Err(_) => "missing".to_string(),
     };
-    lines.push(format!(
-        "{:<22} {:<10} {s} [{}]",
-        "results",
-        "publish",
-        root.display()
-    ));
+    lines.push(StatusRow {
+        who: "results".into(),
+        stage: "publish".into(),
+        state: s,
+        key: root.display().to_string(),
+    });
     Ok(lines)
 }
