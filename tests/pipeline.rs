@@ -46,7 +46,13 @@ fn assert_same(a: &[grancool_io::Table], b: &[grancool_io::Table]) {
                 ta.meta.get("grancool.schema")
             );
         }
-        assert_eq!(ta.meta, tb.meta);
+        // The provenance names the pipeline file, which differs by design.
+        let meta = |t: &grancool_io::Table| {
+            let mut m = t.meta.clone();
+            m.retain(|k, _| !k.starts_with("provenance.pipeline"));
+            m
+        };
+        assert_eq!(meta(ta), meta(tb));
     }
 }
 
@@ -464,6 +470,25 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
     assert!(!html.contains("http://") && !html.contains("https://"));
     // Every stage's time is recorded (no "?").
     assert!(!md.contains("| ? |"), "{md}");
+    // Every published table keeps its schema keys and says what made it.
+    for name in ["thermo", "lengths", "lengths_mean", "scaling"] {
+        let t =
+            grancool_io::Table::read(&dir.path().join(format!("data/results/t6/{name}.parquet")))
+                .unwrap();
+        for k in [
+            "provenance.grancool_version",
+            "provenance.pipeline_sha256",
+            "provenance.n",
+            "provenance.l",
+            "provenance.dt",
+            "provenance.mu",
+            "provenance.seeds",
+        ] {
+            assert!(t.meta.contains_key(k), "{name} lacks {k}");
+        }
+    }
+    let th = grancool_io::Table::read(&dir.path().join("data/results/t6/thermo.parquet")).unwrap();
+    assert_eq!(th.meta_str("md.t_end").unwrap(), "3");
     let scaling =
         grancool_io::Table::read(&dir.path().join("data/results/t6/scaling.parquet")).unwrap();
     let (q, v) = (

@@ -1083,11 +1083,13 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
                     cached += 1;
                 }
             }
+            let prov = provenance(&p, path, &opts.sets, n);
             publish(
                 &cache,
                 &members,
                 &key,
                 &results_dir_at(&building, &p, n),
+                &prov,
                 ui,
             )?;
             crate::cmd_report::report(&p, path, n, &building, ui)?;
@@ -1301,35 +1303,96 @@ pub fn sorted_files(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
 }
 
 /// Concatenates the members' tables into `out` (`results_dir`).
-fn publish(cache: &Cache, members: &[&Member], scale_key: &str, out: &Path, ui: Ui) -> Result<()> {
-    let out = out.to_path_buf();
-    let concat = |parts: Vec<Table>| -> Table {
-        let mut t = Table::new();
-        for part in parts {
-            if t.columns.is_empty() {
-                t.columns = part.columns;
-                t.meta.insert(
-                    "grancool.schema".into(),
-                    part.meta
-                        .get("grancool.schema")
-                        .cloned()
-                        .unwrap_or_default(),
-                );
-                continue;
-            }
-            for ((_, a), (_, b)) in t.columns.iter_mut().zip(part.columns) {
-                match (a, b) {
-                    (Column::F64(a), Column::F64(b)) => a.extend(b),
-                    (Column::U32(a), Column::U32(b)) => a.extend(b),
-                    (Column::U64(a), Column::U64(b)) => a.extend(b),
-                    (Column::I64(a), Column::I64(b)) => a.extend(b),
-                    (Column::Str(a), Column::Str(b)) => a.extend(b),
-                    _ => {}
-                }
+/// Stacks the members' tables of `name` into one: every part must have the
+/// first's columns, in order and of the same types (a mismatch is an error,
+/// never a dropped column); the metadata every part shares is kept, and the
+/// run's provenance added.
+fn concat_tables(name: &str, parts: Vec<Table>, prov: &BTreeMap<String, String>) -> Result<Table> {
+    let mut it = parts.into_iter();
+    let Some(mut t) = it.next() else {
+        bail!("{name}: no member to publish");
+    };
+    t.source = None;
+    for (k, part) in it.enumerate() {
+        let names = |t: &Table| {
+            t.columns
+                .iter()
+                .map(|(n, c)| format!("{n}:{}", c.type_name()))
+                .collect::<Vec<_>>()
+        };
+        if names(&t) != names(&part) {
+            bail!(
+                "{name}: member {} has the columns {:?}, the first {:?}; the members must share \
+                 one schema",
+                k + 2,
+                names(&part),
+                names(&t)
+            );
+        }
+        t.meta.retain(|key, v| part.meta.get(key) == Some(v));
+        for ((_, a), (_, b)) in t.columns.iter_mut().zip(part.columns) {
+            match (a, b) {
+                (Column::F64(a), Column::F64(b)) => a.extend(b),
+                (Column::U32(a), Column::U32(b)) => a.extend(b),
+                (Column::U64(a), Column::U64(b)) => a.extend(b),
+                (Column::I64(a), Column::I64(b)) => a.extend(b),
+                (Column::Str(a), Column::Str(b)) => a.extend(b),
+                _ => unreachable!("types checked above"),
             }
         }
-        t
-    };
+    }
+    for (k, v) in prov {
+        t.meta.insert(k.clone(), v.clone());
+    }
+    Ok(t)
+}
+
+/// What every published table records of the run that made it.
+fn provenance(p: &Pipeline, path: &Path, sets: &[String], n: usize) -> BTreeMap<String, String> {
+    let text = fs::read_to_string(path).unwrap_or_default();
+    let text = sets.iter().fold(text, |t, s| apply_set(&t, s).unwrap_or(t));
+    let list = |v: Vec<String>| format!("[{}]", v.join(", "));
+    BTreeMap::from([
+        ("provenance.grancool_version".into(), VERSION.to_string()),
+        ("provenance.pipeline".into(), path.display().to_string()),
+        (
+            "provenance.pipeline_sha256".into(),
+            sha_hex(text.as_bytes()),
+        ),
+        ("provenance.sets".into(), list(sets.to_vec())),
+        ("provenance.n".into(), n.to_string()),
+        (
+            "provenance.l".into(),
+            (n as f64 / p.init.density).cbrt().to_string(),
+        ),
+        ("provenance.dt".into(), p.protocol.dt.to_string()),
+        (
+            "provenance.dt_max".into(),
+            p.protocol.dt_max.map_or("none".into(), |x| x.to_string()),
+        ),
+        (
+            "provenance.mu".into(),
+            list(p.ensemble.mu.iter().map(|x| x.to_string()).collect()),
+        ),
+        (
+            "provenance.seeds".into(),
+            list(p.ensemble.seeds.iter().map(|x| x.to_string()).collect()),
+        ),
+    ])
+}
+
+/// Concatenates the members' tables into `out` (`results_dir`), each with
+/// the provenance `prov`.
+fn publish(
+    cache: &Cache,
+    members: &[&Member],
+    scale_key: &str,
+    out: &Path,
+    prov: &BTreeMap<String, String>,
+    ui: Ui,
+) -> Result<()> {
+    let out = out.to_path_buf();
+    let concat = |name: &str, parts: Vec<Table>| concat_tables(name, parts, prov);
     for name in ["lengths", "correlation", "structure"] {
         let parts = members
             .iter()
@@ -1341,7 +1404,7 @@ fn publish(cache: &Cache, members: &[&Member], scale_key: &str, out: &Path, ui: 
                 )
             })
             .collect::<Result<Vec<_>, _>>()?;
-        concat(parts).write(&out.join(format!("{name}.parquet")))?;
+        concat(name, parts)?.write(&out.join(format!("{name}.parquet")))?;
     }
     let mut parts = Vec::new();
     for m in members {
@@ -1353,7 +1416,7 @@ fn publish(cache: &Cache, members: &[&Member], scale_key: &str, out: &Path, ui: 
             .insert(0, ("mu".into(), Column::F64(vec![m.mu; n])));
         parts.push(t);
     }
-    concat(parts).write(&out.join("thermo.parquet"))?;
+    concat("thermo", parts)?.write(&out.join("thermo.parquet"))?;
     // Means and errors across runs, by polars.
     let frame = |n: &str| -> Result<_> {
         let t = Table::read(&out.join(format!("{n}.parquet")))?;
@@ -1366,6 +1429,9 @@ fn publish(cache: &Cache, members: &[&Member], scale_key: &str, out: &Path, ui: 
         let mut t = grancool_ensemble::from_frame(&df.map_err(|e| anyhow!("{n}: {e}"))?)
             .map_err(|e| anyhow!("{n}: {e}"))?;
         t.set_meta("grancool.schema", schema);
+        for (k, v) in prov {
+            t.set_meta(k, v);
+        }
         t.write(&out.join(format!("{n}.parquet")))?;
         Ok(())
     };
@@ -1384,7 +1450,11 @@ fn publish(cache: &Cache, members: &[&Member], scale_key: &str, out: &Path, ui: 
         "structure_mean",
         "struct_mean/1",
     )?;
-    let scaling = Table::read(&cache.dir("scale", scale_key).join("scaling.parquet"))?;
+    let mut scaling = Table::read(&cache.dir("scale", scale_key).join("scaling.parquet"))?;
+    scaling.source = None;
+    for (k, v) in prov {
+        scaling.set_meta(k, v);
+    }
     scaling.write(&out.join("scaling.parquet"))?;
     let rows = read_rows(&scaling)?;
     if !ui.quiet {
@@ -1602,4 +1672,69 @@ pub fn status(path: &Path) -> Result<Vec<StatusRow>> {
         key: root.display().to_string(),
     });
     Ok(lines)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn concatenation_refuses_mismatched_columns_and_keeps_shared_metadata() {
+        let part = |c: Column, tag: &str| {
+            let mut t = Table::new().with("t", Column::F64(vec![1.0])).with("x", c);
+            t.set_meta("grancool.schema", "x/1");
+            t.set_meta("tag", tag);
+            t
+        };
+        let prov = BTreeMap::from([("provenance.n".to_string(), "5".to_string())]);
+        let ok = concat_tables(
+            "x",
+            vec![
+                part(Column::F64(vec![2.0]), "a"),
+                part(Column::F64(vec![3.0]), "b"),
+            ],
+            &prov,
+        )
+        .unwrap();
+        assert_eq!(ok.f64("x").unwrap(), &[2.0, 3.0]);
+        assert_eq!(ok.meta_str("grancool.schema").unwrap(), "x/1");
+        assert!(
+            !ok.meta.contains_key("tag"),
+            "a key the parts disagree on is dropped"
+        );
+        assert_eq!(ok.meta_str("provenance.n").unwrap(), "5");
+        let err = concat_tables(
+            "x",
+            vec![
+                part(Column::F64(vec![2.0]), "a"),
+                part(Column::U64(vec![3]), "a"),
+            ],
+            &prov,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("x:") && err.contains("one schema"), "{err}");
+    }
+
+    #[test]
+    fn set_replaces_adds_and_refuses() {
+        let text = "name: a\nprotocol:\n  t_end: 3\n";
+        assert!(
+            apply_set(text, "protocol.t_end=400")
+                .unwrap()
+                .contains("  t_end: 400\n")
+        );
+        assert!(
+            apply_set(text, "protocol.dt=0.001")
+                .unwrap()
+                .contains("protocol:\n  dt: 0.001\n")
+        );
+        assert!(
+            apply_set(text, "grid.m=32")
+                .unwrap()
+                .ends_with("grid:\n  m: 32\n")
+        );
+        assert!(apply_set(text, "t_end=4").is_err());
+        assert!(apply_set(text, "protocol.t_end").is_err());
+    }
 }

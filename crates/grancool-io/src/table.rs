@@ -40,7 +40,7 @@ impl Column {
         self.len() == 0
     }
 
-    fn type_name(&self) -> &'static str {
+    pub fn type_name(&self) -> &'static str {
         match self {
             Column::F64(_) => "f64",
             Column::U32(_) => "u32",
