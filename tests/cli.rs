@@ -683,4 +683,36 @@ fn export_writes_extended_xyz_frames() {
     assert_eq!(f[1].parse::<f64>().unwrap(), snap.f64("x").unwrap()[0]);
     assert_eq!(f[6].parse::<f64>().unwrap(), snap.f64("vz").unwrap()[0]);
     assert_eq!(f[7].parse::<u32>().unwrap(), snap.u32("id").unwrap()[0]);
+    // Unwrapped positions: a particle pushed across the box's face keeps
+    // going in the unwrapped column (x + 0.3 beyond L), wrapped in pos.
+    let (mut p, meta) = grancool_io::read_snapshot(&input).unwrap();
+    let k = (0..p.len())
+        .max_by(|&a, &b| p.x[a].total_cmp(&p.x[b]))
+        .unwrap();
+    let (x0, id) = (p.x[k], p.id[k]);
+    p.x[k] = (x0 + 0.3) % l;
+    let moved = dir.path().join("moved.parquet");
+    grancool_io::write_snapshot(&moved, &p, &meta).unwrap();
+    let out2 = dir.path().join("two.xyz");
+    let o = grancool(&[
+        "export",
+        "--input",
+        input.to_str().unwrap(),
+        moved.to_str().unwrap(),
+        "--out",
+        out2.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&out2).unwrap();
+    let row = text
+        .lines()
+        .skip(302 + 2)
+        .map(|l| l.split(' ').collect::<Vec<_>>())
+        .find(|f| f[7] == id.to_string())
+        .unwrap();
+    let (x, ux): (f64, f64) = (row[1].parse().unwrap(), row[8].parse().unwrap());
+    assert!(
+        x < 1.0 && (ux - (x0 + 0.3)).abs() < 1e-9,
+        "x {x}, unwrapped {ux}, from {x0}"
+    );
 }

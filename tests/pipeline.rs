@@ -487,6 +487,24 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
             assert!(t.meta.contains_key(k), "{name} lacks {k}");
         }
     }
+    // The frames table: one row per member snapshot, with its file and t.
+    let fr = grancool_io::Table::read(&dir.path().join("data/results/t6/frames.parquet")).unwrap();
+    let files = fr.str("file").unwrap();
+    let lengths =
+        grancool_io::Table::read(&dir.path().join("data/results/t6/lengths.parquet")).unwrap();
+    assert_eq!(fr.n_rows(), lengths.n_rows());
+    for (k, f) in files.iter().enumerate() {
+        let snap = grancool_io::Table::read(Path::new(f)).unwrap();
+        assert_eq!(
+            snap.meta_parse::<f64>("t").unwrap(),
+            fr.f64("t").unwrap()[k],
+            "{f}"
+        );
+        assert_eq!(
+            snap.meta_parse::<u64>("seed").unwrap(),
+            fr.u64("seed").unwrap()[k]
+        );
+    }
     let th = grancool_io::Table::read(&dir.path().join("data/results/t6/thermo.parquet")).unwrap();
     assert_eq!(th.meta_str("md.t_end").unwrap(), "3");
     let scaling =
@@ -900,4 +918,37 @@ fn status_names_changed_keys_and_set_only_json_check_work() {
     assert!(published.contains("set protocol.t_end=2"), "{published}");
     let o = grancool(&["run", ps, "--set", "t_end=2"]);
     assert_eq!(o.status.code(), Some(2));
+}
+
+#[test]
+fn gc_lists_then_removes_only_entries_no_pipeline_uses() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "g1", 1.0, "");
+    let ps = p.to_str().unwrap();
+    run(&["run", ps]);
+    // Another t_end: new md, coarse, correlate and scale entries; the old
+    // ones are unused by the changed pipeline.
+    let yaml = std::fs::read_to_string(&p)
+        .unwrap()
+        .replace("t_end: 1", "t_end: 1.5");
+    std::fs::write(&p, &yaml).unwrap();
+    run(&["run", ps]);
+    let before = results(dir.path(), "g1");
+    let dry = run(&["gc", ps]);
+    // 2 members x (md, coarse, correlate) + 1 scale.
+    assert!(
+        dry.contains("7 entries") && dry.contains("would be removed"),
+        "{dry}"
+    );
+    assert!(run(&["status", ps]).lines().all(|l| l.contains("fresh")));
+    let done = run(&["gc", ps, "--yes"]);
+    assert!(
+        done.contains("7 entries") && done.contains("removed"),
+        "{done}"
+    );
+    // What the pipeline uses is still there and fresh; nothing recomputes.
+    assert!(run(&["status", ps]).lines().all(|l| l.contains("fresh")));
+    assert_eq!(computed(&run(&["run", ps])), 0);
+    assert_same(&results(dir.path(), "g1"), &before);
+    assert!(run(&["gc", ps]).contains("0 entries"));
 }

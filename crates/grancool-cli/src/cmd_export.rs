@@ -6,6 +6,12 @@
 //! pipeline and a member (`PIPELINE.yaml --member mu=0.1,seed=1`, and
 //! `n=N` for a pipeline with several sizes): that member's cached
 //! snapshots, in time order.
+//!
+//! Each frame also carries `unwrapped` positions: the first frame's wrapped
+//! ones plus, frame after frame, each particle's minimum-image displacement
+//! (matched by id), so a mean-square displacement can be taken from them.
+//! That is exact while no particle moves half a box between two frames; a
+//! larger step is reported (and is then ambiguous).
 
 use std::io::Write;
 use std::path::PathBuf;
@@ -58,23 +64,47 @@ pub fn run(a: ExportArgs, ui: Ui) -> Result<()> {
         bail!("{}: --out writes extended XYZ (.xyz) only", a.out.display());
     }
     let mut text = Vec::new();
+    // Per id: (last wrapped position, unwrapped position).
+    let mut track: std::collections::HashMap<u32, ([f64; 3], [f64; 3])> = Default::default();
+    let mut worst: f64 = 0.0;
     for f in &files {
         let (p, meta) = grancool_io::read_snapshot(f)?;
         let l = meta.simbox.l;
         writeln!(text, "{}", p.len())?;
         writeln!(
             text,
-            "Lattice=\"{l} 0 0 0 {l} 0 0 0 {l}\" Properties=species:S:1:pos:R:3:vel:R:3:id:I:1 \
-             Time={} step={} seed={} mu={} pbc=\"T T T\"",
+            "Lattice=\"{l} 0 0 0 {l} 0 0 0 {l}\" \
+             Properties=species:S:1:pos:R:3:vel:R:3:id:I:1:unwrapped:R:3 Time={} step={} seed={} \
+             mu={} pbc=\"T T T\"",
             meta.t, meta.step, meta.seed, meta.model.mu
         )?;
         for i in 0..p.len() {
+            let r = p.pos(i);
+            let u = match track.get(&p.id[i]) {
+                Some((prev, u)) => {
+                    let mut d = [0.0; 3];
+                    for q in 0..3 {
+                        d[q] = meta.simbox.min_image(r[q] - prev[q]);
+                        worst = worst.max(d[q].abs() / l);
+                    }
+                    [u[0] + d[0], u[1] + d[1], u[2] + d[2]]
+                }
+                None => r,
+            };
+            track.insert(p.id[i], (r, u));
             writeln!(
                 text,
-                "X {} {} {} {} {} {} {}",
-                p.x[i], p.y[i], p.z[i], p.vx[i], p.vy[i], p.vz[i], p.id[i]
+                "X {} {} {} {} {} {} {} {} {} {}",
+                r[0], r[1], r[2], p.vx[i], p.vy[i], p.vz[i], p.id[i], u[0], u[1], u[2]
             )?;
         }
+    }
+    if worst > 0.25 {
+        eprintln!(
+            "warning: some particle moved {:.2} of the box between two frames; its unwrapped \
+             position may be off by a box",
+            worst
+        );
     }
     grancool_io::atomic_write(&a.out, |mut w| {
         w.write_all(&text).map_err(|e| e.to_string())

@@ -79,6 +79,15 @@ enum Command {
     },
     /// Snapshots as extended XYZ (OVITO, VMD, ase): a pipeline member's, or given files.
     Export(cmd_export::ExportArgs),
+    /// Cache entries none of the given pipelines uses: listed, removed with --yes.
+    Gc {
+        /// The pipeline YAML files whose entries to keep (one data folder).
+        #[arg(required = true)]
+        pipelines: Vec<std::path::PathBuf>,
+        /// Remove them (without it, only say what would go).
+        #[arg(long)]
+        yes: bool,
+    },
     /// The stage graph of a pipeline, with each entry's state (text, or DOT for Graphviz).
     Dag {
         /// The pipeline YAML file.
@@ -287,6 +296,11 @@ fn main() -> ExitCode {
         }
         Command::Report { pipeline, n } => cmd_report::run(&pipeline, n, ui),
         Command::Export(a) => cmd_export::run(a, ui),
+        Command::Gc { pipelines, yes } => pipeline::gc(&pipelines, yes).map(|lines| {
+            for l in lines {
+                out(&format!("{l}\n"));
+            }
+        }),
         Command::Dag { pipeline, dot } => pipeline::dag(&pipeline, dot).map(|s| out(&s)),
         Command::Compare { a, b, out } => cmd_compare::run(&a, &b, out, ui),
         Command::Query {

@@ -1092,6 +1092,13 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
                 &prov,
                 ui,
             )?;
+            write_frames(
+                &p,
+                &cache,
+                &members,
+                &results_dir_at(&building, &p, n),
+                &prov,
+            )?;
             crate::cmd_report::report(&p, path, n, &building, ui)?;
             published.push_str(&format!("scale n={n} {key}\n"));
         }
@@ -1177,6 +1184,104 @@ pub fn dag(path: &Path, dot: bool) -> Result<String> {
         }
     }
     Ok(out)
+}
+
+/// Cache entries none of `pipelines` uses (all sharing one data folder):
+/// listed, with their sizes, and removed with `yes` (each under its entry
+/// lock, so no running stage loses its work). Returns the lines to print.
+pub fn gc(pipelines: &[PathBuf], yes: bool) -> Result<Vec<String>> {
+    let mut used: BTreeMap<String, std::collections::BTreeSet<String>> = BTreeMap::new();
+    let mut data: Option<PathBuf> = None;
+    for path in pipelines {
+        let p = load(path)?;
+        match &data {
+            None => data = Some(p.data.clone()),
+            Some(d) if *d != p.data => bail!(
+                "{}: its data folder {} is not {}; collect one data folder at a time",
+                path.display(),
+                p.data.display(),
+                d.display()
+            ),
+            _ => {}
+        }
+        let members = members(&p)?;
+        for m in &members {
+            for s in &STAGES[..4] {
+                used.entry(s.to_string())
+                    .or_default()
+                    .insert(m.keys[*s][..24].to_string());
+            }
+        }
+        for n in sizes(&p) {
+            let group: Vec<&Member> = members.iter().filter(|m| m.n == n).collect();
+            used.entry("scale".into())
+                .or_default()
+                .insert(scale_key(&p, &group)[..24].to_string());
+        }
+    }
+    let Some(data) = data else {
+        bail!("give at least one pipeline file");
+    };
+    let cache = Cache::new(&data);
+    let (mut lines, mut total, mut count) = (Vec::new(), 0u64, 0usize);
+    for stage in STAGES {
+        let Ok(entries) = fs::read_dir(cache.root.join(stage)) else {
+            continue;
+        };
+        let mut dirs: Vec<PathBuf> = entries
+            .filter_map(|e| e.ok())
+            .map(|e| e.path())
+            .filter(|p| p.is_dir())
+            .collect();
+        dirs.sort();
+        for dir in dirs {
+            let name = dir
+                .file_name()
+                .map_or(String::new(), |n| n.to_string_lossy().into_owned());
+            let key = name.trim_end_matches(".partial");
+            if used.get(stage).is_some_and(|u| u.contains(key)) {
+                continue;
+            }
+            let bytes: u64 = fs::read_dir(&dir)
+                .map(|d| {
+                    d.filter_map(|e| e.ok())
+                        .filter_map(|e| e.metadata().ok())
+                        .map(|m| m.len())
+                        .sum()
+                })
+                .unwrap_or(0);
+            total += bytes;
+            count += 1;
+            if yes {
+                let lock = dir.with_file_name(format!("{key}.lock"));
+                let _held = Lock::wait(&lock)?;
+                fs::remove_dir_all(&dir)
+                    .with_context(|| format!("{}: cannot remove", dir.display()))?;
+                let _ = fs::remove_file(&lock);
+                lines.push(format!(
+                    "removed {} ({:.1} MB)",
+                    dir.display(),
+                    bytes as f64 / 1e6
+                ));
+            } else {
+                lines.push(format!(
+                    "unused: {} ({:.1} MB)",
+                    dir.display(),
+                    bytes as f64 / 1e6
+                ));
+            }
+        }
+    }
+    lines.push(format!(
+        "{count} entries, {:.1} MB{}",
+        total as f64 / 1e6,
+        if yes {
+            " removed"
+        } else {
+            " would be removed: run again with --yes"
+        }
+    ));
+    Ok(lines)
 }
 
 /// Prints what a run would compute, with times estimated from the md
@@ -1347,6 +1452,61 @@ fn concat_tables(name: &str, parts: Vec<Table>, prov: &BTreeMap<String, String>)
     Ok(t)
 }
 
+/// `frames.parquet` (`frames/1`): one row per snapshot of every member:
+/// `mu seed n index t step file` (the cached snapshot file), in order.
+fn write_frames(
+    p: &Pipeline,
+    cache: &Cache,
+    members: &[&Member],
+    out: &Path,
+    prov: &BTreeMap<String, String>,
+) -> Result<()> {
+    let (mut mu, mut seed, mut n, mut index, mut t, mut step, mut file) =
+        (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
+    for m in members {
+        let proto = protocol(p, m.mu);
+        let sched = proto.snapshot_steps();
+        for f in sorted_files(&cache.dir("md", &m.keys["md"]), "snap_")? {
+            let k: usize = f
+                .file_stem()
+                .and_then(|s| {
+                    s.to_string_lossy()
+                        .strip_prefix("snap_")
+                        .and_then(|d| d.parse().ok())
+                })
+                .with_context(|| format!("{}: not a snap_NNN file", f.display()))?;
+            let Some(&s) = sched.get(k) else {
+                bail!(
+                    "{}: index {k} is beyond the schedule of {} snapshots",
+                    f.display(),
+                    sched.len()
+                );
+            };
+            mu.push(m.mu);
+            seed.push(m.seed);
+            n.push(m.n as u64);
+            index.push(k as u64);
+            t.push(proto.time_of(s));
+            step.push(s);
+            file.push(f.display().to_string());
+        }
+    }
+    let mut tab = Table::new()
+        .with("mu", Column::F64(mu))
+        .with("seed", Column::U64(seed))
+        .with("n", Column::U64(n))
+        .with("index", Column::U64(index))
+        .with("t", Column::F64(t))
+        .with("step", Column::U64(step))
+        .with("file", Column::Str(file));
+    tab.set_meta("grancool.schema", "frames/1");
+    for (k, v) in prov {
+        tab.set_meta(k, v);
+    }
+    tab.write(&out.join("frames.parquet"))?;
+    Ok(())
+}
+
 /// What every published table records of the run that made it.
 fn provenance(p: &Pipeline, path: &Path, sets: &[String], n: usize) -> BTreeMap<String, String> {
     let text = fs::read_to_string(path).unwrap_or_default();
@@ -1492,6 +1652,7 @@ pub fn result_frames(
     let mut out = Vec::new();
     for n in [
         "thermo",
+        "frames",
         "lengths",
         "correlation",
         "structure",
