@@ -285,13 +285,20 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
             .t_max
             .unwrap_or_else(|| t_all.iter().cloned().fold(f64::NAN, f64::max));
         let window = (a.t_min, t_max);
-        let series: Vec<Series> = runs
-            .iter()
-            .map(|r| Series {
-                t: r.t.clone(),
-                y: r.l_v.clone(),
-            })
-            .collect();
+        // One estimator's L(t) in every run.
+        let series_of = |name: &str| -> Vec<Series> {
+            runs.iter()
+                .map(|r| Series {
+                    t: r.t.clone(),
+                    y: if name == "l_v" {
+                        r.l_v.clone()
+                    } else {
+                        r.est[name].clone()
+                    },
+                })
+                .collect()
+        };
+        let series = series_of("l_v");
         match growth(&series, window, a.n_boot, 7) {
             Ok(g) => rows.push(row(
                 "alpha",
@@ -321,13 +328,7 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
             .map(|r| ("l_v".to_string(), r.value, r.error))
             .collect();
         for name in ESTIMATORS {
-            let series: Vec<Series> = runs
-                .iter()
-                .map(|r| Series {
-                    t: r.t.clone(),
-                    y: r.est[name].clone(),
-                })
-                .collect();
+            let series = series_of(name);
             let q = format!("alpha_{name}");
             match growth(&series, window, a.n_boot, 7) {
                 Ok(g) => {
@@ -386,13 +387,7 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
         }
         let mut l0_of: BTreeMap<&str, f64> = BTreeMap::new();
         for name in OFFSET_FITS {
-            let series: Vec<Series> = runs
-                .iter()
-                .map(|r| Series {
-                    t: r.t.clone(),
-                    y: r.est[name].clone(),
-                })
-                .collect();
+            let series = series_of(name);
             let q = format!("alpha_offset_{name}");
             match offset_growth(&series, window, a.n_boot.min(400), 7) {
                 Ok((f, l0_err, al_err)) => {
@@ -690,17 +685,7 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
         let box_l = runs[0].box_l;
         for name in AUTO_FITS {
             let q = format!("alpha_auto_{name}");
-            let series: Vec<Series> = runs
-                .iter()
-                .map(|r| Series {
-                    t: r.t.clone(),
-                    y: if name == "l_v" {
-                        r.l_v.clone()
-                    } else {
-                        r.est[name].clone()
-                    },
-                })
-                .collect();
+            let series = series_of(name);
             let lo = a
                 .t_min
                 .max(t_leave.filter(|v| v.is_finite()).unwrap_or(a.t_min));

@@ -46,6 +46,17 @@ fn rk4_relative(mut r: [f64; 3], mut w: [f64; 3], mu: f64, t_end: f64, h: f64) -
     w
 }
 
+/// The default model with friction `mu`, at step `dt`.
+fn friction(mu: f64, dt: f64) -> MdParams {
+    MdParams::new(
+        Model {
+            mu,
+            ..Model::default()
+        },
+        dt,
+    )
+}
+
 /// Engine run of a two-particle collision; returns v_1 − v_0 at the end.
 fn engine_relative(b: f64, v: f64, mu: f64, dt: f64, scheme: Scheme, t_end: f64) -> [f64; 3] {
     let (p, bx) = two(
@@ -55,13 +66,7 @@ fn engine_relative(b: f64, v: f64, mu: f64, dt: f64, scheme: Scheme, t_end: f64)
     );
     let params = MdParams {
         scheme,
-        ..MdParams::new(
-            Model {
-                mu,
-                ..Model::default()
-            },
-            dt,
-        )
+        ..friction(mu, dt)
     };
     let mut e = Engine::new(p, bx, params).unwrap();
     let steps = (t_end / dt).round() as usize;
@@ -162,13 +167,7 @@ fn engine_relative_rule(b: f64, v: f64, mu: f64, n_c: f64, t_end: f64) -> ([f64;
     let dt = 0.0005;
     let params = MdParams {
         dt_rule: Some(DtRule::new(dt, 64.0 * dt, n_c).unwrap()),
-        ..MdParams::new(
-            Model {
-                mu,
-                ..Model::default()
-            },
-            dt,
-        )
+        ..friction(mu, dt)
     };
     let mut e = Engine::new(p, bx, params).unwrap();
     let total = (t_end / dt).round() as u64;
