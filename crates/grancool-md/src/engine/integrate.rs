@@ -1,0 +1,264 @@
+//! Integration: the kicks and the drift, the friction sub-step, the
+//! adaptive rule's update, one step.
+
+use std::time::Instant;
+
+use grancool_core::Particles;
+use rayon::prelude::*;
+
+use super::{Engine, MdError, Scheme, chunks3, max_nan};
+
+impl Engine {
+    /// The first half-kick (forces of the last force pass) fused with the
+    /// drift; returns the largest squared speed of the drift (NaN if any
+    /// velocity is not finite).
+    pub(super) fn kick_drift(&mut self) -> f64 {
+        let cl = self.chunk;
+        let dt = self.cur_dt;
+        let h = 0.5 * dt / self.params.model.mass;
+        let simbox = self.simbox;
+        let Particles {
+            x,
+            y,
+            z,
+            vx,
+            vy,
+            vz,
+            ..
+        } = &mut self.p;
+        let mut pos = [std::mem::take(x), std::mem::take(y), std::mem::take(z)];
+        let mut vel = [std::mem::take(vx), std::mem::take(vy), std::mem::take(vz)];
+        let force = &self.rec.force;
+        let lanes: Vec<_> = chunks3(&mut pos, cl)
+            .into_iter()
+            .zip(chunks3(&mut vel, cl))
+            .collect();
+        let parts: Vec<f64> = lanes
+            .into_par_iter()
+            .enumerate()
+            .map(|(ch, (pc, vc))| {
+                let lo = ch * cl;
+                for (i, fi) in &force[ch] {
+                    let k = *i as usize - lo;
+                    for q in 0..3 {
+                        vc[q][k] += h * fi[q];
+                    }
+                }
+                let (mut m, mut sum) = (0.0f64, 0.0);
+                for k in 0..pc[0].len() {
+                    let mut v2 = 0.0;
+                    for q in 0..3 {
+                        let v = vc[q][k];
+                        pc[q][k] = simbox.wrap(pc[q][k] + v * dt);
+                        v2 += v * v;
+                    }
+                    m = if v2 > m { v2 } else { m };
+                    sum += v2;
+                }
+                // The sum is NaN or infinite whenever some speed is.
+                if sum.is_finite() { m } else { f64::NAN }
+            })
+            .collect();
+        let [a, b, c] = pos;
+        (*x, *y, *z) = (a, b, c);
+        let [a, b, c] = vel;
+        (*vx, *vy, *vz) = (a, b, c);
+        parts.into_iter().fold(0.0, max_nan)
+    }
+
+    /// The second half-kick alone (HalfStep scheme).
+    pub(super) fn kick(&mut self) {
+        let cl = self.chunk;
+        let h = 0.5 * self.cur_dt / self.params.model.mass;
+        let force = &self.rec.force;
+        let mut vel = [
+            std::mem::take(&mut self.p.vx),
+            std::mem::take(&mut self.p.vy),
+            std::mem::take(&mut self.p.vz),
+        ];
+        chunks3(&mut vel, cl)
+            .into_par_iter()
+            .enumerate()
+            .for_each(|(ch, vc)| {
+                for (i, fi) in &force[ch] {
+                    let k = *i as usize - ch * cl;
+                    for q in 0..3 {
+                        vc[q][k] += h * fi[q];
+                    }
+                }
+            });
+        let [a, b, c] = vel;
+        (self.p.vx, self.p.vy, self.p.vz) = (a, b, c);
+    }
+
+    /// The friction sub-step over time `h`; returns the kinetic energy removed.
+    pub(super) fn friction(&mut self, h: f64) -> f64 {
+        let cl = self.chunk;
+        let mu = self.params.model.mu;
+        self.last.stuck = 0;
+        if mu == 0.0 || self.rec.contacts.iter().all(Vec::is_empty) {
+            return 0.0;
+        }
+        let m = self.params.model.mass;
+        let (vx, vy, vz) = (&self.p.vx, &self.p.vy, &self.p.vz);
+        let ncont = &self.ncont;
+        // Impulses from the velocities before the sub-step (all pairs at once).
+        let mut impulse = std::mem::take(&mut self.rec.impulse);
+        let stuck: usize = impulse
+            .par_iter_mut()
+            .zip(self.rec.contacts.par_iter())
+            .map(|(imp, cs)| {
+                imp.clear();
+                let mut stuck = 0;
+                imp.extend(cs.iter().map(|c| {
+                    let (i, j) = (c.i as usize, c.j as usize);
+                    let vr = [vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]];
+                    let s = (vr[0] * vr[0] + vr[1] * vr[1] + vr[2] * vr[2]).sqrt();
+                    if s == 0.0 {
+                        stuck += 1;
+                        return [0.0; 3];
+                    }
+                    // Stick limit, shared among the contacts of both particles.
+                    let cap = m * s / (ncont[i] + ncont[j]) as f64;
+                    let slide = mu * c.f * h;
+                    stuck += (slide >= cap) as usize;
+                    let jm = slide.min(cap) / (m * s);
+                    vr.map(|r| jm * r)
+                }));
+                stuck
+            })
+            .sum();
+        self.last.stuck = stuck;
+        self.rec.impulse = impulse;
+        let rec = &self.rec;
+        let mut vel = [
+            std::mem::take(&mut self.p.vx),
+            std::mem::take(&mut self.p.vy),
+            std::mem::take(&mut self.p.vz),
+        ];
+        let lanes: Vec<_> = chunks3(&mut vel, cl)
+            .into_iter()
+            .zip(self.scratch.chunks_mut(cl))
+            .collect();
+        let de: Vec<f64> = lanes
+            .into_par_iter()
+            .enumerate()
+            .map(|(ch, (vc, acc))| {
+                rec.gather(ch, acc, None, |c, k| rec.impulse[c][k]);
+                let lo = ch * cl;
+                let mut de = 0.0;
+                // The contacted particles: those with a force record.
+                for &(i, _) in &rec.force[ch] {
+                    let k = i as usize - lo;
+                    let dv = std::mem::take(&mut acc[k]);
+                    for q in 0..3 {
+                        de += dv[q] * (2.0 * vc[q][k] + dv[q]);
+                        vc[q][k] += dv[q];
+                    }
+                }
+                de
+            })
+            .collect();
+        let [a, b, c] = vel;
+        (self.p.vx, self.p.vy, self.p.vz) = (a, b, c);
+        let removed = -0.5 * m * de.iter().sum::<f64>();
+        self.w_friction += removed;
+        removed
+    }
+
+    /// The largest normal-motion energy of a collision the next step can
+    /// meet (crate `timestep`): each contact's V(r) plus the kinetic energy
+    /// of its normal relative velocity (reduced mass m/2), and a head-on
+    /// meeting of two particles at the fastest speed of the last drift.
+    pub fn collision_energy(&self) -> f64 {
+        let model = self.params.model;
+        let (vx, vy, vz) = (&self.p.vx, &self.p.vy, &self.p.vz);
+        let quarter_m = 0.25 * model.mass;
+        let contacts = self
+            .rec
+            .contacts
+            .par_iter()
+            .map(|cs| {
+                cs.iter().fold(0.0f64, |e, c| {
+                    let (i, j) = (c.i as usize, c.j as usize);
+                    let vn = (vx[j] - vx[i]) * c.n[0]
+                        + (vy[j] - vy[i]) * c.n[1]
+                        + (vz[j] - vz[i]) * c.n[2];
+                    max_nan(e, model.energy(c.r) + quarter_m * vn * vn)
+                })
+            })
+            .reduce(|| 0.0, max_nan);
+        max_nan(contacts, model.mass * self.v2max)
+    }
+
+    /// One velocity-Verlet step of the base length dt, with the friction
+    /// sub-step.
+    pub fn step_once(&mut self) -> Result<(), MdError> {
+        self.step_by(1)
+    }
+
+    /// One velocity-Verlet step of length `stride` · dt, with the friction
+    /// sub-step; then, with a time-step rule, the rule's next stride
+    /// ([`Engine::dt_level`]). Velocity Verlet is self-starting, so the step
+    /// may change between any two steps.
+    pub fn step_by(&mut self, stride: u64) -> Result<(), MdError> {
+        let stride = stride.max(1);
+        self.cur_dt = self.params.dt * stride as f64;
+        self.last.stride = stride;
+        let t0 = Instant::now();
+        let v2max = self.kick_drift();
+        self.v2max = v2max;
+        let t1 = Instant::now();
+        let half_skin = 0.5 * self.params.skin;
+        self.last.rebuilt = false;
+        // The bound grows by the fastest speed each step; the exact check
+        // (which reads the reference positions) runs only when it passes
+        // half the skin. NaN fails every comparison and lands in the check.
+        self.disp_bound += v2max.sqrt() * self.cur_dt;
+        if self.disp_bound.is_nan() || self.disp_bound > half_skin {
+            let d = self.max_displacement();
+            if !d.is_finite() {
+                let p = &self.p;
+                let i = (0..p.len()).find(|&i| {
+                    ![p.x[i], p.y[i], p.z[i], p.vx[i], p.vy[i], p.vz[i]]
+                        .iter()
+                        .all(|v| v.is_finite())
+                });
+                return Err(MdError::NonFinite {
+                    what: "position or velocity".into(),
+                    id: i.map(|i| p.id[i]),
+                    step: self.step + stride,
+                });
+            }
+            if d > half_skin {
+                self.rebuild();
+                self.last.rebuilt = true;
+            } else {
+                self.disp_bound = d;
+            }
+        }
+        let t2 = Instant::now();
+        self.step += stride;
+        self.n_steps += 1;
+        let split = self.params.scheme == Scheme::Split;
+        self.compute_forces(split)?;
+        let t3 = Instant::now();
+        self.friction(self.cur_dt);
+        if !split {
+            self.kick();
+        }
+        if let Some(rule) = self.params.dt_rule {
+            let allowed =
+                rule.allowed_stride(&self.params.model, self.params.dt, self.collision_energy());
+            self.dt_level = rule.next_level(self.dt_level, allowed);
+        }
+        let t4 = Instant::now();
+        let s = |a: Instant, b: Instant| (b - a).as_secs_f64();
+        let tm = &mut self.timings;
+        tm.drift += s(t0, t1);
+        tm.rebuild += s(t1, t2);
+        tm.forces += s(t2, t3);
+        tm.friction += s(t3, t4);
+        Ok(())
+    }
+}

@@ -1,0 +1,446 @@
+//! The engine: state, forces, neighbour lists, one integration step.
+//!
+//! - `params`: the parameters and the errors of a run;
+//! - `records`: the contacts of the last force pass and the per-chunk
+//!   gathers that sum them without a scatter;
+//! - `list`: the cell grid, the half Verlet list, the active-pair filter;
+//! - `forces`: the contact search and the normal forces;
+//! - `integrate`: the kicks, the drift, the friction sub-step, the step.
+
+mod forces;
+mod integrate;
+mod list;
+mod params;
+mod records;
+
+use grancool_core::{Particles, SimBox};
+
+use rayon::prelude::*;
+
+use list::Grid;
+pub use params::{MdError, MdParams, Scheme};
+pub use records::Contact;
+use records::Records;
+
+/// Particles per unit of parallel work in the global sums. Fixed, so that
+/// results do not depend on the number of threads.
+const SUM_CHUNK: usize = 2048;
+
+/// Particles per unit of parallel work in the step: a power of two from
+/// N alone (never from the thread count), so results stay bit-identical
+/// for any number of threads. Large chunks keep the task overhead and the
+/// cross-chunk contacts down; at least about six chunks keep both cores
+/// busy. Single runs on 2 threads while tuning (M particle-steps/s):
+/// N = 50000: 56, 64, 73, 51 for 2048, 4096, 8192, 16384; N = 400000: 27,
+/// 30, 34, 38, 32 for 2048 to 32768 (later repeats at 400000 put 4096 to
+/// 16384 within the machine's noise of each other).
+fn chunk_for(n: usize) -> usize {
+    let target = (n / 6).max(1);
+    (1usize << target.ilog2()).clamp(2048, 16384)
+}
+
+/// Everything needed to continue a run bit-identically: the particles in
+/// their current order, the positions at the last list build, and the
+/// counters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EngineState {
+    pub particles: Particles,
+    pub x_ref: [Vec<f64>; 3],
+    /// Time in base steps: t = step · dt (a step of stride s adds s).
+    pub step: u64,
+    /// Integration steps actually taken (equal to `step` at a fixed step).
+    pub n_steps: u64,
+    /// The adaptive rule's current stride (1 at a fixed step).
+    pub dt_level: u64,
+    pub w_friction: f64,
+    pub e0: f64,
+    pub n_rebuilds: u64,
+    /// Upper bound on any particle's displacement since the last list build
+    /// (decides when the exact displacement check runs).
+    pub disp_bound: f64,
+}
+
+/// Work done in the last step, for cost accounting.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepCost {
+    pub rebuilt: bool,
+    /// Length of the step in base steps.
+    pub stride: u64,
+    /// Contacts whose friction impulse was capped at the stick limit.
+    pub stuck: usize,
+    /// Pairs inside the shell.
+    pub contacts: usize,
+    /// Pairs held in the (half) Verlet list.
+    pub list_pairs: usize,
+    /// List pairs whose distance was computed (the rest were skipped by the
+    /// build-distance bound).
+    pub pairs_checked: usize,
+}
+
+/// Wall time spent in each part of the step since the engine was made.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Timings {
+    /// The first half-kick and the drift.
+    pub drift: f64,
+    /// The displacement check and the list builds.
+    pub rebuild: f64,
+    /// The force pass, with the second half-kick (Split scheme): the
+    /// contact search and the per-particle gather.
+    pub forces: f64,
+    /// The gather part of `forces` alone.
+    pub gather: f64,
+    /// The friction sub-step (and the second half-kick in HalfStep).
+    pub friction: f64,
+}
+
+/// The MD engine.
+pub struct Engine {
+    simbox: SimBox,
+    params: MdParams,
+    p: Particles,
+    xr: [Vec<f64>; 3],
+    /// Shell contacts of each particle at the current positions.
+    ncont: Vec<u32>,
+    /// Half Verlet list (j > i), CSR, each particle's entries sorted by their
+    /// squared distance at the build, `d0sq`.
+    start: Vec<u32>,
+    nbr: Vec<u32>,
+    d0sq: Vec<f32>,
+    /// Per chunk, the list pairs (i, j) that can touch under the current
+    /// displacement bound, rounded up to a level (see `reach_level`).
+    active: Vec<Vec<[u32; 2]>>,
+    /// How many entries of each `active` buffer are in use.
+    active_len: Vec<usize>,
+    active_level: Option<u32>,
+    rec: Records,
+    /// Particles per chunk of the step's parallel passes ([`chunk_for`]).
+    chunk: usize,
+    /// Per-particle accumulator of the gathers; all zero between passes.
+    scratch: Vec<[f64; 3]>,
+    grid: Option<Grid>,
+    step: u64,
+    n_steps: u64,
+    dt_level: u64,
+    /// Length of the current step (dt · stride).
+    cur_dt: f64,
+    /// Largest squared speed seen by the last drift.
+    v2max: f64,
+    w_friction: f64,
+    e0: f64,
+    n_rebuilds: u64,
+    disp_bound: f64,
+    last: StepCost,
+    timings: Timings,
+}
+
+/// Branch-free (selects, not jumps): the list and force loops call it three
+/// times a pair.
+#[inline(always)]
+fn min_image(d: f64, l: f64, half: f64) -> f64 {
+    let up = if d > half { l } else { 0.0 };
+    let down = if d < -half { l } else { 0.0 };
+    d - up + down
+}
+
+/// max that keeps a NaN once it has seen one.
+#[inline]
+fn max_nan(a: f64, b: f64) -> f64 {
+    if b > a || b.is_nan() { b } else { a }
+}
+
+/// Sums per fixed chunk, then the partial sums in order: deterministic.
+fn chunked_sum<F: Fn(usize) -> f64 + Sync>(n: usize, term: F) -> f64 {
+    let parts: Vec<f64> = (0..n.div_ceil(SUM_CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            (c * SUM_CHUNK..((c + 1) * SUM_CHUNK).min(n))
+                .map(&term)
+                .sum::<f64>()
+        })
+        .collect();
+    parts.iter().sum()
+}
+
+/// Splits three arrays into aligned chunks of `cl`, for parallel writes.
+fn chunks3(a: &mut [Vec<f64>; 3], cl: usize) -> Vec<[&mut [f64]; 3]> {
+    let [x, y, z] = a;
+    x.chunks_mut(cl)
+        .zip(y.chunks_mut(cl))
+        .zip(z.chunks_mut(cl))
+        .map(|((x, y), z)| [x, y, z])
+        .collect()
+}
+
+impl Engine {
+    /// A fresh engine at step 0; E_0 is the energy of this state.
+    pub fn new(particles: Particles, simbox: SimBox, params: MdParams) -> Result<Self, MdError> {
+        let state = EngineState {
+            x_ref: [
+                particles.x.clone(),
+                particles.y.clone(),
+                particles.z.clone(),
+            ],
+            particles,
+            step: 0,
+            n_steps: 0,
+            dt_level: 1,
+            w_friction: 0.0,
+            e0: f64::NAN,
+            n_rebuilds: 0,
+            disp_bound: 0.0,
+        };
+        let mut e = Self::from_state(state, simbox, params)?;
+        e.e0 = e.kinetic_energy() + e.potential_energy();
+        Ok(e)
+    }
+
+    /// Restores an engine from [`Engine::state`]; continues bit-identically.
+    pub fn from_state(
+        state: EngineState,
+        simbox: SimBox,
+        params: MdParams,
+    ) -> Result<Self, MdError> {
+        params
+            .validate()
+            .map_err(|e| MdError::Input(e.to_string()))?;
+        let n = state.particles.len();
+        if n == 0 {
+            return Err(MdError::Input("no particles".into()));
+        }
+        if n > u32::MAX as usize / 64 {
+            return Err(MdError::Input(format!(
+                "{n} particles is more than the engine indexes"
+            )));
+        }
+        if state.x_ref.iter().any(|c| c.len() != n) {
+            return Err(MdError::Input(
+                "reference positions do not match the particles".into(),
+            ));
+        }
+        let max_level = params.dt_rule.map_or(1, |r| r.max_stride);
+        if state.dt_level == 0 || state.dt_level > max_level {
+            return Err(MdError::Input(format!(
+                "step level {} is outside 1..={max_level} for this time-step rule",
+                state.dt_level
+            )));
+        }
+        if state.disp_bound.is_nan() || state.disp_bound < 0.0 {
+            return Err(MdError::Input(format!(
+                "displacement bound must be >= 0, got {}",
+                state.disp_bound
+            )));
+        }
+        let l = simbox.l;
+        let r_cut = params.model.r2 + params.skin;
+        // Below this the nearest image of a pair within reach is not unique.
+        if l < 2.0 * r_cut {
+            return Err(MdError::Input(format!(
+                "the box side {l:.4} is below 2 (r2 + skin) = {:.4}: the minimum-image \
+                 convention breaks; use more particles or a lower density",
+                2.0 * r_cut
+            )));
+        }
+        // Cells of side >= r_cut, at most about 2N of them, at least 3 a side.
+        let nc_max = ((2 * n) as f64).cbrt().ceil().max(3.0) as usize;
+        let nc = ((l / r_cut).floor() as usize).min(nc_max);
+        let grid = (nc >= 3).then(|| Grid {
+            nc,
+            side: l / nc as f64,
+        });
+        let mut e = Self {
+            simbox,
+            params,
+            p: state.particles,
+            xr: state.x_ref,
+            ncont: vec![0; n],
+            start: Vec::new(),
+            nbr: Vec::new(),
+            d0sq: Vec::new(),
+            active: (0..n.div_ceil(chunk_for(n))).map(|_| Vec::new()).collect(),
+            active_len: vec![0; n.div_ceil(chunk_for(n))],
+            active_level: None,
+            rec: Records::new(n, chunk_for(n)),
+            chunk: chunk_for(n),
+            scratch: vec![[0.0; 3]; n],
+            grid,
+            step: state.step,
+            n_steps: state.n_steps,
+            dt_level: state.dt_level,
+            cur_dt: params.dt,
+            v2max: 0.0,
+            w_friction: state.w_friction,
+            e0: state.e0,
+            n_rebuilds: state.n_rebuilds,
+            disp_bound: state.disp_bound,
+            last: StepCost::default(),
+            timings: Timings::default(),
+        };
+        e.build_list();
+        e.compute_forces(false)?;
+        Ok(e)
+    }
+
+    /// The state to checkpoint.
+    pub fn state(&self) -> EngineState {
+        EngineState {
+            particles: self.p.clone(),
+            x_ref: self.xr.clone(),
+            step: self.step,
+            n_steps: self.n_steps,
+            dt_level: self.dt_level,
+            w_friction: self.w_friction,
+            e0: self.e0,
+            n_rebuilds: self.n_rebuilds,
+            disp_bound: self.disp_bound,
+        }
+    }
+
+    pub fn particles(&self) -> &Particles {
+        &self.p
+    }
+    pub fn simbox(&self) -> SimBox {
+        self.simbox
+    }
+    pub fn params(&self) -> &MdParams {
+        &self.params
+    }
+    /// Time in base steps (t = step · dt).
+    pub fn step(&self) -> u64 {
+        self.step
+    }
+    /// Integration steps taken.
+    pub fn n_steps(&self) -> u64 {
+        self.n_steps
+    }
+    /// The stride the adaptive rule asks for the next step (1 at a fixed
+    /// step); the protocol shortens it to land on its output times.
+    pub fn dt_level(&self) -> u64 {
+        self.dt_level
+    }
+    pub fn w_friction(&self) -> f64 {
+        self.w_friction
+    }
+    pub fn e0(&self) -> f64 {
+        self.e0
+    }
+    pub fn n_rebuilds(&self) -> u64 {
+        self.n_rebuilds
+    }
+    pub fn last_cost(&self) -> StepCost {
+        self.last
+    }
+    pub fn timings(&self) -> Timings {
+        self.timings
+    }
+
+    /// Pairs inside the shell at the current positions.
+    pub fn n_contacts(&self) -> usize {
+        self.rec.contacts.iter().map(Vec::len).sum()
+    }
+
+    /// Every contact, once, in the order of its lower index.
+    pub fn contacts(&self) -> impl Iterator<Item = &Contact> {
+        self.rec.contacts.iter().flatten()
+    }
+
+    /// Normal forces at the current positions, indexed like the particles.
+    pub fn forces(&self) -> [Vec<f64>; 3] {
+        let n = self.p.len();
+        let mut f = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+        for (i, fi) in self.rec.force.iter().flatten() {
+            for k in 0..3 {
+                f[k][*i as usize] = fi[k];
+            }
+        }
+        f
+    }
+
+    /// Sets the friction coefficient (the protocol switches it at t = 0).
+    pub fn set_mu(&mut self, mu: f64) {
+        self.params.model.mu = mu;
+    }
+
+    /// Bytes held per particle by the engine's arrays (capacity, not length).
+    pub fn bytes_per_particle(&self) -> f64 {
+        let f64s = 3 * self.xr[0].capacity() + 6 * self.p.x.capacity();
+        let u32s = self.p.id.capacity()
+            + self.ncont.capacity()
+            + self.start.capacity()
+            + self.nbr.capacity()
+            + self.d0sq.capacity();
+        let scratch = self.scratch.capacity() * std::mem::size_of::<[f64; 3]>();
+        let active: usize = self.active.iter().map(|a| 8 * a.capacity()).sum();
+        (8 * f64s + 4 * u32s + scratch + active + self.rec.bytes()) as f64 / self.p.len() as f64
+    }
+
+    pub fn kinetic_energy(&self) -> f64 {
+        let p = &self.p;
+        0.5 * self.params.model.mass
+            * chunked_sum(p.len(), |i| {
+                p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i] + p.vz[i] * p.vz[i]
+            })
+    }
+
+    /// Potential energy at the current positions (from the contacts, chunk
+    /// by chunk in order).
+    pub fn potential_energy(&self) -> f64 {
+        let model = self.params.model;
+        let parts: Vec<f64> = self
+            .rec
+            .contacts
+            .par_iter()
+            .map(|cs| cs.iter().map(|c| model.energy(c.r)).sum::<f64>())
+            .collect();
+        parts.iter().sum()
+    }
+
+    /// ⟨v_k⁴⟩ / ⟨v_k²⟩² averaged over the components k (about the mean
+    /// velocity, which is zero up to round-off).
+    pub fn velocity_kurtosis(&self) -> f64 {
+        let p = &self.p;
+        let n = p.len();
+        let mut k = 0.0;
+        for c in [&p.vx, &p.vy, &p.vz] {
+            let m2 = chunked_sum(n, |i| c[i] * c[i]) / n as f64;
+            let m4 = chunked_sum(n, |i| c[i].powi(4)) / n as f64;
+            k += m4 / (m2 * m2) / 3.0;
+        }
+        k
+    }
+
+    pub fn momentum(&self) -> [f64; 3] {
+        let m = self.params.model.mass;
+        let p = &self.p;
+        [
+            m * chunked_sum(p.len(), |i| p.vx[i]),
+            m * chunked_sum(p.len(), |i| p.vy[i]),
+            m * chunked_sum(p.len(), |i| p.vz[i]),
+        ]
+    }
+
+    /// Smallest distance among neighbour-list pairs (exact whenever it is
+    /// below r2; infinite when the list is empty).
+    pub fn min_pair_distance(&self) -> f64 {
+        let cl = self.chunk;
+        let n = self.p.len();
+        let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
+        let p = &self.p;
+        let parts: Vec<f64> = (0..n.div_ceil(cl))
+            .into_par_iter()
+            .map(|c| {
+                let mut m = f64::INFINITY;
+                for i in c * cl..((c + 1) * cl).min(n) {
+                    for &j in &self.nbr[self.start[i] as usize..self.start[i + 1] as usize] {
+                        let j = j as usize;
+                        let dx = min_image(p.x[j] - p.x[i], l, half);
+                        let dy = min_image(p.y[j] - p.y[i], l, half);
+                        let dz = min_image(p.z[j] - p.z[i], l, half);
+                        m = m.min(dx * dx + dy * dy + dz * dz);
+                    }
+                }
+                m
+            })
+            .collect();
+        parts.into_iter().fold(f64::INFINITY, f64::min).sqrt()
+    }
+}

@@ -1,0 +1,103 @@
+//! Engine parameters, the friction scheme, and the errors of a run.
+
+use grancool_core::{Model, ParamError, validate_positive};
+use thiserror::Error;
+
+use crate::timestep::DtRule;
+
+/// Where the friction sub-step sits in the step (see the crate docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Scheme {
+    /// Friction after the second half-kick (direction from v(t + dt)).
+    Split,
+    /// Friction before the second half-kick (direction from v(t + dt/2)).
+    HalfStep,
+}
+
+impl Scheme {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Scheme::Split => "split",
+            Scheme::HalfStep => "half-step",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Self, ParamError> {
+        match s {
+            "split" => Ok(Scheme::Split),
+            "half-step" => Ok(Scheme::HalfStep),
+            _ => Err(ParamError::new(
+                "scheme",
+                format!("{s:?} is not one of \"split\", \"half-step\""),
+            )),
+        }
+    }
+}
+
+/// Engine parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MdParams {
+    pub model: Model,
+    /// Time step (default 0.0005).
+    pub dt: f64,
+    /// Verlet-list skin: the list holds pairs closer than r2 + skin.
+    pub skin: f64,
+    pub scheme: Scheme,
+    /// The adaptive step (None: every step is `dt`, the paper's protocol).
+    pub dt_rule: Option<DtRule>,
+}
+
+impl MdParams {
+    pub fn new(model: Model, dt: f64) -> Self {
+        Self {
+            model,
+            dt,
+            skin: 0.2,
+            scheme: Scheme::Split,
+            dt_rule: None,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), ParamError> {
+        self.model.validate()?;
+        validate_positive("dt", self.dt)?;
+        validate_positive("skin", self.skin)?;
+        match &self.dt_rule {
+            Some(r) => r.validate(),
+            None => Ok(()),
+        }
+    }
+}
+
+/// A broken run: what happened, where and to whom.
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum MdError {
+    #[error(
+        "particles {id_i} and {id_j} are {r:.6} apart, inside the hard core r1 = {r1}, \
+         at step {step}: the time step is too large for this approach speed"
+    )]
+    Overlap {
+        id_i: u32,
+        id_j: u32,
+        r: f64,
+        r1: f64,
+        step: u64,
+    },
+    #[error("non-finite {what} at step {step}{}", id.map(|i| format!(" (particle {i})")).unwrap_or_default())]
+    NonFinite {
+        what: String,
+        id: Option<u32>,
+        step: u64,
+    },
+    #[error(
+        "energy blow-up at step {step}: |E_kin + E_pot + W - E_0| = {residual:.4e} exceeds \
+         {limit:.4e}"
+    )]
+    Blowup {
+        residual: f64,
+        limit: f64,
+        step: u64,
+    },
+    #[error("bad input state: {0}")]
+    Input(String),
+}
