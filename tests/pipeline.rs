@@ -952,3 +952,17 @@ fn gc_lists_then_removes_only_entries_no_pipeline_uses() {
     assert_same(&results(dir.path(), "g1"), &before);
     assert!(run(&["gc", ps]).contains("0 entries"));
 }
+
+#[test]
+fn two_members_at_once_give_the_same_results() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let pa = pipeline(&a, "j", 1.0, "");
+    let pb = pipeline(&b, "j", 1.0, "");
+    run(&["run", pa.to_str().unwrap()]);
+    let out = run(&["run", pb.to_str().unwrap(), "--jobs", "2"]);
+    assert_eq!(computed(&out), 9, "{out}");
+    assert_same(&results(&a, "j"), &results(&b, "j"));
+}

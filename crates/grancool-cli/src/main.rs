@@ -76,6 +76,10 @@ enum Command {
         /// Compute only the members matching `mu=0.1,seed=2` (keys mu, seed, n).
         #[arg(long)]
         only: Option<String>,
+        /// Members computed at once, each with its share of the threads
+        /// (RAYON_NUM_THREADS or the cores).
+        #[arg(long, default_value_t = 1)]
+        jobs: usize,
     },
     /// Snapshots as extended XYZ (OVITO, VMD, ase): a pipeline member's, or given files.
     Export(cmd_export::ExportArgs),
@@ -258,6 +262,7 @@ fn main() -> ExitCode {
             dry_run: true,
             sets,
             only,
+            jobs,
         } => pipeline::run(
             &pipeline,
             &pipeline::RunOpts {
@@ -266,6 +271,7 @@ fn main() -> ExitCode {
                 dry_run: true,
                 sets,
                 only,
+                jobs,
             },
             ui,
         )
@@ -277,6 +283,7 @@ fn main() -> ExitCode {
             dry_run: false,
             sets,
             only,
+            jobs,
         } => {
             let start = std::time::Instant::now();
             let opts = pipeline::RunOpts {
@@ -285,6 +292,7 @@ fn main() -> ExitCode {
                 dry_run: false,
                 sets,
                 only,
+                jobs,
             };
             pipeline::run(&pipeline, &opts, ui).map(|(computed, cached)| {
                 ui.say(format!(

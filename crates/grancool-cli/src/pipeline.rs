@@ -856,6 +856,8 @@ pub struct RunOpts {
     /// Compute only the member(s) matching `mu=..,seed=..[,n=..]`; the
     /// ensemble's analysis waits for a run of all members.
     pub only: Option<String>,
+    /// Members computed at once, each with its share of the threads.
+    pub jobs: usize,
 }
 
 /// The members matching `mu=0.1,seed=2` (any of mu, seed, n).
@@ -933,8 +935,12 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
         dry_run(&p, &cache, &todo, members.len() * 4 - todo.len(), ui);
         return Ok((0, members.len() * 4 - todo.len()));
     }
-    let mut bar = crate::progress::Pipeline::new(&pending);
-    for m in &members {
+    let bar = std::sync::Mutex::new(crate::progress::Pipeline::new(&pending));
+    // One member's chain init -> md -> coarse -> correlate: (computed, cached).
+    let member_run = |m: &Member,
+                      bar: &std::sync::Mutex<crate::progress::Pipeline>|
+     -> Result<(usize, usize)> {
+        let (mut computed, mut cached) = (0, 0);
         for (si, stage) in STAGES[..4].iter().enumerate() {
             let key = &m.keys[stage];
             let wanted = only.is_none_or(|o| o == si);
@@ -962,7 +968,7 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
             }
             let prev = |s: &str| cache.dir(s, &m.keys[s]);
             ui.say(format!("{stage} of {} ...", m.label()));
-            bar.start(stage, &m.label());
+            let token = lock_bar(bar).start(stage, &m.label());
             let params = stage_params(&p, m, stage);
             let did = cache.compute(stage, key, forced, &params, |dir| match *stage {
                 "init" => cmd_init::make(
@@ -1021,9 +1027,60 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<(usize, usize)> {
                 ));
                 cached += 1;
             }
-            bar.finish_stage();
+            lock_bar(bar).finish_stage(token);
+        }
+        Ok((computed, cached))
+    };
+    let jobs = opts.jobs.clamp(1, members.len().max(1));
+    if jobs == 1 {
+        for &m in &members {
+            let (c, k) = member_run(m, &bar)?;
+            computed += c;
+            cached += k;
+        }
+    } else {
+        // K members at once, each on its own pool with its share of the
+        // threads; entry locks keep any two from computing the same entry,
+        // and each member's results do not depend on its thread count.
+        let per = (rayon::current_num_threads() / jobs).max(1);
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let results: Vec<Result<(usize, usize)>> = std::thread::scope(|scope| {
+            let workers: Vec<_> = (0..jobs)
+                .map(|_| {
+                    scope.spawn(|| -> Result<(usize, usize)> {
+                        let pool = rayon::ThreadPoolBuilder::new()
+                            .num_threads(per)
+                            .build()
+                            .map_err(|e| anyhow!("cannot start {per} threads: {e}"))?;
+                        let (mut c, mut k) = (0, 0);
+                        loop {
+                            let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                            let Some(&m) = members.get(i) else {
+                                break;
+                            };
+                            let (dc, dk) = pool.install(|| member_run(m, &bar))?;
+                            c += dc;
+                            k += dk;
+                        }
+                        Ok((c, k))
+                    })
+                })
+                .collect();
+            workers
+                .into_iter()
+                .map(|w| {
+                    w.join()
+                        .unwrap_or_else(|_| Err(anyhow!("a worker panicked")))
+                })
+                .collect()
+        });
+        for r in results {
+            let (c, k) = r?;
+            computed += c;
+            cached += k;
         }
     }
+    let bar = bar.into_inner().unwrap_or_else(|e| e.into_inner());
     bar.finish();
     if opts.only.is_some() {
         ui.say(
@@ -1345,6 +1402,13 @@ fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, &str)], fresh: usize, 
         todo.len(),
         total
     ));
+}
+
+/// The pipeline's progress bar, even if a worker panicked holding it.
+fn lock_bar(
+    bar: &std::sync::Mutex<crate::progress::Pipeline>,
+) -> std::sync::MutexGuard<'_, crate::progress::Pipeline> {
+    bar.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 /// Written last into a results folder: the scale entries it was made from

@@ -235,10 +235,12 @@ impl Pipeline {
             .sum()
     }
 
-    /// A stage of `kind` for `member` begins.
-    pub fn start(&mut self, kind: &str, member: &str) {
+    /// A stage of `kind` for `member` begins; hand the token back to
+    /// [`Pipeline::finish_stage`].
+    pub fn start(&mut self, kind: &str, member: &str) -> (String, Instant) {
         set_label(member);
-        self.current = Some((kind.to_string(), Instant::now()));
+        let token = (kind.to_string(), Instant::now());
+        self.current = Some(token.clone());
         let eta = self.eta();
         let msg = format!("{kind} of {member}, ETA {}", fmt_secs(eta));
         self.pb.set_message(msg.clone());
@@ -250,13 +252,14 @@ impl Pipeline {
                 fmt_secs(self.started.elapsed().as_secs_f64())
             );
         }
+        token
     }
 
-    /// The stage begun last has finished.
-    pub fn finish_stage(&mut self) {
-        if let Some((kind, t0)) = self.current.take()
-            && let Some(e) = self.kinds.iter_mut().find(|e| e.0 == kind)
-        {
+    /// The stage of `token` has finished.
+    pub fn finish_stage(&mut self, token: (String, Instant)) {
+        self.current = None;
+        let (kind, t0) = token;
+        if let Some(e) = self.kinds.iter_mut().find(|e| e.0 == kind) {
             e.1 += t0.elapsed().as_secs_f64();
             e.2 += 1;
             e.3 = e.3.saturating_sub(1);
