@@ -716,3 +716,53 @@ fn export_writes_extended_xyz_frames() {
         "x {x}, unwrapped {ux}, from {x0}"
     );
 }
+
+#[test]
+fn md_checkpoints_and_stops_on_sigterm_and_resumes_bit_identically() {
+    // What Slurm does at a time limit (SIGTERM, or SIGUSR1 with --signal).
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "4000", "1.732");
+    let i = input.to_str().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let (sa, sb) = (a.to_str().unwrap(), b.to_str().unwrap());
+    let started = std::time::Instant::now();
+    let o = grancool(&md_args(i, sa));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let whole = started.elapsed();
+    let mut stopped = 0;
+    for (k, sig) in ["-TERM", "-USR1"].iter().enumerate() {
+        let child = Command::new(env!("CARGO_BIN_EXE_grancool"))
+            .args([md_args(i, sb), vec!["--resume"]].concat())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(whole.mul_f64(0.3 + 0.2 * k as f64));
+        let pid = child.id().to_string();
+        let _ = Command::new("kill").args([*sig, &pid]).output();
+        let o = child.wait_with_output().unwrap();
+        if o.status.success() {
+            continue; // finished before the signal
+        }
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{sig}: {err}");
+        assert!(
+            err.contains("stopped on request") && !err.contains("panicked"),
+            "{sig}: {err}"
+        );
+        assert!(
+            b.join("checkpoint.parquet").exists(),
+            "{sig}: no checkpoint"
+        );
+        stopped += 1;
+    }
+    assert!(stopped > 0, "no run was caught alive by a signal");
+    if !b.join("md.done").exists() {
+        let o = grancool(&[md_args(i, sb), vec!["--resume"]].concat());
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let (ra, rb) = (md_outputs(&a), md_outputs(&b));
+    assert_eq!(ra.len(), rb.len());
+    for ((na, ta), (_, tb)) in ra.iter().zip(&rb) {
+        assert_eq!(ta, tb, "{na} differs after the signals and the resume");
+    }
+}

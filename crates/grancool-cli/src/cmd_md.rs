@@ -369,6 +369,7 @@ impl MdStage {
             last_ckpt_step: engine.step(),
             rate: (Instant::now(), engine.n_steps()),
             fresh: true,
+            stop: stop_flag()?,
             n,
         };
         let started = Instant::now();
@@ -377,6 +378,14 @@ impl MdStage {
             Ok(()) => {}
             Err(e) => {
                 obs.pb.abandon();
+                if let grancool_md::RunError::Stopped { .. } = e {
+                    bail!(
+                        "md run in {} {e}; `--resume` (the pipeline: run it again) continues \
+                         from {}",
+                        crate::shown(&self.out),
+                        ckpt.display()
+                    );
+                }
                 // Name the checkpoint only if there is one to resume from.
                 let resume = if ckpt.exists() {
                     format!("; the last good checkpoint is {}", ckpt.display())
@@ -494,6 +503,8 @@ struct Files<'a> {
     last_ckpt_step: u64,
     rate: (Instant, u64),
     fresh: bool,
+    /// Set by SIGTERM or SIGUSR1: checkpoint and stop.
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     n: f64,
 }
 
@@ -560,6 +571,10 @@ impl Observer for Files<'_> {
         Ok(())
     }
 
+    fn stop_requested(&mut self) -> bool {
+        self.stop.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
     fn progress(&mut self, engine: &Engine, step: u64, _total: u64) {
         self.pb.set_position(step);
         let (t0, s0) = self.rate;
@@ -579,6 +594,18 @@ impl Observer for Files<'_> {
             self.rate = (Instant::now(), engine.n_steps());
         }
     }
+}
+
+/// A flag set when SIGTERM or SIGUSR1 arrives (the signals Slurm sends at
+/// a time limit, `sbatch --signal=USR1@120`): the run then checkpoints and
+/// stops cleanly instead of dying mid-step.
+fn stop_flag() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGUSR1] {
+        signal_hook::flag::register(sig, std::sync::Arc::clone(&flag))
+            .with_context(|| format!("cannot watch signal {sig}"))?;
+    }
+    Ok(flag)
 }
 
 /// The thermo rows as a table (schema `thermo/1`).

@@ -204,6 +204,11 @@ pub trait Observer {
     fn checkpoint(&mut self, engine: &Engine) -> Result<(), String>;
     /// Called every few steps.
     fn progress(&mut self, _engine: &Engine, _step: u64, _total: u64) {}
+    /// Asked after every step's outputs: true checkpoints now and ends the
+    /// run with [`RunError::Stopped`] (a signal asked to stop).
+    fn stop_requested(&mut self) -> bool {
+        false
+    }
 }
 
 /// Runs the protocol from the engine's current step to the end.
@@ -246,6 +251,13 @@ pub fn run(engine: &mut Engine, proto: &Protocol, obs: &mut dyn Observer) -> Res
         let stride = engine.dt_level().min(event - step);
         engine.step_by(stride).map_err(|e| RunError::at(e, proto))?;
         emit(engine, proto, &snaps, &mut next_snap, obs)?;
+        if obs.stop_requested() {
+            obs.checkpoint(engine).map_err(RunError::Output)?;
+            return Err(RunError::Stopped {
+                step: engine.step(),
+                t: proto.time_of(engine.step()),
+            });
+        }
         taken += 1;
         if taken.is_multiple_of(64) {
             obs.progress(engine, engine.step(), total);
@@ -308,6 +320,9 @@ pub enum RunError {
     MdAt { err: MdError, t: f64 },
     #[error("output: {0}")]
     Output(String),
+    /// Stopped on request after checkpointing at `step`.
+    #[error("stopped on request at t = {t:.6} (step {step}), after a checkpoint")]
+    Stopped { step: u64, t: f64 },
 }
 
 impl RunError {
