@@ -214,6 +214,23 @@ fn main() {
                 r.rss_growth / n as f64
             );
         }
+        // Steady state: mu = 0 at T = 1 (no cooling), 1 and 2 threads.
+        let steady: Vec<f64> = pools
+            .iter()
+            .map(|pool| {
+                let rs: Vec<f64> = (0..REPS)
+                    .map(|_| pool.install(|| measure_with(&state, b, steps, 0.0, None).rate))
+                    .collect();
+                median(&rs)
+            })
+            .collect();
+        println!(
+            "  mu = 0 at T = {t_warm:.2} (steady): 1 thread {:.2}, 2 threads {:.2} M particle-steps/s \
+             (medians of {REPS}); the mu = 0.1 runs above end at T = {:.3}",
+            steady[0] / 1e6,
+            steady[1] / 1e6,
+            runs[0][0].t_end
+        );
         let rates: Vec<f64> = cold_runs.iter().map(|r| r.rate).collect();
         let r = &cold_runs[0];
         println!(
@@ -231,6 +248,8 @@ const REPS: usize = 3;
 
 struct Run {
     rate: f64,
+    /// Temperature at the end.
+    t_end: f64,
     timings: Timings,
     contacts: usize,
     rebuilds: u64,
@@ -248,15 +267,28 @@ fn median(v: &[f64]) -> f64 {
 
 /// `steps` steps at mu = 0.1 from `state`, on the current rayon pool.
 fn measure(state: &EngineState, b: SimBox, steps: usize) -> Run {
+    measure_with(state, b, steps, 0.1, None)
+}
+
+/// `steps` steps at `mu` (with the adaptive step `rule`, if any) from
+/// `state`, on the current rayon pool.
+fn measure_with(
+    state: &EngineState,
+    b: SimBox,
+    steps: usize,
+    mu: f64,
+    rule: Option<grancool_md::DtRule>,
+) -> Run {
     let n = state.particles.len();
     let rss0 = rss_bytes();
     let mut params = MdParams::new(
         Model {
-            mu: 0.1,
+            mu,
             ..Model::default()
         },
         0.0005,
     );
+    params.dt_rule = rule;
     if let Some(skin) = std::env::var("GRANCOOL_SKIN")
         .ok()
         .and_then(|s| s.parse().ok())
@@ -270,7 +302,7 @@ fn measure(state: &EngineState, b: SimBox, steps: usize) -> Run {
     let (mut checked, mut listed) = (0usize, 0usize);
     let t = Instant::now();
     for _ in 0..steps {
-        e.step_once().unwrap();
+        e.step_by(e.dt_level()).unwrap();
         let c = e.last_cost();
         checked += c.pairs_checked;
         listed += c.list_pairs;
@@ -278,6 +310,7 @@ fn measure(state: &EngineState, b: SimBox, steps: usize) -> Run {
     let el = t.elapsed().as_secs_f64();
     Run {
         rate: (n * steps) as f64 / el,
+        t_end: 2.0 * e.kinetic_energy() / (3.0 * n as f64),
         timings: e.timings(),
         contacts,
         rebuilds: e.n_rebuilds() - r0,
