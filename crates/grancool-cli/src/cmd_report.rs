@@ -69,6 +69,16 @@ pub fn report(p: &Pipeline, yaml: &Path, n: usize, root: &Path, ui: Ui) -> Resul
     let Some(first) = members_k.first() else {
         anyhow::bail!("{}: no member has n = {n}", yaml.display());
     };
+    for stage in ["md", "coarse"] {
+        if cache.check(stage, &first.keys[stage]) != pipeline::Entry::Fresh {
+            anyhow::bail!(
+                "{}: {stage} of {} is not in the cache (the report draws its snapshots and grids); \
+                 run the pipeline first",
+                yaml.display(),
+                first.label()
+            );
+        }
+    }
     let md_dir = cache.dir("md", &first.keys["md"]);
     let snaps = pipeline::sorted_files(&md_dir, "snap_")?;
     let l_box = match snaps.first() {
@@ -260,7 +270,7 @@ pub fn report(p: &Pipeline, yaml: &Path, n: usize, root: &Path, ui: Ui) -> Resul
             ..Default::default()
         },
     )?;
-    figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) (C = 1/2, the paper's) and, for the first mu, the other length estimators (amplitude-normalised, masked, first zero, integral, 2 pi / <k>) on log-log axes, ensemble means with standard errors; the power law of L_v fitted over the configured window (black), those of L_v and L_v,norm over windows from the data (in their colours), and t^(1/3); the shaded band is below one cell. Below: the local exponents of L_v and of L_v,norm - L0 (L0 from the offset fit) with their errors over runs.".into() });
+    figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) (C = 1/2, the paper's) and, for the first mu, the other length estimators (amplitude-normalised, masked, first zero, integral, 2π/⟨k⟩) on log-log axes, ensemble means with standard errors; the power law of L_v fitted over the configured window (black), those of L_v and L_v,norm over windows from the data (in their colours), and t^(1/3); the shaded band is below one cell. Below: the local exponents of L_v and of L_v,norm - L0 (L0 from the offset fit) with their errors over runs.".into() });
 
     // Fig. 4: collapse of C and S at several times for the first mu.
     let mu0 = mus.first().copied().unwrap_or(f64::NAN);
@@ -794,9 +804,14 @@ pub fn report(p: &Pipeline, yaml: &Path, n: usize, root: &Path, ui: Ui) -> Resul
 /// tables, by pulldown-cmark): no external resources, figures at their
 /// natural size (wide ones scroll).
 fn html_page(title: &str, md: &str) -> String {
-    use pulldown_cmark::{Options, Parser, html};
+    use pulldown_cmark::{Event, Options, Parser, html};
     let mut body = String::new();
-    html::push_html(&mut body, Parser::new_ext(md, Options::ENABLE_TABLES));
+    // Text like "<k>" is text, never markup: raw HTML is shown as typed.
+    let events = Parser::new_ext(md, Options::ENABLE_TABLES).map(|e| match e {
+        Event::Html(s) | Event::InlineHtml(s) => Event::Text(s),
+        e => e,
+    });
+    html::push_html(&mut body, events);
     let esc = title.replace('&', "&amp;").replace('<', "&lt;");
     format!(
         "<!doctype html>\n<html lang=en><head><meta charset=utf-8><title>{esc}</title>\n<style>\n\
@@ -918,7 +933,7 @@ pub fn sizes_report(p: &Pipeline, root: &Path, ui: Ui) -> Result<PathBuf> {
     )?;
     writeln!(
         md,
-        "| N | L | runs | alpha of L_v | L_v, window from the data | L_v,norm | L_v,norm, window from the data | 2 pi / <k> | spread | L_v,norm leaves the N = {largest} curve for good at |\n|---|---|---|---|---|---|---|---|---|---|"
+        "| N | L | runs | alpha of L_v | L_v, window from the data | L_v,norm | L_v,norm, window from the data | 2π/⟨k⟩ | spread | L_v,norm leaves the N = {largest} curve for good at |\n|---|---|---|---|---|---|---|---|---|---|"
     )?;
     let big = size_curve(p, root, largest, "l_v_norm")?;
     for &n in &all {
