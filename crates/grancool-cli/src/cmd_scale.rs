@@ -269,6 +269,10 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
             note,
             n_runs: nr,
         };
+        // A row that could not be computed, with the reason.
+        let skip = |q: &str, w: (f64, f64), why: String| {
+            row(q, f64::NAN, f64::NAN, w, "not computed", why)
+        };
         let t_all = runs[0].t.clone();
         // Everything below indexes every run by the first run's times.
         if let Some(k) = runs.iter().position(|r| r.t != t_all) {
@@ -311,14 +315,7 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                     g.n_times, g.alpha_fit_err
                 ),
             )),
-            Err(e) => rows.push(row(
-                "alpha",
-                f64::NAN,
-                f64::NAN,
-                window,
-                "not computed",
-                e.to_string(),
-            )),
+            Err(e) => rows.push(skip("alpha", window, e.to_string())),
         }
         // The other estimators: when they disagree, the regime is not yet
         // scaling.
@@ -345,14 +342,7 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                         format!("{} times", g.n_times),
                     ))
                 }
-                Err(e) => rows.push(row(
-                    &q,
-                    f64::NAN,
-                    f64::NAN,
-                    window,
-                    "not computed",
-                    e.to_string(),
-                )),
+                Err(e) => rows.push(skip(&q, window, e.to_string())),
             }
         }
         if alphas.len() >= 2 {
@@ -408,14 +398,7 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                     ),
                 ))
                 }
-                Err(e) => rows.push(row(
-                    &q,
-                    f64::NAN,
-                    f64::NAN,
-                    window,
-                    "not computed",
-                    e.to_string(),
-                )),
+                Err(e) => rows.push(skip(&q, window, e.to_string())),
             }
         }
         // Ensemble-mean L_v at each time (mean of ln L over runs).
@@ -525,24 +508,10 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                     "alpha minimising Houdayer-Hartmann S of C(r / t^alpha); error: S_min + 1 rule",
                     format!("S_min {smin:.2}"),
                 )),
-                Err(e) => rows.push(row(
-                    "alpha_collapse",
-                    f64::NAN,
-                    f64::NAN,
-                    window,
-                    "not computed",
-                    e.to_string(),
-                )),
+                Err(e) => rows.push(skip("alpha_collapse", window, e.to_string())),
             }
         } else {
-            rows.push(row(
-                "alpha_collapse",
-                f64::NAN,
-                f64::NAN,
-                window,
-                "not computed",
-                note_err.clone(),
-            ));
+            rows.push(skip("alpha_collapse", window, note_err.clone()));
         }
         // Porod tail: pooled (k L, S / L³) over the window's times, only
         // where S stands a decade above its large-k floor and k is below
@@ -607,14 +576,7 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                      floor and k <= pi / a (window in k L_v); generalized Porod: -6",
                     format!("{} points, at most {most_shells} shells a time", f.n),
                 )),
-                Err(e) => rows.push(row(
-                    "porod_exponent",
-                    f64::NAN,
-                    f64::NAN,
-                    pw,
-                    "not computed",
-                    e.to_string(),
-                )),
+                Err(e) => rows.push(skip("porod_exponent", pw, e.to_string())),
             }
         }
         rows.push(collapse_row(
@@ -664,14 +626,7 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                             },
                         ));
                     }
-                    Err(e) => rows.push(row(
-                        "haff_tau",
-                        f64::NAN,
-                        f64::NAN,
-                        hw,
-                        "not computed",
-                        e.to_string(),
-                    )),
+                    Err(e) => rows.push(skip("haff_tau", hw, e.to_string())),
                 }
             }
         }
@@ -717,12 +672,9 @@ pub fn analyse(a: &ScaleArgs) -> Result<Vec<Row>> {
                         g.n_times
                     ),
                 )),
-                Err(e) => rows.push(row(
+                Err(e) => rows.push(skip(
                     &q,
-                    f64::NAN,
-                    f64::NAN,
                     w,
-                    "not computed",
                     format!("window t = {lo:.3}..{hi:.3} (from the data): {e}"),
                 )),
             }

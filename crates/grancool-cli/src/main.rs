@@ -259,28 +259,7 @@ fn main() -> ExitCode {
             pipeline,
             stage,
             force,
-            dry_run: true,
-            sets,
-            only,
-            jobs,
-        } => pipeline::run(
-            &pipeline,
-            &pipeline::RunOpts {
-                stage,
-                force,
-                dry_run: true,
-                sets,
-                only,
-                jobs,
-            },
-            ui,
-        )
-        .map(|_| ()),
-        Command::Run {
-            pipeline,
-            stage,
-            force,
-            dry_run: false,
+            dry_run,
             sets,
             only,
             jobs,
@@ -289,17 +268,20 @@ fn main() -> ExitCode {
             let opts = pipeline::RunOpts {
                 stage,
                 force,
-                dry_run: false,
+                dry_run,
                 sets,
                 only,
                 jobs,
             };
             pipeline::run(&pipeline, &opts, ui).map(|(computed, cached)| {
-                ui.say(format!(
-                    "{}: {computed} stages computed, {cached} taken from the cache, {:.1} s",
-                    pipeline.display(),
-                    start.elapsed().as_secs_f64()
-                ))
+                // A dry run has said what it would do.
+                if !opts.dry_run {
+                    ui.say(format!(
+                        "{}: {computed} stages computed, {cached} taken from the cache, {:.1} s",
+                        pipeline.display(),
+                        start.elapsed().as_secs_f64()
+                    ))
+                }
             })
         }
         Command::Report { pipeline, n } => cmd_report::run(&pipeline, n, ui),

@@ -180,7 +180,6 @@ pub struct Pipeline {
     started: Instant,
     /// Per stage kind: (seconds spent, stages done, stages left).
     kinds: Vec<(String, f64, usize, usize)>,
-    current: Option<(String, Instant)>,
 }
 
 impl Pipeline {
@@ -214,7 +213,6 @@ impl Pipeline {
             done: 0,
             started: Instant::now(),
             kinds,
-            current: None,
         }
     }
 
@@ -240,7 +238,6 @@ impl Pipeline {
     pub fn start(&mut self, kind: &str, member: &str) -> (String, Instant) {
         set_label(member);
         let token = (kind.to_string(), Instant::now());
-        self.current = Some(token.clone());
         let eta = self.eta();
         let msg = format!("{kind} of {member}, ETA {}", fmt_secs(eta));
         self.pb.set_message(msg.clone());
@@ -257,7 +254,6 @@ impl Pipeline {
 
     /// The stage of `token` has finished.
     pub fn finish_stage(&mut self, token: (String, Instant)) {
-        self.current = None;
         let (kind, t0) = token;
         if let Some(e) = self.kinds.iter_mut().find(|e| e.0 == kind) {
             e.1 += t0.elapsed().as_secs_f64();
