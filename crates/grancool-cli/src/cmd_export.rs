@@ -19,7 +19,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
-use crate::{Ui, pipeline};
+use grancool_pipeline::plan::select;
+use grancool_pipeline::{Cache, Entry, Stage, Ui, cache::sorted_files, load, members};
 
 #[derive(Args)]
 pub struct ExportArgs {
@@ -38,20 +39,19 @@ pub struct ExportArgs {
 
 /// The snapshot files of a pipeline's member given as `mu=..,seed=..`.
 fn member_snapshots(yaml: &std::path::Path, spec: &str) -> Result<Vec<PathBuf>> {
-    let p = pipeline::load(yaml)?;
-    let members = pipeline::members(&p)?;
-    let picked = pipeline::select(&members, spec)
-        .with_context(|| format!("{}: --member", yaml.display()))?;
+    let p = load(yaml)?;
+    let members = members(&p)?;
+    let picked = select(&members, spec).with_context(|| format!("{}: --member", yaml.display()))?;
     let m = picked[0];
-    let cache = pipeline::Cache::new(&p.data);
-    if cache.check("md", &m.keys["md"]) != pipeline::Entry::Fresh {
+    let cache = Cache::new(&p.data);
+    if cache.check(Stage::Md, m.key(Stage::Md)) != Entry::Fresh {
         bail!(
             "{}: md of {} is not cached; run the pipeline first",
             yaml.display(),
             m.label()
         );
     }
-    pipeline::sorted_files(&cache.dir("md", &m.keys["md"]), "snap_")
+    sorted_files(&cache.dir(Stage::Md, m.key(Stage::Md)), "snap_")
 }
 
 pub fn run(a: ExportArgs, ui: Ui) -> Result<()> {

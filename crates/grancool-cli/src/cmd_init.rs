@@ -1,15 +1,14 @@
 //! `grancool init`: the initial state as a snapshot file.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use anyhow::{Result, bail};
 use clap::Args;
-use grancool_core::{Model, RunMeta};
-use grancool_init::{InitParams, initial_state_with_progress};
+use grancool_core::Model;
+use grancool_init::InitParams;
 use serde::Deserialize;
 
-use crate::{Ui, paramfile, progress};
+use grancool_pipeline::{Ui, paramfile};
 
 #[derive(Args)]
 pub struct InitArgs {
@@ -87,43 +86,5 @@ pub fn run(a: InitArgs, ui: Ui) -> Result<()> {
         max_sweeps: f.max_sweeps.unwrap_or(d.max_sweeps),
         ..d
     };
-    make(&p, model, dt, &a.out, ui)
-}
-
-/// Makes the initial state of `p` and writes it to `out`.
-pub fn make(p: &InitParams, model: Model, dt: f64, out: &std::path::Path, ui: Ui) -> Result<()> {
-    let start = Instant::now();
-    let mut pb = progress::bar(
-        "init",
-        p.max_sweeps as u64,
-        "{prefix} init {spinner} melting the lattice: sweep {pos} of at most {len}, {msg} [{elapsed_precise}]",
-    );
-    let (parts, simbox, melt) = initial_state_with_progress(p, &mut |m| {
-        pb.set_position(m.sweeps as u64);
-        pb.set_message(format!(
-            "Bragg intensity {:.1} (melted below {})",
-            m.bragg, p.melt_bragg
-        ));
-    })?;
-    pb.finish_and_clear();
-    let mut meta = RunMeta::new(simbox, p.seed, model, dt, "grancool init");
-    meta.extra.insert("init.v0".into(), p.v0.to_string());
-    meta.extra
-        .insert("init.density".into(), p.density.to_string());
-    meta.extra
-        .insert("init.mc_sweeps".into(), melt.sweeps.to_string());
-    meta.extra
-        .insert("init.bragg".into(), melt.bragg.to_string());
-    grancool_io::write_snapshot(out, &parts, &meta)?;
-    ui.say(format!(
-        "wrote {}: N = {}, L = {:.4}, T = {:.4}, {} melting sweeps (Bragg {:.2}), {:.2} s",
-        crate::shown(out),
-        parts.len(),
-        simbox.l,
-        parts.temperature(model.mass),
-        melt.sweeps,
-        melt.bragg,
-        start.elapsed().as_secs_f64()
-    ));
-    Ok(())
+    grancool_pipeline::stages::init::make(&p, model, dt, &a.out, ui)
 }

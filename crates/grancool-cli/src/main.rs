@@ -8,20 +8,17 @@
 //! problem, with exit status 2; no panics or backtraces reach the user.
 
 mod cmd_coarse;
-mod cmd_compare;
 mod cmd_correlate;
 mod cmd_export;
 mod cmd_init;
 mod cmd_md;
-mod cmd_report;
 mod cmd_scale;
-mod paramfile;
-mod pipeline;
-mod progress;
 
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+use grancool_pipeline::executor::ExecutorKind;
+use grancool_pipeline::{Stage, Ui, inspect, out, progress};
 
 #[derive(Parser)]
 #[command(
@@ -61,11 +58,11 @@ enum Command {
         /// The pipeline YAML file.
         pipeline: std::path::PathBuf,
         /// Recompute only this stage (init, md, coarse, correlate, scale) from cached inputs.
-        #[arg(long)]
-        stage: Option<String>,
+        #[arg(long, value_parser = Stage::parse)]
+        stage: Option<Stage>,
         /// Recompute this stage and every stage after it.
-        #[arg(long)]
-        force: Option<String>,
+        #[arg(long, value_parser = Stage::parse)]
+        force: Option<Stage>,
         /// Say what would be computed, with estimated times; compute nothing.
         #[arg(long)]
         dry_run: bool,
@@ -76,10 +73,16 @@ enum Command {
         /// Compute only the members matching `mu=0.1,seed=2` (keys mu, seed, n).
         #[arg(long)]
         only: Option<String>,
-        /// Members computed at once, each with its share of the threads
-        /// (RAYON_NUM_THREADS or the cores).
-        #[arg(long, default_value_t = 1)]
-        jobs: usize,
+        /// Members computed at once by the local executor, each with its
+        /// share of the threads (RAYON_NUM_THREADS or the cores) [default:
+        /// the file's executor.jobs, or 1].
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Where the members are computed: local, or slurm (a job array and
+        /// an ensemble job; prints the job ids and returns) [default: the
+        /// file's executor.kind, or local].
+        #[arg(long, value_parser = ExecutorKind::parse)]
+        executor: Option<ExecutorKind>,
     },
     /// Snapshots as extended XYZ (OVITO, VMD, ase): a pipeline member's, or given files.
     Export(cmd_export::ExportArgs),
@@ -146,43 +149,6 @@ enum Command {
     },
 }
 
-/// How a command talks to the user (progress goes through `progress`).
-#[derive(Clone, Copy)]
-pub struct Ui {
-    pub quiet: bool,
-}
-
-impl Ui {
-    pub fn say(&self, msg: impl AsRef<str>) {
-        if !self.quiet {
-            out(&format!("{}\n", msg.as_ref()));
-        }
-    }
-}
-
-/// A path as the user will find it: a cache entry's `.partial` working
-/// folder is renamed into place when the stage commits.
-pub fn shown(path: &std::path::Path) -> String {
-    let s = path.display().to_string();
-    let s = s.replace(".partial/", "/");
-    s.strip_suffix(".partial").map_or(s.clone(), str::to_string)
-}
-
-/// Writes to stdout. A reader that went away (`grancool status | head -1`)
-/// ends the program quietly with status 0, as `head` expects, instead of the
-/// panic of `print!`.
-pub fn out(text: &str) {
-    use std::io::Write;
-    let mut o = std::io::stdout().lock();
-    if let Err(e) = o.write_all(text.as_bytes()).and_then(|()| o.flush()) {
-        if e.kind() == std::io::ErrorKind::BrokenPipe {
-            std::process::exit(0);
-        }
-        eprintln!("error: writing to stdout: {e}");
-        std::process::exit(2);
-    }
-}
-
 fn query(
     yaml: &std::path::Path,
     sql: &str,
@@ -208,8 +174,8 @@ fn query(
             );
         }
     }
-    let p = pipeline::load(yaml)?;
-    let frames = pipeline::result_frames(&p, n)?;
+    let p = grancool_pipeline::load(yaml)?;
+    let frames = grancool_pipeline::publish::result_frames(&p, n)?;
     let named: Vec<(&str, _)> = frames
         .iter()
         .map(|(n, f)| (n.as_str(), f.clone()))
@@ -225,7 +191,7 @@ fn query(
         anyhow::anyhow!("query: {msg}{hint}")
     })?;
     match out {
-        None => crate::out(&grancool_ensemble::render(&df, false)),
+        None => grancool_pipeline::out(&grancool_ensemble::render(&df, false)),
         Some(path) if path.extension().is_some_and(|e| e == "csv") => {
             let text = grancool_ensemble::render(&df, true);
             grancool_io::atomic_write(path, |mut w| {
@@ -263,36 +229,40 @@ fn main() -> ExitCode {
             sets,
             only,
             jobs,
+            executor,
         } => {
             let start = std::time::Instant::now();
-            let opts = pipeline::RunOpts {
+            let opts = grancool_pipeline::RunOpts {
                 stage,
                 force,
                 dry_run,
                 sets,
                 only,
+                executor,
                 jobs,
             };
-            pipeline::run(&pipeline, &opts, ui).map(|(computed, cached)| {
-                // A dry run has said what it would do.
-                if !opts.dry_run {
+            grancool_pipeline::run(&pipeline, &opts, ui).map(|s| {
+                // A dry run has said what it would do; a submission, its jobs.
+                if !opts.dry_run && s.submitted.is_none() {
                     ui.say(format!(
-                        "{}: {computed} stages computed, {cached} taken from the cache, {:.1} s",
+                        "{}: {} stages computed, {} taken from the cache, {:.1} s",
                         pipeline.display(),
+                        s.computed,
+                        s.cached,
                         start.elapsed().as_secs_f64()
                     ))
                 }
             })
         }
-        Command::Report { pipeline, n } => cmd_report::run(&pipeline, n, ui),
+        Command::Report { pipeline, n } => grancool_pipeline::report::run(&pipeline, n, ui),
         Command::Export(a) => cmd_export::run(a, ui),
-        Command::Gc { pipelines, yes } => pipeline::gc(&pipelines, yes).map(|lines| {
+        Command::Gc { pipelines, yes } => inspect::gc(&pipelines, yes).map(|lines| {
             for l in lines {
                 out(&format!("{l}\n"));
             }
         }),
-        Command::Dag { pipeline, dot } => pipeline::dag(&pipeline, dot).map(|s| out(&s)),
-        Command::Compare { a, b, out } => cmd_compare::run(&a, &b, out, ui),
+        Command::Dag { pipeline, dot } => inspect::dag(&pipeline, dot).map(|s| out(&s)),
+        Command::Compare { a, b, out } => grancool_pipeline::compare::run(&a, &b, out, ui),
         Command::Query {
             pipeline,
             sql,
@@ -303,7 +273,7 @@ fn main() -> ExitCode {
             pipeline,
             json,
             check,
-        } => pipeline::status(&pipeline).map(|rows| {
+        } => inspect::status(&pipeline).map(|rows| {
             for r in &rows {
                 out(&format!("{}\n", if json { r.json() } else { r.text() }));
             }

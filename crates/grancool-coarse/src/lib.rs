@@ -18,6 +18,9 @@
 //!   (measure-zero) cells whose mean velocity is exactly zero. Voids therefore
 //!   lower C(0) before normalisation; C is normalised to C(0) = 1 afterwards.
 
+/// This crate's version: part of the cache key of what its stage computes.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
 use grancool_core::{Particles, SimBox};
 use ndarray::{Array3, Array4};
 

@@ -32,6 +32,9 @@
 //!   by FFT of m ψ and of the occupancy m, normalised to C_m(0) = 1. C_m is
 //!   a ratio of correlations, not positive definite: its S may dip below 0.
 
+/// This crate's version: part of the cache key of what its stage computes.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
 use std::sync::Arc;
 
 use rayon::prelude::*;

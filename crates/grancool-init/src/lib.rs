@@ -22,6 +22,9 @@
 //!
 //! Everything is deterministic for a given seed (xoshiro256++).
 
+/// This crate's version: part of the cache key of what its stage computes.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
 use grancool_core::{ParamError, Particles, SimBox, validate_positive};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;

@@ -9,6 +9,9 @@
 //!   `arrow` and `parquet` crates and read back with type and presence checks.
 //! - [`write_snapshot`] / [`read_snapshot`]: the snapshot format documented in
 //!   `docs/schemas.md` (columns `id x y z vx vy vz`, keys below).
+//! - One module per file schema, each with its row types and its reader
+//!   and writer: [`thermo`], [`checkpoint`], [`grid`], [`correlation`]
+//!   (correlation, structure and lengths tables), [`scaling`].
 //! - [`atomic_write`]: every file goes to a temporary name in the same folder
 //!   and is renamed into place, so a crash never leaves a half-written file
 //!   under the final name.
@@ -17,9 +20,14 @@
 //! problem.
 
 mod atomic;
+pub mod checkpoint;
+pub mod correlation;
 mod error;
+pub mod grid;
+pub mod scaling;
 mod snapshot;
 mod table;
+pub mod thermo;
 
 pub use atomic::atomic_write;
 pub use error::FileError;

@@ -129,6 +129,50 @@ impl Table {
         self.meta.insert(key.to_string(), value.to_string());
     }
 
+    /// Stacks tables row-wise: every part must have the first's columns, in
+    /// order and of the same types (a mismatch is an error naming `what`
+    /// and the part, never a dropped column); the metadata every part
+    /// shares is kept.
+    pub fn concat(parts: Vec<Table>, what: &Path) -> Result<Table, FileError> {
+        let mut it = parts.into_iter();
+        let Some(mut t) = it.next() else {
+            return Err(FileError::new(what, "nothing to concatenate"));
+        };
+        t.source = None;
+        let names = |t: &Table| {
+            t.columns
+                .iter()
+                .map(|(n, c)| format!("{n}:{}", c.type_name()))
+                .collect::<Vec<_>>()
+        };
+        for (k, part) in it.enumerate() {
+            if names(&t) != names(&part) {
+                return Err(FileError::new(
+                    what,
+                    format!(
+                        "part {} has the columns {:?}, the first {:?}; the parts must share one \
+                         schema",
+                        k + 2,
+                        names(&part),
+                        names(&t)
+                    ),
+                ));
+            }
+            t.meta.retain(|key, v| part.meta.get(key) == Some(v));
+            for ((_, a), (_, b)) in t.columns.iter_mut().zip(part.columns) {
+                match (a, b) {
+                    (Column::F64(a), Column::F64(b)) => a.extend(b),
+                    (Column::U32(a), Column::U32(b)) => a.extend(b),
+                    (Column::U64(a), Column::U64(b)) => a.extend(b),
+                    (Column::I64(a), Column::I64(b)) => a.extend(b),
+                    (Column::Str(a), Column::Str(b)) => a.extend(b),
+                    _ => unreachable!("types checked above"),
+                }
+            }
+        }
+        Ok(t)
+    }
+
     pub fn n_rows(&self) -> usize {
         self.columns.first().map_or(0, |(_, c)| c.len())
     }
@@ -303,6 +347,40 @@ impl Table {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn concatenation_refuses_mismatched_columns_and_keeps_shared_metadata() {
+        let part = |c: Column, tag: &str| {
+            let mut t = Table::new().with("t", Column::F64(vec![1.0])).with("x", c);
+            t.set_meta("grancool.schema", "x/1");
+            t.set_meta("tag", tag);
+            t
+        };
+        let ok = Table::concat(
+            vec![
+                part(Column::F64(vec![2.0]), "a"),
+                part(Column::F64(vec![3.0]), "b"),
+            ],
+            Path::new("x"),
+        )
+        .unwrap();
+        assert_eq!(ok.f64("x").unwrap(), &[2.0, 3.0]);
+        assert_eq!(ok.meta_str("grancool.schema").unwrap(), "x/1");
+        assert!(
+            !ok.meta.contains_key("tag"),
+            "a key the parts disagree on is dropped"
+        );
+        let err = Table::concat(
+            vec![
+                part(Column::F64(vec![2.0]), "a"),
+                part(Column::U64(vec![3]), "a"),
+            ],
+            Path::new("x"),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(err.contains("x:") && err.contains("one schema"), "{err}");
+    }
 
     #[test]
     fn round_trip_all_types() {

@@ -85,6 +85,9 @@
 //! every pass pays a wake-up of the caller, measured at 20 % of the step time
 //! at N = 50000.
 
+/// This crate's version: part of the cache key of what its stage computes.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
 mod engine;
 mod protocol;
 pub mod timestep;

@@ -21,7 +21,11 @@
 //! - [`compare`]: two ensembles side by side, Welch's two-sample test per
 //!   time (used to validate the adaptive time step against the fixed one).
 
+/// This crate's version: part of the cache key of what its stage computes.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
 pub mod compare;
+pub mod ensemble;
 mod growth_offset;
 
 pub use growth_offset::{OffsetFit, offset_growth, offset_power_fit, porod_window};

@@ -7,12 +7,17 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use grancool_io::Table;
+use grancool_io::scaling::read_rows;
 use grancool_report::{
     Band, Cell, Chart, Layer, PowerLine, Series, chart, chart_pair, density_slices, velocity_field,
 };
+use grancool_scaling::ensemble::Row;
 
-use crate::Ui;
-use crate::pipeline::{self, Pipeline};
+use crate::cache::{Cache, Entry, sorted_files, stage_seconds};
+use crate::config::{self as pipeline, Pipeline};
+use crate::plan::{Stage, members, scale_key};
+use crate::publish::Inputs;
+use crate::ui::Ui;
 
 struct Fig {
     file: &'static str,
@@ -26,7 +31,7 @@ fn by_mu(t: &Table) -> Result<Vec<f64>> {
     Ok(mus)
 }
 
-fn headline(rows: &[crate::cmd_scale::Row], q: &str, mu: f64) -> Option<(f64, f64, String)> {
+fn headline(rows: &[Row], q: &str, mu: f64) -> Option<(f64, f64, String)> {
     rows.iter()
         .find(|r| r.quantity == q && r.mu == mu)
         .map(|r| {
@@ -47,7 +52,14 @@ fn headline(rows: &[crate::cmd_scale::Row], q: &str, mu: f64) -> Option<(f64, f6
 /// Draws every figure and writes the report; returns the report folder.
 /// `root`: the results folder to read and write (the live one, or the one
 /// the pipeline is building).
-pub fn report(p: &Pipeline, yaml: &Path, n: usize, root: &Path, ui: Ui) -> Result<PathBuf> {
+pub fn report(
+    p: &Pipeline,
+    yaml: &Path,
+    n: usize,
+    root: &Path,
+    inputs: &Inputs,
+    ui: Ui,
+) -> Result<PathBuf> {
     let res = pipeline::results_dir_at(root, p, n);
     let out = res.join("report");
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
@@ -57,30 +69,26 @@ pub fn report(p: &Pipeline, yaml: &Path, n: usize, root: &Path, ui: Ui) -> Resul
     let strc = read("structure_mean")?;
     let thermo = read("thermo")?;
     let scaling = read("scaling")?;
-    let rows = pipeline::read_rows(&scaling)?;
+    let rows = read_rows(&scaling)?;
     let mut figs: Vec<Fig> = Vec::new();
     let mus = by_mu(&lengths)?;
     // Snapshots and grids of the first member; the box and the cell side.
-    let members_k: Vec<pipeline::Member> = pipeline::members(p)?
-        .into_iter()
-        .filter(|m| m.n == n)
-        .collect();
-    let cache = pipeline::Cache::new(&p.data);
-    let Some(first) = members_k.first() else {
+    let Some(first) = inputs.members.first() else {
         anyhow::bail!("{}: no member has n = {n}", yaml.display());
     };
-    for stage in ["md", "coarse"] {
-        if cache.check(stage, &first.keys[stage]) != pipeline::Entry::Fresh {
+    for dir in [&first.md, &first.coarse] {
+        if !dir.join("manifest.txt").exists() {
             anyhow::bail!(
-                "{}: {stage} of {} is not in the cache (the report draws its snapshots and grids); \
+                "{}: {} of {} is not in the cache (the report draws its snapshots and grids); \
                  run the pipeline first",
                 yaml.display(),
-                first.label()
+                dir.display(),
+                first.label
             );
         }
     }
-    let md_dir = cache.dir("md", &first.keys["md"]);
-    let snaps = pipeline::sorted_files(&md_dir, "snap_")?;
+    let md_dir = &first.md;
+    let snaps = sorted_files(md_dir, "snap_")?;
     let l_box = match snaps.first() {
         Some(s) => grancool_io::read_snapshot(s)?.1.simbox.l,
         None => f64::NAN,
@@ -182,7 +190,7 @@ pub fn report(p: &Pipeline, yaml: &Path, n: usize, root: &Path, ui: Ui) -> Resul
     // For the first mu: the local exponent of L_v,norm - L0 below, and the
     // power laws over the windows from the data, in their series' colours.
     if let Some(&mu) = mus.first() {
-        let rs: Vec<&crate::cmd_scale::Row> = rows
+        let rs: Vec<&Row> = rows
             .iter()
             .filter(|r| r.quantity == "local_alpha_offset_l_v_norm" && r.mu == mu)
             .collect();
@@ -591,7 +599,7 @@ pub fn report(p: &Pipeline, yaml: &Path, n: usize, root: &Path, ui: Ui) -> Resul
     figs.push(Fig { file: "velocity_distribution.png", caption: "Distribution of the velocity components at t = 0 and at the last snapshot (first member), against the Maxwell-Boltzmann Gaussian.".into() });
     density_slices(&out.join("fig1_density.png"), l_box, &panels)?;
     figs.insert(0, Fig { file: "fig1_density.png", caption: format!("Fig. 1: particle centres with z in ({:.2}, {:.2}) (a slab two cells thick at L/2; the paper's slab, 0.013 L thick, holds too few particles in a small box) at four times, first member.", 0.5 * l_box - cell, 0.5 * l_box + cell) });
-    let grids = pipeline::sorted_files(&cache.dir("coarse", &first.keys["coarse"]), "grid_")?;
+    let grids = sorted_files(&first.coarse, "grid_")?;
     // Fig. 2 at three times: the middle layer of the grids at about half,
     // four fifths and all of the log-spaced schedule.
     let mut picked: Vec<&PathBuf> = Vec::new();
@@ -605,7 +613,7 @@ pub fn report(p: &Pipeline, yaml: &Path, n: usize, root: &Path, ui: Ui) -> Resul
     let mut layers = Vec::new();
     let (mut m_grid, mut side) = (0, 1.0);
     for g in picked {
-        let gf = crate::cmd_coarse::read_grid(g)?;
+        let gf = grancool_io::grid::read_grid(g)?;
         let f = &gf.field;
         let kz = f.m / 2;
         m_grid = f.m;
@@ -649,11 +657,13 @@ pub fn report(p: &Pipeline, yaml: &Path, n: usize, root: &Path, ui: Ui) -> Resul
     let mut setup = String::new();
     writeln!(setup, "## What was run\n")?;
     writeln!(setup, "| member | stage | seconds |\n|---|---|---|")?;
-    for m in &members_k {
-        for s in &pipeline::STAGES[..4] {
-            let secs = pipeline::stage_seconds(&cache.dir(s, &m.keys[s]))
-                .map_or("?".into(), |v| format!("{v:.1}"));
-            writeln!(setup, "| {} | {s} | {secs} |", m.label())?;
+    for m in &inputs.members {
+        for (s, dir) in Stage::MEMBER
+            .iter()
+            .zip([&m.init, &m.md, &m.coarse, &m.correlate])
+        {
+            let secs = stage_seconds(dir).map_or("?".into(), |v| format!("{v:.1}"));
+            writeln!(setup, "| {} | {s} | {secs} |", m.label)?;
         }
     }
     writeln!(
@@ -838,11 +848,19 @@ pub fn run(yaml: &Path, n: Option<usize>, ui: Ui) -> Result<()> {
                 .collect::<Vec<_>>()
                 .join(", ")
         ),
-        Some(n) => report(&p, yaml, n, &pipeline::results_root(&p), ui).map(|_| ()),
+        Some(n) => report(
+            &p,
+            yaml,
+            n,
+            &pipeline::results_root(&p),
+            &inputs_of(&p, n)?,
+            ui,
+        )
+        .map(|_| ()),
         None => {
             let root = pipeline::results_root(&p);
             for &n in &all {
-                report(&p, yaml, n, &root, ui)?;
+                report(&p, yaml, n, &root, &inputs_of(&p, n)?, ui)?;
             }
             if all.len() > 1 {
                 sizes_report(&p, &root, ui)?;
@@ -850,6 +868,24 @@ pub fn run(yaml: &Path, n: Option<usize>, ui: Ui) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// The cache files of the members of size `n`, as publish recorded them.
+fn inputs_of(p: &Pipeline, n: usize) -> Result<Inputs> {
+    let all = members(p)?;
+    let ms: Vec<&crate::plan::Member> = all.iter().filter(|m| m.n == n).collect();
+    let cache = Cache::new(&p.data);
+    let inputs = Inputs::of(&cache, &ms, &scale_key(p, &ms));
+    if let Some(m) = ms.first()
+        && cache.check(Stage::Md, m.key(Stage::Md)) != Entry::Fresh
+    {
+        anyhow::bail!(
+            "md of {} is not in the cache (the report draws its snapshots and grids); run the \
+             pipeline first",
+            m.label()
+        );
+    }
+    Ok(inputs)
 }
 
 /// One size's published lengths: (t, mean, error) of an estimator, t > 0.
@@ -937,7 +973,7 @@ pub fn sizes_report(p: &Pipeline, root: &Path, ui: Ui) -> Result<PathBuf> {
     )?;
     let big = size_curve(p, root, largest, "l_v_norm")?;
     for &n in &all {
-        let rows = pipeline::read_rows(&Table::read(
+        let rows = read_rows(&Table::read(
             &pipeline::results_dir_at(root, p, n).join("scaling.parquet"),
         )?)?;
         let pm = |q: &str| {

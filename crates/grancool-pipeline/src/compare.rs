@@ -20,7 +20,7 @@ use anyhow::{Context, Result, bail};
 use grancool_io::{Column, Table};
 use grancool_scaling::compare::{Paired, Welch, paired, welch};
 
-use crate::{Ui, pipeline};
+use crate::{Ui, config as pipeline};
 
 /// The length estimators compared (columns of the lengths table): the
 /// paper's, the amplitude-free one and the masked field's.

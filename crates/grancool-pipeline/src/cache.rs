@@ -1,0 +1,204 @@
+//! The cache under `data/cache/`: one folder per entry, committed by
+//! rename after its manifest is written, and the flock [`Lock`]s that make
+//! it safe for concurrent writers (local jobs, Slurm tasks on a shared file
+//! system).
+
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use sha2::{Digest, Sha256};
+
+use crate::plan::{Params, Stage};
+
+pub fn sha_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// The cache under `data/cache/`.
+pub struct Cache {
+    root: PathBuf,
+}
+
+#[derive(Debug, PartialEq)]
+pub enum Entry {
+    Fresh,
+    Missing,
+    /// Present but its files do not match the manifest.
+    Corrupt(String),
+}
+
+impl Cache {
+    pub fn new(data: &Path) -> Self {
+        Self {
+            root: data.join("cache"),
+        }
+    }
+
+    /// The folder of a stage's entries.
+    pub fn stage_root(&self, stage: Stage) -> PathBuf {
+        self.root.join(stage.name())
+    }
+
+    pub fn dir(&self, stage: Stage, key: &str) -> PathBuf {
+        self.root.join(stage.name()).join(&key[..24])
+    }
+
+    pub fn check(&self, stage: Stage, key: &str) -> Entry {
+        let dir = self.dir(stage, key);
+        let Ok(text) = fs::read_to_string(dir.join("manifest.txt")) else {
+            return Entry::Missing;
+        };
+        if !text.lines().any(|l| l == format!("key {key}")) {
+            return Entry::Corrupt("manifest key differs".into());
+        }
+        let body_end = text.trim_end_matches('\n').rfind('\n').map_or(0, |k| k + 1);
+        let (body, last) = text.split_at(body_end);
+        if last.trim_end() != format!("end {}", sha_hex(body.as_bytes())) {
+            return Entry::Corrupt("manifest incomplete (no valid end marker)".into());
+        }
+        let listed: Vec<&str> = body
+            .lines()
+            .filter_map(|l| l.strip_prefix("file "))
+            .filter_map(|l| l.rsplit_once(' ').map(|(n, _)| n))
+            .collect();
+        if let Ok(entries) = fs::read_dir(&dir) {
+            for e in entries.filter_map(|e| e.ok()) {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if name != "manifest.txt"
+                    && !name.starts_with('.')
+                    && !listed.contains(&name.as_str())
+                {
+                    return Entry::Corrupt(format!("{name} is not in the manifest"));
+                }
+            }
+        }
+        for line in text.lines().filter_map(|l| l.strip_prefix("file ")) {
+            let Some((name, hash)) = line.rsplit_once(' ') else {
+                return Entry::Corrupt(format!("bad manifest line {line:?}"));
+            };
+            match fs::read(dir.join(name)) {
+                Ok(bytes) if sha_hex(&bytes) == hash => {}
+                Ok(_) => return Entry::Corrupt(format!("{name} does not match its hash")),
+                Err(_) => return Entry::Corrupt(format!("{name} is missing")),
+            }
+        }
+        Entry::Fresh
+    }
+
+    /// Runs `work` in a partial folder (kept between attempts) and commits
+    /// it, holding the entry's lock (`<stage>/<key>.lock`): two runs that
+    /// need the same entry, of any pipelines, never compute it twice. Unless
+    /// `forced`, an entry another run finished while this one waited is
+    /// taken as it is. Returns whether this call computed it.
+    pub fn compute(
+        &self,
+        stage: Stage,
+        key: &str,
+        forced: bool,
+        params: &Params,
+        work: impl FnOnce(&Path) -> Result<()>,
+    ) -> Result<bool> {
+        let dir = self.dir(stage, key);
+        let _lock = Lock::wait(&dir.with_extension("lock"))?;
+        if !forced && self.check(stage, key) == Entry::Fresh {
+            return Ok(false);
+        }
+        let partial = dir.with_extension("partial");
+        fs::create_dir_all(&partial)
+            .with_context(|| format!("{}: cannot create", partial.display()))?;
+        // Temporary files of writes killed before their rename: nobody else
+        // works here while we hold the lock.
+        for e in fs::read_dir(&partial)?.filter_map(|e| e.ok()) {
+            if e.file_name().to_string_lossy().contains(".tmp-") {
+                let _ = fs::remove_file(e.path());
+            }
+        }
+        let started = std::time::Instant::now();
+        work(&partial)?;
+        // Read back by `stage_seconds` (the report's "What was run").
+        let mut manifest = format!(
+            "key {key}\nstage {stage}\nversion {}\nseconds {:.3}\n",
+            stage.version(),
+            started.elapsed().as_secs_f64()
+        );
+        for (k, v) in params {
+            manifest.push_str(&format!("param {k}={v}\n"));
+        }
+        let mut names: Vec<String> = fs::read_dir(&partial)?
+            .filter_map(|e| e.ok())
+            .filter(|e| e.path().is_file())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n != "manifest.txt" && !n.starts_with('.'))
+            .collect();
+        names.sort();
+        for n in names {
+            let bytes = fs::read(partial.join(&n))?;
+            manifest.push_str(&format!("file {n} {}\n", sha_hex(&bytes)));
+        }
+        // The end marker carries the hash of all that precedes it: a cut or
+        // edited manifest is never complete.
+        let end = sha_hex(manifest.as_bytes());
+        manifest.push_str(&format!("end {end}\n"));
+        grancool_io::atomic_write(&partial.join("manifest.txt"), |mut w| {
+            std::io::Write::write_all(&mut w, manifest.as_bytes()).map_err(|e| e.to_string())
+        })?;
+        if dir.exists() {
+            fs::remove_dir_all(&dir)
+                .with_context(|| format!("{}: cannot replace", dir.display()))?;
+        }
+        fs::rename(&partial, &dir).with_context(|| format!("{}: cannot commit", dir.display()))?;
+        Ok(true)
+    }
+}
+
+/// Wall seconds the stage in `dir` took (from its manifest; the last
+/// attempt only, for a resumed MD).
+pub fn stage_seconds(dir: &Path) -> Option<f64> {
+    fs::read_to_string(dir.join("manifest.txt"))
+        .ok()?
+        .lines()
+        .find_map(|l| l.strip_prefix("seconds ")?.parse().ok())
+}
+
+/// An OS advisory lock (flock) on a lock file, held while this value
+/// lives and released by the kernel when the process ends, however it ends:
+/// a lock file left by a killed run is no obstacle and needs no repair.
+pub struct Lock {
+    _file: fs::File,
+}
+
+impl Lock {
+    /// Waits until the lock on `path` is free and takes it.
+    pub fn wait(path: &Path) -> Result<Self> {
+        if let Some(d) = path.parent() {
+            fs::create_dir_all(d).with_context(|| format!("{}: cannot create", d.display()))?;
+        }
+        let file = fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(path)
+            .with_context(|| format!("{}: cannot open the lock file", path.display()))?;
+        file.lock()
+            .with_context(|| format!("{}: cannot lock", path.display()))?;
+        Ok(Lock { _file: file })
+    }
+}
+pub fn sorted_files(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
+    let mut v: Vec<PathBuf> = fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot list", dir.display()))?
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with(prefix))
+                && p.extension().is_some_and(|e| e == "parquet")
+        })
+        .collect();
+    v.sort();
+    Ok(v)
+}

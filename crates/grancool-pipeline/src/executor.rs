@@ -1,0 +1,305 @@
+//! Executors: who computes the members' chains init → md → coarse →
+//! correlate. The plan, the cache and its locks are the same for all, so a
+//! member computed by one is taken from the cache by any other.
+//!
+//! - [`Local`]: on this machine, K members at once, each on its own rayon
+//!   pool with its share of the threads (results do not depend on the
+//!   thread count, so they are bit-identical to K = 1).
+//! - [`Slurm`]: one job array (each task a group of members, run with
+//!   `grancool run --only ... --executor local`) and one ensemble job that
+//!   depends on it (`afterok`) and runs the analysis, publish and report.
+
+use std::sync::Mutex;
+
+use anyhow::{Result, anyhow, bail};
+use serde::Deserialize;
+
+use crate::cache::{Cache, Entry};
+use crate::config::{Pipeline, init_params, md_params, model, protocol};
+use crate::plan::{Member, Stage, stage_params};
+use crate::progress;
+use crate::stages;
+use crate::ui::Ui;
+
+pub use crate::slurm::Slurm;
+
+/// Which executor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ExecutorKind {
+    #[default]
+    Local,
+    Slurm,
+}
+
+impl ExecutorKind {
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "local" => Ok(ExecutorKind::Local),
+            "slurm" => Ok(ExecutorKind::Slurm),
+            other => bail!("no executor {other:?}; the executors are local, slurm"),
+        }
+    }
+}
+
+/// The pipeline file's `executor` section (docs/pipeline.md).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExecutorCfg {
+    /// `local` or `slurm` (`grancool run --executor` wins).
+    pub kind: ExecutorKind,
+    /// Local: members computed at once (`--jobs` wins).
+    pub jobs: usize,
+    /// Slurm: the partition (None: the cluster's default).
+    pub partition: Option<String>,
+    /// Slurm: each task's time limit, as sbatch takes it ("02:00:00").
+    pub time: Option<String>,
+    /// Slurm: CPUs of each task (the threads of its MD).
+    pub cpus_per_task: usize,
+    /// Slurm: memory of each task, as sbatch takes it ("4G").
+    pub mem: Option<String>,
+    /// Slurm: members computed one after another by each array task.
+    pub members_per_task: usize,
+    /// Slurm: seconds before the time limit at which a task is told to
+    /// checkpoint and stop (SIGUSR1); 0 sends nothing.
+    pub signal_secs: u64,
+    /// Slurm: more sbatch arguments, for every job (`--account=x`).
+    pub sbatch_args: Vec<String>,
+}
+
+impl Default for ExecutorCfg {
+    fn default() -> Self {
+        Self {
+            kind: ExecutorKind::Local,
+            jobs: 1,
+            partition: None,
+            time: None,
+            cpus_per_task: 1,
+            mem: None,
+            members_per_task: 1,
+            signal_secs: 120,
+            sbatch_args: Vec::new(),
+        }
+    }
+}
+
+/// What the executors share: the plan and how to compute a stage.
+pub struct Job<'a> {
+    pub p: &'a Pipeline,
+    /// The pipeline file.
+    pub path: &'a std::path::Path,
+    pub cache: &'a Cache,
+    /// Only this stage (`--stage`).
+    pub only: Option<Stage>,
+    /// This stage and all after it (`--force`).
+    pub force_from: Option<Stage>,
+    pub sets: &'a [String],
+    pub ui: Ui,
+}
+
+/// What an executor did with the members.
+#[derive(Debug, PartialEq)]
+pub enum Outcome {
+    /// Computed here: (stages computed, stages taken from the cache).
+    Done { computed: usize, cached: usize },
+    /// Handed to a scheduler: the job ids; the ensemble's analysis runs there.
+    Submitted(Vec<String>),
+}
+
+/// An executor of the members' chains.
+pub trait Executor {
+    fn run(&self, job: &Job<'_>, members: &[&Member]) -> Result<Outcome>;
+}
+
+impl Job<'_> {
+    fn forced(&self, s: Stage) -> bool {
+        self.only == Some(s) || self.force_from.is_some_and(|f| s >= f)
+    }
+
+    fn wanted(&self, s: Stage) -> bool {
+        self.only.is_none_or(|o| o == s)
+    }
+
+    /// The (member, stage) pairs a run would compute.
+    pub fn todo<'m>(&self, members: &[&'m Member]) -> Vec<(&'m Member, Stage)> {
+        let mut todo = Vec::new();
+        for &m in members {
+            for s in Stage::MEMBER {
+                if self.wanted(s)
+                    && (self.forced(s) || self.cache.check(s, m.key(s)) != Entry::Fresh)
+                {
+                    todo.push((m, s));
+                }
+            }
+        }
+        todo
+    }
+
+    /// One member's chain; returns (computed, cached).
+    pub fn member_chain(
+        &self,
+        m: &Member,
+        bar: &Mutex<progress::Pipeline>,
+    ) -> Result<(usize, usize)> {
+        let (p, cache, ui) = (self.p, self.cache, self.ui);
+        let (mut computed, mut cached) = (0, 0);
+        for stage in Stage::MEMBER {
+            let key = m.key(stage);
+            let forced = self.forced(stage);
+            let state = cache.check(stage, key);
+            if !self.wanted(stage) {
+                if self.only.is_some_and(|o| stage < o) && state != Entry::Fresh {
+                    bail!(
+                        "stage {stage} of {} is not cached: run it first (grancool run {} --stage {stage})",
+                        m.label(),
+                        self.path.display()
+                    );
+                }
+                continue;
+            }
+            if state == Entry::Fresh && !forced {
+                cached += 1;
+                continue;
+            }
+            if let Entry::Corrupt(why) = &state {
+                ui.say(format!(
+                    "{stage} of {}: cached entry is corrupt ({why}); recomputing",
+                    m.label()
+                ));
+            }
+            let prev = |s: Stage| cache.dir(s, m.key(s));
+            ui.say(format!("{stage} of {} ...", m.label()));
+            let token = lock_bar(bar).start(stage.name(), &m.label());
+            let params = stage_params(p, m, stage);
+            let did = cache.compute(stage, key, forced, &params, |dir| match stage {
+                Stage::Init => stages::init::make(
+                    &init_params(p, m.n, m.seed),
+                    model(p),
+                    p.protocol.dt,
+                    &dir.join("init.parquet"),
+                    ui,
+                ),
+                Stage::Md => {
+                    // Killed after md finished and before the commit.
+                    if dir.join("md.done").exists() {
+                        return Ok(());
+                    }
+                    let input = prev(Stage::Init).join("init.parquet");
+                    let (p0, base) = grancool_io::read_snapshot(&input)?;
+                    let run = stages::md::MdStage {
+                        input: input.clone(),
+                        out: dir.to_path_buf(),
+                        proto: protocol(p, m.mu),
+                        params: md_params(p)?,
+                        base,
+                    };
+                    run.execute(p0, true, p.protocol.checkpoint_secs, None, ui)
+                }
+                Stage::Coarse => {
+                    for snap in crate::cache::sorted_files(&prev(Stage::Md), "snap_")? {
+                        let name = snap
+                            .file_name()
+                            .map(|n| n.to_string_lossy().replace("snap_", "grid_"))
+                            .unwrap_or_default();
+                        stages::coarse::coarse_file(
+                            &snap,
+                            &dir.join(name),
+                            p.grid.m,
+                            p.grid.cell_side,
+                        )?;
+                    }
+                    Ok(())
+                }
+                Stage::Correlate => {
+                    let mut t = stages::correlate::Tables::default();
+                    for g in crate::cache::sorted_files(&prev(Stage::Coarse), "grid_")? {
+                        t.add(&grancool_io::grid::read_grid(&g)?);
+                    }
+                    t.write(dir)
+                }
+                Stage::Scale => unreachable!("not a member's stage"),
+            })?;
+            if did {
+                computed += 1;
+            } else {
+                ui.say(format!(
+                    "{stage} of {}: computed meanwhile by another run",
+                    m.label()
+                ));
+                cached += 1;
+            }
+            lock_bar(bar).finish_stage(token);
+        }
+        Ok((computed, cached))
+    }
+}
+
+/// The pipeline's progress bar, even if a worker panicked holding it.
+fn lock_bar(bar: &Mutex<progress::Pipeline>) -> std::sync::MutexGuard<'_, progress::Pipeline> {
+    bar.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Members on this machine, `jobs` at a time.
+pub struct Local {
+    pub jobs: usize,
+}
+
+impl Executor for Local {
+    fn run(&self, job: &Job<'_>, members: &[&Member]) -> Result<Outcome> {
+        let pending: Vec<&str> = job.todo(members).iter().map(|(_, s)| s.name()).collect();
+        let bar = Mutex::new(progress::Pipeline::new(&pending));
+        let (mut computed, mut cached) = (0, 0);
+        let jobs = self.jobs.clamp(1, members.len().max(1));
+        if jobs == 1 {
+            for &m in members {
+                let (c, k) = job.member_chain(m, &bar)?;
+                computed += c;
+                cached += k;
+            }
+        } else {
+            // K members at once, each on its own pool with its share of the
+            // threads; entry locks keep any two from computing the same
+            // entry, and each member's results do not depend on its thread
+            // count.
+            let per = (rayon::current_num_threads() / jobs).max(1);
+            let next = std::sync::atomic::AtomicUsize::new(0);
+            let results: Vec<Result<(usize, usize)>> = std::thread::scope(|scope| {
+                let workers: Vec<_> = (0..jobs)
+                    .map(|_| {
+                        scope.spawn(|| -> Result<(usize, usize)> {
+                            let pool = rayon::ThreadPoolBuilder::new()
+                                .num_threads(per)
+                                .build()
+                                .map_err(|e| anyhow!("cannot start {per} threads: {e}"))?;
+                            let (mut c, mut k) = (0, 0);
+                            loop {
+                                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                                let Some(&m) = members.get(i) else {
+                                    break;
+                                };
+                                let (dc, dk) = pool.install(|| job.member_chain(m, &bar))?;
+                                c += dc;
+                                k += dk;
+                            }
+                            Ok((c, k))
+                        })
+                    })
+                    .collect();
+                workers
+                    .into_iter()
+                    .map(|w| {
+                        w.join()
+                            .unwrap_or_else(|_| Err(anyhow!("a worker panicked")))
+                    })
+                    .collect()
+            });
+            for r in results {
+                let (c, k) = r?;
+                computed += c;
+                cached += k;
+            }
+        }
+        bar.into_inner().unwrap_or_else(|e| e.into_inner()).finish();
+        Ok(Outcome::Done { computed, cached })
+    }
+}

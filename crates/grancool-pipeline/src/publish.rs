@@ -1,0 +1,377 @@
+//! Publishing: the members' tables of each box size stacked into
+//! `<data>/results/<name>/` (or `n<N>/` for several sizes), their means by
+//! polars, the scaling table, `frames.parquet`, and `published.txt` last.
+//! The folder is built aside and swapped in whole.
+
+use std::collections::BTreeMap;
+use std::fs;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, anyhow, bail};
+use grancool_io::{Column, Table};
+
+use crate::cache::{Cache, sha_hex, sorted_files};
+use crate::config::{Pipeline, apply_set, protocol, results_dir, sizes};
+use crate::plan::{Member, Stage};
+use crate::ui::Ui;
+
+/// The cache files a published result was made from, handed to the report
+/// (so it never rebuilds cache keys): the first member's md, coarse and
+/// correlate folders, and every member's md folder.
+#[derive(Debug, Clone)]
+pub struct Inputs {
+    /// Each member's folders, in the plan's order.
+    pub members: Vec<MemberFiles>,
+    /// The scale entry's folder.
+    pub scale: PathBuf,
+}
+
+#[derive(Debug, Clone)]
+pub struct MemberFiles {
+    pub label: String,
+    pub n: usize,
+    pub mu: f64,
+    pub seed: u64,
+    pub init: PathBuf,
+    pub md: PathBuf,
+    pub coarse: PathBuf,
+    pub correlate: PathBuf,
+}
+
+impl Inputs {
+    pub fn of(cache: &Cache, members: &[&Member], scale_key: &str) -> Self {
+        Inputs {
+            members: members
+                .iter()
+                .map(|m| MemberFiles {
+                    label: m.label(),
+                    n: m.n,
+                    mu: m.mu,
+                    seed: m.seed,
+                    init: cache.dir(Stage::Init, m.key(Stage::Init)),
+                    md: cache.dir(Stage::Md, m.key(Stage::Md)),
+                    coarse: cache.dir(Stage::Coarse, m.key(Stage::Coarse)),
+                    correlate: cache.dir(Stage::Correlate, m.key(Stage::Correlate)),
+                })
+                .collect(),
+            scale: cache.dir(Stage::Scale, scale_key),
+        }
+    }
+}
+
+/// Written last into a results folder: the scale entries it was made from
+/// (what `status` compares with the pipeline's current keys).
+pub const PUBLISHED: &str = "published.txt";
+
+fn sibling(root: &Path, tag: &str) -> PathBuf {
+    let name = root
+        .file_name()
+        .map_or("results".into(), |n| n.to_string_lossy().into_owned());
+    root.with_file_name(format!(".{name}.{tag}"))
+}
+
+/// Undoes what a killed publish left (call holding the publishing lock):
+/// restores the old results if the swap was cut between its two renames,
+/// removes half-built folders. Returns a fresh, empty folder to build in.
+pub fn recover_results(root: &Path) -> Result<PathBuf> {
+    let old = sibling(root, "old");
+    if !root.exists() && old.exists() {
+        fs::rename(&old, root)
+            .with_context(|| format!("{}: cannot restore the previous results", root.display()))?;
+    }
+    let _ = fs::remove_dir_all(&old);
+    let building = sibling(root, "building");
+    if building.exists() {
+        fs::remove_dir_all(&building)
+            .with_context(|| format!("{}: cannot remove", building.display()))?;
+    }
+    fs::create_dir_all(&building)
+        .with_context(|| format!("{}: cannot create", building.display()))?;
+    Ok(building)
+}
+
+/// Moves the finished `building` folder into `root`, the old results aside
+/// first and removed after.
+pub fn swap_results(building: &Path, root: &Path) -> Result<()> {
+    let old = sibling(root, "old");
+    if root.exists() {
+        fs::rename(root, &old)
+            .with_context(|| format!("{}: cannot move the old results aside", root.display()))?;
+    }
+    fs::rename(building, root)
+        .with_context(|| format!("{}: cannot put the results in place", root.display()))?;
+    let _ = fs::remove_dir_all(&old);
+    Ok(())
+}
+/// Concatenates the members' tables into `out` (`results_dir`).
+/// Stacks the members' tables of `name` into one: every part must have the
+/// first's columns, in order and of the same types (a mismatch is an error,
+/// never a dropped column); the metadata every part shares is kept, and the
+/// run's provenance added.
+fn concat_tables(name: &str, parts: Vec<Table>, prov: &BTreeMap<String, String>) -> Result<Table> {
+    if parts.is_empty() {
+        bail!("{name}: no member to publish");
+    }
+    let mut t = Table::concat(parts, Path::new(name))?;
+    for (k, v) in prov {
+        t.meta.insert(k.clone(), v.clone());
+    }
+    Ok(t)
+}
+
+/// `frames.parquet` (`frames/1`): one row per snapshot of every member:
+/// `mu seed n index t step file` (the cached snapshot file), in order.
+fn write_frames(
+    p: &Pipeline,
+    inputs: &Inputs,
+    out: &Path,
+    prov: &BTreeMap<String, String>,
+) -> Result<()> {
+    let (mut mu, mut seed, mut n, mut index, mut t, mut step, mut file) =
+        (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
+    for m in &inputs.members {
+        let proto = protocol(p, m.mu);
+        let sched = proto.snapshot_steps();
+        for f in sorted_files(&m.md, "snap_")? {
+            let k: usize = f
+                .file_stem()
+                .and_then(|s| {
+                    s.to_string_lossy()
+                        .strip_prefix("snap_")
+                        .and_then(|d| d.parse().ok())
+                })
+                .with_context(|| format!("{}: not a snap_NNN file", f.display()))?;
+            let Some(&s) = sched.get(k) else {
+                bail!(
+                    "{}: index {k} is beyond the schedule of {} snapshots",
+                    f.display(),
+                    sched.len()
+                );
+            };
+            mu.push(m.mu);
+            seed.push(m.seed);
+            n.push(m.n as u64);
+            index.push(k as u64);
+            t.push(proto.time_of(s));
+            step.push(s);
+            file.push(f.display().to_string());
+        }
+    }
+    let mut tab = Table::new()
+        .with("mu", Column::F64(mu))
+        .with("seed", Column::U64(seed))
+        .with("n", Column::U64(n))
+        .with("index", Column::U64(index))
+        .with("t", Column::F64(t))
+        .with("step", Column::U64(step))
+        .with("file", Column::Str(file));
+    tab.set_meta("grancool.schema", "frames/1");
+    for (k, v) in prov {
+        tab.set_meta(k, v);
+    }
+    tab.write(&out.join("frames.parquet"))?;
+    Ok(())
+}
+
+/// What every published table records of the run that made it.
+pub fn provenance(
+    p: &Pipeline,
+    path: &Path,
+    sets: &[String],
+    n: usize,
+) -> BTreeMap<String, String> {
+    let text = fs::read_to_string(path).unwrap_or_default();
+    let text = sets.iter().fold(text, |t, s| apply_set(&t, s).unwrap_or(t));
+    let list = |v: Vec<String>| format!("[{}]", v.join(", "));
+    BTreeMap::from([
+        (
+            "provenance.grancool_version".into(),
+            grancool_core::VERSION.to_string(),
+        ),
+        ("provenance.pipeline".into(), path.display().to_string()),
+        (
+            "provenance.pipeline_sha256".into(),
+            sha_hex(text.as_bytes()),
+        ),
+        ("provenance.sets".into(), list(sets.to_vec())),
+        ("provenance.n".into(), n.to_string()),
+        (
+            "provenance.l".into(),
+            (n as f64 / p.init.density).cbrt().to_string(),
+        ),
+        ("provenance.dt".into(), p.protocol.dt.to_string()),
+        (
+            "provenance.dt_max".into(),
+            p.protocol.dt_max.map_or("none".into(), |x| x.to_string()),
+        ),
+        (
+            "provenance.mu".into(),
+            list(p.ensemble.mu.iter().map(|x| x.to_string()).collect()),
+        ),
+        (
+            "provenance.seeds".into(),
+            list(p.ensemble.seeds.iter().map(|x| x.to_string()).collect()),
+        ),
+    ])
+}
+
+/// Concatenates the members' tables into `out` (`results_dir`), each with
+/// the provenance `prov`.
+/// Publishes the results of one box size into `out`; returns the files
+/// they were made from.
+pub fn publish(
+    p: &Pipeline,
+    cache: &Cache,
+    members: &[&Member],
+    scale_key: &str,
+    out: &Path,
+    prov: &BTreeMap<String, String>,
+    ui: Ui,
+) -> Result<Inputs> {
+    let inputs = Inputs::of(cache, members, scale_key);
+    write_frames(p, &inputs, out, prov)?;
+    let out = out.to_path_buf();
+    let concat = |name: &str, parts: Vec<Table>| concat_tables(name, parts, prov);
+    for name in ["lengths", "correlation", "structure"] {
+        let parts = inputs
+            .members
+            .iter()
+            .map(|m| Table::read(&m.correlate.join(format!("{name}.parquet"))))
+            .collect::<Result<Vec<_>, _>>()?;
+        concat(name, parts)?.write(&out.join(format!("{name}.parquet")))?;
+    }
+    let mut parts = Vec::new();
+    for m in &inputs.members {
+        let mut t = Table::read(&m.md.join("thermo.parquet"))?;
+        let n = t.n_rows();
+        t.columns
+            .insert(0, ("seed".into(), Column::U64(vec![m.seed; n])));
+        t.columns
+            .insert(0, ("mu".into(), Column::F64(vec![m.mu; n])));
+        parts.push(t);
+    }
+    concat("thermo", parts)?.write(&out.join("thermo.parquet"))?;
+    // Means and errors across runs, by polars.
+    let frame = |n: &str| -> Result<_> {
+        let t = Table::read(&out.join(format!("{n}.parquet")))?;
+        grancool_ensemble::to_frame(&t).map_err(|e| anyhow!("{n}: {e}"))
+    };
+    let write = |df: polars::prelude::PolarsResult<polars::prelude::DataFrame>,
+                 n: &str,
+                 schema: &str|
+     -> Result<()> {
+        let mut t = grancool_ensemble::from_frame(&df.map_err(|e| anyhow!("{n}: {e}"))?)
+            .map_err(|e| anyhow!("{n}: {e}"))?;
+        t.set_meta("grancool.schema", schema);
+        for (k, v) in prov {
+            t.set_meta(k, v);
+        }
+        t.write(&out.join(format!("{n}.parquet")))?;
+        Ok(())
+    };
+    write(
+        grancool_ensemble::aggregate_lengths(&frame("lengths")?),
+        "lengths_mean",
+        "lengths_mean/1",
+    )?;
+    write(
+        grancool_ensemble::aggregate_curves(&frame("correlation")?, "r", "c"),
+        "correlation_mean",
+        "corr_mean/1",
+    )?;
+    write(
+        grancool_ensemble::aggregate_curves(&frame("structure")?, "k", "s"),
+        "structure_mean",
+        "struct_mean/1",
+    )?;
+    let mut scaling = Table::read(&inputs.scale.join("scaling.parquet"))?;
+    scaling.source = None;
+    for (k, v) in prov {
+        scaling.set_meta(k, v);
+    }
+    scaling.write(&out.join("scaling.parquet"))?;
+    let rows = grancool_io::scaling::read_rows(&scaling)?;
+    if !ui.quiet {
+        crate::out(&grancool_scaling::ensemble::summary(&rows));
+    }
+    Ok(inputs)
+}
+
+/// Finishes a publish: the sizes report (several sizes), `published.txt`
+/// (the scale entries and `--set`s), and the swap into `root`.
+pub fn publish_all(
+    p: &Pipeline,
+    building: &Path,
+    root: &Path,
+    published: &str,
+    sets: &[String],
+    ui: Ui,
+) -> Result<()> {
+    if sizes(p).len() > 1 {
+        crate::report::sizes_report(p, building, ui)?;
+    }
+    let mut published = published.to_string();
+    for s in sets {
+        published.push_str(&format!("set {s}\n"));
+    }
+    grancool_io::atomic_write(&building.join(PUBLISHED), |mut w| {
+        std::io::Write::write_all(&mut w, published.as_bytes()).map_err(|e| e.to_string())
+    })?;
+    swap_results(building, root)?;
+    ui.say(format!("results in {}", root.display()));
+    Ok(())
+}
+
+/// The result tables of a pipeline as named polars frames, for `query`.
+/// `n` picks a box size of a pipeline with several (`ensemble.n`).
+pub fn result_frames(
+    p: &Pipeline,
+    n: Option<usize>,
+) -> Result<Vec<(String, polars::prelude::DataFrame)>> {
+    let all = sizes(p);
+    let n = match n {
+        Some(n) if all.contains(&n) => n,
+        Some(n) => bail!(
+            "--n {n}: the pipeline's sizes are {}",
+            all.iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        None if all.len() == 1 => all[0],
+        None => bail!(
+            "the pipeline has several box sizes ({}): pick one with --n",
+            all.iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+    };
+    let dir = results_dir(p, n);
+    let mut out = Vec::new();
+    for n in [
+        "thermo",
+        "frames",
+        "lengths",
+        "correlation",
+        "structure",
+        "scaling",
+        "lengths_mean",
+        "correlation_mean",
+        "structure_mean",
+    ] {
+        let path = dir.join(format!("{n}.parquet"));
+        if !path.exists() {
+            bail!(
+                "{}: missing; run the pipeline first (grancool run PIPELINE.yaml)",
+                path.display()
+            );
+        }
+        let t = Table::read(&path)?;
+        out.push((
+            n.to_string(),
+            grancool_ensemble::to_frame(&t).map_err(|e| anyhow!("{}: {e}", path.display()))?,
+        ));
+    }
+    Ok(out)
+}

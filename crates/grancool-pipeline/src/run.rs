@@ -1,0 +1,251 @@
+//! One run of a pipeline: the plan, the members' chains through an
+//! executor, then (once every member is cached) the analysis of each box
+//! size, publishing and the report.
+
+use std::fs;
+use std::path::Path;
+
+use anyhow::{Result, bail};
+
+use crate::cache::{Cache, Entry, Lock, stage_seconds};
+use crate::config::{Pipeline, load_with, protocol, results_dir_at, results_root, sizes};
+use crate::executor::{Executor, ExecutorKind, Job, Local, Outcome, Slurm};
+use crate::plan::{Member, Stage, members, scale_key, select};
+use crate::publish::{publish, publish_all};
+use crate::stages::scale::{RunFiles, scale};
+use crate::ui::Ui;
+
+/// What `run` should do.
+#[derive(Default)]
+pub struct RunOpts {
+    /// Recompute only this stage, from cached inputs.
+    pub stage: Option<Stage>,
+    /// Recompute this stage and everything after it.
+    pub force: Option<Stage>,
+    /// Say what would be computed, with estimated times, and compute nothing.
+    pub dry_run: bool,
+    /// `section.key=value` changes to the file for this run (recorded in
+    /// the results' `published.txt`).
+    pub sets: Vec<String>,
+    /// Compute only the member(s) matching `mu=..,seed=..[,n=..]`; the
+    /// ensemble's analysis waits for a run of all members.
+    pub only: Option<String>,
+    /// Where the members are computed (default: the file's `executor`).
+    pub executor: Option<ExecutorKind>,
+    /// Members computed at once by the local executor (default: the file's
+    /// `executor.jobs`).
+    pub jobs: Option<usize>,
+}
+
+/// What a run did.
+#[derive(Debug, Default, PartialEq)]
+pub struct Summary {
+    pub computed: usize,
+    pub cached: usize,
+    /// The members were handed to a scheduler instead: the job ids
+    /// submitted (none when jobs were still queued).
+    pub submitted: Option<Vec<String>>,
+}
+
+/// Runs the pipeline.
+pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<Summary> {
+    let p = load_with(path, &opts.sets)?;
+    let cache = Cache::new(&p.data);
+    let all_members = members(&p)?;
+    let members: Vec<&Member> = match &opts.only {
+        Some(spec) => select(&all_members, spec)?,
+        None => all_members.iter().collect(),
+    };
+    let job = Job {
+        p: &p,
+        path,
+        cache: &cache,
+        only: opts.stage,
+        force_from: opts.force,
+        sets: &opts.sets,
+        ui,
+    };
+    let todo = job.todo(&members);
+    if opts.dry_run {
+        let fresh = members.len() * 4 - todo.len();
+        dry_run(&p, &cache, &todo, fresh, ui);
+        return Ok(Summary {
+            cached: fresh,
+            ..Summary::default()
+        });
+    }
+    let kind = opts.executor.unwrap_or(p.executor.kind);
+    let outcome = match kind {
+        ExecutorKind::Local => {
+            let jobs = opts.jobs.unwrap_or(p.executor.jobs);
+            Local { jobs }.run(&job, &members)?
+        }
+        ExecutorKind::Slurm => {
+            if opts.stage.is_some() || opts.force.is_some() {
+                bail!("--stage and --force run locally: give them with --executor local");
+            }
+            Slurm::new(&p, path, &opts.sets)?.submit(&job, &members, opts.only.is_none())?
+        }
+    };
+    let (mut computed, mut cached) = match outcome {
+        Outcome::Done { computed, cached } => (computed, cached),
+        Outcome::Submitted(ids) => {
+            return Ok(Summary {
+                submitted: Some(ids),
+                ..Summary::default()
+            });
+        }
+    };
+    if opts.only.is_some() {
+        ui.say(
+            "--only: the members asked for are computed; the ensemble's analysis runs when the \
+             pipeline runs without --only",
+        );
+        return Ok(Summary {
+            computed,
+            cached,
+            submitted: None,
+        });
+    }
+    if opts.stage.is_none_or(|s| s == Stage::Scale) {
+        let (c, k) = analyse_and_publish(&p, path, &cache, &members, opts, ui)?;
+        computed += c;
+        cached += k;
+    }
+    Ok(Summary {
+        computed,
+        cached,
+        submitted: None,
+    })
+}
+
+/// The scale stage of every box size, then publish and report, holding
+/// the pipeline's publishing lock: the results are built under a temporary
+/// name and swapped in whole, so a kill leaves the old complete results or
+/// the new ones, never a mix. Returns (computed, cached).
+fn analyse_and_publish(
+    p: &Pipeline,
+    path: &Path,
+    cache: &Cache,
+    members: &[&Member],
+    opts: &RunOpts,
+    ui: Ui,
+) -> Result<(usize, usize)> {
+    let (mut computed, mut cached) = (0, 0);
+    let _publishing = Lock::wait(&p.data.join("cache").join(format!("{}.lock", p.name)))?;
+    let root = results_root(p);
+    let building = crate::publish::recover_results(&root)?;
+    let mut published = String::new();
+    for n in sizes(p) {
+        let members: Vec<&Member> = members.iter().copied().filter(|m| m.n == n).collect();
+        let key = scale_key(p, &members);
+        let forced = opts.stage == Some(Stage::Scale) || opts.force.is_some();
+        if cache.check(Stage::Scale, &key) == Entry::Fresh && !forced {
+            cached += 1;
+        } else {
+            let runs: Vec<RunFiles> = members
+                .iter()
+                .map(|m| RunFiles {
+                    correlate: cache.dir(Stage::Correlate, m.key(Stage::Correlate)),
+                    thermo: Some(
+                        cache
+                            .dir(Stage::Md, m.key(Stage::Md))
+                            .join("thermo.parquet"),
+                    ),
+                    mu: Some(m.mu),
+                })
+                .collect();
+            for (m, r) in members.iter().zip(&runs) {
+                if cache.check(Stage::Correlate, m.key(Stage::Correlate)) != Entry::Fresh {
+                    bail!(
+                        "stage correlate of {} is not cached ({}): run the pipeline without \
+                         --stage first",
+                        m.label(),
+                        r.correlate.display()
+                    );
+                }
+            }
+            let params = crate::plan::scale_params(p);
+            let did = cache.compute(Stage::Scale, &key, forced, &params, |dir| {
+                let rows = scale(&runs, &p.analysis_params())?;
+                grancool_io::scaling::rows_table(&rows).write(&dir.join("scaling.parquet"))?;
+                Ok(())
+            })?;
+            if did {
+                computed += 1;
+            } else {
+                cached += 1;
+            }
+        }
+        let prov = crate::publish::provenance(p, path, &opts.sets, n);
+        let out = results_dir_at(&building, p, n);
+        let inputs = publish(p, cache, &members, &key, &out, &prov, ui)?;
+        crate::report::report(p, path, n, &building, &inputs, ui)?;
+        published.push_str(&format!("scale n={n} {key}\n"));
+    }
+    publish_all(p, &building, &root, &published, &opts.sets, ui)?;
+    Ok((computed, cached))
+}
+
+/// Prints what a run would compute, with times estimated from the md
+/// entries already in the cache (particle-steps per second of each, from
+/// its manifest's seconds and its thermo table) or, with none, from 1e8
+/// particle-steps/s (the order measured on a 2-core machine).
+fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, Stage)], fresh: usize, ui: Ui) {
+    let mut rates = Vec::new();
+    if let Ok(entries) = fs::read_dir(cache.stage_root(Stage::Md)) {
+        for e in entries.filter_map(|e| e.ok()) {
+            let dir = e.path();
+            let (Some(secs), Ok(t)) = (
+                stage_seconds(&dir),
+                grancool_io::Table::read(&dir.join("thermo.parquet")),
+            ) else {
+                continue;
+            };
+            let (Ok(n), Ok(steps)) = (t.meta_parse::<f64>("n"), t.u64("n_steps")) else {
+                continue;
+            };
+            if let Some(&s) = steps.last()
+                && secs > 0.0
+            {
+                rates.push(n * s as f64 / secs);
+            }
+        }
+    }
+    let (rate, basis) = if rates.is_empty() {
+        (1e8, "an assumed 1e8 particle-steps/s".to_string())
+    } else {
+        let r = rates.iter().sum::<f64>() / rates.len() as f64;
+        (
+            r,
+            format!(
+                "{r:.3e} particle-steps/s, the mean of {} cached md runs",
+                rates.len()
+            ),
+        )
+    };
+    let mut total = 0.0;
+    for (m, stage) in todo {
+        let proto = protocol(p, m.mu);
+        // The adaptive step takes fewer steps: 0.38 of the base steps was
+        // measured for a cooling to t = 300 (README, "Time step").
+        let steps = proto.n_total() as f64 * if proto.dt_max.is_some() { 0.38 } else { 1.0 };
+        let secs = match *stage {
+            Stage::Md => m.n as f64 * steps / rate,
+            Stage::Init => 6.5e-5 * m.n as f64,
+            _ => 1.0,
+        };
+        total += secs;
+        ui.say(format!(
+            "would compute {stage} of {} (about {:.0} s)",
+            m.label(),
+            secs.max(1.0)
+        ));
+    }
+    ui.say(format!(
+        "dry run: {} stages to compute, {fresh} cached; about {:.0} s in all at {basis}, then the \
+         analysis, publishing and report",
+        todo.len(),
+        total
+    ));
+}

@@ -1,0 +1,457 @@
+//! The md stage: the protocol of physics §3 on a snapshot, with snapshots,
+//! thermo, checkpoints and resumption, in one run folder.
+//!
+//! Files in the folder:
+//! - `snap_NNN.parquet`: snapshots (schema `snapshot/1`) at the scheduled
+//!   times, NNN counting the schedule;
+//! - `thermo.parquet`: the thermo table (`thermo/1`);
+//! - `checkpoint.parquet`: the last checkpoint (grancool-io's `checkpoint`);
+//!   a resumed run continues from it bit-identically;
+//! - `final.parquet`: the final state (a checkpoint at t_end), from which a
+//!   resume with a later t_end extends a finished run;
+//! - `md.done`: written last; its presence means the run finished. A folder
+//!   holds one run: md refuses one that holds another run's files.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use grancool_core::{Particles, RunMeta, SimBox};
+use grancool_io::checkpoint::{checkpoint_state, checkpoint_table};
+use grancool_io::thermo::{read_thermo, thermo_table};
+use grancool_io::{Table, write_snapshot};
+use grancool_md::{Engine, EngineState, MdParams, Observer, Protocol, ThermoRow};
+
+use crate::{Ui, progress};
+
+/// One MD run: its protocol and where its files go.
+pub struct MdStage {
+    /// The input snapshot (named in errors about it).
+    pub input: PathBuf,
+    pub out: PathBuf,
+    pub proto: Protocol,
+    pub params: MdParams,
+    /// Metadata of the input snapshot (seed, box, model).
+    pub base: RunMeta,
+}
+
+impl MdStage {
+    fn protocol_meta(&self) -> Vec<(&'static str, String)> {
+        let p = &self.proto;
+        vec![
+            ("md.t_relax", p.t_relax.to_string()),
+            ("md.t_end", p.t_end.to_string()),
+            ("md.mu", p.mu.to_string()),
+            ("md.dt", p.dt.to_string()),
+            (
+                "md.dt_max",
+                p.dt_max.map_or("none".to_string(), |m| m.to_string()),
+            ),
+            (
+                "md.dt_steps_per_contact",
+                p.dt_steps_per_contact.to_string(),
+            ),
+            ("md.skin", self.params.skin.to_string()),
+            ("md.scheme", self.params.scheme.name().to_string()),
+            ("md.thermo_every", p.thermo_every.to_string()),
+            (
+                "md.snapshots_per_decade",
+                p.snapshots_per_decade.to_string(),
+            ),
+            ("md.snapshot_t_min", p.snapshot_t_min.to_string()),
+        ]
+    }
+
+    pub fn checkpoint_path(&self) -> PathBuf {
+        self.out.join("checkpoint.parquet")
+    }
+
+    pub fn done_path(&self) -> PathBuf {
+        self.out.join("md.done")
+    }
+
+    /// The final state of a finished run (a checkpoint at t_end).
+    pub fn final_path(&self) -> PathBuf {
+        self.out.join("final.parquet")
+    }
+
+    /// Turns a finished run into an interrupted one at its t_end, so that
+    /// the run continues to this run's later t_end: the final state becomes
+    /// the checkpoint (with this run's t_end), and the outputs an
+    /// uninterrupted run to the later t_end would not have are removed (the
+    /// old t_end's snapshot unless it is on the new schedule, its thermo
+    /// row unless it is a thermo time).
+    fn prepare_extension(&self) -> Result<()> {
+        let fin = self.final_path();
+        if !fin.exists() {
+            bail!(
+                "{}: holds a finished run without its final state ({}); it cannot be extended",
+                self.out.display(),
+                fin.display()
+            );
+        }
+        let t = Table::read(&fin)?;
+        let old_end: f64 = t.meta_parse("md.t_end")?;
+        if self.proto.t_end <= old_end {
+            bail!(
+                "{}: holds a finished run to t = {old_end}, so there is nothing to resume; pass a \
+                 later --t-end to extend it",
+                self.out.display()
+            );
+        }
+        let mut old = self.proto.clone();
+        old.t_end = old_end;
+        let old_total = old.n_total();
+        if self.params.dt_rule.is_some() && !old_total.is_multiple_of(self.proto.thermo_every) {
+            bail!(
+                "{}: with the adaptive step, a run extends bit-identically only from a t_end on \
+                 the thermo grid (a multiple of thermo_every = {} base steps)",
+                self.out.display(),
+                self.proto.thermo_every
+            );
+        }
+        // Every other protocol key must match: checked when the checkpoint
+        // loads, with t_end rewritten to this run's.
+        let mut t = t;
+        t.set_meta("md.t_end", self.proto.t_end);
+        let (old_snaps, new_snaps) = (old.snapshot_steps(), self.proto.snapshot_steps());
+        let k = old_snaps.len() - 1;
+        if new_snaps.get(k) != Some(&old_total) {
+            let f = self.out.join(format!("snap_{k:03}.parquet"));
+            std::fs::remove_file(&f).with_context(|| format!("{}: cannot remove", f.display()))?;
+        }
+        if !old_total.is_multiple_of(self.proto.thermo_every) {
+            let path = self.out.join("thermo.parquet");
+            let rows: Vec<ThermoRow> = read_thermo(&path)?
+                .into_iter()
+                .filter(|r| r.step != old_total)
+                .collect();
+            let mut th = thermo_table(&rows);
+            th.meta = Table::read(&path)?.meta;
+            th.set_meta("md.t_end", self.proto.t_end);
+            th.write(&path)?;
+        }
+        // The snapshots carry the protocol; theirs is now the longer run's.
+        for e in std::fs::read_dir(&self.out)?.filter_map(|e| e.ok()) {
+            let name = e.file_name().to_string_lossy().into_owned();
+            if name.starts_with("snap_") && name.ends_with(".parquet") {
+                let mut snap = Table::read(&e.path())?;
+                snap.source = None;
+                snap.set_meta("md.t_end", self.proto.t_end);
+                snap.write(&e.path())?;
+            }
+        }
+        t.write(&self.checkpoint_path())?;
+        std::fs::remove_file(self.done_path())
+            .with_context(|| format!("{}: cannot remove", self.done_path().display()))?;
+        std::fs::remove_file(&fin).with_context(|| format!("{}: cannot remove", fin.display()))?;
+        Ok(())
+    }
+
+    pub fn execute(
+        &self,
+        p0: Particles,
+        resume: bool,
+        ckpt_secs: f64,
+        ckpt_steps: Option<u64>,
+        ui: Ui,
+    ) -> Result<()> {
+        std::fs::create_dir_all(&self.out)
+            .with_context(|| format!("{}: cannot create", self.out.display()))?;
+        let ckpt = self.checkpoint_path();
+        // A folder is one run's: refuse to mix a new run into another's
+        // files. A finished run with --resume and a later t_end is extended
+        // from its final state, as an uninterrupted run to that t_end.
+        if self.done_path().exists() {
+            if !resume {
+                bail!(
+                    "{}: holds a finished run; choose another folder, or pass --resume with a \
+                     later --t-end to extend it",
+                    self.out.display()
+                );
+            }
+            self.prepare_extension()?;
+        }
+        if !ckpt.exists() && !resume {
+            let other = std::fs::read_dir(&self.out)
+                .with_context(|| format!("{}: cannot list", self.out.display()))?
+                .filter_map(|e| e.ok())
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .find(|n| n.starts_with("snap_") || n == "thermo.parquet");
+            if let Some(f) = other {
+                bail!(
+                    "{}: holds another run's files ({f}); choose another folder, or pass --resume \
+                     to continue a run that was interrupted",
+                    self.out.display()
+                );
+            }
+        }
+        let simbox = self.base.simbox;
+        // An input that already overlaps is the input's fault, not the step's.
+        let overlap = |e: grancool_md::MdError| -> anyhow::Error {
+            match e {
+                grancool_md::MdError::Overlap {
+                    id_i,
+                    id_j,
+                    r,
+                    r1,
+                    step: 0,
+                } => anyhow::anyhow!(
+                    "{}: particles {id_i} and {id_j} are {r:.6} apart, inside the hard core r1 = \
+                     {r1}: the input state cannot be integrated",
+                    self.input.display()
+                ),
+                e => e.into(),
+            }
+        };
+        let (mut engine, rows) = if ckpt.exists() {
+            if !resume {
+                bail!(
+                    "{}: a checkpoint of an unfinished run is there; pass --resume to continue it, \
+                     or remove it to start again",
+                    ckpt.display()
+                );
+            }
+            let (state, rows) = self.load_checkpoint(&ckpt, simbox, p0.len())?;
+            ui.say(format!(
+                "resuming {} at step {}",
+                crate::ui::shown(&self.out),
+                state.step
+            ));
+            (Engine::from_state(state, simbox, self.params)?, rows)
+        } else {
+            (
+                Engine::new(p0, simbox, self.params).map_err(overlap)?,
+                Vec::new(),
+            )
+        };
+        let total = self.proto.n_total();
+        let mut pb = progress::bar(
+            "md",
+            total,
+            "{prefix} md [{bar:30}] {percent}% {msg} ETA {eta} [{elapsed_precise}]",
+        );
+        pb.set_position(engine.step());
+        let n = engine.particles().len() as f64;
+        let mut obs = Files {
+            stage: self,
+            rows,
+            pb,
+            ckpt_every: Duration::from_secs_f64(ckpt_secs.max(0.0)),
+            ckpt_steps,
+            last_ckpt: Instant::now(),
+            last_ckpt_step: engine.step(),
+            rate: (Instant::now(), engine.n_steps()),
+            fresh: true,
+            stop: stop_flag()?,
+            n,
+        };
+        let started = Instant::now();
+        let (step0, taken0) = (engine.step(), engine.n_steps());
+        match grancool_md::run(&mut engine, &self.proto, &mut obs) {
+            Ok(()) => {}
+            Err(e) => {
+                obs.pb.abandon();
+                if let grancool_md::RunError::Stopped { .. } = e {
+                    bail!(
+                        "md run in {} {e}; `--resume` (the pipeline: run it again) continues \
+                         from {}",
+                        crate::ui::shown(&self.out),
+                        ckpt.display()
+                    );
+                }
+                // Name the checkpoint only if there is one to resume from.
+                let resume = if ckpt.exists() {
+                    format!("; the last good checkpoint is {}", ckpt.display())
+                } else {
+                    "; no checkpoint was written".to_string()
+                };
+                bail!("md run in {} stopped: {e}{resume}", self.out.display());
+            }
+        }
+        obs.pb.finish_and_clear();
+        // The final state, kept so that a later --resume with a later t_end
+        // continues bit-identically (like a LAMMPS restart file).
+        obs.checkpoint(&engine).map_err(anyhow::Error::msg)?;
+        std::fs::rename(&ckpt, self.final_path())
+            .with_context(|| format!("{}: cannot write", self.final_path().display()))?;
+        std::fs::write(self.done_path(), format!("step {}\n", engine.step()))
+            .with_context(|| format!("{}: cannot write", self.done_path().display()))?;
+        let secs = started.elapsed().as_secs_f64();
+        let last = obs.rows.last().copied();
+        let taken = engine.n_steps() - taken0;
+        ui.say(format!(
+            "md {}: {} steps ({} of dt = {}) in {:.1} s ({:.2} M particle-steps/s), {} snapshots, \
+             final T = {:.4e}, energy residual {:.2e} of E0",
+            crate::ui::shown(&self.out),
+            taken,
+            engine.step() - step0,
+            self.proto.dt,
+            secs,
+            taken as f64 * n / secs.max(1e-9) / 1e6,
+            self.proto.snapshot_steps().len(),
+            last.map_or(f64::NAN, |r| r.temperature),
+            last.map_or(f64::NAN, |r| r.residual / engine.e0().abs())
+        ));
+        Ok(())
+    }
+
+    /// The checkpoint's state and the thermo rows up to its step; every
+    /// protocol key must match this run's.
+    fn load_checkpoint(
+        &self,
+        path: &Path,
+        simbox: SimBox,
+        n: usize,
+    ) -> Result<(EngineState, Vec<ThermoRow>)> {
+        let t = Table::read(path)?;
+        for (k, v) in self.protocol_meta() {
+            let have = t.meta_str(k)?;
+            if have != v {
+                bail!(
+                    "{}: `{k}` is {have} in the checkpoint but {v} in this run; resume with the same \
+                     parameters or remove the checkpoint",
+                    path.display()
+                );
+            }
+        }
+        let (state, meta) = checkpoint_state(&t)?;
+        if meta.simbox != simbox || state.particles.len() != n {
+            bail!(
+                "{}: the checkpoint does not belong to this input",
+                path.display()
+            );
+        }
+        let thermo = self.out.join("thermo.parquet");
+        let rows = if state.step == 0 {
+            Vec::new()
+        } else {
+            read_thermo(&thermo)?
+                .into_iter()
+                .filter(|r| r.step <= state.step)
+                .collect()
+        };
+        Ok((state, rows))
+    }
+
+    fn meta_at(&self, engine: &Engine, phase: &str) -> RunMeta {
+        let mut m = self.base.clone();
+        m.t = self.proto.time_of(engine.step());
+        m.step = engine.step();
+        // The run's friction coefficient; `phase` tells whether it acts yet.
+        m.model = engine.params().model;
+        m.model.mu = self.proto.mu;
+        m.dt = self.proto.dt;
+        m.phase = phase.to_string();
+        m.writer = "grancool md".into();
+        m.extra.clear();
+        for (k, v) in self.protocol_meta() {
+            m.extra.insert(k.into(), v);
+        }
+        m
+    }
+}
+
+struct Files<'a> {
+    stage: &'a MdStage,
+    rows: Vec<ThermoRow>,
+    pb: progress::Bar,
+    ckpt_every: Duration,
+    ckpt_steps: Option<u64>,
+    last_ckpt: Instant,
+    last_ckpt_step: u64,
+    rate: (Instant, u64),
+    fresh: bool,
+    /// Set by SIGTERM or SIGUSR1: checkpoint and stop.
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    n: f64,
+}
+
+impl Files<'_> {
+    fn write_thermo(&self) -> Result<(), String> {
+        let s = self.stage;
+        let mut t = thermo_table(&self.rows);
+        t.set_meta("seed", s.base.seed);
+        t.set_meta("n", self.n);
+        t.set_meta("l", s.base.simbox.l);
+        for (k, v) in s.protocol_meta() {
+            t.set_meta(k, v);
+        }
+        t.write(&s.out.join("thermo.parquet"))
+            .map_err(|e| e.to_string())
+    }
+}
+
+impl Observer for Files<'_> {
+    fn thermo(&mut self, row: &ThermoRow) -> Result<(), String> {
+        self.rows.push(*row);
+        Ok(())
+    }
+
+    fn snapshot(&mut self, engine: &Engine, index: usize, _t: f64) -> Result<(), String> {
+        let phase = self.stage.proto.phase_of(engine.step());
+        let path = self.stage.out.join(format!("snap_{index:03}.parquet"));
+        write_snapshot(
+            &path,
+            engine.particles(),
+            &self.stage.meta_at(engine, phase),
+        )
+        .map_err(|e| e.to_string())
+    }
+
+    fn checkpoint_due(&mut self, step: u64) -> bool {
+        // Steps of the adaptive rule may jump over a multiple of k.
+        self.ckpt_steps
+            .is_some_and(|k| k > 0 && step / k > self.last_ckpt_step / k)
+            || self.last_ckpt.elapsed() >= self.ckpt_every
+    }
+
+    fn checkpoint(&mut self, engine: &Engine) -> Result<(), String> {
+        // Thermo first: a crash between the two writes leaves thermo rows
+        // past the checkpoint, which the resume drops.
+        self.write_thermo()?;
+        let phase = self.stage.proto.phase_of(engine.step());
+        let t = checkpoint_table(engine.state(), &self.stage.meta_at(engine, phase));
+        t.write(&self.stage.checkpoint_path())
+            .map_err(|e| e.to_string())?;
+        self.last_ckpt = Instant::now();
+        self.last_ckpt_step = engine.step();
+        Ok(())
+    }
+
+    fn stop_requested(&mut self) -> bool {
+        self.stop.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    fn progress(&mut self, engine: &Engine, step: u64, _total: u64) {
+        self.pb.set_position(step);
+        let (t0, s0) = self.rate;
+        let el = t0.elapsed().as_secs_f64();
+        // The first call sets a message at once (a log's first line has one).
+        if el > 0.5 || (self.fresh && el > 0.0) {
+            self.fresh = false;
+            let rate = (engine.n_steps() - s0) as f64 * self.n / el;
+            let t = self.stage.proto.time_of(step);
+            let temp = 2.0 * engine.kinetic_energy() / (3.0 * self.n);
+            let dt = self.stage.proto.dt * engine.last_cost().stride as f64;
+            self.pb.set_message(format!(
+                "t = {t:.2}, T = {temp:.3e}, dt = {dt:.2e}, {} contacts, {:.1} M particle-steps/s",
+                engine.n_contacts(),
+                rate / 1e6
+            ));
+            self.rate = (Instant::now(), engine.n_steps());
+        }
+    }
+}
+
+/// A flag set when SIGTERM or SIGUSR1 arrives (the signals Slurm sends at
+/// a time limit, `sbatch --signal=USR1@120`): the run then checkpoints and
+/// stops cleanly instead of dying mid-step.
+fn stop_flag() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
+    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGUSR1] {
+        signal_hook::flag::register(sig, std::sync::Arc::clone(&flag))
+            .with_context(|| format!("cannot watch signal {sig}"))?;
+    }
+    Ok(flag)
+}

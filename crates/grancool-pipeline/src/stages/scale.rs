@@ -1,0 +1,78 @@
+//! The scale stage: every run's correlation tables (and thermo) read into
+//! the pure ensemble analysis of grancool-scaling, whose rows become the
+//! scaling table.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Result, anyhow};
+use grancool_io::Table;
+use grancool_io::correlation::read_shells;
+use grancool_scaling::ensemble::{
+    AnalysisParams, Cooling, ESTIMATORS, OFFSET_FITS, Row, Run, analyse,
+};
+
+/// One run's inputs: its correlation folder, its thermo table (if the
+/// cooling law is wanted) and its friction coefficient from the plan.
+pub struct RunFiles {
+    pub correlate: PathBuf,
+    pub thermo: Option<PathBuf>,
+    /// From the plan; None reads it from the lengths table (`grancool
+    /// scale` on loose files).
+    pub mu: Option<f64>,
+}
+
+/// Reads one run's correlation folder.
+pub fn read_run(dir: &Path, mu: Option<f64>) -> Result<Run> {
+    let l = Table::read(&dir.join("lengths.parquet"))?;
+    let mu = match mu {
+        Some(mu) => mu,
+        None => l.f64("mu")?.first().copied().unwrap_or(f64::NAN),
+    };
+    let tt = l.f64("t")?;
+    let mut order: Vec<usize> = (0..tt.len()).collect();
+    order.sort_by(|&a, &b| tt[a].total_cmp(&tt[b]));
+    let l_v = l.f64("l_v")?;
+    let mut est = BTreeMap::new();
+    for name in ESTIMATORS.iter().chain(OFFSET_FITS.iter()) {
+        let col = l.f64(name)?;
+        est.insert(name.to_string(), order.iter().map(|&k| col[k]).collect());
+    }
+    Ok(Run {
+        name: dir.display().to_string(),
+        mu,
+        box_l: l.f64("box_l")?.first().copied().unwrap_or(f64::NAN),
+        t: order.iter().map(|&k| tt[k]).collect(),
+        l_v: order.iter().map(|&k| l_v[k]).collect(),
+        est,
+        corr: read_shells(&dir.join("correlation.parquet"), "velocity", "r", "c")?,
+        strc: read_shells(&dir.join("structure.parquet"), "velocity", "k", "s")?,
+    })
+}
+
+/// One run's cooling curve from its thermo table.
+pub fn read_cooling(path: &Path, mu: Option<f64>) -> Result<Cooling> {
+    let t = Table::read(path)?;
+    let mu = match mu {
+        Some(mu) => mu,
+        None => t.meta_parse("md.mu")?,
+    };
+    Ok(Cooling {
+        mu,
+        t: t.f64("t")?.to_vec(),
+        temperature: t.f64("temperature")?.to_vec(),
+    })
+}
+
+/// The ensemble analysis of `runs`.
+pub fn scale(runs: &[RunFiles], params: &AnalysisParams) -> Result<Vec<Row>> {
+    let data: Vec<Run> = runs
+        .iter()
+        .map(|r| read_run(&r.correlate, r.mu))
+        .collect::<Result<_>>()?;
+    let cooling: Vec<Cooling> = runs
+        .iter()
+        .filter_map(|r| r.thermo.as_ref().map(|t| read_cooling(t, r.mu)))
+        .collect::<Result<_>>()?;
+    analyse(&data, &cooling, params).map_err(|e| anyhow!("{e}"))
+}

@@ -1,0 +1,753 @@
+//! The ensemble analysis of physics §6: from every run's lengths and
+//! shell-averaged curves (and the cooling curves), per μ, the growth
+//! exponents of every estimator, the collapse, the Porod tail, Haff's law
+//! and the local exponents, as rows of the scaling table.
+//!
+//! Pure: runs in, rows out. The pipeline reads the files and hands over
+//! (mu, seed) from its plan; every constant that changes a row is in
+//! [`AnalysisParams`], which enters the scale stage's cache key.
+
+use std::collections::BTreeMap;
+
+use crate::{
+    Curve, ScaleError, Series, best_collapse_exponent, collapse_quality, growth, haff_fit,
+    local_exponent, offset_growth, porod_window, power_fit,
+};
+
+/// Length estimators fitted besides the paper's `l_v` (columns of the
+/// lengths table): their growth exponents enter the scaling table as
+/// `alpha_<column>`.
+pub const ESTIMATORS: [&str; 9] = [
+    "l_v_zero",
+    "l_v_int",
+    "l_v_k",
+    "l_v_norm",
+    "l_vm",
+    "l_vm_zero",
+    "l_vm_int",
+    "l_vm_norm",
+    "l_rho_k",
+];
+
+/// Estimators also fitted over a window chosen from the data (`alpha_auto_*`).
+pub const AUTO_FITS: [&str; 3] = ["l_v", "l_v_norm", "l_vm_norm"];
+
+/// The box limits the growth beyond L = box_l / BOX_LIMIT (about L / 5.5 in
+/// reference runs of this model).
+const BOX_LIMIT: f64 = 5.5;
+
+/// Estimators also fitted with a finite initial length, L0 + A t^alpha.
+pub const OFFSET_FITS: [&str; 3] = ["l_v", "l_v_norm", "l_vm_norm"];
+
+/// One result row.
+#[derive(Debug, Clone)]
+pub struct Row {
+    pub quantity: String,
+    pub mu: f64,
+    pub value: f64,
+    pub error: f64,
+    pub window: (f64, f64),
+    pub method: String,
+    pub note: String,
+    pub n_runs: usize,
+}
+
+/// One run of the ensemble, as the analysis needs it.
+#[derive(Debug, Clone)]
+pub struct Run {
+    /// Where it came from (named in errors).
+    pub name: String,
+    /// The cooling stage's friction coefficient (from the plan).
+    pub mu: f64,
+    /// Box side L.
+    pub box_l: f64,
+    /// Snapshot times, increasing.
+    pub t: Vec<f64>,
+    /// The paper's L_v (C = 1/2) at each time.
+    pub l_v: Vec<f64>,
+    /// Every estimator of [`ESTIMATORS`] and [`OFFSET_FITS`] (columns of the
+    /// lengths table) in the order of `t`.
+    pub est: BTreeMap<String, Vec<f64>>,
+    /// (t, r, c) of the velocity field.
+    pub corr: Vec<(f64, f64, f64)>,
+    /// (t, k, s) of the velocity field.
+    pub strc: Vec<(f64, f64, f64)>,
+}
+
+/// One run's cooling curve, for Haff's law.
+#[derive(Debug, Clone)]
+pub struct Cooling {
+    pub mu: f64,
+    pub t: Vec<f64>,
+    pub temperature: Vec<f64>,
+}
+
+/// Every choice that changes a row of the analysis. The scale stage's
+/// cache key is made of these, so a change recomputes it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AnalysisParams {
+    /// Growth-fit window start.
+    pub t_min: f64,
+    /// Growth-fit window end (None: the last time).
+    pub t_max: Option<f64>,
+    /// Porod window, in k L_v.
+    pub porod_min: f64,
+    pub porod_max: f64,
+    /// End of the Haff-law fit window.
+    pub haff_t_max: f64,
+    /// Fraction of T0 by which T must leave Haff's law to mark its end.
+    pub haff_leave: f64,
+    /// Bootstrap resamplings of the growth fits.
+    pub n_boot: usize,
+    /// At most this many for the L0 + A t^alpha fits (each is a nonlinear fit).
+    pub n_boot_offset: usize,
+    /// Seed of every bootstrap.
+    pub boot_seed: u64,
+    /// C(r / L_v) enters the collapse quality up to this r / L_v.
+    pub collapse_r_max: f64,
+    /// C(r) enters the collapse-exponent search up to this r.
+    pub collapse_exponent_r_max: f64,
+    /// Exponents tried by the collapse-exponent search over [0, 1].
+    pub collapse_exponent_points: usize,
+    /// The box limits the growth beyond L = box_l / box_limit.
+    pub box_limit: f64,
+}
+
+impl Default for AnalysisParams {
+    fn default() -> Self {
+        Self {
+            t_min: 1.0,
+            t_max: None,
+            porod_min: 2.5,
+            porod_max: 10.0,
+            haff_t_max: 5.0,
+            haff_leave: 0.1,
+            n_boot: 1000,
+            n_boot_offset: 400,
+            boot_seed: 7,
+            collapse_r_max: 3.0,
+            collapse_exponent_r_max: 12.0,
+            collapse_exponent_points: 201,
+            box_limit: BOX_LIMIT,
+        }
+    }
+}
+
+impl AnalysisParams {
+    /// `name=value` of every field, in order (the cache key and manifests).
+    pub fn canonical(&self) -> Vec<(String, String)> {
+        let o = |x: Option<f64>| x.map_or("none".to_string(), |v| v.to_string());
+        [
+            ("t_min", self.t_min.to_string()),
+            ("t_max", o(self.t_max)),
+            ("porod_min", self.porod_min.to_string()),
+            ("porod_max", self.porod_max.to_string()),
+            ("haff_t_max", self.haff_t_max.to_string()),
+            ("haff_leave", self.haff_leave.to_string()),
+            ("n_boot", self.n_boot.to_string()),
+            ("n_boot_offset", self.n_boot_offset.to_string()),
+            ("boot_seed", self.boot_seed.to_string()),
+            ("collapse_r_max", self.collapse_r_max.to_string()),
+            (
+                "collapse_exponent_r_max",
+                self.collapse_exponent_r_max.to_string(),
+            ),
+            (
+                "collapse_exponent_points",
+                self.collapse_exponent_points.to_string(),
+            ),
+            ("box_limit", self.box_limit.to_string()),
+        ]
+        .into_iter()
+        .map(|(k, v)| (format!("analysis.{k}"), v))
+        .collect()
+    }
+}
+/// The local exponent of the ensemble curve `mean` at each midpoint, with
+/// the standard error over runs of each run's own local exponent (NaN where
+/// some run has none there).
+fn local_with_errors(t: &[f64], mean: &[f64], runs: &[Vec<f64>]) -> Vec<(f64, f64, f64)> {
+    let own_all: Vec<Vec<(f64, f64)>> = runs.iter().map(|y| local_exponent(t, y)).collect();
+    local_exponent(t, mean)
+        .into_iter()
+        .map(|(tm, v)| {
+            let own: Vec<f64> = own_all
+                .iter()
+                .filter_map(|p| p.iter().find(|q| q.0 == tm).map(|q| q.1))
+                .collect();
+            let err = if own.len() == runs.len() {
+                mean_err(&own).1
+            } else {
+                f64::NAN
+            };
+            (tm, v, err)
+        })
+        .collect()
+}
+
+fn mean_err(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    if v.len() < 2 {
+        return (m, f64::NAN);
+    }
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+    (m, (var / n).sqrt())
+}
+
+/// Ensemble-mean curve at time t: x values shared by the runs (they are,
+/// for equal grids), mean y and its standard error.
+fn mean_curve(runs: &[&Run], t: f64, pick: fn(&Run) -> &Vec<(f64, f64, f64)>) -> Option<Curve> {
+    let per: Vec<Vec<(f64, f64)>> = runs
+        .iter()
+        .map(|r| {
+            pick(r)
+                .iter()
+                .filter(|p| p.0 == t)
+                .map(|p| (p.1, p.2))
+                .collect()
+        })
+        .collect();
+    let n = per.first()?.len();
+    if n == 0 || per.iter().any(|p| p.len() != n) {
+        return None;
+    }
+    let mut c = Curve {
+        x: vec![],
+        y: vec![],
+        dy: vec![],
+    };
+    for k in 0..n {
+        let ys: Vec<f64> = per.iter().map(|p| p[k].1).collect();
+        let (m, e) = mean_err(&ys);
+        c.x.push(per[0][k].0);
+        c.y.push(m);
+        c.dy.push(e);
+    }
+    Some(c)
+}
+
+/// The row of a collapse quality: its value, or why it was not computed
+/// (NaN quality: the errors needed 2 runs).
+fn collapse_row(
+    row: impl Fn(&str, f64, f64, (f64, f64), &str, String) -> Row,
+    quantity: &str,
+    method: &str,
+    q: Result<(f64, usize), ScaleError>,
+    window: (f64, f64),
+    note_err: &str,
+) -> Row {
+    match q {
+        Ok((q, n)) if q.is_finite() => {
+            row(quantity, q, f64::NAN, window, method, format!("{n} points"))
+        }
+        Ok(_) => row(
+            quantity,
+            f64::NAN,
+            f64::NAN,
+            window,
+            "not computed",
+            note_err.to_string(),
+        ),
+        Err(e) => row(
+            quantity,
+            f64::NAN,
+            f64::NAN,
+            window,
+            "not computed",
+            e.to_string(),
+        ),
+    }
+}
+/// The rows of the scaling table for an ensemble: `runs` (any number of
+/// μ, grouped here) and their cooling curves.
+pub fn analyse(
+    runs: &[Run],
+    cooling: &[Cooling],
+    a: &AnalysisParams,
+) -> Result<Vec<Row>, ScaleError> {
+    if runs.is_empty() {
+        return Err(ScaleError::Bad(
+            "the analysis needs at least one run".into(),
+        ));
+    }
+    let mut mus: Vec<f64> = runs.iter().map(|r| r.mu).collect();
+    mus.sort_by(f64::total_cmp);
+    mus.dedup();
+    let mut rows = Vec::new();
+    for &mu in &mus {
+        let mu = &mu;
+        let runs: Vec<&Run> = runs.iter().filter(|r| r.mu == *mu).collect();
+        let th: Vec<&Cooling> = cooling.iter().filter(|c| c.mu == *mu).collect();
+        let nr = runs.len();
+        let row = |q: &str, v: f64, e: f64, w: (f64, f64), m: &str, note: String| Row {
+            quantity: q.into(),
+            mu: *mu,
+            value: v,
+            error: e,
+            window: w,
+            method: m.into(),
+            note,
+            n_runs: nr,
+        };
+        // A row that could not be computed, with the reason.
+        let skip = |q: &str, w: (f64, f64), why: String| {
+            row(q, f64::NAN, f64::NAN, w, "not computed", why)
+        };
+        let t_all = runs[0].t.clone();
+        // Everything below indexes every run by the first run's times.
+        if let Some(k) = runs.iter().position(|r| r.t != t_all) {
+            return Err(ScaleError::Bad(format!(
+                "mu = {mu}: the runs' snapshot times differ ({} in {}, {} in {}); an ensemble \
+                 needs one schedule",
+                t_all.len(),
+                runs[0].name,
+                runs[k].t.len(),
+                runs[k].name
+            )));
+        }
+        let t_max = a
+            .t_max
+            .unwrap_or_else(|| t_all.iter().cloned().fold(f64::NAN, f64::max));
+        let window = (a.t_min, t_max);
+        // One estimator's L(t) in every run.
+        let series_of = |name: &str| -> Vec<Series> {
+            runs.iter()
+                .map(|r| Series {
+                    t: r.t.clone(),
+                    y: if name == "l_v" {
+                        r.l_v.clone()
+                    } else {
+                        r.est[name].clone()
+                    },
+                })
+                .collect()
+        };
+        let series = series_of("l_v");
+        match growth(&series, window, a.n_boot, a.boot_seed) {
+            Ok(g) => rows.push(row(
+                "alpha",
+                g.alpha,
+                g.alpha_err,
+                window,
+                "least squares of mean ln L_v on ln t; error: bootstrap over runs",
+                format!(
+                    "{} times; regression error {:.3}",
+                    g.n_times, g.alpha_fit_err
+                ),
+            )),
+            Err(e) => rows.push(skip("alpha", window, e.to_string())),
+        }
+        // The other estimators: when they disagree, the regime is not yet
+        // scaling.
+        let mut alphas: Vec<(String, f64, f64)> = rows
+            .iter()
+            .filter(|r| r.quantity == "alpha" && r.value.is_finite())
+            .map(|r| ("l_v".to_string(), r.value, r.error))
+            .collect();
+        for name in ESTIMATORS {
+            let series = series_of(name);
+            let q = format!("alpha_{name}");
+            match growth(&series, window, a.n_boot, a.boot_seed) {
+                Ok(g) => {
+                    // The spread is over the velocity field's estimators.
+                    if !name.starts_with("l_rho") {
+                        alphas.push((name.to_string(), g.alpha, g.alpha_err));
+                    }
+                    rows.push(row(
+                        &q,
+                        g.alpha,
+                        g.alpha_err,
+                        window,
+                        &format!("as alpha, on {name}"),
+                        format!("{} times", g.n_times),
+                    ))
+                }
+                Err(e) => rows.push(skip(&q, window, e.to_string())),
+            }
+        }
+        if alphas.len() >= 2 {
+            let lo = alphas.iter().min_by(|x, y| x.1.total_cmp(&y.1)).unwrap();
+            let hi = alphas.iter().max_by(|x, y| x.1.total_cmp(&y.1)).unwrap();
+            let err = alphas
+                .iter()
+                .map(|x| x.2)
+                .filter(|e| e.is_finite())
+                .fold(0.0, f64::max);
+            let spread = hi.1 - lo.1;
+            rows.push(row(
+                "alpha_spread",
+                spread,
+                f64::NAN,
+                window,
+                "largest minus smallest growth exponent over the velocity field's length estimators",
+                format!(
+                    "{} ({:.3}) to {} ({:.3}) over {} estimators; {}",
+                    lo.0,
+                    lo.1,
+                    hi.0,
+                    hi.1,
+                    alphas.len(),
+                    if spread > 2.0 * err {
+                        "they disagree beyond twice the largest error: no common scaling regime"
+                    } else {
+                        "within twice the largest error"
+                    }
+                ),
+            ));
+        }
+        let mut l0_of: BTreeMap<&str, f64> = BTreeMap::new();
+        for name in OFFSET_FITS {
+            let series = series_of(name);
+            let q = format!("alpha_offset_{name}");
+            match offset_growth(&series, window, a.n_boot.min(a.n_boot_offset), a.boot_seed) {
+                Ok((f, l0_err, al_err)) => {
+                    l0_of.insert(name, f.l0);
+                    rows.push(row(
+                    &q,
+                    f.alpha,
+                    al_err,
+                    window,
+                    &format!("least squares of {name} = L0 + A t^alpha on the ensemble mean; error: bootstrap over runs"),
+                    format!(
+                        "L0 {:.3} ± {:.3}, A {:.3}, rms residual {:.1} % of L, {} times",
+                        f.l0,
+                        l0_err,
+                        f.amplitude,
+                        100.0 * f.rms_rel,
+                        f.n
+                    ),
+                ))
+                }
+                Err(e) => rows.push(skip(&q, window, e.to_string())),
+            }
+        }
+        // Ensemble-mean L_v at each time (mean of ln L over runs).
+        let mean_l: Vec<f64> = (0..t_all.len())
+            .map(|k| (runs.iter().map(|r| r.l_v[k].ln()).sum::<f64>() / nr as f64).exp())
+            .collect();
+        let per_run: Vec<Vec<f64>> = runs.iter().map(|r| r.l_v.clone()).collect();
+        for (tm, s, err) in local_with_errors(&t_all, &mean_l, &per_run) {
+            rows.push(row(
+                "local_alpha",
+                s,
+                err,
+                (tm, tm),
+                "d ln L_v / d ln t between successive snapshots; error: over runs",
+                String::new(),
+            ));
+        }
+        // The local exponent of L − L0 (L0 from the offset fit of l_v_norm),
+        // on the arithmetic mean as that fit, with its error over runs.
+        if let Some(&l0) = l0_of.get("l_v_norm") {
+            let shifted: Vec<Vec<f64>> = runs
+                .iter()
+                .map(|r| r.est["l_v_norm"].iter().map(|l| l - l0).collect())
+                .collect();
+            let mean: Vec<f64> = (0..t_all.len())
+                .map(|k| shifted.iter().map(|s| s[k]).sum::<f64>() / nr as f64)
+                .collect();
+            for (tm, v, err) in local_with_errors(&t_all, &mean, &shifted) {
+                rows.push(row(
+                    "local_alpha_offset_l_v_norm",
+                    v,
+                    err,
+                    (tm, tm),
+                    "d ln(L_v,norm - L0) / d ln t between successive snapshots, L0 from alpha_offset_l_v_norm; error: over runs",
+                    format!("L0 {l0:.3}"),
+                ));
+            }
+        }
+        for (k, &t) in t_all.iter().enumerate() {
+            rows.push(row(
+                "l_v",
+                mean_l[k],
+                f64::NAN,
+                (t, t),
+                "geometric mean over runs",
+                String::new(),
+            ));
+        }
+        // Collapse of C(r / L_v) and S L^-3 (k L_v) over the growth window.
+        let refs: Vec<&Run> = runs.clone();
+        let times: Vec<usize> = (0..t_all.len())
+            .filter(|&k| {
+                t_all[k] >= window.0
+                    && t_all[k] <= window.1
+                    && mean_l[k].is_finite()
+                    && t_all[k] > 0.0
+            })
+            .collect();
+        let c_curves: Vec<(f64, Curve)> = times
+            .iter()
+            .filter_map(|&k| mean_curve(&refs, t_all[k], |r| &r.corr).map(|c| (k, c)))
+            .map(|(k, c)| (mean_l[k], c))
+            .collect();
+        let scaled_c: Vec<Curve> = c_curves
+            .iter()
+            .map(|(l, c)| {
+                let keep: Vec<usize> = (0..c.x.len())
+                    .filter(|&i| c.x[i] / l <= a.collapse_r_max)
+                    .collect();
+                Curve {
+                    x: keep.iter().map(|&i| c.x[i] / l).collect(),
+                    y: keep.iter().map(|&i| c.y[i]).collect(),
+                    dy: keep.iter().map(|&i| c.dy[i]).collect(),
+                }
+            })
+            .collect();
+        let note_err = if nr < 2 {
+            "needs 2 runs for error bars".to_string()
+        } else {
+            String::new()
+        };
+        rows.push(collapse_row(
+            row,
+            "collapse_c",
+            &format!(
+                "Houdayer-Hartmann S of C(r/L_v), r/L_v <= {}",
+                a.collapse_r_max
+            ),
+            collapse_quality(&scaled_c),
+            window,
+            &note_err,
+        ));
+        let raw_c: Vec<Curve> = c_curves
+            .iter()
+            .map(|(_, c)| {
+                let keep: Vec<usize> = (0..c.x.len())
+                    .filter(|&i| c.x[i] <= a.collapse_exponent_r_max)
+                    .collect();
+                Curve {
+                    x: keep.iter().map(|&i| c.x[i]).collect(),
+                    y: keep.iter().map(|&i| c.y[i]).collect(),
+                    dy: keep.iter().map(|&i| c.dy[i]).collect(),
+                }
+            })
+            .collect();
+        let ctimes: Vec<f64> = times.iter().map(|&k| t_all[k]).collect();
+        if nr >= 2 && raw_c.len() == ctimes.len() {
+            match best_collapse_exponent(&ctimes, &raw_c, 0.0, 1.0, a.collapse_exponent_points) {
+                Ok((ab, err, smin)) => rows.push(row(
+                    "alpha_collapse",
+                    ab,
+                    err,
+                    window,
+                    "alpha minimising Houdayer-Hartmann S of C(r / t^alpha); error: S_min + 1 rule",
+                    format!("S_min {smin:.2}"),
+                )),
+                Err(e) => rows.push(skip("alpha_collapse", window, e.to_string())),
+            }
+        } else {
+            rows.push(skip("alpha_collapse", window, note_err.clone()));
+        }
+        // Porod tail: pooled (k L, S / L³) over the window's times, only
+        // where S stands a decade above its large-k floor and k is below
+        // 2π over two cells.
+        let (mut px, mut py) = (Vec::new(), Vec::new());
+        let mut s_curves = Vec::new();
+        let cell = runs[0]
+            .corr
+            .iter()
+            .map(|p| p.1)
+            .filter(|&r| r > 0.0)
+            .fold(f64::INFINITY, f64::min);
+        let k_cut = std::f64::consts::PI / cell;
+        let (mut most_shells, mut floor_last) = (0usize, f64::NAN);
+        for &k in &times {
+            if let Some(c) = mean_curve(&refs, t_all[k], |r| &r.strc) {
+                let l = mean_l[k];
+                let keep: Vec<usize> = (0..c.x.len())
+                    .filter(|&i| c.x[i] > 0.0 && c.y[i] > 0.0)
+                    .collect();
+                let (resolved, floor) = porod_window(&c.x, &c.y, k_cut);
+                let in_window: Vec<usize> = resolved
+                    .into_iter()
+                    .filter(|&i| (a.porod_min..=a.porod_max).contains(&(c.x[i] * l)))
+                    .collect();
+                most_shells = most_shells.max(in_window.len());
+                floor_last = floor;
+                for &i in &in_window {
+                    px.push(c.x[i] * l);
+                    py.push(c.y[i] / l.powi(3));
+                }
+                s_curves.push(Curve {
+                    x: keep.iter().map(|&i| (c.x[i] * l).ln()).collect(),
+                    y: keep.iter().map(|&i| (c.y[i] / l.powi(3)).ln()).collect(),
+                    dy: keep.iter().map(|&i| c.dy[i] / c.y[i]).collect(),
+                });
+            }
+        }
+        let pw = (a.porod_min, a.porod_max);
+        if most_shells < 5 {
+            rows.push(row(
+                "porod_exponent",
+                f64::NAN,
+                f64::NAN,
+                pw,
+                "not resolved",
+                format!(
+                    "at most {most_shells} shells of S per time lie a decade above the large-k \
+                     floor ({floor_last:.3} at the last time), below k = pi / a = {k_cut:.3} and in \
+                     k L_v {}..{}; 5 needed",
+                    pw.0, pw.1
+                ),
+            ));
+        } else {
+            match power_fit(&px, &py, pw.0, pw.1) {
+                Ok(f) => rows.push(row(
+                    "porod_exponent",
+                    f.slope,
+                    f.slope_err,
+                    pw,
+                    "log-log fit of S L_v^-3 against k L_v where S is a decade above its large-k \
+                     floor and k <= pi / a (window in k L_v); generalized Porod: -6",
+                    format!("{} points, at most {most_shells} shells a time", f.n),
+                )),
+                Err(e) => rows.push(skip("porod_exponent", pw, e.to_string())),
+            }
+        }
+        rows.push(collapse_row(
+            row,
+            "collapse_s",
+            "Houdayer-Hartmann S of ln(S L^-3) against ln(k L_v)",
+            collapse_quality(&s_curves),
+            window,
+            &note_err,
+        ));
+        // Cooling law.
+        if !th.is_empty() {
+            let t = &th[0].t;
+            if th.iter().all(|c| &c.t == t) {
+                let temp: Vec<f64> = (0..t.len())
+                    .map(|k| th.iter().map(|c| c.temperature[k]).sum::<f64>() / th.len() as f64)
+                    .collect();
+                let hw = (0.0, a.haff_t_max);
+                match haff_fit(t, &temp, a.haff_t_max, a.haff_leave) {
+                    Ok(h) => {
+                        rows.push(row(
+                            "haff_tau",
+                            h.tau,
+                            f64::NAN,
+                            hw,
+                            "least squares of ln T = ln T0 - 2 ln(1 + t/tau)",
+                            format!("T0 {:.4}, rms log residual {:.3}", h.t0, h.rms_log_residual),
+                        ));
+                        rows.push(row(
+                            "haff_t0",
+                            h.t0,
+                            f64::NAN,
+                            hw,
+                            "same fit",
+                            String::new(),
+                        ));
+                        rows.push(row(
+                            "haff_t_leave",
+                            h.t_leave.unwrap_or(f64::NAN),
+                            f64::NAN,
+                            hw,
+                            "first t where |T/T_Haff - 1| > 0.1",
+                            if h.t_leave.is_none() {
+                                "never leaves".into()
+                            } else {
+                                String::new()
+                            },
+                        ));
+                    }
+                    Err(e) => rows.push(skip("haff_tau", hw, e.to_string())),
+                }
+            }
+        }
+        // Growth over a window from the data: after T leaves Haff's law (the
+        // homogeneous stage ends) and while the ensemble-mean length stays
+        // below the box limit.
+        let t_leave = rows
+            .iter()
+            .find(|r| r.quantity == "haff_t_leave" && r.mu == *mu)
+            .map(|r| r.value);
+        let box_l = runs[0].box_l;
+        for name in AUTO_FITS {
+            let q = format!("alpha_auto_{name}");
+            let series = series_of(name);
+            let lo = a
+                .t_min
+                .max(t_leave.filter(|v| v.is_finite()).unwrap_or(a.t_min));
+            let cap = box_l / a.box_limit;
+            // The last time before the mean first reaches the box limit.
+            let mut hi = lo;
+            for (k, &t) in t_all.iter().enumerate() {
+                let mean = series.iter().map(|s| s.y[k]).sum::<f64>() / nr as f64;
+                if t < lo {
+                    continue;
+                }
+                if mean.is_nan() || mean >= cap || t > window.1 {
+                    break;
+                }
+                hi = t;
+            }
+            let w = (lo, hi);
+            match growth(&series, w, a.n_boot, a.boot_seed) {
+                Ok(g) => rows.push(row(
+                    &q,
+                    g.alpha,
+                    g.alpha_err,
+                    w,
+                    &format!("as alpha, on {name}, over a window from the data"),
+                    format!(
+                        "t = {lo:.3}..{hi:.3}: from T leaving Haff's law (t = {}) to the last time \
+                         with mean {name} below L / {} = {cap:.2}; {} times",
+                        t_leave.map_or("?".into(), |v| format!("{v:.3}")),
+                        a.box_limit,
+                        g.n_times
+                    ),
+                )),
+                Err(e) => rows.push(skip(
+                    &q,
+                    w,
+                    format!("window t = {lo:.3}..{hi:.3} (from the data): {e}"),
+                )),
+            }
+        }
+    }
+    Ok(rows)
+}
+pub fn summary(rows: &[Row]) -> String {
+    let mut out = String::new();
+    for r in rows
+        .iter()
+        .filter(|r| !matches!(r.quantity.as_str(), "local_alpha" | "l_v"))
+        .filter(|r| !r.quantity.starts_with("local_alpha"))
+        .filter(|r| !r.quantity.starts_with("alpha_l_") || r.value.is_finite())
+    {
+        let paper = match r.quantity.as_str() {
+            q if q == "alpha"
+                || q.starts_with("alpha_l")
+                || q.starts_with("alpha_offset")
+                || q.starts_with("alpha_auto")
+                || q == "alpha_collapse" =>
+            {
+                " (paper: 1/3)"
+            }
+            "porod_exponent" => " (generalized Porod: -6)",
+            "collapse_c" | "collapse_s" => " (ideal: about 1)",
+            _ => "",
+        };
+        if r.value.is_nan() && r.quantity != "haff_t_leave" {
+            out.push_str(&format!(
+                "mu {:<5} {:<15} {}: {}\n",
+                r.mu, r.quantity, r.method, r.note
+            ));
+        } else if r.error.is_finite() {
+            out.push_str(&format!(
+                "mu {:<5} {:<15} {:9.4} ± {:.4}{paper}  [window {:.3}..{:.3}, {} runs]\n",
+                r.mu, r.quantity, r.value, r.error, r.window.0, r.window.1, r.n_runs
+            ));
+        } else {
+            out.push_str(&format!(
+                "mu {:<5} {:<15} {:9.4}{paper}  [window {:.3}..{:.3}, {} runs] {}\n",
+                r.mu, r.quantity, r.value, r.window.0, r.window.1, r.n_runs, r.note
+            ));
+        }
+    }
+    out
+}

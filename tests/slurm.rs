@@ -1,0 +1,277 @@
+//! The Slurm executor against real Slurm daemons (`scripts/slurm-up.sh`).
+//!
+//! These run only with `GRANCOOL_SLURM_TESTS=1` and `SLURM_CONF` set, as
+//! `.ci/run` does after starting Slurm (locally: `scripts/test-slurm.sh`);
+//! without them each test says it is skipped and passes, so the README's
+//! `cargo test --workspace` needs no Slurm.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+fn enabled(name: &str) -> bool {
+    let on = std::env::var("GRANCOOL_SLURM_TESTS").is_ok_and(|v| v == "1");
+    if !on {
+        eprintln!("{name}: skipped (set GRANCOOL_SLURM_TESTS=1 with Slurm up)");
+    }
+    on
+}
+
+fn grancool(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_grancool"))
+        .args(args)
+        .output()
+        .expect("run grancool")
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+fn run(args: &[&str]) -> String {
+    let o = grancool(args);
+    assert!(o.status.success(), "{args:?}: {}", text(&o));
+    text(&o)
+}
+
+/// A tiny two-member pipeline writing under `dir/data`.
+fn pipeline(dir: &Path, name: &str, t_end: f64) -> PathBuf {
+    std::fs::create_dir_all(dir).unwrap();
+    let p = dir.join(format!("{name}.yaml"));
+    std::fs::write(
+        &p,
+        format!(
+            "name: {name}\ndata: {}\ninit:\n  n: 1200\nensemble:\n  mu: [0.2]\n  seeds: [1, 2]\n\
+             protocol:\n  t_relax: 0.5\n  t_end: {t_end}\n  thermo_every: 100\n  checkpoint_secs: 0.2\n\
+             analysis:\n  t_min: 0.3\n  haff_t_max: 1.0\n  n_boot: 100\n\
+             executor:\n  kind: slurm\n  cpus_per_task: 1\n  time: \"00:10:00\"\n",
+            dir.join("data").display()
+        ),
+    )
+    .unwrap();
+    p
+}
+
+fn results(dir: &Path, name: &str) -> Vec<grancool_io::Table> {
+    [
+        "thermo",
+        "lengths",
+        "correlation",
+        "structure",
+        "scaling",
+        "lengths_mean",
+    ]
+    .iter()
+    .map(|t| {
+        let mut t = grancool_io::Table::read(
+            &dir.join("data/results")
+                .join(name)
+                .join(format!("{t}.parquet")),
+        )
+        .unwrap();
+        t.source = None;
+        t
+    })
+    .collect()
+}
+
+/// Every column equal (Debug strings: NaN equals NaN, floats exact), and
+/// the metadata but for the pipeline file's path.
+fn assert_same(a: &[grancool_io::Table], b: &[grancool_io::Table]) {
+    for (ta, tb) in a.iter().zip(b) {
+        assert_eq!(ta.columns.len(), tb.columns.len());
+        for ((na, ca), (nb, cb)) in ta.columns.iter().zip(&tb.columns) {
+            assert_eq!(na, nb);
+            assert!(
+                format!("{ca:?}") == format!("{cb:?}"),
+                "table {:?}, column {na} differs",
+                ta.meta.get("grancool.schema")
+            );
+        }
+        let meta = |t: &grancool_io::Table| {
+            let mut m = t.meta.clone();
+            m.retain(|k, _| !k.starts_with("provenance.pipeline"));
+            m
+        };
+        assert_eq!(meta(ta), meta(tb));
+    }
+}
+
+/// `status` until `done` says it is done (or the time is up).
+fn wait_for(p: &Path, what: &str, done: impl Fn(&str) -> bool, secs: u64) -> String {
+    let t0 = Instant::now();
+    loop {
+        let s = run(&["status", p.to_str().unwrap()]);
+        if done(&s) {
+            return s;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(secs),
+            "waited {secs} s for {what}; status:\n{s}"
+        );
+        std::thread::sleep(Duration::from_millis(300));
+    }
+}
+
+/// The array job id of the last submission.
+fn array_job(dir: &Path, name: &str) -> String {
+    let jobs = std::fs::read_to_string(dir.join("data/slurm").join(name).join("jobs.txt")).unwrap();
+    jobs.lines()
+        .rev()
+        .find_map(|l| l.strip_prefix("array "))
+        .and_then(|l| l.split(' ').next())
+        .unwrap()
+        .to_string()
+}
+
+#[test]
+fn tiny_pipeline_through_slurm_equals_a_local_run() {
+    if !enabled("tiny_pipeline_through_slurm_equals_a_local_run") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let (pa, pb) = (pipeline(&a, "sl", 3.0), pipeline(&b, "sl", 3.0));
+    run(&["run", pa.to_str().unwrap(), "--executor", "local", "-q"]);
+    let sub = run(&["run", pb.to_str().unwrap()]);
+    assert!(sub.contains("submitted job array"), "{sub}");
+    assert!(sub.contains("submitted ensemble job"), "{sub}");
+    // A second submission while the jobs are queued or running adds none.
+    let again = run(&["run", pb.to_str().unwrap()]);
+    assert!(again.contains("nothing submitted"), "{again}");
+    let jobs = std::fs::read_to_string(b.join("data/slurm/sl/jobs.txt")).unwrap();
+    assert_eq!(
+        jobs.lines().count(),
+        3,
+        "two tasks and one ensemble job: {jobs}"
+    );
+    let s = wait_for(
+        &pb,
+        "the ensemble job",
+        |s| s.contains("ensemble") && s.contains("slurm done (job"),
+        300,
+    );
+    assert!(s.contains("publish    fresh"), "{s}");
+    assert_eq!(s.matches("slurm done (task").count(), 2, "{s}");
+    assert_same(&results(&a, "sl"), &results(&b, "sl"));
+    // Everything fresh: nothing to submit.
+    let none = run(&["run", pb.to_str().unwrap()]);
+    assert!(none.contains("nothing to submit"), "{none}");
+}
+
+#[test]
+fn tasks_stopped_mid_md_resume_to_identical_results() {
+    if !enabled("tasks_stopped_mid_md_resume_to_identical_results") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let (pa, pb) = (pipeline(&a, "kill", 60.0), pipeline(&b, "kill", 60.0));
+    run(&["run", pa.to_str().unwrap(), "--executor", "local", "-q"]);
+    run(&["run", pb.to_str().unwrap()]);
+    let job = array_job(&b, "kill");
+    // Wait until both members' md have checkpointed, then stop task 0 with
+    // scancel (SIGTERM to every process of the task) and task 1 the way a
+    // time limit does (`--signal=B:USR1`: SIGUSR1 to the batch shell only,
+    // which passes it on).
+    let md = b.join("data/cache/md");
+    let t0 = Instant::now();
+    loop {
+        let ckpts = std::fs::read_dir(&md).map_or(0, |d| {
+            d.filter_map(|e| e.ok())
+                .filter(|e| e.path().join("checkpoint.parquet").exists())
+                .count()
+        });
+        if ckpts == 2 {
+            break;
+        }
+        assert!(t0.elapsed() < Duration::from_secs(240), "no md checkpoints");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    for args in [
+        vec![format!("{job}_0")],
+        vec!["--signal=USR1".into(), "--batch".into(), format!("{job}_1")],
+    ] {
+        let o = Command::new("scancel").args(&args).output().unwrap();
+        assert!(o.status.success(), "scancel {args:?}: {}", text(&o));
+    }
+    let s = wait_for(
+        &pb,
+        "the stopped tasks and the dropped ensemble job",
+        |s| {
+            s.matches("slurm stopped by a signal (task").count() == 2 && s.contains("slurm not run")
+        },
+        240,
+    );
+    assert!(s.contains("did not finish"), "{s}");
+    assert!(!b.join("data/results/kill/published.txt").exists());
+    // Both partial md folders are there to resume from.
+    let partials = std::fs::read_dir(&md)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".partial"))
+        .count();
+    assert_eq!(partials, 2, "{s}");
+    // Run again: what is missing is resubmitted and resumes.
+    let sub = run(&["run", pb.to_str().unwrap()]);
+    assert!(sub.contains("submitted job array"), "{sub}");
+    let job2 = array_job(&b, "kill");
+    assert_ne!(job, job2);
+    wait_for(
+        &pb,
+        "the second ensemble job",
+        |s| s.contains("ensemble") && s.contains("slurm done (job"),
+        300,
+    );
+    for t in 0..2 {
+        let log = std::fs::read_to_string(b.join(format!("data/slurm/kill/logs/{job2}_{t}.out")))
+            .unwrap();
+        assert!(log.contains("resuming"), "task {t} did not resume:\n{log}");
+    }
+    assert_same(&results(&a, "kill"), &results(&b, "kill"));
+}
+
+#[test]
+fn a_failing_member_leaves_the_ensemble_not_run_with_its_error() {
+    if !enabled("a_failing_member_leaves_the_ensemble_not_run_with_its_error") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let pb = pipeline(dir.path(), "fail", 3.0);
+    // seed 2's md cannot make its working folder: a file is in the way.
+    let js = run(&["status", pb.to_str().unwrap(), "--json"]);
+    let line = js
+        .lines()
+        .find(|l| l.contains("seed=2") && l.contains("\"stage\": \"md\""))
+        .unwrap();
+    let entry = line
+        .split("\"dir\": \"")
+        .nth(1)
+        .and_then(|r| r.split('"').next())
+        .unwrap();
+    let blocker = PathBuf::from(format!("{entry}.partial"));
+    std::fs::create_dir_all(blocker.parent().unwrap()).unwrap();
+    std::fs::write(&blocker, "in the way").unwrap();
+    run(&["run", pb.to_str().unwrap()]);
+    let s = wait_for(
+        &pb,
+        "the ensemble job to be dropped",
+        |s| s.contains("slurm not run (job"),
+        240,
+    );
+    assert!(s.contains("member mu=0.2 seed=2 did not finish"), "{s}");
+    let failed = s.lines().find(|l| l.contains("slurm failed")).unwrap_or("");
+    assert!(
+        failed.contains("seed=2") && failed.contains("cannot create"),
+        "the member's error is not in status:\n{s}"
+    );
+    assert!(
+        s.contains("slurm done (task"),
+        "seed 1 should have finished:\n{s}"
+    );
+    assert!(!dir.path().join("data/results/fail/published.txt").exists());
+}
