@@ -294,11 +294,58 @@ fn md_refuses_to_overwrite_a_checkpoint_and_bad_inputs() {
         &["md", "--input", i, "--out", o, "--t-end", "1"],
         &["checkpoint", "--resume"],
     );
-    // A checkpoint from other parameters is refused on resume.
+    // A file that is no checkpoint is refused on resume.
     assert_fails(
         &["md", "--input", i, "--out", o, "--t-end", "1", "--resume"],
         &["checkpoint.parquet"],
     );
+    // A real checkpoint of a run with other parameters is refused on
+    // resume, naming the key that differs (a finished run's final state is
+    // a checkpoint at its t_end).
+    let done = dir.path().join("done");
+    let d = done.to_str().unwrap();
+    let ok = grancool(&[
+        "md",
+        "--input",
+        i,
+        "--out",
+        d,
+        "--t-relax",
+        "0.1",
+        "--t-end",
+        "0.2",
+        "--mu",
+        "0.1",
+    ]);
+    assert!(ok.status.success(), "{}", stderr(&ok));
+    let other = dir.path().join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    std::fs::copy(done.join("final.parquet"), other.join("checkpoint.parquet")).unwrap();
+    std::fs::copy(done.join("thermo.parquet"), other.join("thermo.parquet")).unwrap();
+    let ot = other.to_str().unwrap();
+    let args = [
+        "md",
+        "--input",
+        i,
+        "--out",
+        ot,
+        "--t-relax",
+        "0.1",
+        "--t-end",
+        "0.2",
+        "--resume",
+    ];
+    assert_fails(
+        &[&args[..], &["--mu", "0.3"]].concat(),
+        &["`md.mu` is 0.1 in the checkpoint but 0.3 in this run"],
+    );
+    assert_fails(
+        &[&args[..], &["--mu", "0.1", "--skin", "0.3"]].concat(),
+        &["`md.skin` is 0.2 in the checkpoint but 0.3 in this run"],
+    );
+    // The same parameters resume (the mismatch above was the only fault).
+    let ok = grancool(&[&args[..], &["--mu", "0.1"]].concat());
+    assert!(ok.status.success(), "{}", stderr(&ok));
     let bad = dir.path().join("bad.parquet");
     std::fs::write(&bad, b"PAR1 not really").unwrap();
     assert_fails(

@@ -175,13 +175,8 @@ fn query(
         }
     }
     let p = grancool_pipeline::load(yaml)?;
-    let frames = grancool_pipeline::publish::result_frames(&p, n)?;
-    let named: Vec<(&str, _)> = frames
-        .iter()
-        .map(|(n, f)| (n.as_str(), f.clone()))
-        .collect();
-    let df = grancool_ensemble::query(&named, sql).map_err(|e| {
-        let msg = e.to_string();
+    let tables = grancool_pipeline::publish::result_tables(&p, n)?;
+    let df = grancool_ensemble::query_tables(&tables, sql).map_err(|msg| {
         // polars does not widen integer literals in a float IN list.
         let hint = if msg.contains("of type Float64") && msg.contains("of type Int64") {
             " (write numbers compared with a float column with a decimal point: 5.0, not 5)"
@@ -191,17 +186,16 @@ fn query(
         anyhow::anyhow!("query: {msg}{hint}")
     })?;
     match out {
-        None => grancool_pipeline::out(&grancool_ensemble::render(&df, false)),
+        None => grancool_pipeline::out(&df.render(false)),
         Some(path) if path.extension().is_some_and(|e| e == "csv") => {
-            let text = grancool_ensemble::render(&df, true);
+            let text = df.render(true);
             grancool_io::atomic_write(path, |mut w| {
                 std::io::Write::write_all(&mut w, text.as_bytes()).map_err(|e| e.to_string())
             })?;
             ui.say(format!("wrote {} ({} rows)", path.display(), df.height()));
         }
         Some(path) => {
-            let t =
-                grancool_ensemble::from_frame(&df).map_err(|e| anyhow::anyhow!("query: {e}"))?;
+            let t = df.to_table().map_err(|e| anyhow::anyhow!("query: {e}"))?;
             t.write(path)?;
             ui.say(format!("wrote {} ({} rows)", path.display(), df.height()));
         }

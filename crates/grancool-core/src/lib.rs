@@ -22,8 +22,8 @@ mod simbox;
 
 pub use model::{Model, ParamError, validate_positive};
 pub use overlap::pair_closer_than;
-pub use particles::{Particles, RunMeta};
-pub use simbox::SimBox;
+pub use particles::{Particles, RunMeta, gather};
+pub use simbox::{SimBox, min_image};
 
 /// The grancool version, written into every output's provenance.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

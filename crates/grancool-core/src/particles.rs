@@ -79,18 +79,20 @@ impl Particles {
         2.0 * self.kinetic_energy(mass) / (3.0 * self.len() as f64)
     }
 
-    /// Reorders every array by `perm` (new index k holds old index perm[k]).
+    /// Reorders every array by `perm` (new index k holds old index perm[k]),
+    /// in parallel (the engine re-sorts by cell at every list build).
     pub fn permute(&mut self, perm: &[u32]) {
-        fn g<T: Copy>(v: &[T], perm: &[u32]) -> Vec<T> {
-            perm.iter().map(|&p| v[p as usize]).collect()
+        gather(&mut self.id, perm);
+        for a in [
+            &mut self.x,
+            &mut self.y,
+            &mut self.z,
+            &mut self.vx,
+            &mut self.vy,
+            &mut self.vz,
+        ] {
+            gather(a, perm);
         }
-        self.id = g(&self.id, perm);
-        self.x = g(&self.x, perm);
-        self.y = g(&self.y, perm);
-        self.z = g(&self.z, perm);
-        self.vx = g(&self.vx, perm);
-        self.vy = g(&self.vy, perm);
-        self.vz = g(&self.vz, perm);
     }
 }
 
@@ -130,6 +132,12 @@ impl RunMeta {
             extra: BTreeMap::new(),
         }
     }
+}
+
+/// Reorders `v` by `perm` (new index k holds old index perm[k]).
+pub fn gather<T: Copy + Send + Sync>(v: &mut Vec<T>, perm: &[u32]) {
+    use rayon::prelude::*;
+    *v = perm.par_iter().map(|&q| v[q as usize]).collect();
 }
 
 #[cfg(test)]

@@ -31,14 +31,7 @@ impl SimBox {
     /// `min_image(-d) == -min_image(d)`, which keeps Newton's third law exact.
     #[inline]
     pub fn min_image(&self, d: f64) -> f64 {
-        let half = 0.5 * self.l;
-        if d > half {
-            d - self.l
-        } else if d < -half {
-            d + self.l
-        } else {
-            d
-        }
+        min_image(d, self.l, 0.5 * self.l)
     }
 
     /// Wraps a coordinate into [0, l) (valid for |x| < 2 l).
@@ -61,6 +54,16 @@ impl SimBox {
         let dz = self.min_image(b[2] - a[2]);
         dx * dx + dy * dy + dz * dz
     }
+}
+
+/// [`SimBox::min_image`] for a box side `l` and `half` = l / 2 given once:
+/// branch-free (selects, not jumps), as the engine's list and force loops
+/// call it three times a pair.
+#[inline(always)]
+pub fn min_image(d: f64, l: f64, half: f64) -> f64 {
+    let up = if d > half { l } else { 0.0 };
+    let down = if d < -half { l } else { 0.0 };
+    d - up + down
 }
 
 #[cfg(test)]

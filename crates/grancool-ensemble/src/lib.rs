@@ -2,13 +2,19 @@
 //!
 //! The ensemble edge of the pipeline (… → correlate → **aggregate** → scale →
 //! report): the only crate that uses polars, so that everything else builds
-//! and tests without it. Tables come in as [`grancool_io::Table`]s (read with
-//! arrow-rs) and go out the same way; polars does the group-bys and SQL.
+//! and tests without it, and the runner sees only grancool tables. Tables
+//! come in as [`grancool_io::Table`]s (read with arrow-rs) and go out the
+//! same way; polars does the group-bys and SQL.
 //!
-//! - [`aggregate_lengths`]: mean, standard deviation, standard error and count
-//!   of L_v and L_rho over runs, per (μ, t).
-//! - [`aggregate_curves`]: the same for C(r) or S(k), per (field, μ, t, r|k).
-//! - [`query`]: a polars SQL query over named tables.
+//! - [`mean_lengths`] ([`aggregate_lengths`] on frames): mean, standard
+//!   deviation, standard error and count of every length estimator over
+//!   runs, per (μ, t). These `l_*_mean` are arithmetic means over runs at
+//!   each time (the published `lengths_mean` table); the scaling table's
+//!   per-time `l_v` rows are geometric means (grancool-scaling's
+//!   `ensemble`, the mean the growth fits use, in log space).
+//! - [`mean_curves`] ([`aggregate_curves`]): the same for C(r) or S(k), per
+//!   (field, μ, t, r|k).
+//! - [`query_tables`] ([`query`]): a polars SQL query over named tables.
 
 use grancool_io::{Column as TCol, Table};
 use polars::prelude::*;
@@ -122,6 +128,52 @@ pub fn aggregate_curves(curves: &DataFrame, x: &str, y: &str) -> PolarsResult<Da
         .agg(stats(y))
         .sort(["field", "mu", "t", x], SortMultipleOptions::default())
         .collect()
+}
+
+/// [`aggregate_lengths`] of a lengths table, as a table.
+pub fn mean_lengths(t: &Table) -> Result<Table, String> {
+    to_frame(t)
+        .and_then(|df| aggregate_lengths(&df))
+        .and_then(|df| from_frame(&df))
+        .map_err(|e| e.to_string())
+}
+
+/// [`aggregate_curves`] of a correlation or structure table, as a table.
+pub fn mean_curves(t: &Table, x: &str, y: &str) -> Result<Table, String> {
+    to_frame(t)
+        .and_then(|df| aggregate_curves(&df, x, y))
+        .and_then(|df| from_frame(&df))
+        .map_err(|e| e.to_string())
+}
+
+/// The result of [`query_tables`].
+pub struct QueryResult(DataFrame);
+
+impl QueryResult {
+    pub fn height(&self) -> usize {
+        self.0.height()
+    }
+
+    /// As text ([`render`]).
+    pub fn render(&self, csv: bool) -> String {
+        render(&self.0, csv)
+    }
+
+    pub fn to_table(&self) -> Result<Table, String> {
+        from_frame(&self.0).map_err(|e| e.to_string())
+    }
+}
+
+/// [`query`] over named grancool tables; errors are polars's message.
+pub fn query_tables(tables: &[(String, Table)], sql: &str) -> Result<QueryResult, String> {
+    let frames = tables
+        .iter()
+        .map(|(n, t)| Ok((n.as_str(), to_frame(t)?)))
+        .collect::<PolarsResult<Vec<_>>>()
+        .map_err(|e| e.to_string())?;
+    query(&frames, sql)
+        .map(QueryResult)
+        .map_err(|e| e.to_string())
 }
 
 /// Runs a polars SQL query over the named tables.

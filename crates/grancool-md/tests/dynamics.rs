@@ -303,3 +303,31 @@ fn adaptive_step_restores_bit_identically() {
     assert_eq!(bits(&a), bits(&c));
     assert_eq!((a.step(), a.n_steps()), (c.step(), c.n_steps()));
 }
+
+#[test]
+fn velocity_kurtosis_of_known_distributions() {
+    use rand::{RngExt, SeedableRng};
+    // A dilute state (no pair in contact), its velocities replaced by draws
+    // from a Gaussian (kurtosis 3) and a uniform distribution (9/5).
+    let (p0, b) = dense(30_000, 1.1, 11);
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(4);
+    let gauss = |rng: &mut rand_xoshiro::Xoshiro256PlusPlus| {
+        let u: f64 = rng.random_range(1e-12..1.0);
+        let v: f64 = rng.random_range(0.0..1.0);
+        (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+    };
+    for (draw, want, tol) in [(0, 3.0, 0.12), (1, 1.8, 0.03)] {
+        let mut p = p0.clone();
+        for v in [&mut p.vx, &mut p.vy, &mut p.vz] {
+            for x in v.iter_mut() {
+                *x = if draw == 0 {
+                    gauss(&mut rng)
+                } else {
+                    rng.random_range(-1.0..1.0)
+                };
+            }
+        }
+        let k = engine(p, b, 0.0).velocity_kurtosis();
+        assert!((k - want).abs() < tol, "kurtosis {k}, expected {want}");
+    }
+}

@@ -87,10 +87,13 @@ fn list_forces_equal_all_pairs_forces_across_chunks() {
     // through the cross-chunk gather.
     let (p, b) = dense(6000, 1.02, 7);
     let mut e = engine(p, b, 0.2);
+    // Vacuous unless some contact crosses a chunk boundary.
+    assert!(e.n_cross_chunk_contacts() > 0, "no cross-chunk contact");
     compare(&e);
     for _ in 0..120 {
         e.step_once().unwrap();
     }
+    assert!(e.n_cross_chunk_contacts() > 0, "no cross-chunk contact");
     compare(&e);
 }
 

@@ -157,7 +157,7 @@ pub fn scale_params(p: &Pipeline) -> Params {
 }
 
 /// Changes whenever the analysis adds or changes rows.
-pub const SCALE_TAG: &str = "scaling/6";
+pub const SCALE_TAG: &str = "scaling/7";
 
 /// The pipeline keys a member's stage depends on, through its inputs too,
 /// as written into its manifest.

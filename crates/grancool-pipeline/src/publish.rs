@@ -251,17 +251,10 @@ pub fn publish(
         parts.push(t);
     }
     concat("thermo", parts)?.write(&out.join("thermo.parquet"))?;
-    // Means and errors across runs, by polars.
-    let frame = |n: &str| -> Result<_> {
-        let t = Table::read(&out.join(format!("{n}.parquet")))?;
-        grancool_ensemble::to_frame(&t).map_err(|e| anyhow!("{n}: {e}"))
-    };
-    let write = |df: polars::prelude::PolarsResult<polars::prelude::DataFrame>,
-                 n: &str,
-                 schema: &str|
-     -> Result<()> {
-        let mut t = grancool_ensemble::from_frame(&df.map_err(|e| anyhow!("{n}: {e}"))?)
-            .map_err(|e| anyhow!("{n}: {e}"))?;
+    // Means and errors across runs (grancool-ensemble, by polars).
+    let read = |n: &str| Table::read(&out.join(format!("{n}.parquet")));
+    let write = |t: Result<Table, String>, n: &str, schema: &str| -> Result<()> {
+        let mut t = t.map_err(|e| anyhow!("{n}: {e}"))?;
         t.set_meta("grancool.schema", schema);
         for (k, v) in prov {
             t.set_meta(k, v);
@@ -270,17 +263,17 @@ pub fn publish(
         Ok(())
     };
     write(
-        grancool_ensemble::aggregate_lengths(&frame("lengths")?),
+        grancool_ensemble::mean_lengths(&read("lengths")?),
         "lengths_mean",
         "lengths_mean/1",
     )?;
     write(
-        grancool_ensemble::aggregate_curves(&frame("correlation")?, "r", "c"),
+        grancool_ensemble::mean_curves(&read("correlation")?, "r", "c"),
         "correlation_mean",
         "corr_mean/1",
     )?;
     write(
-        grancool_ensemble::aggregate_curves(&frame("structure")?, "k", "s"),
+        grancool_ensemble::mean_curves(&read("structure")?, "k", "s"),
         "structure_mean",
         "struct_mean/1",
     )?;
@@ -322,12 +315,9 @@ pub fn publish_all(
     Ok(())
 }
 
-/// The result tables of a pipeline as named polars frames, for `query`.
-/// `n` picks a box size of a pipeline with several (`ensemble.n`).
-pub fn result_frames(
-    p: &Pipeline,
-    n: Option<usize>,
-) -> Result<Vec<(String, polars::prelude::DataFrame)>> {
+/// The result tables of a pipeline by name, for `query`. `n` picks a box
+/// size of a pipeline with several (`ensemble.n`).
+pub fn result_tables(p: &Pipeline, n: Option<usize>) -> Result<Vec<(String, Table)>> {
     let all = sizes(p);
     let n = match n {
         Some(n) if all.contains(&n) => n,
@@ -367,11 +357,7 @@ pub fn result_frames(
                 path.display()
             );
         }
-        let t = Table::read(&path)?;
-        out.push((
-            n.to_string(),
-            grancool_ensemble::to_frame(&t).map_err(|e| anyhow!("{}: {e}", path.display()))?,
-        ));
+        out.push((n.to_string(), Table::read(&path)?));
     }
     Ok(out)
 }

@@ -460,11 +460,12 @@ pub fn analyse(
         }
         for (k, &t) in t_all.iter().enumerate() {
             rows.push(row(
-                "l_v",
+                "l_v_geomean",
                 mean_l[k],
                 f64::NAN,
                 (t, t),
-                "geometric mean over runs",
+                "geometric mean over runs of L_v (C = 1/2), the L_v of the collapse; lengths_mean's \
+                 l_v_mean is the arithmetic mean",
                 String::new(),
             ));
         }
@@ -715,7 +716,7 @@ pub fn summary(rows: &[Row]) -> String {
     let mut out = String::new();
     for r in rows
         .iter()
-        .filter(|r| !matches!(r.quantity.as_str(), "local_alpha" | "l_v"))
+        .filter(|r| !matches!(r.quantity.as_str(), "local_alpha" | "l_v_geomean"))
         .filter(|r| !r.quantity.starts_with("local_alpha"))
         .filter(|r| !r.quantity.starts_with("alpha_l_") || r.value.is_finite())
     {

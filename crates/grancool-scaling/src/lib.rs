@@ -406,14 +406,5 @@ pub fn haff_fit(t: &[f64], temp: &[f64], t_fit: f64, tol: f64) -> Result<Haff, S
     })
 }
 
-/// Excess-free kurtosis ⟨(v − ⟨v⟩)⁴⟩ / ⟨(v − ⟨v⟩)²⟩² (3 for a Gaussian).
-pub fn kurtosis(v: &[f64]) -> f64 {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let m2 = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / n;
-    let m4 = v.iter().map(|x| (x - m).powi(4)).sum::<f64>() / n;
-    m4 / (m2 * m2)
-}
-
 #[cfg(test)]
 mod tests;

@@ -161,12 +161,3 @@ fn haff_law_gives_back_its_tau() {
     assert!(leave > 6.0 && leave < 6.3, "leaves at {leave}");
     assert!(haff_fit(&t[..3], &temp[..3], 5.0, 0.1).is_err());
 }
-
-#[test]
-fn kurtosis_of_known_distributions() {
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(4);
-    let g: Vec<f64> = (0..200_000).map(|_| gauss(&mut rng)).collect();
-    assert!((kurtosis(&g) - 3.0).abs() < 0.05);
-    let u: Vec<f64> = (0..200_000).map(|_| rng.random_range(-1.0..1.0)).collect();
-    assert!((kurtosis(&u) - 1.8).abs() < 0.02);
-}

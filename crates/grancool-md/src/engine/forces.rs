@@ -6,7 +6,9 @@ use std::time::Instant;
 use grancool_core::Particles;
 use rayon::prelude::*;
 
-use super::{Contact, Engine, MdError, chunks3, min_image};
+use grancool_core::min_image;
+
+use super::{Contact, Engine, MdError, chunks3};
 
 impl Engine {
     /// Finds the contacts at the current positions, then gathers each

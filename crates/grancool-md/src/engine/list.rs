@@ -3,7 +3,9 @@
 
 use rayon::prelude::*;
 
-use super::{Engine, max_nan, min_image};
+use grancool_core::min_image;
+
+use super::{Engine, max_nan};
 
 /// The cell grid of the list build. Cells are numbered row by row, z
 /// fastest: the sweep over particles then reads its neighbours as nine
@@ -123,18 +125,9 @@ impl Engine {
         }
         drop(fill);
         if perm.iter().enumerate().any(|(k, &p)| k as u32 != p) {
-            fn gather<T: Copy + Send + Sync>(v: &mut Vec<T>, perm: &[u32]) {
-                *v = perm.par_iter().map(|&q| v[q as usize]).collect();
-            }
-            let p = &mut self.p;
-            gather(&mut p.id, &perm);
-            for a in [
-                &mut p.x, &mut p.y, &mut p.z, &mut p.vx, &mut p.vy, &mut p.vz,
-            ] {
-                gather(a, &perm);
-            }
+            self.p.permute(&perm);
             for a in self.xr.iter_mut() {
-                gather(a, &perm);
+                grancool_core::gather(a, &perm);
             }
         }
         let cell_sorted: Vec<u32> = perm.iter().map(|&q| cell[q as usize]).collect();

@@ -13,7 +13,7 @@ mod list;
 mod params;
 mod records;
 
-use grancool_core::{Particles, SimBox};
+use grancool_core::{Particles, SimBox, min_image};
 
 use rayon::prelude::*;
 
@@ -131,15 +131,6 @@ pub struct Engine {
     disp_bound: f64,
     last: StepCost,
     timings: Timings,
-}
-
-/// Branch-free (selects, not jumps): the list and force loops call it three
-/// times a pair.
-#[inline(always)]
-fn min_image(d: f64, l: f64, half: f64) -> f64 {
-    let up = if d > half { l } else { 0.0 };
-    let down = if d < -half { l } else { 0.0 };
-    d - up + down
 }
 
 /// max that keeps a NaN once it has seen one.
@@ -336,6 +327,13 @@ impl Engine {
     /// Pairs inside the shell at the current positions.
     pub fn n_contacts(&self) -> usize {
         self.rec.contacts.iter().map(Vec::len).sum()
+    }
+
+    /// Contacts whose two particles lie in different chunks of the parallel
+    /// passes (they reach their upper particle through the cross-chunk
+    /// gather).
+    pub fn n_cross_chunk_contacts(&self) -> usize {
+        self.rec.foreign.iter().map(Vec::len).sum()
     }
 
     /// Every contact, once, in the order of its lower index.
