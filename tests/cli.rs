@@ -248,7 +248,7 @@ fn md_with_the_adaptive_step_lands_on_every_output_time_and_resumes_bit_identica
         steps.iter().enumerate().all(|(k, &s)| s == 50 * k as u64),
         "{steps:?}"
     );
-    let longest = dts.iter().cloned().fold(0.0, f64::max);
+    let longest = dts.iter().copied().fold(0.0, f64::max);
     assert!(
         longest > 0.0012,
         "the rule never lengthened the step: {longest}"
@@ -520,7 +520,7 @@ fn scale_refuses_runs_with_different_snapshot_times() {
     let (c1, c2) = (dir.path().join("c1"), dir.path().join("c2"));
     for (out, inputs) in [(&c1, &g[..1]), (&c2, &g[..])] {
         let mut args = vec!["correlate", "--input"];
-        args.extend(inputs.iter().map(|s| s.as_str()));
+        args.extend(inputs.iter().map(std::string::String::as_str));
         args.extend(["--out", out.to_str().unwrap()]);
         let o = grancool(&args);
         assert!(o.status.success(), "{}", stderr(&o));
@@ -658,11 +658,11 @@ fn a_finished_run_extends_to_a_later_t_end_bit_identically() {
             .into_iter()
             .map(String::from)
             .collect::<Vec<_>>();
-            v.extend(extra.iter().map(|s| s.to_string()));
+            v.extend(extra.iter().map(std::string::ToString::to_string));
             v
         };
         let go = |v: Vec<String>| {
-            let r: Vec<&str> = v.iter().map(|s| s.as_str()).collect();
+            let r: Vec<&str> = v.iter().map(std::string::String::as_str).collect();
             let o = grancool(&r);
             assert!(o.status.success(), "{}", stderr(&o));
         };

@@ -182,14 +182,14 @@ fn tasks_stopped_mid_md_resume_to_identical_results() {
     let t0 = Instant::now();
     loop {
         let ckpts = std::fs::read_dir(&md).map_or(0, |d| {
-            d.filter_map(|e| e.ok())
+            d.filter_map(std::result::Result::ok)
                 .filter(|e| e.path().join("checkpoint.parquet").exists())
                 .count()
         });
         if ckpts == 2 {
             break;
         }
-        assert!(t0.elapsed() < Duration::from_secs(240), "no md checkpoints");
+        assert!(t0.elapsed() < Duration::from_mins(4), "no md checkpoints");
         std::thread::sleep(Duration::from_millis(50));
     }
     for args in [
@@ -212,7 +212,7 @@ fn tasks_stopped_mid_md_resume_to_identical_results() {
     // Both partial md folders are there to resume from.
     let partials = std::fs::read_dir(&md)
         .unwrap()
-        .filter_map(|e| e.ok())
+        .filter_map(std::result::Result::ok)
         .filter(|e| e.file_name().to_string_lossy().ends_with(".partial"))
         .count();
     assert_eq!(partials, 2, "{s}");

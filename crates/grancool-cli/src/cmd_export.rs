@@ -65,7 +65,8 @@ pub fn run(a: ExportArgs, ui: Ui) -> Result<()> {
     }
     let mut text = Vec::new();
     // Per id: (last wrapped position, unwrapped position).
-    let mut track: std::collections::HashMap<u32, ([f64; 3], [f64; 3])> = Default::default();
+    let mut track: std::collections::HashMap<u32, ([f64; 3], [f64; 3])> =
+        std::collections::HashMap::default();
     let mut worst: f64 = 0.0;
     for f in &files {
         let (p, meta) = grancool_io::read_snapshot(f)?;
@@ -101,9 +102,8 @@ pub fn run(a: ExportArgs, ui: Ui) -> Result<()> {
     }
     if worst > 0.25 {
         eprintln!(
-            "warning: some particle moved {:.2} of the box between two frames; its unwrapped \
-             position may be off by a box",
-            worst
+            "warning: some particle moved {worst:.2} of the box between two frames; its unwrapped \
+             position may be off by a box"
         );
     }
     grancool_io::atomic_write(&a.out, |mut w| {

@@ -167,7 +167,7 @@ fn query(
         let ext = path
             .extension()
             .map(|e| e.to_string_lossy().to_ascii_lowercase());
-        if !matches!(ext.as_deref(), Some("csv") | Some("parquet")) {
+        if !matches!(ext.as_deref(), Some("csv" | "parquet")) {
             anyhow::bail!(
                 "{}: --out writes .csv or .parquet files only",
                 path.display()
@@ -244,7 +244,7 @@ fn main() -> ExitCode {
                         s.computed,
                         s.cached,
                         start.elapsed().as_secs_f64()
-                    ))
+                    ));
                 }
             })
         }
@@ -271,7 +271,11 @@ fn main() -> ExitCode {
             for r in &rows {
                 out(&format!("{}\n", if json { r.json() } else { r.text() }));
             }
-            if check && rows.iter().any(|r| r.pending()) {
+            if check
+                && rows
+                    .iter()
+                    .any(grancool_pipeline::inspect::StatusRow::pending)
+            {
                 std::process::exit(1);
             }
         }),

@@ -59,6 +59,8 @@ impl SimBox {
 /// [`SimBox::min_image`] for a box side `l` and `half` = l / 2 given once:
 /// branch-free (selects, not jumps), as the engine's list and force loops
 /// call it three times a pair.
+// The engine's hot loops must inline it across the crate boundary.
+#[allow(clippy::inline_always)]
 #[inline(always)]
 pub fn min_image(d: f64, l: f64, half: f64) -> f64 {
     let up = if d > half { l } else { 0.0 };

@@ -71,7 +71,7 @@ fn brute_s(c: &[f64], m: usize, l: f64) -> Vec<f64> {
 fn fft_correlation_equals_brute_force() {
     for (m, comps) in [(6, 3), (8, 1), (5, 2)] {
         let f = random_field(m, comps, m as u64);
-        let refs: Vec<&[f64]> = f.iter().map(|v| v.as_slice()).collect();
+        let refs: Vec<&[f64]> = f.iter().map(std::vec::Vec::as_slice).collect();
         let l = 1.4375 * m as f64;
         let (c, s, _) = correlate_3d(&refs, m, l);
         let cb = brute_c(&f, m);
@@ -189,7 +189,7 @@ fn domains_of_known_size_give_the_known_length() {
         let mut acc = Vec::new();
         for seed in 0..3 {
             let f = domains(m, d, seed);
-            let refs: Vec<&[f64]> = f.iter().map(|v| v.as_slice()).collect();
+            let refs: Vec<&[f64]> = f.iter().map(std::vec::Vec::as_slice).collect();
             acc.push(analyse(&refs, m, m as f64).length.unwrap());
         }
         let got = acc.iter().sum::<f64>() / acc.len() as f64;
@@ -229,7 +229,7 @@ fn domains_of_known_size_give_the_known_length() {
 fn uncorrelated_field_has_length_below_one_cell() {
     let m = 32;
     let f = random_field(m, 3, 77);
-    let refs: Vec<&[f64]> = f.iter().map(|v| v.as_slice()).collect();
+    let refs: Vec<&[f64]> = f.iter().map(std::vec::Vec::as_slice).collect();
     let a = analyse(&refs, m, 1.4375 * m as f64);
     let len = a.length.unwrap();
     assert!(len < 1.4375, "L = {len}");
@@ -240,7 +240,7 @@ fn uncorrelated_field_has_length_below_one_cell() {
 fn uniform_field_has_no_length() {
     let m = 8;
     let f = vec![vec![0.5; 512]; 3];
-    let refs: Vec<&[f64]> = f.iter().map(|v| v.as_slice()).collect();
+    let refs: Vec<&[f64]> = f.iter().map(std::vec::Vec::as_slice).collect();
     let a = analyse(&refs, m, 8.0);
     assert_eq!(a.c0_raw, 0.0);
     assert_eq!(a.length, None);
@@ -299,7 +299,7 @@ fn masked_correlation_equals_the_double_sum() {
     let mask: Vec<bool> = (0..m * m * m)
         .map(|_| rng.random_range(0.0..1.0) > 0.3)
         .collect();
-    let refs: Vec<&[f64]> = f.iter().map(|v| v.as_slice()).collect();
+    let refs: Vec<&[f64]> = f.iter().map(std::vec::Vec::as_slice).collect();
     let (c, s, _) = correlate_3d_masked(&refs, &mask, m, 9.0);
     let want = brute_masked(&f, &mask, m);
     for (a, b) in c.iter().zip(&want) {
@@ -343,7 +343,7 @@ fn smooth_unit_field(m: usize, w: f64, seed: u64) -> Vec<Vec<f64>> {
     }
     for p in 0..n {
         let norm = (0..3).map(|c| out[c][p].powi(2)).sum::<f64>().sqrt();
-        for c in out.iter_mut() {
+        for c in &mut out {
             c[p] /= norm;
         }
     }
@@ -357,7 +357,7 @@ fn masked_length_ignores_voids_that_shift_the_plain_one() {
     // keeps the unemptied field's length within 5 %.
     let (m, l) = (32, 46.0);
     let f = smooth_unit_field(m, 2.5, 3);
-    let refs: Vec<&[f64]> = f.iter().map(|v| v.as_slice()).collect();
+    let refs: Vec<&[f64]> = f.iter().map(std::vec::Vec::as_slice).collect();
     let full = analyse(&refs, m, l).length.unwrap();
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(9);
     let mask: Vec<bool> = (0..m * m * m)
@@ -372,7 +372,7 @@ fn masked_length_ignores_voids_that_shift_the_plain_one() {
                 .collect()
         })
         .collect();
-    let vrefs: Vec<&[f64]> = voided.iter().map(|v| v.as_slice()).collect();
+    let vrefs: Vec<&[f64]> = voided.iter().map(std::vec::Vec::as_slice).collect();
     let plain = analyse(&vrefs, m, l).length.unwrap();
     let masked = analyse_masked(&vrefs, &mask, m, l).length.unwrap();
     eprintln!("L: unemptied {full:.3}, plain with voids {plain:.3}, masked {masked:.3}");

@@ -96,7 +96,7 @@ pub fn aggregate_lengths(lengths: &DataFrame) -> PolarsResult<DataFrame> {
     let names: Vec<String> = lengths
         .get_column_names()
         .iter()
-        .map(|n| n.to_string())
+        .map(std::string::ToString::to_string)
         .filter(|n| n.starts_with("l_") || n.starts_with("amp_") || n == "void_fraction")
         .collect();
     let mut aggs: Vec<Expr> = Vec::new();
@@ -202,7 +202,7 @@ pub fn render(df: &DataFrame, csv: bool) -> String {
     let names: Vec<String> = df
         .get_column_names()
         .iter()
-        .map(|n| n.to_string())
+        .map(std::string::ToString::to_string)
         .collect();
     let cells: Vec<Vec<String>> = (0..df.height())
         .map(|r| {

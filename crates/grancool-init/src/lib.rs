@@ -176,7 +176,7 @@ pub fn remove_mean(v: &mut [[f64; 3]]) {
             m[k] += a[k];
         }
     }
-    for c in m.iter_mut() {
+    for c in &mut m {
         *c /= n;
     }
     for a in v.iter_mut() {

@@ -167,11 +167,11 @@ pub fn snapshot_from_table(t: &Table) -> Result<(Particles, RunMeta), FileError>
     }
     let mut ids = p.id.clone();
     ids.sort_unstable();
-    if let Some(w) = ids.windows(2).find(|w| w[0] == w[1]) {
+    if let Some(&[w0, _]) = ids.windows(2).find(|w| w[0] == w[1]) {
         return Err(FileError::field(
             path,
             "id",
-            format!("id {} appears more than once", w[0]),
+            format!("id {w0} appears more than once"),
         ));
     }
     Ok((p, meta))

@@ -94,7 +94,7 @@ impl Column {
             Column::I64(v) => v.extend(any.downcast_ref::<Int64Array>().unwrap().values()),
             Column::Str(v) => {
                 let s = any.downcast_ref::<StringArray>().unwrap();
-                v.extend((0..s.len()).map(|i| s.value(i).to_string()))
+                v.extend((0..s.len()).map(|i| s.value(i).to_string()));
             }
         }
         true
@@ -391,7 +391,10 @@ mod tests {
             .with("b", Column::U32(vec![1, 2, u32::MAX]))
             .with("c", Column::U64(vec![0, 1 << 40, 3]))
             .with("d", Column::I64(vec![-1, 0, 1]))
-            .with("e", Column::Str(vec!["x".into(), "".into(), "zz".into()]));
+            .with(
+                "e",
+                Column::Str(vec!["x".into(), String::new(), "zz".into()]),
+            );
         t.set_meta("k", "v");
         t.write(&p).unwrap();
         let mut back = Table::read(&p).unwrap();

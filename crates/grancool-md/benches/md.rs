@@ -164,7 +164,9 @@ fn main() {
             &mut cold.particles.vy,
             &mut cold.particles.vz,
         ] {
-            v.iter_mut().for_each(|c| *c *= 0.1);
+            for c in v.iter_mut() {
+                *c *= 0.1;
+            }
         }
         let cold_runs: Vec<Run> = (0..REPS)
             .map(|_| pools[1].install(|| measure(&cold, b, steps)))
@@ -174,8 +176,8 @@ fn main() {
             "N = {n}: T = {t_warm:.3}; baseline (plain cell list, 1 thread): {:.2} M particle-steps/s \
              (median of {REPS}, {:.2}-{:.2})",
             base_med / 1e6,
-            base.iter().cloned().fold(f64::INFINITY, f64::min) / 1e6,
-            base.iter().cloned().fold(0.0, f64::max) / 1e6,
+            base.iter().copied().fold(f64::INFINITY, f64::min) / 1e6,
+            base.iter().copied().fold(0.0, f64::max) / 1e6,
         );
         for (k, rs) in runs.iter().enumerate() {
             let rates: Vec<f64> = rs.iter().map(|r| r.rate).collect();
@@ -194,8 +196,8 @@ fn main() {
                  contacts/N {:.3}, {} rebuilds in {steps} steps; list pairs/N {:.2}, of which checked {:.0}%",
                 k + 1,
                 med / 1e6,
-                rates.iter().cloned().fold(f64::INFINITY, f64::min) / 1e6,
-                rates.iter().cloned().fold(0.0, f64::max) / 1e6,
+                rates.iter().copied().fold(f64::INFINITY, f64::min) / 1e6,
+                rates.iter().copied().fold(0.0, f64::max) / 1e6,
                 med / base_med,
                 r.contacts as f64 / n as f64,
                 r.rebuilds,

@@ -145,9 +145,9 @@ mod tests {
             for _ in 0..200 {
                 let mid = 0.5 * (lo + hi);
                 if m.energy(mid) > e {
-                    lo = mid
+                    lo = mid;
                 } else {
-                    hi = mid
+                    hi = mid;
                 }
             }
             let r = 0.5 * (lo + hi);

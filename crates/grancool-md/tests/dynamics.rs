@@ -222,7 +222,9 @@ fn adaptive_step_balances_energy_and_follows_the_fixed_step_in_a_cold_gas() {
     }
     let mut cold = relax.particles().clone();
     for c in [&mut cold.vx, &mut cold.vy, &mut cold.vz] {
-        c.iter_mut().for_each(|v| *v *= 0.1);
+        for v in c.iter_mut() {
+            *v *= 0.1;
+        }
     }
     let dt = 0.0005;
     let model = Model {
@@ -278,7 +280,9 @@ fn adaptive_step_restores_bit_identically() {
     let (p, b) = dense(3000, 1.1, 5);
     let mut cold = p.clone();
     for c in [&mut cold.vx, &mut cold.vy, &mut cold.vz] {
-        c.iter_mut().for_each(|v| *v *= 0.05);
+        for v in c.iter_mut() {
+            *v *= 0.05;
+        }
     }
     let params = MdParams {
         dt_rule: Some(DtRule::new(0.0005, 0.002, 24.0).unwrap()),

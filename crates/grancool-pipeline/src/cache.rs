@@ -66,7 +66,7 @@ impl Cache {
             .filter_map(|l| l.rsplit_once(' ').map(|(n, _)| n))
             .collect();
         if let Ok(entries) = fs::read_dir(&dir) {
-            for e in entries.filter_map(|e| e.ok()) {
+            for e in entries.filter_map(std::result::Result::ok) {
                 let name = e.file_name().to_string_lossy().into_owned();
                 if name != "manifest.txt"
                     && !name.starts_with('.')
@@ -112,7 +112,7 @@ impl Cache {
             .with_context(|| format!("{}: cannot create", partial.display()))?;
         // Temporary files of writes killed before their rename: nobody else
         // works here while we hold the lock.
-        for e in fs::read_dir(&partial)?.filter_map(|e| e.ok()) {
+        for e in fs::read_dir(&partial)?.filter_map(std::result::Result::ok) {
             if e.file_name().to_string_lossy().contains(".tmp-") {
                 let _ = fs::remove_file(e.path());
             }
@@ -129,7 +129,7 @@ impl Cache {
             manifest.push_str(&format!("param {k}={v}\n"));
         }
         let mut names: Vec<String> = fs::read_dir(&partial)?
-            .filter_map(|e| e.ok())
+            .filter_map(std::result::Result::ok)
             .filter(|e| e.path().is_file())
             .map(|e| e.file_name().to_string_lossy().into_owned())
             .filter(|n| n != "manifest.txt" && !n.starts_with('.'))
@@ -191,7 +191,7 @@ impl Lock {
 pub fn sorted_files(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
     let mut v: Vec<PathBuf> = fs::read_dir(dir)
         .with_context(|| format!("{}: cannot list", dir.display()))?
-        .filter_map(|e| e.ok())
+        .filter_map(std::result::Result::ok)
         .map(|e| e.path())
         .filter(|p| {
             p.file_name()

@@ -236,7 +236,8 @@ impl Job<'_> {
 
 /// The pipeline's progress bar, even if a worker panicked holding it.
 fn lock_bar(bar: &Mutex<progress::Pipeline>) -> std::sync::MutexGuard<'_, progress::Pipeline> {
-    bar.lock().unwrap_or_else(|e| e.into_inner())
+    bar.lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
 
 /// Members on this machine, `jobs` at a time.
@@ -299,7 +300,9 @@ impl Executor for Local {
                 cached += k;
             }
         }
-        bar.into_inner().unwrap_or_else(|e| e.into_inner()).finish();
+        bar.into_inner()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .finish();
         Ok(Outcome::Done { computed, cached })
     }
 }

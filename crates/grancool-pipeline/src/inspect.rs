@@ -124,7 +124,7 @@ pub fn gc(pipelines: &[PathBuf], yes: bool) -> Result<Vec<String>> {
             continue;
         };
         let mut dirs: Vec<PathBuf> = entries
-            .filter_map(|e| e.ok())
+            .filter_map(std::result::Result::ok)
             .map(|e| e.path())
             .filter(|p| p.is_dir())
             .collect();
@@ -137,14 +137,12 @@ pub fn gc(pipelines: &[PathBuf], yes: bool) -> Result<Vec<String>> {
             if used.get(&stage).is_some_and(|u| u.contains(key)) {
                 continue;
             }
-            let bytes: u64 = fs::read_dir(&dir)
-                .map(|d| {
-                    d.filter_map(|e| e.ok())
-                        .filter_map(|e| e.metadata().ok())
-                        .map(|m| m.len())
-                        .sum()
-                })
-                .unwrap_or(0);
+            let bytes: u64 = fs::read_dir(&dir).map_or(0, |d| {
+                d.filter_map(std::result::Result::ok)
+                    .filter_map(|e| e.metadata().ok())
+                    .map(|m| m.len())
+                    .sum()
+            });
             total += bytes;
             count += 1;
             if yes {
@@ -185,7 +183,7 @@ fn nearest_entry(cache: &Cache, stage: Stage, m: &Member) -> Option<String> {
     let mut found: Vec<(std::time::SystemTime, bool, String)> = Vec::new();
     for e in fs::read_dir(cache.stage_root(stage))
         .ok()?
-        .filter_map(|e| e.ok())
+        .filter_map(std::result::Result::ok)
     {
         let path = e.path().join("manifest.txt");
         let (Ok(text), Ok(meta)) = (fs::read_to_string(&path), fs::metadata(&path)) else {

@@ -249,7 +249,7 @@ pub fn members(p: &Pipeline) -> Result<Vec<Member>> {
                 for (i, s) in Stage::MEMBER.into_iter().enumerate() {
                     let inputs: Vec<&str> = prev.iter().map(String::as_str).collect();
                     let k = key(s, &own_params(p, &m, s), &inputs);
-                    m.keys[i] = k.clone();
+                    m.keys[i].clone_from(&k);
                     prev = Some(k);
                 }
                 out.push(m);
@@ -296,7 +296,7 @@ pub fn select<'a>(members: &'a [Member], spec: &str) -> Result<Vec<&'a Member>> 
             "{spec:?} matches no member; the members are {}",
             members
                 .iter()
-                .map(|m| m.label())
+                .map(Member::label)
                 .collect::<Vec<_>>()
                 .join("; ")
         );

@@ -206,11 +206,23 @@ pub fn provenance(
         ),
         (
             "provenance.mu".into(),
-            list(p.ensemble.mu.iter().map(|x| x.to_string()).collect()),
+            list(
+                p.ensemble
+                    .mu
+                    .iter()
+                    .map(std::string::ToString::to_string)
+                    .collect(),
+            ),
         ),
         (
             "provenance.seeds".into(),
-            list(p.ensemble.seeds.iter().map(|x| x.to_string()).collect()),
+            list(
+                p.ensemble
+                    .seeds
+                    .iter()
+                    .map(std::string::ToString::to_string)
+                    .collect(),
+            ),
         ),
     ])
 }
@@ -324,7 +336,7 @@ pub fn result_tables(p: &Pipeline, n: Option<usize>) -> Result<Vec<(String, Tabl
         Some(n) => bail!(
             "--n {n}: the pipeline's sizes are {}",
             all.iter()
-                .map(|v| v.to_string())
+                .map(std::string::ToString::to_string)
                 .collect::<Vec<_>>()
                 .join(", ")
         ),
@@ -332,7 +344,7 @@ pub fn result_tables(p: &Pipeline, n: Option<usize>) -> Result<Vec<(String, Tabl
         None => bail!(
             "the pipeline has several box sizes ({}): pick one with --n",
             all.iter()
-                .map(|v| v.to_string())
+                .map(std::string::ToString::to_string)
                 .collect::<Vec<_>>()
                 .join(", ")
         ),

@@ -138,8 +138,7 @@ pub fn report(
             let w = rows
                 .iter()
                 .find(|r| r.quantity == "alpha" && r.mu == mu)
-                .map(|r| r.window)
-                .unwrap_or((0.0, f64::INFINITY));
+                .map_or((0.0, f64::INFINITY), |r| r.window);
             let inw: Vec<usize> = idx
                 .iter()
                 .copied()
@@ -327,10 +326,10 @@ pub fn report(
                         .iter()
                         .map(|&k| {
                             let (_, v) = scale(xx[k], yy[k], li);
-                            if yy[k] != 0.0 {
-                                ee[k] * v / yy[k]
-                            } else {
+                            if yy[k] == 0.0 {
                                 f64::NAN
+                            } else {
+                                ee[k] * v / yy[k]
                             }
                         })
                         .collect(),
@@ -556,7 +555,7 @@ pub fn report(
             let mut h = vec![0.0; bins];
             let total = 3 * parts.len();
             for c in [&parts.vx, &parts.vy, &parts.vz] {
-                for v in c.iter() {
+                for v in c {
                     let z = v / sd;
                     let b = ((z + 5.0) / 10.0 * bins as f64).floor();
                     if b >= 0.0 && (b as usize) < bins {
@@ -844,7 +843,7 @@ pub fn run(yaml: &Path, n: Option<usize>, ui: Ui) -> Result<()> {
         Some(n) if !all.contains(&n) => anyhow::bail!(
             "--n {n}: the pipeline's sizes are {}",
             all.iter()
-                .map(|v| v.to_string())
+                .map(std::string::ToString::to_string)
                 .collect::<Vec<_>>()
                 .join(", ")
         ),

@@ -194,7 +194,7 @@ fn analyse_and_publish(
 fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, Stage)], fresh: usize, ui: Ui) {
     let mut rates = Vec::new();
     if let Ok(entries) = fs::read_dir(cache.stage_root(Stage::Md)) {
-        for e in entries.filter_map(|e| e.ok()) {
+        for e in entries.filter_map(std::result::Result::ok) {
             let dir = e.path();
             let (Some(secs), Ok(t)) = (
                 stage_seconds(&dir),

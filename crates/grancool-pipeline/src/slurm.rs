@@ -272,7 +272,7 @@ exit "$rc"
             ids.push(id.clone());
             array_id = Some(id);
         }
-        if ensemble && (array_id.is_some() || !self.published_fresh(job, members)) {
+        if ensemble && (array_id.is_some() || !Self::published_fresh(job, members)) {
             let text = self.script(
                 &format!("grancool ensemble analysis of pipeline {}", job.p.name),
                 "RUNS=('')",
@@ -317,7 +317,7 @@ exit "$rc"
 
     /// Whether the published results are those of the current entries (no
     /// ensemble job is needed).
-    fn published_fresh(&self, job: &Job<'_>, members: &[&Member]) -> bool {
+    fn published_fresh(job: &Job<'_>, members: &[&Member]) -> bool {
         let mut expected = String::new();
         for n in crate::config::sizes(job.p) {
             let group: Vec<&Member> = members.iter().copied().filter(|m| m.n == n).collect();
@@ -364,7 +364,7 @@ pub fn read_records(state: &Path) -> Result<Vec<Record>> {
             ["array", job, task, sel @ ..] => out.push(Record::Task {
                 job: job.to_string(),
                 task: task.parse().map_err(|_| bad())?,
-                selectors: sel.iter().map(|s| s.to_string()).collect(),
+                selectors: sel.iter().map(std::string::ToString::to_string).collect(),
             }),
             ["ensemble", job, after] => out.push(Record::Ensemble {
                 job: job.to_string(),

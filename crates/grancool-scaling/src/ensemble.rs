@@ -308,7 +308,7 @@ pub fn analyse(
         }
         let t_max = a
             .t_max
-            .unwrap_or_else(|| t_all.iter().cloned().fold(f64::NAN, f64::max));
+            .unwrap_or_else(|| t_all.iter().copied().fold(f64::NAN, f64::max));
         let window = (a.t_min, t_max);
         // One estimator's L(t) in every run.
         let series_of = |name: &str| -> Vec<Series> {
@@ -361,7 +361,7 @@ pub fn analyse(
                         window,
                         &format!("as alpha, on {name}"),
                         format!("{} times", g.n_times),
-                    ))
+                    ));
                 }
                 Err(e) => rows.push(skip(&q, window, e.to_string())),
             }
@@ -417,7 +417,7 @@ pub fn analyse(
                         100.0 * f.rms_rel,
                         f.n
                     ),
-                ))
+                ));
                 }
                 Err(e) => rows.push(skip(&q, window, e.to_string())),
             }

@@ -137,7 +137,7 @@ pub fn offset_growth(
 /// without structure on the grid has a flat S there). Returns the indices
 /// of the kept shells and the floor.
 pub fn porod_window(k: &[f64], s: &[f64], k_cut: f64) -> (Vec<usize>, f64) {
-    let kmax = k.iter().cloned().fold(0.0, f64::max);
+    let kmax = k.iter().copied().fold(0.0, f64::max);
     let tail: Vec<f64> = (0..k.len())
         .filter(|&i| k[i] > 0.8 * kmax && s[i].is_finite())
         .map(|i| s[i])

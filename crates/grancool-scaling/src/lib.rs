@@ -335,8 +335,8 @@ pub fn best_collapse_exponent(
         .map(|s| s.0)
         .collect();
     let half = 0.5
-        * (inside.iter().cloned().fold(f64::MIN, f64::max)
-            - inside.iter().cloned().fold(f64::MAX, f64::min));
+        * (inside.iter().copied().fold(f64::MIN, f64::max)
+            - inside.iter().copied().fold(f64::MAX, f64::min));
     let step = (hi - lo) / (steps - 1) as f64;
     Ok((a_best, half.max(0.5 * step), s_min))
 }

@@ -126,7 +126,7 @@ impl Engine {
         drop(fill);
         if perm.iter().enumerate().any(|(k, &p)| k as u32 != p) {
             self.p.permute(&perm);
-            for a in self.xr.iter_mut() {
+            for a in &mut self.xr {
                 grancool_core::gather(a, &perm);
             }
         }

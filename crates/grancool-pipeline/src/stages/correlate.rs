@@ -23,7 +23,7 @@ impl Tables {
         let psi: Vec<Vec<f64>> = (0..3)
             .map(|k| f.psi.index_axis(Axis(0), k).iter().copied().collect())
             .collect();
-        let psi_refs: Vec<&[f64]> = psi.iter().map(|v| v.as_slice()).collect();
+        let psi_refs: Vec<&[f64]> = psi.iter().map(std::vec::Vec::as_slice).collect();
         let rho: Vec<f64> = f.count.iter().map(|&c| c as f64).collect();
         let mask: Vec<bool> = f.count.iter().map(|&c| c > 0).collect();
         let v = analyse(&psi_refs, f.m, f.l);

@@ -132,7 +132,7 @@ impl MdStage {
             th.write(&path)?;
         }
         // The snapshots carry the protocol; theirs is now the longer run's.
-        for e in std::fs::read_dir(&self.out)?.filter_map(|e| e.ok()) {
+        for e in std::fs::read_dir(&self.out)?.filter_map(std::result::Result::ok) {
             let name = e.file_name().to_string_lossy().into_owned();
             if name.starts_with("snap_") && name.ends_with(".parquet") {
                 let mut snap = Table::read(&e.path())?;
@@ -175,7 +175,7 @@ impl MdStage {
         if !ckpt.exists() && !resume {
             let other = std::fs::read_dir(&self.out)
                 .with_context(|| format!("{}: cannot list", self.out.display()))?
-                .filter_map(|e| e.ok())
+                .filter_map(std::result::Result::ok)
                 .map(|e| e.file_name().to_string_lossy().into_owned())
                 .find(|n| n.starts_with("snap_") || n == "thermo.parquet");
             if let Some(f) = other {
