@@ -593,7 +593,7 @@ fn md_and_coarse_refuse_inputs_and_folders_they_cannot_use() {
     let i = input.to_str().unwrap();
     assert_fails(
         &["md", "--input", i, "--out", o, "--mu", "-1"],
-        &["mu", "must be >= 0"],
+        &["mu", "`mu`: must be finite and >= 0"],
     );
     // A folder holding a finished run is not reused, with or without --resume.
     let args = [

@@ -17,7 +17,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
-use grancool_md::{MdParams, Protocol, Scheme};
+use grancool_md::{DEFAULT_MU, MdParams, Protocol, Scheme};
 use grancool_pipeline::stages::md::MdStage;
 use grancool_pipeline::{Ui, paramfile};
 use serde::Deserialize;
@@ -106,7 +106,6 @@ pub fn run(a: MdArgs, ui: Ui) -> Result<()> {
     let proto = Protocol {
         t_relax: a.t_relax.or(f.t_relax).unwrap_or(d.t_relax),
         t_end: a.t_end.or(f.t_end).unwrap_or(d.t_end),
-        mu: a.mu.or(f.mu).unwrap_or(d.mu),
         dt: a.dt.or(f.dt).unwrap_or(meta0.dt),
         dt_max: a.dt_max.or(f.dt_max),
         dt_steps_per_contact: a
@@ -125,15 +124,15 @@ pub fn run(a: MdArgs, ui: Ui) -> Result<()> {
         ..d
     };
     proto.validate()?;
-    let mut params = MdParams::new(meta0.model, proto.dt);
+    // The cooling's model: the input's, with this run's mu.
+    let mut model = meta0.model;
+    model.mu = a.mu.or(f.mu).unwrap_or(DEFAULT_MU);
+    let mut params = MdParams::new(model, proto.dt);
     params.dt_rule = proto.dt_rule()?;
     params.skin = a.skin.or(f.skin).unwrap_or(params.skin);
-    params.scheme = Scheme::parse(
-        a.scheme
-            .as_deref()
-            .or(f.scheme.as_deref())
-            .unwrap_or("split"),
-    )?;
+    if let Some(s) = a.scheme.as_deref().or(f.scheme.as_deref()) {
+        params.scheme = Scheme::parse(s)?;
+    }
     params.validate()?;
     let ckpt_secs = a.checkpoint_secs.or(f.checkpoint_secs).unwrap_or(60.0);
     let ckpt_steps = a.checkpoint_steps.or(f.checkpoint_steps);

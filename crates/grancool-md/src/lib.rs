@@ -95,3 +95,6 @@ pub mod timestep;
 pub use engine::{Contact, Engine, EngineState, MdError, MdParams, Scheme, StepCost, Timings};
 pub use protocol::{DEFAULT_STEPS_PER_CONTACT, Observer, Protocol, RunError, ThermoRow, run};
 pub use timestep::DtRule;
+
+/// The cooling's friction coefficient when none is given (`grancool md`).
+pub const DEFAULT_MU: f64 = 0.1;

@@ -7,8 +7,10 @@ use crate::{DtRule, Engine, MdError};
 
 /// Times, friction and output schedule of one run.
 ///
-/// Steps 0..n_relax are the elastic relaxation (μ = 0, t < 0); steps after
-/// n_relax are the cooling with `mu`; t = (step − n_relax) dt. "Step" counts
+/// Steps 0..n_relax are the elastic relaxation (no friction, t < 0); steps
+/// after n_relax are the cooling, with the friction coefficient of the
+/// engine's model (`MdParams::model.mu`, the one home of μ); t = (step −
+/// n_relax) dt. "Step" counts
 /// base steps of length `dt`: with the adaptive rule (`dt_max`) one
 /// integration step may span several, and every output time stays a whole
 /// number of base steps.
@@ -16,7 +18,6 @@ use crate::{DtRule, Engine, MdError};
 pub struct Protocol {
     pub t_relax: f64,
     pub t_end: f64,
-    pub mu: f64,
     /// The base step (the paper's 0.0005), and the only step without `dt_max`.
     pub dt: f64,
     /// Longest step of the adaptive rule (a whole multiple of `dt`); None
@@ -40,7 +41,6 @@ impl Default for Protocol {
         Self {
             t_relax: 50.0,
             t_end: 300.0,
-            mu: 0.1,
             dt: 0.0005,
             dt_max: None,
             dt_steps_per_contact: DEFAULT_STEPS_PER_CONTACT,
@@ -77,12 +77,6 @@ impl Protocol {
             return Err(ParamError::new(
                 "t_end",
                 format!("must be >= 0, got {}", self.t_end),
-            ));
-        }
-        if !self.mu.is_finite() || self.mu < 0.0 {
-            return Err(ParamError::new(
-                "mu",
-                format!("must be >= 0, got {}", self.mu),
             ));
         }
         if self.thermo_every == 0 {
@@ -239,7 +233,6 @@ pub fn run(engine: &mut Engine, proto: &Protocol, obs: &mut dyn Observer) -> Res
     let mut taken = 0u64;
     while engine.step() < total {
         let step = engine.step();
-        engine.set_mu(if step < n_relax { 0.0 } else { proto.mu });
         // The next output or phase change: a step never jumps over one.
         let mut event = total.min(step - step % proto.thermo_every + proto.thermo_every);
         if step < n_relax {
@@ -249,7 +242,10 @@ pub fn run(engine: &mut Engine, proto: &Protocol, obs: &mut dyn Observer) -> Res
             event = event.min(s);
         }
         let stride = engine.dt_level().min(event - step);
-        engine.step_by(stride).map_err(|e| RunError::at(e, proto))?;
+        // Friction acts in the cooling only.
+        engine
+            .step_with(stride, step >= n_relax)
+            .map_err(|e| RunError::at(e, proto))?;
         emit(engine, proto, &snaps, &mut next_snap, obs)?;
         if obs.stop_requested() {
             obs.checkpoint(engine).map_err(RunError::Output)?;

@@ -302,8 +302,12 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
             .validate()
             .map_err(|e| bad("ensemble.n", format!("n = {n}: {}", e.problem)))?;
     }
+    protocol(&p)
+        .validate()
+        .map_err(|e| bad(&format!("protocol.{}", e.field), e.problem))?;
+    Scheme::parse(&p.protocol.scheme).map_err(|e| bad("protocol.scheme", e.problem))?;
     for &mu in &p.ensemble.mu {
-        protocol(&p, mu).validate().map_err(|e| {
+        md_params(&p, mu)?.validate().map_err(|e| {
             // mu is the ensemble's key, the others the protocol's.
             let k = if e.field == "mu" {
                 "ensemble.mu".to_string()
@@ -313,10 +317,6 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
             bad(&k, e.problem)
         })?;
     }
-    Scheme::parse(&p.protocol.scheme).map_err(|e| bad("protocol.scheme", e.problem))?;
-    md_params(&p)?
-        .validate()
-        .map_err(|e| bad(&format!("protocol.{}", e.field), e.problem))?;
     if p.grid.m == Some(0) {
         return Err(bad("grid.m", "must be at least 1".into()));
     }
@@ -503,12 +503,12 @@ pub fn init_params(p: &Pipeline, n: usize, seed: u64) -> InitParams {
     }
 }
 
-pub fn protocol(p: &Pipeline, mu: f64) -> Protocol {
+/// The relax-then-cool schedule of every member.
+pub fn protocol(p: &Pipeline) -> Protocol {
     let c = &p.protocol;
     Protocol {
         t_relax: c.t_relax,
         t_end: c.t_end,
-        mu,
         dt: c.dt,
         dt_max: c.dt_max,
         dt_steps_per_contact: c.dt_steps_per_contact,
@@ -519,11 +519,15 @@ pub fn protocol(p: &Pipeline, mu: f64) -> Protocol {
     }
 }
 
-pub fn md_params(p: &Pipeline) -> Result<MdParams> {
-    let mut m = MdParams::new(model(p), p.protocol.dt);
+/// The engine's parameters of a member with friction `mu`: its cooling
+/// model is the one home of mu.
+pub fn md_params(p: &Pipeline, mu: f64) -> Result<MdParams> {
+    let mut model = model(p);
+    model.mu = mu;
+    let mut m = MdParams::new(model, p.protocol.dt);
     m.skin = p.protocol.skin;
     m.scheme = Scheme::parse(&p.protocol.scheme)?;
-    m.dt_rule = protocol(p, 0.0).dt_rule()?;
+    m.dt_rule = protocol(p).dt_rule()?;
     Ok(m)
 }
 

@@ -189,8 +189,8 @@ impl Job<'_> {
                     let run = stages::md::MdStage {
                         input: input.clone(),
                         out: dir.to_path_buf(),
-                        proto: protocol(p, m.mu),
-                        params: md_params(p)?,
+                        proto: protocol(p),
+                        params: md_params(p, m.mu)?,
                         base,
                     };
                     run.execute(p0, true, p.protocol.checkpoint_secs, None, ui)

@@ -130,7 +130,7 @@ fn write_frames(
     let (mut mu, mut seed, mut n, mut index, mut t, mut step, mut file) =
         (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
     for m in &inputs.members {
-        let proto = protocol(p, m.mu);
+        let proto = protocol(p);
         let sched = proto.snapshot_steps();
         for f in sorted_files(&m.md, "snap_")? {
             let k: usize = f

@@ -226,7 +226,7 @@ fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, Stage)], fresh: usize,
     };
     let mut total = 0.0;
     for (m, stage) in todo {
-        let proto = protocol(p, m.mu);
+        let proto = protocol(p);
         // The adaptive step takes fewer steps: 0.38 of the base steps was
         // measured for a cooling to t = 300 (README, "Time step").
         let steps = proto.n_total() as f64 * if proto.dt_max.is_some() { 0.38 } else { 1.0 };

@@ -202,6 +202,12 @@ impl Engine {
     /// ([`Engine::dt_level`]). Velocity Verlet is self-starting, so the step
     /// may change between any two steps.
     pub fn step_by(&mut self, stride: u64) -> Result<(), MdError> {
+        self.step_with(stride, true)
+    }
+
+    /// [`Engine::step_by`], with the friction sub-step only if `friction`
+    /// (the protocol's elastic relaxation runs without it).
+    pub fn step_with(&mut self, stride: u64, friction: bool) -> Result<(), MdError> {
         let stride = stride.max(1);
         self.cur_dt = self.params.dt * stride as f64;
         self.last.stride = stride;
@@ -243,7 +249,11 @@ impl Engine {
         let split = self.params.scheme == Scheme::Split;
         self.compute_forces(split)?;
         let t3 = Instant::now();
-        self.friction(self.cur_dt);
+        if friction {
+            self.friction(self.cur_dt);
+        } else {
+            self.last.stuck = 0;
+        }
         if !split {
             self.kick();
         }

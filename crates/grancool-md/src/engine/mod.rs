@@ -353,11 +353,6 @@ impl Engine {
         f
     }
 
-    /// Sets the friction coefficient (the protocol switches it at t = 0).
-    pub fn set_mu(&mut self, mu: f64) {
-        self.params.model.mu = mu;
-    }
-
     /// Bytes held per particle by the engine's arrays (capacity, not length).
     pub fn bytes_per_particle(&self) -> f64 {
         let f64s = 3 * self.xr[0].capacity() + 6 * self.p.x.capacity();

@@ -41,7 +41,7 @@ impl MdStage {
         vec![
             ("md.t_relax", p.t_relax.to_string()),
             ("md.t_end", p.t_end.to_string()),
-            ("md.mu", p.mu.to_string()),
+            ("md.mu", self.params.model.mu.to_string()),
             ("md.dt", p.dt.to_string()),
             (
                 "md.dt_max",
@@ -340,7 +340,6 @@ impl MdStage {
         m.step = engine.step();
         // The run's friction coefficient; `phase` tells whether it acts yet.
         m.model = engine.params().model;
-        m.model.mu = self.proto.mu;
         m.dt = self.proto.dt;
         m.phase = phase.to_string();
         m.writer = "grancool md".into();
