@@ -247,7 +247,12 @@ fn bad_pipeline_files_get_clear_errors() {
         ),
         (
             "name: x\ninit:\n  n: 10\nensemble:\n  mu: [-0.1]\n  seeds: [1]\n",
-            &["bad.yaml", "line 5", "ensemble.mu", "must be finite and >= 0"][..],
+            &[
+                "bad.yaml",
+                "line 5",
+                "ensemble.mu",
+                "must be finite and >= 0",
+            ][..],
         ),
         (
             "name: x\ninit:\n  n: 10\n  density: 0.9\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",

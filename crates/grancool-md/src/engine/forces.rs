@@ -23,7 +23,7 @@ impl Engine {
         self.refresh_active();
         let (x, y, z) = (&self.p.x, &self.p.y, &self.p.z);
         let n = x.len();
-        let (active, active_len) = (&self.active, &self.active_len);
+        let (active, active_len) = (&self.list.active, &self.list.active_len);
         let found: Vec<Result<usize, (u32, u32, f64)>> = self
             .rec
             .contacts
@@ -142,7 +142,7 @@ impl Engine {
         let [a, b, c] = v;
         (*vx, *vy, *vz) = (a, b, c);
         self.last.contacts = self.n_contacts();
-        self.last.list_pairs = self.nbr.len();
+        self.last.list_pairs = self.list.nbr.len();
         self.last.pairs_checked = checked;
         self.timings.gather += tq.elapsed().as_secs_f64();
         Ok(())

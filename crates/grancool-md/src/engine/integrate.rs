@@ -220,8 +220,8 @@ impl Engine {
         // The bound grows by the fastest speed each step; the exact check
         // (which reads the reference positions) runs only when it passes
         // half the skin. NaN fails every comparison and lands in the check.
-        self.disp_bound += v2max.sqrt() * self.cur_dt;
-        if self.disp_bound.is_nan() || self.disp_bound > half_skin {
+        self.list.disp_bound += v2max.sqrt() * self.cur_dt;
+        if self.list.disp_bound.is_nan() || self.list.disp_bound > half_skin {
             let d = self.max_displacement();
             if !d.is_finite() {
                 let p = &self.p;
@@ -240,7 +240,7 @@ impl Engine {
                 self.rebuild();
                 self.last.rebuilt = true;
             } else {
-                self.disp_bound = d;
+                self.list.disp_bound = d;
             }
         }
         let t2 = Instant::now();

@@ -11,6 +11,29 @@ use super::{Engine, max_nan};
 /// fastest: the sweep over particles then reads its neighbours as nine
 /// sequential streams, which the hardware prefetches (a Morton order was
 /// measured 10 % slower at N = 400000).
+/// The half Verlet list (j > i) and what decides when it is rebuilt: the
+/// reference positions of the build, the cell grid it is built on, the
+/// pairs that can touch under the displacement bound.
+pub(super) struct VerletList {
+    /// Positions at the last build.
+    pub(super) xr: [Vec<f64>; 3],
+    /// CSR: particle i's entries are `nbr[start[i]..start[i + 1]]`, sorted
+    /// by their squared distance at the build, `d0sq`.
+    pub(super) start: Vec<u32>,
+    pub(super) nbr: Vec<u32>,
+    pub(super) d0sq: Vec<f32>,
+    /// Per chunk, the list pairs (i, j) that can touch under the current
+    /// displacement bound, rounded up to a level (see `reach_level`).
+    pub(super) active: Vec<Vec<[u32; 2]>>,
+    /// How many entries of each `active` buffer are in use.
+    pub(super) active_len: Vec<usize>,
+    pub(super) active_level: Option<u32>,
+    /// The cell grid of the builds (None: too small a box, all pairs).
+    pub(super) grid: Option<Grid>,
+    /// Upper bound on any displacement since the build.
+    pub(super) disp_bound: f64,
+}
+
 pub(super) struct Grid {
     pub(super) nc: usize,
     pub(super) side: f64,
@@ -22,7 +45,7 @@ impl Engine {
     pub(super) fn max_displacement(&self) -> f64 {
         let cl = self.chunk;
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
-        let (p, xr) = (&self.p, &self.xr);
+        let (p, xr) = (&self.p, &self.list.xr);
         let n = p.len();
         let parts: Vec<f64> = (0..n.div_ceil(cl))
             .into_par_iter()
@@ -45,10 +68,10 @@ impl Engine {
     pub fn rebuild(&mut self) {
         for k in 0..3 {
             let src = [&self.p.x, &self.p.y, &self.p.z][k];
-            self.xr[k].copy_from_slice(src);
+            self.list.xr[k].copy_from_slice(src);
         }
         self.build_list();
-        self.disp_bound = 0.0;
+        self.list.disp_bound = 0.0;
         self.n_rebuilds += 1;
     }
 
@@ -64,7 +87,7 @@ impl Engine {
         let rc2 = r_cut * r_cut;
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
         self.clear_records();
-        self.active_level = None;
+        self.list.active_level = None;
         let dist2 = |xr: &[Vec<f64>; 3], i: usize, j: usize| {
             let dx = min_image(xr[0][j] - xr[0][i], l, half);
             let dy = min_image(xr[1][j] - xr[1][i], l, half);
@@ -81,29 +104,29 @@ impl Engine {
                 d0.push(d2 as f32);
             }
         };
-        let Some(grid) = &self.grid else {
+        let Some(grid) = &self.list.grid else {
             // Tiny box: all pairs.
-            self.start.clear();
-            self.nbr.clear();
-            self.d0sq.clear();
-            self.start.push(0);
+            self.list.start.clear();
+            self.list.nbr.clear();
+            self.list.d0sq.clear();
+            self.list.start.push(0);
             let mut cand = Vec::new();
             for i in 0..n {
                 for j in i + 1..n {
-                    let d2 = dist2(&self.xr, i, j);
+                    let d2 = dist2(&self.list.xr, i, j);
                     if d2 < rc2 {
                         cand.push((d2, j as u32));
                     }
                 }
-                sort_push(&mut cand, &mut self.nbr, &mut self.d0sq);
+                sort_push(&mut cand, &mut self.list.nbr, &mut self.list.d0sq);
                 cand.clear();
-                self.start.push(self.nbr.len() as u32);
+                self.list.start.push(self.list.nbr.len() as u32);
             }
             return;
         };
         let (nc, side) = (grid.nc, grid.side);
         let coord = |x: f64| ((x / side) as usize).min(nc - 1);
-        let xr = &self.xr;
+        let xr = &self.list.xr;
         let cell: Vec<u32> = (0..n)
             .into_par_iter()
             .map(|i| ((coord(xr[0][i]) * nc + coord(xr[1][i])) * nc + coord(xr[2][i])) as u32)
@@ -126,14 +149,14 @@ impl Engine {
         drop(fill);
         if perm.iter().enumerate().any(|(k, &p)| k as u32 != p) {
             self.p.permute(&perm);
-            for a in &mut self.xr {
+            for a in &mut self.list.xr {
                 grancool_core::gather(a, &perm);
             }
         }
         let cell_sorted: Vec<u32> = perm.iter().map(|&q| cell[q as usize]).collect();
         drop(cell);
         drop(perm);
-        let xr = &self.xr;
+        let xr = &self.list.xr;
         type Part = (Vec<u32>, Vec<u32>, Vec<f32>);
         let parts: Vec<Part> = (0..n.div_ceil(cl))
             .into_par_iter()
@@ -197,18 +220,18 @@ impl Engine {
                 (counts, list, d0)
             })
             .collect();
-        self.start.clear();
-        self.nbr.clear();
-        self.d0sq.clear();
-        self.start.push(0);
+        self.list.start.clear();
+        self.list.nbr.clear();
+        self.list.d0sq.clear();
+        self.list.start.push(0);
         let mut acc = 0u32;
         for (counts, list, d0) in parts {
             for c in counts {
                 acc += c;
-                self.start.push(acc);
+                self.list.start.push(acc);
             }
-            self.nbr.extend_from_slice(&list);
-            self.d0sq.extend_from_slice(&d0);
+            self.list.nbr.extend_from_slice(&list);
+            self.list.d0sq.extend_from_slice(&d0);
         }
     }
 
@@ -228,7 +251,7 @@ impl Engine {
     /// one that covers r2 + 2·disp_bound (a pair can touch only if its build
     /// distance is below r2 plus both particles' displacements).
     pub(super) fn reach_level(&self) -> u32 {
-        let k = (16.0 * self.disp_bound / self.params.skin).ceil();
+        let k = (16.0 * self.list.disp_bound / self.params.skin).ceil();
         if k.is_nan() {
             8
         } else {
@@ -242,18 +265,19 @@ impl Engine {
     pub(super) fn refresh_active(&mut self) {
         let cl = self.chunk;
         let level = self.reach_level();
-        if self.active_level == Some(level) {
+        if self.list.active_level == Some(level) {
             return;
         }
         let model = self.params.model;
         let reach = model.r2 + self.params.skin * level as f64 / 8.0;
         // The margin covers rounding and the f32 distances.
         let thr2 = (reach * reach * (1.0 + 1e-5)) as f32;
-        let (start, nbr, d0sq) = (&self.start, &self.nbr, &self.d0sq);
+        let (start, nbr, d0sq) = (&self.list.start, &self.list.nbr, &self.list.d0sq);
         let n = self.p.len();
-        self.active
+        self.list
+            .active
             .par_iter_mut()
-            .zip(self.active_len.par_iter_mut())
+            .zip(self.list.active_len.par_iter_mut())
             .enumerate()
             .for_each(|(ch, (act, len))| {
                 let (lo, hi) = (ch * cl, ((ch + 1) * cl).min(n));
@@ -273,6 +297,6 @@ impl Engine {
                 }
                 *len = kept;
             });
-        self.active_level = Some(level);
+        self.list.active_level = Some(level);
     }
 }

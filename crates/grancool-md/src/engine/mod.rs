@@ -17,7 +17,7 @@ use grancool_core::{Particles, SimBox, min_image};
 
 use rayon::prelude::*;
 
-use list::Grid;
+use list::{Grid, VerletList};
 pub use params::{MdError, MdParams, Scheme};
 pub use records::Contact;
 use records::Records;
@@ -98,26 +98,15 @@ pub struct Engine {
     simbox: SimBox,
     params: MdParams,
     p: Particles,
-    xr: [Vec<f64>; 3],
+    /// The neighbour list and what decides when it is rebuilt.
+    list: VerletList,
     /// Shell contacts of each particle at the current positions.
     ncont: Vec<u32>,
-    /// Half Verlet list (j > i), CSR, each particle's entries sorted by their
-    /// squared distance at the build, `d0sq`.
-    start: Vec<u32>,
-    nbr: Vec<u32>,
-    d0sq: Vec<f32>,
-    /// Per chunk, the list pairs (i, j) that can touch under the current
-    /// displacement bound, rounded up to a level (see `reach_level`).
-    active: Vec<Vec<[u32; 2]>>,
-    /// How many entries of each `active` buffer are in use.
-    active_len: Vec<usize>,
-    active_level: Option<u32>,
     rec: Records,
     /// Particles per chunk of the step's parallel passes ([`chunk_for`]).
     chunk: usize,
     /// Per-particle accumulator of the gathers; all zero between passes.
     scratch: Vec<[f64; 3]>,
-    grid: Option<Grid>,
     step: u64,
     n_steps: u64,
     dt_level: u64,
@@ -128,7 +117,6 @@ pub struct Engine {
     w_friction: f64,
     e0: f64,
     n_rebuilds: u64,
-    disp_bound: f64,
     last: StepCost,
     timings: Timings,
 }
@@ -242,18 +230,21 @@ impl Engine {
             simbox,
             params,
             p: state.particles,
-            xr: state.x_ref,
+            list: VerletList {
+                xr: state.x_ref,
+                start: Vec::new(),
+                nbr: Vec::new(),
+                d0sq: Vec::new(),
+                active: (0..n.div_ceil(chunk_for(n))).map(|_| Vec::new()).collect(),
+                active_len: vec![0; n.div_ceil(chunk_for(n))],
+                active_level: None,
+                grid,
+                disp_bound: state.disp_bound,
+            },
             ncont: vec![0; n],
-            start: Vec::new(),
-            nbr: Vec::new(),
-            d0sq: Vec::new(),
-            active: (0..n.div_ceil(chunk_for(n))).map(|_| Vec::new()).collect(),
-            active_len: vec![0; n.div_ceil(chunk_for(n))],
-            active_level: None,
             rec: Records::new(n, chunk_for(n)),
             chunk: chunk_for(n),
             scratch: vec![[0.0; 3]; n],
-            grid,
             step: state.step,
             n_steps: state.n_steps,
             dt_level: state.dt_level,
@@ -262,7 +253,6 @@ impl Engine {
             w_friction: state.w_friction,
             e0: state.e0,
             n_rebuilds: state.n_rebuilds,
-            disp_bound: state.disp_bound,
             last: StepCost::default(),
             timings: Timings::default(),
         };
@@ -275,14 +265,14 @@ impl Engine {
     pub fn state(&self) -> EngineState {
         EngineState {
             particles: self.p.clone(),
-            x_ref: self.xr.clone(),
+            x_ref: self.list.xr.clone(),
             step: self.step,
             n_steps: self.n_steps,
             dt_level: self.dt_level,
             w_friction: self.w_friction,
             e0: self.e0,
             n_rebuilds: self.n_rebuilds,
-            disp_bound: self.disp_bound,
+            disp_bound: self.list.disp_bound,
         }
     }
 
@@ -355,14 +345,14 @@ impl Engine {
 
     /// Bytes held per particle by the engine's arrays (capacity, not length).
     pub fn bytes_per_particle(&self) -> f64 {
-        let f64s = 3 * self.xr[0].capacity() + 6 * self.p.x.capacity();
+        let f64s = 3 * self.list.xr[0].capacity() + 6 * self.p.x.capacity();
         let u32s = self.p.id.capacity()
             + self.ncont.capacity()
-            + self.start.capacity()
-            + self.nbr.capacity()
-            + self.d0sq.capacity();
+            + self.list.start.capacity()
+            + self.list.nbr.capacity()
+            + self.list.d0sq.capacity();
         let scratch = self.scratch.capacity() * std::mem::size_of::<[f64; 3]>();
-        let active: usize = self.active.iter().map(|a| 8 * a.capacity()).sum();
+        let active: usize = self.list.active.iter().map(|a| 8 * a.capacity()).sum();
         (8 * f64s + 4 * u32s + scratch + active + self.rec.bytes()) as f64 / self.p.len() as f64
     }
 
@@ -423,7 +413,9 @@ impl Engine {
             .map(|c| {
                 let mut m = f64::INFINITY;
                 for i in c * cl..((c + 1) * cl).min(n) {
-                    for &j in &self.nbr[self.start[i] as usize..self.start[i + 1] as usize] {
+                    for &j in
+                        &self.list.nbr[self.list.start[i] as usize..self.list.start[i + 1] as usize]
+                    {
                         let j = j as usize;
                         let dx = min_image(p.x[j] - p.x[i], l, half);
                         let dy = min_image(p.y[j] - p.y[i], l, half);
