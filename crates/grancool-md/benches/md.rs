@@ -98,8 +98,39 @@ fn rss_bytes() -> f64 {
         .map_or(f64::NAN, |kb| kb * 1024.0)
 }
 
+/// Wall time of one empty parallel pass over `chunks` chunks on a pool of
+/// `threads` (the fork-join cost every pass of a step pays), in µs.
+fn fork_join_us(threads: usize, chunks: usize) -> f64 {
+    use rayon::prelude::*;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let passes = 20_000;
+        let t0 = Instant::now();
+        for k in 0..passes {
+            (0..chunks).into_par_iter().for_each(|c| {
+                std::hint::black_box(c + k);
+            });
+        }
+        t0.elapsed().as_secs_f64() / passes as f64 * 1e6
+    })
+}
+
 fn main() {
     let quick = std::env::args().any(|a| a == "--quick");
+    // What a parallel pass costs before any work: at N = 50000 a step of
+    // about 1 ms runs six of them (kick-drift, contact search, force
+    // gather, friction impulses, friction gather, the step rule's energy).
+    println!(
+        "empty parallel pass over 7 chunks: {:.1} µs on 1 thread, {:.1} µs on 2 threads",
+        fork_join_us(1, 7),
+        fork_join_us(2, 7)
+    );
+    if std::env::args().any(|a| a == "--fork-join") {
+        return;
+    }
     for &(n, steps) in &[(50_000usize, 2000usize), (400_000, 600)] {
         let (n, steps) = if quick {
             (n / 10, steps / 4)

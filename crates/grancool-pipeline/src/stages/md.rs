@@ -280,15 +280,23 @@ impl MdStage {
         let secs = started.elapsed().as_secs_f64();
         let last = obs.rows.last().copied();
         let taken = engine.n_steps() - taken0;
+        // What the steps themselves took (the engine's own clocks, this
+        // process only); the rest of the wall time is the outputs: thermo
+        // rows, snapshots, checkpoints, progress.
+        let tm = engine.timings();
+        let stepping = tm.drift + tm.rebuild + tm.forces + tm.friction;
         ui.say(format!(
-            "md {}: {} steps ({} of dt = {}) in {:.1} s ({:.2} M particle-steps/s), {} snapshots, \
-             final T = {:.4e}, energy residual {:.2e} of E0",
+            "md {}: {} steps ({} of dt = {}) in {:.1} s ({:.2} M particle-steps/s; the steps \
+             {:.1} s, outputs {:.1} %), {} snapshots, final T = {:.4e}, energy residual {:.2e} \
+             of E0",
             crate::ui::shown(&self.out),
             taken,
             engine.step() - step0,
             self.proto.dt,
             secs,
             taken as f64 * n / secs.max(1e-9) / 1e6,
+            stepping,
+            100.0 * (secs - stepping).max(0.0) / secs.max(1e-9),
             self.proto.snapshot_steps().len(),
             last.map_or(f64::NAN, |r| r.temperature),
             last.map_or(f64::NAN, |r| r.residual / engine.e0().abs())
