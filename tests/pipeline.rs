@@ -1,22 +1,11 @@
 //! End-to-end tests of the pipeline runner on a tiny pipeline.
 
+#[path = "common/mod.rs"]
+mod common;
+use common::{assert_same, grancool, run, text};
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
-
-fn grancool(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_grancool"))
-        .args(args)
-        .output()
-        .expect("run grancool")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
 
 /// A tiny pipeline writing under `data`, with `extra` YAML appended.
 fn pipeline(dir: &Path, name: &str, t_end: f64, extra: &str) -> PathBuf {
@@ -32,34 +21,6 @@ fn pipeline(dir: &Path, name: &str, t_end: f64, extra: &str) -> PathBuf {
     )
     .unwrap();
     p
-}
-
-/// Compares result tables, naming the first table and column that differ.
-fn assert_same(a: &[grancool_io::Table], b: &[grancool_io::Table]) {
-    for (ta, tb) in a.iter().zip(b) {
-        for ((na, ca), (nb, cb)) in ta.columns.iter().zip(&tb.columns) {
-            assert_eq!(na, nb);
-            // Debug strings: NaN equals NaN, and floats print exactly.
-            assert!(
-                format!("{ca:?}") == format!("{cb:?}"),
-                "table {:?}, column {na} differs",
-                ta.meta.get("grancool.schema")
-            );
-        }
-        // The provenance names the pipeline file, which differs by design.
-        let meta = |t: &grancool_io::Table| {
-            let mut m = t.meta.clone();
-            m.retain(|k, _| !k.starts_with("provenance.pipeline"));
-            m
-        };
-        assert_eq!(meta(ta), meta(tb));
-    }
-}
-
-fn run(args: &[&str]) -> String {
-    let o = grancool(args);
-    assert!(o.status.success(), "{args:?}: {}", text(&o));
-    text(&o)
 }
 
 fn computed(out: &str) -> usize {

@@ -5,8 +5,12 @@
 //! without them each test says it is skipped and passes, so the README's
 //! `cargo test --workspace` needs no Slurm.
 
+#[path = "common/mod.rs"]
+mod common;
+use common::{assert_same, run, text};
+
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 fn enabled(name: &str) -> bool {
@@ -15,27 +19,6 @@ fn enabled(name: &str) -> bool {
         eprintln!("{name}: skipped (set GRANCOOL_SLURM_TESTS=1 with Slurm up)");
     }
     on
-}
-
-fn grancool(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_grancool"))
-        .args(args)
-        .output()
-        .expect("run grancool")
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
-
-fn run(args: &[&str]) -> String {
-    let o = grancool(args);
-    assert!(o.status.success(), "{args:?}: {}", text(&o));
-    text(&o)
 }
 
 /// A tiny two-member pipeline writing under `dir/data`.
@@ -77,28 +60,6 @@ fn results(dir: &Path, name: &str) -> Vec<grancool_io::Table> {
         t
     })
     .collect()
-}
-
-/// Every column equal (Debug strings: NaN equals NaN, floats exact), and
-/// the metadata but for the pipeline file's path.
-fn assert_same(a: &[grancool_io::Table], b: &[grancool_io::Table]) {
-    for (ta, tb) in a.iter().zip(b) {
-        assert_eq!(ta.columns.len(), tb.columns.len());
-        for ((na, ca), (nb, cb)) in ta.columns.iter().zip(&tb.columns) {
-            assert_eq!(na, nb);
-            assert!(
-                format!("{ca:?}") == format!("{cb:?}"),
-                "table {:?}, column {na} differs",
-                ta.meta.get("grancool.schema")
-            );
-        }
-        let meta = |t: &grancool_io::Table| {
-            let mut m = t.meta.clone();
-            m.retain(|k, _| !k.starts_with("provenance.pipeline"));
-            m
-        };
-        assert_eq!(meta(ta), meta(tb));
-    }
 }
 
 /// `status` until `done` says it is done (or the time is up).
