@@ -17,7 +17,7 @@ mod cmd_scale;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
-use grancool_pipeline::executor::ExecutorKind;
+use grancool_pipeline::config::ExecutorKind;
 use grancool_pipeline::{Stage, Ui, inspect, out, progress};
 
 #[derive(Parser)]

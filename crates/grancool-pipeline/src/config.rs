@@ -13,8 +13,6 @@ use grancool_md::{MdParams, Protocol, Scheme};
 use grancool_scaling::ensemble::AnalysisParams;
 use serde::Deserialize;
 
-use crate::executor::ExecutorCfg;
-
 fn d_density() -> f64 {
     InitParams::default().density
 }
@@ -529,6 +527,66 @@ pub fn md_params(p: &Pipeline, mu: f64) -> Result<MdParams> {
     m.scheme = Scheme::parse(&p.protocol.scheme)?;
     m.dt_rule = protocol(p).dt_rule()?;
     Ok(m)
+}
+
+/// Which executor.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ExecutorKind {
+    #[default]
+    Local,
+    Slurm,
+}
+
+impl ExecutorKind {
+    pub fn parse(s: &str) -> Result<Self> {
+        match s {
+            "local" => Ok(ExecutorKind::Local),
+            "slurm" => Ok(ExecutorKind::Slurm),
+            other => bail!("no executor {other:?}; the executors are local, slurm"),
+        }
+    }
+}
+
+/// The pipeline file's `executor` section (docs/pipeline.md).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ExecutorCfg {
+    /// `local` or `slurm` (`grancool run --executor` wins).
+    pub kind: ExecutorKind,
+    /// Local: members computed at once (`--jobs` wins).
+    pub jobs: usize,
+    /// Slurm: the partition (None: the cluster's default).
+    pub partition: Option<String>,
+    /// Slurm: each task's time limit, as sbatch takes it ("02:00:00").
+    pub time: Option<String>,
+    /// Slurm: CPUs of each task (the threads of its MD).
+    pub cpus_per_task: usize,
+    /// Slurm: memory of each task, as sbatch takes it ("4G").
+    pub mem: Option<String>,
+    /// Slurm: members computed one after another by each array task.
+    pub members_per_task: usize,
+    /// Slurm: seconds before the time limit at which a task is told to
+    /// checkpoint and stop (SIGUSR1); 0 sends nothing.
+    pub signal_secs: u64,
+    /// Slurm: more sbatch arguments, for every job (`--account=x`).
+    pub sbatch_args: Vec<String>,
+}
+
+impl Default for ExecutorCfg {
+    fn default() -> Self {
+        Self {
+            kind: ExecutorKind::Local,
+            jobs: 1,
+            partition: None,
+            time: None,
+            cpus_per_task: 1,
+            mem: None,
+            members_per_task: 1,
+            signal_secs: 120,
+            sbatch_args: Vec::new(),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -12,7 +12,8 @@ use std::fmt;
 
 use anyhow::{Context, Result, anyhow, bail};
 
-use crate::cache::sha_hex;
+use sha2::{Digest, Sha256};
+
 use crate::config::{Pipeline, init_params, sizes};
 
 /// A stage of the pipeline, in order.
@@ -87,6 +88,14 @@ impl fmt::Display for Stage {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(self.name())
     }
+}
+
+/// The SHA-256 of `bytes` in hex (cache keys, manifests).
+pub fn sha_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 /// Canonical `name=value` lines.

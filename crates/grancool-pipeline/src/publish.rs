@@ -302,19 +302,15 @@ pub fn publish(
     Ok(inputs)
 }
 
-/// Finishes a publish: the sizes report (several sizes), `published.txt`
-/// (the scale entries and `--set`s), and the swap into `root`.
+/// Finishes a publish: `published.txt` (the scale entries and `--set`s),
+/// and the swap into `root`.
 pub fn publish_all(
-    p: &Pipeline,
     building: &Path,
     root: &Path,
     published: &str,
     sets: &[String],
     ui: Ui,
 ) -> Result<()> {
-    if sizes(p).len() > 1 {
-        crate::report::sizes_report(p, building, ui)?;
-    }
     let mut published = published.to_string();
     for s in sets {
         published.push_str(&format!("set {s}\n"));

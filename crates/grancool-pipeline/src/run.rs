@@ -8,10 +8,12 @@ use std::path::Path;
 use anyhow::{Result, bail};
 
 use crate::cache::{Cache, Entry, Lock, stage_seconds};
+use crate::config::ExecutorKind;
 use crate::config::{Pipeline, load_with, protocol, results_dir_at, results_root, sizes};
-use crate::executor::{Executor, ExecutorKind, Job, Local, Outcome, Slurm};
+use crate::executor::{Executor, Job, Local, Outcome};
 use crate::plan::{Member, Stage, members, scale_key, select};
 use crate::publish::{publish, publish_all};
+use crate::slurm::Slurm;
 use crate::stages::scale::{RunFiles, scale};
 use crate::ui::Ui;
 
@@ -183,7 +185,10 @@ fn analyse_and_publish(
         crate::report::report(p, path, n, &building, &inputs, ui)?;
         published.push_str(&format!("scale n={n} {key}\n"));
     }
-    publish_all(p, &building, &root, &published, &opts.sets, ui)?;
+    if sizes(p).len() > 1 {
+        crate::report::sizes_report(p, &building, ui)?;
+    }
+    publish_all(&building, &root, &published, &opts.sets, ui)?;
     Ok((computed, cached))
 }
 

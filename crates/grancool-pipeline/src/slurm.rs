@@ -24,8 +24,8 @@ use std::process::Command;
 use anyhow::{Context, Result, bail};
 
 use crate::cache::Lock;
-use crate::config::Pipeline;
-use crate::executor::{ExecutorCfg, Job, Outcome};
+use crate::config::{ExecutorCfg, Pipeline};
+use crate::executor::{Job, Outcome};
 use crate::plan::Member;
 
 /// The Slurm executor of one pipeline.
