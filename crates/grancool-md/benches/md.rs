@@ -99,22 +99,30 @@ fn rss_bytes() -> f64 {
 }
 
 /// Wall time of one empty parallel pass over `chunks` chunks on a pool of
-/// `threads` (the fork-join cost every pass of a step pays), in µs.
-fn fork_join_us(threads: usize, chunks: usize) -> f64 {
+/// `threads`, after `gap_us` µs of serial work on the calling thread (the
+/// step's serial work between passes, during which idle workers may park),
+/// beyond the gap itself, in µs.
+fn fork_join_us(threads: usize, chunks: usize, gap_us: f64) -> f64 {
     use rayon::prelude::*;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .unwrap();
     pool.install(|| {
-        let passes = 20_000;
-        let t0 = Instant::now();
+        let passes = 4000;
+        let mut in_pass = 0.0;
         for k in 0..passes {
+            let t0 = Instant::now();
+            while t0.elapsed().as_secs_f64() * 1e6 < gap_us {
+                std::hint::spin_loop();
+            }
+            let t1 = Instant::now();
             (0..chunks).into_par_iter().for_each(|c| {
                 std::hint::black_box(c + k);
             });
+            in_pass += t1.elapsed().as_secs_f64();
         }
-        t0.elapsed().as_secs_f64() / passes as f64 * 1e6
+        in_pass / passes as f64 * 1e6
     })
 }
 
@@ -123,11 +131,14 @@ fn main() {
     // What a parallel pass costs before any work: at N = 50000 a step of
     // about 1 ms runs six of them (kick-drift, contact search, force
     // gather, friction impulses, friction gather, the step rule's energy).
-    println!(
-        "empty parallel pass over 7 chunks: {:.1} µs on 1 thread, {:.1} µs on 2 threads",
-        fork_join_us(1, 7),
-        fork_join_us(2, 7)
-    );
+    for gap in [0.0, 20.0, 100.0, 500.0] {
+        println!(
+            "empty parallel pass over 7 chunks after {gap} µs of serial work: {:.1} µs on 1 \
+             thread, {:.1} µs on 2 threads",
+            fork_join_us(1, 7, gap),
+            fork_join_us(2, 7, gap)
+        );
+    }
     if std::env::args().any(|a| a == "--fork-join") {
         return;
     }
