@@ -39,19 +39,11 @@ fn computed(out: &str) -> usize {
 }
 
 fn results(dir: &Path, name: &str) -> Vec<grancool_io::Table> {
-    ["thermo", "lengths", "correlation", "structure", "scaling"]
-        .iter()
-        .map(|t| {
-            let mut t = grancool_io::Table::read(
-                &dir.join("data/results")
-                    .join(name)
-                    .join(format!("{t}.parquet")),
-            )
-            .unwrap();
-            t.source = None;
-            t
-        })
-        .collect()
+    common::results_of(
+        dir,
+        name,
+        &["thermo", "lengths", "correlation", "structure", "scaling"],
+    )
 }
 
 #[test]

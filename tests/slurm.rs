@@ -40,26 +40,18 @@ fn pipeline(dir: &Path, name: &str, t_end: f64) -> PathBuf {
 }
 
 fn results(dir: &Path, name: &str) -> Vec<grancool_io::Table> {
-    [
-        "thermo",
-        "lengths",
-        "correlation",
-        "structure",
-        "scaling",
-        "lengths_mean",
-    ]
-    .iter()
-    .map(|t| {
-        let mut t = grancool_io::Table::read(
-            &dir.join("data/results")
-                .join(name)
-                .join(format!("{t}.parquet")),
-        )
-        .unwrap();
-        t.source = None;
-        t
-    })
-    .collect()
+    common::results_of(
+        dir,
+        name,
+        &[
+            "thermo",
+            "lengths",
+            "correlation",
+            "structure",
+            "scaling",
+            "lengths_mean",
+        ],
+    )
 }
 
 /// `status` until `done` says it is done (or the time is up).

@@ -51,3 +51,20 @@ pub fn assert_same(a: &[grancool_io::Table], b: &[grancool_io::Table]) {
         assert_eq!(meta(ta), meta(tb));
     }
 }
+
+/// The published `tables` of pipeline `name` under `dir/data/results/`.
+pub fn results_of(dir: &std::path::Path, name: &str, tables: &[&str]) -> Vec<grancool_io::Table> {
+    tables
+        .iter()
+        .map(|t| {
+            let mut t = grancool_io::Table::read(
+                &dir.join("data/results")
+                    .join(name)
+                    .join(format!("{t}.parquet")),
+            )
+            .unwrap();
+            t.source = None;
+            t
+        })
+        .collect()
+}
