@@ -189,6 +189,64 @@ fn tasks_stopped_mid_md_resume_to_identical_results() {
 }
 
 #[test]
+fn a_requeued_task_resumes_to_identical_results() {
+    if !enabled("a_requeued_task_resumes_to_identical_results") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let (pa, pb) = (pipeline(&a, "rq", 60.0), pipeline(&b, "rq", 60.0));
+    run(&["run", pa.to_str().unwrap(), "--executor", "local", "-q"]);
+    run(&["run", pb.to_str().unwrap()]);
+    let job = array_job(&b, "rq");
+    let md = b.join("data/cache/md");
+    let t0 = Instant::now();
+    while !std::fs::read_dir(&md).is_ok_and(|d| {
+        d.filter_map(Result::ok)
+            .any(|e| e.path().join("checkpoint.parquet").exists())
+    }) {
+        assert!(t0.elapsed() < Duration::from_mins(4), "no md checkpoint");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    // What a node failure or a preemption does: Slurm kills the task and
+    // queues it again (it starts after Slurm's requeue delay, about 2 min).
+    let o = Command::new("scontrol")
+        .args(["requeue", &format!("{job}_0")])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "scontrol requeue: {}", text(&o));
+    // Still in the queue (COMPLETING, then PENDING), not ended.
+    let s = run(&["status", pb.to_str().unwrap()]);
+    let line = s
+        .lines()
+        .find(|l| l.contains(&format!("(task {job}_0")))
+        .unwrap_or("");
+    let word = line
+        .split("slurm ")
+        .nth(1)
+        .and_then(|r| r.split(' ').next());
+    assert!(
+        word.is_some_and(|w| !w.is_empty() && w.chars().all(|c| c.is_ascii_uppercase())),
+        "a requeued task is queued again:\n{s}"
+    );
+    wait_for(
+        &pb,
+        "the ensemble job after the requeue",
+        |s| s.contains("ensemble") && s.contains("slurm done (job"),
+        420,
+    );
+    let log = std::fs::read_to_string(b.join(format!("data/slurm/rq/logs/{job}_0.out"))).unwrap();
+    assert!(
+        log.contains("resuming"),
+        "the requeued task did not resume:\n{log}"
+    );
+    // One submission: the requeue needed no second one.
+    let jobs = std::fs::read_to_string(b.join("data/slurm/rq/jobs.txt")).unwrap();
+    assert_eq!(jobs.lines().count(), 3, "{jobs}");
+    assert_same(&results(&a, "rq"), &results(&b, "rq"));
+}
+
+#[test]
 fn a_failing_member_leaves_the_ensemble_not_run_with_its_error() {
     if !enabled("a_failing_member_leaves_the_ensemble_not_run_with_its_error") {
         return;

@@ -125,6 +125,8 @@ impl Slurm {
             format!("--job-name={name}"),
             format!("--output={}", self.state.join("logs").join(log).display()),
             format!("--chdir={}", self.state.display()),
+            // A requeued task's log keeps its earlier attempts.
+            "--open-mode=append".to_string(),
         ];
         if let Some(part) = &c.partition {
             a.push(format!("--partition={part}"));
@@ -158,6 +160,8 @@ STATE={state}
 {cases}
 TAG="{tag}"
 LOG="$STATE/logs/{log}"
+# A requeued task starts again: its last attempt's end is not this one's.
+rm -f "$STATE/exit/$TAG.txt"
 child=""
 stop=0
 # Slurm's --signal=B:USR1@N reaches this shell only: pass it on (md
@@ -404,6 +408,10 @@ pub fn record_state(state: &Path, r: &Record) -> TaskState {
         Record::Task { job, task, .. } => (format!("{job}_{task}"), format!("{job}_{task}")),
         Record::Ensemble { job, .. } => (job.clone(), job.clone()),
     };
+    // The queue first: a requeued task's exit file is its last attempt's.
+    if let Some(s) = queue_state(&queue_id) {
+        return TaskState::Queued(s);
+    }
     if let Ok(text) = fs::read_to_string(state.join("exit").join(format!("{tag}.txt"))) {
         let mut lines = text.lines();
         let rc = lines
@@ -422,10 +430,7 @@ pub fn record_state(state: &Path, r: &Record) -> TaskState {
             ))
         };
     }
-    match queue_state(&queue_id) {
-        Some(s) => TaskState::Queued(s),
-        None => TaskState::Gone,
-    }
+    TaskState::Gone
 }
 
 /// The queue's state of one job or array task, None when it is not in the
