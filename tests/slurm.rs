@@ -70,6 +70,26 @@ fn wait_for(p: &Path, what: &str, done: impl Fn(&str) -> bool, secs: u64) -> Str
     }
 }
 
+/// Waits until `count` md entries in `md` have a checkpoint (mid-run).
+fn wait_for_checkpoints(md: &Path, count: usize) {
+    let t0 = Instant::now();
+    loop {
+        let ckpts = std::fs::read_dir(md).map_or(0, |d| {
+            d.filter_map(Result::ok)
+                .filter(|e| e.path().join("checkpoint.parquet").exists())
+                .count()
+        });
+        if ckpts >= count {
+            return;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_mins(4),
+            "{ckpts} of {count} md checkpoints"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 /// The array job id of the last submission.
 fn array_job(dir: &Path, name: &str) -> String {
     let jobs = std::fs::read_to_string(dir.join("data/slurm").join(name).join("jobs.txt")).unwrap();
@@ -132,19 +152,7 @@ fn tasks_stopped_mid_md_resume_to_identical_results() {
     // time limit does (`--signal=B:USR1`: SIGUSR1 to the batch shell only,
     // which passes it on).
     let md = b.join("data/cache/md");
-    let t0 = Instant::now();
-    loop {
-        let ckpts = std::fs::read_dir(&md).map_or(0, |d| {
-            d.filter_map(std::result::Result::ok)
-                .filter(|e| e.path().join("checkpoint.parquet").exists())
-                .count()
-        });
-        if ckpts == 2 {
-            break;
-        }
-        assert!(t0.elapsed() < Duration::from_mins(4), "no md checkpoints");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_for_checkpoints(&md, 2);
     for args in [
         vec![format!("{job}_0")],
         vec!["--signal=USR1".into(), "--batch".into(), format!("{job}_1")],
@@ -200,14 +208,7 @@ fn a_requeued_task_resumes_to_identical_results() {
     run(&["run", pb.to_str().unwrap()]);
     let job = array_job(&b, "rq");
     let md = b.join("data/cache/md");
-    let t0 = Instant::now();
-    while !std::fs::read_dir(&md).is_ok_and(|d| {
-        d.filter_map(Result::ok)
-            .any(|e| e.path().join("checkpoint.parquet").exists())
-    }) {
-        assert!(t0.elapsed() < Duration::from_mins(4), "no md checkpoint");
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    wait_for_checkpoints(&md, 1);
     // What a node failure or a preemption does: Slurm kills the task and
     // queues it again (it starts after Slurm's requeue delay, about 2 min).
     let o = Command::new("scontrol")

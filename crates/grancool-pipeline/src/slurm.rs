@@ -17,6 +17,7 @@
 //! `executor.signal_secs` before it) or by a requeue leaves its md
 //! checkpoint in the cache; the next submission resumes it.
 
+use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -200,9 +201,16 @@ exit "$rc"
         }
         let _lock = Lock::wait(&self.state.join("submit.lock"))?;
         let records = read_records(&self.state)?;
+        // Never submit blind: a controller that cannot say what is queued
+        // might still hold this pipeline's jobs.
+        let queued = if records.is_empty() {
+            BTreeMap::new()
+        } else {
+            queue(&job.p.name).context("cannot ask Slurm which jobs are queued")?
+        };
         let active: Vec<String> = records
             .iter()
-            .filter(|r| self.record_state(r).active())
+            .filter(|r| record_state(&self.state, r, &queued).active())
             .map(|r| match r {
                 Record::Task { job, task, .. } => format!("{job}_{task}"),
                 Record::Ensemble { job, .. } => job.clone(),
@@ -333,11 +341,6 @@ exit "$rc"
         fs::read_to_string(crate::config::results_root(job.p).join(crate::publish::PUBLISHED))
             .is_ok_and(|t| t.starts_with(&expected))
     }
-
-    /// The state of a recorded task or job.
-    pub fn record_state(&self, r: &Record) -> TaskState {
-        record_state(&self.state, r)
-    }
 }
 
 fn parse_id(out: &str) -> Result<String> {
@@ -402,15 +405,16 @@ fn write_records(state: &Path, records: &[Record]) -> Result<()> {
     Ok(())
 }
 
-/// The state of a task or job: its exit file, else the queue.
-pub fn record_state(state: &Path, r: &Record) -> TaskState {
-    let (tag, queue_id) = match r {
-        Record::Task { job, task, .. } => (format!("{job}_{task}"), format!("{job}_{task}")),
-        Record::Ensemble { job, .. } => (job.clone(), job.clone()),
+/// The state of a task or job: the queue (`queued`, from [`queue`]), else
+/// its exit file.
+pub fn record_state(state: &Path, r: &Record, queued: &BTreeMap<String, String>) -> TaskState {
+    let tag = match r {
+        Record::Task { job, task, .. } => format!("{job}_{task}"),
+        Record::Ensemble { job, .. } => job.clone(),
     };
     // The queue first: a requeued task's exit file is its last attempt's.
-    if let Some(s) = queue_state(&queue_id) {
-        return TaskState::Queued(s);
+    if let Some(s) = queued.get(&tag) {
+        return TaskState::Queued(s.clone());
     }
     if let Ok(text) = fs::read_to_string(state.join("exit").join(format!("{tag}.txt"))) {
         let mut lines = text.lines();
@@ -433,13 +437,11 @@ pub fn record_state(state: &Path, r: &Record) -> TaskState {
     TaskState::Gone
 }
 
-/// The queue's state of one job or array task, None when it is not in the
-/// queue (finished, cancelled, or unknown to the controller).
-fn queue_state(id: &str) -> Option<String> {
-    let (job, task) = match id.split_once('_') {
-        Some((j, t)) => (j, Some(t)),
-        None => (id, None),
-    };
+/// The queue's state (PENDING, RUNNING, ...) of every job and array task of
+/// pipeline `name` still in it, by id (`JOB` or `JOB_TASK`), from one
+/// `squeue` call. An error when the controller cannot be asked.
+pub fn queue(name: &str) -> Result<BTreeMap<String, String>> {
+    let names = format!("grancool-{name},grancool-{name}-ensemble");
     let out = client(
         "squeue",
         &[
@@ -447,19 +449,15 @@ fn queue_state(id: &str) -> Option<String> {
             "-r".into(),
             "-o".into(),
             "%i|%T".into(),
-            "-j".into(),
-            job.into(),
+            "-n".into(),
+            names,
         ],
-    )
-    .ok()?;
-    out.lines().find_map(|l| {
-        let (i, s) = l.trim().split_once('|')?;
-        let hit = match task {
-            Some(t) => i == format!("{job}_{t}"),
-            None => i == job,
-        };
-        hit.then(|| s.to_string())
-    })
+    )?;
+    Ok(out
+        .lines()
+        .filter_map(|l| l.trim().split_once('|'))
+        .map(|(i, s)| (i.to_string(), s.to_string()))
+        .collect())
 }
 
 /// `status` lines for submitted work: each member's latest task and the
@@ -470,6 +468,13 @@ pub fn status_lines(p: &Pipeline, members: &[Member]) -> Vec<(String, String)> {
         return Vec::new();
     };
     let mut out = Vec::new();
+    if records.is_empty() {
+        return out;
+    }
+    let queued = queue(&p.name).unwrap_or_else(|e| {
+        out.push(("slurm".into(), format!("queue unknown ({e})")));
+        BTreeMap::new()
+    });
     let mut unfinished = None;
     for m in members {
         let sel = m.selector();
@@ -483,7 +488,7 @@ pub fn status_lines(p: &Pipeline, members: &[Member]) -> Vec<(String, String)> {
         let Record::Task { job, task, .. } = r else {
             continue;
         };
-        let s = record_state(&state, r);
+        let s = record_state(&state, r, &queued);
         if matches!(s, TaskState::Stopped | TaskState::Gone) {
             unfinished.get_or_insert(m.label());
         }
@@ -512,7 +517,7 @@ pub fn status_lines(p: &Pipeline, members: &[Member]) -> Vec<(String, String)> {
         let Record::Ensemble { job, .. } = r else {
             unreachable!()
         };
-        let text = match record_state(&state, r) {
+        let text = match record_state(&state, r, &queued) {
             TaskState::Queued(q) => format!("slurm {q} (job {job})"),
             TaskState::Done => format!("slurm done (job {job})"),
             TaskState::Stopped => format!("slurm stopped by a signal (job {job}; run again)"),
