@@ -70,6 +70,25 @@ fn sibling(root: &Path, tag: &str) -> PathBuf {
     root.with_file_name(format!(".{name}.{tag}"))
 }
 
+/// A path inside a results folder being built (`.<name>.building/`) as it
+/// will be once the folder is swapped into place.
+pub fn shown_result(path: &Path) -> String {
+    path.components()
+        .map(|c| {
+            let s = c.as_os_str().to_string_lossy();
+            match s
+                .strip_prefix('.')
+                .and_then(|r| r.strip_suffix(".building"))
+            {
+                Some(name) => name.to_string(),
+                None => s.into_owned(),
+            }
+        })
+        .collect::<PathBuf>()
+        .display()
+        .to_string()
+}
+
 /// Undoes what a killed publish left (call holding the publishing lock):
 /// restores the old results if the swap was cut between its two renames,
 /// removes half-built folders. Returns a fresh, empty folder to build in.
@@ -368,4 +387,20 @@ pub fn result_tables(p: &Pipeline, n: Option<usize>) -> Result<Vec<(String, Tabl
         out.push((n.to_string(), Table::read(&path)?));
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn building_paths_are_shown_as_they_will_be() {
+        let built = sibling(Path::new("/d/results/quick"), "building");
+        assert_eq!(
+            shown_result(&built.join("report/report.md")),
+            "/d/results/quick/report/report.md"
+        );
+        // Other dot-folders are left alone.
+        assert_eq!(shown_result(Path::new("/d/.cache/x")), "/d/.cache/x");
+    }
 }

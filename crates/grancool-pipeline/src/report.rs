@@ -803,7 +803,7 @@ pub fn report(
     })?;
     ui.say(format!(
         "report: {} ({} figures)",
-        out.join("report.md").display(),
+        crate::publish::shown_result(&out.join("report.md")),
         figs.len()
     ));
     Ok(out)
@@ -1042,6 +1042,9 @@ pub fn sizes_report(p: &Pipeline, root: &Path, ui: Ui) -> Result<PathBuf> {
     grancool_io::atomic_write(&out.join("index.html"), |mut w| {
         std::io::Write::write_all(&mut w, html.as_bytes()).map_err(|e| e.to_string())
     })?;
-    ui.say(format!("sizes: {}", out.join("sizes.md").display()));
+    ui.say(format!(
+        "sizes: {}",
+        crate::publish::shown_result(&out.join("sizes.md"))
+    ));
     Ok(out)
 }
