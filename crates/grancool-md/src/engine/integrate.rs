@@ -3,10 +3,37 @@
 
 use std::time::Instant;
 
-use grancool_core::Particles;
+use grancool_core::{Particles, SimBox};
 use rayon::prelude::*;
 
 use super::{Engine, MdError, Scheme, chunks3, max_nan};
+
+/// The drift of one chunk: x += v dt, wrapped into the box; returns the
+/// largest v² (NaN if any speed is not finite). Written so that the
+/// compiler vectorises it: one pass per coordinate array without bounds
+/// checks, and the maximum taken on the bit patterns (for v² >= 0 they
+/// order as the values do, and every NaN or infinity lies above the
+/// largest finite value), so there is no floating-point reduction to keep
+/// in order.
+fn drift_lane(pc: [&mut [f64]; 3], vc: &[&mut [f64]; 3], dt: f64, simbox: SimBox) -> f64 {
+    let [x, y, z] = pc;
+    let n = x.len();
+    let (y, z) = (&mut y[..n], &mut z[..n]);
+    let (vx, vy, vz) = (&vc[0][..n], &vc[1][..n], &vc[2][..n]);
+    let mut m = 0u64;
+    for k in 0..n {
+        let (a, b, c) = (vx[k], vy[k], vz[k]);
+        x[k] = simbox.wrap(x[k] + a * dt);
+        y[k] = simbox.wrap(y[k] + b * dt);
+        z[k] = simbox.wrap(z[k] + c * dt);
+        m = m.max((a * a + b * b + c * c).to_bits());
+    }
+    if m >= f64::INFINITY.to_bits() {
+        f64::NAN
+    } else {
+        f64::from_bits(m)
+    }
+}
 
 impl Engine {
     /// The first half-kick (forces of the last force pass) fused with the
@@ -44,19 +71,7 @@ impl Engine {
                         vc[q][k] += h * fi[q];
                     }
                 }
-                let (mut m, mut sum) = (0.0f64, 0.0);
-                for k in 0..pc[0].len() {
-                    let mut v2 = 0.0;
-                    for q in 0..3 {
-                        let v = vc[q][k];
-                        pc[q][k] = simbox.wrap(pc[q][k] + v * dt);
-                        v2 += v * v;
-                    }
-                    m = if v2 > m { v2 } else { m };
-                    sum += v2;
-                }
-                // The sum is NaN or infinite whenever some speed is.
-                if sum.is_finite() { m } else { f64::NAN }
+                drift_lane(pc, &vc, dt, simbox)
             })
             .collect();
         let [a, b, c] = pos;
@@ -100,8 +115,8 @@ impl Engine {
             return 0.0;
         }
         let m = self.params.model.mass;
-        let (vx, vy, vz) = (&self.p.vx, &self.p.vy, &self.p.vz);
-        let ncont = &self.ncont;
+        let (vx, vy, vz) = (&self.p.vx[..], &self.p.vy[..], &self.p.vz[..]);
+        let ncont = &self.ncont[..];
         // Impulses from the velocities before the sub-step (all pairs at once).
         let mut impulse = std::mem::take(&mut self.rec.impulse);
         let stuck: usize = impulse
@@ -172,7 +187,7 @@ impl Engine {
     /// meeting of two particles at the fastest speed of the last drift.
     pub fn collision_energy(&self) -> f64 {
         let model = self.params.model;
-        let (vx, vy, vz) = (&self.p.vx, &self.p.vy, &self.p.vz);
+        let (vx, vy, vz) = (&self.p.vx[..], &self.p.vy[..], &self.p.vz[..]);
         let quarter_m = 0.25 * model.mass;
         let contacts = self
             .rec
@@ -270,5 +285,62 @@ impl Engine {
         tm.forces += s(t2, t3);
         tm.friction += s(t3, t4);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The bit-pattern maximum against a plain floating-point one, and the
+    /// wrapped positions against `SimBox::wrap` of each coordinate.
+    #[test]
+    fn drift_lane_matches_the_plain_loop() {
+        let simbox = SimBox::new(5.0).unwrap();
+        let n = 37;
+        let dt = 0.3;
+        let v: Vec<f64> = (0..3 * n)
+            .map(|k| ((k * 7919) % 61) as f64 / 6.0 - 5.0)
+            .collect();
+        let x0: Vec<f64> = (0..3 * n)
+            .map(|k| ((k * 104729) % 97) as f64 / 19.5)
+            .collect();
+        let mut x = x0.clone();
+        let mut vv = v.clone();
+        let (xa, rest) = x.split_at_mut(n);
+        let (xb, xc) = rest.split_at_mut(n);
+        let (va, rest) = vv.split_at_mut(n);
+        let (vb, vc) = rest.split_at_mut(n);
+        let m = drift_lane([xa, xb, xc], &[va, vb, vc], dt, simbox);
+        let mut want = 0.0f64;
+        for k in 0..n {
+            let v2: f64 = (0..3).map(|q| v[q * n + k] * v[q * n + k]).sum();
+            want = want.max(v2);
+            for q in 0..3 {
+                let i = q * n + k;
+                assert_eq!(
+                    x[i],
+                    simbox.wrap(x0[i] + v[i] * dt),
+                    "coordinate {q} of {k}"
+                );
+                assert!((0.0..5.0).contains(&x[i]));
+            }
+        }
+        assert_eq!(m, want);
+        assert!(m > 0.0);
+    }
+
+    #[test]
+    fn drift_lane_reports_a_non_finite_speed() {
+        let simbox = SimBox::new(5.0).unwrap();
+        for bad in [f64::NAN, -f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut x = [vec![1.0; 4], vec![1.0; 4], vec![1.0; 4]];
+            let mut v = [vec![0.5; 4], vec![0.5; 4], vec![0.5; 4]];
+            v[1][2] = bad;
+            let [a, b, c] = &mut x;
+            let [p, q, r] = &mut v;
+            let m = drift_lane([a, b, c], &[p, q, r], 0.1, simbox);
+            assert!(m.is_nan(), "{bad} gave {m}");
+        }
     }
 }

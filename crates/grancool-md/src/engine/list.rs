@@ -157,6 +157,8 @@ impl Engine {
         drop(cell);
         drop(perm);
         let xr = &self.list.xr;
+        // Room for every particle of the 27 cells, plus one slot.
+        let max_cell = cstart.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
         type Part = (Vec<u32>, Vec<u32>, Vec<f32>);
         let parts: Vec<Part> = (0..n.div_ceil(cl))
             .into_par_iter()
@@ -166,8 +168,6 @@ impl Engine {
                 let mut counts = Vec::with_capacity(hi - lo);
                 let mut list = Vec::with_capacity(6 * (hi - lo));
                 let mut d0 = Vec::with_capacity(6 * (hi - lo));
-                // Room for every particle of the 27 cells, plus one slot.
-                let max_cell = cstart.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
                 let mut cand = vec![(0.0, 0u32); 27 * max_cell as usize + 1];
                 // The particle ranges of the 27 cells around the current cell,
                 // z-neighbours merged where they are adjacent in memory;
