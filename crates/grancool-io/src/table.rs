@@ -279,8 +279,12 @@ impl Table {
             .iter()
             .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
             .collect();
+        // No dictionaries: the big tables are floats and unique ids, where a
+        // dictionary never pays and only costs the writer a hash table (a
+        // tenth of a 400000-particle snapshot's write).
         let props = WriterProperties::builder()
             .set_compression(Compression::SNAPPY)
+            .set_dictionary_enabled(false)
             .set_key_value_metadata(Some(kv))
             .build();
         atomic_write(path, |file| {
