@@ -101,15 +101,16 @@ fn rss_bytes() -> f64 {
 /// Wall time of one empty parallel pass over `chunks` chunks on a pool of
 /// `threads`, after `gap_us` µs of serial work on the calling thread (the
 /// step's serial work between passes, during which idle workers may park),
-/// beyond the gap itself, in µs.
-fn fork_join_us(threads: usize, chunks: usize, gap_us: f64) -> f64 {
+/// beyond the gap itself, in µs; with `warm`, the other workers kept
+/// polling ([`grancool_md::with_warm_pool`]).
+fn fork_join_us(threads: usize, chunks: usize, gap_us: f64, warm: bool) -> f64 {
     use rayon::prelude::*;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
         .unwrap();
-    pool.install(|| {
-        let passes = 4000;
+    let passes = 4000;
+    let run = || {
         let mut in_pass = 0.0;
         for k in 0..passes {
             let t0 = Instant::now();
@@ -123,6 +124,13 @@ fn fork_join_us(threads: usize, chunks: usize, gap_us: f64) -> f64 {
             in_pass += t1.elapsed().as_secs_f64();
         }
         in_pass / passes as f64 * 1e6
+    };
+    pool.install(|| {
+        if warm {
+            grancool_md::with_warm_pool(run)
+        } else {
+            run()
+        }
     })
 }
 
@@ -134,9 +142,10 @@ fn main() {
     for gap in [0.0, 20.0, 100.0, 500.0] {
         println!(
             "empty parallel pass over 7 chunks after {gap} µs of serial work: {:.1} µs on 1 \
-             thread, {:.1} µs on 2 threads",
-            fork_join_us(1, 7, gap),
-            fork_join_us(2, 7, gap)
+             thread, {:.1} µs on 2 threads, {:.1} µs on 2 threads kept polling",
+            fork_join_us(1, 7, gap, false),
+            fork_join_us(2, 7, gap, false),
+            fork_join_us(2, 7, gap, true)
         );
     }
     if std::env::args().any(|a| a == "--fork-join") {
@@ -344,13 +353,16 @@ fn measure_with(
     let contacts = e.n_contacts();
     let r0 = e.n_rebuilds();
     let (mut checked, mut listed) = (0usize, 0usize);
+    // As `grancool md` runs it: the other workers kept polling.
     let t = Instant::now();
-    for _ in 0..steps {
-        e.step_by(e.dt_level()).unwrap();
-        let c = e.last_cost();
-        checked += c.pairs_checked;
-        listed += c.list_pairs;
-    }
+    grancool_md::with_warm_pool(|| {
+        for _ in 0..steps {
+            e.step_by(e.dt_level()).unwrap();
+            let c = e.last_cost();
+            checked += c.pairs_checked;
+            listed += c.list_pairs;
+        }
+    });
     let el = t.elapsed().as_secs_f64();
     Run {
         rate: (n * steps) as f64 / el,

@@ -83,7 +83,10 @@
 //! A step runs five short parallel passes. Drive the engine from inside a
 //! rayon pool (`ThreadPool::install`), as the CLI does: called from outside,
 //! every pass pays a wake-up of the caller, measured at 20 % of the step time
-//! at N = 50000.
+//! at N = 50000. [`run`] also keeps the pool's other workers polling for
+//! the next pass instead of sleeping ([`with_warm_pool`]): on two threads
+//! that took a cooled gas of N = 50000 from 13076 context switches in 5000
+//! steps to 261, and from 111 to 176 M particle-steps/s (2026-12-16).
 
 /// This crate's version: part of the cache key of what its stage computes.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
@@ -91,10 +94,12 @@ pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 mod engine;
 mod protocol;
 pub mod timestep;
+mod warm;
 
 pub use engine::{Contact, Engine, EngineState, MdError, MdParams, Scheme, StepCost, Timings};
 pub use protocol::{DEFAULT_STEPS_PER_CONTACT, Observer, Protocol, RunError, ThermoRow, run};
 pub use timestep::DtRule;
+pub use warm::with_warm_pool;
 
 /// The cooling's friction coefficient when none is given (`grancool md`).
 pub const DEFAULT_MU: f64 = 0.1;

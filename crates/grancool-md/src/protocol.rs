@@ -212,6 +212,14 @@ pub trait Observer {
 /// resumed from a checkpoint of step K therefore starts emitting at K + 1, so
 /// nothing is written twice.
 pub fn run(engine: &mut Engine, proto: &Protocol, obs: &mut dyn Observer) -> Result<(), RunError> {
+    crate::with_warm_pool(|| run_steps(engine, proto, obs))
+}
+
+fn run_steps(
+    engine: &mut Engine,
+    proto: &Protocol,
+    obs: &mut dyn Observer,
+) -> Result<(), RunError> {
     let input = |e: String| RunError::Md(MdError::Input(e));
     proto.validate().map_err(|e| input(e.to_string()))?;
     let rule = proto.dt_rule().map_err(|e| input(e.to_string()))?;
