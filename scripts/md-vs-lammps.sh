@@ -1,29 +1,31 @@
 #!/usr/bin/env bash
 # grancool md beside a LAMMPS peer on the same snapshots, the same cores and
 # the same hour, as ratios (#11): for each snapshot and each core count,
-# `grancool md` (mu = 0, no relaxation, RAYON_NUM_THREADS = cores) and the
+# `grancool md` (mu = MU or the snapshot's own, no relaxation, RAYON_NUM_THREADS = cores) and the
 # peer with as many MPI ranks, in turn.
 #
-#   scripts/md-vs-lammps.sh PEER SNAP:STEPS...
+#   scripts/md-vs-lammps.sh PEER SNAP:STEPS[:MU]...
 #
 # PEER: a script taking `SNAPSHOT STEPS RANKS` that runs LAMMPS (pair_style
 # table of the shell potential, fix nve, dt = 0.0005) on the snapshot and
 # prints `particle_steps_per_s=X` last. GRANCOOL: the binary (default:
-# target/debug/grancool, the README's build). MU (default 0) sets the
-# friction of grancool's runs (LAMMPS has none).
+# target/debug/grancool, the README's build). MU (default 0, or the
+# snapshot's own :MU) sets the friction of grancool's runs (LAMMPS has
+# none), so a cooled state can run with its friction beside the T = 1 rows.
 set -euo pipefail
 PEER=$1; shift
 G=${GRANCOOL:-$(cd "$(dirname "$0")/.." && pwd)/target/debug/grancool}
 MU=${MU:-0}
 WORK=$(mktemp -d)
 trap 'rm -rf "$WORK"' EXIT
-printf '| snapshot | N | steps | cores | grancool md (M/s) | outputs | LAMMPS (M/s) | ratio |\n|---|---|---|---|---|---|---|---|\n'
+printf '| snapshot | N | steps | mu | cores | grancool md (M/s) | outputs | LAMMPS (M/s) | ratio |\n|---|---|---|---|---|---|---|---|---|\n'
 for spec in "$@"; do
-  snap=${spec%%:*}; steps=${spec##*:}
+  IFS=: read -r snap steps mu <<<"$spec"
+  mu=${mu:-$MU}
   for cores in 1 2; do
     t_end=$(python3 -c "print($steps * 0.0005)")
     out=$(RAYON_NUM_THREADS=$cores "$G" md --input "$snap" --out "$WORK/md-$cores-$steps" \
-      --t-relax 0 --t-end "$t_end" --mu "$MU" --dt 0.0005 --snapshots-per-decade 1 2>&1 | grep '^md ')
+      --t-relax 0 --t-end "$t_end" --mu "$mu" --dt 0.0005 --snapshots-per-decade 1 2>&1 | grep '^md ')
     rm -rf "$WORK/md-$cores-$steps"
     g=$(echo "$out" | sed -n 's/.*(\([0-9.]*\) M particle-steps\/s.*/\1/p')
     o=$(echo "$out" | sed -n 's/.*outputs \([0-9.]*\) %.*/\1/p')
@@ -32,6 +34,6 @@ for spec in "$@"; do
     lm=$(python3 -c "print(f'{$l / 1e6:.2f}')")
     r=$(python3 -c "print(f'{$g / ($l / 1e6):.2f}')")
     N=$(python3 -c "import pyarrow.parquet as pq; print(pq.ParquetFile('$snap').metadata.num_rows)")
-    echo "| $(basename "$snap") | $N | $steps | $cores | $g | $o % | $lm | $r |"
+    echo "| $(basename "$snap") | $N | $steps | $mu | $cores | $g | $o % | $lm | $r |"
   done
 done

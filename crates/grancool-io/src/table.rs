@@ -280,8 +280,8 @@ impl Table {
             .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
             .collect();
         // No dictionaries: the big tables are floats and unique ids, where a
-        // dictionary never pays and only costs the writer a hash table (a
-        // tenth of a 400000-particle snapshot's write).
+        // dictionary never pays; trying one was about half of the time of
+        // writing a 400000-particle snapshot.
         let props = WriterProperties::builder()
             .set_compression(Compression::SNAPPY)
             .set_dictionary_enabled(false)
