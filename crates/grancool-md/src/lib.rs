@@ -96,7 +96,9 @@ mod protocol;
 pub mod timestep;
 mod warm;
 
-pub use engine::{Contact, Engine, EngineState, MdError, MdParams, Scheme, StepCost, Timings};
+pub use engine::{
+    Contact, Engine, EngineState, MdError, MdParams, Scheme, StepCost, Timings, VelocityMoments,
+};
 pub use protocol::{DEFAULT_STEPS_PER_CONTACT, Observer, Protocol, RunError, ThermoRow, run};
 pub use timestep::DtRule;
 pub use warm::with_warm_pool;

@@ -165,7 +165,8 @@ pub struct ThermoRow {
 
 impl ThermoRow {
     pub fn of(engine: &Engine, proto: &Protocol) -> Self {
-        let e_kin = engine.kinetic_energy();
+        let moments = engine.velocity_moments();
+        let e_kin = moments.e_kin;
         let e_pot = engine.potential_energy();
         let w = engine.w_friction();
         Self {
@@ -176,8 +177,8 @@ impl ThermoRow {
             w_friction: w,
             residual: e_kin + e_pot + w - engine.e0(),
             temperature: 2.0 * e_kin / (3.0 * engine.particles().len() as f64),
-            kurtosis: engine.velocity_kurtosis(),
-            momentum: engine.momentum(),
+            kurtosis: moments.kurtosis,
+            momentum: moments.momentum,
             contacts: engine.n_contacts() as u64,
             min_distance: engine.min_pair_distance(),
             rebuilds: engine.n_rebuilds(),

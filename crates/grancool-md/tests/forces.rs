@@ -199,3 +199,33 @@ fn too_small_a_box_is_a_clear_error() {
         Ok(_) => panic!("a 2.5 box was accepted"),
     }
 }
+
+/// The thermo row's one-pass velocity statistics equal the separate sums
+/// bit for bit, and the smallest pair distance (taken from the contacts
+/// when there are any) equals a brute-force minimum over all pairs.
+#[test]
+fn thermo_statistics_match_their_references() {
+    let (p, b) = dense(2000, 1.02, 11);
+    let mut e = engine(p, b, 0.1);
+    for _ in 0..50 {
+        e.step_once().unwrap();
+    }
+    let m = e.velocity_moments();
+    assert_eq!(m.e_kin, e.kinetic_energy());
+    assert_eq!(m.momentum, e.momentum());
+    assert_eq!(m.kurtosis, e.velocity_kurtosis());
+    assert!(e.n_contacts() > 0, "the test needs contacts");
+    let p = e.particles();
+    let mut best = f64::INFINITY;
+    for i in 0..p.len() {
+        for j in i + 1..p.len() {
+            let d = [
+                b.min_image(p.x[j] - p.x[i]),
+                b.min_image(p.y[j] - p.y[i]),
+                b.min_image(p.z[j] - p.z[i]),
+            ];
+            best = best.min(d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        }
+    }
+    assert_eq!(e.min_pair_distance(), best.sqrt());
+}

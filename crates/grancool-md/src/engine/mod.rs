@@ -60,6 +60,15 @@ pub struct EngineState {
     pub disp_bound: f64,
 }
 
+/// The velocity statistics of a thermo row ([`Engine::velocity_moments`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VelocityMoments {
+    pub e_kin: f64,
+    pub momentum: [f64; 3],
+    /// ⟨v_k⁴⟩ / ⟨v_k²⟩² averaged over the components k.
+    pub kurtosis: f64,
+}
+
 /// Work done in the last step, for cost accounting.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StepCost {
@@ -401,9 +410,66 @@ impl Engine {
         ]
     }
 
+    /// The kinetic energy, the momentum and the velocity kurtosis in one
+    /// pass over the velocities (a thermo row's worth), each equal bit for
+    /// bit to [`Engine::kinetic_energy`], [`Engine::momentum`] and
+    /// [`Engine::velocity_kurtosis`]: every sum runs over the same fixed
+    /// chunks in the same order.
+    pub fn velocity_moments(&self) -> VelocityMoments {
+        let p = &self.p;
+        let n = p.len();
+        // Per chunk: Σ v², Σ v_k, Σ v_k², Σ v_k⁴ (k = x, y, z).
+        let parts: Vec<[f64; 10]> = (0..n.div_ceil(SUM_CHUNK))
+            .into_par_iter()
+            .map(|c| {
+                // -0.0 is the start of `Iterator::sum` for floats.
+                let mut s = [-0.0f64; 10];
+                for i in c * SUM_CHUNK..((c + 1) * SUM_CHUNK).min(n) {
+                    let v = [p.vx[i], p.vy[i], p.vz[i]];
+                    s[0] += v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+                    for k in 0..3 {
+                        s[1 + k] += v[k];
+                        s[4 + k] += v[k] * v[k];
+                        s[7 + k] += v[k].powi(4);
+                    }
+                }
+                s
+            })
+            .collect();
+        let total = |q: usize| parts.iter().map(|s| s[q]).sum::<f64>();
+        let m = self.params.model.mass;
+        let mut kurtosis = 0.0;
+        for k in 0..3 {
+            let m2 = total(4 + k) / n as f64;
+            let m4 = total(7 + k) / n as f64;
+            kurtosis += m4 / (m2 * m2) / 3.0;
+        }
+        VelocityMoments {
+            e_kin: 0.5 * m * total(0),
+            momentum: [m * total(1), m * total(2), m * total(3)],
+            kurtosis,
+        }
+    }
+
     /// Smallest distance among neighbour-list pairs (exact whenever it is
-    /// below r2; infinite when the list is empty).
+    /// below r2; infinite when the list is empty). Every pair closer than
+    /// r2 is a contact of the last force pass, with its exact distance, so
+    /// while there are contacts their smallest distance is the answer and
+    /// the list is not read.
     pub fn min_pair_distance(&self) -> f64 {
+        if self.n_contacts() > 0 {
+            return self
+                .rec
+                .contacts
+                .par_iter()
+                .map(|cs| cs.iter().fold(f64::INFINITY, |m, c| m.min(c.r)))
+                .reduce(|| f64::INFINITY, f64::min);
+        }
+        self.min_list_distance()
+    }
+
+    /// [`Engine::min_pair_distance`] from the whole list.
+    fn min_list_distance(&self) -> f64 {
         let cl = self.chunk;
         let n = self.p.len();
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
