@@ -1,8 +1,11 @@
 //! `cargo bench -p grancool-md`: particle-steps per second of the engine on 1
 //! and 2 threads at N = 50000 and 400000 (number density 0.514, T ≈ 1,
 //! mu = 0.1), against a plain cell-list MD written here as the baseline and
-//! measured in the same run; the time breakdown; memory per particle. Each
-//! figure is the median of three runs, engine and baseline interleaved.
+//! measured in the same run; the time breakdown; memory per particle; the
+//! steady state at μ = 0; a gas cooled by a real run (N = 50000: μ = 0.1
+//! with the adaptive step down to T = 0.01, then timed at the fixed step)
+//! and the warm gas with its velocities scaled by 0.1. Each figure is the
+//! median of three runs, engine and baseline interleaved.
 
 use std::time::Instant;
 
@@ -284,10 +287,31 @@ fn main() {
             steady[1] / 1e6,
             runs[0][0].t_end
         );
+        // A gas cooled by a real run (μ = 0.1 with the adaptive step from
+        // the warm state until T <= 0.01), then timed at the fixed step: at
+        // N = 50000 only (cooling 400000 particles takes minutes here).
+        if n <= 50_000 {
+            let (cooled, t_cool, t_reached) = cool(&state, b, 0.01);
+            let rates: Vec<f64> = pools
+                .iter()
+                .map(|pool| {
+                    let rs: Vec<f64> = (0..REPS)
+                        .map(|_| pool.install(|| measure(&cooled, b, steps).rate))
+                        .collect();
+                    median(&rs)
+                })
+                .collect();
+            println!(
+                "  cooled by a real run to T = {t_reached:.4} (t = {t_cool:.1}), mu = 0.1: 1 thread \
+                 {:.2}, 2 threads {:.2} M particle-steps/s (medians of {REPS})",
+                rates[0] / 1e6,
+                rates[1] / 1e6
+            );
+        }
         let rates: Vec<f64> = cold_runs.iter().map(|r| r.rate).collect();
         let r = &cold_runs[0];
         println!(
-            "  cooled to T = 0.01, 2 threads: {:7.2} M particle-steps/s (median of {REPS}); contacts/N {:.3}, \
+            "  velocities scaled by 0.1 (T = 0.01), 2 threads: {:7.2} M particle-steps/s (median of {REPS}); contacts/N {:.3}, \
              {} rebuilds in {steps} steps; list pairs checked {:.0}%",
             median(&rates) / 1e6,
             r.contacts as f64 / n as f64,
@@ -298,6 +322,38 @@ fn main() {
 }
 
 const REPS: usize = 3;
+
+/// Cools `state` with μ = 0.1 and the adaptive step (dt_max = 0.0015)
+/// until T <= `t_target`; returns the state at the base step again, the
+/// time it took and the temperature reached.
+fn cool(state: &EngineState, b: SimBox, t_target: f64) -> (EngineState, f64, f64) {
+    let n = state.particles.len() as f64;
+    let mut params = MdParams::new(
+        Model {
+            mu: 0.1,
+            ..Model::default()
+        },
+        0.0005,
+    );
+    params.dt_rule = Some(
+        grancool_md::DtRule::new(0.0005, 0.0015, grancool_md::DEFAULT_STEPS_PER_CONTACT).unwrap(),
+    );
+    let mut e = Engine::from_state(state.clone(), b, params).unwrap();
+    let temperature = |e: &Engine| 2.0 * e.kinetic_energy() / (3.0 * n);
+    grancool_md::with_warm_pool(|| {
+        while temperature(&e) > t_target {
+            for _ in 0..100 {
+                e.step_by(e.dt_level()).unwrap();
+            }
+        }
+    });
+    let t = (e.step() - state.step) as f64 * 0.0005;
+    let reached = temperature(&e);
+    let mut s = e.state();
+    // Timed at the fixed step, where only stride 1 is valid.
+    s.dt_level = 1;
+    (s, t, reached)
+}
 
 struct Run {
     rate: f64,
