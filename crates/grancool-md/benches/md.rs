@@ -130,7 +130,7 @@ fn fork_join_us(threads: usize, chunks: usize, gap_us: f64, warm: bool) -> f64 {
     };
     pool.install(|| {
         if warm {
-            grancool_md::with_warm_pool(run)
+            grancool_md::with_warm_pool(chunks, run)
         } else {
             run()
         }
@@ -340,7 +340,8 @@ fn cool(state: &EngineState, b: SimBox, t_target: f64) -> (EngineState, f64, f64
     );
     let mut e = Engine::from_state(state.clone(), b, params).unwrap();
     let temperature = |e: &Engine| 2.0 * e.kinetic_energy() / (3.0 * n);
-    grancool_md::with_warm_pool(|| {
+    let width = e.n_chunks();
+    grancool_md::with_warm_pool(width, || {
         while temperature(&e) > t_target {
             for _ in 0..100 {
                 e.step_by(e.dt_level()).unwrap();
@@ -411,7 +412,8 @@ fn measure_with(
     let (mut checked, mut listed) = (0usize, 0usize);
     // As `grancool md` runs it: the other workers kept polling.
     let t = Instant::now();
-    grancool_md::with_warm_pool(|| {
+    let width = e.n_chunks();
+    grancool_md::with_warm_pool(width, || {
         for _ in 0..steps {
             e.step_by(e.dt_level()).unwrap();
             let c = e.last_cost();

@@ -213,7 +213,7 @@ pub trait Observer {
 /// resumed from a checkpoint of step K therefore starts emitting at K + 1, so
 /// nothing is written twice.
 pub fn run(engine: &mut Engine, proto: &Protocol, obs: &mut dyn Observer) -> Result<(), RunError> {
-    crate::with_warm_pool(|| run_steps(engine, proto, obs))
+    crate::with_warm_pool(engine.n_chunks(), || run_steps(engine, proto, obs))
 }
 
 fn run_steps(

@@ -11,15 +11,17 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-/// Runs `work` on the current worker while the other workers of its rayon
-/// pool poll for jobs instead of sleeping; they return to the pool when
-/// `work` returns or panics. Outside a pool, or on a pool of one thread,
-/// this just runs `work`.
+/// Runs `work` on the current worker while other workers of its rayon pool
+/// poll for jobs instead of sleeping; they return to the pool when `work`
+/// returns or panics. `width` is how many threads the work's passes can
+/// keep busy (the engine's chunk count): at most `width - 1` workers poll,
+/// so a wide pool does not spin cores no pass would use. Outside a pool,
+/// or with a single thread to use, this just runs `work`.
 ///
 /// The pollers burn their cores while `work` does serial work (writing a
 /// snapshot, say): meant for a pool whose threads are this run's alone.
-pub fn with_warm_pool<R>(work: impl FnOnce() -> R) -> R {
-    let threads = rayon::current_num_threads();
+pub fn with_warm_pool<R>(width: usize, work: impl FnOnce() -> R) -> R {
+    let threads = rayon::current_num_threads().min(width);
     let Some(owner) = rayon::current_thread_index() else {
         return work();
     };
@@ -76,14 +78,14 @@ mod tests {
 
     #[test]
     fn work_runs_with_and_without_a_pool() {
-        assert_eq!(with_warm_pool(|| 41 + 1), 42);
+        assert_eq!(with_warm_pool(4, || 41 + 1), 42);
         for threads in [1, 2, 3] {
             let pool = rayon::ThreadPoolBuilder::new()
                 .num_threads(threads)
                 .build()
                 .unwrap();
             let sum: u64 = pool.install(|| {
-                with_warm_pool(|| {
+                with_warm_pool(threads, || {
                     (0..200)
                         .map(|k| (0..1000u64).into_par_iter().map(|i| i * k).sum::<u64>())
                         .sum()
@@ -99,8 +101,9 @@ mod tests {
             .num_threads(2)
             .build()
             .unwrap();
-        let r = pool
-            .install(|| std::panic::catch_unwind(|| with_warm_pool(|| panic!("inside the work"))));
+        let r = pool.install(|| {
+            std::panic::catch_unwind(|| with_warm_pool(2, || panic!("inside the work")))
+        });
         assert!(r.is_err());
         // The pool still works: the poller returned.
         assert_eq!(pool.install(|| (0..10u32).into_par_iter().sum::<u32>()), 45);

@@ -323,6 +323,12 @@ impl Engine {
         self.timings
     }
 
+    /// Chunks of the step's parallel passes: the most threads a pass can
+    /// keep busy.
+    pub fn n_chunks(&self) -> usize {
+        self.p.len().div_ceil(self.chunk)
+    }
+
     /// Pairs inside the shell at the current positions.
     pub fn n_contacts(&self) -> usize {
         self.rec.contacts.iter().map(Vec::len).sum()
