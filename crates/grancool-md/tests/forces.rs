@@ -200,9 +200,10 @@ fn too_small_a_box_is_a_clear_error() {
     }
 }
 
-/// The thermo row's one-pass velocity statistics equal the separate sums
-/// bit for bit, and the smallest pair distance (taken from the contacts
-/// when there are any) equals a brute-force minimum over all pairs.
+/// The thermo row's one-pass velocity statistics against plain serial sums
+/// (and E_kin bit for bit against the single sum), and the smallest pair
+/// distance (taken from the contacts when there are any) against a
+/// brute-force minimum over all pairs.
 #[test]
 fn thermo_statistics_match_their_references() {
     let (p, b) = dense(2000, 1.02, 11);
@@ -212,10 +213,35 @@ fn thermo_statistics_match_their_references() {
     }
     let m = e.velocity_moments();
     assert_eq!(m.e_kin, e.kinetic_energy());
-    assert_eq!(m.momentum, e.momentum());
-    assert_eq!(m.kurtosis, e.velocity_kurtosis());
-    assert!(e.n_contacts() > 0, "the test needs contacts");
     let p = e.particles();
+    let n = p.len() as f64;
+    let mass = Model::default().mass;
+    let comps = [&p.vx, &p.vy, &p.vz];
+    let e_kin: f64 = 0.5
+        * mass
+        * comps
+            .iter()
+            .flat_map(|c| c.iter())
+            .map(|v| v * v)
+            .sum::<f64>();
+    assert!(
+        (m.e_kin - e_kin).abs() <= 1e-12 * e_kin,
+        "{} vs {e_kin}",
+        m.e_kin
+    );
+    let mut kurtosis = 0.0;
+    for (k, c) in comps.iter().enumerate() {
+        let pk: f64 = mass * c.iter().sum::<f64>();
+        assert!(
+            (m.momentum[k] - pk).abs() <= 1e-12 * e_kin.sqrt(),
+            "momentum {k}"
+        );
+        let m2 = c.iter().map(|v| v * v).sum::<f64>() / n;
+        let m4 = c.iter().map(|v| v.powi(4)).sum::<f64>() / n;
+        kurtosis += m4 / (m2 * m2) / 3.0;
+    }
+    assert!((m.kurtosis - kurtosis).abs() <= 1e-12 * kurtosis);
+    assert!(e.n_contacts() > 0, "the test needs contacts");
     let mut best = f64::INFINITY;
     for i in 0..p.len() {
         for j in i + 1..p.len() {

@@ -395,32 +395,18 @@ impl Engine {
     /// ⟨v_k⁴⟩ / ⟨v_k²⟩² averaged over the components k (about the mean
     /// velocity, which is zero up to round-off).
     pub fn velocity_kurtosis(&self) -> f64 {
-        let p = &self.p;
-        let n = p.len();
-        let mut k = 0.0;
-        for c in [&p.vx, &p.vy, &p.vz] {
-            let m2 = chunked_sum(n, |i| c[i] * c[i]) / n as f64;
-            let m4 = chunked_sum(n, |i| c[i].powi(4)) / n as f64;
-            k += m4 / (m2 * m2) / 3.0;
-        }
-        k
+        self.velocity_moments().kurtosis
     }
 
     pub fn momentum(&self) -> [f64; 3] {
-        let m = self.params.model.mass;
-        let p = &self.p;
-        [
-            m * chunked_sum(p.len(), |i| p.vx[i]),
-            m * chunked_sum(p.len(), |i| p.vy[i]),
-            m * chunked_sum(p.len(), |i| p.vz[i]),
-        ]
+        self.velocity_moments().momentum
     }
 
     /// The kinetic energy, the momentum and the velocity kurtosis in one
-    /// pass over the velocities (a thermo row's worth), each equal bit for
-    /// bit to [`Engine::kinetic_energy`], [`Engine::momentum`] and
-    /// [`Engine::velocity_kurtosis`]: every sum runs over the same fixed
-    /// chunks in the same order.
+    /// pass over the velocities (a thermo row's worth). Every sum runs over
+    /// the fixed chunks of [`chunked_sum`] in their order, so `e_kin` equals
+    /// [`Engine::kinetic_energy`] (the one sum, kept for callers that need
+    /// only it) bit for bit.
     pub fn velocity_moments(&self) -> VelocityMoments {
         let p = &self.p;
         let n = p.len();
