@@ -51,15 +51,24 @@
 //! when a running bound (the fastest speed times dt, summed) passes skin / 2.
 //! At every build the particles are re-sorted by cell, so that neighbours in
 //! space are neighbours in memory, and each particle's list entries are
-//! sorted by their build distance d0. A pair can touch only if
-//! d0 < r2 + 2·(displacement bound), so the force pass scans only those
-//! pairs (the "active" pairs, refiltered when the bound passes one of eight
-//! levels): just after a build it checks pairs within r2, later up to
-//! r2 + skin. Cold, slow gases thus check few pairs and rebuild rarely.
+//! sorted by their build distance (the order of the contacts).
+//!
+//! Pairs sleep between checks. A second running bound, the *sweep* (the
+//! same sum of fastest speed times dt since the build, never reset to the
+//! exact displacement), bounds how far any particle can have moved between
+//! two of its values. A pair measured at distance r when the sweep was s
+//! cannot come inside r2 before the sweep reaches its *wake*
+//! s + (r − r2)/2 (rounded down): the force pass measures only the pairs
+//! whose wake has come, and those that turn out apart get a new wake.
+//! Contacts are checked every step. At the build the wake is (d0 − r2)/2, so
+//! just after a build only pairs within r2 are checked. At T = 1 about 16-19 %
+//! of the list is measured per step (it was 62 % with a filter on the build
+//! distance alone), and the result is the same set of contacts in the same
+//! order. Cold, slow gases check fewer pairs still and rebuild rarely.
 //!
 //! ## Passes of a step
 //! Particles are split into fixed chunks. 1. kick + drift (per particle).
-//! 2. Contact search over the chunk's active pairs (distance, normal, |F_n|),
+//! 2. Contact search over the chunk's due pairs (distance, normal, |F_n|),
 //! each contact stored once, in the chunk of its lower index; contacts whose
 //! upper index lies in another chunk are indexed for that chunk. 3. Gather:
 //! each chunk sums the forces and counts the contacts of its own particles

@@ -59,24 +59,54 @@ fn list_forces_equal_all_pairs_forces() {
         let (p, b) = dense(1500, 1.02, seed);
         let mut e = engine(p, b, 0.2);
         compare(&e);
-        // Along a trajectory the list ages, particles wrap and the active-pair
-        // filter moves through its levels: the forces must stay exact.
-        let (mut skipped, mut full) = (false, false);
+        // Along a trajectory the list ages, particles wrap and pairs sleep
+        // and wake: the forces must stay exact at every step.
+        let mut skipped = false;
         for s in 1..=300 {
             e.step_once().unwrap();
             let c = e.last_cost();
             assert!(c.pairs_checked <= c.list_pairs);
-            skipped |= c.pairs_checked < c.list_pairs;
-            full |= c.pairs_checked == c.list_pairs;
-            if s % 25 == 0 {
+            skipped |= c.pairs_checked < c.list_pairs / 2;
+            if s <= 60 || s % 25 == 0 {
                 compare(&e);
             }
         }
         assert!(e.n_rebuilds() > 0, "no list rebuild in 300 steps");
-        assert!(
-            skipped && full,
-            "filter never skipped ({skipped}) or never reached the full list ({full})"
-        );
+        assert!(skipped, "the wake filter never skipped half the list");
+    }
+}
+
+/// A state restored far from its list build: every particle has moved by up
+/// to the bound `d` since the reference positions, so pairs apart at the
+/// build may touch now. The restored engine must find them all at once.
+#[test]
+fn restored_state_far_from_its_build_finds_every_contact() {
+    for seed in 0..2 {
+        let (p, b) = dense(1500, 1.02, seed);
+        let e = engine(p, b, 0.2);
+        let mut state = e.state();
+        let params = *e.params();
+        drop(e);
+        // Reference positions shifted by at most d (within half the skin, so
+        // the restore does not rebuild), in a fixed pseudo-random pattern.
+        let d = 0.095;
+        let c = d / 3f64.sqrt();
+        let mut h = 0x9e37_79b9_7f4a_7c15u64 ^ seed;
+        let mut shift = || {
+            h = h
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            c * (2.0 * (h >> 11) as f64 / (1u64 << 53) as f64 - 1.0)
+        };
+        let pos = [&state.particles.x, &state.particles.y, &state.particles.z];
+        state.x_ref = pos.map(|a| a.iter().map(|&x| b.wrap(x + shift())).collect());
+        state.disp_bound = d;
+        let mut e = grancool_md::Engine::from_state(state, b, params).unwrap();
+        compare(&e);
+        for _ in 0..20 {
+            e.step_once().unwrap();
+            compare(&e);
+        }
     }
 }
 

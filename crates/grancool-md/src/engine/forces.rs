@@ -8,6 +8,7 @@ use rayon::prelude::*;
 
 use grancool_core::min_image;
 
+use super::list::{due_limit, wake_at};
 use super::{Contact, Engine, MdError, chunks3};
 
 impl Engine {
@@ -20,43 +21,68 @@ impl Engine {
         let r2sq = model.r2 * model.r2;
         let h = 0.5 * self.cur_dt / model.mass;
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
-        self.refresh_active();
         // Slices, not &Vec, so that pointer and length stay in registers.
         let (x, y, z) = (&self.p.x[..], &self.p.y[..], &self.p.z[..]);
         let n = x.len();
-        let (active, active_len) = (&self.list.active, &self.list.active_len);
+        let r2 = model.r2;
+        let sweep = self.list.sweep;
+        let limit = due_limit(sweep);
         let found: Vec<Result<usize, (u32, u32, f64)>> = self
             .rec
             .contacts
             .par_iter_mut()
             .zip(self.rec.foreign.par_iter_mut())
-            .zip(active.par_iter())
+            .zip(self.list.pairs.par_iter())
+            .zip(self.list.wake.par_iter_mut())
+            .zip(self.list.due.par_iter_mut())
             .enumerate()
-            .map(|(ch, ((cs, fr), act))| {
+            .map(|(ch, ((((cs, fr), pairs), wake), due))| {
                 let hi = ((ch + 1) * cl).min(n);
-                let act = &act[..active_len[ch]];
-                cs.clear();
-                // One flat loop over the chunk's pairs: no per-particle loop
-                // exits to mispredict.
-                for &[i, j] in act {
+                let np = pairs.len();
+                let wake = &mut wake[..np];
+                if due.len() <= np {
+                    due.resize(np + 1, 0);
+                }
+                // The pairs due for a check, in list order: a pair whose wake
+                // lies ahead cannot touch yet. Branch-free: every index is
+                // written, kept if due (the buffer has one spare slot).
+                let mut checked = 0;
+                for (k, &w) in wake.iter().enumerate() {
+                    due[checked] = k as u32;
+                    checked += (w <= limit) as usize;
+                }
+                // The due pairs are measured; those apart sleep until the
+                // sweep has covered half their gap. Branch-free as well (about
+                // half the due pairs touch): every pair is written to the
+                // next contact slot, which advances if it touches.
+                if cs.len() <= checked {
+                    cs.resize(checked + 1, Contact::ZERO);
+                }
+                let mut m = 0;
+                for &k in &due[..checked] {
+                    let k = k as usize;
+                    let [i, j] = pairs[k];
                     let (iu, ju) = (i as usize, j as usize);
                     let dx = min_image(x[ju] - x[iu], l, half);
                     let dy = min_image(y[ju] - y[iu], l, half);
                     let dz = min_image(z[ju] - z[iu], l, half);
                     let rsq = dx * dx + dy * dy + dz * dz;
-                    if rsq < r2sq {
-                        cs.push(Contact {
-                            i,
-                            j,
-                            n: [dx, dy, dz],
-                            r: rsq,
-                            f: 0.0,
-                        });
-                    }
+                    let r = rsq.sqrt();
+                    let touch = rsq < r2sq;
+                    cs[m] = Contact {
+                        i,
+                        j,
+                        n: [dx, dy, dz],
+                        r,
+                        f: 0.0,
+                    };
+                    m += touch as usize;
+                    let w = wake_at(sweep, r, r2);
+                    wake[k] = if touch { wake[k] } else { w };
                 }
-                let checked = act.len();
+                cs.truncate(m);
                 for c in cs.iter_mut() {
-                    let r = c.r.sqrt();
+                    let r = c.r;
                     if r.is_nan() || r < model.r1 {
                         return Err((c.i, c.j, r));
                     }
@@ -64,7 +90,6 @@ impl Engine {
                     for q in 0..3 {
                         c.n[q] *= inv;
                     }
-                    c.r = r;
                     c.f = model.force(r);
                 }
                 fr.clear();
@@ -148,7 +173,7 @@ impl Engine {
         let [a, b, c] = v;
         (*vx, *vy, *vz) = (a, b, c);
         self.last.contacts = self.n_contacts();
-        self.last.list_pairs = self.list.nbr.len();
+        self.last.list_pairs = self.list.pairs.iter().map(Vec::len).sum();
         self.last.pairs_checked = checked;
         self.timings.gather += tq.elapsed().as_secs_f64();
         Ok(())

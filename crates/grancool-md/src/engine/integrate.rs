@@ -235,7 +235,9 @@ impl Engine {
         // The bound grows by the fastest speed each step; the exact check
         // (which reads the reference positions) runs only when it passes
         // half the skin. NaN fails every comparison and lands in the check.
-        self.list.disp_bound += v2max.sqrt() * self.cur_dt;
+        let reach = v2max.sqrt() * self.cur_dt;
+        self.list.disp_bound += reach;
+        self.list.sweep += reach;
         if self.list.disp_bound.is_nan() || self.list.disp_bound > half_skin {
             let d = self.max_displacement();
             if !d.is_finite() {

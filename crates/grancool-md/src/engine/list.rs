@@ -1,5 +1,5 @@
 //! The neighbour list: the cell grid, the half Verlet list sorted by build
-//! distance, the displacement check and the active-pair filter.
+//! distance, the displacement check and the wakes of sleeping pairs.
 
 use rayon::prelude::*;
 
@@ -17,21 +17,46 @@ use super::{Engine, max_nan};
 pub(super) struct VerletList {
     /// Positions at the last build.
     pub(super) xr: [Vec<f64>; 3],
-    /// CSR: particle i's entries are `nbr[start[i]..start[i + 1]]`, sorted
-    /// by their squared distance at the build, `d0sq`.
-    pub(super) start: Vec<u32>,
-    pub(super) nbr: Vec<u32>,
-    pub(super) d0sq: Vec<f32>,
-    /// Per chunk, the list pairs (i, j) that can touch under the current
-    /// displacement bound, rounded up to a level (see `reach_level`).
-    pub(super) active: Vec<Vec<[u32; 2]>>,
-    /// How many entries of each `active` buffer are in use.
-    pub(super) active_len: Vec<usize>,
-    pub(super) active_level: Option<u32>,
+    /// Per chunk, its list pairs (i, j), i in the chunk, each particle's
+    /// entries by increasing build distance.
+    pub(super) pairs: Vec<Vec<[u32; 2]>>,
+    /// Per chunk and pair, the value of `sweep` up to which the pair cannot
+    /// touch (see [`wake_at`]); a pair is checked only once `sweep` reaches it.
+    pub(super) wake: Vec<Vec<f32>>,
+    /// Per chunk, scratch of the force pass: the indices of the pairs due
+    /// for a check.
+    pub(super) due: Vec<Vec<u32>>,
+    /// Running bound on any displacement since the build: the fastest speed
+    /// times dt, summed over the steps. Unlike `disp_bound` it never drops
+    /// to the exact displacement, so every pair's wake stays valid.
+    pub(super) sweep: f64,
     /// The cell grid of the builds (None: too small a box, all pairs).
     pub(super) grid: Option<Grid>,
     /// Upper bound on any displacement since the build.
     pub(super) disp_bound: f64,
+}
+
+/// The largest f32 at or below `s` (+inf for NaN, so that every pair is
+/// due): `w <= due_limit(s)` in f32 is `w as f64 <= s`.
+#[inline]
+pub(super) fn due_limit(s: f64) -> f32 {
+    if s.is_nan() {
+        return f32::INFINITY;
+    }
+    let f = s as f32;
+    if f as f64 > s { f.next_down() } else { f }
+}
+
+/// The `sweep` up to which a pair at distance `r` when `sweep` was `s` cannot
+/// touch: each of its particles moves at most by the growth of `sweep`, so
+/// the pair stays at or beyond r2 until `sweep` has grown by (r − r2) / 2.
+/// Rounded down in f32 with room for the rounding of positions, distances
+/// and the running sums; a pair already inside r2 gets a wake below `s`
+/// (checked at every step).
+#[inline]
+pub(super) fn wake_at(s: f64, r: f64, r2: f64) -> f32 {
+    let w = s + 0.5 * (r - r2);
+    (w - 1e-9 - 1e-6 * w.abs()) as f32
 }
 
 pub(super) struct Grid {
@@ -70,8 +95,8 @@ impl Engine {
             let src = [&self.p.x, &self.p.y, &self.p.z][k];
             self.list.xr[k].copy_from_slice(src);
         }
-        self.build_list();
         self.list.disp_bound = 0.0;
+        self.build_list();
         self.n_rebuilds += 1;
     }
 
@@ -87,41 +112,51 @@ impl Engine {
         let rc2 = r_cut * r_cut;
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
         self.clear_records();
-        self.list.active_level = None;
         let dist2 = |xr: &[Vec<f64>; 3], i: usize, j: usize| {
             let dx = min_image(xr[0][j] - xr[0][i], l, half);
             let dy = min_image(xr[1][j] - xr[1][i], l, half);
             let dz = min_image(xr[2][j] - xr[2][i], l, half);
             dx * dx + dy * dy + dz * dz
         };
-        // Each particle's candidates (j, d²), sorted by d² then j: the order
-        // the force pass scans them in, so it can stop at the first pair that
-        // is too far to touch.
-        let sort_push = |cand: &mut [(f64, u32)], list: &mut Vec<u32>, d0: &mut Vec<f32>| {
-            cand.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            for &(d2, j) in cand.iter() {
-                list.push(j);
-                d0.push(d2 as f32);
-            }
-        };
+        let r2 = self.params.model.r2;
+        // The list is built from the reference positions, where the sweep is
+        // zero; the current positions may have moved since by the bound (zero
+        // after a rebuild, the state's on a restore), so the sweep starts
+        // there and the pairs wake as if measured at the build.
+        self.list.sweep = self.list.disp_bound;
+        // Each particle's candidates (d², j), sorted by d² then j: the order
+        // of the pairs, and so of the contacts (kept from the earlier level
+        // filter, so trajectories stay as they were).
+        let sort_push =
+            |cand: &mut [(f64, u32)], i: usize, pairs: &mut Vec<[u32; 2]>, wake: &mut Vec<f32>| {
+                cand.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                for &(d2, j) in cand.iter() {
+                    pairs.push([i as u32, j]);
+                    wake.push(wake_at(0.0, d2.sqrt(), r2));
+                }
+            };
+        let mut pairs = std::mem::take(&mut self.list.pairs);
+        let mut wake = std::mem::take(&mut self.list.wake);
+        pairs.resize_with(n.div_ceil(cl), Vec::new);
+        wake.resize_with(n.div_ceil(cl), Vec::new);
         let Some(grid) = &self.list.grid else {
             // Tiny box: all pairs.
-            self.list.start.clear();
-            self.list.nbr.clear();
-            self.list.d0sq.clear();
-            self.list.start.push(0);
             let mut cand = Vec::new();
-            for i in 0..n {
-                for j in i + 1..n {
-                    let d2 = dist2(&self.list.xr, i, j);
-                    if d2 < rc2 {
-                        cand.push((d2, j as u32));
+            for (ch, (pc, wc)) in pairs.iter_mut().zip(wake.iter_mut()).enumerate() {
+                pc.clear();
+                wc.clear();
+                for i in ch * cl..((ch + 1) * cl).min(n) {
+                    for j in i + 1..n {
+                        let d2 = dist2(&self.list.xr, i, j);
+                        if d2 < rc2 {
+                            cand.push((d2, j as u32));
+                        }
                     }
+                    sort_push(&mut cand, i, pc, wc);
+                    cand.clear();
                 }
-                sort_push(&mut cand, &mut self.list.nbr, &mut self.list.d0sq);
-                cand.clear();
-                self.list.start.push(self.list.nbr.len() as u32);
             }
+            (self.list.pairs, self.list.wake) = (pairs, wake);
             return;
         };
         let (nc, side) = (grid.nc, grid.side);
@@ -159,15 +194,15 @@ impl Engine {
         let xr = &self.list.xr;
         // Room for every particle of the 27 cells, plus one slot.
         let max_cell = cstart.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
-        type Part = (Vec<u32>, Vec<u32>, Vec<f32>);
-        let parts: Vec<Part> = (0..n.div_ceil(cl))
-            .into_par_iter()
-            .map(|ch| {
+        pairs
+            .par_iter_mut()
+            .zip(wake.par_iter_mut())
+            .enumerate()
+            .for_each(|(ch, (pc, wc))| {
                 let lo = ch * cl;
                 let hi = ((ch + 1) * cl).min(n);
-                let mut counts = Vec::with_capacity(hi - lo);
-                let mut list = Vec::with_capacity(6 * (hi - lo));
-                let mut d0 = Vec::with_capacity(6 * (hi - lo));
+                pc.clear();
+                wc.clear();
                 let mut cand = vec![(0.0, 0u32); 27 * max_cell as usize + 1];
                 // The particle ranges of the 27 cells around the current cell,
                 // z-neighbours merged where they are adjacent in memory;
@@ -182,7 +217,6 @@ impl Engine {
                 let mut ranges: Vec<(usize, usize)> = Vec::with_capacity(27);
                 let mut cur = usize::MAX;
                 for (i, &c) in cell_sorted.iter().enumerate().take(hi).skip(lo) {
-                    let before = list.len();
                     let c = c as usize;
                     if c != cur {
                         cur = c;
@@ -214,25 +248,15 @@ impl Engine {
                             kept += (d2 < rc2) as usize;
                         }
                     }
-                    sort_push(&mut cand[..kept], &mut list, &mut d0);
-                    counts.push((list.len() - before) as u32);
+                    sort_push(&mut cand[..kept], i, pc, wc);
                 }
-                (counts, list, d0)
-            })
-            .collect();
-        self.list.start.clear();
-        self.list.nbr.clear();
-        self.list.d0sq.clear();
-        self.list.start.push(0);
-        let mut acc = 0u32;
-        for (counts, list, d0) in parts {
-            for c in counts {
-                acc += c;
-                self.list.start.push(acc);
-            }
-            self.list.nbr.extend_from_slice(&list);
-            self.list.d0sq.extend_from_slice(&d0);
-        }
+                // Grown by pushes, a buffer may hold up to twice its pairs.
+                if pc.capacity() > pc.len() + pc.len() / 4 {
+                    pc.shrink_to(pc.len() + pc.len() / 8);
+                    wc.shrink_to(wc.len() + wc.len() / 8);
+                }
+            });
+        (self.list.pairs, self.list.wake) = (pairs, wake);
     }
 
     pub(super) fn clear_records(&mut self) {
@@ -245,58 +269,31 @@ impl Engine {
             r.impulse[c].clear();
         }
     }
+}
 
-    /// Levels of the active-pair filter: level k admits pairs whose build
-    /// distance is below r2 + k·skin/8; the current level is the smallest
-    /// one that covers r2 + 2·disp_bound (a pair can touch only if its build
-    /// distance is below r2 plus both particles' displacements).
-    pub(super) fn reach_level(&self) -> u32 {
-        let k = (16.0 * self.list.disp_bound / self.params.skin).ceil();
-        if k.is_nan() {
-            8
-        } else {
-            k.clamp(0.0, 8.0) as u32
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn due_limit_is_the_largest_f32_at_or_below() {
+        for s in [0.0, 1e-9, 0.1, 0.3, 1.0 / 3.0, 0.7, 2.5, 1e5, -0.2] {
+            let f = due_limit(s);
+            assert!(f as f64 <= s, "{s}: {f}");
+            assert!(f.next_up() as f64 > s, "{s}: {f} is not the largest");
         }
+        assert_eq!(due_limit(f64::NAN), f32::INFINITY);
     }
 
-    /// Refilters the active pairs when the level has changed (at most 9
-    /// times per list build). Filtering keeps the list order, so the contacts
-    /// come out in the same order whatever the level.
-    pub(super) fn refresh_active(&mut self) {
-        let cl = self.chunk;
-        let level = self.reach_level();
-        if self.list.active_level == Some(level) {
-            return;
+    #[test]
+    fn wake_at_lies_below_the_exact_bound() {
+        for s in [0.0, 0.05, 0.1, 1.0, 10.0] {
+            for gap in [-0.1, 0.0, 1e-7, 0.01, 0.2, 0.5] {
+                let r2 = 1.1;
+                let w = wake_at(s, r2 + gap, r2) as f64;
+                assert!(w < s + 0.5 * gap, "s {s} gap {gap}: {w}");
+                assert!(w > s + 0.5 * gap - 1e-4, "s {s} gap {gap}: {w} too low");
+            }
         }
-        let model = self.params.model;
-        let reach = model.r2 + self.params.skin * level as f64 / 8.0;
-        // The margin covers rounding and the f32 distances.
-        let thr2 = (reach * reach * (1.0 + 1e-5)) as f32;
-        let (start, nbr, d0sq) = (&self.list.start, &self.list.nbr, &self.list.d0sq);
-        let n = self.p.len();
-        self.list
-            .active
-            .par_iter_mut()
-            .zip(self.list.active_len.par_iter_mut())
-            .enumerate()
-            .for_each(|(ch, (act, len))| {
-                let (lo, hi) = (ch * cl, ((ch + 1) * cl).min(n));
-                let total = (start[hi] - start[lo]) as usize;
-                if act.len() <= total {
-                    act.resize(total + 1, [0, 0]);
-                }
-                // Branch-free compaction: every entry is written, kept if
-                // close enough (the buffer has one spare slot).
-                let mut kept = 0;
-                for i in lo..hi {
-                    let (a, b) = (start[i] as usize, start[i + 1] as usize);
-                    for k in a..b {
-                        act[kept] = [i as u32, nbr[k]];
-                        kept += (d0sq[k] < thr2) as usize;
-                    }
-                }
-                *len = kept;
-            });
-        self.list.active_level = Some(level);
     }
 }

@@ -3,7 +3,7 @@
 //! - `params`: the parameters and the errors of a run;
 //! - `records`: the contacts of the last force pass and the per-chunk
 //!   gathers that sum them without a scatter;
-//! - `list`: the cell grid, the half Verlet list, the active-pair filter;
+//! - `list`: the cell grid, the half Verlet list, the pairs' wakes;
 //! - `forces`: the contact search and the normal forces;
 //! - `integrate`: the kicks, the drift, the friction sub-step, the step.
 
@@ -241,12 +241,10 @@ impl Engine {
             p: state.particles,
             list: VerletList {
                 xr: state.x_ref,
-                start: Vec::new(),
-                nbr: Vec::new(),
-                d0sq: Vec::new(),
-                active: (0..n.div_ceil(chunk_for(n))).map(|_| Vec::new()).collect(),
-                active_len: vec![0; n.div_ceil(chunk_for(n))],
-                active_level: None,
+                pairs: Vec::new(),
+                wake: Vec::new(),
+                due: (0..n.div_ceil(chunk_for(n))).map(|_| Vec::new()).collect(),
+                sweep: state.disp_bound,
                 grid,
                 disp_bound: state.disp_bound,
             },
@@ -361,14 +359,13 @@ impl Engine {
     /// Bytes held per particle by the engine's arrays (capacity, not length).
     pub fn bytes_per_particle(&self) -> f64 {
         let f64s = 3 * self.list.xr[0].capacity() + 6 * self.p.x.capacity();
-        let u32s = self.p.id.capacity()
-            + self.ncont.capacity()
-            + self.list.start.capacity()
-            + self.list.nbr.capacity()
-            + self.list.d0sq.capacity();
+        let u32s = self.p.id.capacity() + self.ncont.capacity();
         let scratch = self.scratch.capacity() * std::mem::size_of::<[f64; 3]>();
-        let active: usize = self.list.active.iter().map(|a| 8 * a.capacity()).sum();
-        (8 * f64s + 4 * u32s + scratch + active + self.rec.bytes()) as f64 / self.p.len() as f64
+        let pairs: usize = self.list.pairs.iter().map(|a| 8 * a.capacity()).sum();
+        let wake: usize = self.list.wake.iter().map(|a| 4 * a.capacity()).sum();
+        let due: usize = self.list.due.iter().map(|a| 4 * a.capacity()).sum();
+        (8 * f64s + 4 * u32s + scratch + pairs + wake + due + self.rec.bytes()) as f64
+            / self.p.len() as f64
     }
 
     pub fn kinetic_energy(&self) -> f64 {
@@ -462,24 +459,20 @@ impl Engine {
 
     /// [`Engine::min_pair_distance`] from the whole list.
     fn min_list_distance(&self) -> f64 {
-        let cl = self.chunk;
-        let n = self.p.len();
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
         let p = &self.p;
-        let parts: Vec<f64> = (0..n.div_ceil(cl))
-            .into_par_iter()
-            .map(|c| {
+        let parts: Vec<f64> = self
+            .list
+            .pairs
+            .par_iter()
+            .map(|pc| {
                 let mut m = f64::INFINITY;
-                for i in c * cl..((c + 1) * cl).min(n) {
-                    for &j in
-                        &self.list.nbr[self.list.start[i] as usize..self.list.start[i + 1] as usize]
-                    {
-                        let j = j as usize;
-                        let dx = min_image(p.x[j] - p.x[i], l, half);
-                        let dy = min_image(p.y[j] - p.y[i], l, half);
-                        let dz = min_image(p.z[j] - p.z[i], l, half);
-                        m = m.min(dx * dx + dy * dy + dz * dz);
-                    }
+                for &[i, j] in pc {
+                    let (i, j) = (i as usize, j as usize);
+                    let dx = min_image(p.x[j] - p.x[i], l, half);
+                    let dy = min_image(p.y[j] - p.y[i], l, half);
+                    let dz = min_image(p.z[j] - p.z[i], l, half);
+                    m = m.min(dx * dx + dy * dy + dz * dz);
                 }
                 m
             })

@@ -13,6 +13,16 @@ pub struct Contact {
     pub f: f64,
 }
 
+impl Contact {
+    pub(super) const ZERO: Contact = Contact {
+        i: 0,
+        j: 0,
+        n: [0.0; 3],
+        r: 0.0,
+        f: 0.0,
+    };
+}
+
 /// Per-chunk records of the last force pass. Chunk c holds the contacts
 /// whose lower index lies in c; `foreign` indexes those whose upper index
 /// lies in another chunk, and `sources[c]` says where the contacts reaching
