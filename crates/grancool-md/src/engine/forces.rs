@@ -11,6 +11,72 @@ use grancool_core::min_image;
 use super::list::{due_limit, wake_at};
 use super::{Contact, Engine, MdError, chunks3};
 
+/// What the distance loop needs besides the arrays, passed by value so that
+/// it stays in registers.
+#[derive(Clone, Copy)]
+struct Geometry {
+    l: f64,
+    half: f64,
+    r2: f64,
+    r2sq: f64,
+    sweep: f64,
+}
+
+/// The pairs due for a check, in list order, into `due` (which has one
+/// spare slot); returns how many. A pair whose wake lies ahead of the sweep
+/// cannot touch yet. Branch-free: every index is written, kept if due.
+fn select_due(wake: &[f32], limit: f32, due: &mut [u32]) -> usize {
+    assert!(due.len() > wake.len());
+    let mut n = 0;
+    for (k, &w) in wake.iter().enumerate() {
+        due[n] = k as u32;
+        n += (w <= limit) as usize;
+    }
+    n
+}
+
+/// Measures the due pairs: those inside r2 become contacts (normal not yet
+/// normalised, `r` the distance), in order, in `cs`, whose length is one
+/// more than `due`'s; the others get a new wake, the sweep plus half their
+/// gap. Returns the number of contacts. Branch-free as well (about half the
+/// due pairs touch): every pair is written to the next contact slot, which
+/// advances if it touches, and the wake is selected on its bits.
+fn measure_due(
+    [x, y, z]: [&[f64]; 3],
+    pairs: &[[u32; 2]],
+    wake: &mut [f32],
+    due: &[u32],
+    cs: &mut [Contact],
+    g: Geometry,
+) -> usize {
+    assert!(cs.len() > due.len());
+    let mut m = 0;
+    for &k in due {
+        let k = k as usize;
+        let [i, j] = pairs[k];
+        let (iu, ju) = (i as usize, j as usize);
+        let dx = min_image(x[ju] - x[iu], g.l, g.half);
+        let dy = min_image(y[ju] - y[iu], g.l, g.half);
+        let dz = min_image(z[ju] - z[iu], g.l, g.half);
+        let rsq = dx * dx + dy * dy + dz * dz;
+        let r = rsq.sqrt();
+        let touch = rsq < g.r2sq;
+        cs[m] = Contact {
+            i,
+            j,
+            n: [dx, dy, dz],
+            r,
+            f: 0.0,
+        };
+        m += touch as usize;
+        // A contact keeps its wake (it is due at every step).
+        let keep = (touch as u32).wrapping_neg();
+        let new = wake_at(g.sweep, r, g.r2).to_bits();
+        wake[k] = f32::from_bits((wake[k].to_bits() & keep) | (new & !keep));
+    }
+    m
+}
+
 impl Engine {
     /// Finds the contacts at the current positions, then gathers each
     /// particle's contact count and total normal force; with `kick`, applies
@@ -43,43 +109,25 @@ impl Engine {
                 if due.len() <= np {
                     due.resize(np + 1, 0);
                 }
-                // The pairs due for a check, in list order: a pair whose wake
-                // lies ahead cannot touch yet. Branch-free: every index is
-                // written, kept if due (the buffer has one spare slot).
-                let mut checked = 0;
-                for (k, &w) in wake.iter().enumerate() {
-                    due[checked] = k as u32;
-                    checked += (w <= limit) as usize;
-                }
-                // The due pairs are measured; those apart sleep until the
-                // sweep has covered half their gap. Branch-free as well (about
-                // half the due pairs touch): every pair is written to the
-                // next contact slot, which advances if it touches.
+                let checked = select_due(wake, limit, &mut due[..=np]);
                 if cs.len() <= checked {
                     cs.resize(checked + 1, Contact::ZERO);
                 }
-                let mut m = 0;
-                for &k in &due[..checked] {
-                    let k = k as usize;
-                    let [i, j] = pairs[k];
-                    let (iu, ju) = (i as usize, j as usize);
-                    let dx = min_image(x[ju] - x[iu], l, half);
-                    let dy = min_image(y[ju] - y[iu], l, half);
-                    let dz = min_image(z[ju] - z[iu], l, half);
-                    let rsq = dx * dx + dy * dy + dz * dz;
-                    let r = rsq.sqrt();
-                    let touch = rsq < r2sq;
-                    cs[m] = Contact {
-                        i,
-                        j,
-                        n: [dx, dy, dz],
-                        r,
-                        f: 0.0,
-                    };
-                    m += touch as usize;
-                    let w = wake_at(sweep, r, r2);
-                    wake[k] = if touch { wake[k] } else { w };
-                }
+                let geom = Geometry {
+                    l,
+                    half,
+                    r2,
+                    r2sq,
+                    sweep,
+                };
+                let m = measure_due(
+                    [x, y, z],
+                    pairs,
+                    wake,
+                    &due[..checked],
+                    &mut cs[..=checked],
+                    geom,
+                );
                 cs.truncate(m);
                 for c in cs.iter_mut() {
                     let r = c.r;
@@ -135,20 +183,21 @@ impl Engine {
             .enumerate()
             .for_each(|(ch, (((vc, nc), acc), fc))| {
                 nc.fill(0);
-                rec.gather(ch, acc, Some(nc), |c, k| {
+                let mut bits = vec![0u64; nc.len().div_ceil(64)];
+                rec.gather(ch, acc, Some((nc, &mut bits)), |c, k| {
                     let ct = &rec.contacts[c][k];
                     [ct.f * ct.n[0], ct.f * ct.n[1], ct.f * ct.n[2]]
                 });
                 // The contacted particles in index order, so that the kicks
-                // stream through memory: a bit mask per 64 particles, then
-                // its set bits (no branch per particle).
+                // stream through memory: the set bits of the touched mask (no
+                // branch per particle), each kicked at once.
                 let lo = ch * cl;
+                let [vx, vy, vz] = vc;
+                let m = acc.len();
+                let (vx, vy, vz) = (&mut vx[..m], &mut vy[..m], &mut vz[..m]);
                 fc.clear();
-                for (w, n64) in nc.chunks(64).enumerate() {
-                    let mut mask = n64
-                        .iter()
-                        .enumerate()
-                        .fold(0u64, |m, (b, &c)| m | (((c != 0) as u64) << b));
+                for (w, &word) in bits.iter().enumerate() {
+                    let mut mask = word;
                     while mask != 0 {
                         let k = w * 64 + mask.trailing_zeros() as usize;
                         mask &= mask - 1;
@@ -158,13 +207,10 @@ impl Engine {
                         let f = acc[k];
                         acc[k] = [0.0; 3];
                         fc.push(((lo + k) as u32, [f[0], f[1], f[2]]));
-                    }
-                }
-                if kick {
-                    for (i, fi) in fc.iter() {
-                        let k = *i as usize - lo;
-                        for q in 0..3 {
-                            vc[q][k] += h * fi[q];
+                        if kick {
+                            vx[k] += h * f[0];
+                            vy[k] += h * f[1];
+                            vz[k] += h * f[2];
                         }
                     }
                 }

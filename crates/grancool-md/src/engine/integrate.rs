@@ -35,6 +35,21 @@ fn drift_lane(pc: [&mut [f64]; 3], vc: &[&mut [f64]; 3], dt: f64, simbox: SimBox
     }
 }
 
+/// The half-kick of one chunk's contacted particles (its force records,
+/// particle indices from `lo`): v += h F.
+fn kick_lane(vc: &mut [&mut [f64]; 3], force: &[(u32, [f64; 3])], lo: usize, h: f64) {
+    let [vx, vy, vz] = vc;
+    let n = vx.len();
+    // One length for the three, so one bounds check a particle.
+    let (vy, vz) = (&mut vy[..n], &mut vz[..n]);
+    for (i, f) in force {
+        let k = *i as usize - lo;
+        vx[k] += h * f[0];
+        vy[k] += h * f[1];
+        vz[k] += h * f[2];
+    }
+}
+
 impl Engine {
     /// The first half-kick (forces of the last force pass) fused with the
     /// drift; returns the largest squared speed of the drift (NaN if any
@@ -63,14 +78,8 @@ impl Engine {
         let parts: Vec<f64> = lanes
             .into_par_iter()
             .enumerate()
-            .map(|(ch, (pc, vc))| {
-                let lo = ch * cl;
-                for (i, fi) in &force[ch] {
-                    let k = *i as usize - lo;
-                    for q in 0..3 {
-                        vc[q][k] += h * fi[q];
-                    }
-                }
+            .map(|(ch, (pc, mut vc))| {
+                kick_lane(&mut vc, &force[ch], ch * cl, h);
                 drift_lane(pc, &vc, dt, simbox)
             })
             .collect();
@@ -94,14 +103,7 @@ impl Engine {
         chunks3(&mut vel, cl)
             .into_par_iter()
             .enumerate()
-            .for_each(|(ch, vc)| {
-                for (i, fi) in &force[ch] {
-                    let k = *i as usize - ch * cl;
-                    for q in 0..3 {
-                        vc[q][k] += h * fi[q];
-                    }
-                }
-            });
+            .for_each(|(ch, mut vc)| kick_lane(&mut vc, &force[ch], ch * cl, h));
         let [a, b, c] = vel;
         (self.p.vx, self.p.vy, self.p.vz) = (a, b, c);
     }
@@ -161,15 +163,23 @@ impl Engine {
             .map(|(ch, (vc, acc))| {
                 rec.gather(ch, acc, None, |c, k| rec.impulse[c][k]);
                 let lo = ch * cl;
+                let [vx, vy, vz] = vc;
+                let m = acc.len();
+                let (vx, vy, vz) = (&mut vx[..m], &mut vy[..m], &mut vz[..m]);
                 let mut de = 0.0;
-                // The contacted particles: those with a force record.
+                // The contacted particles: those with a force record. The
+                // change is copied out and zeroed in place (as in the force
+                // gather: `mem::take` stalled on a 16-byte reload).
                 for &(i, _) in &rec.force[ch] {
                     let k = i as usize - lo;
-                    let dv = std::mem::take(&mut acc[k]);
-                    for q in 0..3 {
-                        de += dv[q] * (2.0 * vc[q][k] + dv[q]);
-                        vc[q][k] += dv[q];
-                    }
+                    let dv = acc[k];
+                    acc[k] = [0.0; 3];
+                    de += dv[0] * (2.0 * vx[k] + dv[0]);
+                    vx[k] += dv[0];
+                    de += dv[1] * (2.0 * vy[k] + dv[1]);
+                    vy[k] += dv[1];
+                    de += dv[2] * (2.0 * vz[k] + dv[2]);
+                    vz[k] += dv[2];
                 }
                 de
             })

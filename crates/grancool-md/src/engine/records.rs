@@ -89,13 +89,14 @@ impl Records {
 
     /// Adds, for every contact touching chunk `c`, `−w` to particle i and
     /// `+w` to particle j in `acc` (the chunk's slice, starting at particle
-    /// `lo`); with `count`, also counts each particle's contacts.
+    /// `lo`); with `count`, also counts each particle's contacts and sets its
+    /// bit in the touched mask (bit k % 64 of word k / 64).
     /// The order of the terms is fixed by the records, not by the threads.
     pub(super) fn gather<W: Fn(usize, usize) -> [f64; 3]>(
         &self,
         c: usize,
         acc: &mut [[f64; 3]],
-        mut count: Option<&mut [u32]>,
+        mut count: Option<(&mut [u32], &mut [u64])>,
         w: W,
     ) {
         let lo = c * self.chunk;
@@ -113,10 +114,13 @@ impl Records {
                     acc[jb - lo][q] += wv[q];
                 }
             }
-            if let Some(n) = count.as_deref_mut() {
+            if let Some((n, bits)) = count.as_mut() {
                 n[a] += 1;
+                bits[a >> 6] |= 1 << (a & 63);
                 if inside {
-                    n[jb - lo] += 1;
+                    let b = jb - lo;
+                    n[b] += 1;
+                    bits[b >> 6] |= 1 << (b & 63);
                 }
             }
         }
@@ -129,8 +133,9 @@ impl Records {
                 for q in 0..3 {
                     acc[jb][q] += wv[q];
                 }
-                if let Some(n) = count.as_deref_mut() {
+                if let Some((n, bits)) = count.as_mut() {
                     n[jb] += 1;
+                    bits[jb >> 6] |= 1 << (jb & 63);
                 }
             }
         }
