@@ -22,34 +22,43 @@ struct Geometry {
     sweep: f64,
 }
 
-/// The pairs due for a check, in list order, into `due` (which has one
-/// spare slot); returns how many. A pair whose wake lies ahead of the sweep
-/// cannot touch yet. Branch-free: every index is written, kept if due.
-fn select_due(wake: &[f32], limit: f32, due: &mut [u32]) -> usize {
-    assert!(due.len() > wake.len());
+/// Pairs per block of the contact search: the block's due indices and
+/// contact candidates live in fixed buffers (a few KiB, in L1), so the
+/// branch-free loops need no per-pair room in the engine's arrays.
+/// A power of two: an index below it is masked, not bounds-checked.
+const BLOCK: usize = 256;
+
+/// The pairs of a block due for a check, in list order, into `due`;
+/// returns how many. A pair whose wake lies ahead of the sweep cannot touch
+/// yet. Branch-free: every index is written, kept if due.
+fn select_due(wake: &[f32], limit: f32, due: &mut [u32; BLOCK]) -> usize {
+    debug_assert!(wake.len() <= BLOCK);
     let mut n = 0;
     for (k, &w) in wake.iter().enumerate() {
-        due[n] = k as u32;
+        // n <= k < BLOCK here (the caller's blocks): the mask only spares
+        // the bounds check.
+        due[n & (BLOCK - 1)] = k as u32;
         n += (w <= limit) as usize;
     }
     n
 }
 
-/// Measures the due pairs: those inside r2 become contacts (normal not yet
-/// normalised, `r` the distance), in order, in `cs`, whose length is one
-/// more than `due`'s; the others get a new wake, the sweep plus half their
-/// gap. Returns the number of contacts. Branch-free as well (about half the
-/// due pairs touch): every pair is written to the next contact slot, which
-/// advances if it touches, and the wake is selected on its bits.
+/// Measures the due pairs of a block (`due` indexes `pairs` and `wake`):
+/// those inside r2 become contacts (normal not yet normalised, `r` the
+/// distance), in order, in `cand`; the others get a new wake, the sweep
+/// plus half their gap. Returns the number of contacts. Branch-free as well
+/// (about half the due pairs touch): every pair is written to the next
+/// candidate slot, which advances if it touches, and the wake is selected
+/// on its bits.
 fn measure_due(
     [x, y, z]: [&[f64]; 3],
     pairs: &[[u32; 2]],
     wake: &mut [f32],
     due: &[u32],
-    cs: &mut [Contact],
+    cand: &mut [Contact; BLOCK],
     g: Geometry,
 ) -> usize {
-    assert!(cs.len() > due.len());
+    debug_assert!(due.len() <= BLOCK);
     let mut m = 0;
     for &k in due {
         let k = k as usize;
@@ -61,7 +70,8 @@ fn measure_due(
         let rsq = dx * dx + dy * dy + dz * dz;
         let r = rsq.sqrt();
         let touch = rsq < g.r2sq;
-        cs[m] = Contact {
+        // m is below the pairs seen so far, so below BLOCK.
+        cand[m & (BLOCK - 1)] = Contact {
             i,
             j,
             n: [dx, dy, dz],
@@ -100,19 +110,11 @@ impl Engine {
             .zip(self.rec.foreign.par_iter_mut())
             .zip(self.list.pairs.par_iter())
             .zip(self.list.wake.par_iter_mut())
-            .zip(self.list.due.par_iter_mut())
             .enumerate()
-            .map(|(ch, ((((cs, fr), pairs), wake), due))| {
+            .map(|(ch, (((cs, fr), pairs), wake))| {
                 let hi = ((ch + 1) * cl).min(n);
                 let np = pairs.len();
                 let wake = &mut wake[..np];
-                if due.len() <= np {
-                    due.resize(np + 1, 0);
-                }
-                let checked = select_due(wake, limit, &mut due[..=np]);
-                if cs.len() <= checked {
-                    cs.resize(checked + 1, Contact::ZERO);
-                }
                 let geom = Geometry {
                     l,
                     half,
@@ -120,15 +122,24 @@ impl Engine {
                     r2sq,
                     sweep,
                 };
-                let m = measure_due(
-                    [x, y, z],
-                    pairs,
-                    wake,
-                    &due[..checked],
-                    &mut cs[..=checked],
-                    geom,
-                );
-                cs.truncate(m);
+                cs.clear();
+                let mut due = [0u32; BLOCK];
+                let mut cand = [Contact::ZERO; BLOCK];
+                let mut checked = 0;
+                for start in (0..np).step_by(BLOCK) {
+                    let end = (start + BLOCK).min(np);
+                    let nd = select_due(&wake[start..end], limit, &mut due);
+                    let m = measure_due(
+                        [x, y, z],
+                        &pairs[start..end],
+                        &mut wake[start..end],
+                        &due[..nd],
+                        &mut cand,
+                        geom,
+                    );
+                    cs.extend_from_slice(&cand[..m]);
+                    checked += nd;
+                }
                 for c in cs.iter_mut() {
                     let r = c.r;
                     if r.is_nan() || r < model.r1 {

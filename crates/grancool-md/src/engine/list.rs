@@ -23,9 +23,6 @@ pub(super) struct VerletList {
     /// Per chunk and pair, the value of `sweep` up to which the pair cannot
     /// touch (see [`wake_at`]); a pair is checked only once `sweep` reaches it.
     pub(super) wake: Vec<Vec<f32>>,
-    /// Per chunk, scratch of the force pass: the indices of the pairs due
-    /// for a check.
-    pub(super) due: Vec<Vec<u32>>,
     /// Running bound on any displacement since the build: the fastest speed
     /// times dt, summed over the steps. Unlike `disp_bound` it never drops
     /// to the exact displacement, so every pair's wake stays valid.

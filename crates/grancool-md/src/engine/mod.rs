@@ -243,7 +243,6 @@ impl Engine {
                 xr: state.x_ref,
                 pairs: Vec::new(),
                 wake: Vec::new(),
-                due: (0..n.div_ceil(chunk_for(n))).map(|_| Vec::new()).collect(),
                 sweep: state.disp_bound,
                 grid,
                 disp_bound: state.disp_bound,
@@ -363,8 +362,7 @@ impl Engine {
         let scratch = self.scratch.capacity() * std::mem::size_of::<[f64; 3]>();
         let pairs: usize = self.list.pairs.iter().map(|a| 8 * a.capacity()).sum();
         let wake: usize = self.list.wake.iter().map(|a| 4 * a.capacity()).sum();
-        let due: usize = self.list.due.iter().map(|a| 4 * a.capacity()).sum();
-        (8 * f64s + 4 * u32s + scratch + pairs + wake + due + self.rec.bytes()) as f64
+        (8 * f64s + 4 * u32s + scratch + pairs + wake + self.rec.bytes()) as f64
             / self.p.len() as f64
     }
 
