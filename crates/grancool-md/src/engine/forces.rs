@@ -9,7 +9,7 @@ use rayon::prelude::*;
 use grancool_core::min_image;
 
 use super::list::{due_limit, wake_at};
-use super::{Contact, Engine, MdError, chunks3};
+use super::{CHUNK_MAX, Contact, Engine, MdError, chunks3};
 
 /// What the distance loop needs besides the arrays, passed by value so that
 /// it stays in registers.
@@ -194,8 +194,10 @@ impl Engine {
             .enumerate()
             .for_each(|(ch, (((vc, nc), acc), fc))| {
                 nc.fill(0);
-                let mut bits = vec![0u64; nc.len().div_ceil(64)];
-                rec.gather(ch, acc, Some((nc, &mut bits)), |c, k| {
+                // On the stack: no allocation per chunk and step.
+                let mut mask_buf = [0u64; CHUNK_MAX / 64];
+                let bits = &mut mask_buf[..nc.len().div_ceil(64)];
+                rec.gather(ch, acc, Some((nc, &mut *bits)), |c, k| {
                     let ct = &rec.contacts[c][k];
                     [ct.f * ct.n[0], ct.f * ct.n[1], ct.f * ct.n[2]]
                 });

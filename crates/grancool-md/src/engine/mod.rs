@@ -36,8 +36,12 @@ const SUM_CHUNK: usize = 2048;
 /// 16384 within the machine's noise of each other).
 fn chunk_for(n: usize) -> usize {
     let target = (n / 6).max(1);
-    (1usize << target.ilog2()).clamp(2048, 16384)
+    (1usize << target.ilog2()).clamp(2048, CHUNK_MAX)
 }
+
+/// The largest chunk [`chunk_for`] gives: per-chunk scratch of a pass (the
+/// force gather's touched mask) fits a fixed buffer on the stack.
+const CHUNK_MAX: usize = 16384;
 
 /// Everything needed to continue a run bit-identically: the particles in
 /// their current order, the positions at the last list build, and the
