@@ -8,31 +8,64 @@ use rayon::prelude::*;
 
 use super::{Engine, MdError, Scheme, chunks3, max_nan};
 
+/// Lanes of the drift's maximum of v²: independent maxima, so that the
+/// compiler keeps them in vector registers (SSE2 has a max of f64 but none
+/// of u64).
+const DRIFT_LANES: usize = 4;
+
+/// x += v dt, wrapped into the box ([`SimBox::wrap`] on plain values), for
+/// one coordinate: a loop the compiler vectorises.
+#[inline(never)] // keeps its slices' noalias, so the loop needs no overlap check
+fn drift_coordinate(x: &mut [f64], v: &[f64], dt: f64, l: f64) {
+    let v = &v[..x.len()];
+    for (x, &v) in x.iter_mut().zip(v) {
+        let a = *x + v * dt;
+        let y = a - if a >= l { l } else { 0.0 } + if a < 0.0 { l } else { 0.0 };
+        // a = -tiny gives y = l after rounding; keep the half-open interval.
+        *x = if y >= l { 0.0 } else { y };
+    }
+}
+
 /// The drift of one chunk: x += v dt, wrapped into the box; returns the
 /// largest v² (NaN if any speed is not finite). Written so that the
-/// compiler vectorises it: one pass per coordinate array without bounds
-/// checks, and the maximum taken on the bit patterns (for v² >= 0 they
-/// order as the values do, and every NaN or infinity lies above the
-/// largest finite value), so there is no floating-point reduction to keep
-/// in order.
+/// compiler vectorises it with the baseline x86-64 instructions: a loop per
+/// coordinate, then one for the maximum over groups of [`DRIFT_LANES`]
+/// particles, each lane with its own maximum (a compare and select, exact,
+/// so the order of the lanes does not matter) and its own flag for a speed
+/// that is not finite. The chunk's velocities are read twice, the second
+/// time from cache.
 fn drift_lane(pc: [&mut [f64]; 3], vc: &[&mut [f64]; 3], dt: f64, simbox: SimBox) -> f64 {
+    const W: usize = DRIFT_LANES;
     let [x, y, z] = pc;
     let n = x.len();
-    let (y, z) = (&mut y[..n], &mut z[..n]);
     let (vx, vy, vz) = (&vc[0][..n], &vc[1][..n], &vc[2][..n]);
-    let mut m = 0u64;
-    for k in 0..n {
-        let (a, b, c) = (vx[k], vy[k], vz[k]);
-        x[k] = simbox.wrap(x[k] + a * dt);
-        y[k] = simbox.wrap(y[k] + b * dt);
-        z[k] = simbox.wrap(z[k] + c * dt);
-        m = m.max((a * a + b * b + c * c).to_bits());
+    drift_coordinate(x, vx, dt, simbox.l);
+    drift_coordinate(y, vy, dt, simbox.l);
+    drift_coordinate(z, vz, dt, simbox.l);
+    let mut m = [0.0f64; W];
+    // All ones while every v² of the lane is finite (NaN and inf fail `<=`).
+    let mut fin = [u64::MAX; W];
+    let mut lane = |q: usize, a: f64, b: f64, c: f64| {
+        let v2 = a * a + b * b + c * c;
+        m[q] = if v2 > m[q] { v2 } else { m[q] };
+        fin[q] &= u64::from(v2 <= f64::MAX).wrapping_neg();
+    };
+    let groups = vx
+        .chunks_exact(W)
+        .zip(vy.chunks_exact(W))
+        .zip(vz.chunks_exact(W));
+    for ((a, b), c) in groups {
+        for q in 0..W {
+            lane(q, a[q], b[q], c[q]);
+        }
     }
-    if m >= f64::INFINITY.to_bits() {
-        f64::NAN
-    } else {
-        f64::from_bits(m)
+    for k in n / W * W..n {
+        lane(0, vx[k], vy[k], vz[k]);
     }
+    if fin.contains(&0) {
+        return f64::NAN;
+    }
+    m.into_iter().fold(0.0, f64::max)
 }
 
 /// The half-kick of one chunk's contacted particles (its force records,
@@ -345,14 +378,20 @@ mod tests {
     #[test]
     fn drift_lane_reports_a_non_finite_speed() {
         let simbox = SimBox::new(5.0).unwrap();
+        // Every position of a group of lanes and of the remainder after it.
+        let n = DRIFT_LANES + 3;
         for bad in [f64::NAN, -f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
-            let mut x = [vec![1.0; 4], vec![1.0; 4], vec![1.0; 4]];
-            let mut v = [vec![0.5; 4], vec![0.5; 4], vec![0.5; 4]];
-            v[1][2] = bad;
-            let [a, b, c] = &mut x;
-            let [p, q, r] = &mut v;
-            let m = drift_lane([a, b, c], &[p, q, r], 0.1, simbox);
-            assert!(m.is_nan(), "{bad} gave {m}");
+            for at in 0..n {
+                for comp in 0..3 {
+                    let mut x = [vec![1.0; n], vec![1.0; n], vec![1.0; n]];
+                    let mut v = [vec![0.5; n], vec![0.5; n], vec![0.5; n]];
+                    v[comp][at] = bad;
+                    let [a, b, c] = &mut x;
+                    let [p, q, r] = &mut v;
+                    let m = drift_lane([a, b, c], &[p, q, r], 0.1, simbox);
+                    assert!(m.is_nan(), "{bad} at {at}, component {comp} gave {m}");
+                }
+            }
         }
     }
 }

@@ -61,6 +61,100 @@ pub(super) struct Grid {
     pub(super) side: f64,
 }
 
+/// Particles `a..b` (in cell order) of up to three cells next to each other
+/// along z in one row of the grid, with the image shift that takes their
+/// separations from a particle of the centre cell to the nearest image.
+///
+/// The shift is exact: a particle's coordinate lies in its cell, so the
+/// separation from a neighbour cell across the box edge is within two cells
+/// of ±l, and from one that is not, within two cells of 0. With at least 5
+/// cells a side two cells are less than l / 2, so the minimum image
+/// subtracts l exactly when the neighbour lies across the upper edge: adding
+/// the shift gives the same floating-point value as `min_image`.
+#[derive(Clone, Copy)]
+struct Run {
+    a: usize,
+    b: usize,
+    shift: [f64; 3],
+}
+
+/// The runs of the 27 cells around cell `c`: per row (x, y neighbours), the
+/// three z cells as one run, or two where the row wraps along z.
+fn cell_runs(c: usize, nc: usize, l: f64, cstart: &[u32], runs: &mut Vec<Run>) {
+    let (cx, cy, cz) = (c / (nc * nc), (c / nc) % nc, c % nc);
+    // The neighbour index and the shift of its image.
+    let around = |c: usize| {
+        [
+            if c == 0 { (nc - 1, -l) } else { (c - 1, 0.0) },
+            (c, 0.0),
+            if c + 1 == nc { (0, l) } else { (c + 1, 0.0) },
+        ]
+    };
+    let at = |k: usize| cstart[k] as usize;
+    runs.clear();
+    for (xx, sx) in around(cx) {
+        for (yy, sy) in around(cy) {
+            let base = (xx * nc + yy) * nc;
+            let mut run = |z0: usize, z1: usize, sz: f64| {
+                runs.push(Run {
+                    a: at(base + z0),
+                    b: at(base + z1),
+                    shift: [sx, sy, sz],
+                });
+            };
+            if cz == 0 {
+                run(nc - 1, nc, -l);
+                run(0, 2, 0.0);
+            } else if cz + 1 == nc {
+                run(nc - 2, nc, 0.0);
+                run(0, 1, l);
+            } else {
+                run(cz - 1, cz + 2, 0.0);
+            }
+        }
+    }
+}
+
+/// The list candidates of particle `i` (j > i in the runs, closer than
+/// r_cut) as (d², j) into `cand`; returns how many. Branch-free: every
+/// candidate is written, kept if close. `SHIFTED`: the runs' image shifts
+/// (exact, see [`Run`]) instead of the minimum image.
+#[inline]
+fn candidates<const SHIFTED: bool>(
+    [x, y, z]: [&[f64]; 3],
+    i: usize,
+    runs: &[Run],
+    cand: &mut [(f64, u32)],
+    (l, half, rc2): (f64, f64, f64),
+) -> usize {
+    let (xi, yi, zi) = (x[i], y[i], z[i]);
+    let mut kept = 0;
+    for r in runs {
+        // Particles are sorted by cell: only j > i.
+        let a = r.a.max(i + 1);
+        if a >= r.b {
+            continue;
+        }
+        let (px, py, pz) = (&x[a..r.b], &y[a..r.b], &z[a..r.b]);
+        let [sx, sy, sz] = r.shift;
+        for (q, ((&xj, &yj), &zj)) in px.iter().zip(py).zip(pz).enumerate() {
+            let (dx, dy, dz) = if SHIFTED {
+                ((xj - xi) + sx, (yj - yi) + sy, (zj - zi) + sz)
+            } else {
+                (
+                    min_image(xj - xi, l, half),
+                    min_image(yj - yi, l, half),
+                    min_image(zj - zi, l, half),
+                )
+            };
+            let d2 = dx * dx + dy * dy + dz * dz;
+            cand[kept] = (d2, (a + q) as u32);
+            kept += (d2 < rc2) as usize;
+        }
+    }
+    kept
+}
+
 impl Engine {
     /// Largest displacement of any particle since the list build (NaN if
     /// some position is not finite).
@@ -188,9 +282,17 @@ impl Engine {
         let cell_sorted: Vec<u32> = perm.iter().map(|&q| cell[q as usize]).collect();
         drop(cell);
         drop(perm);
-        let xr = &self.list.xr;
+        let xs = [
+            &self.list.xr[0][..],
+            &self.list.xr[1][..],
+            &self.list.xr[2][..],
+        ];
         // Room for every particle of the 27 cells, plus one slot.
         let max_cell = cstart.windows(2).map(|w| w[1] - w[0]).max().unwrap_or(0);
+        // With at least 5 cells a side, a neighbour cell's image is fixed
+        // (module docs of `Run`): the shift replaces the minimum image.
+        let shifted = nc >= 5;
+        let geom = (l, half, rc2);
         pairs
             .par_iter_mut()
             .zip(wake.par_iter_mut())
@@ -201,50 +303,19 @@ impl Engine {
                 pc.clear();
                 wc.clear();
                 let mut cand = vec![(0.0, 0u32); 27 * max_cell as usize + 1];
-                // The particle ranges of the 27 cells around the current cell,
-                // z-neighbours merged where they are adjacent in memory;
-                // recomputed when the cell changes (no divisions per pair).
-                let wrap3 = |c: usize| {
-                    [
-                        if c == 0 { nc - 1 } else { c - 1 },
-                        c,
-                        if c + 1 == nc { 0 } else { c + 1 },
-                    ]
-                };
-                let mut ranges: Vec<(usize, usize)> = Vec::with_capacity(27);
+                let mut runs: Vec<Run> = Vec::with_capacity(18);
                 let mut cur = usize::MAX;
                 for (i, &c) in cell_sorted.iter().enumerate().take(hi).skip(lo) {
                     let c = c as usize;
                     if c != cur {
                         cur = c;
-                        ranges.clear();
-                        let (cx, cy, cz) = (c / (nc * nc), (c / nc) % nc, c % nc);
-                        for xx in wrap3(cx) {
-                            for yy in wrap3(cy) {
-                                let base = (xx * nc + yy) * nc;
-                                for zz in wrap3(cz) {
-                                    let (a, b) = (
-                                        cstart[base + zz] as usize,
-                                        cstart[base + zz + 1] as usize,
-                                    );
-                                    match ranges.last_mut() {
-                                        Some(last) if last.1 == a => last.1 = b,
-                                        _ => ranges.push((a, b)),
-                                    }
-                                }
-                            }
-                        }
+                        cell_runs(c, nc, l, &cstart, &mut runs);
                     }
-                    let mut kept = 0;
-                    for &(a, b) in &ranges {
-                        // Particles are sorted by cell: only j > i. Branch-
-                        // free: every candidate is written, kept if close.
-                        for j in a.max(i + 1)..b {
-                            let d2 = dist2(xr, i, j);
-                            cand[kept] = (d2, j as u32);
-                            kept += (d2 < rc2) as usize;
-                        }
-                    }
+                    let kept = if shifted {
+                        candidates::<true>(xs, i, &runs, &mut cand, geom)
+                    } else {
+                        candidates::<false>(xs, i, &runs, &mut cand, geom)
+                    };
                     sort_push(&mut cand[..kept], i, pc, wc);
                 }
                 // Grown by pushes, a buffer may hold up to twice its pairs.
@@ -271,6 +342,76 @@ impl Engine {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The cell runs and both candidate loops against all pairs j > i with
+    /// the minimum image: the same pairs with bit-identical d², for boxes of
+    /// 3 to 8 cells a side (3 and 4 need the minimum image), with particles
+    /// on the cell faces and the box edges as well as inside.
+    #[test]
+    fn cell_candidates_match_all_pairs_bit_for_bit() {
+        use rand::{RngExt, SeedableRng};
+        let r_cut = 1.3;
+        for nc in 3..=8 {
+            let side = r_cut * 1.01;
+            let l = side * nc as f64;
+            let half = 0.5 * l;
+            let rc2 = r_cut * r_cut;
+            let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(nc as u64);
+            let mut pts: Vec<[f64; 3]> = (0..12 * nc * nc * nc)
+                .map(|_| [0; 3].map(|_| rng.random::<f64>() * l))
+                .collect();
+            // On the faces of cells and of the box.
+            for k in 0..nc {
+                let f = k as f64 * side;
+                pts.push([f, 0.0, l.next_down()]);
+                pts.push([l.next_down(), f, 0.0]);
+                pts.push([0.5 * side, l.next_down(), f]);
+            }
+            let coord = |x: f64| ((x / side) as usize).min(nc - 1);
+            let cell = |p: &[f64; 3]| (coord(p[0]) * nc + coord(p[1])) * nc + coord(p[2]);
+            pts.sort_by_key(cell);
+            let mut cstart = vec![0u32; nc * nc * nc + 1];
+            for p in &pts {
+                cstart[cell(p) + 1] += 1;
+            }
+            for c in 0..nc * nc * nc {
+                cstart[c + 1] += cstart[c];
+            }
+            let xs: [Vec<f64>; 3] = [0, 1, 2].map(|k| pts.iter().map(|p| p[k]).collect());
+            let xs = [&xs[0][..], &xs[1][..], &xs[2][..]];
+            let mut runs = Vec::new();
+            let mut cand = vec![(0.0, 0u32); pts.len() + 1];
+            let mut total = 0;
+            for i in 0..pts.len() {
+                let mut want: Vec<(u64, u32)> = Vec::new();
+                for j in i + 1..pts.len() {
+                    let d = [0, 1, 2].map(|k| min_image(xs[k][j] - xs[k][i], l, half));
+                    let d2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                    if d2 < rc2 {
+                        want.push((d2.to_bits(), j as u32));
+                    }
+                }
+                cell_runs(cell(&pts[i]), nc, l, &cstart, &mut runs);
+                let mut paths = vec![false];
+                if nc >= 5 {
+                    paths.push(true);
+                }
+                for shifted in paths {
+                    let k = if shifted {
+                        candidates::<true>(xs, i, &runs, &mut cand, (l, half, rc2))
+                    } else {
+                        candidates::<false>(xs, i, &runs, &mut cand, (l, half, rc2))
+                    };
+                    let mut got: Vec<(u64, u32)> =
+                        cand[..k].iter().map(|&(d2, j)| (d2.to_bits(), j)).collect();
+                    got.sort_unstable_by_key(|e| e.1);
+                    assert_eq!(got, want, "nc {nc}, particle {i}, shifted {shifted}");
+                }
+                total += want.len();
+            }
+            assert!(total > pts.len(), "nc {nc}: only {total} pairs");
+        }
+    }
 
     #[test]
     fn due_limit_is_the_largest_f32_at_or_below() {

@@ -301,6 +301,20 @@ impl MdStage {
             last.map_or(f64::NAN, |r| r.temperature),
             last.map_or(f64::NAN, |r| r.residual / engine.e0().abs())
         ));
+        // Where the steps' time went, per step (the engine's clocks).
+        let per = |x: f64| 1e6 * x / (taken.max(1) as f64);
+        ui.say(format!(
+            "md {}: per step {:.0} µs: kick+drift {:.0}, rebuild {:.0}, contact search {:.0}, \
+             force gather {:.0}, friction {:.0}; {} list rebuilds",
+            crate::ui::shown(&self.out),
+            per(stepping),
+            per(tm.drift),
+            per(tm.rebuild),
+            per(tm.forces - tm.gather),
+            per(tm.gather),
+            per(tm.friction),
+            engine.n_rebuilds(),
+        ));
         Ok(())
     }
 
