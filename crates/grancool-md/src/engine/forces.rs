@@ -43,46 +43,83 @@ fn select_due(wake: &[f32], limit: f32, due: &mut [u32; BLOCK]) -> usize {
     n
 }
 
+/// Per-block room of [`measure_due`]'s first passes: each due pair's
+/// separation, squared distance, distance and new wake (f32 bits).
+struct Measured {
+    d: [[f64; BLOCK]; 3],
+    rsq: [f64; BLOCK],
+    r: [f64; BLOCK],
+    wake: [u32; BLOCK],
+}
+
+impl Measured {
+    /// On the stack of the chunk's task (11 KiB): no allocation per step.
+    fn new() -> Self {
+        Self {
+            d: [[0.0; BLOCK]; 3],
+            rsq: [0.0; BLOCK],
+            r: [0.0; BLOCK],
+            wake: [0; BLOCK],
+        }
+    }
+}
+
 /// Measures the due pairs of a block (`due` indexes `pairs` and `wake`):
 /// those inside r2 become contacts (normal not yet normalised, `r` the
 /// distance), in order, in `cand`; the others get a new wake, the sweep
-/// plus half their gap. Returns the number of contacts. Branch-free as well
-/// (about half the due pairs touch): every pair is written to the next
-/// candidate slot, which advances if it touches, and the wake is selected
-/// on its bits.
+/// plus half their gap. Returns the number of contacts. In three passes, so
+/// that the square roots and the wakes run as vector loops and the
+/// compaction is left with no long latency: the separations, then the
+/// distances and wakes, then the branch-free compaction (about half the
+/// due pairs touch: every pair is written to the next candidate slot, which
+/// advances if it touches, and the wake is selected on its bits).
 fn measure_due(
     [x, y, z]: [&[f64]; 3],
     pairs: &[[u32; 2]],
     wake: &mut [f32],
     due: &[u32],
     cand: &mut [Contact; BLOCK],
+    w: &mut Measured,
     g: Geometry,
 ) -> usize {
-    debug_assert!(due.len() <= BLOCK);
-    let mut m = 0;
-    for &k in due {
-        let k = k as usize;
-        let [i, j] = pairs[k];
+    let nd = due.len().min(BLOCK);
+    let due = &due[..nd];
+    for (q, &k) in due.iter().enumerate() {
+        let [i, j] = pairs[k as usize];
         let (iu, ju) = (i as usize, j as usize);
         let dx = min_image(x[ju] - x[iu], g.l, g.half);
         let dy = min_image(y[ju] - y[iu], g.l, g.half);
         let dz = min_image(z[ju] - z[iu], g.l, g.half);
-        let rsq = dx * dx + dy * dy + dz * dz;
-        let r = rsq.sqrt();
-        let touch = rsq < g.r2sq;
+        // q < nd <= BLOCK: the mask only spares the bounds checks.
+        let q = q & (BLOCK - 1);
+        w.d[0][q] = dx;
+        w.d[1][q] = dy;
+        w.d[2][q] = dz;
+        w.rsq[q] = dx * dx + dy * dy + dz * dz;
+    }
+    for q in 0..nd {
+        let r = w.rsq[q].sqrt();
+        w.r[q] = r;
+        w.wake[q] = wake_at(g.sweep, r, g.r2).to_bits();
+    }
+    let mut m = 0;
+    for (q, &k) in due.iter().enumerate() {
+        let k = k as usize;
+        let [i, j] = pairs[k];
+        let q = q & (BLOCK - 1);
+        let touch = w.rsq[q] < g.r2sq;
         // m is below the pairs seen so far, so below BLOCK.
         cand[m & (BLOCK - 1)] = Contact {
             i,
             j,
-            n: [dx, dy, dz],
-            r,
+            n: [w.d[0][q], w.d[1][q], w.d[2][q]],
+            r: w.r[q],
             f: 0.0,
         };
         m += touch as usize;
         // A contact keeps its wake (it is due at every step).
         let keep = (touch as u32).wrapping_neg();
-        let new = wake_at(g.sweep, r, g.r2).to_bits();
-        wake[k] = f32::from_bits((wake[k].to_bits() & keep) | (new & !keep));
+        wake[k] = f32::from_bits((wake[k].to_bits() & keep) | (w.wake[q] & !keep));
     }
     m
 }
@@ -125,6 +162,7 @@ impl Engine {
                 cs.clear();
                 let mut due = [0u32; BLOCK];
                 let mut cand = [Contact::ZERO; BLOCK];
+                let mut measured = Measured::new();
                 let mut checked = 0;
                 for start in (0..np).step_by(BLOCK) {
                     let end = (start + BLOCK).min(np);
@@ -135,6 +173,7 @@ impl Engine {
                         &mut wake[start..end],
                         &due[..nd],
                         &mut cand,
+                        &mut measured,
                         geom,
                     );
                     cs.extend_from_slice(&cand[..m]);
