@@ -13,16 +13,53 @@ use super::{Engine, MdError, Scheme, chunks3, max_nan};
 /// of u64).
 const DRIFT_LANES: usize = 4;
 
-/// x += v dt, wrapped into the box ([`SimBox::wrap`] on plain values), for
-/// one coordinate: a loop the compiler vectorises.
+/// Coordinates per group of [`drift_coordinate`].
+const DRIFT_GROUP: usize = 8;
+
+/// [`SimBox::wrap`] on plain values.
+#[inline]
+fn wrap(a: f64, l: f64) -> f64 {
+    let y = a - if a >= l { l } else { 0.0 } + if a < 0.0 { l } else { 0.0 };
+    // a = -tiny gives y = l after rounding; keep the half-open interval.
+    if y >= l { 0.0 } else { y }
+}
+
+/// x += v dt, wrapped into the box, for one coordinate. In groups of
+/// [`DRIFT_GROUP`] as vector code: a group's new values are wrapped only if
+/// one of them lies outside (0, l), which a step rarely makes happen (a
+/// value inside is its own wrap, bit for bit; 0 itself takes the wrap,
+/// which turns -0 into +0 as `wrap` does).
 #[inline(never)] // keeps its slices' noalias, so the loop needs no overlap check
 fn drift_coordinate(x: &mut [f64], v: &[f64], dt: f64, l: f64) {
+    const G: usize = DRIFT_GROUP;
     let v = &v[..x.len()];
-    for (x, &v) in x.iter_mut().zip(v) {
-        let a = *x + v * dt;
-        let y = a - if a >= l { l } else { 0.0 } + if a < 0.0 { l } else { 0.0 };
-        // a = -tiny gives y = l after rounding; keep the half-open interval.
-        *x = if y >= l { 0.0 } else { y };
+    let mut xs = x.chunks_exact_mut(G);
+    let mut vs = v.chunks_exact(G);
+    for (xc, vc) in (&mut xs).zip(&mut vs) {
+        let mut a = [0.0f64; G];
+        for q in 0..G {
+            a[q] = xc[q] + vc[q] * dt;
+        }
+        // The group's smallest and largest value, by halving (NaN lands in
+        // either or neither: its wrap is NaN too).
+        let (mut lo, mut hi) = (a, a);
+        let mut w = G / 2;
+        while w > 0 {
+            for q in 0..w {
+                lo[q] = if lo[q + w] < lo[q] { lo[q + w] } else { lo[q] };
+                hi[q] = if hi[q + w] > hi[q] { hi[q + w] } else { hi[q] };
+            }
+            w /= 2;
+        }
+        if !(lo[0] > 0.0 && hi[0] < l) {
+            for a in &mut a {
+                *a = wrap(*a, l);
+            }
+        }
+        xc.copy_from_slice(&a);
+    }
+    for (x, &v) in xs.into_remainder().iter_mut().zip(vs.remainder()) {
+        *x = wrap(*x + v * dt, l);
     }
 }
 
@@ -373,6 +410,49 @@ mod tests {
         }
         assert_eq!(m, want);
         assert!(m > 0.0);
+    }
+
+    /// Each group path of `drift_coordinate` (all inside, one outside at
+    /// either end, landing on 0 or -0, NaN) against `SimBox::wrap` of each
+    /// value, bit for bit.
+    #[test]
+    fn drift_coordinate_matches_the_wrap_bit_for_bit() {
+        let simbox = SimBox::new(5.0).unwrap();
+        let l = simbox.l;
+        let g = DRIFT_GROUP;
+        let cases: Vec<(f64, f64)> = vec![
+            (1.0, 0.5),
+            (4.9, 0.5),
+            (0.1, -0.5),
+            (0.05, -0.5),
+            (-0.0, 0.0),
+            (0.0, -0.0),
+            (-0.0, -0.0),
+            (l.next_down(), 0.0),
+            (1e-17, -1.0),
+            (2.0, f64::NAN),
+        ];
+        for &(x_odd, v_odd) in &cases {
+            // The odd value at each place of a group, then in the remainder.
+            for at in 0..g + 3 {
+                let n = g + 3;
+                let mut x: Vec<f64> = (0..n).map(|k| 1.0 + 0.3 * k as f64).collect();
+                let mut v: Vec<f64> = (0..n).map(|k| 0.1 - 0.02 * k as f64).collect();
+                x[at] = x_odd;
+                v[at] = v_odd;
+                let want: Vec<f64> = (0..n).map(|k| simbox.wrap(x[k] + v[k] * 0.2)).collect();
+                drift_coordinate(&mut x, &v, 0.2, l);
+                for k in 0..n {
+                    assert_eq!(
+                        x[k].to_bits(),
+                        want[k].to_bits(),
+                        "odd ({x_odd}, {v_odd}) at {at}: value {k} is {} not {}",
+                        x[k],
+                        want[k]
+                    );
+                }
+            }
+        }
     }
 
     #[test]
