@@ -217,6 +217,8 @@ impl Engine {
             }
         }
         let tq = Instant::now();
+        // Without friction (mu = 0) no one reads the contact counts.
+        let counted = model.mu != 0.0;
         self.rec.link();
         let Particles { vx, vy, vz, .. } = &mut self.p;
         let mut v = [std::mem::take(vx), std::mem::take(vy), std::mem::take(vz)];
@@ -232,11 +234,17 @@ impl Engine {
             .into_par_iter()
             .enumerate()
             .for_each(|(ch, (((vc, nc), acc), fc))| {
-                nc.fill(0);
                 // On the stack: no allocation per chunk and step.
                 let mut mask_buf = [0u64; CHUNK_MAX / 64];
                 let bits = &mut mask_buf[..nc.len().div_ceil(64)];
-                rec.gather(ch, acc, Some((nc, &mut *bits)), |c, k| {
+                // The counts serve the friction's stick limit alone.
+                let counts = if counted {
+                    nc.fill(0);
+                    Some(nc)
+                } else {
+                    None
+                };
+                rec.gather(ch, acc, Some(&mut *bits), counts, |c, k| {
                     let ct = &rec.contacts[c][k];
                     [ct.f * ct.n[0], ct.f * ct.n[1], ct.f * ct.n[2]]
                 });

@@ -231,7 +231,7 @@ impl Engine {
             .into_par_iter()
             .enumerate()
             .map(|(ch, (vc, acc))| {
-                rec.gather(ch, acc, None, |c, k| rec.impulse[c][k]);
+                rec.gather(ch, acc, None, None, |c, k| rec.impulse[c][k]);
                 let lo = ch * cl;
                 let [vx, vy, vz] = vc;
                 let m = acc.len();

@@ -113,7 +113,8 @@ pub struct Engine {
     p: Particles,
     /// The neighbour list and what decides when it is rebuilt.
     list: VerletList,
-    /// Shell contacts of each particle at the current positions.
+    /// Shell contacts of each particle at the current positions (counted
+    /// only with friction: the stick limit is their one reader).
     ncont: Vec<u32>,
     rec: Records,
     /// Particles per chunk of the step's parallel passes ([`chunk_for`]).

@@ -89,14 +89,16 @@ impl Records {
 
     /// Adds, for every contact touching chunk `c`, `−w` to particle i and
     /// `+w` to particle j in `acc` (the chunk's slice, starting at particle
-    /// `lo`); with `count`, also counts each particle's contacts and sets its
-    /// bit in the touched mask (bit k % 64 of word k / 64).
+    /// `lo`); with `bits`, also sets each touched particle's bit in the
+    /// touched mask (bit k % 64 of word k / 64), and with `counts` counts
+    /// each particle's contacts as well.
     /// The order of the terms is fixed by the records, not by the threads.
     pub(super) fn gather<W: Fn(usize, usize) -> [f64; 3]>(
         &self,
         c: usize,
         acc: &mut [[f64; 3]],
-        mut count: Option<(&mut [u32], &mut [u64])>,
+        mut bits: Option<&mut [u64]>,
+        mut counts: Option<&mut [u32]>,
         w: W,
     ) {
         let lo = c * self.chunk;
@@ -114,13 +116,17 @@ impl Records {
                     acc[jb - lo][q] += wv[q];
                 }
             }
-            if let Some((n, bits)) = count.as_mut() {
-                n[a] += 1;
+            if let Some(bits) = bits.as_mut() {
                 bits[a >> 6] |= 1 << (a & 63);
                 if inside {
                     let b = jb - lo;
-                    n[b] += 1;
                     bits[b >> 6] |= 1 << (b & 63);
+                }
+            }
+            if let Some(n) = counts.as_mut() {
+                n[a] += 1;
+                if inside {
+                    n[jb - lo] += 1;
                 }
             }
         }
@@ -133,9 +139,11 @@ impl Records {
                 for q in 0..3 {
                     acc[jb][q] += wv[q];
                 }
-                if let Some((n, bits)) = count.as_mut() {
-                    n[jb] += 1;
+                if let Some(bits) = bits.as_mut() {
                     bits[jb >> 6] |= 1 << (jb & 63);
+                }
+                if let Some(n) = counts.as_mut() {
+                    n[jb] += 1;
                 }
             }
         }
