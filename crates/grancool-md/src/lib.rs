@@ -80,6 +80,27 @@
 //! law holds exactly. Only contacted particles are kicked and get friction,
 //! so those passes cost less as the gas cools.
 //!
+//! ## How the hot loops are written
+//! The crate forbids `unsafe`, so there are no intrinsics: the loops are
+//! shaped so that the compiler keeps them in registers or vectorises them
+//! with the baseline x86-64 instructions (SSE2), and each shape keeps the
+//! floating-point results of the plain loop bit for bit (unit-tested).
+//! - The list build reads each cell's 27 neighbours as up to 18 runs of
+//!   consecutive particles (a row's three cells along z are adjacent in
+//!   memory), each with the image shift that replaces the minimum image:
+//!   with at least 5 cells a side the shift is what `min_image` would
+//!   subtract, so d² is the same value.
+//! - The contact search measures its due pairs in blocks of 256, in three
+//!   passes: the separations, then the square roots and wakes as vector
+//!   loops, then the branch-free compaction into contacts, which thus no
+//!   longer waits on a square root per pair.
+//! - The drift moves a coordinate array in groups of 8 and wraps a group
+//!   only if one of its values leaves (0, l) (a vector min and max decide);
+//!   the largest v² is kept in 4 lanes.
+//! - The force gather sets a bit per touched particle and counts the
+//!   contacts per particle only when there is friction (the stick limit is
+//!   the counts' one reader).
+//!
 //! ## Determinism
 //! The chunk size is a function of N alone (never of the thread count); each
 //! particle's sums run over the records in a fixed order, and global sums
