@@ -29,13 +29,16 @@ const SUM_CHUNK: usize = 2048;
 /// Particles per unit of parallel work in the step: a power of two from
 /// N alone (never from the thread count), so results stay bit-identical
 /// for any number of threads. Large chunks keep the task overhead and the
-/// cross-chunk contacts down; at least about six chunks keep both cores
-/// busy. Single runs on 2 threads while tuning (M particle-steps/s):
-/// N = 50000: 56, 64, 73, 51 for 2048, 4096, 8192, 16384; N = 400000: 27,
-/// 30, 34, 38, 32 for 2048 to 32768 (later repeats at 400000 put 4096 to
-/// 16384 within the machine's noise of each other).
+/// cross-chunk contacts down; at least about twelve chunks let two threads
+/// share a pass evenly (a chunk left over costs a twelfth, not a sixth).
+/// `grancool md` on 2 threads, μ = 0, T = 1, interleaved runs
+/// (2026-12-16, night): N = 50000: 121-125 M particle-steps/s with 8192
+/// (7 chunks) against 128-132 M with 4096 (13 chunks), 108-118 M with 2048;
+/// on 1 thread 4096 and 8192 alike; N = 100000: 8192 and 16384 alike
+/// (112-123 M); N = 400000 keeps 16384 (single runs there ranged from 77 to
+/// 102 M for one setting).
 fn chunk_for(n: usize) -> usize {
-    let target = (n / 6).max(1);
+    let target = (n / 12).max(1);
     (1usize << target.ilog2()).clamp(2048, CHUNK_MAX)
 }
 
