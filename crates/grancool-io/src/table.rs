@@ -11,7 +11,7 @@ use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::basic::Compression;
 use parquet::file::metadata::KeyValue;
-use parquet::file::properties::WriterProperties;
+use parquet::file::properties::{EnabledStatistics, WriterProperties};
 
 use crate::{FileError, atomic_write};
 
@@ -279,11 +279,16 @@ impl Table {
             .iter()
             .map(|(k, v)| KeyValue::new(k.clone(), v.clone()))
             .collect();
-        // No dictionaries: the big tables are floats and unique ids, where a
-        // dictionary never pays; trying one was about half of the time of
-        // writing a 400000-particle snapshot.
+        // No dictionaries, no compression, no statistics: the big tables are
+        // floats and unique ids, where a dictionary never pays (trying one
+        // was about half of the time of writing a 400000-particle snapshot),
+        // Snappy saves nothing (20.8 MB either way) and no reader here
+        // prunes by min/max. Without the last two the outputs of a
+        // 2000-step md run at N = 400000 on 2 threads went from 3.1-3.2 % to
+        // 2.5-2.8 % of its wall time. Snappy files still read.
         let props = WriterProperties::builder()
-            .set_compression(Compression::SNAPPY)
+            .set_compression(Compression::UNCOMPRESSED)
+            .set_statistics_enabled(EnabledStatistics::None)
             .set_dictionary_enabled(false)
             .set_key_value_metadata(Some(kv))
             .build();
