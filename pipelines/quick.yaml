@@ -1,6 +1,6 @@
 # The README's main job: cooling, clustering and the growth of L_v on a
-# 2-core machine in about a minute (46 s measured 2026-12-16 with --jobs 1,
-# 36 s with --jobs 2). Two seeds, so that error bars exist.
+# 2-core machine in under a minute (40 s measured 2026-12-16 with --jobs 1,
+# 24 s with --jobs 2). Two seeds, so that error bars exist.
 name: quick
 data: ../data
 init:

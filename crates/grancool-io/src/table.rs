@@ -248,7 +248,7 @@ impl Table {
         })
     }
 
-    /// Writes the table atomically as one Parquet file (snappy), metadata both
+    /// Writes the table atomically as one Parquet file (uncompressed), metadata both
     /// as Parquet key-value pairs and as Arrow schema metadata.
     pub fn write(&self, path: &Path) -> Result<(), FileError> {
         let n = self.n_rows();
