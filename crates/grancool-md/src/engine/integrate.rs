@@ -16,22 +16,15 @@ const DRIFT_LANES: usize = 4;
 /// Coordinates per group of [`drift_coordinate`].
 const DRIFT_GROUP: usize = 8;
 
-/// [`SimBox::wrap`] on plain values.
-#[inline]
-fn wrap(a: f64, l: f64) -> f64 {
-    let y = a - if a >= l { l } else { 0.0 } + if a < 0.0 { l } else { 0.0 };
-    // a = -tiny gives y = l after rounding; keep the half-open interval.
-    if y >= l { 0.0 } else { y }
-}
-
 /// x += v dt, wrapped into the box, for one coordinate. In groups of
 /// [`DRIFT_GROUP`] as vector code: a group's new values are wrapped only if
 /// one of them lies outside (0, l), which a step rarely makes happen (a
 /// value inside is its own wrap, bit for bit; 0 itself takes the wrap,
-/// which turns -0 into +0 as `wrap` does).
+/// which turns -0 into +0 as [`SimBox::wrap`] does).
 #[inline(never)] // keeps its slices' noalias, so the loop needs no overlap check
-fn drift_coordinate(x: &mut [f64], v: &[f64], dt: f64, l: f64) {
+fn drift_coordinate(x: &mut [f64], v: &[f64], dt: f64, simbox: SimBox) {
     const G: usize = DRIFT_GROUP;
+    let l = simbox.l;
     let v = &v[..x.len()];
     let mut xs = x.chunks_exact_mut(G);
     let mut vs = v.chunks_exact(G);
@@ -53,13 +46,13 @@ fn drift_coordinate(x: &mut [f64], v: &[f64], dt: f64, l: f64) {
         }
         if !(lo[0] > 0.0 && hi[0] < l) {
             for a in &mut a {
-                *a = wrap(*a, l);
+                *a = simbox.wrap(*a);
             }
         }
         xc.copy_from_slice(&a);
     }
     for (x, &v) in xs.into_remainder().iter_mut().zip(vs.remainder()) {
-        *x = wrap(*x + v * dt, l);
+        *x = simbox.wrap(*x + v * dt);
     }
 }
 
@@ -76,9 +69,9 @@ fn drift_lane(pc: [&mut [f64]; 3], vc: &[&mut [f64]; 3], dt: f64, simbox: SimBox
     let [x, y, z] = pc;
     let n = x.len();
     let (vx, vy, vz) = (&vc[0][..n], &vc[1][..n], &vc[2][..n]);
-    drift_coordinate(x, vx, dt, simbox.l);
-    drift_coordinate(y, vy, dt, simbox.l);
-    drift_coordinate(z, vz, dt, simbox.l);
+    drift_coordinate(x, vx, dt, simbox);
+    drift_coordinate(y, vy, dt, simbox);
+    drift_coordinate(z, vz, dt, simbox);
     let mut m = [0.0f64; W];
     // All ones while every v² of the lane is finite (NaN and inf fail `<=`).
     let mut fin = [u64::MAX; W];
@@ -441,7 +434,7 @@ mod tests {
                 x[at] = x_odd;
                 v[at] = v_odd;
                 let want: Vec<f64> = (0..n).map(|k| simbox.wrap(x[k] + v[k] * 0.2)).collect();
-                drift_coordinate(&mut x, &v, 0.2, l);
+                drift_coordinate(&mut x, &v, 0.2, simbox);
                 for k in 0..n {
                     assert_eq!(
                         x[k].to_bits(),
