@@ -17,7 +17,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
-use grancool_md::{DEFAULT_MU, MdParams, Protocol, Scheme};
+use grancool_md::{DEFAULT_MU, EngineMode, MdParams, Protocol, Scheme};
 use grancool_pipeline::stages::md::MdStage;
 use grancool_pipeline::{Ui, paramfile};
 use serde::Deserialize;
@@ -49,7 +49,7 @@ pub struct MdArgs {
     /// [default: none: every step is dt, the paper's protocol].
     #[arg(long, allow_negative_numbers = true)]
     pub dt_max: Option<f64>,
-    /// Steps per contact of the adaptive rule [default: 12].
+    /// Steps per contact of the adaptive rule [default: 24].
     #[arg(long)]
     pub dt_steps_per_contact: Option<f64>,
     /// Steps between thermo rows [default: 200].
@@ -67,6 +67,11 @@ pub struct MdArgs {
     /// Friction scheme: split or half-step [default: split].
     #[arg(long)]
     pub scheme: Option<String>,
+    /// Integrator: stepped (every particle every step), event (only the
+    /// particles in contact; free flights implicit) or auto (stepped while
+    /// contacts are many, event once they are few) [default: auto].
+    #[arg(long)]
+    pub engine: Option<String>,
     /// Wall seconds between checkpoints [default: 60].
     #[arg(long)]
     pub checkpoint_secs: Option<f64>,
@@ -92,6 +97,7 @@ struct MdFile {
     snapshot_t_min: Option<f64>,
     skin: Option<f64>,
     scheme: Option<String>,
+    engine: Option<String>,
     checkpoint_secs: Option<f64>,
     checkpoint_steps: Option<u64>,
 }
@@ -133,6 +139,12 @@ pub fn run(a: MdArgs, ui: Ui) -> Result<()> {
     if let Some(s) = a.scheme.as_deref().or(f.scheme.as_deref()) {
         params.scheme = Scheme::parse(s)?;
     }
+    params.engine = EngineMode::parse(
+        a.engine
+            .as_deref()
+            .or(f.engine.as_deref())
+            .unwrap_or("auto"),
+    )?;
     params.validate()?;
     let ckpt_secs = a.checkpoint_secs.or(f.checkpoint_secs).unwrap_or(60.0);
     let ckpt_steps = a.checkpoint_steps.or(f.checkpoint_steps);

@@ -2,9 +2,12 @@
 //! of a run): a snapshot (`snapshot/1`, with the run's protocol keys) plus
 //! the neighbour list's reference positions `xr yr zr` and the engine's
 //! counters as `md.*` keys, from which a run continues bit-identically.
+//! While the event engine runs, the particles' free flights come as well:
+//! `xs ys zs` (each position at its stamp step) and `stamp`; the snapshot columns `x y z` hold the positions at the
+//! checkpoint's step, as in every snapshot.
 
 use grancool_core::RunMeta;
-use grancool_md::EngineState;
+use grancool_md::{EngineState, Flight};
 
 use crate::{Column, FileError, Table, snapshot_from_table, snapshot_table};
 
@@ -21,6 +24,14 @@ pub fn checkpoint_table(state: EngineState, meta: &RunMeta) -> Table {
     t.set_meta("md.disp_bound", state.disp_bound);
     t.set_meta("md.n_steps", state.n_steps);
     t.set_meta("md.dt_level", state.dt_level);
+    t.set_meta("md.event_steps", state.event_steps);
+    if let Some(f) = state.flight {
+        let [xs, ys, zs] = f.x0;
+        t.push("xs", Column::F64(xs));
+        t.push("ys", Column::F64(ys));
+        t.push("zs", Column::F64(zs));
+        t.push("stamp", Column::U64(f.stamp));
+    }
     t
 }
 
@@ -41,6 +52,24 @@ pub fn checkpoint_state(t: &Table) -> Result<(EngineState, RunMeta), FileError> 
         e0: t.meta_parse("md.e0")?,
         n_rebuilds: t.meta_parse("md.n_rebuilds")?,
         disp_bound: t.meta_parse("md.disp_bound")?,
+        // Checkpoints from before the event engine have neither.
+        event_steps: if t.meta_str("md.event_steps").is_ok() {
+            t.meta_parse("md.event_steps")?
+        } else {
+            0
+        },
+        flight: if t.has_column("stamp") {
+            Some(Flight {
+                x0: [
+                    t.f64("xs")?.to_vec(),
+                    t.f64("ys")?.to_vec(),
+                    t.f64("zs")?.to_vec(),
+                ],
+                stamp: t.u64("stamp")?.to_vec(),
+            })
+        } else {
+            None
+        },
     };
     Ok((state, meta))
 }

@@ -181,6 +181,11 @@ impl Table {
         self.source.as_deref().unwrap_or(Path::new("<table>"))
     }
 
+    /// Whether the table has a column of this name.
+    pub fn has_column(&self, name: &str) -> bool {
+        self.columns.iter().any(|(n, _)| n == name)
+    }
+
     pub fn column(&self, name: &str) -> Result<&Column, FileError> {
         self.columns
             .iter()

@@ -31,7 +31,8 @@ pub fn thermo_table(rows: &[ThermoRow]) -> Table {
         .with("rebuilds", u(|r| r.rebuilds))
         .with("dt", f(|r| r.dt))
         .with("n_steps", u(|r| r.n_steps))
-        .with("stuck", u(|r| r.stuck));
+        .with("stuck", u(|r| r.stuck))
+        .with("event_steps", u(|r| r.event_steps));
     t.set_meta("grancool.schema", THERMO_SCHEMA);
     t
 }
@@ -50,6 +51,12 @@ pub fn read_thermo(path: &Path) -> Result<Vec<ThermoRow>, FileError> {
     );
     let kurt = t.f64("kurtosis")?;
     let (dt, n_steps, stuck) = (t.f64("dt")?, t.u64("n_steps")?, t.u64("stuck")?);
+    // Tables from before the event engine have no such column.
+    let event_steps = if t.has_column("event_steps") {
+        Some(t.u64("event_steps")?)
+    } else {
+        None
+    };
     let (px, py, pz, c, md, rb) = (
         t.f64("px")?,
         t.f64("py")?,
@@ -75,6 +82,7 @@ pub fn read_thermo(path: &Path) -> Result<Vec<ThermoRow>, FileError> {
             dt: dt[k],
             n_steps: n_steps[k],
             stuck: stuck[k],
+            event_steps: event_steps.map_or(0, |e| e[k]),
         })
         .collect())
 }

@@ -127,7 +127,8 @@ pub mod timestep;
 mod warm;
 
 pub use engine::{
-    Contact, Engine, EngineState, MdError, MdParams, Scheme, StepCost, Timings, VelocityMoments,
+    Contact, Engine, EngineMode, EngineState, Flight, MdError, MdParams, Scheme, StepCost, Timings,
+    VelocityMoments,
 };
 pub use protocol::{DEFAULT_STEPS_PER_CONTACT, Observer, Protocol, RunError, ThermoRow, run};
 pub use timestep::DtRule;

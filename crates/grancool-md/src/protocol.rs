@@ -161,6 +161,9 @@ pub struct ThermoRow {
     /// Contacts of the last step whose friction was capped at the stick
     /// limit.
     pub stuck: u64,
+    /// Integration steps taken by the event engine so far (the rest of
+    /// `n_steps` by the stepped one).
+    pub event_steps: u64,
 }
 
 impl ThermoRow {
@@ -176,7 +179,7 @@ impl ThermoRow {
             e_pot,
             w_friction: w,
             residual: e_kin + e_pot + w - engine.e0(),
-            temperature: 2.0 * e_kin / (3.0 * engine.particles().len() as f64),
+            temperature: 2.0 * e_kin / (3.0 * engine.n_particles() as f64),
             kurtosis: moments.kurtosis,
             momentum: moments.momentum,
             contacts: engine.n_contacts() as u64,
@@ -185,6 +188,7 @@ impl ThermoRow {
             dt: proto.dt * engine.dt_level() as f64,
             n_steps: engine.n_steps(),
             stuck: engine.last_cost().stuck as u64,
+            event_steps: engine.event_steps(),
         }
     }
 }
@@ -212,15 +216,32 @@ pub trait Observer {
 /// steps and at the end), then its snapshot, then a checkpoint if due. A run
 /// resumed from a checkpoint of step K therefore starts emitting at K + 1, so
 /// nothing is written twice.
+///
+/// While the stepped engine runs, the pool's other workers are kept polling
+/// for its passes ([`crate::with_warm_pool`]); the event engine's steps are
+/// serial, so while it runs they sleep and leave their cores to other work
+/// (another member of `--jobs 2`).
 pub fn run(engine: &mut Engine, proto: &Protocol, obs: &mut dyn Observer) -> Result<(), RunError> {
-    crate::with_warm_pool(engine.n_chunks(), || run_steps(engine, proto, obs))
+    loop {
+        let done = if engine.in_event() {
+            run_steps(engine, proto, obs)?
+        } else {
+            crate::with_warm_pool(engine.n_chunks(), || run_steps(engine, proto, obs))?
+        };
+        if done {
+            return Ok(());
+        }
+    }
 }
 
+/// Runs steps until the end (true) or until the engine changes between
+/// stepped and event (false).
 fn run_steps(
     engine: &mut Engine,
     proto: &Protocol,
     obs: &mut dyn Observer,
-) -> Result<(), RunError> {
+) -> Result<bool, RunError> {
+    let in_event = engine.in_event();
     let input = |e: String| RunError::Md(MdError::Input(e));
     proto.validate().map_err(|e| input(e.to_string()))?;
     let rule = proto.dt_rule().map_err(|e| input(e.to_string()))?;
@@ -267,9 +288,12 @@ fn run_steps(
         if taken.is_multiple_of(64) {
             obs.progress(engine, engine.step(), total);
         }
+        if engine.in_event() != in_event {
+            return Ok(false);
+        }
     }
     obs.progress(engine, engine.step(), total);
-    Ok(())
+    Ok(true)
 }
 
 fn emit(

@@ -4,7 +4,7 @@ mod common;
 use common::*;
 
 use grancool_core::Model;
-use grancool_md::{DtRule, Engine, MdParams, Scheme};
+use grancool_md::{DtRule, Engine, EngineMode, MdParams, Scheme};
 
 /// Relative motion of a pair: r'' = (2/m) F(|r|) (r̂ − μ ṙ/|ṙ|) inside the
 /// shell (force on j from i, r = r_j − r_i), free flight outside. Classical
@@ -57,24 +57,42 @@ fn friction(mu: f64, dt: f64) -> MdParams {
     )
 }
 
-/// Engine run of a two-particle collision; returns v_1 − v_0 at the end.
+/// Engine run of a two-particle collision; returns v_1 − v_0 at the end,
+/// from the event engine (the contact begins between two of its events:
+/// predicted from the free flights) after checking that the stepped engine
+/// gives the same to rounding.
 fn engine_relative(b: f64, v: f64, mu: f64, dt: f64, scheme: Scheme, t_end: f64) -> [f64; 3] {
-    let (p, bx) = two(
-        20.0,
-        [[9.0, 10.0, 10.0], [11.0, 10.0 + b, 10.0]],
-        [[v / 2.0, 0.0, 0.0], [-v / 2.0, 0.0, 0.0]],
-    );
-    let params = MdParams {
-        scheme,
-        ..friction(mu, dt)
+    let run = |engine: EngineMode| {
+        let (p, bx) = two(
+            20.0,
+            [[9.0, 10.0, 10.0], [11.0, 10.0 + b, 10.0]],
+            [[v / 2.0, 0.0, 0.0], [-v / 2.0, 0.0, 0.0]],
+        );
+        let params = MdParams {
+            scheme,
+            engine,
+            ..friction(mu, dt)
+        };
+        let mut e = Engine::new(p, bx, params).unwrap();
+        assert_eq!(e.in_event(), engine == EngineMode::Event);
+        let steps = (t_end / dt).round() as usize;
+        for _ in 0..steps {
+            e.step_once().unwrap();
+        }
+        let (v0, v1) = (vel_of(&e, 0), vel_of(&e, 1));
+        [v1[0] - v0[0], v1[1] - v0[1], v1[2] - v0[2]]
     };
-    let mut e = Engine::new(p, bx, params).unwrap();
-    let steps = (t_end / dt).round() as usize;
-    for _ in 0..steps {
-        e.step_once().unwrap();
-    }
-    let (v0, v1) = (vel_of(&e, 0), vel_of(&e, 1));
-    [v1[0] - v0[0], v1[1] - v0[1], v1[2] - v0[2]]
+    let (stepped, event) = (run(EngineMode::Stepped), run(EngineMode::Event));
+    let diff = norm([
+        stepped[0] - event[0],
+        stepped[1] - event[1],
+        stepped[2] - event[2],
+    ]);
+    assert!(
+        diff < 1e-9 * v,
+        "b {b} v {v} mu {mu}: stepped {stepped:?}, event {event:?}"
+    );
+    event
 }
 
 fn norm(a: [f64; 3]) -> f64 {
@@ -159,6 +177,23 @@ fn oblique_collision_matches_rk4() {
 /// (each step takes the stride the rule asks for, up to 64 base steps);
 /// returns v_1 − v_0 at the end and the longest stride taken.
 fn engine_relative_rule(b: f64, v: f64, mu: f64, n_c: f64, t_end: f64) -> ([f64; 3], u64) {
+    let (s, ls) = engine_relative_rule_in(EngineMode::Stepped, b, v, mu, n_c, t_end);
+    let (e, le) = engine_relative_rule_in(EngineMode::Event, b, v, mu, n_c, t_end);
+    let diff = norm([s[0] - e[0], s[1] - e[1], s[2] - e[2]]);
+    // Strides up to 64 dt: the rounding of the two drifts reaches 1e-9.
+    assert!(diff < 1e-8 * v, "b {b} v {v}: stepped {s:?}, event {e:?}");
+    assert_eq!(ls, le, "the two engines took different strides");
+    (e, le)
+}
+
+fn engine_relative_rule_in(
+    engine: EngineMode,
+    b: f64,
+    v: f64,
+    mu: f64,
+    n_c: f64,
+    t_end: f64,
+) -> ([f64; 3], u64) {
     let (p, bx) = two(
         20.0,
         [[9.0, 10.0, 10.0], [11.0, 10.0 + b, 10.0]],
@@ -167,6 +202,7 @@ fn engine_relative_rule(b: f64, v: f64, mu: f64, n_c: f64, t_end: f64) -> ([f64;
     let dt = 0.0005;
     let params = MdParams {
         dt_rule: Some(DtRule::new(dt, 64.0 * dt, n_c).unwrap()),
+        engine,
         ..friction(mu, dt)
     };
     let mut e = Engine::new(p, bx, params).unwrap();
@@ -239,4 +275,128 @@ fn adaptive_step_error_shrinks_with_more_steps_per_contact() {
         fine < 0.5 * coarse,
         "n_c 12: {coarse:.2e}, n_c 48: {fine:.2e}"
     );
+}
+
+/// Many-body relative dynamics of the contact model (shell force and
+/// sliding friction μ |F_n| along each pair's relative velocity), classical
+/// RK4 with a small step, written independently of the engine (no stick cap:
+/// the sliding contacts below never reach it).
+fn rk4_many(
+    mut x: Vec<[f64; 3]>,
+    mut v: Vec<[f64; 3]>,
+    mu: f64,
+    t_end: f64,
+    h: f64,
+) -> Vec<[f64; 3]> {
+    let m = Model::default();
+    let acc = |x: &[[f64; 3]], v: &[[f64; 3]]| -> Vec<[f64; 3]> {
+        let mut a = vec![[0.0; 3]; x.len()];
+        for i in 0..x.len() {
+            for j in i + 1..x.len() {
+                let d: [f64; 3] = std::array::from_fn(|k| x[j][k] - x[i][k]);
+                let r = norm(d);
+                if r >= m.r2 {
+                    continue;
+                }
+                let f = m.force(r);
+                let w: [f64; 3] = std::array::from_fn(|k| v[j][k] - v[i][k]);
+                let s = norm(w);
+                for k in 0..3 {
+                    // On j: the normal push along d, friction against w.
+                    let fj = f * d[k] / r - if s > 0.0 { mu * f * w[k] / s } else { 0.0 };
+                    a[j][k] += fj / m.mass;
+                    a[i][k] -= fj / m.mass;
+                }
+            }
+        }
+        a
+    };
+    let n = x.len();
+    let steps = (t_end / h).round() as usize;
+    let shift = |y: &[[f64; 3]], dy: &[[f64; 3]], c: f64| -> Vec<[f64; 3]> {
+        (0..y.len())
+            .map(|i| std::array::from_fn(|k| y[i][k] + c * dy[i][k]))
+            .collect()
+    };
+    for _ in 0..steps {
+        let k1x = v.clone();
+        let k1v = acc(&x, &v);
+        let (x2, v2) = (shift(&x, &k1x, h / 2.0), shift(&v, &k1v, h / 2.0));
+        let k2x = v2.clone();
+        let k2v = acc(&x2, &v2);
+        let (x3, v3) = (shift(&x, &k2x, h / 2.0), shift(&v, &k2v, h / 2.0));
+        let k3x = v3.clone();
+        let k3v = acc(&x3, &v3);
+        let (x4, v4) = (shift(&x, &k3x, h), shift(&v, &k3v, h));
+        let k4x = v4;
+        let k4v = acc(&x4, &shift(&v, &k3v, h));
+        for i in 0..n {
+            for k in 0..3 {
+                x[i][k] += h / 6.0 * (k1x[i][k] + 2.0 * k2x[i][k] + 2.0 * k3x[i][k] + k4x[i][k]);
+                v[i][k] += h / 6.0 * (k1v[i][k] + 2.0 * k2v[i][k] + 2.0 * k3v[i][k] + k4v[i][k]);
+            }
+        }
+    }
+    v
+}
+
+#[test]
+fn a_third_particle_arriving_at_a_pair_in_contact_matches_rk4() {
+    // A slow head-on pair (long contact) hit during its contact by a fast
+    // third particle from the side: each engine against RK4 of the three
+    // bodies, and the event engine, which integrates only the contacted
+    // particles and predicts the third one's arrival, against the stepped.
+    let mu = 0.1;
+    // The pair touches at t = 0.01 for about 0.05 (half a period of the
+    // shell, omega = 63); the third particle
+    // reaches particle 1 at about t = 0.03.
+    let x0 = vec![
+        [9.45, 10.0, 10.0],
+        [10.551, 10.0, 10.0],
+        [10.4, 11.133, 10.05],
+    ];
+    let v0 = vec![[0.05, 0.0, 0.0], [-0.05, 0.0, 0.0], [0.0, -1.5, 0.0]];
+    let t_end = 3.0;
+    let rk = rk4_many(x0.clone(), v0.clone(), mu, t_end, 2e-6);
+    let dt = 0.0005;
+    let mut got = Vec::new();
+    for engine in [EngineMode::Stepped, EngineMode::Event] {
+        let mut p = grancool_core::Particles::default();
+        for k in 0..3 {
+            p.push(k as u32, x0[k], v0[k]);
+        }
+        let params = MdParams {
+            engine,
+            ..friction(mu, dt)
+        };
+        let mut e = Engine::new(p, grancool_core::SimBox::new(20.0).unwrap(), params).unwrap();
+        let mut most = 0;
+        for _ in 0..(t_end / dt).round() as usize {
+            e.step_once().unwrap();
+            most = most.max(e.n_contacts());
+        }
+        assert!(
+            most >= 2,
+            "{engine:?}: the third particle never joined ({most} contacts)"
+        );
+        let v: Vec<[f64; 3]> = (0..3).map(|id| vel_of(&e, id)).collect();
+        for id in 0..3 {
+            let d: [f64; 3] = std::array::from_fn(|k| v[id][k] - rk[id][k]);
+            assert!(
+                norm(d) < 3e-3 * 1.5,
+                "{engine:?}, particle {id}: {:?} against RK4 {:?}",
+                v[id],
+                rk[id]
+            );
+        }
+        got.push(v);
+    }
+    for (id, (a, b)) in got[0].iter().zip(&got[1]).enumerate() {
+        let d: [f64; 3] = std::array::from_fn(|k| a[k] - b[k]);
+        assert!(
+            norm(d) < 1e-9,
+            "particle {id}: stepped and event differ by {}",
+            norm(d)
+        );
+    }
 }

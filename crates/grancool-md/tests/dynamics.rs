@@ -220,7 +220,7 @@ fn adaptive_step_balances_energy_and_follows_the_fixed_step_in_a_cold_gas() {
     for _ in 0..2000 {
         relax.step_once().unwrap();
     }
-    let mut cold = relax.particles().clone();
+    let mut cold = relax.particles().into_owned();
     for c in [&mut cold.vx, &mut cold.vy, &mut cold.vz] {
         for v in c.iter_mut() {
             *v *= 0.1;

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, anyhow, bail};
 use grancool_core::Model;
 use grancool_init::InitParams;
-use grancool_md::{MdParams, Protocol, Scheme};
+use grancool_md::{EngineMode, MdParams, Protocol, Scheme};
 use grancool_scaling::ensemble::AnalysisParams;
 use serde::Deserialize;
 
@@ -123,6 +123,8 @@ pub struct ProtocolCfg {
     pub snapshot_t_min: f64,
     pub skin: f64,
     pub scheme: String,
+    /// The integrator: stepped, event or auto.
+    pub engine: String,
     pub checkpoint_secs: f64,
 }
 
@@ -140,6 +142,7 @@ impl Default for ProtocolCfg {
             snapshot_t_min: p.snapshot_t_min,
             skin: MdParams::new(Model::default(), p.dt).skin,
             scheme: MdParams::new(Model::default(), p.dt).scheme.name().into(),
+            engine: "auto".into(),
             checkpoint_secs: 60.0,
         }
     }
@@ -304,6 +307,7 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
         .validate()
         .map_err(|e| bad(&format!("protocol.{}", e.field), e.problem))?;
     Scheme::parse(&p.protocol.scheme).map_err(|e| bad("protocol.scheme", e.problem))?;
+    EngineMode::parse(&p.protocol.engine).map_err(|e| bad("protocol.engine", e.problem))?;
     for &mu in &p.ensemble.mu {
         md_params(&p, mu)?.validate().map_err(|e| {
             // mu is the ensemble's key, the others the protocol's.
@@ -525,6 +529,7 @@ pub fn md_params(p: &Pipeline, mu: f64) -> Result<MdParams> {
     let mut m = MdParams::new(model, p.protocol.dt);
     m.skin = p.protocol.skin;
     m.scheme = Scheme::parse(&p.protocol.scheme)?;
+    m.engine = EngineMode::parse(&p.protocol.engine)?;
     m.dt_rule = protocol(p).dt_rule()?;
     Ok(m)
 }

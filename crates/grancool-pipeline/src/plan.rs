@@ -142,6 +142,7 @@ pub fn own_params(p: &Pipeline, m: &Member, stage: Stage) -> Params {
             kv("protocol.snapshot_t_min", c.snapshot_t_min),
             kv("protocol.skin", c.skin),
             kv("protocol.scheme", &c.scheme),
+            kv("protocol.engine", &c.engine),
             kv("const.md.blowup", grancool_md::Protocol::default().blowup),
         ],
         Stage::Coarse => vec![

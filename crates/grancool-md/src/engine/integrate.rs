@@ -6,7 +6,7 @@ use std::time::Instant;
 use grancool_core::{Particles, SimBox};
 use rayon::prelude::*;
 
-use super::{Engine, MdError, Scheme, chunks3, max_nan};
+use super::{Engine, EngineMode, MdError, Scheme, chunks3, max_nan};
 
 /// Lanes of the drift's maximum of v²: independent maxima, so that the
 /// compiler keeps them in vector registers (SSE2 has a max of f64 but none
@@ -262,19 +262,20 @@ impl Engine {
         let model = self.params.model;
         let (vx, vy, vz) = (&self.p.vx[..], &self.p.vy[..], &self.p.vz[..]);
         let quarter_m = 0.25 * model.mass;
+        let one = |e: f64, c: &super::Contact| {
+            let (i, j) = (c.i as usize, c.j as usize);
+            let vn = (vx[j] - vx[i]) * c.n[0] + (vy[j] - vy[i]) * c.n[1] + (vz[j] - vz[i]) * c.n[2];
+            max_nan(e, model.energy(c.r) + quarter_m * vn * vn)
+        };
+        if let Some(ev) = &self.event {
+            let e = ev.contacts.iter().fold(0.0f64, one);
+            return max_nan(e, model.mass * self.v2max);
+        }
         let contacts = self
             .rec
             .contacts
             .par_iter()
-            .map(|cs| {
-                cs.iter().fold(0.0f64, |e, c| {
-                    let (i, j) = (c.i as usize, c.j as usize);
-                    let vn = (vx[j] - vx[i]) * c.n[0]
-                        + (vy[j] - vy[i]) * c.n[1]
-                        + (vz[j] - vz[i]) * c.n[2];
-                    max_nan(e, model.energy(c.r) + quarter_m * vn * vn)
-                })
-            })
+            .map(|cs| cs.iter().fold(0.0f64, one))
             .reduce(|| 0.0, max_nan);
         max_nan(contacts, model.mass * self.v2max)
     }
@@ -299,6 +300,15 @@ impl Engine {
         let stride = stride.max(1);
         self.cur_dt = self.params.dt * stride as f64;
         self.last.stride = stride;
+        if self.event.is_some() {
+            if self.event_step(stride, friction)? {
+                return Ok(());
+            }
+            // The automatic choice went back to the stepped engine at this
+            // step's list build: the stepped force pass finishes it.
+            let t = Instant::now();
+            return self.finish_stepped(friction, t, t, t);
+        }
         let t0 = Instant::now();
         let v2max = self.kick_drift();
         self.v2max = v2max;
@@ -314,21 +324,27 @@ impl Engine {
         if self.list.disp_bound.is_nan() || self.list.disp_bound > half_skin {
             let d = self.max_displacement();
             if !d.is_finite() {
-                let p = &self.p;
-                let i = (0..p.len()).find(|&i| {
-                    ![p.x[i], p.y[i], p.z[i], p.vx[i], p.vy[i], p.vz[i]]
-                        .iter()
-                        .all(|v| v.is_finite())
-                });
-                return Err(MdError::NonFinite {
-                    what: "position or velocity".into(),
-                    id: i.map(|i| p.id[i]),
-                    step: self.step + stride,
-                });
+                return Err(self.non_finite(self.step + stride));
             }
             if d > half_skin {
                 self.rebuild();
                 self.last.rebuilt = true;
+                // The automatic choice, from the contacts of the last step.
+                if self.params.engine == EngineMode::Auto
+                    && (self.last.contacts as f64) < super::event::ENTER_EVENT * self.p.len() as f64
+                {
+                    self.step += stride;
+                    self.n_steps += 1;
+                    self.event_steps += 1;
+                    let n = self.p.len();
+                    let r = self.enter_event(vec![self.step; n]);
+                    let t2 = Instant::now();
+                    self.timings.drift += (t1 - t0).as_secs_f64();
+                    self.timings.rebuild += (t2 - t1).as_secs_f64();
+                    r?;
+                    self.finish_event(friction);
+                    return Ok(());
+                }
             } else {
                 self.list.disp_bound = d;
             }
@@ -336,6 +352,46 @@ impl Engine {
         let t2 = Instant::now();
         self.step += stride;
         self.n_steps += 1;
+        self.finish_stepped(friction, t0, t1, t2)
+    }
+
+    /// The rest of a step that has just entered the event engine at its
+    /// list build (contacts, forces and queue found at the new positions):
+    /// the second half-kick, the friction and the step rule.
+    fn finish_event(&mut self, friction: bool) {
+        let mut ev = self.event.take().expect("event mode");
+        let hk = 0.5 * self.cur_dt / self.params.model.mass;
+        let split = self.params.scheme == Scheme::Split;
+        let t3 = Instant::now();
+        if split {
+            self.event_kick(&ev, hk);
+        }
+        if friction {
+            self.event_friction(&mut ev, self.cur_dt);
+        } else {
+            self.last.stuck = 0;
+        }
+        if !split {
+            self.event_kick(&ev, hk);
+        }
+        self.event = Some(ev);
+        if let Some(rule) = self.params.dt_rule {
+            let allowed =
+                rule.allowed_stride(&self.params.model, self.params.dt, self.collision_energy());
+            self.dt_level = rule.next_level(self.dt_level, allowed);
+        }
+        self.timings.friction += t3.elapsed().as_secs_f64();
+    }
+
+    /// The stepped force pass, friction and step rule of a step whose
+    /// drift (and list build) are done and whose `step` has advanced.
+    fn finish_stepped(
+        &mut self,
+        friction: bool,
+        t0: Instant,
+        t1: Instant,
+        t2: Instant,
+    ) -> Result<(), MdError> {
         let split = self.params.scheme == Scheme::Split;
         self.compute_forces(split)?;
         let t3 = Instant::now();

@@ -7,18 +7,21 @@
 //! - `forces`: the contact search and the normal forces;
 //! - `integrate`: the kicks, the drift, the friction sub-step, the step.
 
+mod event;
 mod forces;
 mod integrate;
 mod list;
 mod params;
 mod records;
 
+use std::borrow::Cow;
+
 use grancool_core::{Particles, SimBox, min_image};
 
 use rayon::prelude::*;
 
 use list::{Grid, VerletList};
-pub use params::{MdError, MdParams, Scheme};
+pub use params::{EngineMode, MdError, MdParams, Scheme};
 pub use records::Contact;
 use records::Records;
 
@@ -65,6 +68,19 @@ pub struct EngineState {
     /// Upper bound on any particle's displacement since the last list build
     /// (decides when the exact displacement check runs).
     pub disp_bound: f64,
+    /// Integration steps taken by the event engine so far.
+    pub event_steps: u64,
+    /// The free flights of the event engine (None: the stepped engine, and
+    /// `particles` is all there is).
+    pub flight: Option<Flight>,
+}
+
+/// The event engine's flights: each particle's position at its stamp step
+/// (`particles` holds them all at the current step).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Flight {
+    pub x0: [Vec<f64>; 3],
+    pub stamp: Vec<u64>,
 }
 
 /// The velocity statistics of a thermo row ([`Engine::velocity_moments`]).
@@ -136,6 +152,9 @@ pub struct Engine {
     n_rebuilds: u64,
     last: StepCost,
     timings: Timings,
+    /// The event engine's state while it drives the steps.
+    event: Option<event::Event>,
+    event_steps: u64,
 }
 
 /// max that keeps a NaN once it has seen one.
@@ -184,8 +203,13 @@ impl Engine {
             e0: f64::NAN,
             n_rebuilds: 0,
             disp_bound: 0.0,
+            event_steps: 0,
+            flight: None,
         };
         let mut e = Self::from_state(state, simbox, params)?;
+        // Auto starts stepped and chooses at each list build, from the
+        // contacts it has measured (a state fresh from placement has none
+        // but is hot).
         e.e0 = e.kinetic_energy() + e.potential_energy();
         Ok(e)
     }
@@ -220,6 +244,19 @@ impl Engine {
                 state.dt_level
             )));
         }
+        if let Some(f) = &state.flight {
+            if f.stamp.len() != n || f.x0.iter().any(|c| c.len() != n) {
+                return Err(MdError::Input(
+                    "the free flights do not match the particles".into(),
+                ));
+            }
+            if f.stamp.iter().any(|&s| s > state.step) {
+                return Err(MdError::Input(format!(
+                    "a flight's stamp lies after the state's step {}",
+                    state.step
+                )));
+            }
+        }
         if state.disp_bound.is_nan() || state.disp_bound < 0.0 {
             return Err(MdError::Input(format!(
                 "displacement bound must be >= 0, got {}",
@@ -243,10 +280,19 @@ impl Engine {
             nc,
             side: l / nc as f64,
         });
+        let mut particles = state.particles;
+        let flight = state
+            .flight
+            .filter(|_| params.engine != EngineMode::Stepped);
+        if let Some(f) = &flight {
+            particles.x.clone_from(&f.x0[0]);
+            particles.y.clone_from(&f.x0[1]);
+            particles.z.clone_from(&f.x0[2]);
+        }
         let mut e = Self {
             simbox,
             params,
-            p: state.particles,
+            p: particles,
             list: VerletList {
                 xr: state.x_ref,
                 pairs: Vec::new(),
@@ -269,16 +315,30 @@ impl Engine {
             n_rebuilds: state.n_rebuilds,
             last: StepCost::default(),
             timings: Timings::default(),
+            event: None,
+            event_steps: state.event_steps,
         };
         e.build_list();
-        e.compute_forces(false)?;
+        match flight {
+            Some(f) => e.enter_event(f.stamp)?,
+            None if params.engine == EngineMode::Event => {
+                let n = e.p.len();
+                e.enter_event(vec![state.step; n])?;
+            }
+            None => e.compute_forces(false)?,
+        }
         Ok(e)
     }
 
     /// The state to checkpoint.
     pub fn state(&self) -> EngineState {
         EngineState {
-            particles: self.p.clone(),
+            particles: self.materialised(),
+            flight: self.event.as_ref().map(|ev| Flight {
+                x0: [self.p.x.clone(), self.p.y.clone(), self.p.z.clone()],
+                stamp: ev.stamp.clone(),
+            }),
+            event_steps: self.event_steps,
             x_ref: self.list.xr.clone(),
             step: self.step,
             n_steps: self.n_steps,
@@ -290,8 +350,36 @@ impl Engine {
         }
     }
 
-    pub fn particles(&self) -> &Particles {
-        &self.p
+    /// The particles at the current step (a copy with the flights written
+    /// out while the event engine runs).
+    pub fn particles(&self) -> Cow<'_, Particles> {
+        if self.event.is_some() {
+            Cow::Owned(self.materialised())
+        } else {
+            Cow::Borrowed(&self.p)
+        }
+    }
+
+    /// Particles in the engine's order (velocities are always current;
+    /// positions only in the stepped engine).
+    pub fn n_particles(&self) -> usize {
+        self.p.len()
+    }
+
+    /// Whether the event engine drives the steps now.
+    pub fn in_event(&self) -> bool {
+        self.event.is_some()
+    }
+
+    /// Integration steps the event engine took.
+    pub fn event_steps(&self) -> u64 {
+        self.event_steps
+    }
+
+    /// Queue entries the event engine popped since it was entered, and how
+    /// many of them were stale (made before a velocity changed).
+    pub fn event_queue_counts(&self) -> (u64, u64) {
+        self.event.as_ref().map_or((0, 0), |e| (e.popped, e.stale))
     }
     pub fn simbox(&self) -> SimBox {
         self.simbox
@@ -336,6 +424,9 @@ impl Engine {
 
     /// Pairs inside the shell at the current positions.
     pub fn n_contacts(&self) -> usize {
+        if let Some(ev) = &self.event {
+            return ev.contacts.len();
+        }
         self.rec.contacts.iter().map(Vec::len).sum()
     }
 
@@ -343,18 +434,34 @@ impl Engine {
     /// passes (they reach their upper particle through the cross-chunk
     /// gather).
     pub fn n_cross_chunk_contacts(&self) -> usize {
+        if self.event.is_some() {
+            return 0;
+        }
         self.rec.foreign.iter().map(Vec::len).sum()
     }
 
     /// Every contact, once, in the order of its lower index.
     pub fn contacts(&self) -> impl Iterator<Item = &Contact> {
-        self.rec.contacts.iter().flatten()
+        let (stepped, event): (&[Vec<Contact>], &[Contact]) = match &self.event {
+            Some(ev) => (&[], &ev.contacts),
+            None => (&self.rec.contacts, &[]),
+        };
+        stepped.iter().flatten().chain(event)
     }
 
     /// Normal forces at the current positions, indexed like the particles.
     pub fn forces(&self) -> [Vec<f64>; 3] {
         let n = self.p.len();
         let mut f = [vec![0.0; n], vec![0.0; n], vec![0.0; n]];
+        if self.event.is_some() {
+            for c in self.contacts() {
+                for (fk, nk) in f.iter_mut().zip(c.n) {
+                    fk[c.i as usize] -= c.f * nk;
+                    fk[c.j as usize] += c.f * nk;
+                }
+            }
+            return f;
+        }
         for (i, fi) in self.rec.force.iter().flatten() {
             for k in 0..3 {
                 f[k][*i as usize] = fi[k];
@@ -386,6 +493,9 @@ impl Engine {
     /// by chunk in order).
     pub fn potential_energy(&self) -> f64 {
         let model = self.params.model;
+        if let Some(ev) = &self.event {
+            return ev.contacts.iter().map(|c| model.energy(c.r)).sum();
+        }
         let parts: Vec<f64> = self
             .rec
             .contacts
@@ -452,6 +562,13 @@ impl Engine {
     /// while there are contacts their smallest distance is the answer and
     /// the list is not read.
     pub fn min_pair_distance(&self) -> f64 {
+        if let Some(ev) = &self.event {
+            if !ev.contacts.is_empty() {
+                return ev.contacts.iter().fold(f64::INFINITY, |m, c| m.min(c.r));
+            }
+            let p = self.materialised();
+            return self.min_list_distance(&p);
+        }
         if self.n_contacts() > 0 {
             return self
                 .rec
@@ -460,13 +577,12 @@ impl Engine {
                 .map(|cs| cs.iter().fold(f64::INFINITY, |m, c| m.min(c.r)))
                 .reduce(|| f64::INFINITY, f64::min);
         }
-        self.min_list_distance()
+        self.min_list_distance(&self.p)
     }
 
     /// [`Engine::min_pair_distance`] from the whole list.
-    fn min_list_distance(&self) -> f64 {
+    fn min_list_distance(&self, p: &Particles) -> f64 {
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
-        let p = &self.p;
         let parts: Vec<f64> = self
             .list
             .pairs

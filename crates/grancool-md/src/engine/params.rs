@@ -34,6 +34,41 @@ impl Scheme {
     }
 }
 
+/// Which integrator drives the steps (crate docs, "Engines").
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EngineMode {
+    /// Every particle drifts at every step (the reference engine).
+    Stepped,
+    /// Only particles in contact are integrated; free flights are implicit
+    /// and the starts of contacts come from predicted pair events.
+    Event,
+    /// Stepped while the gas is dense in contacts, event-aware once it is
+    /// dilute, decided at each list build from the contacts per particle.
+    Auto,
+}
+
+impl EngineMode {
+    pub fn name(&self) -> &'static str {
+        match self {
+            EngineMode::Stepped => "stepped",
+            EngineMode::Event => "event",
+            EngineMode::Auto => "auto",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Self, ParamError> {
+        match s {
+            "stepped" => Ok(EngineMode::Stepped),
+            "event" => Ok(EngineMode::Event),
+            "auto" => Ok(EngineMode::Auto),
+            _ => Err(ParamError::new(
+                "engine",
+                format!("{s:?} is not one of \"stepped\", \"event\", \"auto\""),
+            )),
+        }
+    }
+}
+
 /// Engine parameters.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MdParams {
@@ -45,6 +80,8 @@ pub struct MdParams {
     pub scheme: Scheme,
     /// The adaptive step (None: every step is `dt`, the paper's protocol).
     pub dt_rule: Option<DtRule>,
+    /// The integrator (`Stepped` unless set: the reference).
+    pub engine: EngineMode,
 }
 
 impl MdParams {
@@ -55,6 +92,7 @@ impl MdParams {
             skin: 0.2,
             scheme: Scheme::Split,
             dt_rule: None,
+            engine: EngineMode::Stepped,
         }
     }
 

@@ -53,6 +53,7 @@ impl MdStage {
             ),
             ("md.skin", self.params.skin.to_string()),
             ("md.scheme", self.params.scheme.name().to_string()),
+            ("md.engine", self.params.engine.name().to_string()),
             ("md.thermo_every", p.thermo_every.to_string()),
             (
                 "md.snapshots_per_decade",
@@ -232,7 +233,7 @@ impl MdStage {
             "{prefix} md [{bar:30}] {percent}% {msg} ETA {eta} [{elapsed_precise}]",
         );
         pb.set_position(engine.step());
-        let n = engine.particles().len() as f64;
+        let n = engine.n_particles() as f64;
         let mut obs = Files {
             stage: self,
             rows,
@@ -414,7 +415,7 @@ impl Observer for Files<'_> {
         let path = self.stage.out.join(format!("snap_{index:03}.parquet"));
         write_snapshot(
             &path,
-            engine.particles(),
+            &engine.particles(),
             &self.stage.meta_at(engine, phase),
         )
         .map_err(|e| e.to_string())

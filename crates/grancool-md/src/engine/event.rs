@@ -1,0 +1,782 @@
+//! The event-aware engine for the dilute late stage (crate docs, "Engines").
+//!
+//! A particle that touches nobody flies in a straight line: its position is
+//! kept at a *stamp* step, x(s) = x_stamp + v (s − stamp) dt, and written
+//! out only when something needs it (a contact begins, a list build, a
+//! snapshot or a checkpoint copy). Each step visits the particles in
+//! contact, the list pairs they belong to, and the pairs of free particles
+//! whose predicted approach inside r2 has come (a binary heap by step).
+//! The contact set of a step is therefore the same as a full scan of the
+//! list would find, as long as the predictions are early, never late: they
+//! aim at r2 plus a margin far above the rounding of positions, and a pair
+//! measured before it touches is predicted again. The schedule decides only
+//! what is measured, not what is found, so a state restored from a
+//! checkpoint (with its stamps) continues bit-identically with a heap built
+//! afresh.
+
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+use grancool_core::min_image;
+use rayon::prelude::*;
+
+use super::list::{due_limit, wake_at};
+use super::{Contact, Engine, MdError, Scheme, max_nan};
+
+/// The distance that predictions aim at, beyond r2: orders of magnitude
+/// above the rounding of coordinates (|x| < 10⁴: about 10⁻¹² here), so an
+/// approach is never predicted late; a grazing pair that stays in the band
+/// is measured at each step it spends there.
+const MARGIN: f64 = 1e-8;
+
+/// A predicted approach: (due step, i, j, epoch of i, epoch of j), i < j.
+/// The epochs tell a prediction made before a velocity changed.
+type Due = Reverse<(u64, u32, u32, u32, u32)>;
+
+/// What the event engine keeps besides the particles and the list.
+pub(super) struct Event {
+    /// The step at which each particle's stored position is exact.
+    pub(super) stamp: Vec<u64>,
+    /// Bumped whenever a particle's stamp or velocity changes.
+    epoch: Vec<u32>,
+    /// Full neighbour lists (both directions) of the half list, CSR.
+    nbr_start: Vec<u32>,
+    nbr: Vec<u32>,
+    /// Per entry of `nbr`, the `sweep` before which its pair cannot touch
+    /// (as the stepped engine's wakes): an active particle measures only
+    /// its neighbours whose wake has come.
+    wake: Vec<f32>,
+    /// Running bound on any displacement since the list build: the fastest
+    /// speed of each drift times its step, summed.
+    sweep: f64,
+    /// Contacts at the current step, by (i, j).
+    pub(super) contacts: Vec<Contact>,
+    /// Particles with at least one contact, ascending.
+    active: Vec<u32>,
+    is_active: Vec<bool>,
+    /// Total normal force on each particle (zero unless active).
+    force: Vec<[f64; 3]>,
+    queue: BinaryHeap<Due>,
+    /// The free particles' v² (bits, index, epoch), largest on top; an
+    /// entry is current while its particle is free with that epoch. With
+    /// the active particles' speeds it gives the exact fastest speed, as the
+    /// stepped engine's drift measures it (the list's displacement bound and
+    /// the step rule read it).
+    speeds: BinaryHeap<(u64, u32, u32)>,
+    /// Per-particle friction velocity change (all zero between steps).
+    dv: Vec<[f64; 3]>,
+    /// Queue entries popped, and those that were stale.
+    pub(super) popped: u64,
+    pub(super) stale: u64,
+}
+
+/// The first step at or after `from` + 1 at which two straight flights,
+/// `d` apart (j − i) with relative velocity `u` (v_j − v_i), may come within
+/// r2: None if they never do.
+fn predict(d: [f64; 3], u: [f64; 3], r2: f64, dt: f64, from: u64) -> Option<u64> {
+    let reach = r2 + MARGIN;
+    let c = d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - reach * reach;
+    if c.is_nan() {
+        return Some(from + 1);
+    }
+    if c <= 0.0 {
+        return Some(from + 1);
+    }
+    let b = d[0] * u[0] + d[1] * u[1] + d[2] * u[2];
+    if b.is_nan() {
+        return Some(from + 1);
+    }
+    if b >= 0.0 {
+        return None;
+    }
+    let a = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+    let disc = b * b - a * c;
+    if disc < 0.0 {
+        return None;
+    }
+    // The earlier root, in the form without cancellation.
+    let tau = c / (-b + disc.sqrt());
+    let steps = (tau / dt).floor();
+    if steps.is_nan() || steps >= 1e15 {
+        return None;
+    }
+    Some(from + (steps as u64).max(1))
+}
+
+impl Event {
+    fn new(n: usize, stamp: Vec<u64>) -> Self {
+        Self {
+            stamp,
+            epoch: vec![0; n],
+            nbr_start: Vec::new(),
+            nbr: Vec::new(),
+            wake: Vec::new(),
+            sweep: 0.0,
+            contacts: Vec::new(),
+            active: Vec::new(),
+            is_active: vec![false; n],
+            force: vec![[0.0; 3]; n],
+            queue: BinaryHeap::new(),
+            speeds: BinaryHeap::new(),
+            dv: vec![[0.0; 3]; n],
+            popped: 0,
+            stale: 0,
+        }
+    }
+}
+
+impl Engine {
+    /// Particle i's position at step `s` (its straight flight from its
+    /// stamp), wrapped into the box.
+    #[inline]
+    fn pos_at(&self, ev: &Event, i: usize, s: u64) -> [f64; 3] {
+        let p = &self.p;
+        let st = ev.stamp[i];
+        if st == s {
+            return [p.x[i], p.y[i], p.z[i]];
+        }
+        let t = (s - st) as f64 * self.params.dt;
+        let b = self.simbox;
+        [
+            b.wrap(p.x[i] + p.vx[i] * t),
+            b.wrap(p.y[i] + p.vy[i] * t),
+            b.wrap(p.z[i] + p.vz[i] * t),
+        ]
+    }
+
+    /// Every position written out at the current step (stamps become it).
+    fn materialise_all(&mut self, ev: &mut Event) {
+        let s = self.step;
+        let dt = self.params.dt;
+        let b = self.simbox;
+        let cl = self.chunk;
+        let stamp = &ev.stamp;
+        let p = &mut self.p;
+        let fly = |x: &mut [f64], v: &[f64]| {
+            x.par_chunks_mut(cl).enumerate().for_each(|(c, xc)| {
+                for (q, x) in xc.iter_mut().enumerate() {
+                    let i = c * cl + q;
+                    let st = stamp[i];
+                    if st != s {
+                        *x = b.wrap(*x + v[i] * ((s - st) as f64 * dt));
+                    }
+                }
+            });
+        };
+        fly(&mut p.x, &p.vx);
+        fly(&mut p.y, &p.vy);
+        fly(&mut p.z, &p.vz);
+        ev.stamp.iter_mut().for_each(|t| *t = s);
+    }
+
+    /// The particles with their positions at the current step.
+    pub(super) fn materialised(&self) -> grancool_core::Particles {
+        let mut p = self.p.clone();
+        if let Some(ev) = &self.event {
+            for i in 0..p.len() {
+                let [x, y, z] = self.pos_at(ev, i, self.step);
+                (p.x[i], p.y[i], p.z[i]) = (x, y, z);
+            }
+        }
+        p
+    }
+
+    /// Largest displacement since the list build, from the flights.
+    fn event_max_displacement(&self, ev: &Event) -> f64 {
+        let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
+        let xr = &self.list.xr;
+        let n = self.p.len();
+        let cl = self.chunk;
+        let s = self.step;
+        let parts: Vec<f64> = (0..n.div_ceil(cl))
+            .into_par_iter()
+            .map(|c| {
+                let mut m: f64 = 0.0;
+                #[allow(clippy::needless_range_loop)] // three arrays, one index
+                for i in c * cl..((c + 1) * cl).min(n) {
+                    let x = self.pos_at(ev, i, s);
+                    let d = [0, 1, 2].map(|k| min_image(x[k] - xr[k][i], l, half));
+                    m = max_nan(m, d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+                }
+                m
+            })
+            .collect();
+        parts.into_iter().fold(0.0, max_nan).sqrt()
+    }
+
+    /// The full neighbour lists from the half list.
+    fn build_neighbours(&self, ev: &mut Event) {
+        let n = self.p.len();
+        let mut count = vec![0u32; n + 1];
+        for &[i, j] in self.list.pairs.iter().flatten() {
+            count[i as usize + 1] += 1;
+            count[j as usize + 1] += 1;
+        }
+        for k in 0..n {
+            count[k + 1] += count[k];
+        }
+        let mut fill = count.clone();
+        let mut nbr = vec![0u32; count[n] as usize];
+        for &[i, j] in self.list.pairs.iter().flatten() {
+            nbr[fill[i as usize] as usize] = j;
+            fill[i as usize] += 1;
+            nbr[fill[j as usize] as usize] = i;
+            fill[j as usize] += 1;
+        }
+        ev.wake = vec![0.0; nbr.len()];
+        ev.sweep = 0.0;
+        ev.nbr_start = count;
+        ev.nbr = nbr;
+    }
+
+    /// Measures pair (i, j), i < j, at step `s`: its distance, and the
+    /// contact if inside r2.
+    #[inline]
+    fn measure(
+        &self,
+        ev: &Event,
+        i: u32,
+        j: u32,
+        s: u64,
+    ) -> Result<(f64, Option<Contact>), MdError> {
+        let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
+        let a = self.pos_at(ev, i as usize, s);
+        let b = self.pos_at(ev, j as usize, s);
+        let d = [0, 1, 2].map(|k| min_image(b[k] - a[k], l, half));
+        let r = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+        let model = self.params.model;
+        if r.is_nan() || r < model.r1 {
+            return Err(MdError::Overlap {
+                id_i: self.p.id[i as usize],
+                id_j: self.p.id[j as usize],
+                r,
+                r1: model.r1,
+                step: s,
+            });
+        }
+        if r >= model.r2 {
+            return Ok((r, None));
+        }
+        let inv = 1.0 / r;
+        Ok((
+            r,
+            Some(Contact {
+                i,
+                j,
+                n: d.map(|x| x * inv),
+                r,
+                f: model.force(r),
+            }),
+        ))
+    }
+
+    /// Pushes the prediction of pair (i, j) made at step `s`.
+    fn push_prediction(&self, ev: &mut Event, i: u32, j: u32, s: u64) {
+        if let Some(d) = self.prediction(ev, i, j, s) {
+            ev.queue.push(d);
+        }
+    }
+
+    /// The prediction of pair (i, j) made at step `s`, if they approach.
+    fn prediction(&self, ev: &Event, i: u32, j: u32, s: u64) -> Option<Due> {
+        let (i, j) = (i.min(j), i.max(j));
+        let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
+        let a = self.pos_at(ev, i as usize, s);
+        let b = self.pos_at(ev, j as usize, s);
+        let d = [0, 1, 2].map(|k| min_image(b[k] - a[k], l, half));
+        let (iu, ju) = (i as usize, j as usize);
+        let p = &self.p;
+        let u = [
+            p.vx[ju] - p.vx[iu],
+            p.vy[ju] - p.vy[iu],
+            p.vz[ju] - p.vz[iu],
+        ];
+        predict(d, u, self.params.model.r2, self.params.dt, s)
+            .map(|due| Reverse((due, i, j, ev.epoch[iu], ev.epoch[ju])))
+    }
+
+    /// Every contact of the list at the current step (positions written
+    /// out), then the forces, counts and active set from them, and a fresh
+    /// queue of every free pair's prediction.
+    fn event_full_scan(&self, ev: &mut Event) -> Result<(), MdError> {
+        let s = self.step;
+        let ev_ref = &*ev;
+        let parts: Vec<Result<Vec<Contact>, MdError>> = self
+            .list
+            .pairs
+            .par_iter()
+            .map(|pc| {
+                let mut cs = Vec::new();
+                for &[i, j] in pc {
+                    if let (_, Some(c)) = self.measure(ev_ref, i, j, s)? {
+                        cs.push(c);
+                    }
+                }
+                Ok(cs)
+            })
+            .collect();
+        let mut cs = Vec::new();
+        for part in parts {
+            cs.extend(part?);
+        }
+        cs.sort_unstable_by_key(|c| (c.i, c.j));
+        ev.contacts = cs;
+        ev.active.clear();
+        ev.is_active.iter_mut().for_each(|a| *a = false);
+        ev.force.iter_mut().for_each(|f| *f = [0.0; 3]);
+        Ok(())
+    }
+
+    /// Forces, counts and the active set from `ev.contacts` (the old active
+    /// set's entries cleared first); returns the old active set.
+    fn event_gather(&mut self, ev: &mut Event) -> Vec<u32> {
+        let old = std::mem::take(&mut ev.active);
+        for &i in &old {
+            let i = i as usize;
+            ev.force[i] = [0.0; 3];
+            ev.is_active[i] = false;
+            self.ncont[i] = 0;
+        }
+        let mut act = Vec::with_capacity(2 * ev.contacts.len());
+        for c in &ev.contacts {
+            let (i, j) = (c.i as usize, c.j as usize);
+            for q in 0..3 {
+                let w = c.f * c.n[q];
+                ev.force[i][q] -= w;
+                ev.force[j][q] += w;
+            }
+            self.ncont[i] += 1;
+            self.ncont[j] += 1;
+            act.push(c.i);
+            act.push(c.j);
+        }
+        act.sort_unstable();
+        act.dedup();
+        for &i in &act {
+            ev.is_active[i as usize] = true;
+        }
+        ev.active = act;
+        old
+    }
+
+    /// The half-kick of the active particles: v += h F.
+    pub(super) fn event_kick(&mut self, ev: &Event, h: f64) {
+        let p = &mut self.p;
+        for &i in &ev.active {
+            let i = i as usize;
+            let f = ev.force[i];
+            p.vx[i] += h * f[0];
+            p.vy[i] += h * f[1];
+            p.vz[i] += h * f[2];
+        }
+    }
+
+    /// The friction sub-step of physics §1 over the current contacts (as
+    /// [`Engine::friction`], serially); returns the energy removed.
+    pub(super) fn event_friction(&mut self, ev: &mut Event, h: f64) -> f64 {
+        let mu = self.params.model.mu;
+        self.last.stuck = 0;
+        if mu == 0.0 || ev.contacts.is_empty() {
+            return 0.0;
+        }
+        let m = self.params.model.mass;
+        let p = &mut self.p;
+        let mut stuck = 0;
+        for c in &ev.contacts {
+            let (i, j) = (c.i as usize, c.j as usize);
+            let vr = [p.vx[i] - p.vx[j], p.vy[i] - p.vy[j], p.vz[i] - p.vz[j]];
+            let s = (vr[0] * vr[0] + vr[1] * vr[1] + vr[2] * vr[2]).sqrt();
+            if s == 0.0 {
+                stuck += 1;
+                continue;
+            }
+            let cap = m * s / (self.ncont[i] + self.ncont[j]) as f64;
+            let slide = mu * c.f * h;
+            stuck += usize::from(slide >= cap);
+            let jm = slide.min(cap) / (m * s);
+            for (q, r) in vr.iter().enumerate() {
+                ev.dv[i][q] -= jm * r;
+                ev.dv[j][q] += jm * r;
+            }
+        }
+        let mut de = 0.0;
+        for &i in &ev.active {
+            let i = i as usize;
+            let dv = ev.dv[i];
+            ev.dv[i] = [0.0; 3];
+            de += dv[0] * (2.0 * p.vx[i] + dv[0]);
+            p.vx[i] += dv[0];
+            de += dv[1] * (2.0 * p.vy[i] + dv[1]);
+            p.vy[i] += dv[1];
+            de += dv[2] * (2.0 * p.vz[i] + dv[2]);
+            p.vz[i] += dv[2];
+        }
+        self.last.stuck = stuck;
+        let removed = -0.5 * m * de;
+        self.w_friction += removed;
+        removed
+    }
+
+    #[inline]
+    fn v2_of(&self, i: usize) -> f64 {
+        let p = &self.p;
+        p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i] + p.vz[i] * p.vz[i]
+    }
+
+    /// The largest v² of all particles: the free ones' from the heap (stale
+    /// entries dropped), the active ones' by a scan.
+    fn event_v2max(&self, ev: &mut Event) -> f64 {
+        let mut m = 0.0;
+        while let Some(&(bits, i, e)) = ev.speeds.peek() {
+            let iu = i as usize;
+            if !ev.is_active[iu] && ev.epoch[iu] == e {
+                m = f64::from_bits(bits);
+                break;
+            }
+            ev.speeds.pop();
+        }
+        for &i in &ev.active {
+            m = max_nan(m, self.v2_of(i as usize));
+        }
+        m
+    }
+
+    /// The heap of every free particle's speed, afresh.
+    fn fill_speeds(&self, ev: &mut Event) {
+        let v: Vec<(u64, u32, u32)> = (0..self.p.len())
+            .filter(|&i| !ev.is_active[i])
+            .map(|i| (self.v2_of(i).to_bits(), i as u32, ev.epoch[i]))
+            .collect();
+        ev.speeds = BinaryHeap::from(v);
+    }
+
+    /// Turns the event engine on at the current step, from a state whose
+    /// positions are exact at `stamp` (all the current step when coming
+    /// from the stepped engine) and whose list is built. Contacts, forces,
+    /// the queue and the speeds follow from the state.
+    pub(super) fn enter_event(&mut self, stamp: Vec<u64>) -> Result<(), MdError> {
+        let n = self.p.len();
+        let mut ev = Event::new(n, stamp);
+        self.build_neighbours(&mut ev);
+        self.ncont.iter_mut().for_each(|c| *c = 0);
+        self.event_full_scan(&mut ev)?;
+        self.event_gather(&mut ev);
+        self.fill_speeds(&mut ev);
+        self.predict_all(&mut ev);
+        self.last.contacts = ev.contacts.len();
+        self.event = Some(ev);
+        Ok(())
+    }
+
+    /// Predictions for every list pair of two free particles (a fresh queue).
+    fn predict_all(&self, ev: &mut Event) {
+        let s = self.step;
+        let ev_ref = &*ev;
+        let parts: Vec<Vec<Due>> = self
+            .list
+            .pairs
+            .par_iter()
+            .map(|pc| {
+                pc.iter()
+                    .filter(|&&[i, j]| !ev_ref.is_active[i as usize] && !ev_ref.is_active[j as usize])
+                    .filter_map(|&[i, j]| self.prediction(ev_ref, i, j, s))
+                    .collect()
+            })
+            .collect();
+        ev.queue = BinaryHeap::from(parts.concat());
+    }
+
+    /// One step of the event engine (see the module docs). Returns false
+    /// when the automatic choice has gone back to the stepped engine at a
+    /// list build in this step: the step is then finished by the stepped
+    /// force pass (positions written out, the list built, `step` advanced).
+    pub(super) fn event_step(&mut self, stride: u64, friction: bool) -> Result<bool, MdError> {
+        use std::time::Instant;
+        let mut ev = self.event.take().expect("event mode");
+        let t0 = Instant::now();
+        let s1 = self.step + stride;
+        let h = self.cur_dt;
+        let m = self.params.model.mass;
+        let hk = 0.5 * h / m;
+        // 1. The first half-kick and the drift of the particles in contact.
+        {
+            let b = self.simbox;
+            let p = &mut self.p;
+            for &i in &ev.active {
+                let i = i as usize;
+                let f = ev.force[i];
+                p.vx[i] += hk * f[0];
+                p.vy[i] += hk * f[1];
+                p.vz[i] += hk * f[2];
+                p.x[i] = b.wrap(p.x[i] + p.vx[i] * h);
+                p.y[i] = b.wrap(p.y[i] + p.vy[i] * h);
+                p.z[i] = b.wrap(p.z[i] + p.vz[i] * h);
+                ev.stamp[i] = s1;
+            }
+        }
+        // The drift's fastest speed, as the stepped engine measures it.
+        self.v2max = self.event_v2max(&mut ev);
+        let t1 = Instant::now();
+        // 2. The list: rebuilt when some particle may have moved skin / 2.
+        let half_skin = 0.5 * self.params.skin;
+        self.last.rebuilt = false;
+        self.step = s1;
+        self.n_steps += 1;
+        self.event_steps += 1;
+        let reach = self.v2max.sqrt() * h;
+        self.list.disp_bound += reach;
+        ev.sweep += reach;
+        let mut rebuilt = false;
+        if self.list.disp_bound.is_nan() || self.list.disp_bound > half_skin {
+            let d = self.event_max_displacement(&ev);
+            if !d.is_finite() {
+                self.event = Some(ev);
+                return Err(self.non_finite(s1));
+            }
+            if d > half_skin {
+                self.materialise_all(&mut ev);
+                self.rebuild();
+                self.last.rebuilt = true;
+                rebuilt = true;
+                if self.params.engine == super::EngineMode::Auto
+                    && ev.contacts.len() as f64 > LEAVE_EVENT * self.p.len() as f64
+                {
+                    // Back to the stepped engine for the rest of the step.
+                    self.event_steps -= 1;
+                    self.timings.drift += (t1 - t0).as_secs_f64();
+                    self.timings.rebuild += t1.elapsed().as_secs_f64();
+                    return Ok(false);
+                }
+                ev.stamp.iter_mut().for_each(|t| *t = s1);
+                ev.epoch.iter_mut().for_each(|e| *e = 0);
+                self.build_neighbours(&mut ev);
+            } else {
+                self.list.disp_bound = d;
+            }
+        }
+        let t2 = Instant::now();
+        // 3. The contacts at s1.
+        let mut retry = Vec::new();
+        let old_active;
+        if rebuilt {
+            self.ncont.iter_mut().for_each(|c| *c = 0);
+            self.event_full_scan(&mut ev)?;
+            old_active = Vec::new();
+            self.event_gather(&mut ev);
+        } else {
+            // The neighbours of the particles in contact whose wake has come
+            // (a pair of two active particles may be measured twice: the
+            // contacts are deduplicated below).
+            let limit = due_limit(ev.sweep);
+            let r2 = self.params.model.r2;
+            let mut cs = Vec::new();
+            let mut checked = 0;
+            for a in 0..ev.active.len() {
+                let i = ev.active[a];
+                let (k0, k1) = (
+                    ev.nbr_start[i as usize] as usize,
+                    ev.nbr_start[i as usize + 1] as usize,
+                );
+                for k in k0..k1 {
+                    if ev.wake[k] > limit {
+                        continue;
+                    }
+                    let j = ev.nbr[k];
+                    checked += 1;
+                    match self.measure(&ev, i.min(j), i.max(j), s1) {
+                        Ok((_, Some(c))) => cs.push(c),
+                        Ok((r, None)) => ev.wake[k] = wake_at(ev.sweep, r, r2),
+                        Err(e) => {
+                            self.event = Some(ev);
+                            return Err(e);
+                        }
+                    }
+                }
+            }
+            let mut cand: Vec<(u32, u32)> = Vec::new();
+            while let Some(&Reverse((due, i, j, ei, ej))) = ev.queue.peek() {
+                if due > s1 {
+                    break;
+                }
+                ev.queue.pop();
+                ev.popped += 1;
+                let (iu, ju) = (i as usize, j as usize);
+                if ev.epoch[iu] != ei || ev.epoch[ju] != ej || ev.is_active[iu] || ev.is_active[ju]
+                {
+                    ev.stale += 1;
+                    continue;
+                }
+                cand.push((i, j));
+            }
+            cand.sort_unstable();
+            cand.dedup();
+            for &(i, j) in &cand {
+                match self.measure(&ev, i, j, s1) {
+                    Ok((_, Some(c))) => cs.push(c),
+                    Ok((_, None)) => retry.push((i, j)),
+                    Err(e) => {
+                        self.event = Some(ev);
+                        return Err(e);
+                    }
+                }
+            }
+            self.last.pairs_checked = checked + cand.len();
+            cs.sort_unstable_by_key(|c| (c.i, c.j));
+            cs.dedup_by_key(|c| (c.i, c.j));
+            ev.contacts = cs;
+            old_active = self.event_gather(&mut ev);
+        }
+        // Particles that start a contact have their flights written out.
+        {
+            let b = self.simbox;
+            let dt = self.params.dt;
+            let p = &mut self.p;
+            for &i in &ev.active {
+                let i = i as usize;
+                let st = ev.stamp[i];
+                if st != s1 {
+                    let t = (s1 - st) as f64 * dt;
+                    p.x[i] = b.wrap(p.x[i] + p.vx[i] * t);
+                    p.y[i] = b.wrap(p.y[i] + p.vy[i] * t);
+                    p.z[i] = b.wrap(p.z[i] + p.vz[i] * t);
+                    ev.stamp[i] = s1;
+                }
+            }
+        }
+        let t3 = Instant::now();
+        // 4. The second half-kick and the friction, in the scheme's order.
+        let split = self.params.scheme == Scheme::Split;
+        if split {
+            self.event_kick(&ev, hk);
+        }
+        if friction {
+            self.event_friction(&mut ev, h);
+        } else {
+            self.last.stuck = 0;
+        }
+        if !split {
+            self.event_kick(&ev, hk);
+        }
+        for &i in old_active.iter().chain(&ev.active) {
+            ev.epoch[i as usize] = ev.epoch[i as usize].wrapping_add(1);
+        }
+        // 5. New predictions for the pairs whose particles fly freely now.
+        if rebuilt {
+            self.predict_all(&mut ev);
+            self.fill_speeds(&mut ev);
+        } else {
+            for &i in &old_active {
+                if ev.is_active[i as usize] {
+                    continue;
+                }
+                ev.speeds
+                    .push((self.v2_of(i as usize).to_bits(), i, ev.epoch[i as usize]));
+                for k in ev.nbr_start[i as usize]..ev.nbr_start[i as usize + 1] {
+                    let j = ev.nbr[k as usize];
+                    if ev.is_active[j as usize] {
+                        continue;
+                    }
+                    // A pair of two particles that both left contact: once.
+                    if j < i && old_active.binary_search(&j).is_ok() {
+                        continue;
+                    }
+                    self.push_prediction(&mut ev, i, j, s1);
+                }
+            }
+            for (i, j) in retry {
+                if !ev.is_active[i as usize] && !ev.is_active[j as usize] {
+                    self.push_prediction(&mut ev, i, j, s1);
+                }
+            }
+        }
+        self.last.contacts = ev.contacts.len();
+        self.last.list_pairs = ev.nbr.len() / 2;
+        self.event = Some(ev);
+        if let Some(rule) = self.params.dt_rule {
+            let allowed =
+                rule.allowed_stride(&self.params.model, self.params.dt, self.collision_energy());
+            self.dt_level = rule.next_level(self.dt_level, allowed);
+        }
+        let t4 = Instant::now();
+        let sec = |a: Instant, b: Instant| (b - a).as_secs_f64();
+        let tm = &mut self.timings;
+        tm.drift += sec(t0, t1);
+        tm.rebuild += sec(t1, t2);
+        tm.forces += sec(t2, t3);
+        tm.friction += sec(t3, t4);
+        Ok(true)
+    }
+
+    /// The error for a position or velocity that is not finite.
+    pub(super) fn non_finite(&self, step: u64) -> MdError {
+        let p = &self.p;
+        let i = (0..p.len()).find(|&i| {
+            ![p.x[i], p.y[i], p.z[i], p.vx[i], p.vy[i], p.vz[i]]
+                .iter()
+                .all(|v| v.is_finite())
+        });
+        MdError::NonFinite {
+            what: "position or velocity".into(),
+            id: i.map(|i| p.id[i]),
+            step,
+        }
+    }
+}
+
+/// The automatic choice enters the event engine at a list build when the
+/// contacts per particle are below this, and leaves it when they are above
+/// [`LEAVE_EVENT`] (a gap, so that it does not go back and forth).
+pub(super) const ENTER_EVENT: f64 = 0.01;
+pub(super) const LEAVE_EVENT: f64 = 0.03;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The predicted step against a scan of the straight flights: never
+    /// after the first step inside r2, and at most one step before the
+    /// first step inside r2 + MARGIN.
+    #[test]
+    fn prediction_is_early_by_at_most_a_step() {
+        let r2 = 1.1;
+        let dt = 0.001;
+        let mut found = 0;
+        for k in 0..400 {
+            let a = k as f64 * 0.37;
+            let d = [1.5 + 0.3 * a.sin(), 0.4 * a.cos(), 0.2 * (2.0 * a).sin()];
+            let u = [
+                -0.3 - 0.2 * a.cos(),
+                0.05 * a.sin(),
+                -0.07 * (3.0 * a).cos(),
+            ];
+            let got = predict(d, u, r2, dt, 100);
+            let dist = |s: u64| {
+                let t = (s - 100) as f64 * dt;
+                (0..3)
+                    .map(|q| (d[q] + u[q] * t).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            };
+            let first_in = (101..20000u64).find(|&s| dist(s) < r2);
+            let first_band = (101..20000u64).find(|&s| dist(s) < r2 + MARGIN);
+            match (got, first_in) {
+                (Some(g), Some(f)) => {
+                    assert!(g <= f, "case {k}: predicted {g}, inside at {f}");
+                    assert!(g + 1 >= first_band.unwrap(), "case {k}: {g} too early");
+                    found += 1;
+                }
+                (None, Some(f)) => panic!("case {k}: missed, inside at {f}"),
+                _ => {}
+            }
+        }
+        assert!(found > 100, "only {found} approaching cases");
+        // Separating and already-inside pairs.
+        assert_eq!(predict([2.0, 0.0, 0.0], [0.1, 0.0, 0.0], r2, dt, 5), None);
+        assert_eq!(
+            predict([1.05, 0.0, 0.0], [0.1, 0.0, 0.0], r2, dt, 5),
+            Some(6)
+        );
+        // A miss: passes at distance 1.5.
+        assert_eq!(predict([3.0, 1.5, 0.0], [-1.0, 0.0, 0.0], r2, dt, 5), None);
+    }
+}
