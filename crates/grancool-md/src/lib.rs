@@ -80,6 +80,49 @@
 //! law holds exactly. Only contacted particles are kicked and get friction,
 //! so those passes cost less as the gas cools.
 //!
+//! ## Engines
+//! Two integrators drive the same physics ([`EngineMode`], `grancool md
+//! --engine`, `protocol.engine`):
+//! - **stepped** (the reference): every step drifts every particle and
+//!   scans the list for contacts, as above. Its cost is N per step.
+//! - **event**: for the dilute late stage, where after t = 100 more than
+//!   99 % of the particles touch nobody between two steps. A free particle
+//!   is not visited: its position is kept at a *stamp* step and is
+//!   x_stamp + v (s − stamp) dt at step s, written out only when a contact
+//!   begins, at a list build, or in a copy for a snapshot or checkpoint.
+//!   For every list pair of two free particles the first step at which
+//!   their straight flights come within r2 + 10⁻⁸ is predicted (a
+//!   quadratic, with the pair's image fixed at the prediction) and kept in
+//!   a binary heap; a contact begins on the first step of the grid at or
+//!   after it, as in the stepped engine. A step visits the particles in
+//!   contact (velocity Verlet and the friction sub-step exactly as above),
+//!   their list neighbours whose wake has come (the same sweep bound as
+//!   the stepped engine's sleeping pairs), and the predictions that have
+//!   come due; a prediction made before one of its particles' velocities
+//!   changed is stale and dropped (a per-particle epoch), and a particle
+//!   that leaves contact predicts its pairs again. The fastest speed (for
+//!   the list's displacement bound and the step rule) is exact: a heap of
+//!   the free particles' speeds with the active ones scanned. The list is
+//!   rebuilt when some particle may have moved skin / 2, as before.
+//!   Its cost is the contacts and the events per step, plus the list
+//!   builds; it runs serially.
+//! - **auto** (the CLI's and the pipeline's default): starts stepped and
+//!   decides at each list build from the contacts of the last step: below
+//!   1 % of N it enters the event engine, above 3 % it goes back. The
+//!   thermo rows count the event engine's steps (`event_steps`) and
+//!   `grancool md` says how many steps each engine took.
+//!
+//! Both engines find the same contacts at every step: the predictions are
+//! early, never late (a pair measured before it touches is predicted again),
+//! so the schedule decides only what is measured, not what is found; a
+//! test compares the event engine's contacts with an all-pairs scan at
+//! every step. The two engines' trajectories differ only by the rounding of
+//! x_stamp + v t against the stepped sums of v dt (1e-9 after 600 steps in
+//! the tests, which then diverge as any two MD runs do: the ensemble
+//! comparison is in the README's engine section). A checkpoint of the
+//! event engine carries the stamps and the stamped positions, so a restore
+//! continues bit-identically with a heap built afresh.
+//!
 //! ## How the hot loops are written
 //! The crate forbids `unsafe`, so there are no intrinsics: the loops are
 //! shaped so that the compiler keeps them in registers or vectorises them

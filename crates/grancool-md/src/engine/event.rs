@@ -564,24 +564,34 @@ impl Engine {
             old_active = Vec::new();
             self.event_gather(&mut ev);
         } else {
-            // The neighbours of the particles in contact whose wake has come
-            // (a pair of two active particles may be measured twice: the
-            // contacts are deduplicated below).
+            // The neighbours of the particles in contact whose wake has come.
+            // A pair of two active particles is measured from its lower
+            // index only (either side's wake is a valid bound).
             let limit = due_limit(ev.sweep);
             let r2 = self.params.model.r2;
             let mut cs = Vec::new();
             let mut checked = 0;
+            let mut due: Vec<u32> = Vec::new();
             for a in 0..ev.active.len() {
                 let i = ev.active[a];
                 let (k0, k1) = (
                     ev.nbr_start[i as usize] as usize,
                     ev.nbr_start[i as usize + 1] as usize,
                 );
-                for k in k0..k1 {
-                    if ev.wake[k] > limit {
+                // Branch-free selection of the due entries.
+                due.clear();
+                due.resize(k1 - k0, 0);
+                let mut nd = 0;
+                for (q, &w) in ev.wake[k0..k1].iter().enumerate() {
+                    due[nd] = (k0 + q) as u32;
+                    nd += usize::from(w <= limit);
+                }
+                for &k in &due[..nd] {
+                    let k = k as usize;
+                    let j = ev.nbr[k];
+                    if j < i && ev.is_active[j as usize] {
                         continue;
                     }
-                    let j = ev.nbr[k];
                     checked += 1;
                     match self.measure(&ev, i.min(j), i.max(j), s1) {
                         Ok((_, Some(c))) => cs.push(c),

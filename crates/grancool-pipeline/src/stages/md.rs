@@ -249,6 +249,7 @@ impl MdStage {
         };
         let started = Instant::now();
         let (step0, taken0) = (engine.step(), engine.n_steps());
+        let event0 = engine.event_steps();
         match grancool_md::run(&mut engine, &self.proto, &mut obs) {
             Ok(()) => {}
             Err(e) => {
@@ -315,6 +316,34 @@ impl MdStage {
             per(tm.gather),
             per(tm.friction),
             engine.n_rebuilds(),
+        ));
+        // Which engine took the steps (the automatic choice included).
+        let (popped, stale) = engine.event_queue_counts();
+        ui.say(format!(
+            "md {}: engine {}: {} of the {} steps event-aware ({}), {} stepped; now {}{}",
+            crate::ui::shown(&self.out),
+            self.params.engine.name(),
+            engine.event_steps() - event0,
+            taken,
+            if taken > 0 {
+                format!(
+                    "{:.1} %",
+                    100.0 * (engine.event_steps() - event0) as f64 / taken as f64
+                )
+            } else {
+                "-".into()
+            },
+            taken - (engine.event_steps() - event0),
+            if engine.in_event() { "event" } else { "stepped" },
+            if engine.in_event() {
+                format!(
+                    "; queue: {popped} predicted approaches came due, {stale} of them stale, \
+                     {} list pairs measured in the last step",
+                    engine.last_cost().pairs_checked
+                )
+            } else {
+                String::new()
+            },
         ));
         Ok(())
     }
