@@ -49,11 +49,21 @@ pub(super) struct Event {
     /// Running bound on any displacement since the list build: the fastest
     /// speed of each drift times its step, summed.
     sweep: f64,
+    /// Per particle, a lower bound on the wakes of its entries (those of
+    /// its current contacts are +inf: the contacts are measured from the
+    /// contact list), so a particle in contact scans its neighbours only
+    /// when one of them may have come within r2.
+    pmin: Vec<f32>,
+    /// Per contact, its two entries in `nbr` (from i to j, from j to i).
+    ck: Vec<[u32; 2]>,
     /// Contacts at the current step, by (i, j).
     pub(super) contacts: Vec<Contact>,
     /// Particles with at least one contact, ascending.
     active: Vec<u32>,
     is_active: Vec<bool>,
+    /// Scratch: the last step's active set while a step predicts (all false
+    /// between steps).
+    was_active: Vec<bool>,
     /// Total normal force on each particle (zero unless active).
     force: Vec<[f64; 3]>,
     queue: BinaryHeap<Due>,
@@ -112,9 +122,12 @@ impl Event {
             nbr: Vec::new(),
             wake: Vec::new(),
             sweep: 0.0,
+            pmin: vec![0.0; n],
+            ck: Vec::new(),
             contacts: Vec::new(),
             active: Vec::new(),
             is_active: vec![false; n],
+            was_active: vec![false; n],
             force: vec![[0.0; 3]; n],
             queue: BinaryHeap::new(),
             speeds: BinaryHeap::new(),
@@ -225,8 +238,81 @@ impl Engine {
         }
         ev.wake = vec![0.0; nbr.len()];
         ev.sweep = 0.0;
+        ev.pmin.iter_mut().for_each(|w| *w = 0.0);
         ev.nbr_start = count;
         ev.nbr = nbr;
+    }
+
+    /// The entry of `j` among `i`'s neighbours (u32::MAX if none: then the
+    /// contact is measured from the contact list alone).
+    fn entry(ev: &Event, i: u32, j: u32) -> u32 {
+        let (k0, k1) = (
+            ev.nbr_start[i as usize] as usize,
+            ev.nbr_start[i as usize + 1] as usize,
+        );
+        ev.nbr[k0..k1]
+            .iter()
+            .position(|&x| x == j)
+            .map_or(u32::MAX, |q| (k0 + q) as u32)
+    }
+
+    /// Marks a contact's two entries as measured from the contact list.
+    fn hold(ev: &mut Event, kk: [u32; 2]) {
+        for k in kk {
+            if let Some(w) = ev.wake.get_mut(k as usize) {
+                *w = f32::INFINITY;
+            }
+        }
+    }
+
+    /// A contact that has ended: its entries get the wake of distance `r`.
+    fn release(ev: &mut Event, c: &Contact, kk: [u32; 2], r: f64, r2: f64) {
+        let w = wake_at(ev.sweep, r, r2);
+        for (k, p) in kk.into_iter().zip([c.i, c.j]) {
+            if let Some(x) = ev.wake.get_mut(k as usize) {
+                *x = w;
+            }
+            let m = &mut ev.pmin[p as usize];
+            *m = m.min(w);
+        }
+    }
+
+    /// Sorts the contacts (with their entries) by (i, j) and holds their
+    /// entries.
+    fn settle_contacts(ev: &mut Event, mut cs: Vec<(Contact, [u32; 2])>) {
+        cs.sort_unstable_by_key(|(c, _)| (c.i, c.j));
+        ev.contacts.clear();
+        ev.ck.clear();
+        for (c, kk) in cs {
+            Self::hold(ev, kk);
+            ev.contacts.push(c);
+            ev.ck.push(kk);
+        }
+    }
+
+    /// [`Engine::settle_contacts`] for a step: `kept` are the last step's
+    /// contacts still touching (sorted, their entries held), `new` the
+    /// contacts found this step (entries held); merged by (i, j).
+    fn merge_contacts(
+        ev: &mut Event,
+        kept: Vec<(Contact, [u32; 2])>,
+        mut new: Vec<(Contact, [u32; 2])>,
+    ) {
+        new.sort_unstable_by_key(|(c, _)| (c.i, c.j));
+        ev.contacts.clear();
+        ev.ck.clear();
+        let (mut a, mut b) = (kept.into_iter().peekable(), new.into_iter().peekable());
+        loop {
+            let take_a = match (a.peek(), b.peek()) {
+                (Some(x), Some(y)) => (x.0.i, x.0.j) <= (y.0.i, y.0.j),
+                (Some(_), None) => true,
+                (None, Some(_)) => false,
+                (None, None) => break,
+            };
+            let (c, kk) = if take_a { a.next() } else { b.next() }.expect("peeked");
+            ev.contacts.push(c);
+            ev.ck.push(kk);
+        }
     }
 
     /// Measures pair (i, j), i < j, at step `s`: its distance, and the
@@ -319,8 +405,14 @@ impl Engine {
         for part in parts {
             cs.extend(part?);
         }
-        cs.sort_unstable_by_key(|c| (c.i, c.j));
-        ev.contacts = cs;
+        let cs: Vec<(Contact, [u32; 2])> = cs
+            .into_iter()
+            .map(|c| {
+                let kk = [Self::entry(ev, c.i, c.j), Self::entry(ev, c.j, c.i)];
+                (c, kk)
+            })
+            .collect();
+        Self::settle_contacts(ev, cs);
         ev.active.clear();
         ev.is_active.iter_mut().for_each(|a| *a = false);
         ev.force.iter_mut().for_each(|f| *f = [0.0; 3]);
@@ -337,6 +429,8 @@ impl Engine {
             ev.is_active[i] = false;
             self.ncont[i] = 0;
         }
+        // The active set in the order of first appearance in the (sorted)
+        // contacts: deterministic, and no sort.
         let mut act = Vec::with_capacity(2 * ev.contacts.len());
         for c in &ev.contacts {
             let (i, j) = (c.i as usize, c.j as usize);
@@ -347,13 +441,12 @@ impl Engine {
             }
             self.ncont[i] += 1;
             self.ncont[j] += 1;
-            act.push(c.i);
-            act.push(c.j);
-        }
-        act.sort_unstable();
-        act.dedup();
-        for &i in &act {
-            ev.is_active[i as usize] = true;
+            for x in [c.i, c.j] {
+                if !ev.is_active[x as usize] {
+                    ev.is_active[x as usize] = true;
+                    act.push(x);
+                }
+            }
         }
         ev.active = act;
         old
@@ -478,7 +571,9 @@ impl Engine {
             .par_iter()
             .map(|pc| {
                 pc.iter()
-                    .filter(|&&[i, j]| !ev_ref.is_active[i as usize] && !ev_ref.is_active[j as usize])
+                    .filter(|&&[i, j]| {
+                        !ev_ref.is_active[i as usize] && !ev_ref.is_active[j as usize]
+                    })
                     .filter_map(|&[i, j]| self.prediction(ev_ref, i, j, s))
                     .collect()
             })
@@ -564,44 +659,68 @@ impl Engine {
             old_active = Vec::new();
             self.event_gather(&mut ev);
         } else {
-            // The neighbours of the particles in contact whose wake has come.
-            // A pair of two active particles is measured from its lower
-            // index only (either side's wake is a valid bound).
             let limit = due_limit(ev.sweep);
             let r2 = self.params.model.r2;
-            let mut cs = Vec::new();
+            let mut cs: Vec<(Contact, [u32; 2])> = Vec::with_capacity(ev.contacts.len() + 16);
+            let mut fresh: Vec<(Contact, [u32; 2])> = Vec::new();
             let mut checked = 0;
-            let mut due: Vec<u32> = Vec::new();
+            // (a) The last step's contacts, measured again.
+            let (old_cs, old_ck) = (std::mem::take(&mut ev.contacts), std::mem::take(&mut ev.ck));
+            for (c, &kk) in old_cs.iter().zip(&old_ck) {
+                checked += 1;
+                match self.measure(&ev, c.i, c.j, s1) {
+                    Ok((_, Some(nc))) => cs.push((nc, kk)),
+                    Ok((r, None)) => Self::release(&mut ev, c, kk, r, r2),
+                    Err(e) => {
+                        self.event = Some(ev);
+                        return Err(e);
+                    }
+                }
+            }
+            // (b) The other neighbours of the particles in contact whose
+            // wake has come, scanned only when the particle's bound says one
+            // may have.
             for a in 0..ev.active.len() {
                 let i = ev.active[a];
+                if ev.pmin[i as usize] > limit {
+                    continue;
+                }
                 let (k0, k1) = (
                     ev.nbr_start[i as usize] as usize,
                     ev.nbr_start[i as usize + 1] as usize,
                 );
-                // Branch-free selection of the due entries.
-                due.clear();
-                due.resize(k1 - k0, 0);
-                let mut nd = 0;
-                for (q, &w) in ev.wake[k0..k1].iter().enumerate() {
-                    due[nd] = (k0 + q) as u32;
-                    nd += usize::from(w <= limit);
-                }
-                for &k in &due[..nd] {
-                    let k = k as usize;
-                    let j = ev.nbr[k];
-                    if j < i && ev.is_active[j as usize] {
+                let mut m = f32::INFINITY;
+                for k in k0..k1 {
+                    let w = ev.wake[k];
+                    if w > limit {
+                        m = m.min(w);
                         continue;
                     }
+                    let j = ev.nbr[k];
                     checked += 1;
                     match self.measure(&ev, i.min(j), i.max(j), s1) {
-                        Ok((_, Some(c))) => cs.push(c),
-                        Ok((r, None)) => ev.wake[k] = wake_at(ev.sweep, r, r2),
+                        Ok((_, Some(c))) => {
+                            let back = Self::entry(&ev, j, i);
+                            let kk = if i < j {
+                                [k as u32, back]
+                            } else {
+                                [back, k as u32]
+                            };
+                            Self::hold(&mut ev, kk);
+                            fresh.push((c, kk));
+                        }
+                        Ok((r, None)) => {
+                            let w = wake_at(ev.sweep, r, r2);
+                            ev.wake[k] = w;
+                            m = m.min(w);
+                        }
                         Err(e) => {
                             self.event = Some(ev);
                             return Err(e);
                         }
                     }
                 }
+                ev.pmin[i as usize] = m;
             }
             let mut cand: Vec<(u32, u32)> = Vec::new();
             while let Some(&Reverse((due, i, j, ei, ej))) = ev.queue.peek() {
@@ -622,7 +741,11 @@ impl Engine {
             cand.dedup();
             for &(i, j) in &cand {
                 match self.measure(&ev, i, j, s1) {
-                    Ok((_, Some(c))) => cs.push(c),
+                    Ok((_, Some(c))) => {
+                        let kk = [Self::entry(&ev, i, j), Self::entry(&ev, j, i)];
+                        Self::hold(&mut ev, kk);
+                        fresh.push((c, kk));
+                    }
                     Ok((_, None)) => retry.push((i, j)),
                     Err(e) => {
                         self.event = Some(ev);
@@ -631,9 +754,7 @@ impl Engine {
                 }
             }
             self.last.pairs_checked = checked + cand.len();
-            cs.sort_unstable_by_key(|c| (c.i, c.j));
-            cs.dedup_by_key(|c| (c.i, c.j));
-            ev.contacts = cs;
+            Self::merge_contacts(&mut ev, cs, fresh);
             old_active = self.event_gather(&mut ev);
         }
         // Particles that start a contact have their flights written out.
@@ -676,6 +797,9 @@ impl Engine {
             self.fill_speeds(&mut ev);
         } else {
             for &i in &old_active {
+                ev.was_active[i as usize] = true;
+            }
+            for &i in &old_active {
                 if ev.is_active[i as usize] {
                     continue;
                 }
@@ -687,11 +811,14 @@ impl Engine {
                         continue;
                     }
                     // A pair of two particles that both left contact: once.
-                    if j < i && old_active.binary_search(&j).is_ok() {
+                    if j < i && ev.was_active[j as usize] {
                         continue;
                     }
                     self.push_prediction(&mut ev, i, j, s1);
                 }
+            }
+            for &i in &old_active {
+                ev.was_active[i as usize] = false;
             }
             for (i, j) in retry {
                 if !ev.is_active[i as usize] && !ev.is_active[j as usize] {

@@ -334,7 +334,11 @@ impl MdStage {
                 "-".into()
             },
             taken - (engine.event_steps() - event0),
-            if engine.in_event() { "event" } else { "stepped" },
+            if engine.in_event() {
+                "event"
+            } else {
+                "stepped"
+            },
             if engine.in_event() {
                 format!(
                     "; queue: {popped} predicted approaches came due, {stale} of them stale, \
