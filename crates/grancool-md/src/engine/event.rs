@@ -56,6 +56,18 @@ pub(super) struct Event {
     pmin: Vec<f32>,
     /// Per contact, its two entries in `nbr` (from i to j, from j to i).
     ck: Vec<[u32; 2]>,
+    /// The list's rebuild check: each particle's displacement from its
+    /// build position at the last exact check; the step before which no
+    /// particle that has flown freely since can pass skin / 2; the largest
+    /// displacement at that check among the particles in contact since
+    /// (which have moved at most the growth of `sweep`), and `sweep` then.
+    /// Only the schedule of exact checks follows from these; the rebuild
+    /// comes at the first step whose exact largest displacement passes
+    /// skin / 2, as in the stepped engine.
+    disp: Vec<f64>,
+    free_until: u64,
+    touched_max: f64,
+    sweep_check: f64,
     /// Contacts at the current step, by (i, j).
     pub(super) contacts: Vec<Contact>,
     /// Particles with at least one contact, ascending.
@@ -124,6 +136,10 @@ impl Event {
             sweep: 0.0,
             pmin: vec![0.0; n],
             ck: Vec::new(),
+            disp: vec![0.0; n],
+            free_until: 0,
+            touched_max: 0.0,
+            sweep_check: 0.0,
             contacts: Vec::new(),
             active: Vec::new(),
             is_active: vec![false; n],
@@ -194,27 +210,48 @@ impl Engine {
         p
     }
 
-    /// Largest displacement since the list build, from the flights.
-    fn event_max_displacement(&self, ev: &Event) -> f64 {
+    /// The exact check: every particle's displacement since the list build
+    /// (into `disp`), the largest, and the steps for which the particles
+    /// flying freely stay within `half_skin` (their own speeds).
+    fn event_check_displacement(&self, ev: &mut Event, half_skin: f64) -> (f64, u64) {
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
         let xr = &self.list.xr;
-        let n = self.p.len();
         let cl = self.chunk;
         let s = self.step;
-        let parts: Vec<f64> = (0..n.div_ceil(cl))
-            .into_par_iter()
-            .map(|c| {
-                let mut m: f64 = 0.0;
-                #[allow(clippy::needless_range_loop)] // three arrays, one index
-                for i in c * cl..((c + 1) * cl).min(n) {
-                    let x = self.pos_at(ev, i, s);
-                    let d = [0, 1, 2].map(|k| min_image(x[k] - xr[k][i], l, half));
-                    m = max_nan(m, d[0] * d[0] + d[1] * d[1] + d[2] * d[2]);
+        let dt = self.params.dt;
+        let p = &self.p;
+        let mut disp = std::mem::take(&mut ev.disp);
+        let ev_ref = &*ev;
+        let parts: Vec<(f64, f64)> = disp
+            .par_chunks_mut(cl)
+            .enumerate()
+            .map(|(c, dc)| {
+                let (mut m, mut horizon): (f64, f64) = (0.0, f64::INFINITY);
+                for (q, d) in dc.iter_mut().enumerate() {
+                    let i = c * cl + q;
+                    let x = self.pos_at(ev_ref, i, s);
+                    let e = [0, 1, 2].map(|k| min_image(x[k] - xr[k][i], l, half));
+                    let di = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+                    // Rounded up, for the bounds built on it.
+                    *d = di + 1e-12;
+                    m = max_nan(m, di);
+                    let v = (p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i] + p.vz[i] * p.vz[i]).sqrt();
+                    let room = half_skin - *d - 1e-9;
+                    let t = if v > 0.0 { room / v } else { f64::INFINITY };
+                    horizon = if t < horizon || t.is_nan() { t } else { horizon };
                 }
-                m
+                (m, horizon)
             })
             .collect();
-        parts.into_iter().fold(0.0, max_nan).sqrt()
+        ev.disp = disp;
+        let m = parts.iter().fold(0.0, |a, x| max_nan(a, x.0));
+        let horizon = parts.iter().fold(f64::INFINITY, |a, x| a.min(x.1));
+        let steps = if horizon.is_nan() || horizon <= 0.0 {
+            0
+        } else {
+            (horizon / dt).floor().min(1e15) as u64
+        };
+        (m, s + steps)
     }
 
     /// The full neighbour lists from the half list.
@@ -622,8 +659,18 @@ impl Engine {
         self.list.disp_bound += reach;
         ev.sweep += reach;
         let mut rebuilt = false;
-        if self.list.disp_bound.is_nan() || self.list.disp_bound > half_skin {
-            let d = self.event_max_displacement(&ev);
+        // The particles in contact in this step's drift have moved by their
+        // changed velocities: their bound is the sweep's growth.
+        for &i in &ev.active {
+            ev.touched_max = ev.touched_max.max(ev.disp[i as usize]);
+        }
+        let touched = ev.touched_max + (ev.sweep - ev.sweep_check);
+        if s1 >= ev.free_until || touched.is_nan() || touched > half_skin {
+            let (d, until) = self.event_check_displacement(&mut ev, half_skin);
+            ev.free_until = until;
+            ev.sweep_check = ev.sweep;
+            ev.touched_max = 0.0;
+            self.list.disp_bound = self.list.disp_bound.min(d);
             if !d.is_finite() {
                 self.event = Some(ev);
                 return Err(self.non_finite(s1));
@@ -645,8 +692,17 @@ impl Engine {
                 ev.stamp.iter_mut().for_each(|t| *t = s1);
                 ev.epoch.iter_mut().for_each(|e| *e = 0);
                 self.build_neighbours(&mut ev);
-            } else {
-                self.list.disp_bound = d;
+                // Everyone at the build position; the fastest sets the
+                // free horizon.
+                ev.disp.iter_mut().for_each(|d| *d = 0.0);
+                let vmax = self.v2max.sqrt();
+                ev.free_until = if vmax > 0.0 {
+                    s1 + ((half_skin - 1e-9) / vmax / self.params.dt).floor().min(1e15) as u64
+                } else {
+                    u64::MAX
+                };
+                ev.touched_max = 0.0;
+                ev.sweep_check = ev.sweep;
             }
         }
         let t2 = Instant::now();
