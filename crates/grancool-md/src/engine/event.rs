@@ -33,12 +33,46 @@ const MARGIN: f64 = 1e-8;
 /// The epochs tell a prediction made before a velocity changed.
 type Due = Reverse<(u64, u32, u32, u32, u32)>;
 
-/// What the event engine keeps besides the particles and the list.
+/// A particle's flight, forces and flags in two cache lines: the event
+/// engine's steps visit scattered particles, and the stepped layout (one
+/// array per coordinate and per quantity) cost a cache miss per array and
+/// visit at N = 400000. The first line is all a free particle's flight
+/// needs; a particle in contact uses the second as well.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(64))]
+pub(super) struct Hot {
+    /// Position at `stamp`, wrapped into the box.
+    pub(super) x: [f64; 3],
+    pub(super) v: [f64; 3],
+    /// The step at which `x` is exact.
+    pub(super) stamp: u64,
+    /// Bumped whenever the particle's velocity or stamp changes.
+    epoch: u32,
+    /// Contacts at the current step (the stick limit's share).
+    ncont: u32,
+    /// Total normal force (zero unless in contact).
+    force: [f64; 3],
+    /// Friction velocity change (zero between steps).
+    dv: [f64; 3],
+    /// Displacement from the build position at the last exact list check.
+    disp: f64,
+    /// Lower bound on the wakes of the particle's list entries (those of
+    /// its current contacts are +inf: the contacts are measured from the
+    /// contact list), so a particle in contact scans its neighbours only
+    /// when one of them may have come within r2.
+    pmin: f32,
+    /// In contact at the current step.
+    active: bool,
+    /// Scratch: in contact at the last step, while a step predicts.
+    was: bool,
+}
+
+/// What the event engine keeps besides the particles and the list. While
+/// it runs, the particles' positions and velocities live in `hot` (the
+/// engine's `Particles` keep the ids and are brought up to date at list
+/// builds and when the stepped engine takes over).
 pub(super) struct Event {
-    /// The step at which each particle's stored position is exact.
-    pub(super) stamp: Vec<u64>,
-    /// Bumped whenever a particle's stamp or velocity changes.
-    epoch: Vec<u32>,
+    pub(super) hot: Vec<Hot>,
     /// Full neighbour lists (both directions) of the half list, CSR.
     nbr_start: Vec<u32>,
     nbr: Vec<u32>,
@@ -49,35 +83,22 @@ pub(super) struct Event {
     /// Running bound on any displacement since the list build: the fastest
     /// speed of each drift times its step, summed.
     sweep: f64,
-    /// Per particle, a lower bound on the wakes of its entries (those of
-    /// its current contacts are +inf: the contacts are measured from the
-    /// contact list), so a particle in contact scans its neighbours only
-    /// when one of them may have come within r2.
-    pmin: Vec<f32>,
     /// Per contact, its two entries in `nbr` (from i to j, from j to i).
     ck: Vec<[u32; 2]>,
-    /// The list's rebuild check: each particle's displacement from its
-    /// build position at the last exact check; the step before which no
+    /// The list's rebuild check (with `Hot::disp`): the step before which no
     /// particle that has flown freely since can pass skin / 2; the largest
     /// displacement at that check among the particles in contact since
     /// (which have moved at most the growth of `sweep`), and `sweep` then.
     /// Only the schedule of exact checks follows from these; the rebuild
     /// comes at the first step whose exact largest displacement passes
     /// skin / 2, as in the stepped engine.
-    disp: Vec<f64>,
     free_until: u64,
     touched_max: f64,
     sweep_check: f64,
     /// Contacts at the current step, by (i, j).
     pub(super) contacts: Vec<Contact>,
-    /// Particles with at least one contact, ascending.
+    /// Particles with at least one contact, in the order of the contacts.
     active: Vec<u32>,
-    is_active: Vec<bool>,
-    /// Scratch: the last step's active set while a step predicts (all false
-    /// between steps).
-    was_active: Vec<bool>,
-    /// Total normal force on each particle (zero unless active).
-    force: Vec<[f64; 3]>,
     queue: BinaryHeap<Due>,
     /// The free particles' v² (bits, index, epoch), largest on top; an
     /// entry is current while its particle is free with that epoch. With
@@ -85,8 +106,6 @@ pub(super) struct Event {
     /// stepped engine's drift measures it (the list's displacement bound and
     /// the step rule read it).
     speeds: BinaryHeap<(u64, u32, u32)>,
-    /// Per-particle friction velocity change (all zero between steps).
-    dv: Vec<[f64; 3]>,
     /// Queue entries popped, and those that were stale.
     pub(super) popped: u64,
     pub(super) stale: u64,
@@ -126,28 +145,21 @@ fn predict(d: [f64; 3], u: [f64; 3], r2: f64, dt: f64, from: u64) -> Option<u64>
 }
 
 impl Event {
-    fn new(n: usize, stamp: Vec<u64>) -> Self {
+    fn new(hot: Vec<Hot>) -> Self {
         Self {
-            stamp,
-            epoch: vec![0; n],
+            hot,
             nbr_start: Vec::new(),
             nbr: Vec::new(),
             wake: Vec::new(),
             sweep: 0.0,
-            pmin: vec![0.0; n],
             ck: Vec::new(),
-            disp: vec![0.0; n],
             free_until: 0,
             touched_max: 0.0,
             sweep_check: 0.0,
             contacts: Vec::new(),
             active: Vec::new(),
-            is_active: vec![false; n],
-            was_active: vec![false; n],
-            force: vec![[0.0; 3]; n],
             queue: BinaryHeap::new(),
             speeds: BinaryHeap::new(),
-            dv: vec![[0.0; 3]; n],
             popped: 0,
             stale: 0,
         }
@@ -159,52 +171,72 @@ impl Engine {
     /// stamp), wrapped into the box.
     #[inline]
     fn pos_at(&self, ev: &Event, i: usize, s: u64) -> [f64; 3] {
-        let p = &self.p;
-        let st = ev.stamp[i];
-        if st == s {
-            return [p.x[i], p.y[i], p.z[i]];
+        let h = &ev.hot[i];
+        if h.stamp == s {
+            return h.x;
         }
-        let t = (s - st) as f64 * self.params.dt;
+        let t = (s - h.stamp) as f64 * self.params.dt;
         let b = self.simbox;
         [
-            b.wrap(p.x[i] + p.vx[i] * t),
-            b.wrap(p.y[i] + p.vy[i] * t),
-            b.wrap(p.z[i] + p.vz[i] * t),
+            b.wrap(h.x[0] + h.v[0] * t),
+            b.wrap(h.x[1] + h.v[1] * t),
+            b.wrap(h.x[2] + h.v[2] * t),
         ]
     }
 
-    /// Every position written out at the current step (stamps become it).
+    /// Every position written out at the current step (stamps become it),
+    /// and the engine's `Particles` brought up to date from `hot`.
     fn materialise_all(&mut self, ev: &mut Event) {
         let s = self.step;
         let dt = self.params.dt;
         let b = self.simbox;
         let cl = self.chunk;
-        let stamp = &ev.stamp;
-        let p = &mut self.p;
-        let fly = |x: &mut [f64], v: &[f64]| {
-            x.par_chunks_mut(cl).enumerate().for_each(|(c, xc)| {
-                for (q, x) in xc.iter_mut().enumerate() {
-                    let i = c * cl + q;
-                    let st = stamp[i];
-                    if st != s {
-                        *x = b.wrap(*x + v[i] * ((s - st) as f64 * dt));
+        ev.hot.par_chunks_mut(cl).for_each(|hc| {
+            for h in hc {
+                if h.stamp != s {
+                    let t = (s - h.stamp) as f64 * dt;
+                    for k in 0..3 {
+                        h.x[k] = b.wrap(h.x[k] + h.v[k] * t);
                     }
+                    h.stamp = s;
                 }
-            });
-        };
-        fly(&mut p.x, &p.vx);
-        fly(&mut p.y, &p.vy);
-        fly(&mut p.z, &p.vz);
-        ev.stamp.iter_mut().for_each(|t| *t = s);
+            }
+        });
+        self.write_back(ev);
     }
 
-    /// The particles with their positions at the current step.
+    /// `hot` into the engine's `Particles` (positions at their stamps).
+    pub(super) fn write_back(&mut self, ev: &Event) {
+        let p = &mut self.p;
+        for (i, h) in ev.hot.iter().enumerate() {
+            (p.x[i], p.y[i], p.z[i]) = (h.x[0], h.x[1], h.x[2]);
+            (p.vx[i], p.vy[i], p.vz[i]) = (h.v[0], h.v[1], h.v[2]);
+        }
+    }
+
+    /// `hot` from the engine's `Particles`, with positions exact at `stamp`.
+    fn load_hot(&self, stamp: &[u64]) -> Vec<Hot> {
+        let p = &self.p;
+        (0..p.len())
+            .map(|i| Hot {
+                x: [p.x[i], p.y[i], p.z[i]],
+                v: [p.vx[i], p.vy[i], p.vz[i]],
+                stamp: stamp[i],
+                ..Hot::default()
+            })
+            .collect()
+    }
+
+    /// The particles with their positions and velocities at the current
+    /// step.
     pub(super) fn materialised(&self) -> grancool_core::Particles {
         let mut p = self.p.clone();
         if let Some(ev) = &self.event {
             for i in 0..p.len() {
                 let [x, y, z] = self.pos_at(ev, i, self.step);
                 (p.x[i], p.y[i], p.z[i]) = (x, y, z);
+                let v = ev.hot[i].v;
+                (p.vx[i], p.vy[i], p.vz[i]) = (v[0], v[1], v[2]);
             }
         }
         p
@@ -219,31 +251,41 @@ impl Engine {
         let cl = self.chunk;
         let s = self.step;
         let dt = self.params.dt;
-        let p = &self.p;
-        let mut disp = std::mem::take(&mut ev.disp);
-        let ev_ref = &*ev;
-        let parts: Vec<(f64, f64)> = disp
+        let b = self.simbox;
+        let parts: Vec<(f64, f64)> = ev
+            .hot
             .par_chunks_mut(cl)
             .enumerate()
-            .map(|(c, dc)| {
+            .map(|(c, hc)| {
                 let (mut m, mut horizon): (f64, f64) = (0.0, f64::INFINITY);
-                for (q, d) in dc.iter_mut().enumerate() {
+                for (q, h) in hc.iter_mut().enumerate() {
                     let i = c * cl + q;
-                    let x = self.pos_at(ev_ref, i, s);
+                    let t = (s - h.stamp) as f64 * dt;
+                    let x = [0, 1, 2].map(|k| {
+                        if h.stamp == s {
+                            h.x[k]
+                        } else {
+                            b.wrap(h.x[k] + h.v[k] * t)
+                        }
+                    });
                     let e = [0, 1, 2].map(|k| min_image(x[k] - xr[k][i], l, half));
                     let di = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
                     // Rounded up, for the bounds built on it.
-                    *d = di + 1e-12;
+                    h.disp = di + 1e-12;
                     m = max_nan(m, di);
-                    let v = (p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i] + p.vz[i] * p.vz[i]).sqrt();
-                    let room = half_skin - *d - 1e-9;
+                    let w = h.v;
+                    let v = (w[0] * w[0] + w[1] * w[1] + w[2] * w[2]).sqrt();
+                    let room = half_skin - h.disp - 1e-9;
                     let t = if v > 0.0 { room / v } else { f64::INFINITY };
-                    horizon = if t < horizon || t.is_nan() { t } else { horizon };
+                    horizon = if t < horizon || t.is_nan() {
+                        t
+                    } else {
+                        horizon
+                    };
                 }
                 (m, horizon)
             })
             .collect();
-        ev.disp = disp;
         let m = parts.iter().fold(0.0, |a, x| max_nan(a, x.0));
         let horizon = parts.iter().fold(f64::INFINITY, |a, x| a.min(x.1));
         let steps = if horizon.is_nan() || horizon <= 0.0 {
@@ -275,7 +317,7 @@ impl Engine {
         }
         ev.wake = vec![0.0; nbr.len()];
         ev.sweep = 0.0;
-        ev.pmin.iter_mut().for_each(|w| *w = 0.0);
+        ev.hot.iter_mut().for_each(|h| h.pmin = 0.0);
         ev.nbr_start = count;
         ev.nbr = nbr;
     }
@@ -309,7 +351,7 @@ impl Engine {
             if let Some(x) = ev.wake.get_mut(k as usize) {
                 *x = w;
             }
-            let m = &mut ev.pmin[p as usize];
+            let m = &mut ev.hot[p as usize].pmin;
             *m = m.min(w);
         }
     }
@@ -408,14 +450,10 @@ impl Engine {
         let b = self.pos_at(ev, j as usize, s);
         let d = [0, 1, 2].map(|k| min_image(b[k] - a[k], l, half));
         let (iu, ju) = (i as usize, j as usize);
-        let p = &self.p;
-        let u = [
-            p.vx[ju] - p.vx[iu],
-            p.vy[ju] - p.vy[iu],
-            p.vz[ju] - p.vz[iu],
-        ];
+        let (vi, vj) = (ev.hot[iu].v, ev.hot[ju].v);
+        let u = [vj[0] - vi[0], vj[1] - vi[1], vj[2] - vi[2]];
         predict(d, u, self.params.model.r2, self.params.dt, s)
-            .map(|due| Reverse((due, i, j, ev.epoch[iu], ev.epoch[ju])))
+            .map(|due| Reverse((due, i, j, ev.hot[iu].epoch, ev.hot[ju].epoch)))
     }
 
     /// Every contact of the list at the current step (positions written
@@ -451,20 +489,23 @@ impl Engine {
             .collect();
         Self::settle_contacts(ev, cs);
         ev.active.clear();
-        ev.is_active.iter_mut().for_each(|a| *a = false);
-        ev.force.iter_mut().for_each(|f| *f = [0.0; 3]);
+        ev.hot.iter_mut().for_each(|h| h.active = false);
+        ev.hot.iter_mut().for_each(|h| {
+            h.force = [0.0; 3];
+            h.ncont = 0;
+        });
         Ok(())
     }
 
     /// Forces, counts and the active set from `ev.contacts` (the old active
     /// set's entries cleared first); returns the old active set.
-    fn event_gather(&mut self, ev: &mut Event) -> Vec<u32> {
+    fn event_gather(ev: &mut Event) -> Vec<u32> {
         let old = std::mem::take(&mut ev.active);
         for &i in &old {
             let i = i as usize;
-            ev.force[i] = [0.0; 3];
-            ev.is_active[i] = false;
-            self.ncont[i] = 0;
+            ev.hot[i].force = [0.0; 3];
+            ev.hot[i].active = false;
+            ev.hot[i].ncont = 0;
         }
         // The active set in the order of first appearance in the (sorted)
         // contacts: deterministic, and no sort.
@@ -473,14 +514,14 @@ impl Engine {
             let (i, j) = (c.i as usize, c.j as usize);
             for q in 0..3 {
                 let w = c.f * c.n[q];
-                ev.force[i][q] -= w;
-                ev.force[j][q] += w;
+                ev.hot[i].force[q] -= w;
+                ev.hot[j].force[q] += w;
             }
-            self.ncont[i] += 1;
-            self.ncont[j] += 1;
+            ev.hot[i].ncont += 1;
+            ev.hot[j].ncont += 1;
             for x in [c.i, c.j] {
-                if !ev.is_active[x as usize] {
-                    ev.is_active[x as usize] = true;
+                if !ev.hot[x as usize].active {
+                    ev.hot[x as usize].active = true;
                     act.push(x);
                 }
             }
@@ -490,14 +531,14 @@ impl Engine {
     }
 
     /// The half-kick of the active particles: v += h F.
-    pub(super) fn event_kick(&mut self, ev: &Event, h: f64) {
-        let p = &mut self.p;
+    pub(super) fn event_kick(ev: &mut Event, h: f64) {
         for &i in &ev.active {
             let i = i as usize;
-            let f = ev.force[i];
-            p.vx[i] += h * f[0];
-            p.vy[i] += h * f[1];
-            p.vz[i] += h * f[2];
+            let f = ev.hot[i].force;
+            let v = &mut ev.hot[i].v;
+            for k in 0..3 {
+                v[k] += h * f[k];
+            }
         }
     }
 
@@ -510,36 +551,35 @@ impl Engine {
             return 0.0;
         }
         let m = self.params.model.mass;
-        let p = &mut self.p;
         let mut stuck = 0;
         for c in &ev.contacts {
             let (i, j) = (c.i as usize, c.j as usize);
-            let vr = [p.vx[i] - p.vx[j], p.vy[i] - p.vy[j], p.vz[i] - p.vz[j]];
+            let (vi, vj) = (ev.hot[i].v, ev.hot[j].v);
+            let vr = [vi[0] - vj[0], vi[1] - vj[1], vi[2] - vj[2]];
             let s = (vr[0] * vr[0] + vr[1] * vr[1] + vr[2] * vr[2]).sqrt();
             if s == 0.0 {
                 stuck += 1;
                 continue;
             }
-            let cap = m * s / (self.ncont[i] + self.ncont[j]) as f64;
+            let cap = m * s / (ev.hot[i].ncont + ev.hot[j].ncont) as f64;
             let slide = mu * c.f * h;
             stuck += usize::from(slide >= cap);
             let jm = slide.min(cap) / (m * s);
             for (q, r) in vr.iter().enumerate() {
-                ev.dv[i][q] -= jm * r;
-                ev.dv[j][q] += jm * r;
+                ev.hot[i].dv[q] -= jm * r;
+                ev.hot[j].dv[q] += jm * r;
             }
         }
         let mut de = 0.0;
         for &i in &ev.active {
             let i = i as usize;
-            let dv = ev.dv[i];
-            ev.dv[i] = [0.0; 3];
-            de += dv[0] * (2.0 * p.vx[i] + dv[0]);
-            p.vx[i] += dv[0];
-            de += dv[1] * (2.0 * p.vy[i] + dv[1]);
-            p.vy[i] += dv[1];
-            de += dv[2] * (2.0 * p.vz[i] + dv[2]);
-            p.vz[i] += dv[2];
+            let dv = ev.hot[i].dv;
+            ev.hot[i].dv = [0.0; 3];
+            let v = &mut ev.hot[i].v;
+            for k in 0..3 {
+                de += dv[k] * (2.0 * v[k] + dv[k]);
+                v[k] += dv[k];
+            }
         }
         self.last.stuck = stuck;
         let removed = -0.5 * m * de;
@@ -548,34 +588,34 @@ impl Engine {
     }
 
     #[inline]
-    fn v2_of(&self, i: usize) -> f64 {
-        let p = &self.p;
-        p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i] + p.vz[i] * p.vz[i]
+    fn v2_of(ev: &Event, i: usize) -> f64 {
+        let v = ev.hot[i].v;
+        v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
     }
 
     /// The largest v² of all particles: the free ones' from the heap (stale
     /// entries dropped), the active ones' by a scan.
-    fn event_v2max(&self, ev: &mut Event) -> f64 {
+    fn event_v2max(ev: &mut Event) -> f64 {
         let mut m = 0.0;
         while let Some(&(bits, i, e)) = ev.speeds.peek() {
             let iu = i as usize;
-            if !ev.is_active[iu] && ev.epoch[iu] == e {
+            if !ev.hot[iu].active && ev.hot[iu].epoch == e {
                 m = f64::from_bits(bits);
                 break;
             }
             ev.speeds.pop();
         }
         for &i in &ev.active {
-            m = max_nan(m, self.v2_of(i as usize));
+            m = max_nan(m, Self::v2_of(ev, i as usize));
         }
         m
     }
 
     /// The heap of every free particle's speed, afresh.
-    fn fill_speeds(&self, ev: &mut Event) {
-        let v: Vec<(u64, u32, u32)> = (0..self.p.len())
-            .filter(|&i| !ev.is_active[i])
-            .map(|i| (self.v2_of(i).to_bits(), i as u32, ev.epoch[i]))
+    fn fill_speeds(ev: &mut Event) {
+        let v: Vec<(u64, u32, u32)> = (0..ev.hot.len())
+            .filter(|&i| !ev.hot[i].active)
+            .map(|i| (Self::v2_of(ev, i).to_bits(), i as u32, ev.hot[i].epoch))
             .collect();
         ev.speeds = BinaryHeap::from(v);
     }
@@ -585,13 +625,11 @@ impl Engine {
     /// from the stepped engine) and whose list is built. Contacts, forces,
     /// the queue and the speeds follow from the state.
     pub(super) fn enter_event(&mut self, stamp: Vec<u64>) -> Result<(), MdError> {
-        let n = self.p.len();
-        let mut ev = Event::new(n, stamp);
+        let mut ev = Event::new(self.load_hot(&stamp));
         self.build_neighbours(&mut ev);
-        self.ncont.iter_mut().for_each(|c| *c = 0);
         self.event_full_scan(&mut ev)?;
-        self.event_gather(&mut ev);
-        self.fill_speeds(&mut ev);
+        Self::event_gather(&mut ev);
+        Self::fill_speeds(&mut ev);
         self.predict_all(&mut ev);
         self.last.contacts = ev.contacts.len();
         self.event = Some(ev);
@@ -609,7 +647,7 @@ impl Engine {
             .map(|pc| {
                 pc.iter()
                     .filter(|&&[i, j]| {
-                        !ev_ref.is_active[i as usize] && !ev_ref.is_active[j as usize]
+                        !ev_ref.hot[i as usize].active && !ev_ref.hot[j as usize].active
                     })
                     .filter_map(|&[i, j]| self.prediction(ev_ref, i, j, s))
                     .collect()
@@ -633,21 +671,19 @@ impl Engine {
         // 1. The first half-kick and the drift of the particles in contact.
         {
             let b = self.simbox;
-            let p = &mut self.p;
             for &i in &ev.active {
                 let i = i as usize;
-                let f = ev.force[i];
-                p.vx[i] += hk * f[0];
-                p.vy[i] += hk * f[1];
-                p.vz[i] += hk * f[2];
-                p.x[i] = b.wrap(p.x[i] + p.vx[i] * h);
-                p.y[i] = b.wrap(p.y[i] + p.vy[i] * h);
-                p.z[i] = b.wrap(p.z[i] + p.vz[i] * h);
-                ev.stamp[i] = s1;
+                let hp = &mut ev.hot[i];
+                let f = hp.force;
+                for (k, fk) in f.iter().enumerate() {
+                    hp.v[k] += hk * fk;
+                    hp.x[k] = b.wrap(hp.x[k] + hp.v[k] * h);
+                }
+                hp.stamp = s1;
             }
         }
         // The drift's fastest speed, as the stepped engine measures it.
-        self.v2max = self.event_v2max(&mut ev);
+        self.v2max = Self::event_v2max(&mut ev);
         let t1 = Instant::now();
         // 2. The list: rebuilt when some particle may have moved skin / 2.
         let half_skin = 0.5 * self.params.skin;
@@ -662,7 +698,7 @@ impl Engine {
         // The particles in contact in this step's drift have moved by their
         // changed velocities: their bound is the sweep's growth.
         for &i in &ev.active {
-            ev.touched_max = ev.touched_max.max(ev.disp[i as usize]);
+            ev.touched_max = ev.touched_max.max(ev.hot[i as usize].disp);
         }
         let touched = ev.touched_max + (ev.sweep - ev.sweep_check);
         if s1 >= ev.free_until || touched.is_nan() || touched > half_skin {
@@ -672,6 +708,7 @@ impl Engine {
             ev.touched_max = 0.0;
             self.list.disp_bound = self.list.disp_bound.min(d);
             if !d.is_finite() {
+                self.write_back(&ev);
                 self.event = Some(ev);
                 return Err(self.non_finite(s1));
             }
@@ -689,15 +726,17 @@ impl Engine {
                     self.timings.rebuild += t1.elapsed().as_secs_f64();
                     return Ok(false);
                 }
-                ev.stamp.iter_mut().for_each(|t| *t = s1);
-                ev.epoch.iter_mut().for_each(|e| *e = 0);
+                // The build may have reordered the particles.
+                ev.hot = self.load_hot(&vec![s1; self.p.len()]);
                 self.build_neighbours(&mut ev);
                 // Everyone at the build position; the fastest sets the
                 // free horizon.
-                ev.disp.iter_mut().for_each(|d| *d = 0.0);
+                ev.hot.iter_mut().for_each(|h| h.disp = 0.0);
                 let vmax = self.v2max.sqrt();
                 ev.free_until = if vmax > 0.0 {
-                    s1 + ((half_skin - 1e-9) / vmax / self.params.dt).floor().min(1e15) as u64
+                    s1 + ((half_skin - 1e-9) / vmax / self.params.dt)
+                        .floor()
+                        .min(1e15) as u64
                 } else {
                     u64::MAX
                 };
@@ -710,10 +749,9 @@ impl Engine {
         let mut retry = Vec::new();
         let old_active;
         if rebuilt {
-            self.ncont.iter_mut().for_each(|c| *c = 0);
             self.event_full_scan(&mut ev)?;
             old_active = Vec::new();
-            self.event_gather(&mut ev);
+            Self::event_gather(&mut ev);
         } else {
             let limit = due_limit(ev.sweep);
             let r2 = self.params.model.r2;
@@ -738,7 +776,7 @@ impl Engine {
             // may have.
             for a in 0..ev.active.len() {
                 let i = ev.active[a];
-                if ev.pmin[i as usize] > limit {
+                if ev.hot[i as usize].pmin > limit {
                     continue;
                 }
                 let (k0, k1) = (
@@ -776,7 +814,7 @@ impl Engine {
                         }
                     }
                 }
-                ev.pmin[i as usize] = m;
+                ev.hot[i as usize].pmin = m;
             }
             let mut cand: Vec<(u32, u32)> = Vec::new();
             while let Some(&Reverse((due, i, j, ei, ej))) = ev.queue.peek() {
@@ -786,7 +824,10 @@ impl Engine {
                 ev.queue.pop();
                 ev.popped += 1;
                 let (iu, ju) = (i as usize, j as usize);
-                if ev.epoch[iu] != ei || ev.epoch[ju] != ej || ev.is_active[iu] || ev.is_active[ju]
+                if ev.hot[iu].epoch != ei
+                    || ev.hot[ju].epoch != ej
+                    || ev.hot[iu].active
+                    || ev.hot[ju].active
                 {
                     ev.stale += 1;
                     continue;
@@ -811,22 +852,20 @@ impl Engine {
             }
             self.last.pairs_checked = checked + cand.len();
             Self::merge_contacts(&mut ev, cs, fresh);
-            old_active = self.event_gather(&mut ev);
+            old_active = Self::event_gather(&mut ev);
         }
         // Particles that start a contact have their flights written out.
         {
             let b = self.simbox;
             let dt = self.params.dt;
-            let p = &mut self.p;
             for &i in &ev.active {
-                let i = i as usize;
-                let st = ev.stamp[i];
-                if st != s1 {
-                    let t = (s1 - st) as f64 * dt;
-                    p.x[i] = b.wrap(p.x[i] + p.vx[i] * t);
-                    p.y[i] = b.wrap(p.y[i] + p.vy[i] * t);
-                    p.z[i] = b.wrap(p.z[i] + p.vz[i] * t);
-                    ev.stamp[i] = s1;
+                let hp = &mut ev.hot[i as usize];
+                if hp.stamp != s1 {
+                    let t = (s1 - hp.stamp) as f64 * dt;
+                    for k in 0..3 {
+                        hp.x[k] = b.wrap(hp.x[k] + hp.v[k] * t);
+                    }
+                    hp.stamp = s1;
                 }
             }
         }
@@ -834,7 +873,7 @@ impl Engine {
         // 4. The second half-kick and the friction, in the scheme's order.
         let split = self.params.scheme == Scheme::Split;
         if split {
-            self.event_kick(&ev, hk);
+            Self::event_kick(&mut ev, hk);
         }
         if friction {
             self.event_friction(&mut ev, h);
@@ -842,42 +881,45 @@ impl Engine {
             self.last.stuck = 0;
         }
         if !split {
-            self.event_kick(&ev, hk);
+            Self::event_kick(&mut ev, hk);
         }
         for &i in old_active.iter().chain(&ev.active) {
-            ev.epoch[i as usize] = ev.epoch[i as usize].wrapping_add(1);
+            ev.hot[i as usize].epoch = ev.hot[i as usize].epoch.wrapping_add(1);
         }
         // 5. New predictions for the pairs whose particles fly freely now.
         if rebuilt {
             self.predict_all(&mut ev);
-            self.fill_speeds(&mut ev);
+            Self::fill_speeds(&mut ev);
         } else {
             for &i in &old_active {
-                ev.was_active[i as usize] = true;
+                ev.hot[i as usize].was = true;
             }
             for &i in &old_active {
-                if ev.is_active[i as usize] {
+                if ev.hot[i as usize].active {
                     continue;
                 }
-                ev.speeds
-                    .push((self.v2_of(i as usize).to_bits(), i, ev.epoch[i as usize]));
+                ev.speeds.push((
+                    Self::v2_of(&ev, i as usize).to_bits(),
+                    i,
+                    ev.hot[i as usize].epoch,
+                ));
                 for k in ev.nbr_start[i as usize]..ev.nbr_start[i as usize + 1] {
                     let j = ev.nbr[k as usize];
-                    if ev.is_active[j as usize] {
+                    if ev.hot[j as usize].active {
                         continue;
                     }
                     // A pair of two particles that both left contact: once.
-                    if j < i && ev.was_active[j as usize] {
+                    if j < i && ev.hot[j as usize].was {
                         continue;
                     }
                     self.push_prediction(&mut ev, i, j, s1);
                 }
             }
             for &i in &old_active {
-                ev.was_active[i as usize] = false;
+                ev.hot[i as usize].was = false;
             }
             for (i, j) in retry {
-                if !ev.is_active[i as usize] && !ev.is_active[j as usize] {
+                if !ev.hot[i as usize].active && !ev.hot[j as usize].active {
                     self.push_prediction(&mut ev, i, j, s1);
                 }
             }

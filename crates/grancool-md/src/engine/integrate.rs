@@ -268,7 +268,12 @@ impl Engine {
             max_nan(e, model.energy(c.r) + quarter_m * vn * vn)
         };
         if let Some(ev) = &self.event {
-            let e = ev.contacts.iter().fold(0.0f64, one);
+            let e = ev.contacts.iter().fold(0.0f64, |e, c| {
+                let (vi, vj) = (ev.hot[c.i as usize].v, ev.hot[c.j as usize].v);
+                let vn =
+                    (vj[0] - vi[0]) * c.n[0] + (vj[1] - vi[1]) * c.n[1] + (vj[2] - vi[2]) * c.n[2];
+                max_nan(e, model.energy(c.r) + quarter_m * vn * vn)
+            });
             return max_nan(e, model.mass * self.v2max);
         }
         let contacts = self
@@ -364,7 +369,7 @@ impl Engine {
         let split = self.params.scheme == Scheme::Split;
         let t3 = Instant::now();
         if split {
-            self.event_kick(&ev, hk);
+            Self::event_kick(&mut ev, hk);
         }
         if friction {
             self.event_friction(&mut ev, self.cur_dt);
@@ -372,7 +377,7 @@ impl Engine {
             self.last.stuck = 0;
         }
         if !split {
-            self.event_kick(&ev, hk);
+            Self::event_kick(&mut ev, hk);
         }
         self.event = Some(ev);
         if let Some(rule) = self.params.dt_rule {

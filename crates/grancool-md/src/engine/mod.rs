@@ -335,8 +335,8 @@ impl Engine {
         EngineState {
             particles: self.materialised(),
             flight: self.event.as_ref().map(|ev| Flight {
-                x0: [self.p.x.clone(), self.p.y.clone(), self.p.z.clone()],
-                stamp: ev.stamp.clone(),
+                x0: [0, 1, 2].map(|k| ev.hot.iter().map(|h| h.x[k]).collect()),
+                stamp: ev.hot.iter().map(|h| h.stamp).collect(),
             }),
             event_steps: self.event_steps,
             x_ref: self.list.xr.clone(),
@@ -481,11 +481,20 @@ impl Engine {
             / self.p.len() as f64
     }
 
+    /// Particle i's velocity (the event engine keeps them in its flights).
+    #[inline]
+    fn vel(&self, i: usize) -> [f64; 3] {
+        match &self.event {
+            Some(ev) => ev.hot[i].v,
+            None => [self.p.vx[i], self.p.vy[i], self.p.vz[i]],
+        }
+    }
+
     pub fn kinetic_energy(&self) -> f64 {
-        let p = &self.p;
         0.5 * self.params.model.mass
-            * chunked_sum(p.len(), |i| {
-                p.vx[i] * p.vx[i] + p.vy[i] * p.vy[i] + p.vz[i] * p.vz[i]
+            * chunked_sum(self.p.len(), |i| {
+                let v = self.vel(i);
+                v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
             })
     }
 
@@ -521,8 +530,7 @@ impl Engine {
     /// [`Engine::kinetic_energy`] (the one sum, kept for callers that need
     /// only it) bit for bit.
     pub fn velocity_moments(&self) -> VelocityMoments {
-        let p = &self.p;
-        let n = p.len();
+        let n = self.p.len();
         // Per chunk: Σ v², Σ v_k, Σ v_k², Σ v_k⁴ (k = x, y, z).
         let parts: Vec<[f64; 10]> = (0..n.div_ceil(SUM_CHUNK))
             .into_par_iter()
@@ -530,7 +538,7 @@ impl Engine {
                 // -0.0 is the start of `Iterator::sum` for floats.
                 let mut s = [-0.0f64; 10];
                 for i in c * SUM_CHUNK..((c + 1) * SUM_CHUNK).min(n) {
-                    let v = [p.vx[i], p.vy[i], p.vz[i]];
+                    let v = self.vel(i);
                     s[0] += v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
                     for k in 0..3 {
                         s[1 + k] += v[k];
