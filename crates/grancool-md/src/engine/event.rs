@@ -207,17 +207,36 @@ impl Engine {
 
     /// `hot` into the engine's `Particles` (positions at their stamps).
     pub(super) fn write_back(&mut self, ev: &Event) {
-        let p = &mut self.p;
-        for (i, h) in ev.hot.iter().enumerate() {
-            (p.x[i], p.y[i], p.z[i]) = (h.x[0], h.x[1], h.x[2]);
-            (p.vx[i], p.vy[i], p.vz[i]) = (h.v[0], h.v[1], h.v[2]);
-        }
+        let cl = self.chunk;
+        let grancool_core::Particles {
+            x,
+            y,
+            z,
+            vx,
+            vy,
+            vz,
+            ..
+        } = &mut self.p;
+        let pos = super::chunks3_mut([x, y, z], cl);
+        let vel = super::chunks3_mut([vx, vy, vz], cl);
+        pos.into_par_iter()
+            .zip(vel)
+            .zip(ev.hot.par_chunks(cl))
+            .for_each(|((pc, vc), hc)| {
+                let [px, py, pz] = pc;
+                let [qx, qy, qz] = vc;
+                for (q, h) in hc.iter().enumerate() {
+                    (px[q], py[q], pz[q]) = (h.x[0], h.x[1], h.x[2]);
+                    (qx[q], qy[q], qz[q]) = (h.v[0], h.v[1], h.v[2]);
+                }
+            });
     }
 
     /// `hot` from the engine's `Particles`, with positions exact at `stamp`.
     fn load_hot(&self, stamp: &[u64]) -> Vec<Hot> {
         let p = &self.p;
         (0..p.len())
+            .into_par_iter()
             .map(|i| Hot {
                 x: [p.x[i], p.y[i], p.z[i]],
                 v: [p.vx[i], p.vy[i], p.vz[i]],
@@ -613,9 +632,17 @@ impl Engine {
 
     /// The heap of every free particle's speed, afresh.
     fn fill_speeds(ev: &mut Event) {
+        let ev_ref = &*ev;
         let v: Vec<(u64, u32, u32)> = (0..ev.hot.len())
-            .filter(|&i| !ev.hot[i].active)
-            .map(|i| (Self::v2_of(ev, i).to_bits(), i as u32, ev.hot[i].epoch))
+            .into_par_iter()
+            .filter(|&i| !ev_ref.hot[i].active)
+            .map(|i| {
+                (
+                    Self::v2_of(ev_ref, i).to_bits(),
+                    i as u32,
+                    ev_ref.hot[i].epoch,
+                )
+            })
             .collect();
         ev.speeds = BinaryHeap::from(v);
     }

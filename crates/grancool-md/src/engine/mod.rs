@@ -176,6 +176,15 @@ fn chunked_sum<F: Fn(usize) -> f64 + Sync>(n: usize, term: F) -> f64 {
     parts.iter().sum()
 }
 
+/// Splits three borrowed arrays into aligned chunks of `cl`.
+fn chunks3_mut<'a>([x, y, z]: [&'a mut Vec<f64>; 3], cl: usize) -> Vec<[&'a mut [f64]; 3]> {
+    x.chunks_mut(cl)
+        .zip(y.chunks_mut(cl))
+        .zip(z.chunks_mut(cl))
+        .map(|((x, y), z)| [x, y, z])
+        .collect()
+}
+
 /// Splits three arrays into aligned chunks of `cl`, for parallel writes.
 fn chunks3(a: &mut [Vec<f64>; 3], cl: usize) -> Vec<[&mut [f64]; 3]> {
     let [x, y, z] = a;
