@@ -177,7 +177,7 @@ fn chunked_sum<F: Fn(usize) -> f64 + Sync>(n: usize, term: F) -> f64 {
 }
 
 /// Splits three borrowed arrays into aligned chunks of `cl`.
-fn chunks3_mut<'a>([x, y, z]: [&'a mut Vec<f64>; 3], cl: usize) -> Vec<[&'a mut [f64]; 3]> {
+fn chunks3_mut([x, y, z]: [&mut Vec<f64>; 3], cl: usize) -> Vec<[&mut [f64]; 3]> {
     x.chunks_mut(cl)
         .zip(y.chunks_mut(cl))
         .zip(z.chunks_mut(cl))
