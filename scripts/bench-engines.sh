@@ -35,7 +35,7 @@ run() { # name engine dtmax-args...
 }
 printf '%-6s %14s %14s %14s %14s   %s\n' round stepped-fixed stepped-adapt event-fixed event-adapt \
   'ratios event/stepped (fixed, adaptive), event-adaptive/stepped-fixed'
-for round in 1 2; do
+for round in $(seq 1 "${ROUNDS:-2}"); do
   sf=$(run sf stepped)
   sa=$(run sa stepped --dt-max "$dt_max")
   ef=$(run ef event)

@@ -231,6 +231,22 @@ fn md_killed_and_resumed_equals_uninterrupted() {
 }
 
 #[test]
+fn md_with_the_event_engine_resumes_bit_identically() {
+    // A cold start (v0 = 0.15), killed and resumed: the event engine's
+    // checkpoints carry the free flights; every file equals the
+    // uninterrupted run's, and the thermo rows say every step was the
+    // event engine's.
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "4000", "0.15");
+    let extra = ["--dt-max", "0.002", "--t-end", "12", "--engine", "event"];
+    let ra = killed_and_resumed(dir.path(), input.to_str().unwrap(), &extra);
+    let t = &ra.iter().find(|(n, _)| n == "thermo.parquet").unwrap().1;
+    let (taken, event) = (t.u64("n_steps").unwrap(), t.u64("event_steps").unwrap());
+    assert!(*taken.last().unwrap() > 1000);
+    assert_eq!(taken, event, "steps not taken by the event engine");
+}
+
+#[test]
 fn md_with_the_adaptive_step_lands_on_every_output_time_and_resumes_bit_identically() {
     // A cold start (v0 = 0.15, T about 0.0075), where the rule lengthens the step.
     let dir = tempfile::tempdir().unwrap();

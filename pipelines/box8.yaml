@@ -1,0 +1,26 @@
+# The box eight times larger than the paper's (N = 3200000, L = 184, 128^3
+# cells of 1.4375): where its lengths part from paper-long.yaml's is where
+# the finite size of the paper's box begins. Same protocol as paper-long.
+name: box8
+data: ../../grancool-data/study
+init:
+  n: 3200000
+  density: 0.514
+ensemble:
+  mu: [0.10]
+  seeds: [1, 2]
+protocol:
+  t_relax: 10.0
+  t_end: 3000.0
+  dt: 0.0005
+  dt_max: 0.002
+  dt_steps_per_contact: 24.0
+  engine: auto
+  thermo_every: 200
+  snapshots_per_decade: 5
+  snapshot_t_min: 0.1
+grid:
+  m: 128
+analysis:
+  t_min: 10.0
+  haff_t_max: 2.0
