@@ -218,7 +218,13 @@ fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, Stage)], fresh: usize,
         }
     }
     let (rate, basis) = if rates.is_empty() {
-        (1e8, "an assumed 1e8 particle-steps/s".to_string())
+        let late = if protocol(p).t_end > 45.0 && p.protocol.engine != "stepped" {
+            " (the stepped engine's order; the event engine's late stage, after t of about 45, \
+             ran at 4.5-9e8 at N = 400000: docs/benchmarks.md)"
+        } else {
+            ""
+        };
+        (1e8, format!("an assumed 1e8 particle-steps/s{late}"))
     } else {
         let r = rates.iter().sum::<f64>() / rates.len() as f64;
         (
