@@ -246,6 +246,24 @@ impl Engine {
             .collect()
     }
 
+    /// `hot` afresh from the engine's `Particles` (after a list build has
+    /// reordered them), every position exact at step `s`, in place.
+    fn reload_hot(&self, ev: &mut Event, s: u64) {
+        let p = &self.p;
+        let cl = self.chunk;
+        ev.hot.par_chunks_mut(cl).enumerate().for_each(|(c, hc)| {
+            for (q, h) in hc.iter_mut().enumerate() {
+                let i = c * cl + q;
+                *h = Hot {
+                    x: [p.x[i], p.y[i], p.z[i]],
+                    v: [p.vx[i], p.vy[i], p.vz[i]],
+                    stamp: s,
+                    ..Hot::default()
+                };
+            }
+        });
+    }
+
     /// The particles with their positions and velocities at the current
     /// step.
     pub(super) fn materialised(&self) -> grancool_core::Particles {
@@ -481,13 +499,22 @@ impl Engine {
     fn event_full_scan(&self, ev: &mut Event) -> Result<(), MdError> {
         let s = self.step;
         let ev_ref = &*ev;
+        // Only the pairs whose wake has come can be inside r2: the build's
+        // wakes with the list's sweep, as in the stepped engine's search (at
+        // a build the sweep is zero and these are the pairs built inside
+        // the shell).
+        let limit = due_limit(self.list.sweep);
         let parts: Vec<Result<Vec<Contact>, MdError>> = self
             .list
             .pairs
             .par_iter()
-            .map(|pc| {
+            .zip(self.list.wake.par_iter())
+            .map(|(pc, wc)| {
                 let mut cs = Vec::new();
-                for &[i, j] in pc {
+                for (&[i, j], &w) in pc.iter().zip(wc) {
+                    if w > limit {
+                        continue;
+                    }
                     if let (_, Some(c)) = self.measure(ev_ref, i, j, s)? {
                         cs.push(c);
                     }
@@ -754,7 +781,7 @@ impl Engine {
                     return Ok(false);
                 }
                 // The build may have reordered the particles.
-                ev.hot = self.load_hot(&vec![s1; self.p.len()]);
+                self.reload_hot(&mut ev, s1);
                 self.build_neighbours(&mut ev);
                 // Everyone at the build position; the fastest sets the
                 // free horizon.
