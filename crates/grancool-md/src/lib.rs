@@ -102,10 +102,20 @@
 //!   changed is stale and dropped (a per-particle epoch), and a particle
 //!   that leaves contact predicts its pairs again. The fastest speed (for
 //!   the list's displacement bound and the step rule) is exact: a heap of
-//!   the free particles' speeds with the active ones scanned. The list is
-//!   rebuilt when some particle may have moved skin / 2, as before.
+//!   the free particles' speeds with the active ones scanned, so both
+//!   engines take the same strides. The list is rebuilt at the first step
+//!   whose exact largest displacement passes skin / 2, as before; the exact
+//!   O(N) check runs only when a bound says it may (free particles by their
+//!   own speeds, the contacted ones by the sweep), about once per build.
+//!   A contacted particle scans its neighbours only when the least of their
+//!   wakes has come (the last step's contacts are measured from the contact
+//!   list). Each particle's flight, force, friction change, counts and flags
+//!   share two cache lines (`Hot`): the particles in contact are scattered,
+//!   and one array per quantity cost a cache miss per array and visit.
 //!   Its cost is the contacts and the events per step, plus the list
-//!   builds; it runs serially.
+//!   builds (about 100 ms each at N = 400000); its steps run serially, so
+//!   in the late stage two members at once (`--jobs 2`) use two cores
+//!   better than one member (docs/benchmarks.md).
 //! - **auto** (the CLI's and the pipeline's default): starts stepped and
 //!   decides at each list build from the contacts of the last step: below
 //!   1 % of N it enters the event engine, above 3 % it goes back. The
