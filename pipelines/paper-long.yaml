@@ -3,8 +3,8 @@
 # exponents (issue: the paper's question answered). The event engine (auto)
 # makes the late stage cheap: one member to t = 3000 in docs/benchmarks.md.
 # The relaxation is 10 time units, not the paper's 50 (about 100 collisions
-# per particle at T = 1; the equivalence check belongs to the study's notes).
-# The data live outside the work tree, at a fixed path, so a study that
+# per particle at T = 1; docs/study/relaxation.md shows the relaxed states
+# the same in distribution). The data live outside the work tree, at a fixed path, so a study that
 # spans sessions resumes from its checkpoints and cache entries.
 name: paper-long
 data: ../../grancool-data/study
