@@ -52,11 +52,7 @@ fn energy_is_conserved_at_mu_zero_and_balanced_with_friction() {
 #[test]
 fn bit_identical_for_one_and_two_threads() {
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        on_threads(threads, || {
             let (p, b) = dense(9000, 1.1, 3);
             let mut e = engine(p, b, 0.1);
             for _ in 0..1500 {

@@ -217,11 +217,7 @@ fn event_restores_bit_identically() {
 #[test]
 fn event_bit_identical_for_one_and_two_threads() {
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
-        pool.install(|| {
+        on_threads(threads, || {
             let (p, b) = cold(9000, 0.05, 3);
             let mut e = Engine::new(p, b, params(0.1, EngineMode::Event)).unwrap();
             for _ in 0..1500 {

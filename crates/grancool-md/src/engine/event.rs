@@ -981,18 +981,8 @@ impl Engine {
         self.last.contacts = ev.contacts.len();
         self.last.list_pairs = ev.nbr.len() / 2;
         self.event = Some(ev);
-        if let Some(rule) = self.params.dt_rule {
-            let allowed =
-                rule.allowed_stride(&self.params.model, self.params.dt, self.collision_energy());
-            self.dt_level = rule.next_level(self.dt_level, allowed);
-        }
-        let t4 = Instant::now();
-        let sec = |a: Instant, b: Instant| (b - a).as_secs_f64();
-        let tm = &mut self.timings;
-        tm.drift += sec(t0, t1);
-        tm.rebuild += sec(t1, t2);
-        tm.forces += sec(t2, t3);
-        tm.friction += sec(t3, t4);
+        self.next_dt_level();
+        self.add_timings([t0, t1, t2, t3, Instant::now()]);
         Ok(true)
     }
 

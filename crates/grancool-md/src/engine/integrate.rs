@@ -380,11 +380,7 @@ impl Engine {
             Self::event_kick(&mut ev, hk);
         }
         self.event = Some(ev);
-        if let Some(rule) = self.params.dt_rule {
-            let allowed =
-                rule.allowed_stride(&self.params.model, self.params.dt, self.collision_energy());
-            self.dt_level = rule.next_level(self.dt_level, allowed);
-        }
+        self.next_dt_level();
         self.timings.friction += t3.elapsed().as_secs_f64();
     }
 
@@ -408,19 +404,29 @@ impl Engine {
         if !split {
             self.kick();
         }
+        self.next_dt_level();
+        self.add_timings([t0, t1, t2, t3, Instant::now()]);
+        Ok(())
+    }
+
+    /// With a time-step rule, the stride it asks for next.
+    pub(super) fn next_dt_level(&mut self) {
         if let Some(rule) = self.params.dt_rule {
             let allowed =
                 rule.allowed_stride(&self.params.model, self.params.dt, self.collision_energy());
             self.dt_level = rule.next_level(self.dt_level, allowed);
         }
-        let t4 = Instant::now();
+    }
+
+    /// A step's clock readings at its phase boundaries (start, after the
+    /// drift, after the list, after the forces, end) into the timings.
+    pub(super) fn add_timings(&mut self, t: [Instant; 5]) {
         let s = |a: Instant, b: Instant| (b - a).as_secs_f64();
         let tm = &mut self.timings;
-        tm.drift += s(t0, t1);
-        tm.rebuild += s(t1, t2);
-        tm.forces += s(t2, t3);
-        tm.friction += s(t3, t4);
-        Ok(())
+        tm.drift += s(t[0], t[1]);
+        tm.rebuild += s(t[1], t[2]);
+        tm.forces += s(t[2], t[3]);
+        tm.friction += s(t[3], t[4]);
     }
 }
 

@@ -38,3 +38,12 @@ pub fn vel_of(e: &Engine, id: u32) -> [f64; 3] {
     let k = p.id.iter().position(|&i| i == id).unwrap();
     p.vel(k)
 }
+
+/// Runs `f` inside a rayon pool of `threads` threads.
+pub fn on_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
