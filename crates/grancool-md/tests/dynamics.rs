@@ -6,17 +6,6 @@ use common::*;
 use grancool_core::Model;
 use grancool_md::{DtRule, Engine, EngineState, MdParams, Scheme};
 
-fn bits(e: &Engine) -> Vec<u64> {
-    let p = e.particles();
-    let mut out: Vec<u64> = p.id.iter().map(|&i| i as u64).collect();
-    for c in [&p.x, &p.y, &p.z, &p.vx, &p.vy, &p.vz] {
-        out.extend(c.iter().map(|v| v.to_bits()));
-    }
-    out.push(e.w_friction().to_bits());
-    out.push(e.kinetic_energy().to_bits());
-    out
-}
-
 #[test]
 fn energy_is_conserved_at_mu_zero_and_balanced_with_friction() {
     // Paper density, T = 1, no pair inside the shell at the start.

@@ -35,18 +35,6 @@ fn cold(n: usize, t: f64, seed: u64) -> (Particles, SimBox) {
     (p, b)
 }
 
-fn bits(e: &Engine) -> Vec<u64> {
-    let p = e.particles();
-    let mut out: Vec<u64> = p.id.iter().map(|&i| i as u64).collect();
-    for c in [&p.x, &p.y, &p.z, &p.vx, &p.vy, &p.vz] {
-        out.extend(c.iter().map(|v| v.to_bits()));
-    }
-    out.push(e.w_friction().to_bits());
-    out.push(e.step());
-    out.push(e.n_rebuilds());
-    out
-}
-
 /// Every pair closer than r2 by brute force, as (id, id, r) with the lower
 /// id first, sorted.
 fn all_pair_contacts(p: &Particles, b: SimBox, r2: f64) -> Vec<(u32, u32, f64)> {

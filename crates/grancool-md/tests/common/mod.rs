@@ -47,3 +47,19 @@ pub fn on_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
         .unwrap()
         .install(f)
 }
+
+/// Every bit of an engine's state that a continuation must reproduce: ids,
+/// positions and velocities in the engine's order, the friction work, the
+/// kinetic energy, the step and the list builds.
+pub fn bits(e: &Engine) -> Vec<u64> {
+    let p = e.particles();
+    let mut out: Vec<u64> = p.id.iter().map(|&i| u64::from(i)).collect();
+    for c in [&p.x, &p.y, &p.z, &p.vx, &p.vy, &p.vz] {
+        out.extend(c.iter().map(|v| v.to_bits()));
+    }
+    out.push(e.w_friction().to_bits());
+    out.push(e.kinetic_energy().to_bits());
+    out.push(e.step());
+    out.push(e.n_rebuilds());
+    out
+}
