@@ -113,7 +113,7 @@
 //!   share two cache lines (`Hot`): the particles in contact are scattered,
 //!   and one array per quantity cost a cache miss per array and visit.
 //!   Its cost is the contacts and the events per step, plus the list
-//!   builds (about 100 ms each at N = 400000); its steps run serially, so
+//!   builds (about 200 ms each at N = 400000); its steps run serially, so
 //!   in the late stage two members at once (`--jobs 2`) use two cores
 //!   better than one member (docs/benchmarks.md).
 //! - **auto** (the CLI's and the pipeline's default): starts stepped and
