@@ -12,28 +12,35 @@
 # target/debug/grancool, the README's build). MU (default 0, or the
 # snapshot's own :MU) sets the friction of grancool's runs (LAMMPS has
 # none), so a cooled state can run with its friction beside the T = 1 rows.
+# ENGINES (default auto) lists the --engine modes to run beside each peer
+# run, all at the fixed step dt = 0.0005: ENGINES="stepped event auto".
 set -euo pipefail
 PEER=$1; shift
 G=${GRANCOOL:-$(cd "$(dirname "$0")/.." && pwd)/target/debug/grancool}
 MU=${MU:-0}
+# ENGINES: grancool's integrators to run beside each peer run (default auto).
+ENGINES=${ENGINES:-auto}
 WORK=$(mktemp -d)
 trap 'rm -rf "$WORK"' EXIT
-printf '| snapshot | N | steps | mu | cores | grancool md (M/s) | outputs | LAMMPS (M/s) | ratio |\n|---|---|---|---|---|---|---|---|---|\n'
+printf '| snapshot | N | steps | mu | cores | engine | grancool md (M/s) | outputs | LAMMPS (M/s) | ratio |\n|---|---|---|---|---|---|---|---|---|---|\n'
 for spec in "$@"; do
   IFS=: read -r snap steps mu <<<"$spec"
   mu=${mu:-$MU}
+  N=$(python3 -c "import pyarrow.parquet as pq; print(pq.ParquetFile('$snap').metadata.num_rows)")
   for cores in 1 2; do
     t_end=$(python3 -c "print($steps * 0.0005)")
-    out=$(RAYON_NUM_THREADS=$cores "$G" md --input "$snap" --out "$WORK/md-$cores-$steps" \
-      --t-relax 0 --t-end "$t_end" --mu "$mu" --dt 0.0005 --snapshots-per-decade 1 2>&1 | grep '^md ')
-    rm -rf "$WORK/md-$cores-$steps"
-    g=$(echo "$out" | sed -n 's/.*(\([0-9.]*\) M particle-steps\/s.*/\1/p')
-    o=$(echo "$out" | sed -n 's/.*outputs \([0-9.]*\) %.*/\1/p')
-    n=$(echo "$out" | sed -n 's/.*s), \([0-9]*\) snapshots.*/\1/p')
+    # The peer once per snapshot and core count, then each engine beside it.
     l=$("$PEER" "$snap" "$steps" "$cores" 2>/dev/null | sed -n 's/^particle_steps_per_s=//p')
     lm=$(python3 -c "print(f'{$l / 1e6:.2f}')")
-    r=$(python3 -c "print(f'{$g / ($l / 1e6):.2f}')")
-    N=$(python3 -c "import pyarrow.parquet as pq; print(pq.ParquetFile('$snap').metadata.num_rows)")
-    echo "| $(basename "$snap") | $N | $steps | $mu | $cores | $g | $o % | $lm | $r |"
+    for engine in $ENGINES; do
+      out=$(RAYON_NUM_THREADS=$cores "$G" md --input "$snap" --out "$WORK/md-$cores-$steps" \
+        --t-relax 0 --t-end "$t_end" --mu "$mu" --dt 0.0005 --snapshots-per-decade 1 \
+        --engine "$engine" 2>&1 | grep '^md ')
+      rm -rf "$WORK/md-$cores-$steps"
+      g=$(echo "$out" | sed -n 's/.*(\([0-9.]*\) M particle-steps\/s.*/\1/p')
+      o=$(echo "$out" | sed -n 's/.*outputs \([0-9.]*\) %.*/\1/p')
+      r=$(python3 -c "print(f'{$g / ($l / 1e6):.2f}')")
+      echo "| $(basename "$snap") | $N | $steps | $mu | $cores | $engine | $g | $o % | $lm | $r |"
+    done
   done
 done

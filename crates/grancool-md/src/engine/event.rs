@@ -232,32 +232,19 @@ impl Engine {
             });
     }
 
-    /// `hot` from the engine's `Particles`, with positions exact at `stamp`.
-    fn load_hot(&self, stamp: &[u64]) -> Vec<Hot> {
-        let p = &self.p;
-        (0..p.len())
-            .into_par_iter()
-            .map(|i| Hot {
-                x: [p.x[i], p.y[i], p.z[i]],
-                v: [p.vx[i], p.vy[i], p.vz[i]],
-                stamp: stamp[i],
-                ..Hot::default()
-            })
-            .collect()
-    }
-
-    /// `hot` afresh from the engine's `Particles` (after a list build has
-    /// reordered them), every position exact at step `s`, in place.
-    fn reload_hot(&self, ev: &mut Event, s: u64) {
+    /// `hot` from the engine's `Particles` (after a list build has
+    /// reordered them, or on entering), in place, particle i's position
+    /// exact at step `stamp(i)`.
+    fn fill_hot(&self, hot: &mut [Hot], stamp: impl Fn(usize) -> u64 + Sync) {
         let p = &self.p;
         let cl = self.chunk;
-        ev.hot.par_chunks_mut(cl).enumerate().for_each(|(c, hc)| {
+        hot.par_chunks_mut(cl).enumerate().for_each(|(c, hc)| {
             for (q, h) in hc.iter_mut().enumerate() {
                 let i = c * cl + q;
                 *h = Hot {
                     x: [p.x[i], p.y[i], p.z[i]],
                     v: [p.vx[i], p.vy[i], p.vz[i]],
-                    stamp: s,
+                    stamp: stamp(i),
                     ..Hot::default()
                 };
             }
@@ -577,7 +564,26 @@ impl Engine {
     }
 
     /// The half-kick of the active particles: v += h F.
-    pub(super) fn event_kick(ev: &mut Event, h: f64) {
+    /// The end of a step's velocity update for the particles in contact:
+    /// the second half-kick and the friction sub-step, in the scheme's order.
+    pub(super) fn event_close_step(&mut self, ev: &mut Event, friction: bool) {
+        let h = self.cur_dt;
+        let hk = 0.5 * h / self.params.model.mass;
+        let split = self.params.scheme == Scheme::Split;
+        if split {
+            Self::event_kick(ev, hk);
+        }
+        if friction {
+            self.event_friction(ev, h);
+        } else {
+            self.last.stuck = 0;
+        }
+        if !split {
+            Self::event_kick(ev, hk);
+        }
+    }
+
+    fn event_kick(ev: &mut Event, h: f64) {
         for &i in &ev.active {
             let i = i as usize;
             let f = ev.hot[i].force;
@@ -590,7 +596,7 @@ impl Engine {
 
     /// The friction sub-step of physics §1 over the current contacts (as
     /// [`Engine::friction`], serially); returns the energy removed.
-    pub(super) fn event_friction(&mut self, ev: &mut Event, h: f64) -> f64 {
+    fn event_friction(&mut self, ev: &mut Event, h: f64) -> f64 {
         let mu = self.params.model.mu;
         self.last.stuck = 0;
         if mu == 0.0 || ev.contacts.is_empty() {
@@ -679,7 +685,9 @@ impl Engine {
     /// from the stepped engine) and whose list is built. Contacts, forces,
     /// the queue and the speeds follow from the state.
     pub(super) fn enter_event(&mut self, stamp: Vec<u64>) -> Result<(), MdError> {
-        let mut ev = Event::new(self.load_hot(&stamp));
+        let mut hot = vec![Hot::default(); self.p.len()];
+        self.fill_hot(&mut hot, |i| stamp[i]);
+        let mut ev = Event::new(hot);
         self.build_neighbours(&mut ev);
         self.event_full_scan(&mut ev)?;
         Self::event_gather(&mut ev);
@@ -781,7 +789,7 @@ impl Engine {
                     return Ok(false);
                 }
                 // The build may have reordered the particles.
-                self.reload_hot(&mut ev, s1);
+                self.fill_hot(&mut ev.hot, |_| s1);
                 self.build_neighbours(&mut ev);
                 // Everyone at the build position; the fastest sets the
                 // free horizon.
@@ -925,18 +933,7 @@ impl Engine {
         }
         let t3 = Instant::now();
         // 4. The second half-kick and the friction, in the scheme's order.
-        let split = self.params.scheme == Scheme::Split;
-        if split {
-            Self::event_kick(&mut ev, hk);
-        }
-        if friction {
-            self.event_friction(&mut ev, h);
-        } else {
-            self.last.stuck = 0;
-        }
-        if !split {
-            Self::event_kick(&mut ev, hk);
-        }
+        self.event_close_step(&mut ev, friction);
         for &i in old_active.iter().chain(&ev.active) {
             ev.hot[i as usize].epoch = ev.hot[i as usize].epoch.wrapping_add(1);
         }

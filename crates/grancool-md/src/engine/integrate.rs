@@ -365,20 +365,8 @@ impl Engine {
     /// the second half-kick, the friction and the step rule.
     fn finish_event(&mut self, friction: bool) {
         let mut ev = self.event.take().expect("event mode");
-        let hk = 0.5 * self.cur_dt / self.params.model.mass;
-        let split = self.params.scheme == Scheme::Split;
         let t3 = Instant::now();
-        if split {
-            Self::event_kick(&mut ev, hk);
-        }
-        if friction {
-            self.event_friction(&mut ev, self.cur_dt);
-        } else {
-            self.last.stuck = 0;
-        }
-        if !split {
-            Self::event_kick(&mut ev, hk);
-        }
+        self.event_close_step(&mut ev, friction);
         self.event = Some(ev);
         self.next_dt_level();
         self.timings.friction += t3.elapsed().as_secs_f64();
