@@ -8,4 +8,4 @@ DIR="${GRANCOOL_SLURM_DIR:-/tmp/grancool-slurm}"
 scripts/slurm-up.sh "$DIR"
 trap 'scripts/slurm-down.sh "$DIR"' EXIT
 export SLURM_CONF="$DIR/slurm.conf"
-GRANCOOL_SLURM_TESTS=1 cargo test -p grancool-cli --test slurm -- --test-threads=1
+cargo test -p grancool-cli --test slurm -- --ignored --test-threads=1

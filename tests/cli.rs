@@ -14,6 +14,11 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
+/// stdout then stderr: what a user sees.
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), stderr(o))
+}
+
 #[test]
 fn init_writes_a_valid_snapshot() {
     let dir = tempfile::tempdir().unwrap();
@@ -183,11 +188,15 @@ fn killed_and_resumed<'a>(
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(a.join("md.done").exists() && !a.join("checkpoint.parquet").exists());
     // Kill -9 mid-run, at fractions of the uninterrupted run's time.
-    let mut killed = 0;
+    let (mut killed, mut resumed) = (0, 0);
     for frac in [0.3, 0.55, 0.8] {
+        // A checkpoint left by the kill before must be where the run goes on.
+        let left = b.join("checkpoint.parquet").exists();
         let mut child = Command::new(env!("CARGO_BIN_EXE_grancool"))
             .args(args(sb))
             .arg("--resume")
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap();
         std::thread::sleep(whole.mul_f64(frac));
@@ -195,9 +204,14 @@ fn killed_and_resumed<'a>(
             child.kill().unwrap();
             killed += 1;
         }
-        child.wait().unwrap();
+        let err = text(&child.wait_with_output().unwrap());
+        if left {
+            assert!(resumed_at(&err) > 0, "a checkpoint was there: {err}");
+            resumed += 1;
+        }
     }
     assert!(killed > 0, "the run was never caught alive; make it longer");
+    assert!(resumed > 0, "no run resumed from a checkpoint; kill later");
     // A run that finished before its kill is complete; resuming it again is
     // refused (nothing to resume).
     let o = grancool(&[args(sb), vec!["--resume"]].concat());
@@ -214,6 +228,21 @@ fn killed_and_resumed<'a>(
         assert_eq!(ta, tb, "{na} differs after kill and resume");
     }
     ra
+}
+
+/// The step a run says it resumed at ("resuming DIR at step N"); 0 if it
+/// started from the beginning.
+fn resumed_at(stderr: &str) -> u64 {
+    stderr
+        .lines()
+        .find_map(|l| {
+            l.strip_prefix("resuming ")?
+                .rsplit_once(" at step ")?
+                .1
+                .parse()
+                .ok()
+        })
+        .unwrap_or(0)
 }
 
 #[test]
@@ -353,11 +382,11 @@ fn md_refuses_to_overwrite_a_checkpoint_and_bad_inputs() {
     ];
     assert_fails(
         &[&args[..], &["--mu", "0.3"]].concat(),
-        &["`md.mu` is 0.1 in the checkpoint but 0.3 in this run"],
+        &["`md.mu` is 0.1 there but 0.3 in this run"],
     );
     assert_fails(
         &[&args[..], &["--mu", "0.1", "--skin", "0.3"]].concat(),
-        &["`md.skin` is 0.2 in the checkpoint but 0.3 in this run"],
+        &["`md.skin` is 0.2 there but 0.3 in this run"],
     );
     // The same parameters resume (the mismatch above was the only fault).
     let ok = grancool(&[&args[..], &["--mu", "0.1"]].concat());
@@ -701,6 +730,60 @@ fn a_finished_run_extends_to_a_later_t_end_bit_identically() {
     }
 }
 
+/// Every file of a folder, by name, with its bytes.
+fn folder_bytes(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .map(|p| {
+            (
+                p.file_name().unwrap().to_string_lossy().into_owned(),
+                std::fs::read(&p).unwrap(),
+            )
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_refused_extension_leaves_the_finished_run_as_it_was() {
+    // An extension with another mu, thermo interval or step is refused
+    // before anything in the folder changes.
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "800", "0.3");
+    let i = input.to_str().unwrap();
+    let out = dir.path().join("run");
+    let base = |t_end: &'static str| {
+        with_flags(
+            md_args(i, out.to_str().unwrap()),
+            &["--t-relax", "0.5", "--t-end", t_end, "--mu", "0.2"],
+        )
+    };
+    let r = grancool(&base("2"));
+    assert!(r.status.success(), "{}", stderr(&r));
+    let before = folder_bytes(&out);
+    assert!(before.iter().any(|(n, _)| n == "final.parquet"));
+    for (flag, value, key) in [
+        ("--mu", "0.3", "md.mu"),
+        ("--thermo-every", "100", "md.thermo_every"),
+        ("--dt", "0.00025", "md.dt"),
+    ] {
+        let args = [with_flags(base("3"), &[flag, value]), vec!["--resume"]].concat();
+        let r = grancool(&args);
+        assert_eq!(r.status.code(), Some(2), "{flag}: {}", stderr(&r));
+        assert!(
+            stderr(&r).contains(&format!("`{key}`")),
+            "{flag}: {}",
+            stderr(&r)
+        );
+        assert!(folder_bytes(&out) == before, "{flag}: the folder changed");
+    }
+    // The untouched run still extends.
+    let r = grancool(&[base("3"), vec!["--resume"]].concat());
+    assert!(r.status.success(), "{}", stderr(&r));
+}
+
 #[test]
 fn export_writes_extended_xyz_frames() {
     let dir = tempfile::tempdir().unwrap();
@@ -793,21 +876,30 @@ fn md_checkpoints_and_stops_on_sigterm_and_resumes_bit_identically() {
     assert!(o.status.success(), "{}", stderr(&o));
     let whole = started.elapsed();
     let mut stopped = 0;
-    for (k, sig) in ["-TERM", "-USR1"].iter().enumerate() {
+    for (k, sig) in ["-TERM", "-USR1", "-INT"].iter().enumerate() {
         let child = Command::new(env!("CARGO_BIN_EXE_grancool"))
             .args([md_args(i, sb), vec!["--resume"]].concat())
+            .stdout(std::process::Stdio::piped())
             .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap();
-        std::thread::sleep(whole.mul_f64(0.3 + 0.2 * k as f64));
+        // Signalled once it is stepping: after it wrote a checkpoint of its
+        // own (each later run resumes from the one before's).
+        let ckpt = b.join("checkpoint.parquet");
+        let stamp = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+        let before = stamp(&ckpt);
+        let t0 = std::time::Instant::now();
+        while stamp(&ckpt) == before && t0.elapsed() < whole * 20 {
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
         let pid = child.id().to_string();
         let _ = Command::new("kill").args([*sig, &pid]).output();
         let o = child.wait_with_output().unwrap();
-        if o.status.success() {
-            continue; // finished before the signal
-        }
-        let err = String::from_utf8_lossy(&o.stderr);
+        let err = text(&o);
         assert_eq!(o.status.code(), Some(2), "{sig}: {err}");
+        if k > 0 {
+            assert!(resumed_at(&err) > 0, "{sig}: not resumed: {err}");
+        }
         assert!(
             err.contains("stopped on request") && !err.contains("panicked"),
             "{sig}: {err}"
@@ -818,14 +910,134 @@ fn md_checkpoints_and_stops_on_sigterm_and_resumes_bit_identically() {
         );
         stopped += 1;
     }
-    assert!(stopped > 0, "no run was caught alive by a signal");
-    if !b.join("md.done").exists() {
-        let o = grancool(&[md_args(i, sb), vec!["--resume"]].concat());
-        assert!(o.status.success(), "{}", stderr(&o));
-    }
+    assert_eq!(stopped, 3, "every signal must stop md");
+    let o = grancool(&[md_args(i, sb), vec!["--resume"]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(resumed_at(&text(&o)) > 0, "{}", text(&o));
     let (ra, rb) = (md_outputs(&a), md_outputs(&b));
     assert_eq!(ra.len(), rb.len());
     for ((na, ta), (_, tb)) in ra.iter().zip(&rb) {
         assert_eq!(ta, tb, "{na} differs after the signals and the resume");
     }
+}
+
+#[test]
+fn bad_command_inputs_are_refused_with_their_flag_and_range() {
+    // Each case: exit 2, no panic, and the fragments that name the flag or
+    // key, the value and what is allowed. Were: a flag error for negative
+    // numbers, an abort, hangs, and exit 0 with one run counted twice.
+    let dir = tempfile::tempdir().unwrap();
+    let d = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let input = init(dir.path(), "500", "1.0");
+    let i = input.to_str().unwrap().to_string();
+    for m in ["8", "10"] {
+        let o = grancool(&[
+            "coarse",
+            "--input",
+            &i,
+            "--grid",
+            m,
+            "--out",
+            &d(&format!("g{m}.parquet")),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+    }
+    let (g8, g10) = (d("g8.parquet"), d("g10.parquet"));
+    let md = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = ["md", "--input", &i, "--out", &d("md"), "--t-end", "1"]
+            .iter()
+            .map(ToString::to_string)
+            .collect();
+        v.extend(extra.iter().map(ToString::to_string));
+        v
+    };
+    let own = |v: &[&str]| v.iter().map(ToString::to_string).collect::<Vec<_>>();
+    let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
+        (
+            own(&[
+                "init",
+                "--n",
+                "100",
+                "--density",
+                "-1",
+                "--out",
+                &d("x.parquet"),
+            ]),
+            vec!["density", "-1"],
+        ),
+        (
+            own(&["init", "--n", "4000000000", "--out", &d("x.parquet")]),
+            vec!["N = 4000000000", "GB", "available"],
+        ),
+        (
+            md(&["--checkpoint-secs", "-1"]),
+            vec!["checkpoint_secs", "at least 0.05"],
+        ),
+        (
+            md(&["--checkpoint-secs", "NaN"]),
+            vec!["checkpoint_secs", "NaN"],
+        ),
+        (
+            md(&["--snapshots-per-decade", "100000"]),
+            vec!["snapshots_per_decade", "at most 100"],
+        ),
+        (
+            own(&[
+                "scale",
+                "--input",
+                &d("c"),
+                &d("c"),
+                "--out",
+                &d("s.parquet"),
+            ]),
+            vec!["--input", "same file"],
+        ),
+        (
+            own(&[
+                "scale",
+                "--input",
+                &d("c1"),
+                &d("c2"),
+                "--out",
+                &d("s.parquet"),
+                "--n-boot",
+                "0",
+            ]),
+            vec!["--n-boot", "use 50 to 100000"],
+        ),
+        (
+            own(&[
+                "scale",
+                "--input",
+                &d("c1"),
+                &d("c2"),
+                "--out",
+                &d("s.parquet"),
+                "--t-min",
+                "nan",
+            ]),
+            vec!["--t-min", "NaN"],
+        ),
+        (
+            own(&["correlate", "--input", &g8, &g8, "--out", &d("c")]),
+            vec!["--input", "same file"],
+        ),
+        (
+            own(&["correlate", "--input", &g8, &g10, "--out", &d("c")]),
+            vec!["10³ grid", "8³ grid"],
+        ),
+    ];
+    for (args, needles) in &cases {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = grancool(&a);
+        let t = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{a:?}: {t}");
+        assert!(!t.contains("panicked"), "{a:?}: {t}");
+        for n in needles {
+            assert!(t.contains(n), "{a:?}: {t:?} lacks {n:?}");
+        }
+    }
+    // Nothing was written by a refusal.
+    assert!(!dir.path().join("c").exists() && !dir.path().join("s.parquet").exists());
+    assert!(!dir.path().join("x.parquet").exists());
 }

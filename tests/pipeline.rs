@@ -14,7 +14,7 @@ fn pipeline(dir: &Path, name: &str, t_end: f64, extra: &str) -> PathBuf {
         &p,
         format!(
             "name: {name}\ndata: {}\ninit:\n  n: 1200\nensemble:\n  mu: [0.2]\n  seeds: [1, 2]\n\
-             protocol:\n  t_relax: 0.5\n  t_end: {t_end}\n  thermo_every: 100\n  checkpoint_secs: 0.3\n\
+             protocol:\n  t_relax: 0.5\n  t_end: {t_end}\n  thermo_every: 100\n  checkpoint_secs: 0.05\n\
              analysis:\n  t_min: 0.3\n  haff_t_max: 1.0\n  n_boot: 100\n{extra}",
             dir.join("data").display()
         ),
@@ -132,9 +132,12 @@ fn killed_md_resumes_to_the_same_results() {
     // coarse, correlate, scale and the report (each kill's rerun starts
     // from what the one before left).
     let fracs = [0.02, 0.1, 0.25, 0.4, 0.55, 0.7, 0.85, 0.95];
+    let mut resumed = 0;
     for wait in fracs.map(|f| (full as f64 * f) as u64) {
         let mut child = Command::new(env!("CARGO_BIN_EXE_grancool"))
             .args(["run", pb.to_str().unwrap()])
+            .stderr(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::piped())
             .spawn()
             .unwrap();
         std::thread::sleep(std::time::Duration::from_millis(wait));
@@ -142,10 +145,28 @@ fn killed_md_resumes_to_the_same_results() {
             child.kill().unwrap();
             killed = true;
         }
-        child.wait().unwrap();
+        let o = child.wait_with_output().unwrap();
+        // A killed md goes on from its checkpoint, not from step 0.
+        let said = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        resumed += said
+            .lines()
+            .filter_map(|l| {
+                l.strip_prefix("resuming ")?
+                    .rsplit_once(" at step ")?
+                    .1
+                    .parse::<u64>()
+                    .ok()
+            })
+            .filter(|&n| n > 0)
+            .count();
         // No hand repair: the lock files a killed run leaves are no obstacle.
     }
     assert!(killed, "never caught the run alive");
+    assert!(resumed > 0, "no rerun resumed an md from its checkpoint");
     run(&["run", pb.to_str().unwrap()]);
     assert_same(&results(&a, "t4"), &results(&b, "t4"));
     // Killed while publishing and reporting (--force scale redoes only
@@ -269,18 +290,95 @@ fn bad_pipeline_files_get_clear_errors() {
         // Analysis settings that gave NaN or -0 with exit 0.
         (
             "name: x\ninit:\n  n: 100\nensemble:\n  mu: [0.1]\n  seeds: [1]\nanalysis:\n  n_boot: 0\n",
-            &["line 8", "analysis.n_boot", "at least 50"][..],
+            &["line 8", "analysis.n_boot", "use 50 to 100000"][..],
         ),
         (
             "name: x\ninit:\n  n: 100\nensemble:\n  mu: [0.1]\n  seeds: [1]\nanalysis:\n  t_min: 5\n  t_max: 2\n",
-            &["analysis.t_max", "above analysis.t_min"][..],
+            &["analysis.t_max", "above t_min = 5"][..],
         ),
         (
             "name: x\ninit:\n  n: 100\nensemble:\n  mu: [0.1]\n  seeds: [1]\nprotocol:\n  t_end: 3\nanalysis:\n  t_min: 5\n",
             &["analysis.t_min", "protocol.t_end"][..],
         ),
     ];
-    for (yaml, needles) in cases {
+    // Values that hung a run, filled the disk or gave "not computed" rows
+    // with exit 0: each refused with its key, its value and its range.
+    let head = "name: x\ninit:\n  n: 1200\nensemble:\n  mu: [0.1]\n  seeds: [1]\n";
+    let long_name = format!("name: {}\n", "a".repeat(200));
+    let more: Vec<(String, Vec<&str>)> = [
+        (
+            "protocol:\n  checkpoint_secs: -1\n",
+            vec!["protocol.checkpoint_secs", "-1", "at least 0.05"],
+        ),
+        (
+            "protocol:\n  checkpoint_secs: 0\n",
+            vec!["protocol.checkpoint_secs", "at least 0.05"],
+        ),
+        (
+            "protocol:\n  checkpoint_secs: .nan\n",
+            vec!["protocol.checkpoint_secs", "NaN"],
+        ),
+        (
+            "analysis:\n  n_boot: 100000000\n",
+            vec!["analysis.n_boot", "100000000", "use 50 to 100000"],
+        ),
+        (
+            "protocol:\n  snapshots_per_decade: 100000\n",
+            vec!["protocol.snapshots_per_decade", "at most 100"],
+        ),
+        (
+            "protocol:\n  snapshots_per_decade: 0\n",
+            vec!["protocol.snapshots_per_decade", "needs at least 3"],
+        ),
+        (
+            "protocol:\n  snapshot_t_min: 100\n  t_end: 150\n",
+            vec!["protocol.snapshots_per_decade", "leave 2 snapshots"],
+        ),
+        ("grid:\n  m: 1\n", vec!["grid.m", "at least 4"]),
+        (
+            "grid:\n  cell_side: 1000\n",
+            vec!["grid.cell_side", "1³ grid"],
+        ),
+        ("analysis:\n  t_min: .nan\n", vec!["analysis.t_min", "NaN"]),
+        (
+            "analysis:\n  haff_t_max: -1\n",
+            vec!["analysis.haff_t_max", "-1"],
+        ),
+        (
+            "analysis:\n  porod_min: 20\n",
+            vec!["analysis.porod_max", "above porod_min = 20"],
+        ),
+        (
+            "protocol:\n  thermo_every: 100000000\n",
+            vec!["protocol.thermo_every", "thermo rows"],
+        ),
+        ("init:\n  v0: 0\n", vec!["init.v0", "at rest"]),
+        (
+            "protocol:\n  t_end: 3\nanalysis:\n  t_min: 0.3\n  t_max: 100\n",
+            vec!["analysis.t_max", "beyond the run's end"],
+        ),
+    ]
+    .into_iter()
+    .map(|(tail, needles)| {
+        // A second `init:` section would be a YAML error: v0 goes under the first.
+        let yaml = if let Some(v) = tail.strip_prefix("init:\n") {
+            head.replace("  n: 1200\n", &format!("  n: 1200\n{v}"))
+        } else {
+            format!("{head}{tail}")
+        };
+        (yaml, needles)
+    })
+    .chain([(
+        long_name + "init:\n  n: 1200\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
+        vec!["name", "200 characters", "at most 100"],
+    )])
+    .collect();
+    let cases: Vec<(String, Vec<&str>)> = cases
+        .into_iter()
+        .map(|(y, n)| (y.to_string(), n.to_vec()))
+        .chain(more)
+        .collect();
+    for (yaml, needles) in &cases {
         let p = dir.path().join("bad.yaml");
         std::fs::write(&p, yaml).unwrap();
         let o = grancool(&["run", p.to_str().unwrap()]);
@@ -591,20 +689,16 @@ fn coloured_pixels(path: &Path) -> usize {
 }
 
 #[test]
+#[ignore = "needs chromium: .ci/run installs it and runs the ignored tests"]
 fn report_page_renders_in_a_browser() {
     // Headless Chromium opens index.html offline and draws its figures.
-    // .ci/run installs Chromium; elsewhere the test says it is skipped.
     let browser = ["chromium", "chromium-browser"].into_iter().find(|b| {
         Command::new(b)
             .arg("--version")
             .output()
             .is_ok_and(|o| o.status.success())
     });
-    let Some(browser) = browser else {
-        assert!(std::env::var_os("CI").is_none(), "CI must install chromium");
-        eprintln!("skipped: no chromium on this machine");
-        return;
-    };
+    let browser = browser.expect("no chromium on this machine (apt-get install chromium)");
     let dir = tempfile::tempdir().unwrap();
     let p = pipeline(dir.path(), "web", 3.0, "");
     run(&["run", p.to_str().unwrap()]);
@@ -712,9 +806,9 @@ fn a_size_axis_analyses_each_box_and_compares_them() {
 }
 
 #[test]
+#[ignore = "needs root to mount a tmpfs: .ci/run runs it"]
 fn a_full_disk_gives_a_clear_error_and_a_clean_rerun() {
     // A small tmpfs as the data folder, nearly filled by a ballast file.
-    // Needs the right to mount (root); elsewhere the test says it skipped.
     let dir = tempfile::tempdir().unwrap();
     let mnt = dir.path().join("disk");
     std::fs::create_dir_all(&mnt).unwrap();
@@ -729,10 +823,7 @@ fn a_full_disk_gives_a_clear_error_and_a_clean_rerun() {
         ])
         .output()
         .is_ok_and(|o| o.status.success());
-    if !mounted {
-        eprintln!("skipped: cannot mount a tmpfs here");
-        return;
-    }
+    assert!(mounted, "cannot mount a tmpfs here (the test needs root)");
     struct Unmount<'a>(&'a Path);
     impl Drop for Unmount<'_> {
         fn drop(&mut self) {
@@ -912,6 +1003,59 @@ fn gc_lists_then_removes_only_entries_no_pipeline_uses() {
 }
 
 #[test]
+fn a_signal_stops_any_stage_cleanly_and_the_rerun_completes() {
+    // SIGTERM or SIGINT at fractions of an uninterrupted run's time: the
+    // run stops with status 2 and says so (md after a checkpoint), leaves
+    // no partial folder but md's, and a plain rerun gives the same results.
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let pa = pipeline(&a, "sg", 6.0, "");
+    let pb = pipeline(&b, "sg", 6.0, "");
+    let t0 = std::time::Instant::now();
+    run(&["run", pa.to_str().unwrap()]);
+    let full = t0.elapsed();
+    let mut stopped = 0;
+    for (k, frac) in [0.15, 0.35, 0.55, 0.75, 0.9].into_iter().enumerate() {
+        let child = Command::new(env!("CARGO_BIN_EXE_grancool"))
+            .args(["run", pb.to_str().unwrap()])
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(full.mul_f64(frac));
+        let sig = if k % 2 == 0 { "-INT" } else { "-TERM" };
+        let _ = Command::new("kill")
+            .args([sig, &child.id().to_string()])
+            .output();
+        let o = child.wait_with_output().unwrap();
+        let t = text(&o);
+        assert!(!t.contains("panicked"), "{t}");
+        if o.status.success() {
+            continue;
+        }
+        assert_eq!(o.status.code(), Some(2), "{sig} at {frac}: {t}");
+        assert!(t.contains("stopped on request"), "{sig} at {frac}: {t}");
+        stopped += 1;
+        for stage in ["init", "coarse", "correlate", "scale"] {
+            let d = b.join("data/cache").join(stage);
+            let left: Vec<_> = std::fs::read_dir(&d)
+                .map(|r| {
+                    r.filter_map(Result::ok)
+                        .filter(|e| e.file_name().to_string_lossy().ends_with(".partial"))
+                        .collect()
+                })
+                .unwrap_or_default();
+            assert!(left.is_empty(), "{sig} at {frac}: {stage} left {left:?}");
+        }
+    }
+    assert!(stopped >= 2, "only {stopped} runs were caught by a signal");
+    run(&["run", pb.to_str().unwrap()]);
+    assert_same(&results(&a, "sg"), &results(&b, "sg"));
+}
+
+#[test]
 fn two_members_at_once_give_the_same_results() {
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
@@ -920,7 +1064,53 @@ fn two_members_at_once_give_the_same_results() {
     let pa = pipeline(&a, "j", 1.0, "");
     let pb = pipeline(&b, "j", 1.0, "");
     run(&["run", pa.to_str().unwrap()]);
-    let out = run(&["run", pb.to_str().unwrap(), "--jobs", "2"]);
+    let out = run(&[
+        "run",
+        pb.to_str().unwrap(),
+        "--jobs",
+        "2",
+        "--progress-every",
+        "0.05",
+    ]);
     assert_eq!(computed(&out), 9, "{out}");
     assert_same(&results(&a, "j"), &results(&b, "j"));
+    // One job runs the two md stages one after the other; two side by side.
+    let (one, two) = (md_spans(&a), md_spans(&b));
+    assert_eq!((one.len(), two.len()), (2, 2));
+    let overlap = |s: &[(f64, f64)]| s[0].0 < s[1].1 && s[1].0 < s[0].1;
+    assert!(!overlap(&one), "--jobs 1: {one:?}");
+    assert!(overlap(&two), "--jobs 2: {two:?}");
+    // Each member's progress lines carry its own label.
+    for seed in [1, 2] {
+        let tag = format!("progress: md of mu=0.2 seed={seed}:");
+        assert!(out.contains(&tag), "no line {tag}\n{out}");
+    }
+}
+
+/// (start, end) in seconds since the epoch of every md entry's computation:
+/// its manifest's time less its recorded seconds.
+fn md_spans(dir: &Path) -> Vec<(f64, f64)> {
+    let mut spans = Vec::new();
+    for e in std::fs::read_dir(dir.join("data/cache/md")).unwrap() {
+        let path = e.unwrap().path();
+        let manifest = path.join("manifest.txt");
+        if !manifest.exists() {
+            continue;
+        }
+        let end = std::fs::metadata(&manifest)
+            .unwrap()
+            .modified()
+            .unwrap()
+            .duration_since(std::time::UNIX_EPOCH)
+            .unwrap()
+            .as_secs_f64();
+        let secs: f64 = std::fs::read_to_string(&manifest)
+            .unwrap()
+            .lines()
+            .find_map(|l| l.strip_prefix("seconds ")?.parse().ok())
+            .unwrap();
+        spans.push((end - secs, end));
+    }
+    spans.sort_by(|x, y| x.0.total_cmp(&y.0));
+    spans
 }

@@ -1,9 +1,9 @@
 //! The Slurm executor against real Slurm daemons (`scripts/slurm-up.sh`).
 //!
-//! These run only with `GRANCOOL_SLURM_TESTS=1` and `SLURM_CONF` set, as
-//! `.ci/run` does after starting Slurm (locally: `scripts/test-slurm.sh`);
-//! without them each test says it is skipped and passes, so the README's
-//! `cargo test --workspace` needs no Slurm.
+//! Every test here is `#[ignore]`d, so the README's `cargo test --workspace`
+//! needs no Slurm and reports them as ignored. `scripts/test-slurm.sh` (run
+//! by `.ci/run`) starts the daemons, sets `SLURM_CONF` and runs them with
+//! `--ignored`; without `SLURM_CONF` each fails with that message.
 
 #[path = "common/mod.rs"]
 mod common;
@@ -13,12 +13,12 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
 
-fn enabled(name: &str) -> bool {
-    let on = std::env::var("GRANCOOL_SLURM_TESTS").is_ok_and(|v| v == "1");
-    if !on {
-        eprintln!("{name}: skipped (set GRANCOOL_SLURM_TESTS=1 with Slurm up)");
-    }
-    on
+/// Slurm must be up: an ignored test run without it is a failure.
+fn slurm_up() {
+    assert!(
+        std::env::var_os("SLURM_CONF").is_some(),
+        "SLURM_CONF is not set: start Slurm with scripts/test-slurm.sh"
+    );
 }
 
 /// A tiny two-member pipeline writing under `dir/data`.
@@ -102,10 +102,9 @@ fn array_job(dir: &Path, name: &str) -> String {
 }
 
 #[test]
+#[ignore = "needs Slurm daemons: scripts/test-slurm.sh"]
 fn tiny_pipeline_through_slurm_equals_a_local_run() {
-    if !enabled("tiny_pipeline_through_slurm_equals_a_local_run") {
-        return;
-    }
+    slurm_up();
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     let (pa, pb) = (pipeline(&a, "sl", 3.0), pipeline(&b, "sl", 3.0));
@@ -137,10 +136,9 @@ fn tiny_pipeline_through_slurm_equals_a_local_run() {
 }
 
 #[test]
+#[ignore = "needs Slurm daemons: scripts/test-slurm.sh"]
 fn tasks_stopped_mid_md_resume_to_identical_results() {
-    if !enabled("tasks_stopped_mid_md_resume_to_identical_results") {
-        return;
-    }
+    slurm_up();
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     let (pa, pb) = (pipeline(&a, "kill", 60.0), pipeline(&b, "kill", 60.0));
@@ -197,10 +195,9 @@ fn tasks_stopped_mid_md_resume_to_identical_results() {
 }
 
 #[test]
+#[ignore = "needs Slurm daemons: scripts/test-slurm.sh"]
 fn a_requeued_task_resumes_to_identical_results() {
-    if !enabled("a_requeued_task_resumes_to_identical_results") {
-        return;
-    }
+    slurm_up();
     let dir = tempfile::tempdir().unwrap();
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     let (pa, pb) = (pipeline(&a, "rq", 60.0), pipeline(&b, "rq", 60.0));
@@ -248,10 +245,9 @@ fn a_requeued_task_resumes_to_identical_results() {
 }
 
 #[test]
+#[ignore = "needs Slurm daemons: scripts/test-slurm.sh"]
 fn a_failing_member_leaves_the_ensemble_not_run_with_its_error() {
-    if !enabled("a_failing_member_leaves_the_ensemble_not_run_with_its_error") {
-        return;
-    }
+    slurm_up();
     let dir = tempfile::tempdir().unwrap();
     let pb = pipeline(dir.path(), "fail", 3.0);
     // seed 2's md cannot make its working folder: a file is in the way.

@@ -8,6 +8,7 @@ use grancool_coarse::PAPER_CELL_SIDE;
 use grancool_pipeline::Ui;
 
 #[derive(Args)]
+#[command(allow_negative_numbers = true)]
 pub struct CoarseArgs {
     /// Snapshot files.
     #[arg(long, num_args = 1.., required = true)]

@@ -23,6 +23,7 @@ use grancool_pipeline::plan::select;
 use grancool_pipeline::{Cache, Entry, Stage, Ui, cache::sorted_files, load, members};
 
 #[derive(Args)]
+#[command(allow_negative_numbers = true)]
 pub struct ExportArgs {
     /// A pipeline YAML file, with --member.
     pub pipeline: Option<PathBuf>,

@@ -11,6 +11,7 @@ use serde::Deserialize;
 use grancool_pipeline::{Ui, paramfile};
 
 #[derive(Args)]
+#[command(allow_negative_numbers = true)]
 pub struct InitArgs {
     /// YAML file with any of the keys below (flags given on the command line win).
     #[arg(long)]

@@ -23,6 +23,7 @@ use grancool_pipeline::{Ui, paramfile};
 use serde::Deserialize;
 
 #[derive(Args, Default)]
+#[command(allow_negative_numbers = true)]
 pub struct MdArgs {
     /// Input snapshot (from `grancool init`, or any valid snapshot file).
     #[arg(long)]
@@ -147,6 +148,13 @@ pub fn run(a: MdArgs, ui: Ui) -> Result<()> {
     )?;
     params.validate()?;
     let ckpt_secs = a.checkpoint_secs.or(f.checkpoint_secs).unwrap_or(60.0);
+    let least = grancool_pipeline::config::MIN_CHECKPOINT_SECS;
+    if !(ckpt_secs.is_finite() && ckpt_secs >= least) {
+        anyhow::bail!(
+            "parameter `checkpoint_secs`: {ckpt_secs} must be a finite number of seconds, at \
+             least {least} (each checkpoint writes the whole state)"
+        );
+    }
     let ckpt_steps = a.checkpoint_steps.or(f.checkpoint_steps);
     let stage = MdStage {
         input: a.input.clone(),

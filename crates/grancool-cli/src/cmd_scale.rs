@@ -11,6 +11,7 @@ use grancool_pipeline::stages::scale::{RunFiles, scale};
 use grancool_scaling::ensemble::{AnalysisParams, summary};
 
 #[derive(Args, Clone)]
+#[command(allow_negative_numbers = true)]
 pub struct ScaleArgs {
     /// Correlation folders (from `grancool correlate`), one per run.
     #[arg(long, num_args = 1.., required = true)]
@@ -52,6 +53,8 @@ pub fn run(a: ScaleArgs, ui: Ui) -> Result<()> {
             a.input.len()
         );
     }
+    refuse_twice("--input", &a.input)?;
+    refuse_twice("--thermo", &a.thermo)?;
     let runs: Vec<RunFiles> = a
         .input
         .iter()
@@ -71,11 +74,29 @@ pub fn run(a: ScaleArgs, ui: Ui) -> Result<()> {
         n_boot: a.n_boot,
         ..AnalysisParams::default()
     };
+    params
+        .validate()
+        .map_err(|e| anyhow::anyhow!("--{}: {}", e.field.replace('_', "-"), e.problem))?;
     let rows = scale(&runs, &params)?;
     grancool_io::scaling::rows_table(&rows).write(&a.out)?;
     if !ui.quiet {
         grancool_pipeline::out(&summary(&rows));
         grancool_pipeline::out(&format!("wrote {}\n", a.out.display()));
+    }
+    Ok(())
+}
+
+/// One file given twice would count one run twice and shrink the errors.
+pub fn refuse_twice(flag: &str, paths: &[PathBuf]) -> Result<()> {
+    let key = |p: &PathBuf| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone());
+    for (k, p) in paths.iter().enumerate() {
+        if let Some(q) = paths[..k].iter().find(|q| key(q) == key(p)) {
+            bail!(
+                "{flag}: {} and {} are the same file; each run once",
+                q.display(),
+                p.display()
+            );
+        }
     }
     Ok(())
 }

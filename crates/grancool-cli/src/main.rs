@@ -54,6 +54,7 @@ enum Command {
     /// Growth exponent, collapse, Porod tail and cooling law of an ensemble (physics §6).
     Scale(cmd_scale::ScaleArgs),
     /// Run a pipeline file: every stage of every member that is not cached, then the ensemble analysis.
+    #[command(allow_negative_numbers = true)]
     Run {
         /// The pipeline YAML file.
         pipeline: std::path::PathBuf,
@@ -207,6 +208,12 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     progress::init(cli.progress, cli.quiet, cli.progress_every);
     let ui = Ui { quiet: cli.quiet };
+    // From here on SIGTERM, SIGUSR1 and SIGINT ask every stage to stop at
+    // its next safe point (md: after a checkpoint).
+    if let Err(e) = grancool_pipeline::stop::flag() {
+        eprintln!("error: {e:#}");
+        return ExitCode::from(2);
+    }
     // Everything runs on a worker of one rayon pool, so the engine's short
     // parallel passes don't each pay a wake-up of the main thread.
     let work = move || match cli.command {

@@ -56,6 +56,10 @@ impl Default for Protocol {
 /// measurements in the crate docs).
 pub const DEFAULT_STEPS_PER_CONTACT: f64 = 24.0;
 
+/// More snapshots a decade than this resolve nothing the analysis uses and
+/// fill the disk (each holds every particle).
+pub const MAX_SNAPSHOTS_PER_DECADE: u32 = 100;
+
 impl Protocol {
     /// The adaptive step rule, if `dt_max` asks for one.
     pub fn dt_rule(&self) -> Result<Option<DtRule>, ParamError> {
@@ -83,6 +87,16 @@ impl Protocol {
             return Err(ParamError::new("thermo_every", "must be at least 1"));
         }
         validate_positive("snapshot_t_min", self.snapshot_t_min)?;
+        if self.snapshots_per_decade > MAX_SNAPSHOTS_PER_DECADE {
+            return Err(ParamError::new(
+                "snapshots_per_decade",
+                format!(
+                    "{} would write a snapshot every few steps; at most {MAX_SNAPSHOTS_PER_DECADE} \
+                     (5 is the default)",
+                    self.snapshots_per_decade
+                ),
+            ));
+        }
         validate_positive("blowup", self.blowup)?;
         Ok(())
     }

@@ -111,7 +111,14 @@ impl Cache {
             }
         }
         let started = std::time::Instant::now();
-        work(&partial)?;
+        if let Err(e) = work(&partial) {
+            // Only md resumes from its partial folder; any other stage
+            // starts again, so what it left is removed.
+            if stage != Stage::Md {
+                let _ = fs::remove_dir_all(&partial);
+            }
+            return Err(e);
+        }
         // Read back by `stage_seconds` (the report's "What was run").
         let mut manifest = format!(
             "key {key}\nstage {stage}\nversion {}\nseconds {:.3}\n",

@@ -247,17 +247,37 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
     for s in sets {
         text = apply_set(&text, s)?;
     }
-    let mut p: Pipeline = crate::paramfile::parse(path, &text)?;
+    let mut p: Pipeline = match crate::paramfile::parse(path, &text) {
+        Ok(p) => p,
+        Err(e) if !sets.is_empty() => return Err(blame_set(path, sets, e)),
+        Err(e) => return Err(e),
+    };
     // Paths in a pipeline file are relative to the file, not to the
     // working directory: the same file means the same data from anywhere.
     if p.data.is_relative() {
         let base = path.parent().filter(|d| !d.as_os_str().is_empty());
         p.data = base.map_or(p.data.clone(), |d| lexical(&d.join(&p.data)));
     }
-    let bad = |key: &str, e: String| match line_of(&text, key) {
-        Some(l) => anyhow!("{}: line {l}: `{key}`: {e}", path.display()),
-        None => anyhow!("{}: `{key}`: {e}", path.display()),
+    // A key given by --set is named by its --set, not by a line of the
+    // edited text (which is not the file's).
+    let set_of = |key: &str| {
+        sets.iter()
+            .find(|s| s.split_once('=').is_some_and(|(k, _)| k.trim() == key))
     };
+    let bad = |key: &str, e: String| match (set_of(key), line_of(&text, key)) {
+        (Some(s), _) => anyhow!("{}: `--set {s}`: `{key}`: {e}", path.display()),
+        (None, Some(l)) => anyhow!("{}: line {l}: `{key}`: {e}", path.display()),
+        (None, None) => anyhow!("{}: `{key}`: {e}", path.display()),
+    };
+    if p.name.len() > MAX_NAME {
+        return Err(bad(
+            "name",
+            format!(
+                "{} characters; at most {MAX_NAME} (it names folders and lock files)",
+                p.name.len()
+            ),
+        ));
+    }
     if p.name.is_empty()
         || !p
             .name
@@ -298,6 +318,15 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
     init_params(&p, p.init.n, 1)
         .validate()
         .map_err(|e| bad(&format!("init.{}", e.field), e.problem))?;
+    if p.init.v0 <= 0.0 {
+        return Err(bad(
+            "init.v0",
+            format!(
+                "{}: a gas at rest never collides; give a speed > 0",
+                p.init.v0
+            ),
+        ));
+    }
     for &n in &p.ensemble.n {
         init_params(&p, n, 1)
             .validate()
@@ -319,37 +348,81 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
             bad(&k, e.problem)
         })?;
     }
-    if p.grid.m == Some(0) {
-        return Err(bad("grid.m", "must be at least 1".into()));
+    if let Some(m) = p.grid.m
+        && m < MIN_GRID
+    {
+        return Err(bad(
+            "grid.m",
+            format!("{m} cells a side; at least {MIN_GRID} (a correlation length needs cells)"),
+        ));
     }
     grancool_core::validate_positive("cell_side", p.grid.cell_side)
         .map_err(|e| bad("grid.cell_side", e.problem))?;
-    if p.analysis.n_boot < MIN_BOOT {
-        return Err(bad(
-            "analysis.n_boot",
-            format!(
-                "{} resamplings give no error bar worth the name; use at least {MIN_BOOT}",
-                p.analysis.n_boot
-            ),
-        ));
-    }
-    if let Some(t_max) = p.analysis.t_max
-        && (t_max.is_nan() || t_max <= p.analysis.t_min)
-    {
-        return Err(bad(
-            "analysis.t_max",
-            format!(
-                "{t_max} must be above analysis.t_min = {}",
-                p.analysis.t_min
-            ),
-        ));
-    }
+
+    p.analysis_params()
+        .validate()
+        .map_err(|e| bad(&format!("analysis.{}", e.field), e.problem))?;
     if p.analysis.t_min >= p.protocol.t_end {
         return Err(bad(
             "analysis.t_min",
             format!(
                 "{} leaves no snapshot in the fit window: the run ends at protocol.t_end = {}",
                 p.analysis.t_min, p.protocol.t_end
+            ),
+        ));
+    }
+    if let Some(t_max) = p.analysis.t_max
+        && t_max > p.protocol.t_end
+    {
+        return Err(bad(
+            "analysis.t_max",
+            format!(
+                "{t_max} lies beyond the run's end, protocol.t_end = {}",
+                p.protocol.t_end
+            ),
+        ));
+    }
+    let ck = p.protocol.checkpoint_secs;
+    if !(ck.is_finite() && ck >= MIN_CHECKPOINT_SECS) {
+        return Err(bad(
+            "protocol.checkpoint_secs",
+            format!(
+                "{ck} must be a finite number of seconds, at least {MIN_CHECKPOINT_SECS} (each \
+                 checkpoint writes the whole state)"
+            ),
+        ));
+    }
+    // The growth fit needs snapshots in its window.
+    let proto = protocol(&p);
+    let t_hi = p.analysis.t_max.unwrap_or(p.protocol.t_end);
+    let in_window = proto
+        .snapshot_steps()
+        .iter()
+        .map(|&s| proto.time_of(s))
+        .filter(|&t| t >= p.analysis.t_min && t <= t_hi && t > 0.0)
+        .count();
+    if in_window < 3 {
+        return Err(bad(
+            "protocol.snapshots_per_decade",
+            format!(
+                "{} a decade from protocol.snapshot_t_min = {} leave {in_window} snapshots in \
+                 the fit window t = {}..{t_hi}; the growth fit needs at least 3",
+                p.protocol.snapshots_per_decade, p.protocol.snapshot_t_min, p.analysis.t_min
+            ),
+        ));
+    }
+    // The cooling law needs thermo rows in its window.
+    let rows = p.analysis.haff_t_max.min(p.protocol.t_end)
+        / (p.protocol.dt * p.protocol.thermo_every as f64);
+    if rows < MIN_HAFF_ROWS {
+        return Err(bad(
+            "protocol.thermo_every",
+            format!(
+                "{} steps of dt = {} leave {rows:.1} thermo rows in the Haff fit window t = \
+                 0..{}; it needs at least {MIN_HAFF_ROWS}",
+                p.protocol.thermo_every,
+                p.protocol.dt,
+                p.analysis.haff_t_max.min(p.protocol.t_end)
             ),
         ));
     }
@@ -376,6 +449,16 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
             .grid
             .m
             .unwrap_or_else(|| grancool_coarse::grid_size_for(l, p.grid.cell_side));
+        if m < MIN_GRID {
+            return Err(bad(
+                "grid.cell_side",
+                format!(
+                    "{} gives a {m}³ grid in the box of side {l:.3} (N = {n}); at least \
+                     {MIN_GRID} cells a side",
+                    p.grid.cell_side
+                ),
+            ));
+        }
         let need = memory_need(n, m);
         if let Some(avail) = avail
             && need > avail
@@ -392,6 +475,38 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
         }
     }
     Ok(p)
+}
+
+/// A pipeline file that parses on its own but not with the `--set`s: the
+/// first `--set` that breaks it, with the parser's complaint and no line
+/// of the edited text (which is not the file's).
+fn blame_set(path: &Path, sets: &[String], e: anyhow::Error) -> anyhow::Error {
+    let Ok(mut text) = fs::read_to_string(path) else {
+        return e;
+    };
+    if crate::paramfile::parse::<Pipeline>(path, &text).is_err() {
+        return e;
+    }
+    for s in sets {
+        let Ok(next) = apply_set(&text, s) else {
+            return e;
+        };
+        if let Err(err) = crate::paramfile::parse::<Pipeline>(path, &next) {
+            // The parser's first line, without the file and the position.
+            let msg = err.to_string();
+            let first = msg.lines().next().unwrap_or_default();
+            let first = first
+                .strip_prefix(&format!("{}: ", path.display()))
+                .unwrap_or(first);
+            let first = match first.split_once(": ") {
+                Some((at, rest)) if at.starts_with("line ") => rest,
+                _ => first,
+            };
+            return anyhow!("{}: `--set {s}`: {first}", path.display());
+        }
+        text = next;
+    }
+    e
 }
 
 /// `a/b/../c` as `a/c`, without touching the file system.
@@ -431,7 +546,19 @@ fn line_of(text: &str, key: &str) -> Option<usize> {
 }
 
 /// Fewest bootstrap resamplings accepted.
-pub const MIN_BOOT: usize = 50;
+pub use grancool_scaling::ensemble::MIN_BOOT;
+
+/// Checkpoints more often than this would make md write more than compute.
+pub const MIN_CHECKPOINT_SECS: f64 = 0.05;
+
+/// The Haff fit needs at least this many thermo rows in its window.
+const MIN_HAFF_ROWS: f64 = 10.0;
+
+/// The longest pipeline name: it names folders and lock files.
+const MAX_NAME: usize = 100;
+
+/// The smallest grid: fewer cells per side leave no correlation length.
+pub const MIN_GRID: usize = 4;
 
 /// Bytes a member needs at most: the engine's arrays (measured at about 210
 /// bytes a particle, 400 with the initial placement beside them) and the

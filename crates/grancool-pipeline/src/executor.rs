@@ -104,6 +104,7 @@ impl Job<'_> {
                     m.label()
                 ));
             }
+            crate::stop::check(&format!("{stage} of {}", m.label()))?;
             let prev = |s: Stage| cache.dir(s, m.key(s));
             ui.say(format!("{stage} of {} ...", m.label()));
             let token = lock_bar(bar).start(stage.name(), &m.label());
@@ -134,6 +135,7 @@ impl Job<'_> {
                 }
                 Stage::Coarse => {
                     for snap in crate::cache::sorted_files(&prev(Stage::Md), "snap_")? {
+                        crate::stop::check(&format!("coarse of {}", snap.display()))?;
                         let name = snap
                             .file_name()
                             .map(|n| n.to_string_lossy().replace("snap_", "grid_"))
@@ -150,6 +152,7 @@ impl Job<'_> {
                 Stage::Correlate => {
                     let mut t = stages::correlate::Tables::default();
                     for g in crate::cache::sorted_files(&prev(Stage::Coarse), "grid_")? {
+                        crate::stop::check(&format!("correlate of {}", g.display()))?;
                         t.add(&grancool_io::grid::read_grid(&g)?);
                     }
                     t.write(dir)

@@ -22,6 +22,7 @@
 //! - [`publish`]: the results folder, swapped in whole; [`report`] and
 //!   [`compare`] read it.
 //! - [`inspect`]: `status`, `dag` and `gc`.
+//! - [`stop`]: SIGTERM, SIGUSR1 and SIGINT as one stop request.
 //!
 //! Cache entries: `<stage>/<key>/` holds the stage's files and
 //! `manifest.txt` (the key, the stage, the version, the wall seconds, the
@@ -44,6 +45,7 @@ pub mod report;
 pub mod run;
 pub mod slurm;
 pub mod stages;
+pub mod stop;
 pub mod ui;
 
 pub use cache::{Cache, Entry, Lock};

@@ -6,8 +6,9 @@
 //! stages to compute, with an ETA from the stages already timed) and labels
 //! each stage's own bar, drawn under it, with its member.
 
+use std::cell::RefCell;
 use std::io::IsTerminal;
-use std::sync::{Mutex, OnceLock};
+use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use indicatif::{MultiProgress, ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -23,8 +24,11 @@ pub enum Mode {
 
 static MODE: OnceLock<Mode> = OnceLock::new();
 static MULTI: OnceLock<MultiProgress> = OnceLock::new();
-/// The member the current stage works for, as the pipeline says it.
-static LABEL: Mutex<String> = Mutex::new(String::new());
+thread_local! {
+    /// The member the current stage works for, as the pipeline says it; one
+    /// per thread, since `--jobs K` runs K members' stages side by side.
+    static LABEL: RefCell<String> = const { RefCell::new(String::new()) };
+}
 
 /// Chooses the mode once, from the flags and whether stderr is a terminal.
 pub fn init(forced: bool, quiet: bool, every_secs: f64) -> Mode {
@@ -46,13 +50,11 @@ pub fn mode() -> Mode {
 
 /// Names the member of the stages that follow ("mu=0.1 seed=2").
 pub fn set_label(label: &str) {
-    if let Ok(mut l) = LABEL.lock() {
-        *l = label.to_string();
-    }
+    LABEL.with(|l| *l.borrow_mut() = label.to_string());
 }
 
 fn label() -> String {
-    LABEL.lock().map(|l| l.clone()).unwrap_or_default()
+    LABEL.with(|l| l.borrow().clone())
 }
 
 /// One unit of work with a length: an indicatif bar, or periodic lines.
@@ -267,5 +269,33 @@ impl Pipeline {
 
     pub fn finish(&self) {
         self.pb.finish_and_clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Barrier;
+
+    #[test]
+    fn members_side_by_side_keep_their_own_labels() {
+        // Both threads name their member before either draws its bar, as
+        // two members of `--jobs 2` starting at once do.
+        let gate = Barrier::new(2);
+        let names: Vec<String> = std::thread::scope(|s| {
+            let hs: Vec<_> = ["mu=0.1 seed=1", "mu=0.1 seed=2"]
+                .into_iter()
+                .map(|m| {
+                    let gate = &gate;
+                    s.spawn(move || {
+                        set_label(m);
+                        gate.wait();
+                        bar("md", 10, "{bar}").name
+                    })
+                })
+                .collect();
+            hs.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        assert_eq!(names, ["md of mu=0.1 seed=1", "md of mu=0.1 seed=2"]);
     }
 }

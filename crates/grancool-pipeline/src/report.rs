@@ -677,6 +677,9 @@ pub fn report(
     } else {
         writeln!(head, "# grancool report: {}\n", p.name)?;
     }
+    writeln!(head, "{}\n", facts(p, n, l_box, m_cells, cell, &mus))?;
+    writeln!(head, "## Verdict: does L_v grow as t^(1/3)?\n")?;
+    writeln!(head, "{}\n", verdict_section(&rows, &mus))?;
     writeln!(head, "## Headline\n")?;
     writeln!(
         head,
@@ -807,6 +810,93 @@ pub fn report(
         figs.len()
     ));
     Ok(out)
+}
+
+/// The run's facts, under the report's title.
+fn facts(p: &Pipeline, n: usize, l_box: f64, m: u64, cell: f64, mus: &[f64]) -> String {
+    let list = |v: Vec<String>| v.join(", ");
+    format!(
+        "N = {n}, L = {l_box:.2}, density {}; grid {m}³ of cells {cell:.4}; μ = {}; seeds {}; \
+         relaxed for t = {}, then cooled to t = {} ({} engine); grancool {} (commit {}); \
+         report written {} (UTC). Units: lengths (r, L, L_v) in core diameters R1, t in R1 √(m / T₀), \
+         T in units of the initial temperature T₀ = 1 (docs/physics.md, Units).",
+        p.init.density,
+        list(mus.iter().map(ToString::to_string).collect()),
+        list(p.ensemble.seeds.iter().map(ToString::to_string).collect()),
+        p.protocol.t_relax,
+        p.protocol.t_end,
+        p.protocol.engine,
+        env!("CARGO_PKG_VERSION"),
+        env!("GRANCOOL_COMMIT"),
+        utc_now(),
+    )
+}
+
+/// The verdict rows of the scaling table as a list, led by one sentence
+/// over all of them.
+fn verdict_section(rows: &[Row], mus: &[f64]) -> String {
+    use grancool_scaling::ensemble::VERDICTS;
+    let mut lines = Vec::new();
+    let mut found = Vec::new();
+    for &mu in mus {
+        for name in VERDICTS {
+            let q = format!("verdict_{name}");
+            if let Some(r) = rows.iter().find(|r| r.mu == mu && r.quantity == q) {
+                found.push((name, r.method.as_str()));
+                let label = match name {
+                    "l_v" => "L_v (C = 1/2)",
+                    _ => "L_v,norm (C/A = 1/2)",
+                };
+                lines.push(format!("- μ = {mu}, {label}: **{}**: {}", r.method, r.note));
+            }
+        }
+    }
+    if lines.is_empty() {
+        return "No verdict rows in the scaling table (it was made by an older grancool: \
+                rerun the scale stage)."
+            .into();
+    }
+    let of = |name: &str, what: &str| found.iter().filter(|f| f.0 == name && f.1 == what).count();
+    let n_lv = found.iter().filter(|f| f.0 == "l_v").count();
+    let lead = if of("l_v", "consistent with 1/3") == n_lv {
+        "The data support L_v ∝ t^(1/3) for every μ, over the late window below."
+    } else if of("l_v", "inconsistent with 1/3") == n_lv {
+        "The data contradict L_v ∝ t^(1/3) for every μ, over the late window below."
+    } else if of("l_v", "not measurable here") == n_lv {
+        "Still open: no μ gives a measurable late growth exponent of L_v here."
+    } else {
+        "Mixed: the μ differ in what they say about L_v ∝ t^(1/3)."
+    };
+    format!(
+        "{lead} The late window of each length: from analysis.t_min, the times at which its \
+         ensemble mean is at least 3 grid cells and at most L / 5.5; the error is the larger \
+         of the bootstrap over runs and the regression error; consistent means within 2 \
+         errors of 1/3.\n\n{}",
+        lines.join("\n")
+    )
+}
+
+/// Today's date and time in UTC, `YYYY-MM-DD HH:MM`.
+fn utc_now() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs() as i64);
+    let (days, rem) = (secs.div_euclid(86400), secs.rem_euclid(86400));
+    // Civil from days (H. Hinnant's algorithm).
+    let z = days + 719468;
+    let era = z.div_euclid(146097);
+    let doe = z - era * 146097;
+    let yoe = (doe - doe / 1460 + doe / 36524 - doe / 146096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02} {:02}:{:02}",
+        rem / 3600,
+        rem % 3600 / 60
+    )
 }
 
 /// A self-contained HTML page of the report's markdown (CommonMark with

@@ -168,6 +168,7 @@ fn analyse_and_publish(
                 }
             }
             let params = crate::plan::scale_params(p);
+            crate::stop::check("the ensemble analysis")?;
             let did = cache.compute(Stage::Scale, &key, forced, &params, |dir| {
                 let rows = scale(&runs, &p.analysis_params())?;
                 grancool_io::scaling::rows_table(&rows).write(&dir.join("scaling.parquet"))?;
@@ -181,13 +182,16 @@ fn analyse_and_publish(
         }
         let prov = crate::publish::provenance(p, path, &opts.sets, n);
         let out = results_dir_at(&building, p, n);
+        crate::stop::check("publishing")?;
         let inputs = publish(p, cache, &members, &key, &out, &prov, ui)?;
+        crate::stop::check("the report")?;
         crate::report::report(p, path, n, &building, &inputs, ui)?;
         published.push_str(&format!("scale n={n} {key}\n"));
     }
     if sizes(p).len() > 1 {
         crate::report::sizes_report(p, &building, ui)?;
     }
+    crate::stop::check("swapping in the results")?;
     publish_all(&building, &root, &published, &opts.sets, ui)?;
     Ok((computed, cached))
 }

@@ -10,8 +10,8 @@
 use std::collections::BTreeMap;
 
 use crate::{
-    Curve, ScaleError, Series, best_collapse_exponent, collapse_quality, growth, haff_fit,
-    local_exponent, offset_growth, porod_window, power_fit,
+    Curve, ScaleError, Series, best_collapse_exponent, collapse_quality, extrapolated_exponent,
+    growth, haff_fit, local_exponent, offset_growth, porod_window, power_fit,
 };
 
 /// Length estimators fitted besides the paper's `l_v` (columns of the
@@ -31,6 +31,28 @@ pub const ESTIMATORS: [&str; 9] = [
 
 /// Estimators also fitted over a window chosen from the data (`alpha_auto_*`).
 pub const AUTO_FITS: [&str; 3] = ["l_v", "l_v_norm", "l_vm_norm"];
+
+/// Estimators fitted over the late window (`alpha_late_*`): the paper's
+/// `l_v` and every estimator of [`ESTIMATORS`].
+pub const LATE_FITS: [&str; 10] = [
+    "l_v",
+    "l_v_zero",
+    "l_v_int",
+    "l_v_k",
+    "l_v_norm",
+    "l_vm",
+    "l_vm_zero",
+    "l_vm_int",
+    "l_vm_norm",
+    "l_rho_k",
+];
+
+/// Estimators whose local exponent is extrapolated to 1 / L = 0 over the
+/// late window (`alpha_inf_*`).
+pub const EXTRAPOLATED: [&str; 2] = ["l_v", "l_v_norm"];
+
+/// A length below this many grid cells is not resolved by the grid.
+const MIN_CELLS: f64 = 3.0;
 
 /// The box limits the growth beyond L = box_l / BOX_LIMIT (about L / 5.5 in
 /// reference runs of this model).
@@ -61,6 +83,8 @@ pub struct Run {
     pub mu: f64,
     /// Box side L.
     pub box_l: f64,
+    /// The grid's cell side (box_l / m), the unit of resolution.
+    pub cell: f64,
     /// Snapshot times, increasing.
     pub t: Vec<f64>,
     /// The paper's L_v (C = 1/2) at each time.
@@ -111,6 +135,9 @@ pub struct AnalysisParams {
     pub collapse_exponent_points: usize,
     /// The box limits the growth beyond L = box_l / box_limit.
     pub box_limit: f64,
+    /// The late window starts where the ensemble-mean length reaches this
+    /// many cells.
+    pub min_cells: f64,
 }
 
 impl Default for AnalysisParams {
@@ -129,11 +156,73 @@ impl Default for AnalysisParams {
             collapse_exponent_r_max: 12.0,
             collapse_exponent_points: 201,
             box_limit: BOX_LIMIT,
+            min_cells: MIN_CELLS,
         }
     }
 }
 
+/// Fewer bootstrap resamplings give no error bar worth the name.
+pub const MIN_BOOT: usize = 50;
+/// More resamplings cost minutes per growth fit and change the error in
+/// its third digit.
+pub const MAX_BOOT: usize = 100_000;
+
+/// A parameter of the analysis out of its range: the field and why.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BadParam {
+    pub field: &'static str,
+    pub problem: String,
+}
+
 impl AnalysisParams {
+    /// Every range the analysis needs, checked before it runs (the pipeline
+    /// file and `grancool scale` alike).
+    pub fn validate(&self) -> Result<(), BadParam> {
+        let bad = |field, problem: String| Err(BadParam { field, problem });
+        if !(self.t_min.is_finite() && self.t_min >= 0.0) {
+            return bad(
+                "t_min",
+                format!("{} must be a finite time >= 0", self.t_min),
+            );
+        }
+        if let Some(t_max) = self.t_max
+            && !(t_max.is_finite() && t_max > self.t_min)
+        {
+            return bad(
+                "t_max",
+                format!("{t_max} must be a finite time above t_min = {}", self.t_min),
+            );
+        }
+        for (field, v) in [
+            ("porod_min", self.porod_min),
+            ("porod_max", self.porod_max),
+            ("haff_t_max", self.haff_t_max),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, format!("{v} must be finite and > 0"));
+            }
+        }
+        if self.porod_min >= self.porod_max {
+            return bad(
+                "porod_max",
+                format!(
+                    "{} must be above porod_min = {} (the Porod window in k L_v)",
+                    self.porod_max, self.porod_min
+                ),
+            );
+        }
+        if !(MIN_BOOT..=MAX_BOOT).contains(&self.n_boot) {
+            return bad(
+                "n_boot",
+                format!(
+                    "{} resamplings: use {MIN_BOOT} to {MAX_BOOT} (1000 is the default)",
+                    self.n_boot
+                ),
+            );
+        }
+        Ok(())
+    }
+
     /// `name=value` of every field, in order (the cache key and manifests).
     pub fn canonical(&self) -> Vec<(String, String)> {
         let o = |x: Option<f64>| x.map_or("none".to_string(), |v| v.to_string());
@@ -157,6 +246,7 @@ impl AnalysisParams {
                 self.collapse_exponent_points.to_string(),
             ),
             ("box_limit", self.box_limit.to_string()),
+            ("min_cells", self.min_cells.to_string()),
         ]
         .into_iter()
         .map(|(k, v)| (format!("analysis.{k}"), v))
@@ -709,8 +799,287 @@ pub fn analyse(
                 )),
             }
         }
+        // The late window of each estimator: from t_min, the times at which
+        // its ensemble mean is resolved by the grid (at least min_cells
+        // cells) and not yet limited by the box (at most L / box_limit).
+        let cell = runs[0].cell;
+        let mut late: BTreeMap<&str, Late> = BTreeMap::new();
+        for name in LATE_FITS {
+            let series = series_of(name);
+            let q = format!("alpha_late_{name}");
+            let (lo_l, hi_l) = (a.min_cells * cell, box_l / a.box_limit);
+            let w = late_window(&t_all, &series, window, lo_l, hi_l);
+            let Some((w, l_range)) = w else {
+                rows.push(skip(
+                    &q,
+                    (f64::NAN, f64::NAN),
+                    format!(
+                        "mean {name} never lies between {} cells ({lo_l:.2}) and L / {} \
+                         ({hi_l:.2}) for t in [{}, {}]",
+                        a.min_cells, a.box_limit, window.0, window.1
+                    ),
+                ));
+                continue;
+            };
+            let cells = |l: f64| l / cell;
+            match growth(&series, w, a.n_boot, a.boot_seed) {
+                Ok(g) => rows.push(row(
+                    &q,
+                    {
+                        late.insert(
+                            name,
+                            Late {
+                                g: g.clone(),
+                                cells: (cells(l_range.0), cells(l_range.1)),
+                                inf: None,
+                            },
+                        );
+                        g.alpha
+                    },
+                    g.alpha_err,
+                    w,
+                    &format!(
+                        "as alpha, on {name}, over the times its mean lies between {} cells and                          L / {}",
+                        a.min_cells, a.box_limit
+                    ),
+                    format!(
+                        "L = {:.2}..{:.2} ({:.1}..{:.1} cells of {cell:.4}); {} times;                          regression error {:.3}",
+                        l_range.0,
+                        l_range.1,
+                        cells(l_range.0),
+                        cells(l_range.1),
+                        g.n_times,
+                        g.alpha_fit_err
+                    ),
+                )),
+                Err(e) => rows.push(skip(&q, w, format!("late window: {e}"))),
+            }
+            if EXTRAPOLATED.contains(&name) {
+                let q = format!("alpha_inf_{name}");
+                match extrapolated_exponent(&series, w, a.n_boot, a.boot_seed) {
+                    Ok(x) => rows.push(row(
+                        &q,
+                        {
+                            if let Some(l) = late.get_mut(name) {
+                                l.inf = Some((x.alpha_inf, x.alpha_inf_err));
+                            }
+                            x.alpha_inf
+                        },
+                        x.alpha_inf_err,
+                        w,
+                        &format!(
+                            "d ln {name} / d ln t between successive times of the late window,                              fitted linearly against 1 / L and read at 1 / L = 0; error:                              bootstrap over runs"
+                        ),
+                        format!(
+                            "slope {:.3} against 1 / L; {} local exponents",
+                            x.slope, x.n_points
+                        ),
+                    )),
+                    Err(e) => rows.push(skip(&q, w, format!("late window: {e}"))),
+                }
+            }
+        }
+        for name in VERDICTS {
+            let why_not = rows
+                .iter()
+                .find(|r| r.mu == *mu && r.quantity == format!("alpha_late_{name}"))
+                .map(|r| r.note.clone())
+                .unwrap_or_default();
+            let v = verdict(name, late.get(name), &late, nr, &why_not);
+            rows.push(row(
+                &format!("verdict_{name}"),
+                v.sigmas,
+                f64::NAN,
+                late.get(name).map_or((f64::NAN, f64::NAN), |l| l.g.window),
+                v.finding.label(),
+                v.sentence,
+            ));
+        }
     }
     Ok(rows)
+}
+
+/// The estimators whose late growth exponent gets a verdict on 1/3: the
+/// paper's L_v and the amplitude-free L_v,norm.
+pub const VERDICTS: [&str; 2] = ["l_v", "l_v_norm"];
+
+/// The exponent the paper claims for L_v.
+pub const PAPER_ALPHA: f64 = 1.0 / 3.0;
+
+/// Agreement within this many errors counts as consistent.
+const CONSISTENT_WITHIN: f64 = 2.0;
+
+/// One estimator's late fit, as the verdict needs it.
+#[derive(Debug, Clone)]
+struct Late {
+    g: crate::Growth,
+    /// The ensemble-mean length at the window's ends, in cells.
+    cells: (f64, f64),
+    /// The exponent extrapolated to 1 / L = 0, with its error.
+    inf: Option<(f64, f64)>,
+}
+
+/// What the data say about α = 1/3.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Finding {
+    /// Within [`CONSISTENT_WITHIN`] errors of 1/3.
+    Consistent,
+    /// Further than that from 1/3.
+    Inconsistent,
+    /// No exponent to compare (too few runs or times, lengths below the
+    /// grid, or no common regime).
+    NotMeasurable,
+}
+
+impl Finding {
+    /// The word written in the scaling table's `method` column.
+    pub fn label(self) -> &'static str {
+        match self {
+            Finding::Consistent => "consistent with 1/3",
+            Finding::Inconsistent => "inconsistent with 1/3",
+            Finding::NotMeasurable => "not measurable here",
+        }
+    }
+}
+
+/// A verdict: the finding, (α − 1/3) in errors (NaN when not measurable)
+/// and the sentence that says it with its numbers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Verdict {
+    pub finding: Finding,
+    pub sigmas: f64,
+    pub sentence: String,
+}
+
+fn verdict(
+    name: &str,
+    own: Option<&Late>,
+    all: &BTreeMap<&str, Late>,
+    n_runs: usize,
+    why_not: &str,
+) -> Verdict {
+    let not = |why: String| Verdict {
+        finding: Finding::NotMeasurable,
+        sigmas: f64::NAN,
+        sentence: why,
+    };
+    if n_runs < 2 {
+        return not(format!("{n_runs} run; an error over runs needs at least 2"));
+    }
+    let Some(l) = own else {
+        return not(if why_not.is_empty() {
+            "no late window".into()
+        } else {
+            why_not.into()
+        });
+    };
+    // The larger of the two errors: the bootstrap over few runs can be
+    // smaller than the scatter of the points about the line.
+    let err = if l.g.alpha_fit_err.is_finite() {
+        l.g.alpha_err.max(l.g.alpha_fit_err)
+    } else {
+        l.g.alpha_err
+    };
+    if !(err.is_finite() && err > 0.0) {
+        return not("the fit has no finite error".into());
+    }
+    let facts = format!(
+        "α = {:.3} ± {err:.3} (bootstrap over {} runs {:.3}, regression {:.3}) over t = {}..{} \
+         ({} times, L from {:.1} to {:.1} cells)",
+        l.g.alpha,
+        n_runs,
+        l.g.alpha_err,
+        l.g.alpha_fit_err,
+        short(l.g.window.0),
+        short(l.g.window.1),
+        l.g.n_times,
+        l.cells.0,
+        l.cells.1,
+    );
+    if l.cells.1 / l.cells.0 < 1.5 {
+        return not(format!(
+            "{facts}: the length grows only {:.2}-fold inside the window",
+            l.cells.1 / l.cells.0
+        ));
+    }
+    // A common regime: the paper's L_v and the amplitude-free length grow
+    // alike.
+    let others: Vec<String> = VERDICTS
+        .iter()
+        .filter(|o| **o != name)
+        .filter_map(|o| all.get(o).map(|x| (o, x)))
+        .filter(|(_, x)| {
+            let e = err.max(x.g.alpha_err.max(x.g.alpha_fit_err));
+            (x.g.alpha - l.g.alpha).abs() > CONSISTENT_WITHIN * e
+        })
+        .map(|(o, x)| format!("{o} gives {:.3}", x.g.alpha))
+        .collect();
+    if !others.is_empty() {
+        return not(format!(
+            "{facts}, but {}: no common scaling regime",
+            others.join(", ")
+        ));
+    }
+    let sigmas = (l.g.alpha - PAPER_ALPHA) / err;
+    let inf = l.inf.map_or(String::new(), |(v, e)| {
+        format!("; extrapolated to 1/L = 0: {v:.3} ± {e:.3}")
+    });
+    let finding = if sigmas.abs() <= CONSISTENT_WITHIN {
+        Finding::Consistent
+    } else {
+        Finding::Inconsistent
+    };
+    let how = match finding {
+        Finding::Consistent => format!("consistent with 1/3 ({sigmas:+.1} errors)"),
+        _ => format!("inconsistent with 1/3 by {:.1} errors", sigmas.abs()),
+    };
+    Verdict {
+        finding,
+        sigmas,
+        sentence: format!("{facts}: {how}{inf}."),
+    }
+}
+
+/// A time as the report writes it: 3 significant figures.
+fn short(t: f64) -> String {
+    if t >= 100.0 {
+        format!("{t:.0}")
+    } else if t >= 10.0 {
+        format!("{t:.1}")
+    } else {
+        format!("{t:.2}")
+    }
+}
+
+/// The first contiguous stretch of times in `window` at which the ensemble
+/// mean of `series` lies in [lo, hi]: its (t_first, t_last) and the mean
+/// lengths there.
+fn late_window(
+    t: &[f64],
+    series: &[Series],
+    window: (f64, f64),
+    lo: f64,
+    hi: f64,
+) -> Option<((f64, f64), (f64, f64))> {
+    let n = series.len() as f64;
+    let mut found: Option<((f64, f64), (f64, f64))> = None;
+    for (k, &tk) in t.iter().enumerate() {
+        if tk < window.0 || tk > window.1 {
+            continue;
+        }
+        let mean = series.iter().map(|s| s.y[k]).sum::<f64>() / n;
+        let inside = mean >= lo && mean <= hi;
+        match (&mut found, inside) {
+            (None, true) => found = Some(((tk, tk), (mean, mean))),
+            (Some((w, l)), true) => {
+                w.1 = tk;
+                l.1 = mean;
+            }
+            (Some(_), false) => break,
+            (None, false) => {}
+        }
+    }
+    found
 }
 pub fn summary(rows: &[Row]) -> String {
     let mut out = String::new();
@@ -718,11 +1087,21 @@ pub fn summary(rows: &[Row]) -> String {
         .iter()
         .filter(|r| !matches!(r.quantity.as_str(), "local_alpha" | "l_v_geomean"))
         .filter(|r| !r.quantity.starts_with("local_alpha"))
-        .filter(|r| !r.quantity.starts_with("alpha_l_") || r.value.is_finite())
+        .filter(|r| {
+            let extra = ["alpha_l_", "alpha_late_l_", "alpha_inf_l_"]
+                .iter()
+                .any(|p| r.quantity.starts_with(p));
+            let headline = matches!(
+                r.quantity.as_str(),
+                "alpha_late_l_v" | "alpha_late_l_v_norm"
+            );
+            !extra || headline || r.value.is_finite()
+        })
     {
         let paper = match r.quantity.as_str() {
             q if q == "alpha"
                 || q.starts_with("alpha_l")
+                || q.starts_with("alpha_inf")
                 || q.starts_with("alpha_offset")
                 || q.starts_with("alpha_auto")
                 || q == "alpha_collapse" =>
@@ -752,3 +1131,7 @@ pub fn summary(rows: &[Row]) -> String {
     }
     out
 }
+
+#[cfg(test)]
+#[path = "ensemble_tests.rs"]
+mod tests;

@@ -216,6 +216,108 @@ pub fn growth(
     })
 }
 
+/// The growth exponent extrapolated to infinite length, as phase-ordering
+/// studies correct for scaling: the local exponent of the ensemble-mean
+/// ln L between successive times in `window`, fitted as a straight line
+/// against 1 / L (L at the pair's midpoint, the geometric mean), and read at
+/// 1 / L = 0.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Extrapolated {
+    /// The intercept: α at 1 / L = 0.
+    pub alpha_inf: f64,
+    /// Bootstrap standard deviation over runs.
+    pub alpha_inf_err: f64,
+    /// The slope of the local exponent against 1 / L.
+    pub slope: f64,
+    /// Local exponents in the fit.
+    pub n_points: usize,
+}
+
+fn local_vs_inverse_length(lt: &[f64], ml: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    (1..lt.len())
+        .map(|k| {
+            (
+                (-(ml[k] + ml[k - 1]) / 2.0).exp(),
+                (ml[k] - ml[k - 1]) / (lt[k] - lt[k - 1]),
+            )
+        })
+        .unzip()
+}
+
+/// [`Extrapolated`] with a bootstrap error from `n_boot` resamplings of the
+/// runs; needs at least 4 times in the window (3 local exponents).
+pub fn extrapolated_exponent(
+    runs: &[Series],
+    window: (f64, f64),
+    n_boot: usize,
+    seed: u64,
+) -> Result<Extrapolated, ScaleError> {
+    if runs.len() < 2 {
+        return Err(too_little(
+            "extrapolated exponent with a bootstrap error",
+            2,
+            "runs",
+            runs.len(),
+        ));
+    }
+    let t = &runs[0].t;
+    if runs.iter().any(|r| r.t != *t || r.y.len() != t.len()) {
+        return Err(ScaleError::Bad(
+            "extrapolated exponent: the runs do not share their times".into(),
+        ));
+    }
+    let idx: Vec<usize> = (0..t.len())
+        .filter(|&k| t[k] >= window.0 && t[k] <= window.1 && t[k] > 0.0)
+        .collect();
+    if idx.len() < 4 {
+        return Err(too_little(
+            &format!(
+                "local exponents against 1/L over t in [{}, {}]",
+                window.0, window.1
+            ),
+            4,
+            "times",
+            idx.len(),
+        ));
+    }
+    if runs
+        .iter()
+        .any(|r| idx.iter().any(|&k| !(r.y[k] > 0.0 && r.y[k].is_finite())))
+    {
+        return Err(ScaleError::Bad(
+            "extrapolated exponent: L missing or not positive in the window".into(),
+        ));
+    }
+    let lt: Vec<f64> = idx.iter().map(|&k| t[k].ln()).collect();
+    let all: Vec<&Series> = runs.iter().collect();
+    let (x, y) = local_vs_inverse_length(&lt, &mean_log(&all, &idx));
+    let fit = line_fit(&x, &y)?;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut boots = Vec::with_capacity(n_boot);
+    for _ in 0..n_boot {
+        let pick: Vec<&Series> = (0..runs.len())
+            .map(|_| &runs[rng.random_range(0..runs.len())])
+            .collect();
+        let (x, y) = local_vs_inverse_length(&lt, &mean_log(&pick, &idx));
+        // A resample whose lengths all coincide has no spread in 1 / L.
+        if let Ok(f) = line_fit(&x, &y) {
+            boots.push(f.intercept);
+        }
+    }
+    let mb = boots.iter().sum::<f64>() / boots.len().max(1) as f64;
+    let var = boots.iter().map(|b| (b - mb).powi(2)).sum::<f64>() / (boots.len().max(2) - 1) as f64;
+    Ok(Extrapolated {
+        alpha_inf: fit.intercept,
+        alpha_inf_err: if boots.len() >= 2 {
+            var.sqrt()
+        } else {
+            f64::NAN
+        },
+        slope: fit.slope,
+        n_points: x.len(),
+    })
+}
+
 /// d ln y / d ln t between successive positive points: (t_mid, slope).
 pub fn local_exponent(t: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
     (1..t.len())

@@ -10,7 +10,24 @@ use grancool_init::{InitParams, initial_state_with_progress};
 use crate::{Ui, progress};
 
 /// Makes the initial state of `p` and writes it to `out`.
+/// What the melt holds per particle, generously (bytes).
+const INIT_BYTES_PER_PARTICLE: u64 = 160;
+
 pub fn make(p: &InitParams, model: Model, dt: f64, out: &std::path::Path, ui: Ui) -> Result<()> {
+    // Refused before the first allocation that grows with N: positions,
+    // velocities, the lattice and the cell lists of the melt.
+    let need = (p.n as u64).saturating_mul(INIT_BYTES_PER_PARTICLE);
+    if let Some(avail) = crate::config::available_memory()
+        && need > avail
+    {
+        anyhow::bail!(
+            "`n`: N = {} needs about {:.1} GB to initialise, and this machine has {:.1} GB \
+             available",
+            p.n,
+            need as f64 / 1e9,
+            avail as f64 / 1e9
+        );
+    }
     let start = Instant::now();
     let mut pb = progress::bar(
         "init",

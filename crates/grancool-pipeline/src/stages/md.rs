@@ -82,7 +82,7 @@ impl MdStage {
     /// uninterrupted run to the later t_end would not have are removed (the
     /// old t_end's snapshot unless it is on the new schedule, its thermo
     /// row unless it is a thermo time).
-    fn prepare_extension(&self) -> Result<()> {
+    fn prepare_extension(&self, n: usize) -> Result<()> {
         let fin = self.final_path();
         if !fin.exists() {
             bail!(
@@ -91,7 +91,7 @@ impl MdStage {
                 fin.display()
             );
         }
-        let t = Table::read(&fin)?;
+        let mut t = Table::read(&fin)?;
         let old_end: f64 = t.meta_parse("md.t_end")?;
         if self.proto.t_end <= old_end {
             bail!(
@@ -111,10 +111,18 @@ impl MdStage {
                 self.proto.thermo_every
             );
         }
-        // Every other protocol key must match: checked when the checkpoint
-        // loads, with t_end rewritten to this run's.
-        let mut t = t;
+        // Every other protocol key must match, checked here, before anything
+        // in the folder changes: a refused extension leaves the finished run
+        // as it was.
         t.set_meta("md.t_end", self.proto.t_end);
+        self.check_protocol(&t, &fin)?;
+        let (state, meta) = checkpoint_state(&t)?;
+        if meta.simbox != self.base.simbox || state.particles.len() != n {
+            bail!(
+                "{}: the finished run does not belong to this input",
+                fin.display()
+            );
+        }
         let (old_snaps, new_snaps) = (old.snapshot_steps(), self.proto.snapshot_steps());
         let k = old_snaps.len() - 1;
         if new_snaps.get(k) != Some(&old_total) {
@@ -171,7 +179,7 @@ impl MdStage {
                     self.out.display()
                 );
             }
-            self.prepare_extension()?;
+            self.prepare_extension(p0.len())?;
         }
         if !ckpt.exists() && !resume {
             let other = std::fs::read_dir(&self.out)
@@ -354,6 +362,22 @@ impl MdStage {
 
     /// The checkpoint's state and the thermo rows up to its step; every
     /// protocol key must match this run's.
+    /// Every protocol key of a saved state (a checkpoint, or a final state
+    /// to extend) equal to this run's.
+    fn check_protocol(&self, t: &Table, path: &Path) -> Result<()> {
+        for (k, v) in self.protocol_meta() {
+            let have = t.meta_str(k)?;
+            if have != v {
+                bail!(
+                    "{}: `{k}` is {have} there but {v} in this run; resume with the same \
+                     parameters, or remove the folder to start again",
+                    path.display()
+                );
+            }
+        }
+        Ok(())
+    }
+
     fn load_checkpoint(
         &self,
         path: &Path,
@@ -361,16 +385,7 @@ impl MdStage {
         n: usize,
     ) -> Result<(EngineState, Vec<ThermoRow>)> {
         let t = Table::read(path)?;
-        for (k, v) in self.protocol_meta() {
-            let have = t.meta_str(k)?;
-            if have != v {
-                bail!(
-                    "{}: `{k}` is {have} in the checkpoint but {v} in this run; resume with the same \
-                     parameters or remove the checkpoint",
-                    path.display()
-                );
-            }
-        }
+        self.check_protocol(&t, path)?;
         let (state, meta) = checkpoint_state(&t)?;
         if meta.simbox != simbox || state.particles.len() != n {
             bail!(
@@ -417,7 +432,7 @@ struct Files<'a> {
     last_ckpt_step: u64,
     rate: (Instant, u64),
     fresh: bool,
-    /// Set by SIGTERM or SIGUSR1: checkpoint and stop.
+    /// Set by SIGTERM, SIGUSR1 or SIGINT: checkpoint and stop.
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     n: f64,
 }
@@ -503,10 +518,5 @@ impl Observer for Files<'_> {
 /// a time limit, `sbatch --signal=USR1@120`): the run then checkpoints and
 /// stops cleanly instead of dying mid-step.
 fn stop_flag() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
-    let flag = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    for sig in [signal_hook::consts::SIGTERM, signal_hook::consts::SIGUSR1] {
-        signal_hook::flag::register(sig, std::sync::Arc::clone(&flag))
-            .with_context(|| format!("cannot watch signal {sig}"))?;
-    }
-    Ok(flag)
+    crate::stop::flag()
 }

@@ -38,10 +38,12 @@ pub fn read_run(dir: &Path, mu: Option<f64>) -> Result<Run> {
         let col = l.f64(name)?;
         est.insert(name.to_string(), order.iter().map(|&k| col[k]).collect());
     }
+    let box_l = l.f64("box_l")?.first().copied().unwrap_or(f64::NAN);
     Ok(Run {
         name: dir.display().to_string(),
         mu,
-        box_l: l.f64("box_l")?.first().copied().unwrap_or(f64::NAN),
+        box_l,
+        cell: box_l / l.u64("m")?.first().copied().unwrap_or(0) as f64,
         t: order.iter().map(|&k| tt[k]).collect(),
         l_v: order.iter().map(|&k| l_v[k]).collect(),
         est,
