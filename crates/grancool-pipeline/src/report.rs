@@ -279,6 +279,90 @@ pub fn report(
     )?;
     figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) (C = 1/2, the paper's) and, for the first mu, the other length estimators (amplitude-normalised, masked, first zero, integral, 2π/⟨k⟩) on log-log axes, ensemble means with standard errors; the power law of L_v fitted over the configured window (black), those of L_v and L_v,norm over windows from the data (in their colours), and t^(1/3); the shaded band is below one cell. Below: the local exponents of L_v and of L_v,norm - L0 (L0 from the offset fit) with their errors over runs.".into() });
 
+    // Fig. 5: the effective exponent against 1 / L over each late window,
+    // with its straight-line extrapolation to 1 / L = 0.
+    let mut eff = Vec::new();
+    let mut x_hi: f64 = 0.0;
+    for &mu in &mus {
+        for (col, label) in [("l_v", "L_v"), ("l_v_norm", "L_v,norm")] {
+            let late = rows
+                .iter()
+                .find(|r| r.mu == mu && r.quantity == format!("alpha_late_{col}"));
+            let Some(late) = late.filter(|r| r.value.is_finite()) else {
+                continue;
+            };
+            let Ok(m) = lengths.f64(&format!("{col}_mean")) else {
+                continue;
+            };
+            let idx: Vec<usize> = (0..lt.len())
+                .filter(|&k| {
+                    lmu[k] == mu && lt[k] >= late.window.0 && lt[k] <= late.window.1 && m[k] > 0.0
+                })
+                .collect();
+            let points: Vec<(f64, f64)> = idx
+                .windows(2)
+                .map(|w| {
+                    let (a, b) = (w[0], w[1]);
+                    (
+                        (m[a] * m[b]).sqrt().recip(),
+                        (m[b] / m[a]).ln() / (lt[b] / lt[a]).ln(),
+                    )
+                })
+                .collect();
+            x_hi = points.iter().map(|p| p.0).fold(x_hi, f64::max);
+            eff.push(Series {
+                label: format!("{label}, μ = {mu}"),
+                points,
+                ..Default::default()
+            });
+            let inf = rows
+                .iter()
+                .find(|r| r.mu == mu && r.quantity == format!("alpha_inf_{col}"));
+            let slope = rows
+                .iter()
+                .find(|r| r.mu == mu && r.quantity == format!("alpha_inf_slope_{col}"));
+            if let (Some(a), Some(b)) = (inf, slope)
+                && a.value.is_finite()
+                && b.value.is_finite()
+            {
+                let x1 = 1.1
+                    * eff
+                        .last()
+                        .map_or(0.0, |s| s.points.iter().map(|p| p.0).fold(0.0, f64::max));
+                eff.push(Series {
+                    label: format!(
+                        "{label}, μ = {mu}: extrapolated {:.3} ± {:.3}",
+                        a.value, a.error
+                    ),
+                    points: vec![(0.0, a.value), (x1, a.value + b.value * x1)],
+                    line_only: true,
+                    ..Default::default()
+                });
+            }
+        }
+    }
+    if !eff.is_empty() {
+        let x1 = 1.15 * x_hi;
+        eff.push(Series {
+            label: "1/3 (the paper's exponent)".into(),
+            points: vec![(0.0, 1.0 / 3.0), (x1, 1.0 / 3.0)],
+            line_only: true,
+            ..Default::default()
+        });
+        chart(
+            &out.join("fig5_effective_exponent.png"),
+            &Chart {
+                title: "effective exponent against 1 / L over the late window",
+                x_label: "1 / L (1 / R1)",
+                y_label: "d ln L / d ln t",
+                series: &eff,
+                join: true,
+                ..Default::default()
+            },
+        )?;
+        figs.push(Fig { file: "fig5_effective_exponent.png", caption: "Fig. 5: the effective exponent d ln L / d ln t between successive snapshots of each length's late window (its ensemble mean from 3 cells to L / 5.5), against 1 / L at the pair's midpoint (arithmetic ensemble means), with the straight line fitted to the local exponents of the geometric ensemble mean and its value at 1 / L = 0 (the scaling table's alpha_inf rows), and 1/3.".into() });
+    }
+
     // Fig. 4: collapse of C and S at several times for the first mu.
     let mu0 = mus.first().copied().unwrap_or(f64::NAN);
     let lmap: Vec<(f64, f64)> = (0..lt.len())

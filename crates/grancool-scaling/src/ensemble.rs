@@ -857,24 +857,34 @@ pub fn analyse(
             if EXTRAPOLATED.contains(&name) {
                 let q = format!("alpha_inf_{name}");
                 match extrapolated_exponent(&series, w, a.n_boot, a.boot_seed) {
-                    Ok(x) => rows.push(row(
-                        &q,
-                        {
-                            if let Some(l) = late.get_mut(name) {
-                                l.inf = Some((x.alpha_inf, x.alpha_inf_err));
-                            }
-                            x.alpha_inf
-                        },
-                        x.alpha_inf_err,
-                        w,
-                        &format!(
-                            "d ln {name} / d ln t between successive times of the late window,                              fitted linearly against 1 / L and read at 1 / L = 0; error:                              bootstrap over runs"
-                        ),
-                        format!(
-                            "slope {:.3} against 1 / L; {} local exponents",
-                            x.slope, x.n_points
-                        ),
-                    )),
+                    Ok(x) => {
+                        if let Some(l) = late.get_mut(name) {
+                            l.inf = Some((x.alpha_inf, x.alpha_inf_err));
+                        }
+                        rows.push(row(
+                            &q,
+                            x.alpha_inf,
+                            x.alpha_inf_err,
+                            w,
+                            &format!(
+                                "d ln {name} / d ln t between successive times of the late \
+                                 window, fitted linearly against 1 / L and read at 1 / L = 0; \
+                                 error: bootstrap over runs"
+                            ),
+                            format!(
+                                "slope {:.3} against 1 / L; {} local exponents",
+                                x.slope, x.n_points
+                            ),
+                        ));
+                        rows.push(row(
+                            &format!("alpha_inf_slope_{name}"),
+                            x.slope,
+                            f64::NAN,
+                            w,
+                            "the slope of that line: d(local exponent) / d(1 / L)",
+                            String::new(),
+                        ));
+                    }
                     Err(e) => rows.push(skip(&q, w, format!("late window: {e}"))),
                 }
             }
@@ -905,6 +915,10 @@ pub const VERDICTS: [&str; 2] = ["l_v", "l_v_norm"];
 
 /// The exponent the paper claims for L_v.
 pub const PAPER_ALPHA: f64 = 1.0 / 3.0;
+
+/// A verdict needs this many runs: the paper's protocol asks for at
+/// least 4 seeds per μ.
+const MIN_VERDICT_RUNS: usize = 4;
 
 /// Agreement within this many errors counts as consistent.
 const CONSISTENT_WITHIN: f64 = 2.0;
@@ -963,8 +977,12 @@ fn verdict(
         sigmas: f64::NAN,
         sentence: why,
     };
-    if n_runs < 2 {
-        return not(format!("{n_runs} run; an error over runs needs at least 2"));
+    if n_runs < MIN_VERDICT_RUNS {
+        return not(format!(
+            "{n_runs} run{}; a verdict needs at least {MIN_VERDICT_RUNS} (a bootstrap over fewer \
+             runs has too few distinct resamples to trust its error)",
+            if n_runs == 1 { "" } else { "s" }
+        ));
     }
     let Some(l) = own else {
         return not(if why_not.is_empty() {
@@ -1002,25 +1020,41 @@ fn verdict(
             l.cells.1 / l.cells.0
         ));
     }
+    let sigmas = (l.g.alpha - PAPER_ALPHA) / err;
     // A common regime: the paper's L_v and the amplitude-free length grow
-    // alike.
-    let others: Vec<String> = VERDICTS
+    // alike. When they differ and do not even fall on the same side of 1/3,
+    // the data hold no one exponent to test.
+    let mut others = Vec::new();
+    for (o, x) in VERDICTS
         .iter()
         .filter(|o| **o != name)
         .filter_map(|o| all.get(o).map(|x| (o, x)))
-        .filter(|(_, x)| {
-            let e = err.max(x.g.alpha_err.max(x.g.alpha_fit_err));
-            (x.g.alpha - l.g.alpha).abs() > CONSISTENT_WITHIN * e
-        })
-        .map(|(o, x)| format!("{o} gives {:.3}", x.g.alpha))
-        .collect();
-    if !others.is_empty() {
-        return not(format!(
-            "{facts}, but {}: no common scaling regime",
-            others.join(", ")
+    {
+        let ex = x.g.alpha_err.max(x.g.alpha_fit_err);
+        if (x.g.alpha - l.g.alpha).abs() <= CONSISTENT_WITHIN * err.max(ex) {
+            continue;
+        }
+        let sx = (x.g.alpha - PAPER_ALPHA) / ex;
+        let same_side = sx.abs() > CONSISTENT_WITHIN
+            && sigmas.abs() > CONSISTENT_WITHIN
+            && sx.signum() == sigmas.signum();
+        if !same_side {
+            return not(format!(
+                "{facts}, but {o} gives {:.3} ± {ex:.3} over t = {}..{}: no common scaling \
+                 regime",
+                x.g.alpha,
+                short(x.g.window.0),
+                short(x.g.window.1)
+            ));
+        }
+        others.push(format!(
+            "{o} gives {:.3} ± {ex:.3} over t = {}..{}, also {} 1/3",
+            x.g.alpha,
+            short(x.g.window.0),
+            short(x.g.window.1),
+            if sx < 0.0 { "below" } else { "above" }
         ));
     }
-    let sigmas = (l.g.alpha - PAPER_ALPHA) / err;
     let inf = l.inf.map_or(String::new(), |(v, e)| {
         format!("; extrapolated to 1/L = 0: {v:.3} ± {e:.3}")
     });
@@ -1033,10 +1067,15 @@ fn verdict(
         Finding::Consistent => format!("consistent with 1/3 ({sigmas:+.1} errors)"),
         _ => format!("inconsistent with 1/3 by {:.1} errors", sigmas.abs()),
     };
+    let others = if others.is_empty() {
+        String::new()
+    } else {
+        format!(" ({})", others.join("; "))
+    };
     Verdict {
         finding,
         sigmas,
-        sentence: format!("{facts}: {how}{inf}."),
+        sentence: format!("{facts}: {how}{inf}{others}."),
     }
 }
 
@@ -1088,9 +1127,14 @@ pub fn summary(rows: &[Row]) -> String {
         .filter(|r| !matches!(r.quantity.as_str(), "local_alpha" | "l_v_geomean"))
         .filter(|r| !r.quantity.starts_with("local_alpha"))
         .filter(|r| {
-            let extra = ["alpha_l_", "alpha_late_l_", "alpha_inf_l_"]
-                .iter()
-                .any(|p| r.quantity.starts_with(p));
+            let extra = [
+                "alpha_l_",
+                "alpha_late_l_",
+                "alpha_inf_l_",
+                "alpha_inf_slope_",
+            ]
+            .iter()
+            .any(|p| r.quantity.starts_with(p));
             let headline = matches!(
                 r.quantity.as_str(),
                 "alpha_late_l_v" | "alpha_late_l_v_norm"

@@ -136,7 +136,7 @@ fn a_faster_growth_is_found_inconsistent_with_one_third() {
 }
 
 #[test]
-fn lengths_below_three_cells_or_one_run_are_not_measurable() {
+fn lengths_below_three_cells_or_too_few_runs_are_not_measurable() {
     // L stays below 3 cells (4.31) at every time.
     let (runs, cooling) = ensemble(4, 0.3, 1.0 / 3.0, 0.0);
     let rows = analyse(&runs, &cooling, &params()).unwrap();
@@ -144,11 +144,13 @@ fn lengths_below_three_cells_or_one_run_are_not_measurable() {
     assert_eq!(v.method, Finding::NotMeasurable.label(), "{v:?}");
     assert!(v.note.contains("3 cells (4.31)"), "{}", v.note);
     assert!(v.value.is_nan());
-    let (one, cooling) = ensemble(1, 3.0, 1.0 / 3.0, 0.0);
-    let rows = analyse(&one, &cooling[..1], &params()).unwrap();
-    let v = get(&rows, "verdict_l_v");
-    assert_eq!(v.method, Finding::NotMeasurable.label());
-    assert!(v.note.contains("1 run"), "{}", v.note);
+    for n in [1, 3] {
+        let (few, cooling) = ensemble(n, 3.0, 1.0 / 3.0, 0.0);
+        let rows = analyse(&few, &cooling, &params()).unwrap();
+        let v = get(&rows, "verdict_l_v");
+        assert_eq!(v.method, Finding::NotMeasurable.label());
+        assert!(v.note.contains("needs at least 4"), "{}", v.note);
+    }
 }
 
 #[test]
@@ -165,4 +167,38 @@ fn the_extrapolation_to_infinite_length_removes_an_offset() {
     );
     assert!((inf.value - 1.0 / 3.0).abs() < 0.03, "{inf:?}");
     assert!(inf.error > 0.0 && inf.error < 0.05, "{inf:?}");
+}
+
+#[test]
+fn estimators_on_both_sides_of_one_third_leave_it_open() {
+    // L_v grows as t^0.5 and L_v,norm as t^(1/3): no one exponent to test.
+    let (mut runs, cooling) = ensemble(6, 1.0, 0.5, 0.0);
+    for r in &mut runs {
+        let norm: Vec<f64> = r.l_v.iter().map(|l| 2.0 * l.powf(2.0 / 3.0)).collect();
+        r.est.insert("l_v_norm".into(), norm);
+    }
+    let rows = analyse(&runs, &cooling, &params()).unwrap();
+    let v = get(&rows, "verdict_l_v");
+    assert_eq!(v.method, Finding::NotMeasurable.label(), "{v:?}");
+    assert!(v.note.contains("no common scaling regime"), "{}", v.note);
+    // Both below 1/3 (0.25 and 0.2): inconsistent, and each names the other.
+    let (mut runs, cooling) = ensemble(6, 2.0, 0.25, 0.0);
+    for r in &mut runs {
+        let norm: Vec<f64> = r.l_v.iter().map(|l| 2.0 * l.powf(0.8)).collect();
+        r.est.insert("l_v_norm".into(), norm);
+    }
+    let rows = analyse(&runs, &cooling, &params()).unwrap();
+    for (q, other) in [
+        ("verdict_l_v", "l_v_norm gives"),
+        ("verdict_l_v_norm", "l_v gives"),
+    ] {
+        let v = get(&rows, q);
+        assert_eq!(v.method, Finding::Inconsistent.label(), "{v:?}");
+        assert!(v.value < -2.0, "{v:?}");
+        assert!(
+            v.note.contains(other) && v.note.contains("also below 1/3"),
+            "{}",
+            v.note
+        );
+    }
 }

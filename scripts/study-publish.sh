@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Copies what a study pipeline published into docs/study/<name>/: the small
+# result tables (scaling, lengths_mean, and the thermo means over seeds, by
+# polars queries through `grancool query`), the report page and its figures.
+# The study's data stay in the pipeline's data folder; this rebuilds only the
+# committed copies.
+#   scripts/study-publish.sh pipelines/paper-long.yaml [pipelines/...]
+# GRANCOOL (default target/debug/grancool) picks the binary.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+G="${GRANCOOL:-target/debug/grancool}"
+for p in "$@"; do
+  name=$(basename "$p" .yaml)
+  out="docs/study/$name"
+  mkdir -p "$out"
+  "$G" query "$p" "SELECT * FROM scaling" --out "$out/scaling.parquet" -q
+  "$G" query "$p" "SELECT * FROM lengths_mean ORDER BY mu, t" --out "$out/lengths_mean.parquet" -q
+  # One row a time unit (2000 base steps of 0.0005), averaged over the seeds.
+  "$G" query "$p" "SELECT mu, t, COUNT(*) AS n_runs, AVG(temperature) AS temperature_mean, \
+    AVG(kurtosis) AS kurtosis_mean, AVG(contacts) AS contacts_mean, AVG(residual) AS residual_mean, \
+    MAX(n_steps) AS n_steps_max, AVG(event_steps) AS event_steps_mean FROM thermo \
+    WHERE step % 2000 = 0 GROUP BY mu, t ORDER BY mu, t" --out "$out/thermo_mean.parquet" -q
+  report=$("$G" report "$p" | sed -n 's/^report: \(.*\)\/report.md .*/\1/p')
+  [ -d "$report" ] || { echo "study-publish: no report folder for $p ($report)" >&2; exit 1; }
+  rm -rf "$out/report"
+  cp -r "$report" "$out/report"
+  echo "$p -> $out ($(du -sh "$out" | cut -f1))"
+done
