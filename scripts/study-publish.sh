@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Copies what a study pipeline published into docs/study/<name>/: the small
 # result tables (scaling, lengths_mean, and the thermo means over seeds, by
-# polars queries through `grancool query`), the report page and its figures.
+# polars queries through `grancool query`; the per-run lengths too, for the
+# grid check), the report page and its figures.
 # The study's data stay in the pipeline's data folder; this rebuilds only the
 # committed copies.
 #   scripts/study-publish.sh pipelines/paper-long.yaml [pipelines/...]
@@ -15,6 +16,7 @@ for p in "$@"; do
   mkdir -p "$out"
   "$G" query "$p" "SELECT * FROM scaling" --out "$out/scaling.parquet" -q
   "$G" query "$p" "SELECT * FROM lengths_mean ORDER BY mu, t" --out "$out/lengths_mean.parquet" -q
+  "$G" query "$p" "SELECT * FROM lengths ORDER BY mu, seed, t" --out "$out/lengths.parquet" -q
   # One row a time unit (2000 base steps of 0.0005), averaged over the seeds.
   "$G" query "$p" "SELECT mu, t, COUNT(*) AS n_runs, AVG(temperature) AS temperature_mean, \
     AVG(kurtosis) AS kurtosis_mean, AVG(contacts) AS contacts_mean, AVG(residual) AS residual_mean, \

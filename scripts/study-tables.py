@@ -1,0 +1,209 @@
+#!/usr/bin/env python3
+"""The tables of docs/study/STUDY.md, from the committed study files.
+
+    scripts/study-tables.py docs/study/paper-long docs/study/paper-long-cell2
+    scripts/study-tables.py --update docs/study/STUDY.md docs/study/paper-long ...
+
+With --update FILE, the output replaces what lies between the lines
+`<!-- tables -->` and `<!-- end tables -->` of FILE.
+
+Reads each folder's scaling.parquet, lengths.parquet and lengths_mean.parquet
+(written by scripts/study-publish.sh) and prints Markdown: the late-window
+exponents per estimator and mu, the effective exponent against 1/L, and the
+grid check (the same estimator on two grids over the window both resolve).
+Needs pyarrow and numpy. Every number it prints is computed here or read from
+the scaling tables; nothing is typed in.
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+
+# Velocity-field estimators, as the scaling table names them.
+LABELS = {
+    "l_v": "L_v (C = 1/2, the paper's)",
+    "l_v_norm": "L_v,norm (C/A = 1/2)",
+    "l_vm": "L_vm (masked, C = 1/2)",
+    "l_vm_norm": "L_vm,norm",
+    "l_v_int": "integral of C",
+    "l_vm_int": "integral of masked C",
+    "l_v_k": "2π/⟨k⟩ of S_v",
+    "l_v_zero": "first zero of C",
+    "l_vm_zero": "first zero of masked C",
+    "l_rho_k": "2π/⟨k⟩ of S_ρ (density)",
+}
+BOOT = 1000
+
+
+def rows(folder):
+    t = pq.read_table(folder / "scaling.parquet").to_pylist()
+    return {(r["mu"], r["quantity"]): r for r in t}
+
+
+def fmt(v, e=None, d=3):
+    if v is None or not np.isfinite(v):
+        return "-"
+    if e is None or not np.isfinite(e):
+        return f"{v:.{d}f}"
+    return f"{v:.{d}f} ± {e:.{d}f}"
+
+
+def late_table(name, sc, cell):
+    mus = sorted({mu for mu, _ in sc})
+    print(f"| μ | length | α (late window) | t window | L in cells | runs | α at 1/L → 0 |")
+    print("|---|---|---|---|---|---|---|")
+    for mu in mus:
+        for est, label in LABELS.items():
+            r = sc.get((mu, f"alpha_late_{est}"))
+            if r is None:
+                continue
+            inf = sc.get((mu, f"alpha_inf_{est}"))
+            if r["value"] is None or not np.isfinite(r["value"]):
+                print(f"| {mu} | {label} | not computed | - | - | {r['n_runs']} | - |")
+                continue
+            note = r["note"]
+            cells = note.split("(")[1].split(" cells")[0] if "cells" in note else "-"
+            w = f"{r['window_lo']:.0f}–{r['window_hi']:.0f}"
+            print(
+                f"| {mu} | {label} | {fmt(r['value'], r['error'])} | {w} | {cells} | "
+                f"{r['n_runs']} | {fmt(inf['value'], inf['error']) if inf else '-'} |"
+            )
+    print()
+
+
+def verdicts(sc):
+    for (mu, q), r in sorted(sc.items()):
+        if q.startswith("verdict_"):
+            print(f"- μ = {mu}, {LABELS[q[len('verdict_'):]]}: **{r['method']}**: {r['note']}")
+    print()
+
+
+def effective(folder, sc):
+    """Local exponents of the ensemble-mean L over each late window."""
+    lm = pq.read_table(folder / "lengths_mean.parquet").to_pydict()
+    print("| μ | length | t (midpoint) | L (midpoint) | 1/L | d ln L / d ln t |")
+    print("|---|---|---|---|---|---|")
+    for (mu, q), r in sorted(sc.items()):
+        if not q.startswith("alpha_late_") or q[len("alpha_late_"):] not in ("l_v", "l_v_norm"):
+            continue
+        est = q[len("alpha_late_"):]
+        if r["value"] is None or not np.isfinite(r["value"]):
+            continue
+        t = np.array(lm["t"])
+        m = np.array(lm[f"{est}_mean"], dtype=float)
+        keep = (np.array(lm["mu"]) == mu) & (t >= r["window_lo"]) & (t <= r["window_hi"])
+        t, m = t[keep], m[keep]
+        for k in range(1, len(t)):
+            tm, lmid = np.sqrt(t[k] * t[k - 1]), np.sqrt(m[k] * m[k - 1])
+            s = np.log(m[k] / m[k - 1]) / np.log(t[k] / t[k - 1])
+            print(f"| {mu} | {LABELS[est]} | {tm:.0f} | {lmid:.2f} | {1 / lmid:.3f} | {s:.3f} |")
+    print()
+
+
+def scaling_rows(sc):
+    print("| μ | quantity | value | window | method | note |")
+    print("|---|---|---|---|---|---|")
+    for (mu, q), r in sorted(sc.items()):
+        if q in ("collapse_c", "collapse_s", "alpha_collapse", "porod_exponent", "haff_tau", "haff_t_leave"):
+            note = r["note"].replace("|", "/")
+            print(
+                f"| {mu} | {q} | {fmt(r['value'], r['error'])} | {r['window_lo']:g}–{r['window_hi']:g} | "
+                f"{r['method']} | {note} |"
+            )
+    print()
+
+
+def per_run(folder):
+    """{(mu, estimator): (t, [L per run])} from the per-run lengths table."""
+    d = pq.read_table(folder / "lengths.parquet").to_pydict()
+    out = {}
+    for mu in sorted(set(d["mu"])):
+        idx = [k for k in range(len(d["t"])) if d["mu"][k] == mu and d["t"][k] > 0]
+        seeds = sorted({d["seed"][k] for k in idx})
+        ts = sorted({d["t"][k] for k in idx})
+        for est in LABELS:
+            series = []
+            for s in seeds:
+                by_t = {d["t"][k]: d[est][k] for k in idx if d["seed"][k] == s}
+                series.append([by_t[t] for t in ts])
+            out[(mu, est)] = (np.array(ts), np.array(series, dtype=float))
+    return out, d["m"][0], d["box_l"][0]
+
+
+def fit(t, runs, lo, hi, seed=7):
+    """α of the mean ln L over runs on t in [lo, hi], with a bootstrap over runs."""
+    k = (t >= lo) & (t <= hi)
+    x = np.log(t[k])
+    y = np.log(runs[:, k])
+    a = np.polyfit(x, y.mean(axis=0), 1)[0]
+    rng = np.random.default_rng(seed)
+    boots = [np.polyfit(x, y[rng.integers(0, len(y), len(y))].mean(axis=0), 1)[0] for _ in range(BOOT)]
+    return a, np.std(boots, ddof=1), int(k.sum())
+
+
+def grid_check(fine, coarse):
+    """Each estimator on two grids over the window where both ensemble means
+    lie between 3 cells of their own grid and L / 5.5."""
+    a, ma, box = per_run(fine)
+    b, mb, _ = per_run(coarse)
+    ca, cb = box / ma, box / mb
+    print(f"| μ | length | common window t | α, {ma}³ (cell {ca:.3f}) | α, {mb}³ (cell {cb:.3f}) | difference in errors |")
+    print("|---|---|---|---|---|---|")
+    for key in sorted(a):
+        if key not in b:
+            continue
+        mu, est = key
+        (t, ra), (_, rb) = a[key], b[key]
+        ok = (ra.mean(axis=0) >= 3 * ca) & (rb.mean(axis=0) >= 3 * cb)
+        ok &= (ra.mean(axis=0) <= box / 5.5) & (rb.mean(axis=0) <= box / 5.5)
+        ok &= t >= 10
+        if ok.sum() < 3 or np.isnan(ra[:, ok]).any() or np.isnan(rb[:, ok]).any():
+            continue
+        lo, hi = t[ok].min(), t[ok].max()
+        fa, ea, n = fit(t, ra, lo, hi)
+        fb, eb, _ = fit(t, rb, lo, hi)
+        z = (fa - fb) / np.hypot(ea, eb)
+        print(f"| {mu} | {LABELS[est]} | {lo:.0f}–{hi:.0f} ({n} times) | {fmt(fa, ea)} | {fmt(fb, eb)} | {z:+.1f} |")
+    print()
+
+
+def main():
+    args = sys.argv[1:]
+    if args[:1] == ["--update"]:
+        target = Path(args[1])
+        import io
+        from contextlib import redirect_stdout
+
+        buf = io.StringIO()
+        with redirect_stdout(buf):
+            tables([Path(f) for f in args[2:]])
+        text = target.read_text()
+        head, rest = text.split("<!-- tables -->\n", 1)
+        _, tail = rest.split("<!-- end tables -->", 1)
+        target.write_text(f"{head}<!-- tables -->\n{buf.getvalue()}<!-- end tables -->{tail}")
+        return
+    tables([Path(f) for f in args])
+
+
+def tables(folders):
+    for f in folders:
+        sc = rows(f)
+        lm = pq.read_table(f / "lengths.parquet").to_pydict()
+        cell = lm["box_l"][0] / lm["m"][0]
+        print(f"### {f.name}: late-window growth exponents ({lm['m'][0]}³ grid, cell {cell:.4f})\n")
+        late_table(f.name, sc, cell)
+        print(f"Verdicts of the scaling table ({f.name}):\n")
+        verdicts(sc)
+        print(f"### {f.name}: effective exponent against 1/L\n")
+        effective(f, sc)
+        print(f"### {f.name}: collapse, Porod tail and cooling (the configured window)\n")
+        scaling_rows(sc)
+    if len(folders) >= 2:
+        print(f"### Grid check: {folders[0].name} against {folders[1].name}\n")
+        grid_check(folders[0], folders[1])
+
+
+if __name__ == "__main__":
+    main()
