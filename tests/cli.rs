@@ -1041,3 +1041,50 @@ fn bad_command_inputs_are_refused_with_their_flag_and_range() {
     assert!(!dir.path().join("c").exists() && !dir.path().join("s.parquet").exists());
     assert!(!dir.path().join("x.parquet").exists());
 }
+
+#[test]
+#[ignore = "needs python3 with ase (pip install ase): .ci/run installs it and runs the ignored tests"]
+fn ase_reads_the_export_with_its_velocities_ids_and_unwrapped_positions() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "300", "1.732");
+    let out = dir.path().join("frames.xyz");
+    let o = grancool(&[
+        "export",
+        "--input",
+        input.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // ase prints what it read; the snapshot is the reference.
+    let script = format!(
+        "import ase.io\na = ase.io.read({:?})\nv = a.get_velocities()\n\
+         print(len(a), v[0][0], v[0][1], v[0][2], a.arrays['id'][0], a.arrays['unwrapped'][0][0], a.cell[0][0])\n",
+        out.to_str().unwrap()
+    );
+    let py = Command::new("python3")
+        .args(["-c", &script])
+        .output()
+        .expect("python3 (with ase) on this machine");
+    assert!(
+        py.status.success(),
+        "{}",
+        String::from_utf8_lossy(&py.stderr)
+    );
+    let said = String::from_utf8_lossy(&py.stdout).into_owned();
+    let f: Vec<f64> = said
+        .split_whitespace()
+        .map(|x| x.parse().unwrap())
+        .collect();
+    let (p, meta) = grancool_io::read_snapshot(&input).unwrap();
+    assert_eq!(f[0] as usize, p.len());
+    for (k, v) in [p.vx[0], p.vy[0], p.vz[0]].into_iter().enumerate() {
+        assert!(
+            (f[1 + k] - v).abs() <= 1e-12 * v.abs().max(1.0),
+            "{said}: v[{k}] = {v}"
+        );
+    }
+    assert_eq!(f[4] as u32, p.id[0]);
+    assert!((f[5] - p.pos(0)[0]).abs() < 1e-12, "{said}");
+    assert!((f[6] - meta.simbox.l).abs() < 1e-12, "{said}");
+}

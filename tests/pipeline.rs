@@ -523,6 +523,16 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
     // Real tables, the headline first, nothing fetched from elsewhere.
     assert!(html.contains("<table>") && html.contains("<th>growth exponent of L_v"));
     assert!(html.find("Headline") < html.find("Every number"));
+    // The verdict first, under the run's facts; here: too few runs.
+    assert!(html.find("Verdict: does L_v grow") < html.find("Headline"));
+    assert!(
+        md.contains("N = 1200, L = ") && md.contains("seeds 1, 2"),
+        "{md}"
+    );
+    assert!(
+        md.contains("**not measurable here**: 2 runs; a verdict needs at least 4"),
+        "{md}"
+    );
     assert!(!html.contains("http://") && !html.contains("https://"));
     // Every stage's time is recorded (no "?").
     assert!(!md.contains("| ? |"), "{md}");
@@ -622,6 +632,28 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
     assert!(out.contains("null") && !out.contains("NaN"), "{out}");
     let o = grancool(&["query", p.to_str().unwrap(), "SELECT nope FROM scaling"]);
     assert_eq!(o.status.code(), Some(2));
+    // An unknown table is answered with the tables; --tables lists them
+    // with their columns, types and units.
+    let o = grancool(&["query", p.to_str().unwrap(), "SELECT * FROM thermos"]);
+    assert_eq!(o.status.code(), Some(2));
+    let said = common::text(&o);
+    assert!(
+        said.contains("the tables are thermo, frames, lengths") && said.contains("--tables"),
+        "{said}"
+    );
+    let listed = run(&["query", p.to_str().unwrap(), "--tables"]);
+    for line in [
+        "scaling (",
+        "  t                        f64     R1 √(m/T0)",
+        "  l_v_norm_mean            f64     R1",
+        "  temperature              f64     T0",
+        "  quantity                 string",
+    ] {
+        assert!(listed.contains(line), "{line:?} not in\n{listed}");
+    }
+    let o = grancool(&["query", p.to_str().unwrap(), "SELEC * FROM scaling"]);
+    let said = common::text(&o);
+    assert!(said.contains("\"SELEC\" is not SQL"), "{said}");
     // Read-only queries, and only the formats --out writes.
     let o = grancool(&["query", p.to_str().unwrap(), "DROP TABLE scaling"]);
     assert_eq!(o.status.code(), Some(2));

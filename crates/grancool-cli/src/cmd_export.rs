@@ -1,6 +1,8 @@
 //! `grancool export`: snapshots as extended XYZ, the text format OVITO, VMD
 //! and ase read: one frame per snapshot, with the periodic box, the time,
-//! the velocities and the particle ids.
+//! the velocities and the particle ids. The velocities are written twice:
+//! as `vel` (OVITO, VMD) and as `masses` and `momenta`, the arrays from
+//! which ase's `get_velocities()` computes them.
 //!
 //! Either `--input SNAP...` (snapshot files, in the order given) or a
 //! pipeline and a member (`PIPELINE.yaml --member mu=0.1,seed=1`, and
@@ -76,10 +78,11 @@ pub fn run(a: ExportArgs, ui: Ui) -> Result<()> {
         writeln!(
             text,
             "Lattice=\"{l} 0 0 0 {l} 0 0 0 {l}\" \
-             Properties=species:S:1:pos:R:3:vel:R:3:id:I:1:unwrapped:R:3 Time={} step={} seed={} \
-             mu={} pbc=\"T T T\"",
+             Properties=species:S:1:pos:R:3:vel:R:3:id:I:1:unwrapped:R:3:masses:R:1:momenta:R:3 \
+             Time={} step={} seed={} mu={} pbc=\"T T T\"",
             meta.t, meta.step, meta.seed, meta.model.mu
         )?;
+        let m = meta.model.mass;
         for i in 0..p.len() {
             let r = p.pos(i);
             let u = match track.get(&p.id[i]) {
@@ -96,8 +99,20 @@ pub fn run(a: ExportArgs, ui: Ui) -> Result<()> {
             track.insert(p.id[i], (r, u));
             writeln!(
                 text,
-                "X {} {} {} {} {} {} {} {} {} {}",
-                r[0], r[1], r[2], p.vx[i], p.vy[i], p.vz[i], p.id[i], u[0], u[1], u[2]
+                "X {} {} {} {} {} {} {} {} {} {} {m} {} {} {}",
+                r[0],
+                r[1],
+                r[2],
+                p.vx[i],
+                p.vy[i],
+                p.vz[i],
+                p.id[i],
+                u[0],
+                u[1],
+                u[2],
+                m * p.vx[i],
+                m * p.vy[i],
+                m * p.vz[i]
             )?;
         }
     }

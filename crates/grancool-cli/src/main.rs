@@ -140,7 +140,11 @@ enum Command {
         /// The pipeline YAML file (its results must exist).
         pipeline: std::path::PathBuf,
         /// The SQL query.
-        sql: String,
+        #[arg(required_unless_present = "tables")]
+        sql: Option<String>,
+        /// List the tables, their columns, types and units instead.
+        #[arg(long, conflicts_with = "sql")]
+        tables: bool,
         /// The box size to query, for a pipeline with several (`ensemble.n`).
         #[arg(long)]
         n: Option<usize>,
@@ -148,6 +152,33 @@ enum Command {
         #[arg(long)]
         out: Option<std::path::PathBuf>,
     },
+}
+
+/// Every result table of a pipeline: its rows, and each column's type and
+/// unit.
+fn list_tables(tables: &[(String, grancool_io::Table)]) -> String {
+    let mut s = String::new();
+    for (name, t) in tables {
+        let rows = t.columns.first().map_or(0, |c| c.1.len());
+        s.push_str(&format!("{name} ({rows} rows)\n"));
+        for (c, col) in &t.columns {
+            let ty = match col {
+                grancool_io::Column::F64(_) => "f64",
+                grancool_io::Column::U32(_) => "u32",
+                grancool_io::Column::U64(_) => "u64",
+                grancool_io::Column::I64(_) => "i64",
+                grancool_io::Column::Str(_) => "string",
+            };
+            let unit = grancool_io::units::of(c);
+            if unit.is_empty() {
+                s.push_str(&format!("  {c:<24} {ty}\n"));
+            } else {
+                s.push_str(&format!("  {c:<24} {ty:<7} {unit}\n"));
+            }
+        }
+    }
+    s.push_str("columns are described in docs/schemas.md; units in docs/physics.md, Units\n");
+    s
 }
 
 fn query(
@@ -159,9 +190,19 @@ fn query(
 ) -> anyhow::Result<()> {
     // Queries read; they never change the results.
     let head = sql.trim_start().to_ascii_uppercase();
-    if !(head.starts_with("SELECT") || head.starts_with("WITH")) {
+    let first = head.split_whitespace().next().unwrap_or_default();
+    let writes = [
+        "INSERT", "UPDATE", "DELETE", "DROP", "CREATE", "ALTER", "TRUNCATE", "COPY",
+    ];
+    if writes.contains(&first) {
         anyhow::bail!(
-            "query: only SELECT (or WITH ... SELECT) queries run here; the results are read-only"
+            "query: {first} changes tables; the results are read-only: only SELECT (or WITH \
+             ... SELECT) queries run here"
+        );
+    }
+    if !(first == "SELECT" || first == "WITH") {
+        anyhow::bail!(
+            "query: {first:?} is not SQL grancool runs: a query starts with SELECT or WITH"
         );
     }
     if let Some(path) = out {
@@ -180,9 +221,19 @@ fn query(
     let df = grancool_ensemble::query_tables(&tables, sql).map_err(|msg| {
         // polars does not widen integer literals in a float IN list.
         let hint = if msg.contains("of type Float64") && msg.contains("of type Int64") {
-            " (write numbers compared with a float column with a decimal point: 5.0, not 5)"
+            " (write numbers compared with a float column with a decimal point: 5.0, not 5)".into()
+        } else if msg.contains("relation") && msg.contains("not found") {
+            format!(
+                "; the tables are {} (`grancool query {} --tables` lists their columns)",
+                tables
+                    .iter()
+                    .map(|t| t.0.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                yaml.display()
+            )
         } else {
-            ""
+            String::new()
         };
         anyhow::anyhow!("query: {msg}{hint}")
     })?;
@@ -267,9 +318,15 @@ fn main() -> ExitCode {
         Command::Query {
             pipeline,
             sql,
+            tables,
             n,
             out,
-        } => query(&pipeline, &sql, n, out.as_deref(), ui),
+        } => match sql {
+            Some(sql) if !tables => query(&pipeline, &sql, n, out.as_deref(), ui),
+            _ => grancool_pipeline::load(&pipeline)
+                .and_then(|p| grancool_pipeline::publish::result_tables(&p, n))
+                .map(|t| grancool_pipeline::out(&list_tables(&t))),
+        },
         Command::Status {
             pipeline,
             json,

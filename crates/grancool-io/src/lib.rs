@@ -28,6 +28,7 @@ pub mod scaling;
 mod snapshot;
 mod table;
 pub mod thermo;
+pub mod units;
 
 pub use atomic::atomic_write;
 pub use error::FileError;
