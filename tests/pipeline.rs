@@ -76,6 +76,45 @@ fn cache_reuse_invalidation_stage_and_force() {
 }
 
 #[test]
+fn status_checks_that_the_published_results_are_there_and_whole() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "ps", 2.0, "");
+    let ps = p.to_str().unwrap();
+    run(&["run", ps]);
+    let st = run(&["status", ps]);
+    assert!(
+        !st.is_empty() && st.lines().all(|l| l.contains("fresh")),
+        "{st}"
+    );
+    let res = dir.path().join("data/results/ps");
+    let publish = |st: &str| {
+        st.lines()
+            .find(|l| l.contains("publish"))
+            .unwrap()
+            .to_string()
+    };
+    // A table replaced by text, a table removed, a figure removed.
+    let thermo = res.join("thermo.parquet");
+    let kept = std::fs::read(&thermo).unwrap();
+    std::fs::write(&thermo, "not a table").unwrap();
+    let st = run(&["status", ps]);
+    assert!(
+        publish(&st).contains("stale (thermo.parquet changed"),
+        "{st}"
+    );
+    assert_eq!(grancool(&["status", ps, "--check"]).status.code(), Some(1));
+    std::fs::write(&thermo, &kept).unwrap();
+    assert!(publish(&run(&["status", ps])).contains("fresh"));
+    std::fs::remove_file(res.join("scaling.parquet")).unwrap();
+    assert!(publish(&run(&["status", ps])).contains("stale (scaling.parquet is missing"));
+    run(&["run", ps]);
+    std::fs::remove_file(res.join("report/fig3_growth.png")).unwrap();
+    assert!(publish(&run(&["status", ps])).contains("report/fig3_growth.png is missing"));
+    run(&["run", ps]);
+    assert!(publish(&run(&["status", ps])).contains("fresh"));
+}
+
+#[test]
 fn stage_without_cached_inputs_says_what_to_run_first() {
     let dir = tempfile::tempdir().unwrap();
     let p = pipeline(dir.path(), "t2", 1.0, "");
@@ -1014,8 +1053,20 @@ fn gc_lists_then_removes_only_entries_no_pipeline_uses() {
         .replace("t_end: 1", "t_end: 1.5");
     std::fs::write(&p, &yaml).unwrap();
     run(&["run", ps]);
+    // A second pipeline in the same data folder, with entries of its own
+    // (another cell side): listed as its, kept without --all.
+    let other = pipeline(dir.path(), "g2", 1.5, "grid:\n  cell_side: 2.0\n");
+    let os = other.to_str().unwrap();
+    run(&["run", os]);
     let before = results(dir.path(), "g1");
     let dry = run(&["gc", ps]);
+    // 2 members x (coarse, correlate) + 1 scale of g2.
+    assert!(
+        dry.contains("made by pipeline g2, not named here")
+            && dry.contains("5 entries")
+            && dry.contains("of other pipelines (or of none recorded) kept: --all"),
+        "{dry}"
+    );
     // 2 members x (md, coarse, correlate) + 1 scale.
     assert!(
         dry.contains("7 entries") && dry.contains("would be removed"),
@@ -1032,6 +1083,14 @@ fn gc_lists_then_removes_only_entries_no_pipeline_uses() {
     assert_eq!(computed(&run(&["run", ps])), 0);
     assert_same(&results(dir.path(), "g1"), &before);
     assert!(run(&["gc", ps]).contains("0 entries"));
+    // g2's entries survived the gc of g1; --all removes them.
+    assert!(run(&["status", os]).lines().all(|l| l.contains("fresh")));
+    let all = run(&["gc", ps, "--yes", "--all"]);
+    assert!(
+        all.contains("5 entries") && all.contains("removed"),
+        "{all}"
+    );
+    assert!(run(&["status", os]).contains("missing"));
 }
 
 #[test]

@@ -87,7 +87,7 @@ enum Command {
     },
     /// Snapshots as extended XYZ (OVITO, VMD, ase): a pipeline member's, or given files.
     Export(cmd_export::ExportArgs),
-    /// Cache entries none of the given pipelines uses: listed, removed with --yes.
+    /// Cache entries none of the given pipelines uses: listed, removed with --yes (another pipeline's only with --all).
     Gc {
         /// The pipeline YAML files whose entries to keep (one data folder).
         #[arg(required = true)]
@@ -95,6 +95,10 @@ enum Command {
         /// Remove them (without it, only say what would go).
         #[arg(long)]
         yes: bool,
+        /// Also the entries of pipelines not named (and of none recorded);
+        /// without it they are listed and kept.
+        #[arg(long)]
+        all: bool,
     },
     /// The stage graph of a pipeline, with each entry's state (text, or DOT for Graphviz).
     Dag {
@@ -308,7 +312,11 @@ fn main() -> ExitCode {
         }
         Command::Report { pipeline, n } => grancool_pipeline::report::run(&pipeline, n, ui),
         Command::Export(a) => cmd_export::run(a, ui),
-        Command::Gc { pipelines, yes } => inspect::gc(&pipelines, yes).map(|lines| {
+        Command::Gc {
+            pipelines,
+            yes,
+            all,
+        } => inspect::gc(&pipelines, yes, all).map(|lines| {
             for l in lines {
                 out(&format!("{l}\n"));
             }

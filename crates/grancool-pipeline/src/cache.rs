@@ -14,6 +14,9 @@ use crate::plan::{Params, Stage};
 /// The cache under `data/cache/`.
 pub struct Cache {
     root: PathBuf,
+    /// The pipeline whose run computes entries here (`made_by` in their
+    /// manifests, which `gc` reads).
+    maker: Option<String>,
 }
 
 #[derive(Debug, PartialEq)]
@@ -28,7 +31,14 @@ impl Cache {
     pub fn new(data: &Path) -> Self {
         Self {
             root: data.join("cache"),
+            maker: None,
         }
+    }
+
+    /// Entries computed through this cache record `pipeline` as their maker.
+    pub fn made_by(mut self, pipeline: &str) -> Self {
+        self.maker = Some(pipeline.to_string());
+        self
     }
 
     /// The folder of a stage's entries.
@@ -125,6 +135,9 @@ impl Cache {
             stage.version(),
             started.elapsed().as_secs_f64()
         );
+        if let Some(m) = &self.maker {
+            manifest.push_str(&format!("made_by {m}\n"));
+        }
         for (k, v) in params {
             manifest.push_str(&format!("param {k}={v}\n"));
         }
@@ -201,4 +214,12 @@ pub fn sorted_files(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
         .collect();
     v.sort();
     Ok(v)
+}
+
+/// The pipeline an entry's manifest says made it, if it says.
+pub fn maker_of(dir: &Path) -> Option<String> {
+    fs::read_to_string(dir.join("manifest.txt"))
+        .ok()?
+        .lines()
+        .find_map(|l| l.strip_prefix("made_by ").map(str::to_string))
 }

@@ -84,11 +84,13 @@ pub fn dag(path: &Path, dot: bool) -> Result<String> {
 /// Cache entries none of `pipelines` uses (all sharing one data folder):
 /// listed, with their sizes, and removed with `yes` (each under its entry
 /// lock, so no running stage loses its work). Returns the lines to print.
-pub fn gc(pipelines: &[PathBuf], yes: bool) -> Result<Vec<String>> {
+pub fn gc(pipelines: &[PathBuf], yes: bool, all: bool) -> Result<Vec<String>> {
     let mut used: BTreeMap<Stage, std::collections::BTreeSet<String>> = BTreeMap::new();
     let mut data: Option<PathBuf> = None;
+    let mut named = std::collections::BTreeSet::new();
     for path in pipelines {
         let p = load(path)?;
+        named.insert(p.name.clone());
         match &data {
             None => data = Some(p.data.clone()),
             Some(d) if *d != p.data => bail!(
@@ -119,6 +121,7 @@ pub fn gc(pipelines: &[PathBuf], yes: bool) -> Result<Vec<String>> {
     };
     let cache = Cache::new(&data);
     let (mut lines, mut total, mut count) = (Vec::new(), 0u64, 0usize);
+    let (mut kept, mut kept_bytes) = (0usize, 0u64);
     for stage in Stage::ALL {
         let Ok(entries) = fs::read_dir(cache.stage_root(stage)) else {
             continue;
@@ -143,6 +146,23 @@ pub fn gc(pipelines: &[PathBuf], yes: bool) -> Result<Vec<String>> {
                     .map(|m| m.len())
                     .sum()
             });
+            // Another pipeline's entry, or one whose maker is not recorded
+            // (an older grancool, or a folder still being computed), goes
+            // only with --all.
+            let maker = crate::cache::maker_of(&dir);
+            if !all && !maker.as_ref().is_some_and(|m| named.contains(m)) {
+                kept += 1;
+                kept_bytes += bytes;
+                lines.push(format!(
+                    "kept: {} ({:.1} MB), {}; --all removes it",
+                    dir.display(),
+                    bytes as f64 / 1e6,
+                    maker.map_or("its pipeline is not recorded".to_string(), |m| format!(
+                        "made by pipeline {m}, not named here"
+                    ))
+                ));
+                continue;
+            }
             total += bytes;
             count += 1;
             if yes {
@@ -174,6 +194,13 @@ pub fn gc(pipelines: &[PathBuf], yes: bool) -> Result<Vec<String>> {
             " would be removed: run again with --yes"
         }
     ));
+    if kept > 0 {
+        lines.push(format!(
+            "{kept} entries, {:.1} MB, of other pipelines (or of none recorded) kept: --all \
+             removes them too",
+            kept_bytes as f64 / 1e6
+        ));
+    }
     Ok(lines)
 }
 /// Every stage of every member: fresh, corrupt or missing.
@@ -305,9 +332,12 @@ pub fn status(path: &Path) -> Result<Vec<StatusRow>> {
     }
     // The published results and report: made from the current entries?
     let root = results_root(&p);
+    let scale_fresh = lines
+        .iter()
+        .filter(|r| r.stage == "scale")
+        .all(|r| r.state == "fresh");
     let s = match fs::read_to_string(root.join(PUBLISHED)) {
-        Ok(text) if text == expected => "fresh".to_string(),
-        Ok(_) => "stale (published from other entries: run the pipeline)".to_string(),
+        Ok(text) => published_state(&root, &text, &expected, scale_fresh),
         Err(_) => "missing".to_string(),
     };
     lines.push(StatusRow {
@@ -330,4 +360,44 @@ pub fn status(path: &Path) -> Result<Vec<StatusRow>> {
         });
     }
     Ok(lines)
+}
+
+/// The state of a results folder from its `published.txt`: made from the
+/// current scale entries, without `--set`s, every listed file there with
+/// its hash.
+fn published_state(root: &Path, text: &str, expected: &str, scale_fresh: bool) -> String {
+    let scales: String = text
+        .lines()
+        .filter(|l| l.starts_with("scale "))
+        .map(|l| format!("{l}\n"))
+        .collect();
+    if scales != expected {
+        return "stale (published from other entries: run the pipeline)".into();
+    }
+    if let Some(set) = text.lines().find_map(|l| l.strip_prefix("set ")) {
+        return format!("stale (published with --set {set}: run the pipeline as written)");
+    }
+    if !scale_fresh {
+        return "stale (its scale entry is gone from the cache: run the pipeline)".into();
+    }
+    let mut listed = 0;
+    for l in text.lines().filter_map(|l| l.strip_prefix("file ")) {
+        let Some((rel, hash)) = l.rsplit_once(' ') else {
+            return format!("stale ({PUBLISHED} has a bad line: {l:?})");
+        };
+        listed += 1;
+        match fs::read(root.join(rel)) {
+            Ok(bytes) if crate::plan::sha_hex(&bytes) == hash => {}
+            Ok(_) => {
+                return format!("stale ({rel} changed since it was published: run the pipeline)");
+            }
+            Err(_) => return format!("stale ({rel} is missing: run the pipeline)"),
+        }
+    }
+    if listed == 0 {
+        return format!(
+            "stale ({PUBLISHED} lists no files: published by an older grancool; run the pipeline)"
+        );
+    }
+    "fresh".into()
 }

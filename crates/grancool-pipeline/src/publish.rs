@@ -334,12 +334,45 @@ pub fn publish_all(
     for s in sets {
         published.push_str(&format!("set {s}\n"));
     }
+    // Every file of the folder with its hash: `grancool status` checks that
+    // the results are there and whole.
+    for (rel, path) in files_under(building)? {
+        let bytes =
+            std::fs::read(&path).with_context(|| format!("{}: cannot read", path.display()))?;
+        published.push_str(&format!("file {rel} {}\n", crate::plan::sha_hex(&bytes)));
+    }
     grancool_io::atomic_write(&building.join(PUBLISHED), |mut w| {
         std::io::Write::write_all(&mut w, published.as_bytes()).map_err(|e| e.to_string())
     })?;
     swap_results(building, root)?;
     ui.say(format!("results in {}", root.display()));
     Ok(())
+}
+
+/// Every file under `dir` but `published.txt`, as (path relative to `dir`
+/// with `/`, full path), sorted.
+pub fn files_under(dir: &Path) -> Result<Vec<(String, PathBuf)>> {
+    let mut out = Vec::new();
+    let mut todo = vec![dir.to_path_buf()];
+    while let Some(d) = todo.pop() {
+        for e in std::fs::read_dir(&d).with_context(|| format!("{}: cannot list", d.display()))? {
+            let path = e?.path();
+            if path.is_dir() {
+                todo.push(path);
+            } else if path != dir.join(PUBLISHED) {
+                let rel = path
+                    .strip_prefix(dir)
+                    .unwrap_or(&path)
+                    .components()
+                    .map(|c| c.as_os_str().to_string_lossy().into_owned())
+                    .collect::<Vec<_>>()
+                    .join("/");
+                out.push((rel, path));
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
 }
 
 /// The result tables of a pipeline by name, for `query`. `n` picks a box

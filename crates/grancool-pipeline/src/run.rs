@@ -52,7 +52,7 @@ pub struct Summary {
 /// Runs the pipeline.
 pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<Summary> {
     let p = load_with(path, &opts.sets)?;
-    let cache = Cache::new(&p.data);
+    let cache = Cache::new(&p.data).made_by(&p.name);
     let all_members = members(&p)?;
     let members: Vec<&Member> = match &opts.only {
         Some(spec) => select(&all_members, spec)?,
