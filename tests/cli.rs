@@ -1088,3 +1088,52 @@ fn ase_reads_the_export_with_its_velocities_ids_and_unwrapped_positions() {
     assert!((f[5] - p.pos(0)[0]).abs() < 1e-12, "{said}");
     assert!((f[6] - meta.simbox.l).abs() < 1e-12, "{said}");
 }
+
+#[test]
+fn md_progress_lines_show_the_t_of_their_step() {
+    // A log's line: "progress: md: P % (STEP of TOTAL), t = T, ...": t is
+    // the time of that step, (STEP - n_relax) dt, not of an earlier one.
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "2000", "1.732");
+    let out = dir.path().join("md");
+    let o = grancool(&[
+        "md",
+        "--input",
+        input.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--t-relax",
+        "0.5",
+        "--t-end",
+        "6",
+        "--progress-every",
+        "0.02",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let err = stderr(&o);
+    let mut seen = 0;
+    for l in err.lines().filter(|l| l.starts_with("progress: md:")) {
+        let step: f64 = l
+            .split('(')
+            .nth(1)
+            .unwrap()
+            .split(' ')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        let t: f64 = l
+            .split("t = ")
+            .nth(1)
+            .unwrap()
+            .split(',')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        let want = (step - 1000.0) * 0.0005;
+        assert!((t - want).abs() <= 0.006, "{l}: t of step {step} is {want}");
+        seen += 1;
+    }
+    assert!(seen >= 3, "only {seen} progress lines:\n{err}");
+}

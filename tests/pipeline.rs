@@ -599,7 +599,9 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
         grancool_io::Table::read(&dir.path().join("data/results/t6/lengths.parquet")).unwrap();
     assert_eq!(fr.n_rows(), lengths.n_rows());
     for (k, f) in files.iter().enumerate() {
-        let snap = grancool_io::Table::read(Path::new(f)).unwrap();
+        // Relative to the data folder, whatever the executor.
+        assert!(f.starts_with("cache/md/"), "{f}");
+        let snap = grancool_io::Table::read(&dir.path().join("data").join(f)).unwrap();
         assert_eq!(
             snap.meta_parse::<f64>("t").unwrap(),
             fr.f64("t").unwrap()[k],
@@ -1204,4 +1206,59 @@ fn md_spans(dir: &Path) -> Vec<(f64, f64)> {
     }
     spans.sort_by(|x, y| x.0.total_cmp(&y.0));
     spans
+}
+
+#[test]
+fn compare_names_the_differing_keys_and_pairs_shared_trajectories() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = pipeline(dir.path(), "ca", 2.0, "");
+    // The same members, another analysis window: the same md entries.
+    let b = pipeline(dir.path(), "cb", 2.0, "")
+        .to_str()
+        .unwrap()
+        .to_string();
+    let text = std::fs::read_to_string(&b)
+        .unwrap()
+        .replace("t_min: 0.3", "t_min: 0.5");
+    std::fs::write(&b, text).unwrap();
+    // Other seeds: an independent ensemble.
+    let c = pipeline(dir.path(), "cc", 2.0, "")
+        .to_str()
+        .unwrap()
+        .to_string();
+    let text = std::fs::read_to_string(&c)
+        .unwrap()
+        .replace("seeds: [1, 2]", "seeds: [3, 4]");
+    std::fs::write(&c, text).unwrap();
+    for p in [a.to_str().unwrap(), &b, &c] {
+        run(&["run", p]);
+    }
+    let shared = run(&["compare", a.to_str().unwrap(), &b]);
+    assert!(shared.contains("analysis.t_min: 0.3 -> 0.5"), "{shared}");
+    assert!(
+        shared.contains("2 members of b share their md entry")
+            && shared.contains("only the paired tests")
+            && shared.contains("paired by seed")
+            && !shared.contains("with p < 0.05 (chance alone")
+            && shared.contains("not independent: shared trajectories"),
+        "{shared}"
+    );
+    let indep = run(&["compare", a.to_str().unwrap(), &c]);
+    assert!(
+        indep.contains("ensemble.seeds: [1, 2] -> [3, 4]"),
+        "{indep}"
+    );
+    assert!(
+        !indep.contains("share their md entry") && indep.contains("(chance alone"),
+        "{indep}"
+    );
+    let out = dir.path().join("data/results/compare-ca-cc");
+    for f in [
+        "compare.parquet",
+        "compare.png",
+        "compare_diff.png",
+        "compare.txt",
+    ] {
+        assert!(out.join(f).exists(), "{f}");
+    }
 }

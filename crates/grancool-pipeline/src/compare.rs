@@ -209,6 +209,16 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
         }
     }
     let (ea, eb) = (read(&pa)?, read(&pb)?);
+    // Members with the same md entry share their trajectory: the two
+    // ensembles are then not independent, and only the paired tests hold.
+    let (ma, mb) = (crate::plan::members(&pa)?, crate::plan::members(&pb)?);
+    let md_a: std::collections::BTreeSet<&str> =
+        ma.iter().map(|m| m.key(crate::Stage::Md)).collect();
+    let shared = mb
+        .iter()
+        .filter(|m| md_a.contains(m.key(crate::Stage::Md)))
+        .count();
+    let differ = differing_keys(&pa, &pb, &ma, &mb);
     let out = out.unwrap_or_else(|| {
         pa.data
             .join("results")
@@ -292,6 +302,20 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
     t.set_meta("b", &eb.name);
     t.write(&out.join("compare.parquet"))?;
     let mut text = format!("compare a = {} with b = {}\n", ea.name, eb.name);
+    if differ.is_empty() {
+        text += "the two pipelines differ in no key of their stages\n";
+    } else {
+        text += "keys that differ (a -> b):\n";
+        for (k, va, vb) in &differ {
+            text += &format!("  {k}: {va} -> {vb}\n");
+        }
+    }
+    if shared > 0 {
+        text += &format!(
+            "{shared} members of b share their md entry (the same trajectory) with a member of a: \
+             the ensembles are not independent, so only the paired tests are reported\n"
+        );
+    }
     for (&mu_bits, runs_a) in &ea.runs {
         let mu = f64::from_bits(mu_bits);
         let Some(runs_b) = eb.runs.get(&mu_bits) else {
@@ -320,14 +344,18 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
                 continue;
             };
             let below = rs.iter().filter(|r| r.w.p < 0.05).count();
-            text += &format!(
-                "  {quantity}: {} times, largest |difference| {:.2} errors (t = {:.3}), {below} \
-                 with p < 0.05 (chance alone: {:.1})\n",
-                rs.len(),
-                max.w.z.abs(),
-                max.t,
-                0.05 * rs.len() as f64
-            );
+            if shared == 0 {
+                text += &format!(
+                    "  {quantity}: {} times, largest |difference| {:.2} errors (t = {:.3}), \
+                     {below} with p < 0.05 (chance alone: {:.1})\n",
+                    rs.len(),
+                    max.w.z.abs(),
+                    max.t,
+                    0.05 * rs.len() as f64
+                );
+            } else {
+                text += &format!("  {quantity}: {} times\n", rs.len());
+            }
             let pairs: Vec<(&Row, Paired)> =
                 rs.iter().filter_map(|r| r.pair.map(|p| (*r, p))).collect();
             if let Some((r, p)) = pairs
@@ -345,10 +373,18 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
         }
         if let (Some(&(va, sa)), Some(&(vb, sb))) = (ea.alpha.get(&mu_bits), eb.alpha.get(&mu_bits))
         {
-            text += &format!(
-                "  alpha: a {va:.3} ± {sa:.3}, b {vb:.3} ± {sb:.3}, difference {:.2} errors\n",
-                (vb - va) / (sa * sa + sb * sb).sqrt()
-            );
+            if shared == 0 {
+                text += &format!(
+                    "  alpha: a {va:.3} ± {sa:.3}, b {vb:.3} ± {sb:.3}, difference {:.2} errors\n",
+                    (vb - va) / (sa * sa + sb * sb).sqrt()
+                );
+            } else {
+                text += &format!(
+                    "  alpha: a {va:.3} ± {sa:.3}, b {vb:.3} ± {sb:.3}, difference {:.3} (the \
+                     errors are not independent: shared trajectories)\n",
+                    vb - va
+                );
+            }
         }
     }
     figure(&out.join("compare.png"), &rows, &ea.name, &eb.name)?;
@@ -360,6 +396,46 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
     }
     ui.say(format!("comparison in {}", out.display()));
     Ok(())
+}
+
+/// Every stage parameter (of each pipeline's first member) and analysis
+/// key whose value differs, as (key, a, b); a key one of them lacks shows
+/// as "-".
+fn differing_keys(
+    pa: &pipeline::Pipeline,
+    pb: &pipeline::Pipeline,
+    ma: &[crate::plan::Member],
+    mb: &[crate::plan::Member],
+) -> Vec<(String, String, String)> {
+    let params = |p: &pipeline::Pipeline, m: Option<&crate::plan::Member>| {
+        let mut v: BTreeMap<String, String> = BTreeMap::new();
+        if let Some(m) = m {
+            for s in crate::Stage::MEMBER {
+                v.extend(crate::plan::own_params(p, m, s));
+            }
+        }
+        v.extend(crate::plan::scale_params(p));
+        // The ensembles' lists, not the first members' own mu and seed.
+        v.insert("ensemble.mu".into(), format!("{:?}", p.ensemble.mu));
+        v.insert("ensemble.seeds".into(), format!("{:?}", p.ensemble.seeds));
+        v
+    };
+    let (a, b) = (params(pa, ma.first()), params(pb, mb.first()));
+    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    keys.into_iter()
+        .filter_map(|k| {
+            let (va, vb) = (a.get(k), b.get(k));
+            (va != vb).then(|| {
+                (
+                    k.clone(),
+                    va.cloned().unwrap_or_else(|| "-".into()),
+                    vb.cloned().unwrap_or_else(|| "-".into()),
+                )
+            })
+        })
+        .collect()
 }
 
 fn figure(path: &Path, rows: &[Row], a: &str, b: &str) -> Result<()> {

@@ -157,6 +157,13 @@ impl Bar {
         }
     }
 
+    /// Whether the next [`Bar::set_position`] writes a log line.
+    pub fn line_due(&self) -> bool {
+        self.lines
+            .as_ref()
+            .is_some_and(|l| l.last.elapsed() >= l.every)
+    }
+
     pub fn set_message(&mut self, msg: String) {
         if let Some(l) = &mut self.lines {
             l.msg.clone_from(&msg);

@@ -139,7 +139,8 @@ fn concat_tables(name: &str, parts: Vec<Table>, prov: &BTreeMap<String, String>)
 }
 
 /// `frames.parquet` (`frames/1`): one row per snapshot of every member:
-/// `mu seed n index t step file` (the cached snapshot file), in order.
+/// `mu seed n index t step file` (the cached snapshot file, relative to the
+/// data folder), in order.
 fn write_frames(
     p: &Pipeline,
     inputs: &Inputs,
@@ -173,7 +174,15 @@ fn write_frames(
             index.push(k as u64);
             t.push(proto.time_of(s));
             step.push(s);
-            file.push(f.display().to_string());
+            // Relative to the data folder: the same for every executor and
+            // working folder.
+            let rel = f.strip_prefix(&p.data).unwrap_or(&f);
+            file.push(
+                rel.components()
+                    .map(|c| c.as_os_str().to_string_lossy().into_owned())
+                    .collect::<Vec<_>>()
+                    .join("/"),
+            );
         }
     }
     let mut tab = Table::new()

@@ -494,11 +494,11 @@ impl Observer for Files<'_> {
     }
 
     fn progress(&mut self, engine: &Engine, step: u64, _total: u64) {
-        self.pb.set_position(step);
         let (t0, s0) = self.rate;
         let el = t0.elapsed().as_secs_f64();
-        // The first call sets a message at once (a log's first line has one).
-        if el > 0.5 || (self.fresh && el > 0.0) {
+        // The first call sets a message at once (a log's first line has one),
+        // and a log line about to be written gets the t of this step.
+        if el > 0.5 || ((self.fresh || self.pb.line_due()) && el > 0.0) {
             self.fresh = false;
             let rate = (engine.n_steps() - s0) as f64 * self.n / el;
             let t = self.stage.proto.time_of(step);
@@ -511,6 +511,7 @@ impl Observer for Files<'_> {
             ));
             self.rate = (Instant::now(), engine.n_steps());
         }
+        self.pb.set_position(step);
     }
 }
 
