@@ -1262,3 +1262,60 @@ fn compare_names_the_differing_keys_and_pairs_shared_trajectories() {
         assert!(out.join(f).exists(), "{f}");
     }
 }
+
+#[test]
+fn damaged_cache_entries_are_named_and_repaired_by_a_rerun() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "dm", 1.0, "");
+    let ps = p.to_str().unwrap();
+    run(&["run", ps]);
+    let cache = dir.path().join("data/cache");
+    let entry = |stage: &str| -> PathBuf {
+        let mut v: Vec<PathBuf> = std::fs::read_dir(cache.join(stage))
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| p.is_dir())
+            .collect();
+        v.sort();
+        v.remove(0)
+    };
+    let status_of = |stage: &str| -> String {
+        run(&["status", ps])
+            .lines()
+            .filter(|l| l.contains(&format!(" {stage} ")) && !l.contains("fresh"))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    // A dot-file the manifest does not list.
+    std::fs::write(entry("coarse").join(".junk"), "x").unwrap();
+    assert!(
+        status_of("coarse").contains(".junk is not in the manifest"),
+        "{}",
+        run(&["status", ps])
+    );
+    // An entry folder replaced by a file; a lock file by an empty folder.
+    let corr = entry("correlate");
+    std::fs::remove_dir_all(&corr).unwrap();
+    std::fs::write(&corr, "in the way").unwrap();
+    assert!(
+        status_of("correlate").contains("is a file, not a folder"),
+        "{}",
+        run(&["status", ps])
+    );
+    let lock = corr.with_extension("lock");
+    std::fs::remove_file(&lock).unwrap();
+    std::fs::create_dir(&lock).unwrap();
+    // An md entry without its manifest.
+    let md = entry("md");
+    std::fs::remove_file(md.join("manifest.txt")).unwrap();
+    assert!(
+        status_of("md").contains("has no manifest"),
+        "{}",
+        run(&["status", ps])
+    );
+    // One plain rerun repairs all of it: no hand repair.
+    run(&["run", ps]);
+    let st = run(&["status", ps]);
+    assert!(st.lines().all(|l| l.contains("fresh")), "{st}");
+    assert!(corr.is_dir() && lock.is_file());
+}

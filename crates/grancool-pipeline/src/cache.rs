@@ -6,7 +6,7 @@
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 
 pub use crate::plan::sha_hex;
 use crate::plan::{Params, Stage};
@@ -71,10 +71,8 @@ impl Cache {
         if let Ok(entries) = fs::read_dir(&dir) {
             for e in entries.filter_map(std::result::Result::ok) {
                 let name = e.file_name().to_string_lossy().into_owned();
-                if name != "manifest.txt"
-                    && !name.starts_with('.')
-                    && !listed.contains(&name.as_str())
-                {
+                // Every file, dot-files too: the manifest is the exact set.
+                if name != "manifest.txt" && !listed.contains(&name.as_str()) {
                     return Entry::Corrupt(format!("{name} is not in the manifest"));
                 }
             }
@@ -111,6 +109,18 @@ impl Cache {
             return Ok(false);
         }
         let partial = dir.with_extension("partial");
+        // What is in the way and holds nothing of an entry (we hold its
+        // lock): a file where a folder belongs.
+        for p in [&dir, &partial] {
+            if p.is_file() {
+                fs::remove_file(p).with_context(|| {
+                    format!(
+                        "{}: a file where a cache folder belongs; cannot remove it",
+                        p.display()
+                    )
+                })?;
+            }
+        }
         fs::create_dir_all(&partial)
             .with_context(|| format!("{}: cannot create", partial.display()))?;
         // Temporary files of writes killed before their rename: nobody else
@@ -145,7 +155,7 @@ impl Cache {
             .filter_map(std::result::Result::ok)
             .filter(|e| e.path().is_file())
             .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|n| n != "manifest.txt" && !n.starts_with('.'))
+            .filter(|n| n != "manifest.txt")
             .collect();
         names.sort();
         for n in names {
@@ -189,6 +199,16 @@ impl Lock {
     pub fn wait(path: &Path) -> Result<Self> {
         if let Some(d) = path.parent() {
             fs::create_dir_all(d).with_context(|| format!("{}: cannot create", d.display()))?;
+        }
+        // A folder where the lock file belongs is no lock anyone holds: an
+        // empty one goes; one with contents is the user's to remove.
+        if path.is_dir() && fs::remove_dir(path).is_err() {
+            bail!(
+                "{}: a folder with files where a lock file belongs; remove it (rm -r {}) and run \
+                 again",
+                path.display(),
+                path.display()
+            );
         }
         let file = fs::OpenOptions::new()
             .create(true)

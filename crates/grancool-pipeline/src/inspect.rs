@@ -277,9 +277,17 @@ pub fn status(path: &Path) -> Result<Vec<StatusRow>> {
             let s = match cache.check(stage, key) {
                 Entry::Fresh => "fresh".to_string(),
                 Entry::Missing => {
-                    let partial = cache.dir(stage, key).with_extension("partial");
+                    let dir = cache.dir(stage, key);
+                    let partial = dir.with_extension("partial");
                     let now = stage_params(&p, m, stage);
-                    if partial.exists() {
+                    if dir.is_file() {
+                        "missing (its entry path is a file, not a folder: the run replaces it)"
+                            .into()
+                    } else if dir.is_dir() {
+                        "missing (its folder has no manifest: a commit cut short or a hand \
+                         edit; the run recomputes it)"
+                            .into()
+                    } else if partial.exists() {
                         "missing (partial work present: will resume)".into()
                     } else if let Some(old) = nearest_entry(&cache, stage, m) {
                         let diff = changed(&now, &old);
