@@ -556,9 +556,20 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
         assert_eq!((pw, ph), (w, h), "{f}");
         assert!(colours > 5, "{f} looks blank ({colours} colours)");
     }
+    // The data charts have a vector copy beside them, linked from the page.
+    for f in ["fig3_growth", "fig4a_collapse_c", "cooling"] {
+        let svg = std::fs::read_to_string(rep.join(format!("{f}.svg"))).unwrap();
+        assert!(
+            svg.contains("<svg") && svg.contains("</svg>") && svg.contains("<polyline"),
+            "{f}.svg"
+        );
+    }
     let md = std::fs::read_to_string(rep.join("report.md")).unwrap();
     let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
     assert!(html.contains("<img src=\"fig3_growth.png\""));
+    // Scaled to the page, full size on a click, the SVG linked.
+    assert!(html.contains("<a href=\"fig3_growth.png\"><img src=\"fig3_growth.png\""));
+    assert!(html.contains("max-width: 100%") && html.contains("href=\"fig3_growth.svg\""));
     // Real tables, the headline first, nothing fetched from elsewhere.
     assert!(html.contains("<table>") && html.contains("<th>growth exponent of L_v"));
     assert!(html.find("Headline") < html.find("Every number"));

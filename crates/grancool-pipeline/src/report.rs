@@ -115,13 +115,13 @@ pub fn report(
             .filter(|&k| lmu[k] == mu && lt[k] > 0.0)
             .collect();
         growth.push(Series {
-            label: format!("L_v (C = 1/2), mu = {mu}"),
+            label: format!("L_v (C = 1/2), μ = {mu}"),
             points: idx.iter().map(|&k| (lt[k], lm[k])).collect(),
             errors: idx.iter().map(|&k| le[k]).collect(),
             ..Default::default()
         });
         local.push(Series {
-            label: format!("d ln L_v / d ln t, mu = {mu}"),
+            label: format!("d ln L_v / d ln t, μ = {mu}"),
             points: rows
                 .iter()
                 .filter(|r| r.quantity == "local_alpha" && r.mu == mu)
@@ -151,7 +151,7 @@ pub fn report(
                 / inw.len().max(1) as f64)
                 .exp();
             lines.push(PowerLine {
-                label: format!("fit of L_v, mu = {mu}: alpha = {alpha:.3} ± {err:.3}"),
+                label: format!("fit of L_v, μ = {mu}: α = {alpha:.3} ± {err:.3}"),
                 prefactor: a,
                 exponent: alpha,
                 x_range: Some(w),
@@ -167,7 +167,7 @@ pub fn report(
             ("l_vm", "L_vm (masked C = 1/2)"),
             ("l_v_zero", "first zero of C"),
             ("l_v_int", "integral of C"),
-            ("l_v_k", "2 pi / <k>"),
+            ("l_v_k", "2π / ⟨k⟩"),
         ] {
             let (Ok(m), Ok(e)) = (
                 lengths.f64(&format!("{col}_mean")),
@@ -179,7 +179,7 @@ pub fn report(
                 .filter(|&k| lmu[k] == mu && lt[k] > 0.0 && m[k].is_finite())
                 .collect();
             growth.push(Series {
-                label: format!("{label}, mu = {mu}"),
+                label: format!("{label}, μ = {mu}"),
                 points: idx.iter().map(|&k| (lt[k], m[k])).collect(),
                 errors: idx.iter().map(|&k| e[k]).collect(),
                 ..Default::default()
@@ -195,7 +195,7 @@ pub fn report(
             .collect();
         if !rs.is_empty() {
             local.push(Series {
-                label: format!("d ln(L_v,norm - L0) / d ln t, mu = {mu}"),
+                label: format!("d ln(L_v,norm − L0) / d ln t, μ = {mu}"),
                 points: rs.iter().map(|r| (r.window.0, r.value)).collect(),
                 errors: rs.iter().map(|r| r.error).collect(),
                 line_only: false,
@@ -235,15 +235,45 @@ pub fn report(
             });
         }
     }
-    if let Some(last) = growth.first().and_then(|s| s.points.last()) {
+    // t^(1/3) through the paper's L_v where its late window starts (else
+    // where the fit window does), drawn from there on.
+    let start = rows
+        .iter()
+        .find(|r| r.quantity == "alpha_late_l_v" && r.value.is_finite())
+        .map_or(window.0, |r| r.window.0);
+    let through = growth.first().and_then(|s| {
+        s.points
+            .iter()
+            .filter(|p| p.0 > 0.0 && p.1 > 0.0)
+            .min_by(|a, b| {
+                (a.0.ln() - start.ln())
+                    .abs()
+                    .total_cmp(&(b.0.ln() - start.ln()).abs())
+            })
+            .copied()
+    });
+    if let Some((t0, l0)) = through {
         lines.push(PowerLine {
-            label: "t^(1/3) (the paper's law)".into(),
-            prefactor: last.1 / last.0.powf(1.0 / 3.0),
+            label: format!("t^(1/3) (the paper's law) through L_v at t = {t0:.3}"),
+            prefactor: l0 / t0.powf(1.0 / 3.0),
             exponent: 1.0 / 3.0,
-            x_range: None,
+            x_range: Some((t0, f64::INFINITY)),
             ..Default::default()
         });
     }
+    // The paper's L_v in Fig. 3 with its fits; the other estimators (of the
+    // first mu) in Fig. 3b, each in its own colour.
+    let others: Vec<Series> = growth.split_off(mus.len().min(growth.len()));
+    let (lines_norm, lines): (Vec<PowerLine>, Vec<PowerLine>) = lines
+        .into_iter()
+        .partition(|l| l.label.starts_with("alpha_auto_l_v_norm"));
+    let lines_norm: Vec<PowerLine> = lines_norm
+        .into_iter()
+        .map(|l| PowerLine {
+            colour: Some(0),
+            ..l
+        })
+        .collect();
     let fit_band = Band::X(
         window.0,
         window.1,
@@ -256,9 +286,9 @@ pub fn report(
     chart_pair(
         &out.join("fig3_growth.png"),
         &Chart {
-            title: "length estimators, ensemble mean ± standard error",
-            x_label: "t",
-            y_label: "L / R1",
+            title: "L_v (C = 1/2), ensemble mean ± standard error",
+            x_label: "t (R1 √(m / T0))",
+            y_label: "L_v / R1",
             log_x: true,
             log_y: true,
             series: &growth,
@@ -268,7 +298,7 @@ pub fn report(
         },
         &Chart {
             title: "local exponents (± error over runs)",
-            x_label: "t",
+            x_label: "t (R1 √(m / T0))",
             y_label: "exponent",
             log_x: true,
             series: &local,
@@ -277,7 +307,24 @@ pub fn report(
             ..Default::default()
         },
     )?;
-    figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) (C = 1/2, the paper's) and, for the first mu, the other length estimators (amplitude-normalised, masked, first zero, integral, 2π/⟨k⟩) on log-log axes, ensemble means with standard errors; the power law of L_v fitted over the configured window (black), those of L_v and L_v,norm over windows from the data (in their colours), and t^(1/3); the shaded band is below one cell. Below: the local exponents of L_v and of L_v,norm - L0 (L0 from the offset fit) with their errors over runs.".into() });
+    figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) (C = 1/2, the paper's) on log-log axes, ensemble means with standard errors; its power law fitted over the configured window (black) and over the window from the data (in its colour), and t^(1/3) drawn through the data where the late window starts (3 cells); the shaded band is below one cell. Below: the local exponents of L_v and of L_v,norm − L0 (L0 from the offset fit) with their errors over runs.".into() });
+    if !others.is_empty() {
+        chart(
+            &out.join("fig3b_estimators.png"),
+            &Chart {
+                title: "the other length estimators, ensemble mean ± standard error",
+                x_label: "t (R1 √(m / T0))",
+                y_label: "L / R1",
+                log_x: true,
+                log_y: true,
+                series: &others,
+                lines: &lines_norm,
+                bands: &growth_bands,
+                ..Default::default()
+            },
+        )?;
+        figs.push(Fig { file: "fig3b_estimators.png", caption: format!("Fig. 3b: for μ = {}, the other length estimators (amplitude-normalised, masked, first zero, integral, 2π/⟨k⟩) on log-log axes, ensemble means with standard errors, and the power law of L_v,norm over the window from the data; the shaded band is below one cell.", mus.first().copied().unwrap_or(f64::NAN)) });
+    }
 
     // Fig. 5: the effective exponent against 1 / L over each late window,
     // with its straight-line extrapolation to 1 / L = 0.
@@ -426,7 +473,7 @@ pub fn report(
     chart(
         &out.join("fig4a_collapse_c.png"),
         &Chart {
-            title: &format!("C(r, t) against r / L_v (mu = {mu0}), mean ± error"),
+            title: &format!("C(r, t) against r / L_v (μ = {mu0}), mean ± error"),
             x_label: "r / L_v",
             y_label: "C",
             series: &cs,
@@ -482,9 +529,9 @@ pub fn report(
     chart(
         &out.join("fig4b_collapse_s.png"),
         &Chart {
-            title: &format!("S(k, t) L_v^-3 against k L_v (mu = {mu0}), mean ± error"),
+            title: &format!("S(k, t) L_v⁻³ against k L_v (μ = {mu0}), mean ± error"),
             x_label: "k L_v",
-            y_label: "S / L_v^3",
+            y_label: "S / L_v³",
             log_x: true,
             log_y: true,
             series: &ss,
@@ -566,7 +613,7 @@ pub fn report(
                 .map(|t| (t, t0 / (1.0 + t / tau).powi(2)))
                 .collect();
             tser.push(Series {
-                label: format!("Haff law, mu = {mu}: tau = {tau:.3}"),
+                label: format!("Haff law, μ = {mu}: τ = {tau:.3}"),
                 points: pts,
                 errors: vec![],
                 line_only: true,
@@ -577,8 +624,8 @@ pub fn report(
         &out.join("cooling.png"),
         &Chart {
             title: "T(t) per run and the Haff law T0 / (1 + t/tau)^2",
-            x_label: "t",
-            y_label: "T",
+            x_label: "t (R1 √(m / T0))",
+            y_label: "T / T0",
             log_x: true,
             log_y: true,
             series: &tser,
@@ -594,7 +641,7 @@ pub fn report(
         &out.join("energy.png"),
         &Chart {
             title: "energy balance (E_kin + E_pot + W - E0) / E0",
-            x_label: "t",
+            x_label: "t (R1 √(m / T0))",
             y_label: "relative residual",
             series: &rser,
             join: true,
@@ -671,8 +718,8 @@ pub fn report(
     chart(
         &out.join("velocity_distribution.png"),
         &Chart {
-            title: "velocity components v_k / sqrt(T)",
-            x_label: "v / sqrt(T)",
+            title: "velocity components v_k / √T",
+            x_label: "v / √T",
             y_label: "probability density",
             log_y: true,
             series: &dist,
@@ -731,7 +778,7 @@ pub fn report(
     }
     if !layers.is_empty() {
         velocity_field(&out.join("fig2_velocity.png"), &layers, m_grid, side)?;
-        figs.insert(1, Fig { file: "fig2_velocity.png", caption: format!("Fig. 2: the coarse-grained velocity of the middle grid layer ({m_grid}² cells of side {side:.3}) at three times, first member: arrows along the x-y direction of each cell's mean velocity, grey for its magnitude relative to the layer's fastest cell (darker is slower), voids white.") });
+        figs.insert(1, Fig { file: "fig2_velocity.png", caption: format!("Fig. 2: the coarse-grained velocity of the middle grid layer ({m_grid}² cells of side {side:.3}) at three times, first member: arrows along the x-y direction of each cell's mean velocity, grey for its magnitude on one logarithmic scale for the three panels (relative to the figure's fastest cell, over three decades; darker is slower), voids white.") });
     }
 
     // report.md and index.html.
@@ -878,7 +925,19 @@ pub fn report(
     }
     writeln!(head, "\n## Figures\n")?;
     for f in &figs {
-        writeln!(head, "![{}]({})\n\n{}\n", f.file, f.file, f.caption)?;
+        // Scaled to the page; a click opens it at full size. The data charts
+        // have a vector copy beside them.
+        let svg = f.file.replace(".png", ".svg");
+        let vector = if out.join(&svg).exists() {
+            format!(" Vector copy: [{svg}]({svg}).")
+        } else {
+            String::new()
+        };
+        writeln!(
+            head,
+            "[![{}]({})]({})\n\n{}{vector}\n",
+            f.file, f.file, f.file, f.caption
+        )?;
     }
     let md = format!("{head}{md}\n{setup}");
     grancool_io::atomic_write(&out.join("report.md"), |mut w| {
@@ -984,8 +1043,8 @@ fn utc_now() -> String {
 }
 
 /// A self-contained HTML page of the report's markdown (CommonMark with
-/// tables, by pulldown-cmark): no external resources, figures at their
-/// natural size (wide ones scroll).
+/// tables, by pulldown-cmark): no external resources, figures scaled to the
+/// page's width (a click opens one at full size).
 fn html_page(title: &str, md: &str) -> String {
     use pulldown_cmark::{Event, Options, Parser, html};
     let mut body = String::new();
@@ -998,13 +1057,12 @@ fn html_page(title: &str, md: &str) -> String {
     let esc = title.replace('&', "&amp;").replace('<', "&lt;");
     format!(
         "<!doctype html>\n<html lang=en><head><meta charset=utf-8><title>{esc}</title>\n<style>\n\
-         body {{ font-family: sans-serif; max-width: 1660px; margin: 1em auto; padding: 0 1em; line-height: 1.4 }}\n\
+         body {{ font-family: sans-serif; max-width: 1200px; margin: 1em auto; padding: 0 1em; line-height: 1.4 }}\n\
          table {{ border-collapse: collapse; margin: 0.5em 0 1.5em }}\n\
          th, td {{ border: 1px solid #999; padding: 0.25em 0.6em; text-align: left; vertical-align: top }}\n\
          th {{ background: #eee }}\n\
          td {{ max-width: 40em }}\n\
-         p:has(> img) {{ overflow-x: auto }}\n\
-         img {{ max-width: none; display: block }}\n\
+         img {{ max-width: 100%; height: auto; display: block }}\n\
          pre {{ background: #f6f6f6; padding: 0.5em; overflow-x: auto }}\n\
          </style></head><body>\n{body}</body></html>\n"
     )
@@ -1121,7 +1179,7 @@ pub fn sizes_report(p: &Pipeline, root: &Path, ui: Ui) -> Result<PathBuf> {
         &out.join("sizes.png"),
         &Chart {
             title: &panels[0].0,
-            x_label: "t",
+            x_label: "t (R1 √(m / T0))",
             y_label: "L_v / R1",
             log_x: true,
             log_y: true,
@@ -1131,7 +1189,7 @@ pub fn sizes_report(p: &Pipeline, root: &Path, ui: Ui) -> Result<PathBuf> {
         },
         &Chart {
             title: &panels[1].0,
-            x_label: "t",
+            x_label: "t (R1 √(m / T0))",
             y_label: "L_v,norm / R1",
             log_x: true,
             log_y: true,

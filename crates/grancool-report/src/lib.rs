@@ -187,7 +187,7 @@ where
     let (w, _) = area.dim_in_pixel();
     let (plot, legend) = area.split_horizontally(w.saturating_sub(LEGEND_W));
     let mut b = ChartBuilder::on(&plot);
-    b.caption(c.title, (FONT, 20))
+    b.caption(c.title, (FONT, 24))
         .margin(12)
         .x_label_area_size(50)
         .y_label_area_size(80);
@@ -205,8 +205,8 @@ where
                 .y_labels(8)
                 .x_label_formatter(&fx)
                 .y_label_formatter(&fy)
-                .label_style((FONT, 15))
-                .axis_desc_style((FONT, 17))
+                .label_style((FONT, 18))
+                .axis_desc_style((FONT, 20))
                 .light_line_style(RGBColor(235, 235, 235))
                 .bold_line_style(RGBColor(205, 205, 205))
                 .draw()
@@ -315,19 +315,19 @@ where
                 .draw(&Rectangle::new([(6, y + 6), (28, y + 10)], col.filled()))
                 .map_err(|e| e.to_string())?;
         }
-        for (i, part) in wrap(&label, 30).iter().enumerate() {
+        for (i, part) in wrap(&label, 26).iter().enumerate() {
             legend
                 .draw(&Text::new(
                     part.clone(),
-                    (36, y + 18 * i as i32),
-                    (FONT, 14),
+                    (36, y + 20 * i as i32),
+                    (FONT, 16),
                 ))
                 .map_err(|e| e.to_string())?;
             if i > 0 {
-                y += 18;
+                y += 20;
             }
         }
-        y += 24;
+        y += 26;
     }
     Ok(())
 }
@@ -349,16 +349,23 @@ fn wrap(text: &str, width: usize) -> Vec<String> {
     lines
 }
 
-/// One chart as a PNG of [`SIZE`].
+/// One chart as a PNG of [`SIZE`], and the same chart as SVG beside it
+/// (`path` with the extension `svg`), to restyle or put in a paper.
 pub fn chart(path: &Path, c: &Chart) -> Result<(), DrawError> {
     font();
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(err(path))?;
     draw_chart(&root, c).map_err(err(path))?;
-    root.present().map_err(err(path))
+    root.present().map_err(err(path))?;
+    let svg = path.with_extension("svg");
+    let root = SVGBackend::new(&svg, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(err(&svg))?;
+    draw_chart(&root, c).map_err(err(&svg))?;
+    root.present().map_err(err(&svg))
 }
 
-/// Two charts stacked (the upper taller), as a PNG of [`PAIR_SIZE`].
+/// Two charts stacked (the upper taller), as a PNG of [`PAIR_SIZE`] and an
+/// SVG beside it.
 pub fn chart_pair(path: &Path, top: &Chart, bottom: &Chart) -> Result<(), DrawError> {
     font();
     let root = BitMapBackend::new(path, PAIR_SIZE).into_drawing_area();
@@ -366,7 +373,14 @@ pub fn chart_pair(path: &Path, top: &Chart, bottom: &Chart) -> Result<(), DrawEr
     let (a, b) = root.split_vertically(560);
     draw_chart(&a, top).map_err(err(path))?;
     draw_chart(&b, bottom).map_err(err(path))?;
-    root.present().map_err(err(path))
+    root.present().map_err(err(path))?;
+    let svg = path.with_extension("svg");
+    let root = SVGBackend::new(&svg, PAIR_SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(err(&svg))?;
+    let (a, b) = root.split_vertically(560);
+    draw_chart(&a, top).map_err(err(&svg))?;
+    draw_chart(&b, bottom).map_err(err(&svg))?;
+    root.present().map_err(err(&svg))
 }
 
 type XyChart<'a> = ChartContext<
@@ -445,9 +459,10 @@ pub struct Layer {
 }
 
 /// Fig. 2: grid layers (one panel each, all M² cells, axes in units of R1
-/// with `cell` the cell side), arrows along (ux, uy), grey for |u| relative
-/// to the layer's fastest cell (darker is slower), voids white, and a grey
-/// key; a PNG of (640 n + 130) x 700.
+/// with `cell` the cell side), arrows along (ux, uy), grey for log10 |u|
+/// relative to the figure's fastest cell over three decades (one scale for
+/// every panel; darker is slower), voids white, and a grey key; a PNG of
+/// (640 n + 130) x 700.
 pub fn velocity_field(path: &Path, layers: &[Layer], m: usize, cell: f64) -> Result<(), DrawError> {
     font();
     let n = layers.len().max(1) as u32;
@@ -459,23 +474,24 @@ pub fn velocity_field(path: &Path, layers: &[Layer], m: usize, cell: f64) -> Res
         let g = (40.0 + 160.0 * frac.clamp(0.0, 1.0)) as u8;
         RGBColor(g, g, g)
     };
+    // One grey scale for the whole figure, so that times compare: log10 of
+    // |u| over the figure's fastest cell, from DECADES decades below it.
+    const DECADES: f64 = 3.0;
+    let vmax = layers
+        .iter()
+        .flat_map(|l| l.cells.iter())
+        .filter(|c| !c.empty)
+        .map(|c| c.speed)
+        .fold(0.0, f64::max)
+        .max(1e-300);
+    let shade = |speed: f64| grey(1.0 + (speed.max(1e-300) / vmax).log10() / DECADES);
     for (area, layer) in panels.split_evenly((1, n as usize)).iter().zip(layers) {
         let mut chart = xy_panel(area, &layer.title, side, 6).map_err(err(path))?;
-        let vmax = layer
-            .cells
-            .iter()
-            .filter(|c| !c.empty)
-            .map(|c| c.speed)
-            .fold(0.0, f64::max)
-            .max(1e-300);
         let full: Vec<&Cell> = layer.cells.iter().filter(|c| !c.empty).collect();
         chart
             .draw_series(full.iter().map(|c| {
                 let (x, y) = (c.ix as f64 * cell, c.iy as f64 * cell);
-                Rectangle::new(
-                    [(x, y), (x + cell, y + cell)],
-                    grey(c.speed / vmax).filled(),
-                )
+                Rectangle::new([(x, y), (x + cell, y + cell)], shade(c.speed).filled())
             }))
             .map_err(err(path))?;
         chart
@@ -517,13 +533,28 @@ pub fn velocity_field(path: &Path, layers: &[Layer], m: usize, cell: f64) -> Res
         BLACK.stroke_width(1),
     ))
     .map_err(err(path))?;
-    for (frac, label) in [(1.0, "1"), (0.5, "0.5"), (0.0, "0")] {
+    for (frac, label) in [
+        (1.0, "1"),
+        (2.0 / 3.0, "0.1"),
+        (1.0 / 3.0, "0.01"),
+        (0.0, "0.001"),
+    ] {
         let y = y1 - ((y1 - y0) as f64 * frac) as i32;
         key.draw(&Text::new(label, (x0 + 36, y - 7), (FONT, 14)))
             .map_err(err(path))?;
     }
-    key.draw(&Text::new("|u| / max", (x0 - 10, y0 - 40), (FONT, 14)))
-        .map_err(err(path))?;
+    key.draw(&Text::new(
+        "|u| / max of the",
+        (x0 - 10, y0 - 56),
+        (FONT, 14),
+    ))
+    .map_err(err(path))?;
+    key.draw(&Text::new(
+        "figure (log scale)",
+        (x0 - 10, y0 - 38),
+        (FONT, 14),
+    ))
+    .map_err(err(path))?;
     key.draw(&Text::new("white: void", (x0 - 10, y1 + 20), (FONT, 13)))
         .map_err(err(path))?;
     root.present().map_err(err(path))
