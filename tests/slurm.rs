@@ -250,7 +250,9 @@ fn a_failing_member_leaves_the_ensemble_not_run_with_its_error() {
     slurm_up();
     let dir = tempfile::tempdir().unwrap();
     let pb = pipeline(dir.path(), "fail", 3.0);
-    // seed 2's md cannot make its working folder: a file is in the way.
+    // seed 2's md cannot take its lock: a folder with a file inside is
+    // where the lock file belongs (a file in the way of a folder the run
+    // would repair itself).
     let js = run(&["status", pb.to_str().unwrap(), "--json"]);
     let line = js
         .lines()
@@ -261,9 +263,9 @@ fn a_failing_member_leaves_the_ensemble_not_run_with_its_error() {
         .nth(1)
         .and_then(|r| r.split('"').next())
         .unwrap();
-    let blocker = PathBuf::from(format!("{entry}.partial"));
-    std::fs::create_dir_all(blocker.parent().unwrap()).unwrap();
-    std::fs::write(&blocker, "in the way").unwrap();
+    let blocker = PathBuf::from(format!("{entry}.lock"));
+    std::fs::create_dir_all(&blocker).unwrap();
+    std::fs::write(blocker.join("keep"), "in the way").unwrap();
     run(&["run", pb.to_str().unwrap()]);
     let s = wait_for(
         &pb,
@@ -274,7 +276,7 @@ fn a_failing_member_leaves_the_ensemble_not_run_with_its_error() {
     assert!(s.contains("member mu=0.2 seed=2 did not finish"), "{s}");
     let failed = s.lines().find(|l| l.contains("slurm failed")).unwrap_or("");
     assert!(
-        failed.contains("seed=2") && failed.contains("cannot create"),
+        failed.contains("seed=2") && failed.contains("where a lock file belongs"),
         "the member's error is not in status:\n{s}"
     );
     assert!(
