@@ -25,6 +25,9 @@ for p in "$@"; do
   report=$("$G" report "$p" | sed -n 's/^report: \(.*\)\/report.md .*/\1/p')
   [ -d "$report" ] || { echo "study-publish: no report folder for $p ($report)" >&2; exit 1; }
   rm -rf "$out/report"
-  cp -r "$report" "$out/report"
+  mkdir -p "$out/report"
+  # Files above 1.5 MB (the SVGs of the per-run thermo charts) stay in the
+  # data folder; their PNGs are committed.
+  find "$report" -maxdepth 1 -type f -size -1536k -exec cp {} "$out/report/" \;
   echo "$p -> $out ($(du -sh "$out" | cut -f1))"
 done
