@@ -507,7 +507,15 @@ fn coarse_and_correlate_stages_write_their_tables() {
         "l_vm",
         "l_rho_norm",
     ] {
-        assert!(l.f64(col).is_ok(), "lengths table lacks {col}");
+        let v = l
+            .f64(col)
+            .unwrap_or_else(|e| panic!("lengths table lacks {col}: {e}"));
+        assert_eq!(v.len(), l.n_rows(), "{col}");
+        // A random field has a first zero, an integral, a k moment and an
+        // amplitude; C / A = 1/2 may not exist there (A near 0).
+        if !col.ends_with("_norm") {
+            assert!(v.iter().all(|x| x.is_finite()), "{col}: {v:?}");
+        }
     }
     let vf = l.f64("void_fraction").unwrap()[0];
     assert!(vf > 0.05 && vf < 0.5, "void fraction {vf}");
@@ -943,6 +951,14 @@ fn bad_command_inputs_are_refused_with_their_flag_and_range() {
         assert!(o.status.success(), "{}", text(&o));
     }
     let (g8, g10) = (d("g8.parquet"), d("g10.parquet"));
+    let o = grancool(&["correlate", "--input", &g8, "--out", &d("c8")]);
+    assert!(o.status.success(), "{}", text(&o));
+    let yaml = dir.path().join("p.yaml");
+    std::fs::write(
+        &yaml,
+        "name: p\ninit:\n  n: 1200\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
+    )
+    .unwrap();
     let md = |extra: &[&str]| -> Vec<String> {
         let mut v: Vec<String> = ["md", "--input", &i, "--out", &d("md"), "--t-end", "1"]
             .iter()
@@ -1025,6 +1041,29 @@ fn bad_command_inputs_are_refused_with_their_flag_and_range() {
         (
             own(&["correlate", "--input", &g8, &g10, "--out", &d("c")]),
             vec!["10³ grid", "8³ grid"],
+        ),
+        (
+            own(&[
+                "scale",
+                "--input",
+                &d("c8"),
+                "--thermo",
+                &g8,
+                "--out",
+                &d("s.parquet"),
+            ]),
+            vec!["a `grid/1` file, not a thermo table"],
+        ),
+        (
+            own(&[
+                "run",
+                yaml.to_str().unwrap(),
+                "--stage",
+                "md",
+                "--force",
+                "coarse",
+            ]),
+            vec!["'--stage <STAGE>' cannot be used with '--force <FORCE>'"],
         ),
     ];
     for (args, needles) in &cases {

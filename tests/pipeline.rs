@@ -23,6 +23,15 @@ fn pipeline(dir: &Path, name: &str, t_end: f64, extra: &str) -> PathBuf {
     p
 }
 
+/// Every line of a status fresh, and some lines at all (an empty output
+/// would pass `all`).
+fn assert_all_fresh(status: &str) {
+    assert!(
+        status.lines().count() >= 5 && status.lines().all(|l| l.contains("fresh")),
+        "{status}"
+    );
+}
+
 fn computed(out: &str) -> usize {
     let line = out
         .lines()
@@ -55,7 +64,7 @@ fn cache_reuse_invalidation_stage_and_force() {
     assert_eq!(computed(&first), 9, "{first}");
     let second = run(&["run", ps]);
     assert_eq!(computed(&second), 0, "{second}");
-    assert!(run(&["status", ps]).lines().all(|l| l.contains("fresh")));
+    assert_all_fresh(&run(&["status", ps]));
     // A coarse-graining parameter: coarse, correlate and scale again; never init or md.
     let p2 = pipeline(dir.path(), "t1", 2.0, "grid:\n  cell_side: 2.0\n");
     let third = run(&["run", p2.to_str().unwrap()]);
@@ -1085,19 +1094,19 @@ fn gc_lists_then_removes_only_entries_no_pipeline_uses() {
         dry.contains("7 entries") && dry.contains("would be removed"),
         "{dry}"
     );
-    assert!(run(&["status", ps]).lines().all(|l| l.contains("fresh")));
+    assert_all_fresh(&run(&["status", ps]));
     let done = run(&["gc", ps, "--yes"]);
     assert!(
         done.contains("7 entries") && done.contains("removed"),
         "{done}"
     );
     // What the pipeline uses is still there and fresh; nothing recomputes.
-    assert!(run(&["status", ps]).lines().all(|l| l.contains("fresh")));
+    assert_all_fresh(&run(&["status", ps]));
     assert_eq!(computed(&run(&["run", ps])), 0);
     assert_same(&results(dir.path(), "g1"), &before);
     assert!(run(&["gc", ps]).contains("0 entries"));
     // g2's entries survived the gc of g1; --all removes them.
-    assert!(run(&["status", os]).lines().all(|l| l.contains("fresh")));
+    assert_all_fresh(&run(&["status", os]));
     let all = run(&["gc", ps, "--yes", "--all"]);
     assert!(
         all.contains("5 entries") && all.contains("removed"),
@@ -1327,6 +1336,6 @@ fn damaged_cache_entries_are_named_and_repaired_by_a_rerun() {
     // One plain rerun repairs all of it: no hand repair.
     run(&["run", ps]);
     let st = run(&["status", ps]);
-    assert!(st.lines().all(|l| l.contains("fresh")), "{st}");
+    assert_all_fresh(&st);
     assert!(corr.is_dir() && lock.is_file());
 }

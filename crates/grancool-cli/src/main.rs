@@ -62,7 +62,7 @@ enum Command {
         #[arg(long, value_parser = Stage::parse)]
         stage: Option<Stage>,
         /// Recompute this stage and every stage after it.
-        #[arg(long, value_parser = Stage::parse)]
+        #[arg(long, value_parser = Stage::parse, conflicts_with = "stage")]
         force: Option<Stage>,
         /// Say what would be computed, with estimated times; compute nothing.
         #[arg(long)]

@@ -176,6 +176,70 @@ fn domains(m: usize, d: usize, seed: u64) -> Vec<Vec<f64>> {
         .collect()
 }
 
+/// Where the spherical average of Π_k (1 − |r n_k| / D) (the correlation of
+/// random cubic domains of side D, in grid units) falls to 0.5, by
+/// quadrature over directions and bisection.
+fn half_of_cubic_domains(d: f64) -> f64 {
+    let avg = |r: f64| {
+        let (mut s, mut w) = (0.0, 0.0);
+        let nt = 200;
+        for a in 0..nt {
+            let ct = -1.0 + (a as f64 + 0.5) * 2.0 / nt as f64;
+            for b in 0..nt {
+                let ph = (b as f64 + 0.5) * std::f64::consts::TAU / nt as f64;
+                let st = (1.0 - ct * ct).sqrt();
+                let n = [st * ph.cos(), st * ph.sin(), ct];
+                s += n
+                    .iter()
+                    .map(|c| (1.0 - (r * c).abs() / d).max(0.0))
+                    .product::<f64>();
+                w += 1.0;
+            }
+        }
+        s / w
+    };
+    let (mut lo, mut hi) = (0.0, d);
+    for _ in 0..50 {
+        let mid = 0.5 * (lo + hi);
+        if avg(mid) > 0.5 { lo = mid } else { hi = mid }
+    }
+    0.5 * (lo + hi)
+}
+
+#[test]
+fn lengths_are_in_r1_on_the_papers_cell_side() {
+    // The same domains (side 16 cells) on a grid of cell side 1.4375 (the
+    // paper's 64³ grid): the length is 1.4375 times the one in cells, two
+    // ways: against the quadrature, within 10 % either side, and every
+    // estimator against the same field on unit cells, exactly.
+    let (m, d, cell) = (64, 16usize, 1.4375);
+    let f = domains(m, d, 5);
+    let refs: Vec<&[f64]> = f.iter().map(std::vec::Vec::as_slice).collect();
+    let unit = analyse(&refs, m, m as f64).lengths;
+    let paper = analyse(&refs, m, cell * m as f64).lengths;
+    let expect = cell * half_of_cubic_domains(d as f64);
+    let got = paper.half.unwrap();
+    assert!(
+        got > 0.9 * expect && got < 1.1 * expect,
+        "L = {got} R1, expected {expect} R1 (cell {cell})"
+    );
+    for (name, a, b) in [
+        ("half", unit.half, paper.half),
+        ("zero", unit.zero, paper.zero),
+        ("integral", unit.integral, paper.integral),
+        ("k_moment", unit.k_moment, paper.k_moment),
+        ("norm", unit.norm, paper.norm),
+    ] {
+        let (a, b) = (a.unwrap_or_else(|| panic!("{name}")), b.unwrap());
+        assert!(
+            (b / a - cell).abs() < 1e-9,
+            "{name}: {b} R1 against {a} cells"
+        );
+    }
+    // The amplitude is a pure number.
+    assert!((paper.amplitude - unit.amplitude).abs() < 1e-12);
+}
+
 #[test]
 fn domains_of_known_size_give_the_known_length() {
     // For random cubic domains of side D the correlation along a direction
@@ -193,31 +257,7 @@ fn domains_of_known_size_give_the_known_length() {
             acc.push(analyse(&refs, m, m as f64).length.unwrap());
         }
         let got = acc.iter().sum::<f64>() / acc.len() as f64;
-        // Reference: solve <Π (1 − |r n_k| / D)>_directions = 0.5.
-        let avg = |r: f64| {
-            let (mut s, mut w) = (0.0, 0.0);
-            let nt = 200;
-            for a in 0..nt {
-                let ct = -1.0 + (a as f64 + 0.5) * 2.0 / nt as f64;
-                for b in 0..nt {
-                    let ph = (b as f64 + 0.5) * std::f64::consts::TAU / nt as f64;
-                    let st = (1.0 - ct * ct).sqrt();
-                    let n = [st * ph.cos(), st * ph.sin(), ct];
-                    s += n
-                        .iter()
-                        .map(|c| (1.0 - (r * c).abs() / d as f64).max(0.0))
-                        .product::<f64>();
-                    w += 1.0;
-                }
-            }
-            s / w
-        };
-        let (mut lo, mut hi) = (0.0, d as f64);
-        for _ in 0..50 {
-            let mid = 0.5 * (lo + hi);
-            if avg(mid) > 0.5 { lo = mid } else { hi = mid }
-        }
-        let expect = 0.5 * (lo + hi);
+        let expect = half_of_cubic_domains(d as f64);
         assert!(
             (got - expect).abs() < 0.1 * expect,
             "D = {d}: L = {got}, expected {expect}"

@@ -76,7 +76,10 @@ fn growth_errors_on_too_little_data() {
 fn local_exponent_of_a_power_law() {
     let t: Vec<f64> = (1..10).map(|k| k as f64).collect();
     let y: Vec<f64> = t.iter().map(|x| x.powf(0.25)).collect();
-    for (_, s) in local_exponent(&t, &y) {
+    let local = local_exponent(&t, &y);
+    assert_eq!(local.len(), t.len() - 1);
+    for (tm, s) in local {
+        assert!(tm > 1.0 && tm < 9.0);
         assert!((s - 0.25).abs() < 1e-12);
     }
 }
@@ -128,11 +131,10 @@ fn collapse_quality_near_one_for_a_master_curve_and_large_when_scrambled() {
     let (ab, err, smin) =
         best_collapse_exponent(&times, &curves_at(&times, a, 0.01, 2, false), 0.1, 0.6, 101)
             .unwrap();
-    assert!(
-        (ab - a).abs() < 3.0 * err + 0.01,
-        "best {ab} ± {err}, S {smin}"
-    );
-    assert!(err < 0.05);
+    // Within three of its errors, and the error itself small: together at
+    // most 0.03 from 1/3.
+    assert!(err > 0.0 && err < 0.01, "error {err}");
+    assert!((ab - a).abs() < 3.0 * err, "best {ab} ± {err}, S {smin}");
 }
 
 #[test]

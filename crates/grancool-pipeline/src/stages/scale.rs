@@ -55,6 +55,17 @@ pub fn read_run(dir: &Path, mu: Option<f64>) -> Result<Run> {
 /// One run's cooling curve from its thermo table.
 pub fn read_cooling(path: &Path, mu: Option<f64>) -> Result<Cooling> {
     let t = Table::read(path)?;
+    // Another of grancool's files is named as what it is.
+    let schema = t.meta.get("grancool.schema").map(String::as_str);
+    if let Some(s) = schema
+        && s != grancool_io::thermo::THERMO_SCHEMA
+    {
+        anyhow::bail!(
+            "{}: a `{s}` file, not a thermo table (`{}`, from grancool md's thermo.parquet)",
+            path.display(),
+            grancool_io::thermo::THERMO_SCHEMA
+        );
+    }
     let mu = match mu {
         Some(mu) => mu,
         None => t.meta_parse("md.mu")?,
