@@ -1176,3 +1176,136 @@ fn md_progress_lines_show_the_t_of_their_step() {
     }
     assert!(seen >= 3, "only {seen} progress lines:\n{err}");
 }
+
+#[test]
+fn a_second_signal_stops_md_at_once() {
+    // The first SIGINT asks md to checkpoint and stop; a second one, sent
+    // before it could, ends the process at once with status 130.
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "20000", "1.732");
+    let out = dir.path().join("md");
+    let child = Command::new(env!("CARGO_BIN_EXE_grancool"))
+        .args(with_flags(
+            md_args(input.to_str().unwrap(), out.to_str().unwrap()),
+            &["--t-end", "400", "--checkpoint-steps", "1000000"],
+        ))
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Once it steps (its first snapshot is written), two signals.
+    let t0 = std::time::Instant::now();
+    while !out.join("snap_000.parquet").exists() && t0.elapsed().as_secs() < 60 {
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let pid = child.id().to_string();
+    // Two deliveries, not one: a signal sent while the same one is still
+    // pending merges with it.
+    // One shell sends them back to back while md lives (its kill is a
+    // builtin: no process start between): the first that md's handler has
+    // taken asks it to stop, and the next one delivered ends it.
+    let every =
+        format!("i=0; while [ $i -lt 100000 ] && kill -INT {pid} 2>/dev/null; do i=$((i+1)); done");
+    let _ = Command::new("sh").args(["-c", &every]).output();
+    let o = child.wait_with_output().unwrap();
+    assert!(!text(&o).contains("panicked"), "{}", text(&o));
+    assert_eq!(o.status.code(), Some(130), "{}", text(&o));
+}
+
+#[test]
+fn scale_analyses_an_ensemble_made_by_hand() {
+    // init, md, coarse and correlate of two seeds by their commands, then
+    // scale over both: the rows the pipeline's scale stage would give.
+    let dir = tempfile::tempdir().unwrap();
+    let mut corr = Vec::new();
+    let mut thermo = Vec::new();
+    for seed in ["1", "2"] {
+        let d = dir.path().join(format!("s{seed}"));
+        std::fs::create_dir_all(&d).unwrap();
+        let input = d.join("init.parquet");
+        let md = d.join("md");
+        let grids = d.join("grids");
+        let c = d.join("corr");
+        let run = |args: &[&str]| {
+            let o = grancool(args);
+            assert!(o.status.success(), "{args:?}: {}", text(&o));
+        };
+        run(&[
+            "init",
+            "--n",
+            "1200",
+            "--seed",
+            seed,
+            "--out",
+            input.to_str().unwrap(),
+        ]);
+        run(&[
+            "md",
+            "--input",
+            input.to_str().unwrap(),
+            "--out",
+            md.to_str().unwrap(),
+            "--t-relax",
+            "0.5",
+            "--t-end",
+            "4",
+            "--mu",
+            "0.2",
+            "--snapshot-t-min",
+            "0.1",
+        ]);
+        let snaps: Vec<String> = std::fs::read_dir(&md)
+            .unwrap()
+            .map(|e| e.unwrap().path().to_str().unwrap().to_string())
+            .filter(|p| p.contains("snap_"))
+            .collect();
+        let mut args = vec!["coarse", "--input"];
+        args.extend(snaps.iter().map(String::as_str));
+        args.extend(["--out", grids.to_str().unwrap()]);
+        run(&args);
+        let gs: Vec<String> = std::fs::read_dir(&grids)
+            .unwrap()
+            .map(|e| e.unwrap().path().to_str().unwrap().to_string())
+            .collect();
+        let mut args = vec!["correlate", "--input"];
+        args.extend(gs.iter().map(String::as_str));
+        args.extend(["--out", c.to_str().unwrap()]);
+        run(&args);
+        corr.push(c.to_str().unwrap().to_string());
+        thermo.push(md.join("thermo.parquet").to_str().unwrap().to_string());
+    }
+    let out = dir.path().join("scaling.parquet");
+    let o = grancool(&[
+        "scale",
+        "--input",
+        &corr[0],
+        &corr[1],
+        "--thermo",
+        &thermo[0],
+        &thermo[1],
+        "--out",
+        out.to_str().unwrap(),
+        "--t-min",
+        "0.3",
+        "--haff-t-max",
+        "1",
+        "--n-boot",
+        "100",
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("alpha") && text(&o).contains("wrote"),
+        "{}",
+        text(&o)
+    );
+    let rows = grancool_io::scaling::read_rows(&grancool_io::Table::read(&out).unwrap()).unwrap();
+    let alpha = rows.iter().find(|r| r.quantity == "alpha").unwrap();
+    assert_eq!((alpha.mu, alpha.n_runs), (0.2, 2));
+    assert!(alpha.value.is_finite() && alpha.error > 0.0, "{alpha:?}");
+    assert_eq!(alpha.window.0, 0.3);
+    let tau = rows.iter().find(|r| r.quantity == "haff_tau").unwrap();
+    assert!(tau.value > 0.0 && tau.value.is_finite(), "{tau:?}");
+    // A verdict row for the paper's length: two runs are too few.
+    let v = rows.iter().find(|r| r.quantity == "verdict_l_v").unwrap();
+    assert!(v.note.contains("needs at least 4"), "{v:?}");
+}
