@@ -527,6 +527,27 @@ fn incomplete_manifests_and_stray_files_are_detected_and_recomputed() {
     }
 }
 
+/// Pixels of exactly `rgb` inside the rectangle x0..x1, y0..y1 of a PNG.
+fn pixels_of(path: &Path, rgb: (u8, u8, u8), (x0, x1, y0, y1): (u32, u32, u32, u32)) -> usize {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut reader = png::Decoder::new(std::io::BufReader::new(file))
+        .read_info()
+        .unwrap();
+    let mut buf = vec![0; reader.output_buffer_size()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    let px = info.color_type.samples();
+    let mut n = 0;
+    for y in y0..y1.min(info.height) {
+        for x in x0..x1.min(info.width) {
+            let k = (y * info.width + x) as usize * px;
+            if (buf[k], buf[k + 1], buf[k + 2]) == rgb {
+                n += 1;
+            }
+        }
+    }
+    n
+}
+
 /// Width, height and the number of distinct pixel values of a PNG.
 fn png_info(path: &Path) -> (u32, u32, usize) {
     let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -564,6 +585,21 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
         let (pw, ph, colours) = png_info(&rep.join(f));
         assert_eq!((pw, ph), (w, h), "{f}");
         assert!(colours > 5, "{f} looks blank ({colours} colours)");
+    }
+    // The data are drawn: the first series' colour inside the plot area (left
+    // of the legend column), in the upper chart of the pairs and in the
+    // single charts.
+    let first = grancool_report::colour(0);
+    for (f, area) in [
+        ("fig3_growth.png", (90, 820, 40, 500)),
+        ("fig4a_collapse_c.png", (90, 820, 40, 590)),
+        ("cooling.png", (90, 820, 40, 590)),
+    ] {
+        let n = pixels_of(&rep.join(f), (first.0, first.1, first.2), area);
+        assert!(
+            n > 30,
+            "{f}: {n} pixels of the first series inside the plot area"
+        );
     }
     // The data charts have a vector copy beside them, linked from the page.
     for f in ["fig3_growth", "fig4a_collapse_c", "cooling"] {
@@ -1338,4 +1374,70 @@ fn damaged_cache_entries_are_named_and_repaired_by_a_rerun() {
     let st = run(&["status", ps]);
     assert_all_fresh(&st);
     assert!(corr.is_dir() && lock.is_file());
+}
+
+#[test]
+fn a_killed_republish_of_other_results_leaves_old_or_new_never_a_mix() {
+    // Two versions of one pipeline (another fit window: another scaling
+    // table) published in turn, each run killed at fractions of its time:
+    // every table of the results folder must come from one version.
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "rp", 2.0, "");
+    let ps = p.to_str().unwrap().to_string();
+    let text_a = std::fs::read_to_string(&p).unwrap();
+    let text_b = text_a.replace("t_min: 0.3", "t_min: 0.5");
+    assert_ne!(text_a, text_b);
+    let res = dir.path().join("data/results/rp");
+    let shas = || -> Vec<String> {
+        ["thermo", "lengths", "lengths_mean", "scaling", "frames"]
+            .iter()
+            .map(|n| {
+                grancool_io::Table::read(&res.join(format!("{n}.parquet")))
+                    .unwrap()
+                    .meta_str("provenance.pipeline_sha256")
+                    .unwrap()
+                    .to_string()
+            })
+            .collect()
+    };
+    let mut version = Vec::new();
+    let mut took = Vec::new();
+    for t in [&text_a, &text_b] {
+        std::fs::write(&p, t).unwrap();
+        let t0 = std::time::Instant::now();
+        run(&["run", &ps]);
+        let s = shas();
+        assert!(s.iter().all(|x| *x == s[0]), "{s:?}");
+        version.push(s[0].clone());
+        took.push(t0.elapsed());
+    }
+    assert_ne!(version[0], version[1]);
+    // Both scale entries are cached now: a run only publishes and reports.
+    let t0 = std::time::Instant::now();
+    std::fs::write(&p, &text_a).unwrap();
+    run(&["run", &ps]);
+    let publish = t0.elapsed();
+    let mut kills = 0;
+    for (k, frac) in [0.15, 0.3, 0.45, 0.6, 0.75, 0.9].into_iter().enumerate() {
+        std::fs::write(&p, if k % 2 == 0 { &text_b } else { &text_a }).unwrap();
+        let mut child = Command::new(env!("CARGO_BIN_EXE_grancool"))
+            .args(["run", &ps, "-q"])
+            .spawn()
+            .unwrap();
+        std::thread::sleep(publish.mul_f64(frac));
+        if child.try_wait().unwrap().is_none() {
+            child.kill().unwrap();
+            kills += 1;
+        }
+        child.wait().unwrap();
+        let s = shas();
+        assert!(
+            s.iter().all(|x| *x == s[0]) && version.contains(&s[0]),
+            "a mix after a kill at {frac}: {s:?}"
+        );
+    }
+    assert!(
+        kills > 0,
+        "never caught a publish alive ({took:?}, {publish:?})"
+    );
 }
