@@ -602,10 +602,18 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
         );
     }
     // The data charts have a vector copy beside them, linked from the page.
-    for f in ["fig3_growth", "fig4a_collapse_c", "cooling"] {
+    for f in [
+        "fig1_density",
+        "fig2_velocity",
+        "fig3_growth",
+        "fig4a_collapse_c",
+        "cooling",
+    ] {
         let svg = std::fs::read_to_string(rep.join(format!("{f}.svg"))).unwrap();
         assert!(
-            svg.contains("<svg") && svg.contains("</svg>") && svg.contains("<polyline"),
+            svg.contains("<svg")
+                && svg.contains("</svg>")
+                && (svg.contains("<polyline") || svg.contains("<circle")),
             "{f}.svg"
         );
     }

@@ -814,7 +814,7 @@ pub fn report(
     writeln!(head, "## Headline\n")?;
     writeln!(
         head,
-        "| mu | growth exponent of L_v (C = 1/2) | of L_v,norm (C/A = 1/2) | spread over estimators | Porod exponent | collapse of C | Haff tau |\n|---|---|---|---|---|---|---|"
+        "| μ | growth exponent of L_v (C = 1/2) | of L_v,norm (C/A = 1/2) | spread over estimators | Porod exponent | collapse of C | Haff tau |\n|---|---|---|---|---|---|---|"
     )?;
     for &mu in &mus {
         let pm = |q: &str| match headline(&rows, q, mu) {
@@ -841,7 +841,7 @@ pub fn report(
     writeln!(md, "\n## Every number\n")?;
     writeln!(
         md,
-        "| mu | quantity | value | error | paper / ideal | method |\n|---|---|---|---|---|---|"
+        "| μ | quantity | value | error | paper / ideal | method |\n|---|---|---|---|---|---|"
     )?;
     let mut warnings = Vec::new();
     for &mu in &mus {
@@ -885,11 +885,11 @@ pub fn report(
                         .iter()
                         .find(|r| r.quantity == q && r.mu == mu)
                         .map_or("not computed".to_string(), |r| r.method.clone());
-                    warnings.push(format!("mu = {mu}: {q} {how}: {m}"));
+                    warnings.push(format!("μ = {mu}: {q} {how}: {m}"));
                 }
                 if q == "alpha_spread" && m.contains("disagree") {
                     warnings.push(format!(
-                        "mu = {mu}: the length estimators' growth exponents span {v:.3} ({}); the \
+                        "μ = {mu}: the length estimators' growth exponents span {v:.3} ({}); the \
                          growth is not yet one scaling regime at this size and time",
                         m.split("; ").nth(1).unwrap_or("")
                     ));
@@ -903,17 +903,17 @@ pub fn report(
         if let (Some(a), Some(b)) = (ls.first(), ls.last()) {
             if b / a < 3.0 {
                 warnings.push(format!(
-                    "mu = {mu}: L_v grew only {:.1}-fold; too short a run to pin an exponent",
+                    "μ = {mu}: L_v grew only {:.1}-fold; too short a run to pin an exponent",
                     b / a
                 ));
             }
             if *b > l_box / 4.0 {
-                warnings.push(format!("mu = {mu}: L_v = {b:.2} exceeds L/4 = {:.2}: the box limits the late-time growth", l_box / 4.0));
+                warnings.push(format!("μ = {mu}: L_v = {b:.2} exceeds L/4 = {:.2}: the box limits the late-time growth", l_box / 4.0));
             }
         }
         let nr = rows.iter().find(|r| r.mu == mu).map_or(0, |r| r.n_runs);
         if nr < 5 {
-            warnings.push(format!("mu = {mu}: {nr} runs; error bars from so few runs are rough and collapse measures use their spread"));
+            warnings.push(format!("μ = {mu}: {nr} runs; error bars from so few runs are rough and collapse measures use their spread"));
         }
     }
     writeln!(head, "\n## Notes\n")?;

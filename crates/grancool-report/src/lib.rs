@@ -383,19 +383,22 @@ pub fn chart_pair(path: &Path, top: &Chart, bottom: &Chart) -> Result<(), DrawEr
     root.present().map_err(err(&svg))
 }
 
-type XyChart<'a> = ChartContext<
+type XyChart<'a, DB> = ChartContext<
     'a,
-    BitMapBackend<'a>,
+    DB,
     Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
 >;
 
 /// An x-y panel of a box of side `l` (axes in R1, `labels` ticks a side).
-fn xy_panel<'a>(
-    area: &DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>,
+fn xy_panel<'a, DB: DrawingBackend + 'a>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
     title: &str,
     l: f64,
     labels: usize,
-) -> Result<XyChart<'a>, String> {
+) -> Result<XyChart<'a, DB>, String>
+where
+    DB::ErrorType: 'static,
+{
     let f = tick_format(0.0, l, false);
     let mut chart = ChartBuilder::on(area)
         .caption(title, (FONT, 17))
@@ -421,7 +424,7 @@ fn xy_panel<'a>(
 }
 
 /// Fig. 1: particles of a slab, x-y plane, one panel per time; a PNG of
-/// 420 n x 470.
+/// 420 n x 470 and an SVG beside it.
 pub fn density_slices(
     path: &Path,
     l: f64,
@@ -429,15 +432,43 @@ pub fn density_slices(
 ) -> Result<(), DrawError> {
     font();
     let n = panels.len().max(1) as u32;
-    let root = BitMapBackend::new(path, (420 * n, 470)).into_drawing_area();
-    root.fill(&WHITE).map_err(err(path))?;
-    for (area, (title, pts)) in root.split_evenly((1, n as usize)).iter().zip(panels) {
-        let mut chart = xy_panel(area, title, l, 5).map_err(err(path))?;
+    let size = (420 * n, 470);
+    let draw =
+        |root: DrawingArea<_, plotters::coord::Shift>, path: &Path| -> Result<(), DrawError> {
+            root.fill(&WHITE).map_err(err(path))?;
+            for (area, (title, pts)) in root.split_evenly((1, n as usize)).iter().zip(panels) {
+                let mut chart = xy_panel(area, title, l, 5).map_err(err(path))?;
+                chart
+                    .draw_series(pts.iter().map(|p| Circle::new(*p, 1, BLACK.filled())))
+                    .map_err(err(path))?;
+            }
+            root.present().map_err(err(path))
+        };
+    draw(BitMapBackend::new(path, size).into_drawing_area(), path)?;
+    let svg = path.with_extension("svg");
+    density_svg(&svg, size, l, panels)
+}
+
+/// The SVG copy of [`density_slices`].
+fn density_svg(
+    svg: &Path,
+    size: (u32, u32),
+    l: f64,
+    panels: &[(String, Vec<(f64, f64)>)],
+) -> Result<(), DrawError> {
+    let root = SVGBackend::new(svg, size).into_drawing_area();
+    root.fill(&WHITE).map_err(err(svg))?;
+    for (area, (title, pts)) in root
+        .split_evenly((1, panels.len().max(1)))
+        .iter()
+        .zip(panels)
+    {
+        let mut chart = xy_panel(area, title, l, 5).map_err(err(svg))?;
         chart
             .draw_series(pts.iter().map(|p| Circle::new(*p, 1, BLACK.filled())))
-            .map_err(err(path))?;
+            .map_err(err(svg))?;
     }
-    root.present().map_err(err(path))
+    root.present().map_err(err(svg))
 }
 
 /// One cell of a velocity-field layer.
@@ -462,11 +493,40 @@ pub struct Layer {
 /// with `cell` the cell side), arrows along (ux, uy), grey for log10 |u|
 /// relative to the figure's fastest cell over three decades (one scale for
 /// every panel; darker is slower), voids white, and a grey key; a PNG of
-/// (640 n + 130) x 700.
+/// (640 n + 130) x 700 and an SVG beside it.
 pub fn velocity_field(path: &Path, layers: &[Layer], m: usize, cell: f64) -> Result<(), DrawError> {
     font();
     let n = layers.len().max(1) as u32;
-    let root = BitMapBackend::new(path, (640 * n + 130, 700)).into_drawing_area();
+    let size = (640 * n + 130, 700);
+    draw_velocity(
+        BitMapBackend::new(path, size).into_drawing_area(),
+        path,
+        layers,
+        m,
+        cell,
+    )?;
+    let svg = path.with_extension("svg");
+    draw_velocity(
+        SVGBackend::new(&svg, size).into_drawing_area(),
+        &svg,
+        layers,
+        m,
+        cell,
+    )
+}
+
+/// [`velocity_field`] on any backend.
+fn draw_velocity<DB: DrawingBackend>(
+    root: DrawingArea<DB, plotters::coord::Shift>,
+    path: &Path,
+    layers: &[Layer],
+    m: usize,
+    cell: f64,
+) -> Result<(), DrawError>
+where
+    DB::ErrorType: 'static,
+{
+    let n = layers.len().max(1) as u32;
     root.fill(&WHITE).map_err(err(path))?;
     let (panels, key) = root.split_horizontally(640 * n);
     let side = m as f64 * cell;
