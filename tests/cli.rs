@@ -189,9 +189,12 @@ fn killed_and_resumed<'a>(
     assert!(a.join("md.done").exists() && !a.join("checkpoint.parquet").exists());
     // Kill -9 mid-run, at fractions of the uninterrupted run's time.
     let (mut killed, mut resumed) = (0, 0);
-    for frac in [0.3, 0.55, 0.8] {
+    let ckpt = b.join("checkpoint.parquet");
+    let stamp = |p: &Path| std::fs::metadata(p).and_then(|m| m.modified()).ok();
+    for frac in [0.1, 0.2, 0.3] {
         // A checkpoint left by the kill before must be where the run goes on.
-        let left = b.join("checkpoint.parquet").exists();
+        let left = ckpt.exists();
+        let before = stamp(&ckpt);
         let mut child = Command::new(env!("CARGO_BIN_EXE_grancool"))
             .args(args(sb))
             .arg("--resume")
@@ -199,6 +202,15 @@ fn killed_and_resumed<'a>(
             .stderr(std::process::Stdio::piped())
             .spawn()
             .unwrap();
+        // Killed after a checkpoint of its own, whatever the machine's speed:
+        // the next run has one to resume from.
+        let t0 = std::time::Instant::now();
+        while stamp(&ckpt) == before
+            && child.try_wait().unwrap().is_none()
+            && t0.elapsed() < whole * 20
+        {
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
         std::thread::sleep(whole.mul_f64(frac));
         if child.try_wait().unwrap().is_none() {
             child.kill().unwrap();

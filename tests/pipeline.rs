@@ -214,6 +214,43 @@ fn killed_md_resumes_to_the_same_results() {
         // No hand repair: the lock files a killed run leaves are no obstacle.
     }
     assert!(killed, "never caught the run alive");
+    // However the fractions fell, one kill lands after an md checkpoint: in
+    // a copy of the pipeline on a fresh data folder, killed once its first
+    // member's md has written one.
+    if resumed == 0 {
+        let c = dir.path().join("c");
+        std::fs::create_dir_all(&c).unwrap();
+        let pc = pipeline(&c, "t4", 8.0, "");
+        let mut child = Command::new(env!("CARGO_BIN_EXE_grancool"))
+            .args(["run", pc.to_str().unwrap(), "-q"])
+            .spawn()
+            .unwrap();
+        let md = c.join("data/cache/md");
+        let t0 = std::time::Instant::now();
+        let has_ckpt = || {
+            std::fs::read_dir(&md).is_ok_and(|r| {
+                r.filter_map(Result::ok)
+                    .any(|e| e.path().join("checkpoint.parquet").exists())
+            })
+        };
+        while !has_ckpt() && t0.elapsed().as_secs() < 120 {
+            std::thread::sleep(std::time::Duration::from_millis(2));
+        }
+        child.kill().unwrap();
+        child.wait().unwrap();
+        let said = run(&["run", pc.to_str().unwrap()]);
+        resumed += said
+            .lines()
+            .filter_map(|l| {
+                l.strip_prefix("resuming ")?
+                    .rsplit_once(" at step ")?
+                    .1
+                    .parse::<u64>()
+                    .ok()
+            })
+            .filter(|&n| n > 0)
+            .count();
+    }
     assert!(resumed > 0, "no rerun resumed an md from its checkpoint");
     run(&["run", pb.to_str().unwrap()]);
     assert_same(&results(&a, "t4"), &results(&b, "t4"));
