@@ -1,5 +1,6 @@
-//! Records the git commit the binary is built from (`GRANCOOL_COMMIT`), for
-//! the report's facts; "unknown" outside a git checkout.
+//! Records the git commit the binary is built on (`GRANCOOL_COMMIT`), for
+//! the report's facts; "unknown" outside a git checkout. Changes not yet
+//! committed when it was built are not seen: the report says "built on".
 
 use std::path::Path;
 use std::process::Command;

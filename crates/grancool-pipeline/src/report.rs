@@ -960,7 +960,7 @@ fn facts(p: &Pipeline, n: usize, l_box: f64, m: u64, cell: f64, mus: &[f64]) -> 
     let list = |v: Vec<String>| v.join(", ");
     format!(
         "N = {n}, L = {l_box:.2}, density {}; grid {m}³ of cells {cell:.4}; μ = {}; seeds {}; \
-         relaxed for t = {}, then cooled to t = {} ({} engine); grancool {} (commit {}); \
+         relaxed for t = {}, then cooled to t = {} ({} engine); grancool {} (built on commit {}); \
          report written {} (UTC). Units: lengths (r, L, L_v) in core diameters R1, t in R1 √(m / T₀), \
          T in units of the initial temperature T₀ = 1 (docs/physics.md, Units).",
         p.init.density,
