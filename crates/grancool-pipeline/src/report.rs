@@ -489,7 +489,7 @@ pub fn report(
     )?;
     let ss: Vec<Series> = curves(&strc, "k", "s", &|k, s, l| (k * l, s / l.powi(3)))?;
     // The k^-6 line through the last time's point nearest the start of the
-    // Porod window, drawn over the window.
+    // Porod window.
     let pw = rows
         .iter()
         .find(|r| r.quantity == "porod_exponent" && r.mu == mu0)
@@ -505,13 +505,33 @@ pub fn report(
             })
             .copied()
     });
+    // Where the last time's tail is resolved (a decade above its large-k
+    // floor, k below π over a cell) inside the Porod window: the lines span
+    // that range, the one the fit uses.
+    let resolved = pick.last().zip(ss.last()).and_then(|(&(_, l_last), s)| {
+        let (x, y): (Vec<f64>, Vec<f64>) = s.points.iter().copied().unzip();
+        let (keep, _) =
+            grancool_scaling::porod_window(&x, &y, std::f64::consts::PI / cell * l_last);
+        let xs: Vec<f64> = keep
+            .into_iter()
+            .map(|i| x[i])
+            .filter(|v| (pw.0..=pw.1).contains(v))
+            .collect();
+        (xs.len() >= 2).then(|| {
+            (
+                xs.iter().copied().fold(f64::INFINITY, f64::min),
+                xs.iter().copied().fold(0.0, f64::max),
+            )
+        })
+    });
+    let span = resolved.unwrap_or(pw);
     let mut porod: Vec<PowerLine> = Vec::new();
     if let Some((x, y)) = anchor {
         porod.push(PowerLine {
-            label: "k^-6 (generalized Porod)".into(),
+            label: "k⁻⁶ (generalized Porod)".into(),
             prefactor: y * x.powi(6),
             exponent: -6.0,
-            x_range: Some(pw),
+            x_range: Some(span),
             ..Default::default()
         });
         if let Some((slope, err, _)) =
@@ -521,7 +541,7 @@ pub fn report(
                 label: format!("fitted tail: {slope:.2} ± {err:.2}"),
                 prefactor: y * x.powf(-slope),
                 exponent: slope,
-                x_range: Some(pw),
+                x_range: Some(span),
                 ..Default::default()
             });
         }
@@ -549,7 +569,7 @@ pub fn report(
         file: "fig4a_collapse_c.png",
         caption: "Fig. 4(a): the velocity correlation C against r / L_v at several times, ensemble mean with standard errors; the shaded range is where the collapse quality is measured.".into(),
     });
-    figs.push(Fig { file: "fig4b_collapse_s.png", caption: "Fig. 4(b): S L_v^-3 against k L_v on log-log axes with the k^-6 (generalized Porod) line through the last time's data at the start of the Porod window, and the fitted tail where it is resolved.".into() });
+    figs.push(Fig { file: "fig4b_collapse_s.png", caption: "Fig. 4(b): S L_v⁻³ against k L_v on log-log axes with the k⁻⁶ (generalized Porod) line through the last time's data at the start of the Porod window and the fitted tail where it is resolved, both drawn over the range where the last time's tail is resolved (a decade above its large-k floor, k below π over a cell) inside the window.".into() });
 
     // Cooling: T(t) per member with the Haff fit; energy-balance residual.
     let (tt, tmu, tseed, temp, res, ek) = (
