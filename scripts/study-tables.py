@@ -10,7 +10,9 @@ With --update FILE, the output replaces what lies between the lines
 Reads each folder's scaling.parquet, lengths.parquet and lengths_mean.parquet
 (written by scripts/study-publish.sh) and prints Markdown: the late-window
 exponents per estimator and mu, the effective exponent against 1/L, and the
-grid check (the same estimator on two grids over the window both resolve).
+grid check (the same estimator on two grids over the window both resolve)
+and, given a third folder, the box check (the same estimators in a larger
+box at the same times).
 Needs pyarrow and numpy. Every number it prints is computed here or read from
 the scaling tables; nothing is typed in.
 """
@@ -169,6 +171,75 @@ def grid_check(fine, coarse):
     print()
 
 
+def box_check(small, big):
+    """The same estimators in two boxes at the same times: where the larger
+    box's lengths part from the smaller one's is where the smaller box's
+    finite size begins. The larger box's error is the smaller one's
+    run-to-run spread divided by the square root of its number of runs
+    times the volume ratio (self-averaging; with one run it has no spread
+    of its own)."""
+    a, ma, box_a = per_run(small)
+    b, mb, box_b = per_run(big)
+    vol = (box_b / box_a) ** 3
+    cell = box_a / ma
+    print(
+        f"L = {box_a:.1f} ({ma}³) against L = {box_b:.1f} ({mb}³), volume ratio {vol:.2f}; "
+        f"'parts by' is (big - small) / sqrt(err_small² + err_big²).\n"
+    )
+    print("| μ | length | t | L, small box (runs) | L, large box (runs) | parts by | d ln L / d ln t, small | large |")
+    print("|---|---|---|---|---|---|---|---|")
+    summary = []
+    for key in sorted(a):
+        mu, est = key
+        if key not in b or est not in ("l_v", "l_v_norm", "l_v_int", "l_vm"):
+            continue
+        (ta, ra), (tb, rb) = a[key], b[key]
+        common = [t for t in ta if t in set(tb) and t >= 10]
+        ia = [list(ta).index(t) for t in common]
+        ib = [list(tb).index(t) for t in common]
+        if len(common) < 2:
+            continue
+        ma_, mb_ = ra[:, ia].mean(axis=0), rb[:, ib].mean(axis=0)
+        sa = ra[:, ia].std(axis=0, ddof=1) if len(ra) > 1 else np.full(len(common), np.nan)
+        ea = sa / np.sqrt(len(ra))
+        eb = sa / np.sqrt(len(rb) * vol)
+        z_all = []
+        for k, t in enumerate(common):
+            if est not in ("l_v", "l_v_norm"):
+                break
+            z = (mb_[k] - ma_[k]) / np.hypot(ea[k], eb[k])
+            z_all.append(z)
+            sl_a = sl_b = ""
+            if k > 0:
+                r = np.log(t / common[k - 1])
+                sl_a = f"{np.log(ma_[k] / ma_[k - 1]) / r:.3f}"
+                sl_b = f"{np.log(mb_[k] / mb_[k - 1]) / r:.3f}"
+            print(
+                f"| {mu} | {LABELS[est]} | {t:.0f} | {fmt(ma_[k], ea[k], 2)} ({len(ra)}) | "
+                f"{fmt(mb_[k], eb[k], 2)} ({len(rb)}) | {z:+.1f} | {sl_a} | {sl_b} |"
+            )
+        # The growth over the window both resolve (3 cells of the small
+        # box's grid up to its L / 5.5).
+        ok = (ma_ >= 3 * cell) & (ma_ <= box_a / 5.5) & (mb_ >= 3 * cell)
+        if ok.sum() >= 3:
+            tt = np.array(common)[ok]
+            fa, e_a, n = fit(ta, ra, tt.min(), tt.max())
+            fb = np.polyfit(np.log(tt), np.log(rb[:, ib][:, ok]).mean(axis=0), 1)[0]
+            e_b = e_a * np.sqrt(len(ra) / (len(rb) * vol))
+            summary.append((mu, est, tt.min(), tt.max(), n, fa, e_a, fb, e_b))
+    print()
+    if summary:
+        print("| μ | length | window t | α, small box | α, large box | difference in errors |")
+        print("|---|---|---|---|---|---|")
+        for mu, est, lo, hi, n, fa, e_a, fb, e_b in summary:
+            z = (fb - fa) / np.hypot(e_a, e_b)
+            print(
+                f"| {mu} | {LABELS[est]} | {lo:.0f}–{hi:.0f} ({n} times) | {fmt(fa, e_a)} | "
+                f"{fmt(fb, e_b)} | {z:+.1f} |"
+            )
+        print()
+
+
 def main():
     args = sys.argv[1:]
     if args[:1] == ["--update"]:
@@ -203,6 +274,9 @@ def tables(folders):
     if len(folders) >= 2:
         print(f"### Grid check: {folders[0].name} against {folders[1].name}\n")
         grid_check(folders[0], folders[1])
+    if len(folders) >= 3:
+        print(f"### Box check: {folders[0].name} against {folders[2].name}\n")
+        box_check(folders[0], folders[2])
 
 
 if __name__ == "__main__":

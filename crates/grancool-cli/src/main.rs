@@ -118,6 +118,10 @@ enum Command {
         /// Exit with status 1 when a run would compute anything (for scripts).
         #[arg(long)]
         check: bool,
+        /// Hash every cached file (by default a file is hashed only where
+        /// its size or modification time is not its manifest's).
+        #[arg(long)]
+        verify: bool,
     },
     /// Draw the figures and write report.md and index.html from a pipeline's results.
     Report {
@@ -339,7 +343,16 @@ fn main() -> ExitCode {
             pipeline,
             json,
             check,
-        } => inspect::status(&pipeline).map(|rows| {
+            verify,
+        } => inspect::status(
+            &pipeline,
+            if verify {
+                grancool_pipeline::cache::Verify::Full
+            } else {
+                grancool_pipeline::cache::Verify::Quick
+            },
+        )
+        .map(|rows| {
             for r in &rows {
                 out(&format!("{}\n", if json { r.json() } else { r.text() }));
             }

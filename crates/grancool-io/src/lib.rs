@@ -36,3 +36,7 @@ pub use snapshot::{
     SNAPSHOT_SCHEMA, read_snapshot, snapshot_from_table, snapshot_table, write_snapshot,
 };
 pub use table::{Column, Table};
+
+/// This crate's version: it writes every stage's files, so it is in every
+/// stage's cache key.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -24,7 +24,49 @@ pub enum Entry {
     Fresh,
     Missing,
     /// Present but its files do not match the manifest.
-    Corrupt(String),
+    Corrupt(Corruption),
+}
+
+/// Why an entry's folder is not what its manifest says (the one place
+/// that words it is its `Display`).
+#[derive(Debug, PartialEq)]
+pub enum Corruption {
+    /// The manifest is another key's.
+    KeyDiffers,
+    /// No valid end line: a manifest cut or edited.
+    Incomplete,
+    /// A manifest line that cannot be read.
+    BadLine(String),
+    /// A file in the folder that the manifest does not list.
+    Unlisted(String),
+    /// A listed file that is not there.
+    FileMissing(String),
+    /// A listed file of another size than recorded.
+    Size {
+        name: String,
+        bytes: u64,
+        recorded: u64,
+    },
+    /// A listed file whose SHA-256 is not the recorded one.
+    Hash(String),
+}
+
+impl std::fmt::Display for Corruption {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Corruption::KeyDiffers => f.write_str("manifest key differs"),
+            Corruption::Incomplete => f.write_str("manifest incomplete (no valid end marker)"),
+            Corruption::BadLine(l) => write!(f, "bad manifest line {l:?}"),
+            Corruption::Unlisted(n) => write!(f, "{n} is not in the manifest"),
+            Corruption::FileMissing(n) => write!(f, "{n} is missing"),
+            Corruption::Size {
+                name,
+                bytes,
+                recorded,
+            } => write!(f, "{name} has {bytes} bytes, its manifest {recorded}"),
+            Corruption::Hash(n) => write!(f, "{n} does not match its hash"),
+        }
+    }
 }
 
 impl Cache {
@@ -50,18 +92,31 @@ impl Cache {
         self.root.join(stage.name()).join(&key[..24])
     }
 
+    /// The entry's state, from the manifest's file set, sizes and times
+    /// (a file's hash only where its time differs): what a run or `status`
+    /// needs to decide, without reading gigabytes of snapshots.
     pub fn check(&self, stage: Stage, key: &str) -> Entry {
+        self.check_with(stage, key, Verify::Quick)
+    }
+
+    /// The entry's state with every file hashed: before an entry is read
+    /// for computing, and under `status --verify`.
+    pub fn verify(&self, stage: Stage, key: &str) -> Entry {
+        self.check_with(stage, key, Verify::Full)
+    }
+
+    pub fn check_with(&self, stage: Stage, key: &str, how: Verify) -> Entry {
         let dir = self.dir(stage, key);
         let Ok(text) = fs::read_to_string(dir.join("manifest.txt")) else {
             return Entry::Missing;
         };
         if !text.lines().any(|l| l == format!("key {key}")) {
-            return Entry::Corrupt("manifest key differs".into());
+            return Entry::Corrupt(Corruption::KeyDiffers);
         }
         let body_end = text.trim_end_matches('\n').rfind('\n').map_or(0, |k| k + 1);
         let (body, last) = text.split_at(body_end);
         if last.trim_end() != format!("end {}", sha_hex(body.as_bytes())) {
-            return Entry::Corrupt("manifest incomplete (no valid end marker)".into());
+            return Entry::Corrupt(Corruption::Incomplete);
         }
         let listed: Vec<&str> = body
             .lines()
@@ -73,18 +128,47 @@ impl Cache {
                 let name = e.file_name().to_string_lossy().into_owned();
                 // Every file, dot-files too: the manifest is the exact set.
                 if name != "manifest.txt" && !listed.contains(&name.as_str()) {
-                    return Entry::Corrupt(format!("{name} is not in the manifest"));
+                    return Entry::Corrupt(Corruption::Unlisted(name));
                 }
             }
         }
+        // name -> (bytes, modification time): manifests before these lines
+        // have none, and their files are hashed.
+        let stats: std::collections::HashMap<&str, (u64, u128)> = body
+            .lines()
+            .filter_map(|l| l.strip_prefix("stat "))
+            .filter_map(|l| {
+                let mut it = l.rsplitn(3, ' ');
+                let mtime = it.next()?.parse().ok()?;
+                let size = it.next()?.parse().ok()?;
+                Some((it.next()?, (size, mtime)))
+            })
+            .collect();
         for line in text.lines().filter_map(|l| l.strip_prefix("file ")) {
             let Some((name, hash)) = line.rsplit_once(' ') else {
-                return Entry::Corrupt(format!("bad manifest line {line:?}"));
+                return Entry::Corrupt(Corruption::BadLine(line.to_string()));
             };
-            match fs::read(dir.join(name)) {
+            let path = dir.join(name);
+            let Ok(meta) = fs::metadata(&path) else {
+                return Entry::Corrupt(Corruption::FileMissing(name.to_string()));
+            };
+            let recorded = stats.get(name);
+            if let Some((size, _)) = recorded
+                && meta.len() != *size
+            {
+                return Entry::Corrupt(Corruption::Size {
+                    name: name.to_string(),
+                    bytes: meta.len(),
+                    recorded: *size,
+                });
+            }
+            if how == Verify::Quick && recorded.is_some_and(|r| Some(r.1) == mtime_ns(&meta)) {
+                continue;
+            }
+            match fs::read(&path) {
                 Ok(bytes) if sha_hex(&bytes) == hash => {}
-                Ok(_) => return Entry::Corrupt(format!("{name} does not match its hash")),
-                Err(_) => return Entry::Corrupt(format!("{name} is missing")),
+                Ok(_) => return Entry::Corrupt(Corruption::Hash(name.to_string())),
+                Err(_) => return Entry::Corrupt(Corruption::FileMissing(name.to_string())),
             }
         }
         Entry::Fresh
@@ -145,6 +229,7 @@ impl Cache {
             stage.version(),
             started.elapsed().as_secs_f64()
         );
+        manifest.push_str(&crate::plan::crate_lines(stage.crates()));
         if let Some(m) = &self.maker {
             manifest.push_str(&format!("made_by {m}\n"));
         }
@@ -158,10 +243,17 @@ impl Cache {
             .filter(|n| n != "manifest.txt")
             .collect();
         names.sort();
+        let mut stats = String::new();
         for n in names {
-            let bytes = fs::read(partial.join(&n))?;
+            let path = partial.join(&n);
+            let bytes = fs::read(&path)?;
             manifest.push_str(&format!("file {n} {}\n", sha_hex(&bytes)));
+            let meta = fs::metadata(&path)?;
+            if let Some(t) = mtime_ns(&meta) {
+                stats.push_str(&format!("stat {n} {} {t}\n", meta.len()));
+            }
         }
+        manifest.push_str(&stats);
         // The end marker carries the hash of all that precedes it: a cut or
         // edited manifest is never complete.
         let end = sha_hex(manifest.as_bytes());
@@ -176,6 +268,23 @@ impl Cache {
         fs::rename(&partial, &dir).with_context(|| format!("{}: cannot commit", dir.display()))?;
         Ok(true)
     }
+}
+
+/// How much [`Cache::check_with`] reads.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Verify {
+    /// The file set and sizes; a file's hash only where its modification
+    /// time is not the manifest's.
+    Quick,
+    /// Every file's hash.
+    Full,
+}
+
+/// A file's modification time in nanoseconds since 1970 (renaming the
+/// entry's folder keeps it).
+fn mtime_ns(meta: &fs::Metadata) -> Option<u128> {
+    let t = meta.modified().ok()?;
+    Some(t.duration_since(std::time::UNIX_EPOCH).ok()?.as_nanos())
 }
 
 /// Wall seconds the stage in `dir` took (from its manifest; the last
@@ -242,4 +351,76 @@ pub fn maker_of(dir: &Path) -> Option<String> {
         .ok()?
         .lines()
         .find_map(|l| l.strip_prefix("made_by ").map(str::to_string))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn entry(cache: &Cache, key: &str) -> PathBuf {
+        cache
+            .compute(Stage::Coarse, key, false, &vec![], |d| {
+                fs::write(d.join("a.parquet"), b"0123456789")?;
+                fs::write(d.join("b.parquet"), b"abc")?;
+                Ok(())
+            })
+            .unwrap();
+        cache.dir(Stage::Coarse, key)
+    }
+
+    /// Overwrites `path` with `bytes` and gives it back its time.
+    fn tamper(path: &Path, bytes: &[u8], keep_time: bool) {
+        let t = fs::metadata(path).unwrap().modified().unwrap();
+        fs::write(path, bytes).unwrap();
+        let f = fs::File::options().write(true).open(path).unwrap();
+        let later = t + std::time::Duration::from_secs(5);
+        f.set_modified(if keep_time { t } else { later }).unwrap();
+    }
+
+    #[test]
+    fn the_quick_check_hashes_what_changed_and_the_full_check_everything() {
+        let tmp = tempfile::tempdir().unwrap();
+        let cache = Cache::new(tmp.path());
+        let key = "0".repeat(64);
+        let dir = entry(&cache, &key);
+        let manifest = fs::read_to_string(dir.join("manifest.txt")).unwrap();
+        assert!(manifest.contains("stat a.parquet 10 "), "{manifest}");
+        assert!(manifest.contains("crate grancool-coarse "), "{manifest}");
+        assert_eq!(cache.check(Stage::Coarse, &key), Entry::Fresh);
+        assert_eq!(cache.verify(Stage::Coarse, &key), Entry::Fresh);
+
+        // Same size, same time: only the full check reads the bytes.
+        tamper(&dir.join("a.parquet"), b"9876543210", true);
+        assert_eq!(cache.check(Stage::Coarse, &key), Entry::Fresh);
+        assert!(
+            cache.verify(Stage::Coarse, &key)
+                == Entry::Corrupt(Corruption::Hash("a.parquet".into()))
+        );
+
+        // Another time: the quick check hashes it.
+        tamper(&dir.join("a.parquet"), b"9876543210", false);
+        assert!(
+            cache.check(Stage::Coarse, &key)
+                == Entry::Corrupt(Corruption::Hash("a.parquet".into()))
+        );
+
+        // Another size: corrupt without hashing.
+        let key2 = "1".repeat(64);
+        let dir2 = entry(&cache, &key2);
+        tamper(&dir2.join("b.parquet"), b"abcd", true);
+        assert!(
+            cache.check(Stage::Coarse, &key2)
+                == Entry::Corrupt(Corruption::Size {
+                    name: "b.parquet".into(),
+                    bytes: 4,
+                    recorded: 3
+                })
+        );
+
+        // The same content with a new time is fresh (copied caches).
+        let key3 = "2".repeat(64);
+        let dir3 = entry(&cache, &key3);
+        tamper(&dir3.join("b.parquet"), b"abc", false);
+        assert_eq!(cache.check(Stage::Coarse, &key3), Entry::Fresh);
+    }
 }

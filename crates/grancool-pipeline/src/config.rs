@@ -11,7 +11,7 @@ use grancool_core::Model;
 use grancool_init::InitParams;
 use grancool_md::{EngineMode, MdParams, Protocol, Scheme};
 use grancool_scaling::ensemble::AnalysisParams;
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 fn d_density() -> f64 {
     InitParams::default().density
@@ -39,7 +39,7 @@ fn d_data() -> PathBuf {
 }
 
 /// The pipeline file. Every key and its default: docs/pipeline.md.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Pipeline {
     pub name: String,
@@ -61,7 +61,7 @@ pub struct Pipeline {
     pub executor: ExecutorCfg,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelCfg {
     #[serde(default = "d_r1")]
@@ -85,7 +85,7 @@ impl Default for ModelCfg {
     }
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct InitCfg {
     pub n: usize,
@@ -97,7 +97,7 @@ pub struct InitCfg {
     pub max_sweeps: usize,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct EnsembleCfg {
     pub mu: Vec<f64>,
@@ -109,7 +109,7 @@ pub struct EnsembleCfg {
     pub n: Vec<usize>,
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ProtocolCfg {
     pub t_relax: f64,
@@ -148,7 +148,7 @@ impl Default for ProtocolCfg {
     }
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct GridCfg {
     pub m: Option<usize>,
@@ -164,7 +164,7 @@ impl Default for GridCfg {
     }
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AnalysisCfg {
     pub t_min: f64,
@@ -662,7 +662,7 @@ pub fn md_params(p: &Pipeline, mu: f64) -> Result<MdParams> {
 }
 
 /// Which executor.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ExecutorKind {
     #[default]
@@ -681,7 +681,7 @@ impl ExecutorKind {
 }
 
 /// The pipeline file's `executor` section (docs/pipeline.md).
-#[derive(Debug, Clone, Deserialize)]
+#[derive(Debug, Clone, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ExecutorCfg {
     /// `local` or `slurm` (`grancool run --executor` wins).

@@ -79,11 +79,20 @@ impl Job<'_> {
         bar: &Mutex<progress::Pipeline>,
     ) -> Result<(usize, usize)> {
         let (p, cache, ui) = (self.p, self.cache, self.ui);
-        let (mut computed, mut cached) = (0, 0);
-        for stage in Stage::MEMBER {
+        let (mut computed, mut cached) = (0usize, 0usize);
+        // An input the full check found corrupt, to compute again.
+        let mut redo: Option<Stage> = None;
+        let mut i = 0;
+        while let Some(&stage) = Stage::MEMBER.get(i) {
+            i += 1;
             let key = m.key(stage);
-            let forced = self.forced(stage);
-            let state = cache.check(stage, key);
+            let again = redo == Some(stage);
+            let forced = self.forced(stage) || again;
+            let state = if again {
+                Entry::Missing
+            } else {
+                cache.check(stage, key)
+            };
             if !self.wanted(stage) {
                 if self.only.is_some_and(|o| stage < o) && state != Entry::Fresh {
                     bail!(
@@ -103,6 +112,28 @@ impl Job<'_> {
                     "{stage} of {}: cached entry is corrupt ({why}); recomputing",
                     m.label()
                 ));
+            }
+            // Its input is read now: hashed in full first, and computed
+            // again if its files are not what its manifest says.
+            if let Some(input) = stage.input()
+                && let Entry::Corrupt(why) = cache.verify(input, m.key(input))
+            {
+                if !self.wanted(input) {
+                    bail!(
+                        "stage {input} of {} is corrupt ({why}): run it again (grancool run {} \
+                         --stage {input})",
+                        m.label(),
+                        self.path.display()
+                    );
+                }
+                ui.say(format!(
+                    "{input} of {}: cached entry is corrupt ({why}); recomputing",
+                    m.label()
+                ));
+                redo = Some(input);
+                cached = cached.saturating_sub(1);
+                i -= 2;
+                continue;
             }
             crate::stop::check(&format!("{stage} of {}", m.label()))?;
             let prev = |s: Stage| cache.dir(s, m.key(s));

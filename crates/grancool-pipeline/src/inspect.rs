@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
-use crate::cache::{Cache, Entry, Lock};
-use crate::config::{load, results_root, sizes};
+use crate::cache::{Cache, Corruption, Entry, Lock, Verify};
+use crate::config::{Pipeline, load, results_root, sizes};
 use crate::plan::{Member, Stage, changed, members, scale_key, stage_params};
 use crate::publish::PUBLISHED;
 
@@ -266,7 +266,79 @@ impl StatusRow {
     }
 }
 
-pub fn status(path: &Path) -> Result<Vec<StatusRow>> {
+/// Why a run would compute a member's entry (cargo's `DirtyReason` is the
+/// model); `status` prints it.
+#[derive(Debug, PartialEq)]
+pub enum Dirty {
+    /// Never computed for these parameters, nor for any others.
+    Missing,
+    /// A file stands where the entry's folder belongs.
+    EntryIsFile,
+    /// The folder has no manifest: a commit cut short or a hand edit.
+    NoManifest,
+    /// A killed run's partial work, which the run resumes (md) or redoes.
+    Partial,
+    /// The cache holds the stage for other parameters: these changed.
+    Changed(Vec<String>),
+    /// The cache holds the stage with the same parameters for other
+    /// inputs or crate versions.
+    OtherInputsOrVersion,
+    /// Present, but not what its manifest says.
+    Corrupt(Corruption),
+}
+
+impl std::fmt::Display for Dirty {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Dirty::Missing => f.write_str("missing"),
+            Dirty::EntryIsFile => {
+                f.write_str("missing (its entry path is a file, not a folder: the run replaces it)")
+            }
+            Dirty::NoManifest => f.write_str(
+                "missing (its folder has no manifest: a commit cut short or a hand edit; the \
+                 run recomputes it)",
+            ),
+            Dirty::Partial => f.write_str("missing (partial work present: will resume)"),
+            Dirty::Changed(diff) => write!(f, "missing (stale: {})", diff.join(", ")),
+            Dirty::OtherInputsOrVersion => f.write_str(
+                "missing (stale: the cache holds this stage for other inputs or another version)",
+            ),
+            Dirty::Corrupt(why) => write!(f, "stale ({why})"),
+        }
+    }
+}
+
+/// Why a member's stage is not fresh, or None when it is.
+pub fn dirty(cache: &Cache, p: &Pipeline, m: &Member, stage: Stage, how: Verify) -> Option<Dirty> {
+    let key = m.key(stage);
+    match cache.check_with(stage, key, how) {
+        Entry::Fresh => None,
+        Entry::Corrupt(why) => Some(Dirty::Corrupt(why)),
+        Entry::Missing => {
+            let dir = cache.dir(stage, key);
+            Some(if dir.is_file() {
+                Dirty::EntryIsFile
+            } else if dir.is_dir() {
+                Dirty::NoManifest
+            } else if dir.with_extension("partial").exists() {
+                Dirty::Partial
+            } else if let Some(old) = nearest_entry(cache, stage, m) {
+                let diff = changed(&stage_params(p, m, stage), &old);
+                if diff.is_empty() {
+                    Dirty::OtherInputsOrVersion
+                } else {
+                    Dirty::Changed(diff)
+                }
+            } else {
+                Dirty::Missing
+            })
+        }
+    }
+}
+
+/// Each entry's state; `how` says whether every file is hashed
+/// (`status --verify`) or only the changed ones.
+pub fn status(path: &Path, how: Verify) -> Result<Vec<StatusRow>> {
     let p = load(path)?;
     let cache = Cache::new(&p.data);
     let members = members(&p)?;
@@ -274,35 +346,9 @@ pub fn status(path: &Path) -> Result<Vec<StatusRow>> {
     for m in &members {
         for stage in Stage::MEMBER {
             let key = m.key(stage);
-            let s = match cache.check(stage, key) {
-                Entry::Fresh => "fresh".to_string(),
-                Entry::Missing => {
-                    let dir = cache.dir(stage, key);
-                    let partial = dir.with_extension("partial");
-                    let now = stage_params(&p, m, stage);
-                    if dir.is_file() {
-                        "missing (its entry path is a file, not a folder: the run replaces it)"
-                            .into()
-                    } else if dir.is_dir() {
-                        "missing (its folder has no manifest: a commit cut short or a hand \
-                         edit; the run recomputes it)"
-                            .into()
-                    } else if partial.exists() {
-                        "missing (partial work present: will resume)".into()
-                    } else if let Some(old) = nearest_entry(&cache, stage, m) {
-                        let diff = changed(&now, &old);
-                        if diff.is_empty() {
-                            "missing (stale: the cache holds this stage for other inputs or \
-                             another version)"
-                                .into()
-                        } else {
-                            format!("missing (stale: {})", diff.join(", "))
-                        }
-                    } else {
-                        "missing".into()
-                    }
-                }
-                Entry::Corrupt(why) => format!("stale ({why})"),
+            let s = match dirty(&cache, &p, m, stage, how) {
+                None => "fresh".to_string(),
+                Some(why) => why.to_string(),
             };
             lines.push(StatusRow {
                 who: m.label(),
@@ -319,7 +365,7 @@ pub fn status(path: &Path) -> Result<Vec<StatusRow>> {
     for n in sizes(&p) {
         let group: Vec<&Member> = members.iter().filter(|m| m.n == n).collect();
         let key = scale_key(&p, &group);
-        let s = match cache.check(Stage::Scale, &key) {
+        let s = match cache.check_with(Stage::Scale, &key, how) {
             Entry::Fresh => "fresh".to_string(),
             Entry::Missing => "missing".into(),
             Entry::Corrupt(w) => format!("stale ({w})"),
@@ -408,4 +454,86 @@ fn published_state(root: &Path, text: &str, expected: &str, scale_fresh: bool) -
         );
     }
     "fresh".into()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A pipeline whose data folder is in `dir`, with `--set`s.
+    fn pipeline(dir: &Path, sets: &[&str]) -> Pipeline {
+        let file = dir.join("p.yaml");
+        fs::write(
+            &file,
+            "name: dirty\ndata: data\ninit:\n  n: 500\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
+        )
+        .unwrap();
+        let sets: Vec<String> = sets.iter().map(ToString::to_string).collect();
+        crate::config::load_with(&file, &sets).unwrap()
+    }
+
+    #[test]
+    fn every_reason_an_entry_is_not_fresh() {
+        let tmp = tempfile::tempdir().unwrap();
+        let p = pipeline(tmp.path(), &[]);
+        let cache = Cache::new(&p.data);
+        let m = &members(&p).unwrap()[0];
+        let why = |s| dirty(&cache, &p, m, s, Verify::Quick);
+        assert_eq!(why(Stage::Md), Some(Dirty::Missing));
+
+        // An md entry for another t_end: what changed is named.
+        let q = pipeline(tmp.path(), &["protocol.t_end=7"]);
+        let mq = &members(&q).unwrap()[0];
+        let params = stage_params(&q, mq, Stage::Md);
+        cache
+            .compute(Stage::Md, mq.key(Stage::Md), false, &params, |d| {
+                Ok(fs::write(d.join("x.parquet"), b"x")?)
+            })
+            .unwrap();
+        match why(Stage::Md) {
+            Some(Dirty::Changed(d)) => assert!(
+                d.iter().any(|c| c.starts_with("protocol.t_end: 7 -> ")),
+                "{d:?}"
+            ),
+            other => panic!("{other:?}"),
+        }
+        // The same parameters for other inputs.
+        let params = stage_params(&p, m, Stage::Coarse);
+        cache
+            .compute(Stage::Coarse, &"9".repeat(64), false, &params, |_| Ok(()))
+            .unwrap();
+        assert_eq!(why(Stage::Coarse), Some(Dirty::OtherInputsOrVersion));
+
+        let dir = cache.dir(Stage::Init, m.key(Stage::Init));
+        fs::create_dir_all(dir.with_extension("partial")).unwrap();
+        assert_eq!(why(Stage::Init), Some(Dirty::Partial));
+        fs::create_dir_all(&dir).unwrap();
+        assert_eq!(why(Stage::Init), Some(Dirty::NoManifest));
+        fs::remove_dir(&dir).unwrap();
+        fs::write(&dir, b"").unwrap();
+        assert_eq!(why(Stage::Init), Some(Dirty::EntryIsFile));
+
+        let c = cache.dir(Stage::Correlate, m.key(Stage::Correlate));
+        cache
+            .compute(
+                Stage::Correlate,
+                m.key(Stage::Correlate),
+                false,
+                &vec![],
+                |d| Ok(fs::write(d.join("c.parquet"), b"c")?),
+            )
+            .unwrap();
+        assert_eq!(why(Stage::Correlate), None);
+        fs::write(c.join(".hidden"), b"").unwrap();
+        assert_eq!(
+            why(Stage::Correlate),
+            Some(Dirty::Corrupt(Corruption::Unlisted(".hidden".into())))
+        );
+        // One place words them.
+        assert!(
+            Dirty::Changed(vec!["a: 1 -> 2".into()])
+                .to_string()
+                .contains("stale: a: 1 -> 2")
+        );
+    }
 }

@@ -1,8 +1,8 @@
 //! The plan: the typed stages, the ensemble's members and the cache key of
 //! every stage of every member.
 //!
-//! A key is the SHA-256 of the stage's name, the version of the crate that
-//! computes it, its own parameters as canonical `name=value` lines (every
+//! A key is the SHA-256 of the stage's name, the version of every crate
+//! whose code computes it ([`Stage::crates`]), its own parameters as canonical `name=value` lines (every
 //! pipeline key and every constant that changes its output) and the keys
 //! of its inputs. The same lines, accumulated through the inputs, are
 //! written into each entry's manifest, so `status` can name what changed.
@@ -72,16 +72,47 @@ impl Stage {
         }
     }
 
-    /// The version of the crate that computes it.
+    /// The version of the stage's own crate.
     pub fn version(self) -> &'static str {
+        self.crates()[0].1
+    }
+
+    /// Every workspace crate whose code computes the stage's files, with its
+    /// version, the stage's own crate first: the stage crate, the crates it
+    /// depends on, grancool-io, which writes the files, and this crate, whose
+    /// `stages/` modules run the stage over its files. All of them are
+    /// in the stage's cache key (a test reads the crates' manifests and
+    /// fails if a dependency is missing). grancool-io's own dependencies on
+    /// the stage crates are for their row types only and do not enter.
+    pub fn crates(self) -> &'static [CrateVersion] {
+        const CORE: CrateVersion = ("grancool-core", grancool_core::VERSION);
+        const IO: CrateVersion = ("grancool-io", grancool_io::VERSION);
+        const INIT: CrateVersion = ("grancool-init", grancool_init::VERSION);
+        const MD: CrateVersion = ("grancool-md", grancool_md::VERSION);
+        const COARSE: CrateVersion = ("grancool-coarse", grancool_coarse::VERSION);
+        const CORRELATE: CrateVersion = ("grancool-correlate", grancool_correlate::VERSION);
+        const SCALING: CrateVersion = ("grancool-scaling", grancool_scaling::VERSION);
+        // This crate's stages/ modules run each stage over its files.
+        const RUNNER: CrateVersion = ("grancool-pipeline", env!("CARGO_PKG_VERSION"));
         match self {
-            Stage::Init => grancool_init::VERSION,
-            Stage::Md => grancool_md::VERSION,
-            Stage::Coarse => grancool_coarse::VERSION,
-            Stage::Correlate => grancool_correlate::VERSION,
-            Stage::Scale => grancool_scaling::VERSION,
+            Stage::Init => &[INIT, CORE, IO, RUNNER],
+            Stage::Md => &[MD, INIT, CORE, IO, RUNNER],
+            Stage::Coarse => &[COARSE, CORE, IO, RUNNER],
+            Stage::Correlate => &[CORRELATE, COARSE, CORE, IO, RUNNER],
+            Stage::Scale => &[SCALING, IO, RUNNER],
         }
     }
+}
+
+/// A workspace crate's name and version.
+pub type CrateVersion = (&'static str, &'static str);
+
+/// The `crate name version` lines of a stage's key and manifest.
+pub fn crate_lines(crates: &[CrateVersion]) -> String {
+    crates
+        .iter()
+        .map(|(n, v)| format!("crate {n} {v}\n"))
+        .collect()
 }
 
 impl fmt::Display for Stage {
@@ -181,7 +212,12 @@ pub fn stage_params(p: &Pipeline, m: &Member, stage: Stage) -> Params {
 
 /// The cache key of a stage from its own parameters and its inputs' keys.
 pub fn key(stage: Stage, params: &Params, inputs: &[&str]) -> String {
-    let mut text = format!("{}\n{}\n", stage.name(), stage.version());
+    key_of(stage, stage.crates(), params, inputs)
+}
+
+/// [`key`] with the crates given (tests change one version at a time).
+fn key_of(stage: Stage, crates: &[CrateVersion], params: &Params, inputs: &[&str]) -> String {
+    let mut text = format!("{}\n{}", stage.name(), crate_lines(crates));
     for (k, v) in params {
         text.push_str(&format!("{k}={v}\n"));
     }
@@ -312,4 +348,203 @@ pub fn select<'a>(members: &'a [Member], spec: &str) -> Result<Vec<&'a Member>> 
         );
     }
     Ok(picked)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeSet;
+    use std::path::Path;
+
+    use super::*;
+    use crate::config::{load, load_with};
+
+    /// The stage's own crate.
+    fn own_crate(stage: Stage) -> &'static str {
+        match stage {
+            Stage::Init => "grancool-init",
+            Stage::Md => "grancool-md",
+            Stage::Coarse => "grancool-coarse",
+            Stage::Correlate => "grancool-correlate",
+            Stage::Scale => "grancool-scaling",
+        }
+    }
+
+    /// The workspace crates a crate's manifest lists under
+    /// `[dependencies]` (not dev- or build-dependencies).
+    fn deps_of(krate: &str) -> Vec<String> {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("..")
+            .join(krate)
+            .join("Cargo.toml");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut section = String::new();
+        let mut out = Vec::new();
+        for line in text.lines().map(str::trim) {
+            if line.starts_with('[') {
+                section = line.to_string();
+            } else if section == "[dependencies]" && line.starts_with("grancool-") {
+                let name = line.split(['.', ' ', '=']).next().unwrap();
+                out.push(name.to_string());
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn every_crate_a_stage_depends_on_is_in_its_key() {
+        for stage in Stage::ALL {
+            let listed: BTreeSet<&str> = stage.crates().iter().map(|c| c.0).collect();
+            assert_eq!(stage.crates()[0].0, own_crate(stage));
+            assert!(listed.contains("grancool-io"), "{stage}: grancool-io");
+            // The stage crate's dependencies, transitively (grancool-io's
+            // are its row types, see Stage::crates).
+            let mut todo = vec![own_crate(stage).to_string()];
+            let mut seen = BTreeSet::new();
+            while let Some(k) = todo.pop() {
+                if !seen.insert(k.clone()) || k == "grancool-io" {
+                    continue;
+                }
+                todo.extend(deps_of(&k));
+            }
+            // And every crate the stage's module over files names.
+            let module = Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("src/stages")
+                .join(format!("{}.rs", stage.name()));
+            let text = std::fs::read_to_string(&module).unwrap();
+            let mut named = 0;
+            for (k, _) in text.match_indices("grancool_") {
+                let word: String = text[k..]
+                    .chars()
+                    .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                    .collect();
+                seen.insert(word.replace('_', "-"));
+                named += 1;
+            }
+            assert!(named > 0, "{}: names no grancool crate", module.display());
+            seen.insert("grancool-pipeline".into());
+            for k in &seen {
+                assert!(
+                    listed.contains(k.as_str()),
+                    "{stage} depends on {k}, which is not in its key"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn every_crate_version_changes_the_key() {
+        let params = vec![kv("a", 1)];
+        for stage in Stage::ALL {
+            let crates = stage.crates();
+            let base = key_of(stage, crates, &params, &["x"]);
+            assert_eq!(base, key(stage, &params, &["x"]));
+            for i in 0..crates.len() {
+                let mut changed = crates.to_vec();
+                changed[i].1 = "999.0.0";
+                assert_ne!(
+                    key_of(stage, &changed, &params, &["x"]),
+                    base,
+                    "{stage}: {}",
+                    crates[i].0
+                );
+            }
+        }
+    }
+
+    const BASE: &str = "name: keys\ninit:\n  n: 600\nensemble:\n  mu: [0.1]\n  seeds: [1]\n";
+
+    /// Every key of a pipeline: its members' stages and each size's scale.
+    fn keys(p: &Pipeline) -> Vec<String> {
+        let ms = members(p).unwrap();
+        let mut v: Vec<String> = ms
+            .iter()
+            .flat_map(|m| Stage::MEMBER.map(|s| m.key(s).to_string()))
+            .collect();
+        v.push(scale_key(p, &ms.iter().collect::<Vec<_>>()));
+        v
+    }
+
+    /// Keys that do not change what is computed.
+    const NOT_IN_KEY: [&str; 3] = ["name", "data", "protocol.checkpoint_secs"];
+
+    /// Another valid value of a leaf of the serialised pipeline.
+    fn other_value(key: &str, value: &str, t_end: f64) -> String {
+        match key {
+            "ensemble.mu" => "[0.2]".into(),
+            "ensemble.seeds" => "[2]".into(),
+            "ensemble.n" => "[600, 700]".into(),
+            "protocol.dt_max" => "0.003".into(),
+            "protocol.scheme" if value == "split" => "half-step".into(),
+            "protocol.scheme" => "split".into(),
+            "protocol.engine" if value == "auto" => "stepped".into(),
+            "protocol.engine" => "auto".into(),
+            "grid.m" => "12".into(),
+            "analysis.t_max" => format!("{t_end}"),
+            _ if value.contains(['.', 'e']) => {
+                let x: f64 = value
+                    .parse()
+                    .unwrap_or_else(|_| panic!("{key}: {value}: give it an other value"));
+                format!("{}", x * 1.05)
+            }
+            _ => {
+                let x: u64 = value
+                    .parse()
+                    .unwrap_or_else(|_| panic!("{key}: {value}: give it an other value"));
+                format!("{}", x + 1)
+            }
+        }
+    }
+
+    /// `section.key` and value of every leaf of a two-level YAML.
+    fn leaves(yaml: &str) -> Vec<(String, String)> {
+        let mut section = String::new();
+        let mut out = Vec::new();
+        for line in yaml.lines() {
+            let Some((k, v)) = line.split_once(':') else {
+                continue;
+            };
+            if !line.starts_with(' ') {
+                section = k.trim().trim_matches('"').to_string();
+                if !v.trim().is_empty() {
+                    out.push((section.clone(), v.trim().to_string()));
+                }
+            } else if line.starts_with("  ") && !line.starts_with("   ") {
+                out.push((
+                    format!("{section}.{}", k.trim().trim_matches('"')),
+                    v.trim().to_string(),
+                ));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn every_parameter_changes_a_key_and_equal_parameters_give_equal_keys() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("keys.yaml");
+        std::fs::write(&file, BASE).unwrap();
+        let p = load(&file).unwrap();
+        let base = keys(&p);
+        // Equal parameters, written out in full: equal keys.
+        let full = serde_saphyr::to_string(&p).unwrap();
+        let full_file = dir.path().join("full.yaml");
+        std::fs::write(&full_file, &full).unwrap();
+        assert_eq!(keys(&load(&full_file).unwrap()), base, "{full}");
+        let mut tried = 0;
+        for (k, v) in leaves(&full) {
+            if NOT_IN_KEY.contains(&k.as_str()) || k.starts_with("executor.") {
+                continue;
+            }
+            let set = format!("{k}={}", other_value(&k, &v, p.protocol.t_end));
+            let q = load_with(&file, std::slice::from_ref(&set))
+                .unwrap_or_else(|e| panic!("--set {set}: {e:#}"));
+            let now = keys(&q);
+            assert!(
+                now.iter().any(|x| !base.contains(x)),
+                "--set {set} changes no cache key"
+            );
+            tried += 1;
+        }
+        assert!(tried >= 30, "only {tried} parameters found in\n{full}");
+    }
 }

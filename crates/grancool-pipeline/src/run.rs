@@ -158,7 +158,8 @@ fn analyse_and_publish(
                 })
                 .collect();
             for (m, r) in members.iter().zip(&runs) {
-                if cache.check(Stage::Correlate, m.key(Stage::Correlate)) != Entry::Fresh {
+                // Read for computing: hashed in full.
+                if cache.verify(Stage::Correlate, m.key(Stage::Correlate)) != Entry::Fresh {
                     bail!(
                         "stage correlate of {} is not cached ({}): run the pipeline without \
                          --stage first",
