@@ -260,6 +260,8 @@ def main():
 
 def tables(folders):
     for f in folders:
+        if not (f / "scaling.parquet").exists():
+            continue  # lengths only (a box check from snapshots analysed by hand)
         sc = rows(f)
         lm = pq.read_table(f / "lengths.parquet").to_pydict()
         cell = lm["box_l"][0] / lm["m"][0]

@@ -1321,3 +1321,60 @@ fn scale_analyses_an_ensemble_made_by_hand() {
     let v = rows.iter().find(|r| r.quantity == "verdict_l_v").unwrap();
     assert!(v.note.contains("needs at least 4"), "{v:?}");
 }
+
+/// `key -> default` of the key table in docs/pipeline.md.
+fn documented_defaults() -> std::collections::BTreeMap<String, String> {
+    let doc = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/pipeline.md"),
+    )
+    .unwrap();
+    doc.lines()
+        .filter_map(|l| {
+            let mut cells = l.split('|').map(str::trim);
+            let (_, key, default) = (cells.next()?, cells.next()?, cells.next()?);
+            let key = key.strip_prefix('`')?.strip_suffix('`')?;
+            Some((key.to_string(), default.trim_matches('`').to_string()))
+        })
+        .collect()
+}
+
+#[test]
+fn md_help_defaults_are_the_documented_pipeline_defaults() {
+    // Each md flag that is also a protocol key: the default --help prints
+    // must be the one docs/pipeline.md gives (once they differed: 12
+    // against 24 steps per contact).
+    let docs = documented_defaults();
+    let help = String::from_utf8(grancool(&["md", "--help"]).stdout).unwrap();
+    let mut compared = 0;
+    let mut flag: Option<String> = None;
+    for line in help.lines().map(str::trim) {
+        if let Some(rest) = line.strip_prefix("--") {
+            flag = Some(rest.split([' ', '=']).next().unwrap().to_string());
+        }
+        let (Some(f), Some(k)) = (&flag, line.find("[default: ")) else {
+            continue;
+        };
+        let shown = line[k + 10..].split(']').next().unwrap().trim();
+        // md alone reads dt from its input file.
+        if shown.starts_with("the input") {
+            flag = None;
+            continue;
+        }
+        let key = format!("protocol.{}", f.replace('-', "_"));
+        let Some(doc) = docs.get(&key) else {
+            flag = None;
+            continue;
+        };
+        let same = match (shown.parse::<f64>(), doc.parse::<f64>()) {
+            (Ok(a), Ok(b)) => a == b,
+            _ => shown.split(':').next().unwrap() == doc.as_str(),
+        };
+        assert!(
+            same,
+            "--{f}: --help says {shown:?}, docs/pipeline.md {doc:?}"
+        );
+        compared += 1;
+        flag = None;
+    }
+    assert!(compared >= 9, "compared {compared} defaults:\n{help}");
+}

@@ -519,6 +519,63 @@ mod tests {
     }
 
     #[test]
+    fn the_documented_defaults_are_the_codes() {
+        // docs/pipeline.md's key table against the defaults the pipeline
+        // file gets (serialised from the types that read it).
+        let doc = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/pipeline.md"),
+        )
+        .unwrap();
+        // Rows of one key, or of several ("`a`, `b` | 2.5, 10").
+        let mut documented: BTreeMap<&str, &str> = BTreeMap::new();
+        for l in doc.lines() {
+            let mut c = l.split('|').map(str::trim);
+            let (Some(_), Some(k), Some(d)) = (c.next(), c.next(), c.next()) else {
+                continue;
+            };
+            let keys: Vec<&str> = k.split(", ").collect();
+            let defaults: Vec<&str> = if keys.len() > 1 {
+                d.split(", ").collect()
+            } else {
+                vec![d]
+            };
+            for (k, d) in keys.iter().zip(defaults) {
+                if let Some(k) = k.strip_prefix('`').and_then(|k| k.strip_suffix('`')) {
+                    documented.insert(k, d.trim_matches('`'));
+                }
+            }
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("keys.yaml");
+        std::fs::write(&file, BASE).unwrap();
+        let full = serde_saphyr::to_string(&load(&file).unwrap()).unwrap();
+        let mut compared = 0;
+        for (k, v) in leaves(&full) {
+            if BASE.contains(&format!("{}:", k.rsplit('.').next().unwrap())) {
+                continue; // given by the base file, not a default
+            }
+            let Some(d) = documented.get(k.as_str()) else {
+                panic!("{k} (default {v}) is not in docs/pipeline.md's key table");
+            };
+            let same = match (v.parse::<f64>(), d.parse::<f64>()) {
+                // Resolved against the file's folder by load.
+                _ if k == "data" => v.trim_matches('"').ends_with(&format!("/{d}")),
+                (Ok(a), Ok(b)) => a == b,
+                _ if *d == "√3" => v.parse::<f64>() == Ok(3f64.sqrt()),
+                _ if v == "null" => *d == "none",
+                _ if v == "[]" => *d == "[]" || *d == "none",
+                _ => v.trim_matches('"') == *d,
+            };
+            assert!(
+                same,
+                "{k}: the code's default {v:?}, docs/pipeline.md {d:?}"
+            );
+            compared += 1;
+        }
+        assert!(compared >= 25, "compared {compared}");
+    }
+
+    #[test]
     fn every_parameter_changes_a_key_and_equal_parameters_give_equal_keys() {
         let dir = tempfile::tempdir().unwrap();
         let file = dir.path().join("keys.yaml");
