@@ -11,8 +11,8 @@ Reads each folder's scaling.parquet, lengths.parquet and lengths_mean.parquet
 (written by scripts/study-publish.sh) and prints Markdown: the late-window
 exponents per estimator and mu, the effective exponent against 1/L, and the
 grid check (the same estimator on two grids over the window both resolve)
-and, given a third folder, the box check (the same estimators in a larger
-box at the same times).
+and, for each folder after the second, the box check against the first (the
+same estimators in a smaller or larger box at the same times).
 Needs pyarrow and numpy. Every number it prints is computed here or read from
 the scaling tables; nothing is typed in.
 """
@@ -174,10 +174,10 @@ def grid_check(fine, coarse):
 def box_check(small, big):
     """The same estimators in two boxes at the same times: where the larger
     box's lengths part from the smaller one's is where the smaller box's
-    finite size begins. The larger box's error is the smaller one's
-    run-to-run spread divided by the square root of its number of runs
-    times the volume ratio (self-averaging; with one run it has no spread
-    of its own)."""
+    finite size begins. Each box's error is its run-to-run spread over the
+    square root of its runs; a larger box of one run has no spread of its
+    own and takes the smaller one's, divided by the square root of the
+    volume ratio (self-averaging)."""
     a, ma, box_a = per_run(small)
     b, mb, box_b = per_run(big)
     vol = (box_b / box_a) ** 3
@@ -202,7 +202,12 @@ def box_check(small, big):
         ma_, mb_ = ra[:, ia].mean(axis=0), rb[:, ib].mean(axis=0)
         sa = ra[:, ia].std(axis=0, ddof=1) if len(ra) > 1 else np.full(len(common), np.nan)
         ea = sa / np.sqrt(len(ra))
-        eb = sa / np.sqrt(len(rb) * vol)
+        # The large box's own spread where it has one; else the small box's,
+        # shrunk by the volume ratio.
+        if len(rb) > 1:
+            eb = rb[:, ib].std(axis=0, ddof=1) / np.sqrt(len(rb))
+        else:
+            eb = sa / np.sqrt(len(rb) * vol)
         z_all = []
         for k, t in enumerate(common):
             if est not in ("l_v", "l_v_norm"):
@@ -224,8 +229,12 @@ def box_check(small, big):
         if ok.sum() >= 3:
             tt = np.array(common)[ok]
             fa, e_a, n = fit(ta, ra, tt.min(), tt.max())
-            fb = np.polyfit(np.log(tt), np.log(rb[:, ib][:, ok]).mean(axis=0), 1)[0]
-            e_b = e_a * np.sqrt(len(ra) / (len(rb) * vol))
+            if len(rb) > 1:
+                tb_ = np.array(common)
+                fb, e_b, _ = fit(tb_, rb[:, ib], tt.min(), tt.max())
+            else:
+                fb = np.polyfit(np.log(tt), np.log(rb[:, ib][:, ok]).mean(axis=0), 1)[0]
+                e_b = e_a * np.sqrt(len(ra) / (len(rb) * vol))
             summary.append((mu, est, tt.min(), tt.max(), n, fa, e_a, fb, e_b))
     print()
     if summary:
@@ -276,9 +285,12 @@ def tables(folders):
     if len(folders) >= 2:
         print(f"### Grid check: {folders[0].name} against {folders[1].name}\n")
         grid_check(folders[0], folders[1])
-    if len(folders) >= 3:
-        print(f"### Box check: {folders[0].name} against {folders[2].name}\n")
-        box_check(folders[0], folders[2])
+    # Each further folder against the first, the smaller box first.
+    for f in folders[2:]:
+        side = lambda d: pq.read_table(d / "lengths.parquet").column("box_l")[0].as_py()
+        small, big = sorted([folders[0], f], key=side)
+        print(f"### Box check: {small.name} against {big.name}\n")
+        box_check(small, big)
 
 
 if __name__ == "__main__":
