@@ -1019,6 +1019,11 @@ fn a_full_disk_gives_a_clear_error_and_a_clean_rerun() {
         err.contains(mnt.to_str().unwrap()),
         "the error names no path: {err}"
     );
+    // The cause underneath travels as the error's source, to the message.
+    assert!(
+        err.contains("No space left on device"),
+        "the error gives no cause: {err}"
+    );
     std::fs::remove_file(&ballast).unwrap();
     run(&["run", p.to_str().unwrap()]);
     assert_same(&results(clean.path(), "full"), &results(&mnt, "full"));

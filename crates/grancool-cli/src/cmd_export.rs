@@ -122,9 +122,7 @@ pub fn run(a: ExportArgs, ui: Ui) -> Result<()> {
              position may be off by a box"
         );
     }
-    grancool_io::atomic_write(&a.out, |mut w| {
-        w.write_all(&text).map_err(|e| e.to_string())
-    })?;
+    grancool_io::atomic_write(&a.out, |mut w| w.write_all(&text))?;
     ui.say(format!("wrote {}: {} frames", a.out.display(), files.len()));
     Ok(())
 }

@@ -250,7 +250,7 @@ fn query(
         Some(path) if path.extension().is_some_and(|e| e == "csv") => {
             let text = df.render(true);
             grancool_io::atomic_write(path, |mut w| {
-                std::io::Write::write_all(&mut w, text.as_bytes()).map_err(|e| e.to_string())
+                std::io::Write::write_all(&mut w, text.as_bytes())
             })?;
             ui.say(format!("wrote {} ({} rows)", path.display(), df.height()));
         }
@@ -372,8 +372,26 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", chain(&e));
             ExitCode::from(2)
         }
     }
+}
+
+/// An error and its causes, joined by ": ", each cause left out where the
+/// message before it already says it (Parquet's errors repeat their
+/// source in their own text).
+fn chain(e: &anyhow::Error) -> String {
+    let mut out = String::new();
+    for cause in e.chain() {
+        let text = cause.to_string();
+        if out.contains(&text) {
+            continue;
+        }
+        if !out.is_empty() {
+            out.push_str(": ");
+        }
+        out.push_str(&text);
+    }
+    out
 }

@@ -31,7 +31,7 @@ pub mod thermo;
 pub mod units;
 
 pub use atomic::atomic_write;
-pub use error::FileError;
+pub use error::{Cause, FileError};
 pub use snapshot::{
     SNAPSHOT_SCHEMA, read_snapshot, snapshot_from_table, snapshot_table, write_snapshot,
 };

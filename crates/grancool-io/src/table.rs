@@ -298,11 +298,10 @@ impl Table {
             .set_key_value_metadata(Some(kv))
             .build();
         atomic_write(path, |file| {
-            let mut w =
-                ArrowWriter::try_new(file, schema, Some(props)).map_err(|e| e.to_string())?;
-            w.write(&batch).map_err(|e| e.to_string())?;
-            w.close().map_err(|e| e.to_string())?;
-            Ok(())
+            let mut w = ArrowWriter::try_new(file, schema, Some(props))?;
+            w.write(&batch)?;
+            w.close()?;
+            Ok::<(), parquet::errors::ParquetError>(())
         })
     }
 

@@ -183,7 +183,9 @@ pub use engine::{
     Contact, Engine, EngineMode, EngineState, Flight, MdError, MdParams, Scheme, StepCost, Timings,
     VelocityMoments,
 };
-pub use protocol::{DEFAULT_STEPS_PER_CONTACT, Observer, Protocol, RunError, ThermoRow, run};
+pub use protocol::{
+    DEFAULT_STEPS_PER_CONTACT, Observer, OutputError, Protocol, RunError, ThermoRow, run,
+};
 pub use timestep::DtRule;
 pub use warm::with_warm_pool;
 

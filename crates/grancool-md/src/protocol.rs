@@ -207,14 +207,18 @@ impl ThermoRow {
     }
 }
 
-/// Receives what a run produces. Errors are strings that the caller wraps.
+/// What an [`Observer`] could not do (a file it could not write, say),
+/// kept whole as the source of [`RunError::Output`].
+pub type OutputError = Box<dyn std::error::Error + Send + Sync + 'static>;
+
+/// Receives what a run produces.
 pub trait Observer {
-    fn thermo(&mut self, row: &ThermoRow) -> Result<(), String>;
+    fn thermo(&mut self, row: &ThermoRow) -> Result<(), OutputError>;
     /// A scheduled snapshot; `index` counts the schedule from 0.
-    fn snapshot(&mut self, engine: &Engine, index: usize, t: f64) -> Result<(), String>;
+    fn snapshot(&mut self, engine: &Engine, index: usize, t: f64) -> Result<(), OutputError>;
     /// Asked after every step's outputs; true writes a checkpoint now.
     fn checkpoint_due(&mut self, step: u64) -> bool;
-    fn checkpoint(&mut self, engine: &Engine) -> Result<(), String>;
+    fn checkpoint(&mut self, engine: &Engine) -> Result<(), OutputError>;
     /// Called every few steps.
     fn progress(&mut self, _engine: &Engine, _step: u64, _total: u64) {}
     /// Asked after every step's outputs: true checkpoints now and ends the
@@ -354,15 +358,16 @@ fn emit(
     Ok(())
 }
 
-/// A run that stopped: the engine's error with the time, or an output error.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+/// A run that stopped: the engine's error with the time, or an output error
+/// (its cause is the source, shown by `{:#}`).
+#[derive(Debug, thiserror::Error)]
 pub enum RunError {
     #[error("{0}")]
     Md(MdError),
     #[error("at t = {t:.6}: {err}")]
     MdAt { err: MdError, t: f64 },
-    #[error("output: {0}")]
-    Output(String),
+    #[error("cannot write its outputs")]
+    Output(#[source] OutputError),
     /// Stopped on request after checkpointing at `step`.
     #[error("stopped on request at t = {t:.6} (step {step}), after a checkpoint")]
     Stopped { step: u64, t: f64 },

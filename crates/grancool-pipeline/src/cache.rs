@@ -259,7 +259,7 @@ impl Cache {
         let end = sha_hex(manifest.as_bytes());
         manifest.push_str(&format!("end {end}\n"));
         grancool_io::atomic_write(&partial.join("manifest.txt"), |mut w| {
-            std::io::Write::write_all(&mut w, manifest.as_bytes()).map_err(|e| e.to_string())
+            std::io::Write::write_all(&mut w, manifest.as_bytes())
         })?;
         if dir.exists() {
             fs::remove_dir_all(&dir)

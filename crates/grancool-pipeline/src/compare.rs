@@ -389,7 +389,7 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
     }
     figure(&out.join("compare.png"), &rows, &ea.name, &eb.name)?;
     grancool_io::atomic_write(&out.join("compare.txt"), |mut w| {
-        std::io::Write::write_all(&mut w, text.as_bytes()).map_err(|e| e.to_string())
+        std::io::Write::write_all(&mut w, text.as_bytes())
     })?;
     if !ui.quiet {
         crate::out(&text);

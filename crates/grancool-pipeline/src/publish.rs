@@ -351,7 +351,7 @@ pub fn publish_all(
         published.push_str(&format!("file {rel} {}\n", crate::plan::sha_hex(&bytes)));
     }
     grancool_io::atomic_write(&building.join(PUBLISHED), |mut w| {
-        std::io::Write::write_all(&mut w, published.as_bytes()).map_err(|e| e.to_string())
+        std::io::Write::write_all(&mut w, published.as_bytes())
     })?;
     swap_results(building, root)?;
     ui.say(format!("results in {}", root.display()));

@@ -961,11 +961,11 @@ pub fn report(
     }
     let md = format!("{head}{md}\n{setup}");
     grancool_io::atomic_write(&out.join("report.md"), |mut w| {
-        std::io::Write::write_all(&mut w, md.as_bytes()).map_err(|e| e.to_string())
+        std::io::Write::write_all(&mut w, md.as_bytes())
     })?;
     let html = html_page(&format!("grancool report: {}", p.name), &md);
     grancool_io::atomic_write(&out.join("index.html"), |mut w| {
-        std::io::Write::write_all(&mut w, html.as_bytes()).map_err(|e| e.to_string())
+        std::io::Write::write_all(&mut w, html.as_bytes())
     })?;
     ui.say(format!(
         "report: {} ({} figures)",
@@ -1288,11 +1288,11 @@ pub fn sizes_report(p: &Pipeline, root: &Path, ui: Ui) -> Result<PathBuf> {
         "\n![sizes.png](sizes.png)\n\nL_v and L_v,norm against t per box size (ensemble means with standard errors), with each box's limit L / 5.5. Each size's full report: `../n<N>/report/index.html`.\n"
     )?;
     grancool_io::atomic_write(&out.join("sizes.md"), |mut w| {
-        std::io::Write::write_all(&mut w, md.as_bytes()).map_err(|e| e.to_string())
+        std::io::Write::write_all(&mut w, md.as_bytes())
     })?;
     let html = html_page(&format!("grancool sizes: {}", p.name), &md);
     grancool_io::atomic_write(&out.join("index.html"), |mut w| {
-        std::io::Write::write_all(&mut w, html.as_bytes()).map_err(|e| e.to_string())
+        std::io::Write::write_all(&mut w, html.as_bytes())
     })?;
     ui.say(format!(
         "sizes: {}",

@@ -400,7 +400,7 @@ fn write_records(state: &Path, records: &[Record]) -> Result<()> {
         }
     }
     grancool_io::atomic_write(&state.join("jobs.txt"), |mut w| {
-        std::io::Write::write_all(&mut w, text.as_bytes()).map_err(|e| e.to_string())
+        std::io::Write::write_all(&mut w, text.as_bytes())
     })?;
     Ok(())
 }

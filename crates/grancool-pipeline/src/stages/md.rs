@@ -20,7 +20,7 @@ use grancool_core::{Particles, RunMeta, SimBox};
 use grancool_io::checkpoint::{checkpoint_state, checkpoint_table};
 use grancool_io::thermo::{read_thermo, thermo_table};
 use grancool_io::{Table, write_snapshot};
-use grancool_md::{Engine, EngineState, MdParams, Observer, Protocol, ThermoRow};
+use grancool_md::{Engine, EngineState, MdParams, Observer, OutputError, Protocol, ThermoRow};
 
 use crate::{Ui, progress};
 
@@ -276,13 +276,15 @@ impl MdStage {
                 } else {
                     "; no checkpoint was written".to_string()
                 };
-                bail!("md run in {} stopped: {e}{resume}", self.out.display());
+                // The output error's cause stays its source.
+                return Err(anyhow::Error::new(e)
+                    .context(format!("md run in {} stopped{resume}", self.out.display())));
             }
         }
         obs.pb.finish_and_clear();
         // The final state, kept so that a later --resume with a later t_end
         // continues bit-identically (like a LAMMPS restart file).
-        obs.checkpoint(&engine).map_err(anyhow::Error::msg)?;
+        obs.checkpoint(&engine).map_err(|e| anyhow::anyhow!(e))?;
         std::fs::rename(&ckpt, self.final_path())
             .with_context(|| format!("{}: cannot write", self.final_path().display()))?;
         std::fs::write(self.done_path(), format!("step {}\n", engine.step()))
@@ -438,7 +440,7 @@ struct Files<'a> {
 }
 
 impl Files<'_> {
-    fn write_thermo(&self) -> Result<(), String> {
+    fn write_thermo(&self) -> Result<(), OutputError> {
         let s = self.stage;
         let mut t = thermo_table(&self.rows);
         t.set_meta("seed", s.base.seed);
@@ -447,26 +449,24 @@ impl Files<'_> {
         for (k, v) in s.protocol_meta() {
             t.set_meta(k, v);
         }
-        t.write(&s.out.join("thermo.parquet"))
-            .map_err(|e| e.to_string())
+        Ok(t.write(&s.out.join("thermo.parquet"))?)
     }
 }
 
 impl Observer for Files<'_> {
-    fn thermo(&mut self, row: &ThermoRow) -> Result<(), String> {
+    fn thermo(&mut self, row: &ThermoRow) -> Result<(), OutputError> {
         self.rows.push(*row);
         Ok(())
     }
 
-    fn snapshot(&mut self, engine: &Engine, index: usize, _t: f64) -> Result<(), String> {
+    fn snapshot(&mut self, engine: &Engine, index: usize, _t: f64) -> Result<(), OutputError> {
         let phase = self.stage.proto.phase_of(engine.step());
         let path = self.stage.out.join(format!("snap_{index:03}.parquet"));
-        write_snapshot(
+        Ok(write_snapshot(
             &path,
             &engine.particles(),
             &self.stage.meta_at(engine, phase),
-        )
-        .map_err(|e| e.to_string())
+        )?)
     }
 
     fn checkpoint_due(&mut self, step: u64) -> bool {
@@ -476,14 +476,13 @@ impl Observer for Files<'_> {
             || self.last_ckpt.elapsed() >= self.ckpt_every
     }
 
-    fn checkpoint(&mut self, engine: &Engine) -> Result<(), String> {
+    fn checkpoint(&mut self, engine: &Engine) -> Result<(), OutputError> {
         // Thermo first: a crash between the two writes leaves thermo rows
         // past the checkpoint, which the resume drops.
         self.write_thermo()?;
         let phase = self.stage.proto.phase_of(engine.step());
         let t = checkpoint_table(engine.state(), &self.stage.meta_at(engine, phase));
-        t.write(&self.stage.checkpoint_path())
-            .map_err(|e| e.to_string())?;
+        t.write(&self.stage.checkpoint_path())?;
         self.last_ckpt = Instant::now();
         self.last_ckpt_step = engine.step();
         Ok(())

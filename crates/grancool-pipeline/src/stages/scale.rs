@@ -5,7 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Result, anyhow};
+use anyhow::Result;
 use grancool_io::Table;
 use grancool_io::correlation::read_shells;
 use grancool_scaling::ensemble::{
@@ -87,5 +87,5 @@ pub fn scale(runs: &[RunFiles], params: &AnalysisParams) -> Result<Vec<Row>> {
         .iter()
         .filter_map(|r| r.thermo.as_ref().map(|t| read_cooling(t, r.mu)))
         .collect::<Result<_>>()?;
-    analyse(&data, &cooling, params).map_err(|e| anyhow!("{e}"))
+    Ok(analyse(&data, &cooling, params)?)
 }
