@@ -847,6 +847,28 @@ fn a_closed_stdout_ends_quietly_without_a_panic() {
     }
 }
 
+#[test]
+fn a_stdout_that_cannot_be_written_fails_the_command_with_its_cause() {
+    // `grancool status p.yaml > /dev/full`: every write fails with ENOSPC.
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "full-out", 1.0, "");
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_grancool"))
+        .args(["status", p.to_str().unwrap()])
+        .stdout(full)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("writing to stdout") && err.contains("No space left on device"),
+        "{err}"
+    );
+}
+
 /// Pixels of a PNG whose channels differ by more than 100 (blue, orange...:
 /// the figures; text and tables are grey).
 fn coloured_pixels(path: &Path) -> usize {

@@ -369,6 +369,11 @@ fn main() -> ExitCode {
         Ok(pool) => pool.install(work),
         Err(_) => work(),
     };
+    // A stdout that failed (other than a reader gone) fails the command.
+    let result = result.and_then(|()| match grancool_pipeline::stdout_error() {
+        Some(e) => Err(anyhow::Error::new(e).context("writing to stdout")),
+        None => Ok(()),
+    });
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

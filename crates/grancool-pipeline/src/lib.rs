@@ -52,4 +52,4 @@ pub use cache::{Cache, Entry, Lock};
 pub use config::{Pipeline, load, load_with};
 pub use plan::{Member, Stage, members};
 pub use run::{RunOpts, run};
-pub use ui::{Ui, out, shown};
+pub use ui::{Ui, out, shown, stdout_error};

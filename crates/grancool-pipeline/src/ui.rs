@@ -24,16 +24,35 @@ pub fn shown(path: &std::path::Path) -> String {
 }
 
 /// Writes to stdout. A reader that went away (`grancool status | head -1`)
-/// ends the program quietly with status 0, as `head` expects, instead of the
-/// panic of `print!`.
+/// is no error: the rest of the output is dropped and the work goes on
+/// (nothing computed is lost). Any other write error is kept for `main`,
+/// which decides the exit status ([`stdout_error`]); the library never
+/// exits the process.
 pub fn out(text: &str) {
     use std::io::Write;
+    use std::sync::atomic::Ordering;
+    if STDOUT_GONE.load(Ordering::Relaxed) {
+        return;
+    }
     let mut o = std::io::stdout().lock();
     if let Err(e) = o.write_all(text.as_bytes()).and_then(|()| o.flush()) {
-        if e.kind() == std::io::ErrorKind::BrokenPipe {
-            std::process::exit(0);
+        STDOUT_GONE.store(true, Ordering::Relaxed);
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            let mut first = STDOUT_ERROR
+                .lock()
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+            first.get_or_insert(e);
         }
-        eprintln!("error: writing to stdout: {e}");
-        std::process::exit(2);
     }
+}
+
+static STDOUT_GONE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+static STDOUT_ERROR: std::sync::Mutex<Option<std::io::Error>> = std::sync::Mutex::new(None);
+
+/// The first error writing to stdout other than a closed pipe, if any.
+pub fn stdout_error() -> Option<std::io::Error> {
+    STDOUT_ERROR
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+        .take()
 }
