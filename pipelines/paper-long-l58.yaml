@@ -8,7 +8,7 @@ init:
   density: 0.514
 ensemble:
   mu: [0.10]
-  seeds: [1, 2, 3, 4]
+  seeds: [1, 2, 3, 4, 5, 6, 7, 8]
 protocol:
   t_relax: 10.0
   t_end: 3000.0

@@ -294,186 +294,27 @@ fn killed_md_resumes_to_the_same_results() {
 
 #[test]
 fn bad_pipeline_files_get_clear_errors() {
+    // The corpus shared with the config-level test of grancool-pipeline.
+    let corpus = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/corpus/bad-pipelines.txt"),
+    )
+    .unwrap();
     let dir = tempfile::tempdir().unwrap();
-    let cases = [
-        (
-            "name: x\ninit:\n  n: 10\n  nn: 3\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
-            &["bad.yaml", "line 4", "nn"][..],
-        ),
-        (
-            "name: x\ninit:\n  n: ten\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
-            &["bad.yaml", "line 3"][..],
-        ),
-        (
-            "name: x\ninit:\n  n: 10\nensemble:\n  mu: [-0.1]\n  seeds: [1]\n",
-            &[
-                "bad.yaml",
-                "line 5",
-                "ensemble.mu",
-                "must be finite and >= 0",
-            ][..],
-        ),
-        (
-            "name: x\ninit:\n  n: 10\n  density: 0.9\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
-            &["init.density", "freezing"][..],
-        ),
-        (
-            "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.1]\n  seeds: []\n",
-            &["ensemble.seeds"][..],
-        ),
-        (
-            "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.1]\n  seeds: [1]\nprotocol:\n  scheme: rk4\n",
-            &["protocol.scheme"][..],
-        ),
-        (
-            "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.1]\n  seeds: [1]\nprotocol:\n  dt: 0\n",
-            &["protocol.dt"][..],
-        ),
-        // A value twice would count a run twice and shrink the errors.
-        (
-            "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.1]\n  seeds: [1, 1]\n",
-            &["line 6", "ensemble.seeds", "1 is listed twice"][..],
-        ),
-        (
-            "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.2, 0.2]\n  seeds: [1]\n",
-            &["ensemble.mu", "0.2 is listed twice"][..],
-        ),
-        (
-            "name: x\ninit:\n  n: 10\nensemble:\n  n: [100, 100]\n  mu: [0.2]\n  seeds: [1]\n",
-            &["ensemble.n", "100 is listed twice"][..],
-        ),
-        (
-            "name: x\ninit:\n  n: 10\nensemble:\n  n: [100, 0]\n  mu: [0.2]\n  seeds: [1]\n",
-            &["ensemble.n", "n = 0"][..],
-        ),
-        (
-            "name: x\ninit:\n  n: 10\nensemble:\n  mu: [0.1]\n  seeds: [1]\nprotocol:\n  dt_max: 0.0012\n",
-            &["protocol.dt_max", "whole multiple"][..],
-        ),
-        // Too small a box for the minimum image (was NaN everywhere, exit 0).
-        (
-            "name: x\ninit:\n  n: 1\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
-            &["init.n", "minimum-image"][..],
-        ),
-        (
-            "name: x\ninit:\n  n: 2\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
-            &["init.n", "below 2 (r2 + skin)"][..],
-        ),
-        // Memory needs computed before allocating (were aborts).
-        (
-            "name: x\ninit:\n  n: 4000000000\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
-            &["init.n", "GB", "available"][..],
-        ),
-        (
-            "name: x\ninit:\n  n: 1000\nensemble:\n  mu: [0.1]\n  seeds: [1]\ngrid:\n  m: 5000\n",
-            &["grid.m", "5000³", "GB"][..],
-        ),
-        (
-            "name: x\ninit:\n  n: 1000\nensemble:\n  mu: [0.1]\n  seeds: [1]\ngrid:\n  cell_side: 0.0001\n",
-            &["init.n", "GB"][..],
-        ),
-        // Analysis settings that gave NaN or -0 with exit 0.
-        (
-            "name: x\ninit:\n  n: 100\nensemble:\n  mu: [0.1]\n  seeds: [1]\nanalysis:\n  n_boot: 0\n",
-            &["line 8", "analysis.n_boot", "use 50 to 100000"][..],
-        ),
-        (
-            "name: x\ninit:\n  n: 100\nensemble:\n  mu: [0.1]\n  seeds: [1]\nanalysis:\n  t_min: 5\n  t_max: 2\n",
-            &["analysis.t_max", "above t_min = 5"][..],
-        ),
-        (
-            "name: x\ninit:\n  n: 100\nensemble:\n  mu: [0.1]\n  seeds: [1]\nprotocol:\n  t_end: 3\nanalysis:\n  t_min: 5\n",
-            &["analysis.t_min", "protocol.t_end"][..],
-        ),
-    ];
-    // Values that hung a run, filled the disk or gave "not computed" rows
-    // with exit 0: each refused with its key, its value and its range.
-    let head = "name: x\ninit:\n  n: 1200\nensemble:\n  mu: [0.1]\n  seeds: [1]\n";
-    let long_name = format!("name: {}\n", "a".repeat(200));
-    let more: Vec<(String, Vec<&str>)> = [
-        (
-            "protocol:\n  checkpoint_secs: -1\n",
-            vec!["protocol.checkpoint_secs", "-1", "at least 0.05"],
-        ),
-        (
-            "protocol:\n  checkpoint_secs: 0\n",
-            vec!["protocol.checkpoint_secs", "at least 0.05"],
-        ),
-        (
-            "protocol:\n  checkpoint_secs: .nan\n",
-            vec!["protocol.checkpoint_secs", "NaN"],
-        ),
-        (
-            "analysis:\n  n_boot: 100000000\n",
-            vec!["analysis.n_boot", "100000000", "use 50 to 100000"],
-        ),
-        (
-            "protocol:\n  snapshots_per_decade: 100000\n",
-            vec!["protocol.snapshots_per_decade", "at most 100"],
-        ),
-        (
-            "protocol:\n  snapshots_per_decade: 0\n",
-            vec!["protocol.snapshots_per_decade", "needs at least 3"],
-        ),
-        (
-            "protocol:\n  snapshot_t_min: 100\n  t_end: 150\n",
-            vec!["protocol.snapshots_per_decade", "leave 2 snapshots"],
-        ),
-        ("grid:\n  m: 1\n", vec!["grid.m", "at least 4"]),
-        (
-            "grid:\n  cell_side: 1000\n",
-            vec!["grid.cell_side", "1³ grid"],
-        ),
-        ("analysis:\n  t_min: .nan\n", vec!["analysis.t_min", "NaN"]),
-        (
-            "analysis:\n  haff_t_max: -1\n",
-            vec!["analysis.haff_t_max", "-1"],
-        ),
-        (
-            "analysis:\n  porod_min: 20\n",
-            vec!["analysis.porod_max", "above porod_min = 20"],
-        ),
-        (
-            "protocol:\n  thermo_every: 100000000\n",
-            vec!["protocol.thermo_every", "thermo rows"],
-        ),
-        ("init:\n  v0: 0\n", vec!["init.v0", "at rest"]),
-        (
-            "protocol:\n  t_end: 3\nanalysis:\n  t_min: 0.3\n  t_max: 100\n",
-            vec!["analysis.t_max", "beyond the run's end"],
-        ),
-    ]
-    .into_iter()
-    .map(|(tail, needles)| {
-        // A second `init:` section would be a YAML error: v0 goes under the first.
-        let yaml = if let Some(v) = tail.strip_prefix("init:\n") {
-            head.replace("  n: 1200\n", &format!("  n: 1200\n{v}"))
-        } else {
-            format!("{head}{tail}")
-        };
-        (yaml, needles)
-    })
-    .chain([(
-        long_name + "init:\n  n: 1200\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
-        vec!["name", "200 characters", "at most 100"],
-    )])
-    .collect();
-    let cases: Vec<(String, Vec<&str>)> = cases
-        .into_iter()
-        .map(|(y, n)| (y.to_string(), n.to_vec()))
-        .chain(more)
-        .collect();
-    for (yaml, needles) in &cases {
+    let mut cases = 0;
+    for case in corpus.split("\n=== ").skip(1) {
+        let (needles, yaml) = case.split_once('\n').unwrap();
         let p = dir.path().join("bad.yaml");
-        std::fs::write(&p, yaml).unwrap();
+        std::fs::write(&p, format!("{yaml}\n")).unwrap();
         let o = grancool(&["run", p.to_str().unwrap()]);
         assert_eq!(o.status.code(), Some(2), "{yaml}");
         let t = text(&o);
         assert!(!t.contains("panicked"), "{t}");
-        for n in needles {
+        for n in needles.split(" | ") {
             assert!(t.contains(n), "{yaml:?}: {t:?} lacks {n:?}");
         }
+        cases += 1;
     }
+    assert!(cases >= 36, "{cases} cases");
 }
 
 #[test]

@@ -726,6 +726,33 @@ mod tests {
     use super::*;
 
     #[test]
+    fn the_bad_pipeline_corpus_is_refused_by_load_naming_key_value_and_range() {
+        // tests/corpus/bad-pipelines.txt at the config level: each file is
+        // refused by load itself, before anything is planned or computed,
+        // with every fragment its case names.
+        let corpus = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/corpus/bad-pipelines.txt"),
+        )
+        .unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("bad.yaml");
+        let mut cases = 0;
+        for case in corpus.split("\n=== ").skip(1) {
+            let (needles, yaml) = case.split_once('\n').unwrap();
+            fs::write(&file, format!("{yaml}\n")).unwrap();
+            let err = match load(&file) {
+                Ok(_) => panic!("accepted:\n{yaml}"),
+                Err(e) => format!("{e:#}"),
+            };
+            for n in needles.split(" | ") {
+                assert!(err.contains(n), "{yaml:?}: {err:?} lacks {n:?}");
+            }
+            cases += 1;
+        }
+        assert!(cases >= 36, "{cases} cases");
+    }
+
+    #[test]
     fn set_replaces_adds_and_refuses() {
         let text = "name: a\nprotocol:\n  t_end: 3\n";
         assert!(
