@@ -40,8 +40,8 @@ def main():
     out = Path(sys.argv[1])
     folders = [Path(f) for f in sys.argv[2:]]
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.6))
-    for f in folders:
-        t, runs, box = series(f)
+    data = [series(f) for f in folders]
+    for t, runs, box in data:
         n = len(runs)
         mean = runs.mean(axis=0)
         err = runs.std(axis=0, ddof=1) / np.sqrt(n) if n > 1 else np.zeros_like(mean)
@@ -60,7 +60,7 @@ def main():
         ax[2].errorbar(l_mid / box, s_mean, yerr=s_err, marker="o", ms=3, capsize=2, color=colour, label=label)
     # t^(1/3) through the largest box's mean at its snapshot nearest t = 158
     # (where its late window starts in STUDY.md).
-    t, runs, _ = series(max(folders, key=lambda f: series(f)[2]))
+    t, runs, _ = max(data, key=lambda d: d[2])
     k = int(np.argmin(abs(np.log(t / 158))))
     tt = np.array([10, 3000.0])
     ax[0].plot(tt, runs.mean(axis=0)[k] * (tt / t[k]) ** (1 / 3), "k--", lw=1, label="∝ t^(1/3)")

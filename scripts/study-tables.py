@@ -208,12 +208,10 @@ def box_check(small, big):
             eb = rb[:, ib].std(axis=0, ddof=1) / np.sqrt(len(rb))
         else:
             eb = sa / np.sqrt(len(rb) * vol)
-        z_all = []
         for k, t in enumerate(common):
             if est not in ("l_v", "l_v_norm"):
                 break
             z = (mb_[k] - ma_[k]) / np.hypot(ea[k], eb[k])
-            z_all.append(z)
             sl_a = sl_b = ""
             if k > 0:
                 r = np.log(t / common[k - 1])
@@ -230,8 +228,7 @@ def box_check(small, big):
             tt = np.array(common)[ok]
             fa, e_a, n = fit(ta, ra, tt.min(), tt.max())
             if len(rb) > 1:
-                tb_ = np.array(common)
-                fb, e_b, _ = fit(tb_, rb[:, ib], tt.min(), tt.max())
+                fb, e_b, _ = fit(np.array(common), rb[:, ib], tt.min(), tt.max())
             else:
                 fb = np.polyfit(np.log(tt), np.log(rb[:, ib][:, ok]).mean(axis=0), 1)[0]
                 e_b = e_a * np.sqrt(len(ra) / (len(rb) * vol))
@@ -286,8 +283,10 @@ def tables(folders):
         print(f"### Grid check: {folders[0].name} against {folders[1].name}\n")
         grid_check(folders[0], folders[1])
     # Each further folder against the first, the smaller box first.
+    def side(d):
+        return pq.read_table(d / "lengths.parquet").column("box_l")[0].as_py()
+
     for f in folders[2:]:
-        side = lambda d: pq.read_table(d / "lengths.parquet").column("box_l")[0].as_py()
         small, big = sorted([folders[0], f], key=side)
         print(f"### Box check: {small.name} against {big.name}\n")
         box_check(small, big)

@@ -270,7 +270,7 @@ fn main() -> ExitCode {
     // From here on SIGTERM, SIGUSR1 and SIGINT ask every stage to stop at
     // its next safe point (md: after a checkpoint).
     if let Err(e) = grancool_pipeline::stop::flag() {
-        eprintln!("error: {e:#}");
+        eprintln!("error: {}", chain(&e));
         return ExitCode::from(2);
     }
     // Everything runs on a worker of one rayon pool, so the engine's short
