@@ -412,7 +412,20 @@ fn md_refuses_to_overwrite_a_checkpoint_and_bad_inputs() {
     assert_fails(&["md", "--input", i, "--out", o, "--mu=-1"], &["`mu`"]);
     assert_fails(
         &["md", "--input", i, "--out", o, "--scheme", "leapfrog"],
-        &["`scheme`"],
+        &["--scheme", "leapfrog", "split, half-step"],
+    );
+    // The same keys in a params file: named with the file and the line.
+    let params = dir.path().join("md.yaml");
+    std::fs::write(&params, "t_end: 1\nscheme: leapfrog\n").unwrap();
+    let p = params.to_str().unwrap();
+    assert_fails(
+        &["md", "--input", i, "--out", o, "--params", p],
+        &["md.yaml", "line 2", "`scheme`", "leapfrog"],
+    );
+    std::fs::write(&params, "t_end: 1\nt_nd: 3\n").unwrap();
+    assert_fails(
+        &["md", "--input", i, "--out", o, "--params", p],
+        &["md.yaml", "line 2", "`t_nd`", "not a parameter"],
     );
 }
 
@@ -1339,42 +1352,57 @@ fn documented_defaults() -> std::collections::BTreeMap<String, String> {
 }
 
 #[test]
-fn md_help_defaults_are_the_documented_pipeline_defaults() {
-    // Each md flag that is also a protocol key: the default --help prints
-    // must be the one docs/pipeline.md gives (once they differed: 12
-    // against 24 steps per contact).
+fn help_defaults_are_the_documented_pipeline_defaults() {
+    // Each flag of a single-stage command that is also a pipeline key: the
+    // default --help prints must be the one docs/pipeline.md gives (once
+    // they differed: 12 against 24 steps per contact). Both come from the
+    // stage's one parameter struct now; this checks the docs against it.
     let docs = documented_defaults();
-    let help = String::from_utf8(grancool(&["md", "--help"]).stdout).unwrap();
-    let mut compared = 0;
-    let mut flag: Option<String> = None;
-    for line in help.lines().map(str::trim) {
-        if let Some(rest) = line.strip_prefix("--") {
-            flag = Some(rest.split([' ', '=']).next().unwrap().to_string());
-        }
-        let (Some(f), Some(k)) = (&flag, line.find("[default: ")) else {
-            continue;
-        };
-        let shown = line[k + 10..].split(']').next().unwrap().trim();
-        // md alone reads dt from its input file.
-        if shown.starts_with("the input") {
+    for (cmd, sections, least) in [
+        ("md", &["protocol"][..], 10),
+        ("scale", &["analysis"][..], 11),
+        ("init", &["init", "model"][..], 6),
+        ("coarse", &["grid"][..], 1),
+    ] {
+        let help = String::from_utf8(grancool(&[cmd, "--help"]).stdout).unwrap();
+        let mut compared = 0;
+        let mut flag: Option<String> = None;
+        for line in help.lines().map(str::trim) {
+            if let Some(rest) = line.strip_prefix("--") {
+                flag = Some(rest.split([' ', '=']).next().unwrap().to_string());
+            }
+            let (Some(f), Some(k)) = (&flag, line.find("[default: ")) else {
+                continue;
+            };
+            let shown = line[k + 10..].split(']').next().unwrap().trim();
+            // Defaults that are not values (md's dt is the input's, scale's
+            // t_max the last time): said in words on both sides.
+            if shown.starts_with("the ") {
+                flag = None;
+                continue;
+            }
+            let Some((key, doc)) = sections.iter().find_map(|s| {
+                let key = format!("{s}.{}", f.replace('-', "_"));
+                docs.get(&key).map(|d| (key, d))
+            }) else {
+                flag = None;
+                continue;
+            };
+            let same = match (shown.parse::<f64>(), doc.parse::<f64>()) {
+                (Ok(a), Ok(b)) => a == b,
+                (Ok(a), _) if doc == "√3" => a == 3f64.sqrt(),
+                _ => shown.split(':').next().unwrap() == doc.as_str(),
+            };
+            assert!(
+                same,
+                "{cmd} --{f}: --help says {shown:?}, docs/pipeline.md {doc:?} for {key}"
+            );
+            compared += 1;
             flag = None;
-            continue;
         }
-        let key = format!("protocol.{}", f.replace('-', "_"));
-        let Some(doc) = docs.get(&key) else {
-            flag = None;
-            continue;
-        };
-        let same = match (shown.parse::<f64>(), doc.parse::<f64>()) {
-            (Ok(a), Ok(b)) => a == b,
-            _ => shown.split(':').next().unwrap() == doc.as_str(),
-        };
         assert!(
-            same,
-            "--{f}: --help says {shown:?}, docs/pipeline.md {doc:?}"
+            compared >= least,
+            "{cmd}: compared {compared} defaults:\n{help}"
         );
-        compared += 1;
-        flag = None;
     }
-    assert!(compared >= 9, "compared {compared} defaults:\n{help}");
 }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 use clap::Args;
-use grancool_coarse::PAPER_CELL_SIDE;
+use grancool_coarse::GridParams;
 use grancool_pipeline::Ui;
 
 #[derive(Args)]
@@ -16,19 +16,16 @@ pub struct CoarseArgs {
     /// Output: a file for one input, a folder for several.
     #[arg(long)]
     pub out: PathBuf,
-    /// Grid size M [default: the cell side nearest --cell-side].
-    #[arg(long)]
-    pub grid: Option<usize>,
-    /// Target cell side when --grid is not given.
-    #[arg(long, default_value_t = PAPER_CELL_SIDE)]
-    pub cell_side: f64,
+    /// The grid: the pipeline file's `grid` keys.
+    #[command(flatten)]
+    pub grid: GridParams,
 }
 
 pub fn run(a: CoarseArgs, ui: Ui) -> Result<()> {
-    if a.grid == Some(0) {
+    if a.grid.m == Some(0) {
         bail!("parameter `grid`: must be at least 1");
     }
-    grancool_core::validate_positive("cell_side", a.cell_side)?;
+    grancool_core::validate_positive("cell_side", a.grid.cell_side)?;
     let single = a.input.len() == 1 && a.out.extension().is_some_and(|e| e == "parquet");
     for input in &a.input {
         let out = if single {
@@ -39,8 +36,12 @@ pub fn run(a: CoarseArgs, ui: Ui) -> Result<()> {
                     n.to_string_lossy().replace("snap_", "grid_")
                 }))
         };
-        let (m, n_void) =
-            grancool_pipeline::stages::coarse::coarse_file(input, &out, a.grid, a.cell_side)?;
+        let (m, n_void) = grancool_pipeline::stages::coarse::coarse_file(
+            input,
+            &out,
+            a.grid.m,
+            a.grid.cell_side,
+        )?;
         ui.say(format!(
             "wrote {}: {m}³ grid, {n_void} empty cells",
             out.display()

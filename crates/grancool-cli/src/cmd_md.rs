@@ -17,12 +17,13 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::Args;
-use grancool_md::{DEFAULT_MU, EngineMode, MdParams, Protocol, Scheme};
+use grancool_md::{DEFAULT_MU, Protocol};
+use grancool_pipeline::Ui;
+use grancool_pipeline::paramfile::Layers;
 use grancool_pipeline::stages::md::MdStage;
-use grancool_pipeline::{Ui, paramfile};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
-#[derive(Args, Default)]
+#[derive(Args)]
 #[command(allow_negative_numbers = true)]
 pub struct MdArgs {
     /// Input snapshot (from `grancool init`, or any valid snapshot file).
@@ -31,131 +32,59 @@ pub struct MdArgs {
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,
-    /// YAML file with any of the keys below (flags win).
+    /// YAML file with any of the keys below (flags given on the command line win).
     #[arg(long)]
     pub params: Option<PathBuf>,
-    /// Friction coefficient of the cooling stage [default: 0.1].
-    #[arg(long, allow_negative_numbers = true)]
-    pub mu: Option<f64>,
-    /// Elastic relaxation time before t = 0 [default: 50].
-    #[arg(long, allow_negative_numbers = true)]
-    pub t_relax: Option<f64>,
-    /// End of the cooling [default: 300].
-    #[arg(long, allow_negative_numbers = true)]
-    pub t_end: Option<f64>,
-    /// Time step [default: the input's dt]; with --dt-max, the base step.
-    #[arg(long, allow_negative_numbers = true)]
-    pub dt: Option<f64>,
-    /// Longest step of the adaptive step rule, a whole multiple of dt
-    /// [default: none: every step is dt, the paper's protocol].
-    #[arg(long, allow_negative_numbers = true)]
-    pub dt_max: Option<f64>,
-    /// Steps per contact of the adaptive rule [default: 24].
-    #[arg(long)]
-    pub dt_steps_per_contact: Option<f64>,
-    /// Steps between thermo rows [default: 200].
-    #[arg(long)]
-    pub thermo_every: Option<u64>,
-    /// Snapshots per decade of t [default: 4].
-    #[arg(long)]
-    pub snapshots_per_decade: Option<u32>,
-    /// Earliest logarithmic snapshot time [default: 0.1].
-    #[arg(long)]
-    pub snapshot_t_min: Option<f64>,
-    /// Verlet skin [default: 0.2].
-    #[arg(long)]
-    pub skin: Option<f64>,
-    /// Friction scheme: split or half-step [default: split].
-    #[arg(long)]
-    pub scheme: Option<String>,
-    /// Integrator: stepped (every particle every step), event (only the
-    /// particles in contact; free flights implicit) or auto (stepped while
-    /// contacts are many, event once they are few) [default: auto].
-    #[arg(long)]
-    pub engine: Option<String>,
-    /// Wall seconds between checkpoints [default: 60].
-    #[arg(long)]
-    pub checkpoint_secs: Option<f64>,
-    /// Steps between checkpoints (in addition to the wall-time rule).
-    #[arg(long)]
-    pub checkpoint_steps: Option<u64>,
+    #[command(flatten)]
+    pub run: MdRun,
+    /// The protocol: the pipeline file's `protocol` keys (docs/pipeline.md).
+    #[command(flatten)]
+    pub protocol: Protocol,
     /// Continue from the checkpoint in --out, if there is one.
     #[arg(long)]
     pub resume: bool,
 }
 
-#[derive(Deserialize, Default)]
-#[serde(deny_unknown_fields)]
-struct MdFile {
-    mu: Option<f64>,
-    t_relax: Option<f64>,
-    t_end: Option<f64>,
-    dt: Option<f64>,
-    dt_max: Option<f64>,
-    dt_steps_per_contact: Option<f64>,
-    thermo_every: Option<u64>,
-    snapshots_per_decade: Option<u32>,
-    snapshot_t_min: Option<f64>,
-    skin: Option<f64>,
-    scheme: Option<String>,
-    engine: Option<String>,
-    checkpoint_secs: Option<f64>,
-    checkpoint_steps: Option<u64>,
+/// This command's own keys besides the protocol's (in a pipeline, mu is
+/// the ensemble's axis).
+#[derive(Args, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MdRun {
+    /// Friction coefficient of the cooling stage.
+    #[arg(long, default_value_t = DEFAULT_MU)]
+    pub mu: f64,
+    /// Steps between checkpoints (in addition to the wall-time rule).
+    #[arg(long)]
+    pub checkpoint_steps: Option<u64>,
 }
 
-pub fn run(a: MdArgs, ui: Ui) -> Result<()> {
-    let f: MdFile = match &a.params {
-        Some(p) => paramfile::read(p)?,
-        None => MdFile::default(),
-    };
+impl Default for MdRun {
+    fn default() -> Self {
+        Self {
+            mu: DEFAULT_MU,
+            checkpoint_steps: None,
+        }
+    }
+}
+
+pub fn run(a: MdArgs, given: &[String], ui: Ui) -> Result<()> {
+    let mut layers = Layers::new(a.params.as_deref(), given.to_vec())?;
+    let extra: MdRun = layers.apply(&a.run)?;
+    let dt_set = layers.has("dt");
+    let mut proto: Protocol = layers.apply(&a.protocol)?;
+    layers.finish()?;
     let (p0, meta0) = grancool_io::read_snapshot(&a.input)?;
-    let d = Protocol::default();
-    let proto = Protocol {
-        t_relax: a.t_relax.or(f.t_relax).unwrap_or(d.t_relax),
-        t_end: a.t_end.or(f.t_end).unwrap_or(d.t_end),
-        dt: a.dt.or(f.dt).unwrap_or(meta0.dt),
-        dt_max: a.dt_max.or(f.dt_max),
-        dt_steps_per_contact: a
-            .dt_steps_per_contact
-            .or(f.dt_steps_per_contact)
-            .unwrap_or(d.dt_steps_per_contact),
-        thermo_every: a.thermo_every.or(f.thermo_every).unwrap_or(d.thermo_every),
-        snapshots_per_decade: a
-            .snapshots_per_decade
-            .or(f.snapshots_per_decade)
-            .unwrap_or(d.snapshots_per_decade),
-        snapshot_t_min: a
-            .snapshot_t_min
-            .or(f.snapshot_t_min)
-            .unwrap_or(d.snapshot_t_min),
-        ..d
-    };
+    // md alone takes its step from the input unless told.
+    if !dt_set {
+        proto.dt = meta0.dt;
+    }
     proto.validate()?;
     // The cooling's model: the input's, with this run's mu.
     let mut model = meta0.model;
-    model.mu = a.mu.or(f.mu).unwrap_or(DEFAULT_MU);
-    let mut params = MdParams::new(model, proto.dt);
-    params.dt_rule = proto.dt_rule()?;
-    params.skin = a.skin.or(f.skin).unwrap_or(params.skin);
-    if let Some(s) = a.scheme.as_deref().or(f.scheme.as_deref()) {
-        params.scheme = Scheme::parse(s)?;
-    }
-    params.engine = EngineMode::parse(
-        a.engine
-            .as_deref()
-            .or(f.engine.as_deref())
-            .unwrap_or("auto"),
-    )?;
+    model.mu = extra.mu;
+    let params = proto.md_params(model)?;
     params.validate()?;
-    let ckpt_secs = a.checkpoint_secs.or(f.checkpoint_secs).unwrap_or(60.0);
-    let least = grancool_pipeline::config::MIN_CHECKPOINT_SECS;
-    if !(ckpt_secs.is_finite() && ckpt_secs >= least) {
-        anyhow::bail!(
-            "parameter `checkpoint_secs`: {ckpt_secs} must be a finite number of seconds, at \
-             least {least} (each checkpoint writes the whole state)"
-        );
-    }
-    let ckpt_steps = a.checkpoint_steps.or(f.checkpoint_steps);
+    let ckpt_secs = proto.checkpoint_secs;
     let stage = MdStage {
         input: a.input.clone(),
         out: a.out.clone(),
@@ -163,5 +92,5 @@ pub fn run(a: MdArgs, ui: Ui) -> Result<()> {
         params,
         base: meta0,
     };
-    stage.execute(p0, a.resume, ckpt_secs, ckpt_steps, ui)
+    stage.execute(p0, a.resume, ckpt_secs, extra.checkpoint_steps, ui)
 }

@@ -22,24 +22,9 @@ pub struct ScaleArgs {
     /// Output results table.
     #[arg(long)]
     pub out: PathBuf,
-    /// Growth-fit window start.
-    #[arg(long, default_value_t = 1.0)]
-    pub t_min: f64,
-    /// Growth-fit window end [default: the last time].
-    #[arg(long)]
-    pub t_max: Option<f64>,
-    /// Porod window start, in k L_v.
-    #[arg(long, default_value_t = 2.5)]
-    pub porod_min: f64,
-    /// Porod window end, in k L_v.
-    #[arg(long, default_value_t = 10.0)]
-    pub porod_max: f64,
-    /// Haff-law fit window end.
-    #[arg(long, default_value_t = 5.0)]
-    pub haff_t_max: f64,
-    /// Bootstrap resamplings.
-    #[arg(long, default_value_t = 1000)]
-    pub n_boot: usize,
+    /// The analysis: the pipeline file's `analysis` keys (docs/pipeline.md).
+    #[command(flatten)]
+    pub params: AnalysisParams,
 }
 
 pub fn run(a: ScaleArgs, ui: Ui) -> Result<()> {
@@ -65,15 +50,7 @@ pub fn run(a: ScaleArgs, ui: Ui) -> Result<()> {
             mu: None,
         })
         .collect();
-    let params = AnalysisParams {
-        t_min: a.t_min,
-        t_max: a.t_max,
-        porod_min: a.porod_min,
-        porod_max: a.porod_max,
-        haff_t_max: a.haff_t_max,
-        n_boot: a.n_boot,
-        ..AnalysisParams::default()
-    };
+    let params = a.params;
     params
         .validate()
         .map_err(|e| anyhow::anyhow!("--{}: {}", e.field.replace('_', "-"), e.problem))?;

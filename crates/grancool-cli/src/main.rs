@@ -16,7 +16,8 @@ mod cmd_scale;
 
 use std::process::ExitCode;
 
-use clap::{Parser, Subcommand};
+use clap::parser::ValueSource;
+use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
 use grancool_pipeline::config::ExecutorKind;
 use grancool_pipeline::{Stage, Ui, inspect, out, progress};
 
@@ -263,8 +264,25 @@ fn query(
     Ok(())
 }
 
+/// The arguments of a subcommand given on the command line (not
+/// defaults): they win over its `--params` file.
+fn given(matches: &ArgMatches, sub: &str) -> Vec<String> {
+    let Some(m) = matches.subcommand_matches(sub) else {
+        return Vec::new();
+    };
+    m.ids()
+        .filter(|id| m.value_source(id.as_str()) == Some(ValueSource::CommandLine))
+        .map(|id| id.as_str().to_string())
+        .collect()
+}
+
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let matches = Cli::command().get_matches();
+    let cli = match Cli::from_arg_matches(&matches) {
+        Ok(c) => c,
+        Err(e) => e.exit(),
+    };
+    let (md_given, init_given) = (given(&matches, "md"), given(&matches, "init"));
     progress::init(cli.progress, cli.quiet, cli.progress_every);
     let ui = Ui { quiet: cli.quiet };
     // From here on SIGTERM, SIGUSR1 and SIGINT ask every stage to stop at
@@ -276,8 +294,8 @@ fn main() -> ExitCode {
     // Everything runs on a worker of one rayon pool, so the engine's short
     // parallel passes don't each pay a wake-up of the main thread.
     let work = move || match cli.command {
-        Command::Init(a) => cmd_init::run(a, ui),
-        Command::Md(a) => cmd_md::run(a, ui),
+        Command::Init(a) => cmd_init::run(a, &init_given, ui),
+        Command::Md(a) => cmd_md::run(a, &md_given, ui),
         Command::Coarse(a) => cmd_coarse::run(a, ui),
         Command::Correlate(a) => cmd_correlate::run(a, ui),
         Command::Scale(a) => cmd_scale::run(a, ui),

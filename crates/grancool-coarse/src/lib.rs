@@ -30,6 +30,36 @@ pub const VOID_POLICY: &str = "psi = 0 in cells with no particle or zero mean ve
 /// The paper's cell side (L = 92, M = 64).
 pub const PAPER_CELL_SIDE: f64 = 92.0 / 64.0;
 
+/// The grid of the coarse stage: the one definition of its parameters
+/// (the pipeline file's `grid` section, the `grancool coarse` flags, the
+/// coarse cache key).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, clap::Args)]
+#[serde(deny_unknown_fields, default)]
+pub struct GridParams {
+    /// Grid size M [default: the M whose cell side is nearest --cell-side].
+    #[arg(long = "grid")]
+    pub m: Option<usize>,
+    /// Target cell side when the grid size is not given.
+    #[arg(long, default_value_t = PAPER_CELL_SIDE)]
+    pub cell_side: f64,
+}
+
+impl Default for GridParams {
+    fn default() -> Self {
+        Self {
+            m: None,
+            cell_side: PAPER_CELL_SIDE,
+        }
+    }
+}
+
+impl GridParams {
+    /// The grid size in a box of side `l`.
+    pub fn size_in(&self, l: f64) -> usize {
+        self.m.unwrap_or_else(|| grid_size_for(l, self.cell_side))
+    }
+}
+
 /// Grid size whose cell side is nearest to `cell_side` (at least 1).
 pub fn grid_size_for(l: f64, cell_side: f64) -> usize {
     ((l / cell_side).round() as usize).max(1)

@@ -37,17 +37,30 @@ pub fn validate_positive(field: &str, value: f64) -> Result<(), ParamError> {
 ///
 /// V(r) = ∞ for r < r1; `v0_shell` (r − r2)² / (r − r1)² for r1 ≤ r < r2;
 /// 0 beyond. Friction (coefficient `mu`) acts only inside the shell.
-#[derive(Debug, Clone, Copy, PartialEq)]
+///
+/// The one definition of the model's parameters: the pipeline file's
+/// `model` section (serde, defaults from [`Default`]), the `grancool init`
+/// flags (clap) and the cache key (its serialised fields) all come from it.
+/// μ is not among them: it is the ensemble's axis (`ensemble.mu`, `--mu`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize, clap::Args)]
+#[serde(deny_unknown_fields, default)]
 pub struct Model {
-    /// Hard-core diameter R1 (length unit).
+    /// Hard-core diameter R1 (the length unit).
+    #[arg(long, default_value_t = Model::default().r1)]
     pub r1: f64,
-    /// Outer radius of the repulsive shell R2 (> r1).
+    /// Outer radius of the repulsive shell R2 (> r1), also the smallest
+    /// start distance.
+    #[arg(long, default_value_t = Model::default().r2)]
     pub r2: f64,
-    /// Shell amplitude V0 (the paper's V0 = 10).
+    /// Shell amplitude V0 (the paper's 10).
+    #[arg(long, default_value_t = Model::default().v0_shell)]
     pub v0_shell: f64,
     /// Particle mass m.
+    #[arg(long, default_value_t = Model::default().mass)]
     pub mass: f64,
     /// Coefficient of solid friction μ (0 = elastic).
+    #[serde(skip)]
+    #[arg(skip)]
     pub mu: f64,
 }
 

@@ -33,23 +33,40 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 pub const FREEZING_PACKING: f64 = 0.494;
 
 /// Parameters of the initial state.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// The one definition of the init stage's parameters: the pipeline file's
+/// `init` section (serde, defaults from [`Default`]), the `grancool init`
+/// flags (clap) and the cache key (its serialised fields). The seed is
+/// the ensemble's (`ensemble.seeds`), the smallest distance the model's
+/// r2: neither is a key of the file.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, clap::Args)]
+#[serde(deny_unknown_fields, default)]
 pub struct InitParams {
-    /// Number of particles N.
+    /// Number of particles N (required: --n or the params file).
+    #[arg(long, default_value_t = InitParams::default().n, hide_default_value = true)]
     pub n: usize,
-    /// Number density N / L³ (paper: 0.514).
+    /// Number density N / L³ (the paper's 0.514).
+    #[arg(long, default_value_t = InitParams::default().density)]
     pub density: f64,
     /// Seed of the ensemble member.
+    #[serde(skip)]
+    #[arg(skip = InitParams::default().seed)]
     pub seed: u64,
-    /// Initial speed of every particle (default √3, so T0 = 1).
+    /// Initial speed of every particle (√3: T0 = 1).
+    #[arg(long, default_value_t = InitParams::default().v0)]
     pub v0: f64,
     /// Smallest allowed centre distance (physics §3: R2, so the shell starts empty).
+    #[serde(skip)]
+    #[arg(skip = InitParams::default().min_distance)]
     pub min_distance: f64,
     /// Most hard-sphere Monte Carlo sweeps spent melting the lattice.
+    #[arg(long, default_value_t = InitParams::default().max_sweeps)]
     pub max_sweeps: usize,
     /// Melting is done when the mean Bragg intensity |Σ exp(i G·r)|² / N at
     /// the lattice's three basis vectors G has fallen below this (about N for
     /// the lattice, O(1) for a fluid).
+    #[serde(skip)]
+    #[arg(skip = InitParams::default().melt_bragg)]
     pub melt_bragg: f64,
 }
 

@@ -180,11 +180,12 @@ pub mod timestep;
 mod warm;
 
 pub use engine::{
-    Contact, Engine, EngineMode, EngineState, Flight, MdError, MdParams, Scheme, StepCost, Timings,
-    VelocityMoments,
+    Contact, DEFAULT_SKIN, Engine, EngineMode, EngineState, Flight, MdError, MdParams, Scheme,
+    StepCost, Timings, VelocityMoments,
 };
 pub use protocol::{
-    DEFAULT_STEPS_PER_CONTACT, Observer, OutputError, Protocol, RunError, ThermoRow, run,
+    DEFAULT_STEPS_PER_CONTACT, MIN_CHECKPOINT_SECS, Observer, OutputError, Protocol, RunError,
+    ThermoRow, run,
 };
 pub use timestep::DtRule;
 pub use warm::with_warm_pool;

@@ -3,9 +3,10 @@
 
 use grancool_core::{ParamError, validate_positive};
 
-use crate::{DtRule, Engine, MdError};
+use crate::{DEFAULT_SKIN, DtRule, Engine, EngineMode, MdError, MdParams, Scheme};
 
-/// Times, friction and output schedule of one run.
+/// Times, step, engine and output schedule of one run: the md stage's
+/// parameters.
 ///
 /// Steps 0..n_relax are the elastic relaxation (no friction, t < 0); steps
 /// after n_relax are the cooling, with the friction coefficient of the
@@ -14,25 +15,60 @@ use crate::{DtRule, Engine, MdError};
 /// base steps of length `dt`: with the adaptive rule (`dt_max`) one
 /// integration step may span several, and every output time stays a whole
 /// number of base steps.
-#[derive(Debug, Clone, PartialEq)]
+///
+/// The one definition of these parameters and the one home of `dt` and
+/// `dt_max`: the pipeline file's `protocol` section (serde, defaults from
+/// [`Default`]), the `grancool md` flags (clap) and the md cache key (its
+/// serialised fields) all come from it; the engine's [`MdParams`] is built
+/// from it by [`Protocol::md_params`].
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, clap::Args)]
+#[serde(deny_unknown_fields, default)]
 pub struct Protocol {
+    /// Elastic relaxation time before t = 0.
+    #[arg(long, default_value_t = Protocol::default().t_relax)]
     pub t_relax: f64,
+    /// End of the cooling.
+    #[arg(long, default_value_t = Protocol::default().t_end)]
     pub t_end: f64,
-    /// The base step (the paper's 0.0005), and the only step without `dt_max`.
+    /// Time step (the paper's 0.0005); with --dt-max, the base step
+    /// [default: the input's dt].
+    #[arg(long, default_value_t = Protocol::default().dt, hide_default_value = true)]
     pub dt: f64,
-    /// Longest step of the adaptive rule (a whole multiple of `dt`); None
-    /// keeps every step at `dt`.
+    /// Longest step of the adaptive step rule, a whole multiple of dt
+    /// [default: none: every step is dt, the paper's protocol].
+    #[arg(long)]
     pub dt_max: Option<f64>,
     /// Steps per contact n_c of the adaptive rule (module `timestep`).
+    #[arg(long, default_value_t = Protocol::default().dt_steps_per_contact)]
     pub dt_steps_per_contact: f64,
-    /// Steps between thermo rows.
+    /// Base steps between thermo rows.
+    #[arg(long, default_value_t = Protocol::default().thermo_every)]
     pub thermo_every: u64,
     /// Snapshots per decade of t during the cooling, besides t = 0 and t_end.
+    #[arg(long, default_value_t = Protocol::default().snapshots_per_decade)]
     pub snapshots_per_decade: u32,
     /// Earliest logarithmic snapshot time.
+    #[arg(long, default_value_t = Protocol::default().snapshot_t_min)]
     pub snapshot_t_min: f64,
+    /// Verlet-list skin: the list holds pairs closer than r2 + skin.
+    #[arg(long, default_value_t = Protocol::default().skin)]
+    pub skin: f64,
+    /// Friction scheme (crate docs).
+    #[arg(long, value_enum, default_value_t = Protocol::default().scheme)]
+    pub scheme: Scheme,
+    /// Integrator: stepped (every particle every step), event (only the
+    /// particles in contact; free flights implicit) or auto (stepped while
+    /// contacts are many, event once they are few).
+    #[arg(long, value_enum, default_value_t = Protocol::default().engine)]
+    pub engine: EngineMode,
+    /// Wall seconds between checkpoints (not in the cache key: it changes
+    /// when a checkpoint is written, not what a run computes).
+    #[arg(long, default_value_t = Protocol::default().checkpoint_secs)]
+    pub checkpoint_secs: f64,
     /// A thermo row whose |E_kin + E_pot + W − E_0| exceeds this fraction of
-    /// E_0 stops the run.
+    /// E_0 stops the run (a constant, in the md key).
+    #[serde(skip)]
+    #[arg(skip = Protocol::default().blowup)]
     pub blowup: f64,
 }
 
@@ -47,10 +83,17 @@ impl Default for Protocol {
             thermo_every: 200,
             snapshots_per_decade: 4,
             snapshot_t_min: 0.1,
+            skin: DEFAULT_SKIN,
+            scheme: Scheme::Split,
+            engine: EngineMode::Auto,
+            checkpoint_secs: 60.0,
             blowup: 0.05,
         }
     }
 }
+
+/// Checkpoints more often than this would make md write more than compute.
+pub const MIN_CHECKPOINT_SECS: f64 = 0.05;
 
 /// Steps per contact of the adaptive rule unless set (chosen from the
 /// measurements in the crate docs).
@@ -68,9 +111,31 @@ impl Protocol {
             .transpose()
     }
 
+    /// The engine's parameters for a run of this protocol with `model`
+    /// (its μ the cooling's): the step, the skin, the scheme, the engine.
+    pub fn md_params(&self, model: grancool_core::Model) -> Result<MdParams, ParamError> {
+        let mut m = MdParams::new(model, self.dt);
+        m.skin = self.skin;
+        m.scheme = self.scheme;
+        m.engine = self.engine;
+        m.dt_rule = self.dt_rule()?;
+        Ok(m)
+    }
+
     pub fn validate(&self) -> Result<(), ParamError> {
         validate_positive("dt", self.dt)?;
         self.dt_rule()?;
+        validate_positive("skin", self.skin)?;
+        let ck = self.checkpoint_secs;
+        if !(ck.is_finite() && ck >= MIN_CHECKPOINT_SECS) {
+            return Err(ParamError::new(
+                "checkpoint_secs",
+                format!(
+                    "{ck} must be a finite number of seconds, at least {MIN_CHECKPOINT_SECS} \
+                     (each checkpoint writes the whole state)"
+                ),
+            ));
+        }
         if !self.t_relax.is_finite() || self.t_relax < 0.0 {
             return Err(ParamError::new(
                 "t_relax",

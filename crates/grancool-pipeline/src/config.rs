@@ -7,94 +7,46 @@ use std::fs;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow, bail};
+use grancool_coarse::GridParams;
 use grancool_core::Model;
 use grancool_init::InitParams;
-use grancool_md::{EngineMode, MdParams, Protocol, Scheme};
+use grancool_md::{MdParams, Protocol};
 use grancool_scaling::ensemble::AnalysisParams;
 use serde::{Deserialize, Serialize};
 
-fn d_density() -> f64 {
-    InitParams::default().density
-}
-fn d_v0() -> f64 {
-    InitParams::default().v0
-}
-fn d_sweeps() -> usize {
-    InitParams::default().max_sweeps
-}
-fn d_r1() -> f64 {
-    Model::default().r1
-}
-fn d_r2() -> f64 {
-    Model::default().r2
-}
-fn d_v0_shell() -> f64 {
-    Model::default().v0_shell
-}
-fn d_mass() -> f64 {
-    Model::default().mass
-}
+use crate::params::with_fields;
+
 fn d_data() -> PathBuf {
     "data".into()
 }
 
-/// The pipeline file. Every key and its default: docs/pipeline.md.
+/// The pipeline file. Each section is its stage's own parameter struct,
+/// which holds the keys, their defaults and their validation; every key
+/// and its default: docs/pipeline.md.
 #[derive(Debug, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct Pipeline {
     pub name: String,
+    /// The model less μ (the ensemble's axis).
     #[serde(default)]
-    pub model: ModelCfg,
-    pub init: InitCfg,
+    pub model: Model,
+    /// The init stage's parameters; `n` must be written (it has no
+    /// default here), the seed is the ensemble's.
+    pub init: InitParams,
     pub ensemble: EnsembleCfg,
+    /// The md stage's parameters: schedule, step, engine.
     #[serde(default)]
-    pub protocol: ProtocolCfg,
+    pub protocol: Protocol,
     #[serde(default)]
-    pub grid: GridCfg,
+    pub grid: GridParams,
     #[serde(default)]
-    pub analysis: AnalysisCfg,
+    pub analysis: AnalysisParams,
     /// Root of the cache and the results.
     #[serde(default = "d_data")]
     pub data: PathBuf,
     /// Where the members are computed (`grancool run --executor`).
     #[serde(default)]
     pub executor: ExecutorCfg,
-}
-
-#[derive(Debug, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct ModelCfg {
-    #[serde(default = "d_r1")]
-    pub r1: f64,
-    #[serde(default = "d_r2")]
-    pub r2: f64,
-    #[serde(default = "d_v0_shell")]
-    pub v0_shell: f64,
-    #[serde(default = "d_mass")]
-    pub mass: f64,
-}
-
-impl Default for ModelCfg {
-    fn default() -> Self {
-        Self {
-            r1: d_r1(),
-            r2: d_r2(),
-            v0_shell: d_v0_shell(),
-            mass: d_mass(),
-        }
-    }
-}
-
-#[derive(Debug, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct InitCfg {
-    pub n: usize,
-    #[serde(default = "d_density")]
-    pub density: f64,
-    #[serde(default = "d_v0")]
-    pub v0: f64,
-    #[serde(default = "d_sweeps")]
-    pub max_sweeps: usize,
 }
 
 #[derive(Debug, Deserialize, Serialize)]
@@ -109,100 +61,10 @@ pub struct EnsembleCfg {
     pub n: Vec<usize>,
 }
 
-#[derive(Debug, Deserialize, Serialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct ProtocolCfg {
-    pub t_relax: f64,
-    pub t_end: f64,
-    pub dt: f64,
-    /// Longest step of the adaptive step rule (None: fixed `dt`).
-    pub dt_max: Option<f64>,
-    pub dt_steps_per_contact: f64,
-    pub thermo_every: u64,
-    pub snapshots_per_decade: u32,
-    pub snapshot_t_min: f64,
-    pub skin: f64,
-    pub scheme: String,
-    /// The integrator: stepped, event or auto.
-    pub engine: String,
-    pub checkpoint_secs: f64,
-}
-
-impl Default for ProtocolCfg {
-    fn default() -> Self {
-        let p = Protocol::default();
-        Self {
-            t_relax: p.t_relax,
-            t_end: p.t_end,
-            dt: p.dt,
-            dt_max: p.dt_max,
-            dt_steps_per_contact: p.dt_steps_per_contact,
-            thermo_every: p.thermo_every,
-            snapshots_per_decade: p.snapshots_per_decade,
-            snapshot_t_min: p.snapshot_t_min,
-            skin: MdParams::new(Model::default(), p.dt).skin,
-            scheme: MdParams::new(Model::default(), p.dt).scheme.name().into(),
-            engine: "auto".into(),
-            checkpoint_secs: 60.0,
-        }
-    }
-}
-
-#[derive(Debug, Deserialize, Serialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct GridCfg {
-    pub m: Option<usize>,
-    pub cell_side: f64,
-}
-
-impl Default for GridCfg {
-    fn default() -> Self {
-        Self {
-            m: None,
-            cell_side: grancool_coarse::PAPER_CELL_SIDE,
-        }
-    }
-}
-
-#[derive(Debug, Deserialize, Serialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct AnalysisCfg {
-    pub t_min: f64,
-    pub t_max: Option<f64>,
-    pub porod_min: f64,
-    pub porod_max: f64,
-    pub haff_t_max: f64,
-    pub n_boot: usize,
-}
-
-impl Default for AnalysisCfg {
-    fn default() -> Self {
-        let a = AnalysisParams::default();
-        Self {
-            t_min: a.t_min,
-            t_max: a.t_max,
-            porod_min: a.porod_min,
-            porod_max: a.porod_max,
-            haff_t_max: a.haff_t_max,
-            n_boot: a.n_boot,
-        }
-    }
-}
-
 impl Pipeline {
-    /// The analysis's parameters: the file's `analysis` section, the
-    /// other constants at their defaults.
+    /// The analysis's parameters: the file's `analysis` section.
     pub fn analysis_params(&self) -> AnalysisParams {
-        let a = &self.analysis;
-        AnalysisParams {
-            t_min: a.t_min,
-            t_max: a.t_max,
-            porod_min: a.porod_min,
-            porod_max: a.porod_max,
-            haff_t_max: a.haff_t_max,
-            n_boot: a.n_boot,
-            ..AnalysisParams::default()
-        }
+        self.analysis.clone()
     }
 }
 
@@ -211,11 +73,15 @@ pub fn load(path: &Path) -> Result<Pipeline> {
     load_with(path, &[])
 }
 
-/// `section.key=value` set into a pipeline file's text: the key's value
-/// replaced where it is written, added under its section (or a new one)
-/// where it is not. Values are YAML (`protocol.t_end=400`,
+/// The sections a `--set` may change: the pipeline file's.
+const SECTIONS: [&str; 7] = [
+    "model", "init", "ensemble", "protocol", "grid", "analysis", "executor",
+];
+
+/// `--set section.key=value` applied to the typed section: the value is
+/// YAML, read through the section's own types (`protocol.t_end=400`,
 /// `ensemble.seeds=[1, 2, 3]`).
-pub fn apply_set(text: &str, set: &str) -> Result<String> {
+pub fn apply_set(p: &mut Pipeline, set: &str) -> Result<()> {
     let (key, value) = set
         .split_once('=')
         .with_context(|| format!("--set {set:?}: write section.key=value"))?;
@@ -223,35 +89,53 @@ pub fn apply_set(text: &str, set: &str) -> Result<String> {
     let Some((section, name)) = key.split_once('.') else {
         bail!("--set {set:?}: the key is section.name (protocol.t_end, ensemble.mu, ...)");
     };
-    let mut lines: Vec<String> = text.lines().map(str::to_string).collect();
-    if let Some(l) = line_of(text, key) {
-        let old = &lines[l - 1];
-        let indent = &old[..old.len() - old.trim_start().len()];
-        lines[l - 1] = format!("{indent}{name}: {value}");
-    } else if let Some(k) = lines
-        .iter()
-        .position(|l| l.trim_end() == format!("{section}:"))
-    {
-        lines.insert(k + 1, format!("  {name}: {value}"));
-    } else {
-        lines.push(format!("{section}:"));
-        lines.push(format!("  {name}: {value}"));
+    let one = [(name.to_string(), value.to_string())];
+    let fail = |e: crate::params::SetError| {
+        anyhow!("`--set {set}`: `{section}.{}`: {}", e.field, e.problem)
+    };
+    match section {
+        "model" => p.model = with_fields(&p.model, &one).map_err(fail)?,
+        "init" => p.init = with_fields(&p.init, &one).map_err(fail)?,
+        "ensemble" => p.ensemble = with_fields(&p.ensemble, &one).map_err(fail)?,
+        "protocol" => p.protocol = with_fields(&p.protocol, &one).map_err(fail)?,
+        "grid" => p.grid = with_fields(&p.grid, &one).map_err(fail)?,
+        "analysis" => p.analysis = with_fields(&p.analysis, &one).map_err(fail)?,
+        "executor" => p.executor = with_fields(&p.executor, &one).map_err(fail)?,
+        other => bail!(
+            "`--set {set}`: no section {other:?}; the sections are {}",
+            SECTIONS.join(", ")
+        ),
     }
-    Ok(lines.join("\n") + "\n")
+    Ok(())
 }
 
-/// [`load`] with `--set` changes applied to the file's text first.
-pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
-    let mut text =
-        fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    for s in sets {
-        text = apply_set(&text, s)?;
+/// Whether the file writes `init.n` (the one key without a default).
+fn writes_init_n(text: &str) -> bool {
+    #[derive(Deserialize)]
+    struct File {
+        init: Init,
     }
-    let mut p: Pipeline = match crate::paramfile::parse(path, &text) {
-        Ok(p) => p,
-        Err(e) if !sets.is_empty() => return Err(blame_set(path, sets, e)),
-        Err(e) => return Err(e),
-    };
+    #[derive(Deserialize)]
+    struct Init {
+        n: Option<serde::de::IgnoredAny>,
+    }
+    crate::params::from_yaml::<File>(text).is_ok_and(|f| f.init.n.is_some())
+}
+
+/// [`load`] with `--set` changes applied to the typed pipeline.
+pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
+    let text =
+        fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let mut p: Pipeline = crate::paramfile::parse(path, &text)?;
+    if !writes_init_n(&text) && !sets.iter().any(|s| s.trim_start().starts_with("init.n=")) {
+        bail!(
+            "{}: `init.n`: give the number of particles (it has no default)",
+            path.display()
+        );
+    }
+    for s in sets {
+        apply_set(&mut p, s).map_err(|e| anyhow!("{}: {e}", path.display()))?;
+    }
     // Paths in a pipeline file are relative to the file, not to the
     // working directory: the same file means the same data from anywhere.
     if p.data.is_relative() {
@@ -312,7 +196,7 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
         }
     }
 
-    model(&p)
+    p.model
         .validate()
         .map_err(|e| bad(&format!("model.{}", e.field), e.problem))?;
     init_params(&p, p.init.n, 1)
@@ -332,21 +216,13 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
             .validate()
             .map_err(|e| bad("ensemble.n", format!("n = {n}: {}", e.problem)))?;
     }
-    protocol(&p)
+    p.protocol
         .validate()
         .map_err(|e| bad(&format!("protocol.{}", e.field), e.problem))?;
-    Scheme::parse(&p.protocol.scheme).map_err(|e| bad("protocol.scheme", e.problem))?;
-    EngineMode::parse(&p.protocol.engine).map_err(|e| bad("protocol.engine", e.problem))?;
     for &mu in &p.ensemble.mu {
-        md_params(&p, mu)?.validate().map_err(|e| {
-            // mu is the ensemble's key, the others the protocol's.
-            let k = if e.field == "mu" {
-                "ensemble.mu".to_string()
-            } else {
-                format!("protocol.{}", e.field)
-            };
-            bad(&k, e.problem)
-        })?;
+        Model { mu, ..p.model }
+            .validate()
+            .map_err(|e| bad("ensemble.mu", e.problem))?;
     }
     if let Some(m) = p.grid.m
         && m < MIN_GRID
@@ -382,18 +258,8 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
             ),
         ));
     }
-    let ck = p.protocol.checkpoint_secs;
-    if !(ck.is_finite() && ck >= MIN_CHECKPOINT_SECS) {
-        return Err(bad(
-            "protocol.checkpoint_secs",
-            format!(
-                "{ck} must be a finite number of seconds, at least {MIN_CHECKPOINT_SECS} (each \
-                 checkpoint writes the whole state)"
-            ),
-        ));
-    }
     // The growth fit needs snapshots in its window.
-    let proto = protocol(&p);
+    let proto = &p.protocol;
     let t_hi = p.analysis.t_max.unwrap_or(p.protocol.t_end);
     let in_window = proto
         .snapshot_steps()
@@ -477,38 +343,6 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
     Ok(p)
 }
 
-/// A pipeline file that parses on its own but not with the `--set`s: the
-/// first `--set` that breaks it, with the parser's complaint and no line
-/// of the edited text (which is not the file's).
-fn blame_set(path: &Path, sets: &[String], e: anyhow::Error) -> anyhow::Error {
-    let Ok(mut text) = fs::read_to_string(path) else {
-        return e;
-    };
-    if crate::paramfile::parse::<Pipeline>(path, &text).is_err() {
-        return e;
-    }
-    for s in sets {
-        let Ok(next) = apply_set(&text, s) else {
-            return e;
-        };
-        if let Err(err) = crate::paramfile::parse::<Pipeline>(path, &next) {
-            // The parser's first line, without the file and the position.
-            let msg = err.to_string();
-            let first = msg.lines().next().unwrap_or_default();
-            let first = first
-                .strip_prefix(&format!("{}: ", path.display()))
-                .unwrap_or(first);
-            let first = match first.split_once(": ") {
-                Some((at, rest)) if at.starts_with("line ") => rest,
-                _ => first,
-            };
-            return anyhow!("{}: `--set {s}`: {first}", path.display());
-        }
-        text = next;
-    }
-    e
-}
-
 /// `a/b/../c` as `a/c`, without touching the file system.
 fn lexical(path: &Path) -> PathBuf {
     use std::path::Component;
@@ -549,7 +383,7 @@ fn line_of(text: &str, key: &str) -> Option<usize> {
 pub use grancool_scaling::ensemble::MIN_BOOT;
 
 /// Checkpoints more often than this would make md write more than compute.
-pub const MIN_CHECKPOINT_SECS: f64 = 0.05;
+pub use grancool_md::MIN_CHECKPOINT_SECS;
 
 /// The Haff fit needs at least this many thermo rows in its window.
 const MIN_HAFF_ROWS: f64 = 10.0;
@@ -583,14 +417,9 @@ pub fn available_memory() -> Option<u64> {
     Some(kb * 1024)
 }
 
+/// The model of every member, μ = 0 (each member's cooling sets its own).
 pub fn model(p: &Pipeline) -> Model {
-    Model {
-        r1: p.model.r1,
-        r2: p.model.r2,
-        v0_shell: p.model.v0_shell,
-        mass: p.model.mass,
-        mu: 0.0,
-    }
+    Model { mu: 0.0, ..p.model }
 }
 
 /// The box sizes of the ensemble: `ensemble.n`, or `init.n` alone.
@@ -620,45 +449,26 @@ pub fn results_dir_at(root: &Path, p: &Pipeline, n: usize) -> PathBuf {
         root.to_path_buf()
     }
 }
+/// The init stage's parameters of a member: the file's `init` section
+/// with the member's size and seed, the model's r2 as the smallest distance.
 pub fn init_params(p: &Pipeline, n: usize, seed: u64) -> InitParams {
     InitParams {
         n,
-        density: p.init.density,
         seed,
-        v0: p.init.v0,
         min_distance: p.model.r2,
-        max_sweeps: p.init.max_sweeps,
-        ..InitParams::default()
+        ..p.init.clone()
     }
 }
 
 /// The relax-then-cool schedule of every member.
 pub fn protocol(p: &Pipeline) -> Protocol {
-    let c = &p.protocol;
-    Protocol {
-        t_relax: c.t_relax,
-        t_end: c.t_end,
-        dt: c.dt,
-        dt_max: c.dt_max,
-        dt_steps_per_contact: c.dt_steps_per_contact,
-        thermo_every: c.thermo_every,
-        snapshots_per_decade: c.snapshots_per_decade,
-        snapshot_t_min: c.snapshot_t_min,
-        ..Protocol::default()
-    }
+    p.protocol.clone()
 }
 
 /// The engine's parameters of a member with friction `mu`: its cooling
 /// model is the one home of mu.
 pub fn md_params(p: &Pipeline, mu: f64) -> Result<MdParams> {
-    let mut model = model(p);
-    model.mu = mu;
-    let mut m = MdParams::new(model, p.protocol.dt);
-    m.skin = p.protocol.skin;
-    m.scheme = Scheme::parse(&p.protocol.scheme)?;
-    m.engine = EngineMode::parse(&p.protocol.engine)?;
-    m.dt_rule = protocol(p).dt_rule()?;
-    Ok(m)
+    Ok(p.protocol.md_params(Model { mu, ..p.model })?)
 }
 
 /// Which executor.
@@ -753,24 +563,46 @@ mod tests {
     }
 
     #[test]
-    fn set_replaces_adds_and_refuses() {
-        let text = "name: a\nprotocol:\n  t_end: 3\n";
-        assert!(
-            apply_set(text, "protocol.t_end=400")
-                .unwrap()
-                .contains("  t_end: 400\n")
+    fn set_goes_through_the_sections_types_and_names_what_it_refuses() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("p.yaml");
+        fs::write(
+            &file,
+            "name: a\ninit:\n  n: 600\nensemble:\n  mu: [0.1]\n  seeds: [1]\nprotocol:\n  t_end: 30\n",
+        )
+        .unwrap();
+        let sets = |v: &[&str]| {
+            load_with(
+                &file,
+                &v.iter().map(ToString::to_string).collect::<Vec<_>>(),
+            )
+        };
+        let p = sets(&["protocol.t_end=40", "grid.m=12", "ensemble.seeds=[1, 2, 3]"]).unwrap();
+        assert_eq!(p.protocol.t_end, 40.0);
+        assert_eq!(p.grid.m, Some(12));
+        assert_eq!(p.ensemble.seeds, [1, 2, 3]);
+        assert_eq!(
+            sets(&["protocol.engine=event"]).unwrap().protocol.engine,
+            grancool_md::EngineMode::Event
         );
+        // A set value is validated as the file's would be.
+        let e = format!("{:#}", sets(&["protocol.dt=-1"]).unwrap_err());
         assert!(
-            apply_set(text, "protocol.dt=0.001")
-                .unwrap()
-                .contains("protocol:\n  dt: 0.001\n")
+            e.contains("--set protocol.dt=-1") && e.contains("protocol.dt"),
+            "{e}"
         );
-        assert!(
-            apply_set(text, "grid.m=32")
-                .unwrap()
-                .ends_with("grid:\n  m: 32\n")
-        );
-        assert!(apply_set(text, "t_end=4").is_err());
-        assert!(apply_set(text, "protocol.t_end").is_err());
+        for (set, says) in [
+            ("protocol.engine=rk4", "rk4"),
+            ("protocol.t_nd=4", "t_nd"),
+            ("protocol.t_end=long", "long"),
+            ("grid.m=-3", "grid.m"),
+            ("proto.t_end=4", "the sections are"),
+            ("t_end=4", "section.name"),
+            ("protocol.t_end", "section.key=value"),
+        ] {
+            let e = format!("{:#}", sets(&[set]).unwrap_err());
+            assert!(e.contains(says) && e.contains("p.yaml"), "--set {set}: {e}");
+            assert!(!e.contains("line "), "--set {set}: a line of no file: {e}");
+        }
     }
 }

@@ -38,6 +38,7 @@ pub mod config;
 pub mod executor;
 pub mod inspect;
 pub mod paramfile;
+pub mod params;
 pub mod plan;
 pub mod progress;
 pub mod publish;

@@ -136,51 +136,61 @@ fn kv(k: &str, v: impl ToString) -> (String, String) {
     (k.to_string(), v.to_string())
 }
 
-fn opt(x: Option<impl ToString>) -> String {
-    x.map_or("none".into(), |v| v.to_string())
+/// The fields of the pipeline file that enter no key of their own, each
+/// with the reason. Every other field of every section is in the key of the
+/// stage that reads it, by itself: the keys are made from the serialised
+/// parameter structs ([`section`]), not from a list.
+pub const NOT_IN_KEY: [(&str, &str); 4] = [
+    ("name", "names the results folder, not what is computed"),
+    ("data", "where the cache lives, not what it holds"),
+    (
+        "protocol.dt",
+        "in the init key (init records it), an input of every md key",
+    ),
+    (
+        "protocol.checkpoint_secs",
+        "when a checkpoint is written, not what is computed (resume is bit-identical)",
+    ),
+];
+
+/// A parameter struct's fields as `section.field=value` lines, in order,
+/// less [`NOT_IN_KEY`] and the fields `skip` names (given by the member).
+fn section(name: &str, x: &impl serde::Serialize, skip: &[&str]) -> Params {
+    crate::params::fields(x)
+        .into_iter()
+        .filter(|(k, _)| !skip.contains(&k.as_str()))
+        .map(|(k, v)| (format!("{name}.{k}"), v.key_text()))
+        .filter(|(k, _)| !NOT_IN_KEY.iter().any(|(n, _)| n == k))
+        .collect()
 }
 
 /// The parameters of a member's stage itself (not of its inputs): every
-/// pipeline key it reads and every constant that changes its output.
+/// field of the sections it reads and every constant that changes its
+/// output.
 pub fn own_params(p: &Pipeline, m: &Member, stage: Stage) -> Params {
-    let c = &p.protocol;
     match stage {
         Stage::Init => {
             let ip = init_params(p, m.n, m.seed);
-            vec![
-                kv("init.n", m.n),
-                kv("init.density", p.init.density),
-                kv("init.v0", p.init.v0),
-                kv("init.max_sweeps", p.init.max_sweeps),
-                kv("model.r1", p.model.r1),
-                kv("model.r2", p.model.r2),
-                kv("model.v0_shell", p.model.v0_shell),
-                kv("model.mass", p.model.mass),
-                kv("ensemble.seeds", m.seed),
-                kv("protocol.dt", c.dt),
-                kv("const.init.min_distance", ip.min_distance),
-                kv("const.init.melt_bragg", ip.melt_bragg),
-            ]
+            let mut v = vec![kv("init.n", m.n)];
+            v.extend(section("init", &p.init, &["n"]));
+            v.extend(section("model", &p.model, &[]));
+            v.push(kv("ensemble.seeds", m.seed));
+            v.push(kv("protocol.dt", p.protocol.dt));
+            v.push(kv("const.init.min_distance", ip.min_distance));
+            v.push(kv("const.init.melt_bragg", ip.melt_bragg));
+            v
         }
-        Stage::Md => vec![
-            kv("ensemble.mu", m.mu),
-            kv("protocol.t_relax", c.t_relax),
-            kv("protocol.t_end", c.t_end),
-            kv("protocol.dt_max", opt(c.dt_max)),
-            kv("protocol.dt_steps_per_contact", c.dt_steps_per_contact),
-            kv("protocol.thermo_every", c.thermo_every),
-            kv("protocol.snapshots_per_decade", c.snapshots_per_decade),
-            kv("protocol.snapshot_t_min", c.snapshot_t_min),
-            kv("protocol.skin", c.skin),
-            kv("protocol.scheme", &c.scheme),
-            kv("protocol.engine", &c.engine),
-            kv("const.md.blowup", grancool_md::Protocol::default().blowup),
-        ],
-        Stage::Coarse => vec![
-            kv("grid.m", opt(p.grid.m)),
-            kv("grid.cell_side", p.grid.cell_side),
-            kv("const.coarse.void_policy", grancool_coarse::VOID_POLICY),
-        ],
+        Stage::Md => {
+            let mut v = vec![kv("ensemble.mu", m.mu)];
+            v.extend(section("protocol", &p.protocol, &[]));
+            v.push(kv("const.md.blowup", p.protocol.blowup));
+            v
+        }
+        Stage::Coarse => {
+            let mut v = section("grid", &p.grid, &[]);
+            v.push(kv("const.coarse.void_policy", grancool_coarse::VOID_POLICY));
+            v
+        }
         Stage::Correlate => vec![kv(
             "const.correlate.schema",
             grancool_io::correlation::LENGTHS_SCHEMA,
@@ -189,11 +199,11 @@ pub fn own_params(p: &Pipeline, m: &Member, stage: Stage) -> Params {
     }
 }
 
-/// The ensemble analysis's parameters (every constant of
+/// The ensemble analysis's parameters (every field of
 /// [`grancool_scaling::ensemble::AnalysisParams`]) and its table's tag.
 pub fn scale_params(p: &Pipeline) -> Params {
     let mut v = vec![kv("const.scale.tag", SCALE_TAG)];
-    v.extend(p.analysis_params().canonical());
+    v.extend(section("analysis", &p.analysis, &[]));
     v
 }
 

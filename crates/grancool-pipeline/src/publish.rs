@@ -11,7 +11,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use grancool_io::{Column, Table};
 
 use crate::cache::{Cache, sha_hex, sorted_files};
-use crate::config::{Pipeline, apply_set, protocol, results_dir, sizes};
+use crate::config::{Pipeline, protocol, results_dir, sizes};
 use crate::plan::{Member, Stage};
 use crate::ui::Ui;
 
@@ -209,7 +209,8 @@ pub fn provenance(
     n: usize,
 ) -> BTreeMap<String, String> {
     let text = fs::read_to_string(path).unwrap_or_default();
-    let text = sets.iter().fold(text, |t, s| apply_set(&t, s).unwrap_or(t));
+    // The file, then each --set as a line of its own.
+    let text = sets.iter().fold(text, |t, s| format!("{t}--set {s}\n"));
     let list = |v: Vec<String>| format!("[{}]", v.join(", "));
     BTreeMap::from([
         (

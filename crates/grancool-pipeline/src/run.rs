@@ -223,12 +223,13 @@ fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, Stage)], fresh: usize,
         }
     }
     let (rate, basis) = if rates.is_empty() {
-        let late = if protocol(p).t_end > 45.0 && p.protocol.engine != "stepped" {
-            " (the stepped engine's order; the event engine's late stage, after t of about 45, \
+        let late =
+            if protocol(p).t_end > 45.0 && p.protocol.engine != grancool_md::EngineMode::Stepped {
+                " (the stepped engine's order; the event engine's late stage, after t of about 45, \
              ran at 4.5-9e8 at N = 400000: docs/benchmarks.md)"
-        } else {
-            ""
-        };
+            } else {
+                ""
+            };
         (1e8, format!("an assumed 1e8 particle-steps/s{late}"))
     } else {
         let r = rates.iter().sum::<f64>() / rates.len() as f64;

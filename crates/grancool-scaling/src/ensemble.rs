@@ -106,37 +106,56 @@ pub struct Cooling {
     pub temperature: Vec<f64>,
 }
 
-/// Every choice that changes a row of the analysis. The scale stage's
-/// cache key is made of these, so a change recomputes it.
-#[derive(Debug, Clone, PartialEq)]
+/// Every choice that changes a row of the analysis: the one definition of
+/// the scale stage's parameters. The pipeline file's `analysis` section
+/// (serde, defaults from [`Default`]), the `grancool scale` flags (clap)
+/// and the scale stage's cache key (its serialised fields) all come from
+/// it, so a new field is in all three at once.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize, clap::Args)]
+#[serde(deny_unknown_fields, default)]
 pub struct AnalysisParams {
     /// Growth-fit window start.
+    #[arg(long, default_value_t = AnalysisParams::default().t_min)]
     pub t_min: f64,
-    /// Growth-fit window end (None: the last time).
+    /// Growth-fit window end [default: the last time].
+    #[arg(long)]
     pub t_max: Option<f64>,
-    /// Porod window, in k L_v.
+    /// Porod window start, in k L_v.
+    #[arg(long, default_value_t = AnalysisParams::default().porod_min)]
     pub porod_min: f64,
+    /// Porod window end, in k L_v.
+    #[arg(long, default_value_t = AnalysisParams::default().porod_max)]
     pub porod_max: f64,
     /// End of the Haff-law fit window.
+    #[arg(long, default_value_t = AnalysisParams::default().haff_t_max)]
     pub haff_t_max: f64,
     /// Fraction of T0 by which T must leave Haff's law to mark its end.
+    #[arg(long, default_value_t = AnalysisParams::default().haff_leave)]
     pub haff_leave: f64,
     /// Bootstrap resamplings of the growth fits.
+    #[arg(long, default_value_t = AnalysisParams::default().n_boot)]
     pub n_boot: usize,
     /// At most this many for the L0 + A t^alpha fits (each is a nonlinear fit).
+    #[arg(long, default_value_t = AnalysisParams::default().n_boot_offset)]
     pub n_boot_offset: usize,
     /// Seed of every bootstrap.
+    #[arg(long, default_value_t = AnalysisParams::default().boot_seed)]
     pub boot_seed: u64,
     /// C(r / L_v) enters the collapse quality up to this r / L_v.
+    #[arg(long, default_value_t = AnalysisParams::default().collapse_r_max)]
     pub collapse_r_max: f64,
     /// C(r) enters the collapse-exponent search up to this r.
+    #[arg(long, default_value_t = AnalysisParams::default().collapse_exponent_r_max)]
     pub collapse_exponent_r_max: f64,
     /// Exponents tried by the collapse-exponent search over [0, 1].
+    #[arg(long, default_value_t = AnalysisParams::default().collapse_exponent_points)]
     pub collapse_exponent_points: usize,
     /// The box limits the growth beyond L = box_l / box_limit.
+    #[arg(long, default_value_t = AnalysisParams::default().box_limit)]
     pub box_limit: f64,
     /// The late window starts where the ensemble-mean length reaches this
     /// many cells.
+    #[arg(long, default_value_t = AnalysisParams::default().min_cells)]
     pub min_cells: f64,
 }
 
@@ -221,36 +240,6 @@ impl AnalysisParams {
             );
         }
         Ok(())
-    }
-
-    /// `name=value` of every field, in order (the cache key and manifests).
-    pub fn canonical(&self) -> Vec<(String, String)> {
-        let o = |x: Option<f64>| x.map_or("none".to_string(), |v| v.to_string());
-        [
-            ("t_min", self.t_min.to_string()),
-            ("t_max", o(self.t_max)),
-            ("porod_min", self.porod_min.to_string()),
-            ("porod_max", self.porod_max.to_string()),
-            ("haff_t_max", self.haff_t_max.to_string()),
-            ("haff_leave", self.haff_leave.to_string()),
-            ("n_boot", self.n_boot.to_string()),
-            ("n_boot_offset", self.n_boot_offset.to_string()),
-            ("boot_seed", self.boot_seed.to_string()),
-            ("collapse_r_max", self.collapse_r_max.to_string()),
-            (
-                "collapse_exponent_r_max",
-                self.collapse_exponent_r_max.to_string(),
-            ),
-            (
-                "collapse_exponent_points",
-                self.collapse_exponent_points.to_string(),
-            ),
-            ("box_limit", self.box_limit.to_string()),
-            ("min_cells", self.min_cells.to_string()),
-        ]
-        .into_iter()
-        .map(|(k, v)| (format!("analysis.{k}"), v))
-        .collect()
     }
 }
 /// The local exponent of the ensemble curve `mean` at each midpoint, with

@@ -21,7 +21,7 @@ use grancool_core::{Particles, SimBox, min_image};
 use rayon::prelude::*;
 
 use list::{Grid, VerletList};
-pub use params::{EngineMode, MdError, MdParams, Scheme};
+pub use params::{DEFAULT_SKIN, EngineMode, MdError, MdParams, Scheme};
 pub use records::Contact;
 use records::Records;
 

@@ -6,7 +6,10 @@ use thiserror::Error;
 use crate::timestep::DtRule;
 
 /// Where the friction sub-step sits in the step (see the crate docs).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "kebab-case")]
 pub enum Scheme {
     /// Friction after the second half-kick (direction from v(t + dt)).
     Split,
@@ -35,7 +38,10 @@ impl Scheme {
 }
 
 /// Which integrator drives the steps (crate docs, "Engines").
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
 pub enum EngineMode {
     /// Every particle drifts at every step (the reference engine).
     Stepped,
@@ -45,6 +51,18 @@ pub enum EngineMode {
     /// Stepped while the gas is dense in contacts, event-aware once it is
     /// dilute, decided at each list build from the contacts per particle.
     Auto,
+}
+
+impl std::fmt::Display for Scheme {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::fmt::Display for EngineMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
 }
 
 impl EngineMode {
@@ -69,7 +87,11 @@ impl EngineMode {
     }
 }
 
-/// Engine parameters.
+/// The Verlet skin unless set.
+pub const DEFAULT_SKIN: f64 = 0.2;
+
+/// Engine parameters: the engine's view, built from a [`crate::Protocol`]
+/// by `Protocol::md_params` (or directly, in tests and benchmarks).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MdParams {
     pub model: Model,
@@ -89,7 +111,7 @@ impl MdParams {
         Self {
             model,
             dt,
-            skin: 0.2,
+            skin: DEFAULT_SKIN,
             scheme: Scheme::Split,
             dt_rule: None,
             engine: EngineMode::Stepped,
