@@ -4,7 +4,7 @@
 use std::process::{Command, Output};
 
 /// Runs the built binary.
-pub fn grancool(args: &[&str]) -> Output {
+pub(crate) fn grancool(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_grancool"))
         .args(args)
         .output()
@@ -12,7 +12,7 @@ pub fn grancool(args: &[&str]) -> Output {
 }
 
 /// stdout then stderr.
-pub fn text(o: &Output) -> String {
+pub(crate) fn text(o: &Output) -> String {
     format!(
         "{}{}",
         String::from_utf8_lossy(&o.stdout),
@@ -21,7 +21,7 @@ pub fn text(o: &Output) -> String {
 }
 
 /// Runs it and asserts success; returns [`text`].
-pub fn run(args: &[&str]) -> String {
+pub(crate) fn run(args: &[&str]) -> String {
     let o = grancool(args);
     assert!(o.status.success(), "{args:?}: {}", text(&o));
     text(&o)
@@ -31,7 +31,7 @@ pub fn run(args: &[&str]) -> String {
 /// the same columns in the same order, each equal by its Debug string (NaN
 /// equals NaN, and floats print exactly), and the same metadata but for the
 /// pipeline file's path (which differs by design).
-pub fn assert_same(a: &[grancool_io::Table], b: &[grancool_io::Table]) {
+pub(crate) fn assert_same(a: &[grancool_io::Table], b: &[grancool_io::Table]) {
     assert_eq!(a.len(), b.len());
     for (ta, tb) in a.iter().zip(b) {
         assert_eq!(ta.columns.len(), tb.columns.len());
@@ -53,7 +53,11 @@ pub fn assert_same(a: &[grancool_io::Table], b: &[grancool_io::Table]) {
 }
 
 /// The published `tables` of pipeline `name` under `dir/data/results/`.
-pub fn results_of(dir: &std::path::Path, name: &str, tables: &[&str]) -> Vec<grancool_io::Table> {
+pub(crate) fn results_of(
+    dir: &std::path::Path,
+    name: &str,
+    tables: &[&str],
+) -> Vec<grancool_io::Table> {
     tables
         .iter()
         .map(|t| {

@@ -9,7 +9,7 @@ use grancool_pipeline::Ui;
 
 #[derive(Args)]
 #[command(allow_negative_numbers = true)]
-pub struct CoarseArgs {
+pub(crate) struct CoarseArgs {
     /// Snapshot files.
     #[arg(long, num_args = 1.., required = true)]
     pub input: Vec<PathBuf>,
@@ -21,7 +21,7 @@ pub struct CoarseArgs {
     pub grid: GridParams,
 }
 
-pub fn run(a: CoarseArgs, ui: Ui) -> Result<()> {
+pub(crate) fn run(a: CoarseArgs, ui: Ui) -> Result<()> {
     if a.grid.m == Some(0) {
         bail!("parameter `grid`: must be at least 1");
     }

@@ -9,7 +9,7 @@ use grancool_pipeline::Ui;
 
 #[derive(Args)]
 #[command(allow_negative_numbers = true)]
-pub struct CorrelateArgs {
+pub(crate) struct CorrelateArgs {
     /// Grid files (from `grancool coarse`).
     #[arg(long, num_args = 1.., required = true)]
     pub input: Vec<PathBuf>,
@@ -18,7 +18,7 @@ pub struct CorrelateArgs {
     pub out: PathBuf,
 }
 
-pub fn run(a: CorrelateArgs, ui: Ui) -> Result<()> {
+pub(crate) fn run(a: CorrelateArgs, ui: Ui) -> Result<()> {
     crate::cmd_scale::refuse_twice("--input", &a.input)?;
     let mut tables = grancool_pipeline::stages::correlate::Tables::default();
     let mut first: Option<(usize, &PathBuf)> = None;

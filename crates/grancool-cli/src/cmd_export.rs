@@ -21,12 +21,12 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::Args;
 
-use grancool_pipeline::plan::select;
-use grancool_pipeline::{Cache, Entry, Stage, Ui, cache::sorted_files, load, members};
+use grancool_pipeline::select;
+use grancool_pipeline::{Cache, Entry, Stage, Ui, load, members, sorted_files};
 
 #[derive(Args)]
 #[command(allow_negative_numbers = true)]
-pub struct ExportArgs {
+pub(crate) struct ExportArgs {
     /// A pipeline YAML file, with --member.
     pub pipeline: Option<PathBuf>,
     /// The member of the pipeline: `mu=0.1,seed=1` (and `n=N` with several sizes).
@@ -57,7 +57,7 @@ fn member_snapshots(yaml: &std::path::Path, spec: &str) -> Result<Vec<PathBuf>> 
     sorted_files(&cache.dir(Stage::Md, m.key(Stage::Md)), "snap_")
 }
 
-pub fn run(a: ExportArgs, ui: Ui) -> Result<()> {
+pub(crate) fn run(a: ExportArgs, ui: Ui) -> Result<()> {
     let files = match (&a.pipeline, &a.member, a.input.is_empty()) {
         (Some(y), Some(spec), true) => member_snapshots(y, spec)?,
         (None, None, false) => a.input.clone(),

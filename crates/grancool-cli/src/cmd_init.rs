@@ -9,12 +9,12 @@ use grancool_init::InitParams;
 use grancool_md::Protocol;
 use serde::{Deserialize, Serialize};
 
+use grancool_pipeline::Layers;
 use grancool_pipeline::Ui;
-use grancool_pipeline::paramfile::Layers;
 
 #[derive(Args)]
 #[command(allow_negative_numbers = true)]
-pub struct InitArgs {
+pub(crate) struct InitArgs {
     /// YAML file with any of the keys below (flags given on the command line win).
     #[arg(long)]
     params: Option<PathBuf>,
@@ -52,7 +52,7 @@ impl Default for InitRun {
     }
 }
 
-pub fn run(a: InitArgs, given: &[String], ui: Ui) -> Result<()> {
+pub(crate) fn run(a: InitArgs, given: &[String], ui: Ui) -> Result<()> {
     let mut layers = Layers::new(a.params.as_deref(), given.to_vec())?;
     if !layers.has("n") {
         bail!("parameter `n`: give the number of particles with --n or in --params");

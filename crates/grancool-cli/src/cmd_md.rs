@@ -18,14 +18,14 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::Args;
 use grancool_md::{DEFAULT_MU, Protocol};
+use grancool_pipeline::Layers;
 use grancool_pipeline::Ui;
-use grancool_pipeline::paramfile::Layers;
 use grancool_pipeline::stages::md::MdStage;
 use serde::{Deserialize, Serialize};
 
 #[derive(Args)]
 #[command(allow_negative_numbers = true)]
-pub struct MdArgs {
+pub(crate) struct MdArgs {
     /// Input snapshot (from `grancool init`, or any valid snapshot file).
     #[arg(long)]
     pub input: PathBuf,
@@ -49,7 +49,7 @@ pub struct MdArgs {
 /// the ensemble's axis).
 #[derive(Args, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
-pub struct MdRun {
+pub(crate) struct MdRun {
     /// Friction coefficient of the cooling stage.
     #[arg(long, default_value_t = DEFAULT_MU)]
     pub mu: f64,
@@ -67,7 +67,7 @@ impl Default for MdRun {
     }
 }
 
-pub fn run(a: MdArgs, given: &[String], ui: Ui) -> Result<()> {
+pub(crate) fn run(a: MdArgs, given: &[String], ui: Ui) -> Result<()> {
     let mut layers = Layers::new(a.params.as_deref(), given.to_vec())?;
     let extra: MdRun = layers.apply(&a.run)?;
     let dt_set = layers.has("dt");

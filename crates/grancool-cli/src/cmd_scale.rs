@@ -12,7 +12,7 @@ use grancool_scaling::ensemble::{AnalysisParams, summary};
 
 #[derive(Args, Clone)]
 #[command(allow_negative_numbers = true)]
-pub struct ScaleArgs {
+pub(crate) struct ScaleArgs {
     /// Correlation folders (from `grancool correlate`), one per run.
     #[arg(long, num_args = 1.., required = true)]
     pub input: Vec<PathBuf>,
@@ -27,7 +27,7 @@ pub struct ScaleArgs {
     pub params: AnalysisParams,
 }
 
-pub fn run(a: ScaleArgs, ui: Ui) -> Result<()> {
+pub(crate) fn run(a: ScaleArgs, ui: Ui) -> Result<()> {
     if a.input.is_empty() {
         bail!("give at least one correlation folder with --input");
     }
@@ -64,7 +64,7 @@ pub fn run(a: ScaleArgs, ui: Ui) -> Result<()> {
 }
 
 /// One file given twice would count one run twice and shrink the errors.
-pub fn refuse_twice(flag: &str, paths: &[PathBuf]) -> Result<()> {
+pub(crate) fn refuse_twice(flag: &str, paths: &[PathBuf]) -> Result<()> {
     let key = |p: &PathBuf| std::fs::canonicalize(p).unwrap_or_else(|_| p.clone());
     for (k, p) in paths.iter().enumerate() {
         if let Some(q) = paths[..k].iter().find(|q| key(q) == key(p)) {

@@ -18,8 +18,8 @@ use std::process::ExitCode;
 
 use clap::parser::ValueSource;
 use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
-use grancool_pipeline::config::ExecutorKind;
-use grancool_pipeline::{Stage, Ui, inspect, out, progress};
+use grancool_pipeline::ExecutorKind;
+use grancool_pipeline::{Stage, StatusRow, Ui, Verify, out};
 
 #[derive(Parser)]
 #[command(
@@ -226,7 +226,7 @@ fn query(
         }
     }
     let p = grancool_pipeline::load(yaml)?;
-    let tables = grancool_pipeline::publish::result_tables(&p, n)?;
+    let tables = grancool_pipeline::result_tables(&p, n)?;
     let df = grancool_ensemble::query_tables(&tables, sql).map_err(|msg| {
         // polars does not widen integer literals in a float IN list.
         let hint = if msg.contains("of type Float64") && msg.contains("of type Int64") {
@@ -283,11 +283,11 @@ fn main() -> ExitCode {
         Err(e) => e.exit(),
     };
     let (md_given, init_given) = (given(&matches, "md"), given(&matches, "init"));
-    progress::init(cli.progress, cli.quiet, cli.progress_every);
+    grancool_pipeline::init_progress(cli.progress, cli.quiet, cli.progress_every);
     let ui = Ui { quiet: cli.quiet };
     // From here on SIGTERM, SIGUSR1 and SIGINT ask every stage to stop at
     // its next safe point (md: after a checkpoint).
-    if let Err(e) = grancool_pipeline::stop::flag() {
+    if let Err(e) = grancool_pipeline::stop_flag() {
         eprintln!("error: {}", chain(&e));
         return ExitCode::from(2);
     }
@@ -332,19 +332,19 @@ fn main() -> ExitCode {
                 }
             })
         }
-        Command::Report { pipeline, n } => grancool_pipeline::report::run(&pipeline, n, ui),
+        Command::Report { pipeline, n } => grancool_pipeline::report(&pipeline, n, ui),
         Command::Export(a) => cmd_export::run(a, ui),
         Command::Gc {
             pipelines,
             yes,
             all,
-        } => inspect::gc(&pipelines, yes, all).map(|lines| {
+        } => grancool_pipeline::gc(&pipelines, yes, all).map(|lines| {
             for l in lines {
                 out(&format!("{l}\n"));
             }
         }),
-        Command::Dag { pipeline, dot } => inspect::dag(&pipeline, dot).map(|s| out(&s)),
-        Command::Compare { a, b, out } => grancool_pipeline::compare::run(&a, &b, out, ui),
+        Command::Dag { pipeline, dot } => grancool_pipeline::dag(&pipeline, dot).map(|s| out(&s)),
+        Command::Compare { a, b, out } => grancool_pipeline::compare(&a, &b, out, ui),
         Command::Query {
             pipeline,
             sql,
@@ -354,7 +354,7 @@ fn main() -> ExitCode {
         } => match sql {
             Some(sql) if !tables => query(&pipeline, &sql, n, out.as_deref(), ui),
             _ => grancool_pipeline::load(&pipeline)
-                .and_then(|p| grancool_pipeline::publish::result_tables(&p, n))
+                .and_then(|p| grancool_pipeline::result_tables(&p, n))
                 .map(|t| grancool_pipeline::out(&list_tables(&t))),
         },
         Command::Status {
@@ -362,26 +362,17 @@ fn main() -> ExitCode {
             json,
             check,
             verify,
-        } => inspect::status(
-            &pipeline,
-            if verify {
-                grancool_pipeline::cache::Verify::Full
-            } else {
-                grancool_pipeline::cache::Verify::Quick
-            },
-        )
-        .map(|rows| {
-            for r in &rows {
-                out(&format!("{}\n", if json { r.json() } else { r.text() }));
-            }
-            if check
-                && rows
-                    .iter()
-                    .any(grancool_pipeline::inspect::StatusRow::pending)
-            {
-                std::process::exit(1);
-            }
-        }),
+        } => {
+            grancool_pipeline::status(&pipeline, if verify { Verify::Full } else { Verify::Quick })
+                .map(|rows| {
+                    for r in &rows {
+                        out(&format!("{}\n", if json { r.json() } else { r.text() }));
+                    }
+                    if check && rows.iter().any(StatusRow::pending) {
+                        std::process::exit(1);
+                    }
+                })
+        }
     };
     let result = match rayon::ThreadPoolBuilder::new().build() {
         Ok(pool) => pool.install(work),

@@ -101,7 +101,7 @@ pub const DEFAULT_STEPS_PER_CONTACT: f64 = 24.0;
 
 /// More snapshots a decade than this resolve nothing the analysis uses and
 /// fill the disk (each holds every particle).
-pub const MAX_SNAPSHOTS_PER_DECADE: u32 = 100;
+pub(crate) const MAX_SNAPSHOTS_PER_DECADE: u32 = 100;
 
 impl Protocol {
     /// The adaptive step rule, if `dt_max` asks for one.

@@ -6,23 +6,29 @@
 //! results are published and reported. Only this crate and the CLI know
 //! about YAML, caches and paths; the stage crates stay pure.
 //!
-//! - [`config`]: the pipeline file, its defaults and its validation.
-//! - [`plan`]: the typed [`Stage`]s, the [`Member`]s and their cache keys
-//!   (every parameter and constant that changes a result, and the versions
-//!   of the crates that compute it).
-//! - [`cache`]: entries under `data/cache/<stage>/<key>/`, committed by
-//!   rename after their manifest; per-entry [`Lock`]s (flock), so
-//!   concurrent runs on a shared file system never compute one twice.
-//! - [`stages`]: each stage as a function over files, calling its pure crate
-//!   (init, md, coarse, correlate, scale).
-//! - [`executor`]: who computes the members' chains: [`executor::Local`]
-//!   (K members at once, each with its share of the threads) or
-//!   [`executor::Slurm`] (a job array and a dependent ensemble job).
-//! - [`run`]: one pass over the plan: members, then scale, publish and report.
-//! - [`publish`]: the results folder, swapped in whole; [`report`] and
-//!   [`compare`] read it.
-//! - [`inspect`]: `status`, `dag` and `gc`.
-//! - [`stop`]: SIGTERM, SIGUSR1 and SIGINT as one stop request.
+//! The crate is four rooms and the stages, each a folder; only what the
+//! CLI calls is public, from this file:
+//!
+//! - `file/`: the pipeline file (`config`: sections, validation, `--set`),
+//!   the parameter structs as data (`params`: fields for keys and sets), the
+//!   single-stage `--params` layers (`paramfile`).
+//! - `cache/`: the typed stages, the members and their keys (`plan`), the
+//!   entries, manifests, freshness checks and locks (`store`).
+//! - `exec/`: who computes the members' chains (`executor`: the local one,
+//!   K members at once; `slurm`: a job array and a dependent ensemble job),
+//!   one pass over the plan (`run`), and `status`/`dag`/`gc` (`inspect`).
+//! - `results/`: the results folder, swapped in whole (`publish`), the
+//!   report page (`page`) and two ensembles side by side (`compare`).
+//! - `term/`: messages and stdout (`ui`), progress bars (`progress`),
+//!   SIGTERM, SIGUSR1 and SIGINT as one stop request (`stop`).
+//! - [`stages`]: each stage as a function over files, calling its pure
+//!   crate (init, md, coarse, correlate, scale).
+//!
+//! The rooms import each other downwards only (`use crate::room`):
+//! `exec` → `results` → `cache` → `file`; `exec` → `stages` → `file`;
+//! `term` below all but `file` and `cache`. A test reads the imports and
+//! fails on one that runs upwards.
+//! Everything inside is `pub(crate)` unless this file exports it.
 //!
 //! Cache entries: `<stage>/<key>/` holds the stage's files and
 //! `manifest.txt` (the key, the stage, the version, the wall seconds, the
@@ -32,25 +38,82 @@
 //! the checkpoint in its partial folder. An entry whose files do not match
 //! its manifest is recomputed.
 
-pub mod cache;
-pub mod compare;
-pub mod config;
-pub mod executor;
-pub mod inspect;
-pub mod paramfile;
-pub mod params;
-pub mod plan;
-pub mod progress;
-pub mod publish;
-pub mod report;
-pub mod run;
-pub mod slurm;
+mod cache;
+mod exec;
+mod file;
+mod results;
 pub mod stages;
-pub mod stop;
-pub mod ui;
+mod term;
 
-pub use cache::{Cache, Entry, Lock};
-pub use config::{Pipeline, load, load_with};
-pub use plan::{Member, Stage, members};
-pub use run::{RunOpts, run};
-pub use ui::{Ui, out, shown, stdout_error};
+pub use cache::plan::{Member, Stage, members, select};
+pub use cache::store::{Cache, Entry, Lock, Verify, sorted_files};
+pub use exec::inspect::{StatusRow, dag, gc, status};
+pub use exec::run::{RunOpts, run};
+pub use file::config::{ExecutorKind, Pipeline, load, load_with};
+pub use file::paramfile::Layers;
+pub use results::compare::run as compare;
+pub use results::page::run as report;
+pub use results::publish::result_tables;
+pub use term::progress::init as init_progress;
+pub use term::stop::flag as stop_flag;
+pub use term::ui::{Ui, out, shown, stdout_error};
+
+#[cfg(test)]
+mod tests {
+    use std::collections::BTreeSet;
+    use std::path::Path;
+
+    /// The rooms each room may import (`crate::room`), downwards only.
+    const MAY_IMPORT: [(&str, &[&str]); 6] = [
+        ("file", &[]),
+        ("cache", &["file"]),
+        ("term", &[]),
+        ("stages", &["file", "term"]),
+        ("results", &["cache", "file", "term"]),
+        ("exec", &["cache", "file", "results", "stages", "term"]),
+    ];
+
+    fn sources(dir: &Path, out: &mut Vec<(String, String)>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                sources(&p, out);
+            } else if p.extension().is_some_and(|x| x == "rs") {
+                out.push((
+                    p.display().to_string(),
+                    std::fs::read_to_string(&p).unwrap(),
+                ));
+            }
+        }
+    }
+
+    #[test]
+    fn the_rooms_import_each_other_downwards_only_and_never_through_the_root() {
+        let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+        let rooms: BTreeSet<&str> = MAY_IMPORT.iter().map(|r| r.0).collect();
+        let mut seen = 0;
+        for (room, allowed) in MAY_IMPORT {
+            let mut files = Vec::new();
+            sources(&src.join(room), &mut files);
+            assert!(!files.is_empty(), "{room}: no sources");
+            for (path, text) in &files {
+                for (k, _) in text.match_indices("crate::") {
+                    let word: String = text[k + 7..]
+                        .chars()
+                        .take_while(|c| c.is_ascii_alphanumeric() || *c == '_' || *c == '{')
+                        .collect();
+                    assert!(
+                        rooms.contains(word.as_str()),
+                        "{path}: `crate::{word}` reaches through the crate root, not a room"
+                    );
+                    assert!(
+                        word == room || allowed.contains(&word.as_str()),
+                        "{path}: the {room} room imports {word}, which sits above it"
+                    );
+                    seen += 1;
+                }
+            }
+        }
+        assert!(seen > 30, "only {seen} imports read");
+    }
+}

@@ -6,7 +6,7 @@ use grancool_md::{Engine, MdParams};
 
 /// A random dense state whose pairs may sit inside the shell (min distance
 /// `dmin` < r2), speeds from the equal-speed start.
-pub fn dense(n: usize, dmin: f64, seed: u64) -> (Particles, SimBox) {
+pub(crate) fn dense(n: usize, dmin: f64, seed: u64) -> (Particles, SimBox) {
     initial_state(&InitParams {
         n,
         density: 0.514,
@@ -17,7 +17,7 @@ pub fn dense(n: usize, dmin: f64, seed: u64) -> (Particles, SimBox) {
     .unwrap()
 }
 
-pub fn engine(p: Particles, b: SimBox, mu: f64) -> Engine {
+pub(crate) fn engine(p: Particles, b: SimBox, mu: f64) -> Engine {
     let model = Model {
         mu,
         ..Model::default()
@@ -25,7 +25,7 @@ pub fn engine(p: Particles, b: SimBox, mu: f64) -> Engine {
     Engine::new(p, b, MdParams::new(model, 0.0005)).unwrap()
 }
 
-pub fn two(l: f64, r: [[f64; 3]; 2], v: [[f64; 3]; 2]) -> (Particles, SimBox) {
+pub(crate) fn two(l: f64, r: [[f64; 3]; 2], v: [[f64; 3]; 2]) -> (Particles, SimBox) {
     let mut p = Particles::default();
     p.push(0, r[0], v[0]);
     p.push(1, r[1], v[1]);
@@ -33,14 +33,14 @@ pub fn two(l: f64, r: [[f64; 3]; 2], v: [[f64; 3]; 2]) -> (Particles, SimBox) {
 }
 
 /// Velocity of the particle with `id`.
-pub fn vel_of(e: &Engine, id: u32) -> [f64; 3] {
+pub(crate) fn vel_of(e: &Engine, id: u32) -> [f64; 3] {
     let p = e.particles();
     let k = p.id.iter().position(|&i| i == id).unwrap();
     p.vel(k)
 }
 
 /// Runs `f` inside a rayon pool of `threads` threads.
-pub fn on_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
+pub(crate) fn on_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
     rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -51,7 +51,7 @@ pub fn on_threads<R: Send>(threads: usize, f: impl FnOnce() -> R + Send) -> R {
 /// Every bit of an engine's state that a continuation must reproduce: ids,
 /// positions and velocities in the engine's order, the friction work, the
 /// kinetic energy, the step and the list builds.
-pub fn bits(e: &Engine) -> Vec<u64> {
+pub(crate) fn bits(e: &Engine) -> Vec<u64> {
     let p = e.particles();
     let mut out: Vec<u64> = p.id.iter().map(|&i| u64::from(i)).collect();
     for c in [&p.x, &p.y, &p.z, &p.vx, &p.vy, &p.vz] {

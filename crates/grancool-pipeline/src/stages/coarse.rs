@@ -28,8 +28,8 @@ pub fn coarse_file(
     }
     let m = grid.unwrap_or_else(|| grid_size_for(meta.simbox.l, cell_side));
     // Refuse before allocating: M³ cells of counts, velocities and ψ.
-    let need = crate::config::memory_need(0, m);
-    if let Some(avail) = crate::config::available_memory()
+    let need = crate::file::config::memory_need(0, m);
+    if let Some(avail) = crate::file::config::available_memory()
         && need > avail
     {
         bail!(

@@ -7,7 +7,8 @@ use anyhow::Result;
 use grancool_core::{Model, RunMeta};
 use grancool_init::{InitParams, initial_state_with_progress};
 
-use crate::{Ui, progress};
+use crate::term::progress;
+use crate::term::ui::Ui;
 
 /// Makes the initial state of `p` and writes it to `out`.
 /// What the melt holds per particle, generously (bytes).
@@ -17,7 +18,7 @@ pub fn make(p: &InitParams, model: Model, dt: f64, out: &std::path::Path, ui: Ui
     // Refused before the first allocation that grows with N: positions,
     // velocities, the lattice and the cell lists of the melt.
     let need = (p.n as u64).saturating_mul(INIT_BYTES_PER_PARTICLE);
-    if let Some(avail) = crate::config::available_memory()
+    if let Some(avail) = crate::file::config::available_memory()
         && need > avail
     {
         anyhow::bail!(
@@ -53,7 +54,7 @@ pub fn make(p: &InitParams, model: Model, dt: f64, out: &std::path::Path, ui: Ui
     grancool_io::write_snapshot(out, &parts, &meta)?;
     ui.say(format!(
         "wrote {}: N = {}, L = {:.4}, T = {:.4}, {} melting sweeps (Bragg {:.2}), {:.2} s",
-        crate::ui::shown(out),
+        crate::term::ui::shown(out),
         parts.len(),
         simbox.l,
         parts.temperature(model.mass),

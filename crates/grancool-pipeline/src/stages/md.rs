@@ -22,7 +22,8 @@ use grancool_io::thermo::{read_thermo, thermo_table};
 use grancool_io::{Table, write_snapshot};
 use grancool_md::{Engine, EngineState, MdParams, Observer, OutputError, Protocol, ThermoRow};
 
-use crate::{Ui, progress};
+use crate::term::progress;
+use crate::term::ui::Ui;
 
 /// One MD run: its protocol and where its files go.
 pub struct MdStage {
@@ -224,7 +225,7 @@ impl MdStage {
             let (state, rows) = self.load_checkpoint(&ckpt, simbox, p0.len())?;
             ui.say(format!(
                 "resuming {} at step {}",
-                crate::ui::shown(&self.out),
+                crate::term::ui::shown(&self.out),
                 state.step
             ));
             (Engine::from_state(state, simbox, self.params)?, rows)
@@ -266,7 +267,7 @@ impl MdStage {
                     bail!(
                         "md run in {} {e}; `--resume` (the pipeline: run it again) continues \
                          from {}",
-                        crate::ui::shown(&self.out),
+                        crate::term::ui::shown(&self.out),
                         ckpt.display()
                     );
                 }
@@ -301,7 +302,7 @@ impl MdStage {
             "md {}: {} steps ({} of dt = {}) in {:.1} s ({:.2} M particle-steps/s; the steps \
              {:.1} s, outputs {:.1} %), {} snapshots, final T = {:.4e}, energy residual {:.2e} \
              of E0",
-            crate::ui::shown(&self.out),
+            crate::term::ui::shown(&self.out),
             taken,
             engine.step() - step0,
             self.proto.dt,
@@ -318,7 +319,7 @@ impl MdStage {
         ui.say(format!(
             "md {}: per step {:.0} µs: kick+drift {:.0}, rebuild {:.0}, contact search {:.0}, \
              force gather {:.0}, friction {:.0}; {} list rebuilds",
-            crate::ui::shown(&self.out),
+            crate::term::ui::shown(&self.out),
             per(stepping),
             per(tm.drift),
             per(tm.rebuild),
@@ -331,7 +332,7 @@ impl MdStage {
         let (popped, stale) = engine.event_queue_counts();
         ui.say(format!(
             "md {}: engine {}: {} of the {} steps event-aware ({}), {} stepped; now {}{}",
-            crate::ui::shown(&self.out),
+            crate::term::ui::shown(&self.out),
             self.params.engine.name(),
             engine.event_steps() - event0,
             taken,
@@ -496,21 +497,28 @@ impl Observer for Files<'_> {
         let (t0, s0) = self.rate;
         let el = t0.elapsed().as_secs_f64();
         // The first call sets a message at once (a log's first line has one),
-        // and a log line about to be written gets the t of this step.
-        if el > 0.5 || ((self.fresh || self.pb.line_due()) && el > 0.0) {
-            self.fresh = false;
-            let rate = (engine.n_steps() - s0) as f64 * self.n / el;
-            let t = self.stage.proto.time_of(step);
-            let temp = 2.0 * engine.kinetic_energy() / (3.0 * self.n);
-            let dt = self.stage.proto.dt * engine.last_cost().stride as f64;
-            self.pb.set_message(format!(
+        // and a log line gets the t of the step it is written at.
+        let refresh = el > 0.5 || (self.fresh && el > 0.0);
+        let (n, proto) = (self.n, &self.stage.proto);
+        let made = self.pb.set_position_with(step, refresh, || {
+            let rate = if el > 0.0 {
+                (engine.n_steps() - s0) as f64 * n / el
+            } else {
+                0.0
+            };
+            let t = proto.time_of(step);
+            let temp = 2.0 * engine.kinetic_energy() / (3.0 * n);
+            let dt = proto.dt * engine.last_cost().stride as f64;
+            format!(
                 "t = {t:.2}, T = {temp:.3e}, dt = {dt:.2e}, {} contacts, {:.1} M particle-steps/s",
                 engine.n_contacts(),
                 rate / 1e6
-            ));
+            )
+        });
+        if made {
+            self.fresh = false;
             self.rate = (Instant::now(), engine.n_steps());
         }
-        self.pb.set_position(step);
     }
 }
 
@@ -518,5 +526,5 @@ impl Observer for Files<'_> {
 /// a time limit, `sbatch --signal=USR1@120`): the run then checkpoints and
 /// stops cleanly instead of dying mid-step.
 fn stop_flag() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
-    crate::stop::flag()
+    crate::term::stop::flag()
 }

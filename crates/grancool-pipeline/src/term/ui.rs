@@ -1,5 +1,5 @@
 //! How the runner and the stages talk to the user: messages on stdout
-//! (progress bars are in [`crate::progress`]).
+//! (progress bars are in [`crate::term::progress`]).
 
 /// Whether messages are shown.
 #[derive(Clone, Copy)]

@@ -44,12 +44,12 @@ pub fn init(forced: bool, quiet: bool, every_secs: f64) -> Mode {
     *MODE.get_or_init(|| mode)
 }
 
-pub fn mode() -> Mode {
+pub(crate) fn mode() -> Mode {
     *MODE.get().unwrap_or(&Mode::Off)
 }
 
 /// Names the member of the stages that follow ("mu=0.1 seed=2").
-pub fn set_label(label: &str) {
+pub(crate) fn set_label(label: &str) {
     LABEL.with(|l| *l.borrow_mut() = label.to_string());
 }
 
@@ -58,7 +58,7 @@ fn label() -> String {
 }
 
 /// One unit of work with a length: an indicatif bar, or periodic lines.
-pub struct Bar {
+pub(crate) struct Bar {
     pb: ProgressBar,
     name: String,
     lines: Option<Lines>,
@@ -87,7 +87,7 @@ fn fmt_secs(s: f64) -> String {
 }
 
 /// A bar named `name` (the stage) of `len` units; `template` is indicatif's.
-pub fn bar(name: &str, len: u64, template: &str) -> Bar {
+pub(crate) fn bar(name: &str, len: u64, template: &str) -> Bar {
     let mode = mode();
     let target = if mode == Mode::Bars {
         ProgressDrawTarget::stderr()
@@ -128,14 +128,37 @@ pub fn bar(name: &str, len: u64, template: &str) -> Bar {
 }
 
 impl Bar {
-    pub fn set_position(&mut self, pos: u64) {
+    pub(crate) fn set_position(&mut self, pos: u64) {
+        let due = self.line_due();
+        self.advance(pos, due);
+    }
+
+    /// [`Bar::set_position`] with the message made first where a log line
+    /// is due or `refresh` asks for it: whether a line is written is decided
+    /// once, so the line always says the state of this position.
+    pub(crate) fn set_position_with(
+        &mut self,
+        pos: u64,
+        refresh: bool,
+        msg: impl FnOnce() -> String,
+    ) -> bool {
+        let due = self.line_due();
+        let made = refresh || due;
+        if made {
+            self.set_message(msg());
+        }
+        self.advance(pos, due);
+        made
+    }
+
+    fn advance(&mut self, pos: u64, due: bool) {
         self.pb.set_position(pos);
         if let Some(l) = &mut self.lines {
             if l.start_pos == 0 && pos > 0 && l.started.elapsed() < Duration::from_millis(50) {
                 // A resumed run starts its rate from where it resumed.
                 l.start_pos = pos;
             }
-            if l.last.elapsed() >= l.every {
+            if due {
                 l.last = Instant::now();
                 let len = self.pb.length().unwrap_or(0).max(1);
                 let el = l.started.elapsed().as_secs_f64();
@@ -158,31 +181,31 @@ impl Bar {
     }
 
     /// Whether the next [`Bar::set_position`] writes a log line.
-    pub fn line_due(&self) -> bool {
+    pub(crate) fn line_due(&self) -> bool {
         self.lines
             .as_ref()
             .is_some_and(|l| l.last.elapsed() >= l.every)
     }
 
-    pub fn set_message(&mut self, msg: String) {
+    pub(crate) fn set_message(&mut self, msg: String) {
         if let Some(l) = &mut self.lines {
             l.msg.clone_from(&msg);
         }
         self.pb.set_message(msg);
     }
 
-    pub fn finish_and_clear(&self) {
+    pub(crate) fn finish_and_clear(&self) {
         self.pb.finish_and_clear();
     }
 
-    pub fn abandon(&self) {
+    pub(crate) fn abandon(&self) {
         self.pb.abandon();
     }
 }
 
 /// The pipeline's own bar: stages computed of those to compute, the ETA
 /// from the mean time of each kind of stage already done.
-pub struct Pipeline {
+pub(crate) struct Pipeline {
     pb: ProgressBar,
     total: usize,
     done: usize,
@@ -193,7 +216,7 @@ pub struct Pipeline {
 
 impl Pipeline {
     /// `pending`: the kind of each stage to compute, in order.
-    pub fn new(pending: &[&str]) -> Self {
+    pub(crate) fn new(pending: &[&str]) -> Self {
         let mut kinds: Vec<(String, f64, usize, usize)> = Vec::new();
         for k in pending {
             match kinds.iter_mut().find(|e| e.0 == *k) {
@@ -244,7 +267,7 @@ impl Pipeline {
 
     /// A stage of `kind` for `member` begins; hand the token back to
     /// [`Pipeline::finish_stage`].
-    pub fn start(&mut self, kind: &str, member: &str) -> (String, Instant) {
+    pub(crate) fn start(&mut self, kind: &str, member: &str) -> (String, Instant) {
         set_label(member);
         let token = (kind.to_string(), Instant::now());
         let eta = self.eta();
@@ -262,7 +285,7 @@ impl Pipeline {
     }
 
     /// The stage of `token` has finished.
-    pub fn finish_stage(&mut self, token: (String, Instant)) {
+    pub(crate) fn finish_stage(&mut self, token: (String, Instant)) {
         let (kind, t0) = token;
         if let Some(e) = self.kinds.iter_mut().find(|e| e.0 == kind) {
             e.1 += t0.elapsed().as_secs_f64();
@@ -274,7 +297,7 @@ impl Pipeline {
         set_label("");
     }
 
-    pub fn finish(&self) {
+    pub(crate) fn finish(&self) {
         self.pb.finish_and_clear();
     }
 }

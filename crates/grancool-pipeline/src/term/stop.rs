@@ -37,7 +37,7 @@ pub fn flag() -> Result<Arc<AtomicBool>> {
 }
 
 /// Whether a stop was requested.
-pub fn requested() -> bool {
+pub(crate) fn requested() -> bool {
     FLAG.lock()
         .ok()
         .and_then(|s| s.as_ref().map(|f| f.load(Ordering::Relaxed)))
@@ -46,7 +46,7 @@ pub fn requested() -> bool {
 
 /// An error if a stop was requested: call it before each piece of work
 /// that can be redone from scratch.
-pub fn check(before: &str) -> Result<()> {
+pub(crate) fn check(before: &str) -> Result<()> {
     if requested() {
         bail!("stopped on request before {before}; run it again to continue");
     }

@@ -13,15 +13,15 @@ use std::sync::Mutex;
 
 use anyhow::{Result, anyhow, bail};
 
-use crate::cache::{Cache, Entry};
-use crate::config::{Pipeline, init_params, md_params, model, protocol};
-use crate::plan::{Member, Stage, stage_params};
-use crate::progress;
+use crate::cache::plan::{Member, Stage, stage_params};
+use crate::cache::store::{Cache, Entry};
+use crate::file::config::{Pipeline, init_params, md_params, model, protocol};
 use crate::stages;
-use crate::ui::Ui;
+use crate::term::progress;
+use crate::term::ui::Ui;
 
 /// What the executors share: the plan and how to compute a stage.
-pub struct Job<'a> {
+pub(crate) struct Job<'a> {
     pub p: &'a Pipeline,
     /// The pipeline file.
     pub path: &'a std::path::Path,
@@ -30,13 +30,12 @@ pub struct Job<'a> {
     pub only: Option<Stage>,
     /// This stage and all after it (`--force`).
     pub force_from: Option<Stage>,
-    pub sets: &'a [String],
     pub ui: Ui,
 }
 
 /// What an executor did with the members.
 #[derive(Debug, PartialEq)]
-pub enum Outcome {
+pub(crate) enum Outcome {
     /// Computed here: (stages computed, stages taken from the cache).
     Done { computed: usize, cached: usize },
     /// Handed to a scheduler: the job ids; the ensemble's analysis runs there.
@@ -44,7 +43,7 @@ pub enum Outcome {
 }
 
 /// An executor of the members' chains.
-pub trait Executor {
+pub(crate) trait Executor {
     fn run(&self, job: &Job<'_>, members: &[&Member]) -> Result<Outcome>;
 }
 
@@ -58,7 +57,7 @@ impl Job<'_> {
     }
 
     /// The (member, stage) pairs a run would compute.
-    pub fn todo<'m>(&self, members: &[&'m Member]) -> Vec<(&'m Member, Stage)> {
+    pub(crate) fn todo<'m>(&self, members: &[&'m Member]) -> Vec<(&'m Member, Stage)> {
         let mut todo = Vec::new();
         for &m in members {
             for s in Stage::MEMBER {
@@ -73,7 +72,7 @@ impl Job<'_> {
     }
 
     /// One member's chain; returns (computed, cached).
-    pub fn member_chain(
+    pub(crate) fn member_chain(
         &self,
         m: &Member,
         bar: &Mutex<progress::Pipeline>,
@@ -135,7 +134,7 @@ impl Job<'_> {
                 i -= 2;
                 continue;
             }
-            crate::stop::check(&format!("{stage} of {}", m.label()))?;
+            crate::term::stop::check(&format!("{stage} of {}", m.label()))?;
             let prev = |s: Stage| cache.dir(s, m.key(s));
             ui.say(format!("{stage} of {} ...", m.label()));
             let token = lock_bar(bar).start(stage.name(), &m.label());
@@ -165,8 +164,8 @@ impl Job<'_> {
                     run.execute(p0, true, p.protocol.checkpoint_secs, None, ui)
                 }
                 Stage::Coarse => {
-                    for snap in crate::cache::sorted_files(&prev(Stage::Md), "snap_")? {
-                        crate::stop::check(&format!("coarse of {}", snap.display()))?;
+                    for snap in crate::cache::store::sorted_files(&prev(Stage::Md), "snap_")? {
+                        crate::term::stop::check(&format!("coarse of {}", snap.display()))?;
                         let name = snap
                             .file_name()
                             .map(|n| n.to_string_lossy().replace("snap_", "grid_"))
@@ -182,8 +181,8 @@ impl Job<'_> {
                 }
                 Stage::Correlate => {
                     let mut t = stages::correlate::Tables::default();
-                    for g in crate::cache::sorted_files(&prev(Stage::Coarse), "grid_")? {
-                        crate::stop::check(&format!("correlate of {}", g.display()))?;
+                    for g in crate::cache::store::sorted_files(&prev(Stage::Coarse), "grid_")? {
+                        crate::term::stop::check(&format!("correlate of {}", g.display()))?;
                         t.add(&grancool_io::grid::read_grid(&g)?);
                     }
                     t.write(dir)
@@ -212,7 +211,7 @@ fn lock_bar(bar: &Mutex<progress::Pipeline>) -> std::sync::MutexGuard<'_, progre
 }
 
 /// Members on this machine, `jobs` at a time.
-pub struct Local {
+pub(crate) struct Local {
     pub jobs: usize,
 }
 

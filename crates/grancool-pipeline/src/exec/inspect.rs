@@ -7,10 +7,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
-use crate::cache::{Cache, Corruption, Entry, Lock, Verify};
-use crate::config::{Pipeline, load, results_root, sizes};
-use crate::plan::{Member, Stage, changed, members, scale_key, stage_params};
-use crate::publish::PUBLISHED;
+use crate::cache::plan::{Member, Stage, changed, members, scale_key, stage_params};
+use crate::cache::store::{Cache, Corruption, Entry, Lock, Verify};
+use crate::file::config::{Pipeline, load, results_root, sizes};
+use crate::results::publish::PUBLISHED;
 
 /// The stage graph of a pipeline: each member's chain init → md → coarse →
 /// correlate, each size's scale over its members, publish and report; as
@@ -149,7 +149,7 @@ pub fn gc(pipelines: &[PathBuf], yes: bool, all: bool) -> Result<Vec<String>> {
             // Another pipeline's entry, or one whose maker is not recorded
             // (an older grancool, or a folder still being computed), goes
             // only with --all.
-            let maker = crate::cache::maker_of(&dir);
+            let maker = crate::cache::store::maker_of(&dir);
             if !all && !maker.as_ref().is_some_and(|m| named.contains(m)) {
                 kept += 1;
                 kept_bytes += bytes;
@@ -269,7 +269,7 @@ impl StatusRow {
 /// Why a run would compute a member's entry (cargo's `DirtyReason` is the
 /// model); `status` prints it.
 #[derive(Debug, PartialEq)]
-pub enum Dirty {
+pub(crate) enum Dirty {
     /// Never computed for these parameters, nor for any others.
     Missing,
     /// A file stands where the entry's folder belongs.
@@ -309,7 +309,13 @@ impl std::fmt::Display for Dirty {
 }
 
 /// Why a member's stage is not fresh, or None when it is.
-pub fn dirty(cache: &Cache, p: &Pipeline, m: &Member, stage: Stage, how: Verify) -> Option<Dirty> {
+pub(crate) fn dirty(
+    cache: &Cache,
+    p: &Pipeline,
+    m: &Member,
+    stage: Stage,
+    how: Verify,
+) -> Option<Dirty> {
     let key = m.key(stage);
     match cache.check_with(stage, key, how) {
         Entry::Fresh => None,
@@ -403,7 +409,7 @@ pub fn status(path: &Path, how: Verify) -> Result<Vec<StatusRow>> {
         job: false,
     });
     // Work submitted to Slurm: each member's latest task, the ensemble job.
-    for (who, state) in crate::slurm::status_lines(&p, &members) {
+    for (who, state) in crate::exec::slurm::status_lines(&p, &members) {
         lines.push(StatusRow {
             who,
             stage: "job".into(),
@@ -441,7 +447,7 @@ fn published_state(root: &Path, text: &str, expected: &str, scale_fresh: bool) -
         };
         listed += 1;
         match fs::read(root.join(rel)) {
-            Ok(bytes) if crate::plan::sha_hex(&bytes) == hash => {}
+            Ok(bytes) if crate::cache::plan::sha_hex(&bytes) == hash => {}
             Ok(_) => {
                 return format!("stale ({rel} changed since it was published: run the pipeline)");
             }
@@ -469,7 +475,7 @@ mod tests {
         )
         .unwrap();
         let sets: Vec<String> = sets.iter().map(ToString::to_string).collect();
-        crate::config::load_with(&file, &sets).unwrap()
+        crate::file::config::load_with(&file, &sets).unwrap()
     }
 
     #[test]

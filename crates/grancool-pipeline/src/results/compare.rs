@@ -20,7 +20,8 @@ use anyhow::{Context, Result, bail};
 use grancool_io::{Column, Table};
 use grancool_scaling::compare::{Paired, Welch, paired, welch};
 
-use crate::{Ui, config as pipeline};
+use crate::file::config as pipeline;
+use crate::term::ui::Ui;
 
 /// The length estimators compared (columns of the lengths table): the
 /// paper's, the amplitude-free one and the masked field's.
@@ -211,12 +212,17 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
     let (ea, eb) = (read(&pa)?, read(&pb)?);
     // Members with the same md entry share their trajectory: the two
     // ensembles are then not independent, and only the paired tests hold.
-    let (ma, mb) = (crate::plan::members(&pa)?, crate::plan::members(&pb)?);
-    let md_a: std::collections::BTreeSet<&str> =
-        ma.iter().map(|m| m.key(crate::Stage::Md)).collect();
+    let (ma, mb) = (
+        crate::cache::plan::members(&pa)?,
+        crate::cache::plan::members(&pb)?,
+    );
+    let md_a: std::collections::BTreeSet<&str> = ma
+        .iter()
+        .map(|m| m.key(crate::cache::plan::Stage::Md))
+        .collect();
     let shared = mb
         .iter()
-        .filter(|m| md_a.contains(m.key(crate::Stage::Md)))
+        .filter(|m| md_a.contains(m.key(crate::cache::plan::Stage::Md)))
         .count();
     let differ = differing_keys(&pa, &pb, &ma, &mb);
     let out = out.unwrap_or_else(|| {
@@ -392,7 +398,7 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
         std::io::Write::write_all(&mut w, text.as_bytes())
     })?;
     if !ui.quiet {
-        crate::out(&text);
+        crate::term::ui::out(&text);
     }
     ui.say(format!("comparison in {}", out.display()));
     Ok(())
@@ -404,17 +410,17 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
 fn differing_keys(
     pa: &pipeline::Pipeline,
     pb: &pipeline::Pipeline,
-    ma: &[crate::plan::Member],
-    mb: &[crate::plan::Member],
+    ma: &[crate::cache::plan::Member],
+    mb: &[crate::cache::plan::Member],
 ) -> Vec<(String, String, String)> {
-    let params = |p: &pipeline::Pipeline, m: Option<&crate::plan::Member>| {
+    let params = |p: &pipeline::Pipeline, m: Option<&crate::cache::plan::Member>| {
         let mut v: BTreeMap<String, String> = BTreeMap::new();
         if let Some(m) = m {
-            for s in crate::Stage::MEMBER {
-                v.extend(crate::plan::own_params(p, m, s));
+            for s in crate::cache::plan::Stage::MEMBER {
+                v.extend(crate::cache::plan::own_params(p, m, s));
             }
         }
-        v.extend(crate::plan::scale_params(p));
+        v.extend(crate::cache::plan::scale_params(p));
         // The ensembles' lists, not the first members' own mu and seed.
         v.insert("ensemble.mu".into(), format!("{:?}", p.ensemble.mu));
         v.insert("ensemble.seeds".into(), format!("{:?}", p.ensemble.seeds));

@@ -24,13 +24,13 @@ use std::process::Command;
 
 use anyhow::{Context, Result, bail};
 
-use crate::cache::Lock;
-use crate::config::{ExecutorCfg, Pipeline};
-use crate::executor::{Job, Outcome};
-use crate::plan::Member;
+use crate::cache::plan::Member;
+use crate::cache::store::Lock;
+use crate::exec::executor::{Job, Outcome};
+use crate::file::config::{ExecutorCfg, Pipeline};
 
 /// The Slurm executor of one pipeline.
-pub struct Slurm {
+pub(crate) struct Slurm {
     /// `<data>/slurm/<name>/`.
     pub state: PathBuf,
     cfg: ExecutorCfg,
@@ -43,7 +43,7 @@ pub struct Slurm {
 
 /// A submitted array task or ensemble job, from `jobs.txt`.
 #[derive(Debug, Clone, PartialEq)]
-pub enum Record {
+pub(crate) enum Record {
     Task {
         job: String,
         task: usize,
@@ -57,7 +57,7 @@ pub enum Record {
 
 /// The Slurm state of a task or job as `status` shows it.
 #[derive(Debug, Clone, PartialEq)]
-pub enum TaskState {
+pub(crate) enum TaskState {
     /// In the queue: its state (PENDING, RUNNING, ...).
     Queued(String),
     Done,
@@ -69,7 +69,7 @@ pub enum TaskState {
 }
 
 impl TaskState {
-    pub fn active(&self) -> bool {
+    pub(crate) fn active(&self) -> bool {
         matches!(self, TaskState::Queued(_))
     }
 }
@@ -99,7 +99,7 @@ fn client(cmd: &str, args: &[String]) -> Result<String> {
 }
 
 impl Slurm {
-    pub fn new(p: &Pipeline, path: &Path, sets: &[String]) -> Result<Self> {
+    pub(crate) fn new(p: &Pipeline, path: &Path, sets: &[String]) -> Result<Self> {
         let pipeline = std::path::absolute(path)
             .with_context(|| format!("{}: cannot make the path absolute", path.display()))?;
         let data = std::path::absolute(&p.data)
@@ -115,7 +115,7 @@ impl Slurm {
     }
 
     /// The state folder of a pipeline, for `status`.
-    pub fn state_dir(p: &Pipeline) -> PathBuf {
+    pub(crate) fn state_dir(p: &Pipeline) -> PathBuf {
         p.data.join("slurm").join(&p.name)
     }
 
@@ -193,7 +193,12 @@ exit "$rc"
 
     /// Submits the members that need work, then (with `ensemble`) the job
     /// that analyses and publishes once they all succeed.
-    pub fn submit(&self, job: &Job<'_>, members: &[&Member], ensemble: bool) -> Result<Outcome> {
+    pub(crate) fn submit(
+        &self,
+        job: &Job<'_>,
+        members: &[&Member],
+        ensemble: bool,
+    ) -> Result<Outcome> {
         for d in ["logs", "exit"] {
             let dir = self.state.join(d);
             fs::create_dir_all(&dir)
@@ -331,15 +336,17 @@ exit "$rc"
     /// ensemble job is needed).
     fn published_fresh(job: &Job<'_>, members: &[&Member]) -> bool {
         let mut expected = String::new();
-        for n in crate::config::sizes(job.p) {
+        for n in crate::file::config::sizes(job.p) {
             let group: Vec<&Member> = members.iter().copied().filter(|m| m.n == n).collect();
             expected.push_str(&format!(
                 "scale n={n} {}\n",
-                crate::plan::scale_key(job.p, &group)
+                crate::cache::plan::scale_key(job.p, &group)
             ));
         }
-        fs::read_to_string(crate::config::results_root(job.p).join(crate::publish::PUBLISHED))
-            .is_ok_and(|t| t.starts_with(&expected))
+        fs::read_to_string(
+            crate::file::config::results_root(job.p).join(crate::results::publish::PUBLISHED),
+        )
+        .is_ok_and(|t| t.starts_with(&expected))
     }
 }
 
@@ -358,7 +365,7 @@ fn parse_id(out: &str) -> Result<String> {
 }
 
 /// The recorded submissions of a pipeline's state folder.
-pub fn read_records(state: &Path) -> Result<Vec<Record>> {
+pub(crate) fn read_records(state: &Path) -> Result<Vec<Record>> {
     let path = state.join("jobs.txt");
     let Ok(text) = fs::read_to_string(&path) else {
         return Ok(Vec::new());
@@ -407,7 +414,11 @@ fn write_records(state: &Path, records: &[Record]) -> Result<()> {
 
 /// The state of a task or job: the queue (`queued`, from [`queue`]), else
 /// its exit file.
-pub fn record_state(state: &Path, r: &Record, queued: &BTreeMap<String, String>) -> TaskState {
+pub(crate) fn record_state(
+    state: &Path,
+    r: &Record,
+    queued: &BTreeMap<String, String>,
+) -> TaskState {
     let tag = match r {
         Record::Task { job, task, .. } => format!("{job}_{task}"),
         Record::Ensemble { job, .. } => job.clone(),
@@ -440,7 +451,7 @@ pub fn record_state(state: &Path, r: &Record, queued: &BTreeMap<String, String>)
 /// The queue's state (PENDING, RUNNING, ...) of every job and array task of
 /// pipeline `name` still in it, by id (`JOB` or `JOB_TASK`), from one
 /// `squeue` call. An error when the controller cannot be asked.
-pub fn queue(name: &str) -> Result<BTreeMap<String, String>> {
+pub(crate) fn queue(name: &str) -> Result<BTreeMap<String, String>> {
     let names = format!("grancool-{name},grancool-{name}-ensemble");
     let out = client(
         "squeue",
@@ -462,7 +473,7 @@ pub fn queue(name: &str) -> Result<BTreeMap<String, String>> {
 
 /// `status` lines for submitted work: each member's latest task and the
 /// latest ensemble job, as (who, state).
-pub fn status_lines(p: &Pipeline, members: &[Member]) -> Vec<(String, String)> {
+pub(crate) fn status_lines(p: &Pipeline, members: &[Member]) -> Vec<(String, String)> {
     let state = Slurm::state_dir(p);
     let Ok(records) = read_records(&state) else {
         return Vec::new();

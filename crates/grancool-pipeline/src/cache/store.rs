@@ -8,8 +8,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
-pub use crate::plan::sha_hex;
-use crate::plan::{Params, Stage};
+pub(crate) use crate::cache::plan::sha_hex;
+use crate::cache::plan::{Params, Stage};
 
 /// The cache under `data/cache/`.
 pub struct Cache {
@@ -229,7 +229,7 @@ impl Cache {
             stage.version(),
             started.elapsed().as_secs_f64()
         );
-        manifest.push_str(&crate::plan::crate_lines(stage.crates()));
+        manifest.push_str(&crate::cache::plan::crate_lines(stage.crates()));
         if let Some(m) = &self.maker {
             manifest.push_str(&format!("made_by {m}\n"));
         }
@@ -289,7 +289,7 @@ fn mtime_ns(meta: &fs::Metadata) -> Option<u128> {
 
 /// Wall seconds the stage in `dir` took (from its manifest; the last
 /// attempt only, for a resumed MD).
-pub fn stage_seconds(dir: &Path) -> Option<f64> {
+pub(crate) fn stage_seconds(dir: &Path) -> Option<f64> {
     fs::read_to_string(dir.join("manifest.txt"))
         .ok()?
         .lines()
@@ -346,7 +346,7 @@ pub fn sorted_files(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
 }
 
 /// The pipeline an entry's manifest says made it, if it says.
-pub fn maker_of(dir: &Path) -> Option<String> {
+pub(crate) fn maker_of(dir: &Path) -> Option<String> {
     fs::read_to_string(dir.join("manifest.txt"))
         .ok()?
         .lines()

@@ -13,11 +13,11 @@ use grancool_report::{
 };
 use grancool_scaling::ensemble::Row;
 
-use crate::cache::{Cache, Entry, sorted_files, stage_seconds};
-use crate::config::{self as pipeline, Pipeline};
-use crate::plan::{Stage, members, scale_key};
-use crate::publish::Inputs;
-use crate::ui::Ui;
+use crate::cache::plan::{Stage, members, scale_key};
+use crate::cache::store::{Cache, Entry, sorted_files, stage_seconds};
+use crate::file::config::{self as pipeline, Pipeline};
+use crate::results::publish::Inputs;
+use crate::term::ui::Ui;
 
 struct Fig {
     file: &'static str,
@@ -52,7 +52,7 @@ fn headline(rows: &[Row], q: &str, mu: f64) -> Option<(f64, f64, String)> {
 /// Draws every figure and writes the report; returns the report folder.
 /// `root`: the results folder to read and write (the live one, or the one
 /// the pipeline is building).
-pub fn report(
+pub(crate) fn report(
     p: &Pipeline,
     yaml: &Path,
     n: usize,
@@ -969,7 +969,7 @@ pub fn report(
     })?;
     ui.say(format!(
         "report: {} ({} figures)",
-        crate::publish::shown_result(&out.join("report.md")),
+        crate::results::publish::shown_result(&out.join("report.md")),
         figs.len()
     ));
     Ok(out)
@@ -1124,7 +1124,7 @@ pub fn run(yaml: &Path, n: Option<usize>, ui: Ui) -> Result<()> {
 /// The cache files of the members of size `n`, as publish recorded them.
 fn inputs_of(p: &Pipeline, n: usize) -> Result<Inputs> {
     let all = members(p)?;
-    let ms: Vec<&crate::plan::Member> = all.iter().filter(|m| m.n == n).collect();
+    let ms: Vec<&crate::cache::plan::Member> = all.iter().filter(|m| m.n == n).collect();
     let cache = Cache::new(&p.data);
     let inputs = Inputs::of(&cache, &ms, &scale_key(p, &ms));
     if let Some(m) = ms.first()
@@ -1158,7 +1158,7 @@ fn size_curve(p: &Pipeline, root: &Path, n: usize, col: &str) -> Result<Vec<(f64
 /// exponents per size and where each smaller box leaves the largest box's
 /// curve (the first time their means differ by more than two combined
 /// errors).
-pub fn sizes_report(p: &Pipeline, root: &Path, ui: Ui) -> Result<PathBuf> {
+pub(crate) fn sizes_report(p: &Pipeline, root: &Path, ui: Ui) -> Result<PathBuf> {
     let out = root.join("sizes");
     std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
     let mut all = pipeline::sizes(p);
@@ -1296,7 +1296,7 @@ pub fn sizes_report(p: &Pipeline, root: &Path, ui: Ui) -> Result<PathBuf> {
     })?;
     ui.say(format!(
         "sizes: {}",
-        crate::publish::shown_result(&out.join("sizes.md"))
+        crate::results::publish::shown_result(&out.join("sizes.md"))
     ));
     Ok(out)
 }

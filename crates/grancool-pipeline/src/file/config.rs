@@ -14,7 +14,7 @@ use grancool_md::{MdParams, Protocol};
 use grancool_scaling::ensemble::AnalysisParams;
 use serde::{Deserialize, Serialize};
 
-use crate::params::with_fields;
+use crate::file::params::with_fields;
 
 fn d_data() -> PathBuf {
     "data".into()
@@ -81,7 +81,7 @@ const SECTIONS: [&str; 7] = [
 /// `--set section.key=value` applied to the typed section: the value is
 /// YAML, read through the section's own types (`protocol.t_end=400`,
 /// `ensemble.seeds=[1, 2, 3]`).
-pub fn apply_set(p: &mut Pipeline, set: &str) -> Result<()> {
+pub(crate) fn apply_set(p: &mut Pipeline, set: &str) -> Result<()> {
     let (key, value) = set
         .split_once('=')
         .with_context(|| format!("--set {set:?}: write section.key=value"))?;
@@ -90,7 +90,7 @@ pub fn apply_set(p: &mut Pipeline, set: &str) -> Result<()> {
         bail!("--set {set:?}: the key is section.name (protocol.t_end, ensemble.mu, ...)");
     };
     let one = [(name.to_string(), value.to_string())];
-    let fail = |e: crate::params::SetError| {
+    let fail = |e: crate::file::params::SetError| {
         anyhow!("`--set {set}`: `{section}.{}`: {}", e.field, e.problem)
     };
     match section {
@@ -119,14 +119,14 @@ fn writes_init_n(text: &str) -> bool {
     struct Init {
         n: Option<serde::de::IgnoredAny>,
     }
-    crate::params::from_yaml::<File>(text).is_ok_and(|f| f.init.n.is_some())
+    crate::file::params::from_yaml::<File>(text).is_ok_and(|f| f.init.n.is_some())
 }
 
 /// [`load`] with `--set` changes applied to the typed pipeline.
 pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
     let text =
         fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    let mut p: Pipeline = crate::paramfile::parse(path, &text)?;
+    let mut p: Pipeline = crate::file::paramfile::parse(path, &text)?;
     if !writes_init_n(&text) && !sets.iter().any(|s| s.trim_start().starts_with("init.n=")) {
         bail!(
             "{}: `init.n`: give the number of particles (it has no default)",
@@ -379,12 +379,6 @@ fn line_of(text: &str, key: &str) -> Option<usize> {
     None
 }
 
-/// Fewest bootstrap resamplings accepted.
-pub use grancool_scaling::ensemble::MIN_BOOT;
-
-/// Checkpoints more often than this would make md write more than compute.
-pub use grancool_md::MIN_CHECKPOINT_SECS;
-
 /// The Haff fit needs at least this many thermo rows in its window.
 const MIN_HAFF_ROWS: f64 = 10.0;
 
@@ -392,19 +386,19 @@ const MIN_HAFF_ROWS: f64 = 10.0;
 const MAX_NAME: usize = 100;
 
 /// The smallest grid: fewer cells per side leave no correlation length.
-pub const MIN_GRID: usize = 4;
+pub(crate) const MIN_GRID: usize = 4;
 
 /// Bytes a member needs at most: the engine's arrays (measured at about 210
 /// bytes a particle, 400 with the initial placement beside them) and the
 /// correlation's FFT buffers (about 100 bytes a grid cell).
-pub fn memory_need(n: usize, m: usize) -> u64 {
+pub(crate) fn memory_need(n: usize, m: usize) -> u64 {
     (n as u64)
         .saturating_mul(400)
         .saturating_add((m as u64).saturating_pow(3).saturating_mul(100))
 }
 
 /// MemAvailable of /proc/meminfo, where there is one.
-pub fn available_memory() -> Option<u64> {
+pub(crate) fn available_memory() -> Option<u64> {
     let text = fs::read_to_string("/proc/meminfo").ok()?;
     let kb: u64 = text
         .lines()
@@ -418,12 +412,12 @@ pub fn available_memory() -> Option<u64> {
 }
 
 /// The model of every member, μ = 0 (each member's cooling sets its own).
-pub fn model(p: &Pipeline) -> Model {
+pub(crate) fn model(p: &Pipeline) -> Model {
     Model { mu: 0.0, ..p.model }
 }
 
 /// The box sizes of the ensemble: `ensemble.n`, or `init.n` alone.
-pub fn sizes(p: &Pipeline) -> Vec<usize> {
+pub(crate) fn sizes(p: &Pipeline) -> Vec<usize> {
     if p.ensemble.n.is_empty() {
         vec![p.init.n]
     } else {
@@ -432,17 +426,17 @@ pub fn sizes(p: &Pipeline) -> Vec<usize> {
 }
 
 /// The published results of a pipeline: `<data>/results/<name>/`.
-pub fn results_root(p: &Pipeline) -> PathBuf {
+pub(crate) fn results_root(p: &Pipeline) -> PathBuf {
     p.data.join("results").join(&p.name)
 }
 
 /// Where the results of size `n` are published.
-pub fn results_dir(p: &Pipeline, n: usize) -> PathBuf {
+pub(crate) fn results_dir(p: &Pipeline, n: usize) -> PathBuf {
     results_dir_at(&results_root(p), p, n)
 }
 
 /// [`results_dir`] under another root (the results being built).
-pub fn results_dir_at(root: &Path, p: &Pipeline, n: usize) -> PathBuf {
+pub(crate) fn results_dir_at(root: &Path, p: &Pipeline, n: usize) -> PathBuf {
     if sizes(p).len() > 1 {
         root.join(format!("n{n}"))
     } else {
@@ -451,7 +445,7 @@ pub fn results_dir_at(root: &Path, p: &Pipeline, n: usize) -> PathBuf {
 }
 /// The init stage's parameters of a member: the file's `init` section
 /// with the member's size and seed, the model's r2 as the smallest distance.
-pub fn init_params(p: &Pipeline, n: usize, seed: u64) -> InitParams {
+pub(crate) fn init_params(p: &Pipeline, n: usize, seed: u64) -> InitParams {
     InitParams {
         n,
         seed,
@@ -461,13 +455,13 @@ pub fn init_params(p: &Pipeline, n: usize, seed: u64) -> InitParams {
 }
 
 /// The relax-then-cool schedule of every member.
-pub fn protocol(p: &Pipeline) -> Protocol {
+pub(crate) fn protocol(p: &Pipeline) -> Protocol {
     p.protocol.clone()
 }
 
 /// The engine's parameters of a member with friction `mu`: its cooling
 /// model is the one home of mu.
-pub fn md_params(p: &Pipeline, mu: f64) -> Result<MdParams> {
+pub(crate) fn md_params(p: &Pipeline, mu: f64) -> Result<MdParams> {
     Ok(p.protocol.md_params(Model { mu, ..p.model })?)
 }
 

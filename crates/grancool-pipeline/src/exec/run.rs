@@ -7,15 +7,15 @@ use std::path::Path;
 
 use anyhow::{Result, bail};
 
-use crate::cache::{Cache, Entry, Lock, stage_seconds};
-use crate::config::ExecutorKind;
-use crate::config::{Pipeline, load_with, protocol, results_dir_at, results_root, sizes};
-use crate::executor::{Executor, Job, Local, Outcome};
-use crate::plan::{Member, Stage, members, scale_key, select};
-use crate::publish::{publish, publish_all};
-use crate::slurm::Slurm;
+use crate::cache::plan::{Member, Stage, members, scale_key, select};
+use crate::cache::store::{Cache, Entry, Lock, stage_seconds};
+use crate::exec::executor::{Executor, Job, Local, Outcome};
+use crate::exec::slurm::Slurm;
+use crate::file::config::ExecutorKind;
+use crate::file::config::{Pipeline, load_with, protocol, results_dir_at, results_root, sizes};
+use crate::results::publish::{publish, publish_all};
 use crate::stages::scale::{RunFiles, scale};
-use crate::ui::Ui;
+use crate::term::ui::Ui;
 
 /// What `run` should do.
 #[derive(Default)]
@@ -64,7 +64,6 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<Summary> {
         cache: &cache,
         only: opts.stage,
         force_from: opts.force,
-        sets: &opts.sets,
         ui,
     };
     let todo = job.todo(&members);
@@ -136,7 +135,7 @@ fn analyse_and_publish(
     let (mut computed, mut cached) = (0, 0);
     let _publishing = Lock::wait(&p.data.join("cache").join(format!("{}.lock", p.name)))?;
     let root = results_root(p);
-    let building = crate::publish::recover_results(&root)?;
+    let building = crate::results::publish::recover_results(&root)?;
     let mut published = String::new();
     for n in sizes(p) {
         let members: Vec<&Member> = members.iter().copied().filter(|m| m.n == n).collect();
@@ -168,8 +167,8 @@ fn analyse_and_publish(
                     );
                 }
             }
-            let params = crate::plan::scale_params(p);
-            crate::stop::check("the ensemble analysis")?;
+            let params = crate::cache::plan::scale_params(p);
+            crate::term::stop::check("the ensemble analysis")?;
             let did = cache.compute(Stage::Scale, &key, forced, &params, |dir| {
                 let rows = scale(&runs, &p.analysis_params())?;
                 grancool_io::scaling::rows_table(&rows).write(&dir.join("scaling.parquet"))?;
@@ -181,18 +180,18 @@ fn analyse_and_publish(
                 cached += 1;
             }
         }
-        let prov = crate::publish::provenance(p, path, &opts.sets, n);
+        let prov = crate::results::publish::provenance(p, path, &opts.sets, n);
         let out = results_dir_at(&building, p, n);
-        crate::stop::check("publishing")?;
+        crate::term::stop::check("publishing")?;
         let inputs = publish(p, cache, &members, &key, &out, &prov, ui)?;
-        crate::stop::check("the report")?;
-        crate::report::report(p, path, n, &building, &inputs, ui)?;
+        crate::term::stop::check("the report")?;
+        crate::results::page::report(p, path, n, &building, &inputs, ui)?;
         published.push_str(&format!("scale n={n} {key}\n"));
     }
     if sizes(p).len() > 1 {
-        crate::report::sizes_report(p, &building, ui)?;
+        crate::results::page::sizes_report(p, &building, ui)?;
     }
-    crate::stop::check("swapping in the results")?;
+    crate::term::stop::check("swapping in the results")?;
     publish_all(&building, &root, &published, &opts.sets, ui)?;
     Ok((computed, cached))
 }

@@ -14,7 +14,7 @@ use anyhow::{Context, Result, anyhow, bail};
 
 use sha2::{Digest, Sha256};
 
-use crate::config::{Pipeline, init_params, sizes};
+use crate::file::config::{Pipeline, init_params, sizes};
 
 /// A stage of the pipeline, in order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -105,10 +105,10 @@ impl Stage {
 }
 
 /// A workspace crate's name and version.
-pub type CrateVersion = (&'static str, &'static str);
+pub(crate) type CrateVersion = (&'static str, &'static str);
 
 /// The `crate name version` lines of a stage's key and manifest.
-pub fn crate_lines(crates: &[CrateVersion]) -> String {
+pub(crate) fn crate_lines(crates: &[CrateVersion]) -> String {
     crates
         .iter()
         .map(|(n, v)| format!("crate {n} {v}\n"))
@@ -122,7 +122,7 @@ impl fmt::Display for Stage {
 }
 
 /// The SHA-256 of `bytes` in hex (cache keys, manifests).
-pub fn sha_hex(bytes: &[u8]) -> String {
+pub(crate) fn sha_hex(bytes: &[u8]) -> String {
     Sha256::digest(bytes)
         .iter()
         .map(|b| format!("{b:02x}"))
@@ -130,7 +130,7 @@ pub fn sha_hex(bytes: &[u8]) -> String {
 }
 
 /// Canonical `name=value` lines.
-pub type Params = Vec<(String, String)>;
+pub(crate) type Params = Vec<(String, String)>;
 
 fn kv(k: &str, v: impl ToString) -> (String, String) {
     (k.to_string(), v.to_string())
@@ -140,7 +140,7 @@ fn kv(k: &str, v: impl ToString) -> (String, String) {
 /// with the reason. Every other field of every section is in the key of the
 /// stage that reads it, by itself: the keys are made from the serialised
 /// parameter structs ([`section`]), not from a list.
-pub const NOT_IN_KEY: [(&str, &str); 4] = [
+pub(crate) const NOT_IN_KEY: [(&str, &str); 4] = [
     ("name", "names the results folder, not what is computed"),
     ("data", "where the cache lives, not what it holds"),
     (
@@ -156,7 +156,7 @@ pub const NOT_IN_KEY: [(&str, &str); 4] = [
 /// A parameter struct's fields as `section.field=value` lines, in order,
 /// less [`NOT_IN_KEY`] and the fields `skip` names (given by the member).
 fn section(name: &str, x: &impl serde::Serialize, skip: &[&str]) -> Params {
-    crate::params::fields(x)
+    crate::file::params::fields(x)
         .into_iter()
         .filter(|(k, _)| !skip.contains(&k.as_str()))
         .map(|(k, v)| (format!("{name}.{k}"), v.key_text()))
@@ -167,7 +167,7 @@ fn section(name: &str, x: &impl serde::Serialize, skip: &[&str]) -> Params {
 /// The parameters of a member's stage itself (not of its inputs): every
 /// field of the sections it reads and every constant that changes its
 /// output.
-pub fn own_params(p: &Pipeline, m: &Member, stage: Stage) -> Params {
+pub(crate) fn own_params(p: &Pipeline, m: &Member, stage: Stage) -> Params {
     match stage {
         Stage::Init => {
             let ip = init_params(p, m.n, m.seed);
@@ -201,18 +201,18 @@ pub fn own_params(p: &Pipeline, m: &Member, stage: Stage) -> Params {
 
 /// The ensemble analysis's parameters (every field of
 /// [`grancool_scaling::ensemble::AnalysisParams`]) and its table's tag.
-pub fn scale_params(p: &Pipeline) -> Params {
+pub(crate) fn scale_params(p: &Pipeline) -> Params {
     let mut v = vec![kv("const.scale.tag", SCALE_TAG)];
     v.extend(section("analysis", &p.analysis, &[]));
     v
 }
 
 /// Changes whenever the analysis adds or changes rows.
-pub const SCALE_TAG: &str = "scaling/7";
+pub(crate) const SCALE_TAG: &str = "scaling/7";
 
 /// The pipeline keys a member's stage depends on, through its inputs too,
 /// as written into its manifest.
-pub fn stage_params(p: &Pipeline, m: &Member, stage: Stage) -> Params {
+pub(crate) fn stage_params(p: &Pipeline, m: &Member, stage: Stage) -> Params {
     let mut v = Params::new();
     for s in Stage::MEMBER.into_iter().filter(|s| *s <= stage) {
         v.extend(own_params(p, m, s));
@@ -221,7 +221,7 @@ pub fn stage_params(p: &Pipeline, m: &Member, stage: Stage) -> Params {
 }
 
 /// The cache key of a stage from its own parameters and its inputs' keys.
-pub fn key(stage: Stage, params: &Params, inputs: &[&str]) -> String {
+pub(crate) fn key(stage: Stage, params: &Params, inputs: &[&str]) -> String {
     key_of(stage, stage.crates(), params, inputs)
 }
 
@@ -237,7 +237,7 @@ fn key_of(stage: Stage, crates: &[CrateVersion], params: &Params, inputs: &[&str
 
 /// The keys whose values differ between `now` and the `param` lines of a
 /// manifest: "key: old -> new".
-pub fn changed(now: &[(String, String)], manifest: &str) -> Vec<String> {
+pub(crate) fn changed(now: &[(String, String)], manifest: &str) -> Vec<String> {
     let old: BTreeMap<&str, &str> = manifest
         .lines()
         .filter_map(|l| l.strip_prefix("param "))
@@ -316,7 +316,7 @@ pub fn members(p: &Pipeline) -> Result<Vec<Member>> {
 }
 
 /// The key of the analysis over `members` (one box size).
-pub fn scale_key(p: &Pipeline, members: &[&Member]) -> String {
+pub(crate) fn scale_key(p: &Pipeline, members: &[&Member]) -> String {
     let inputs: Vec<&str> = members
         .iter()
         .flat_map(|m| [m.key(Stage::Md), m.key(Stage::Correlate)])
@@ -366,7 +366,7 @@ mod tests {
     use std::path::Path;
 
     use super::*;
-    use crate::config::{load, load_with};
+    use crate::file::config::{load, load_with};
 
     /// The stage's own crate.
     fn own_crate(stage: Stage) -> &'static str {

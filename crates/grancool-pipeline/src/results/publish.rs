@@ -10,16 +10,16 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result, anyhow, bail};
 use grancool_io::{Column, Table};
 
-use crate::cache::{Cache, sha_hex, sorted_files};
-use crate::config::{Pipeline, protocol, results_dir, sizes};
-use crate::plan::{Member, Stage};
-use crate::ui::Ui;
+use crate::cache::plan::{Member, Stage};
+use crate::cache::store::{Cache, sha_hex, sorted_files};
+use crate::file::config::{Pipeline, protocol, results_dir, sizes};
+use crate::term::ui::Ui;
 
 /// The cache files a published result was made from, handed to the report
 /// (so it never rebuilds cache keys): the first member's md, coarse and
 /// correlate folders, and every member's md folder.
 #[derive(Debug, Clone)]
-pub struct Inputs {
+pub(crate) struct Inputs {
     /// Each member's folders, in the plan's order.
     pub members: Vec<MemberFiles>,
     /// The scale entry's folder.
@@ -27,7 +27,7 @@ pub struct Inputs {
 }
 
 #[derive(Debug, Clone)]
-pub struct MemberFiles {
+pub(crate) struct MemberFiles {
     pub label: String,
     pub n: usize,
     pub mu: f64,
@@ -39,7 +39,7 @@ pub struct MemberFiles {
 }
 
 impl Inputs {
-    pub fn of(cache: &Cache, members: &[&Member], scale_key: &str) -> Self {
+    pub(crate) fn of(cache: &Cache, members: &[&Member], scale_key: &str) -> Self {
         Inputs {
             members: members
                 .iter()
@@ -61,7 +61,7 @@ impl Inputs {
 
 /// Written last into a results folder: the scale entries it was made from
 /// (what `status` compares with the pipeline's current keys).
-pub const PUBLISHED: &str = "published.txt";
+pub(crate) const PUBLISHED: &str = "published.txt";
 
 fn sibling(root: &Path, tag: &str) -> PathBuf {
     let name = root
@@ -72,7 +72,7 @@ fn sibling(root: &Path, tag: &str) -> PathBuf {
 
 /// A path inside a results folder being built (`.<name>.building/`) as it
 /// will be once the folder is swapped into place.
-pub fn shown_result(path: &Path) -> String {
+pub(crate) fn shown_result(path: &Path) -> String {
     path.components()
         .map(|c| {
             let s = c.as_os_str().to_string_lossy();
@@ -92,7 +92,7 @@ pub fn shown_result(path: &Path) -> String {
 /// Undoes what a killed publish left (call holding the publishing lock):
 /// restores the old results if the swap was cut between its two renames,
 /// removes half-built folders. Returns a fresh, empty folder to build in.
-pub fn recover_results(root: &Path) -> Result<PathBuf> {
+pub(crate) fn recover_results(root: &Path) -> Result<PathBuf> {
     let old = sibling(root, "old");
     if !root.exists() && old.exists() {
         fs::rename(&old, root)
@@ -111,7 +111,7 @@ pub fn recover_results(root: &Path) -> Result<PathBuf> {
 
 /// Moves the finished `building` folder into `root`, the old results aside
 /// first and removed after.
-pub fn swap_results(building: &Path, root: &Path) -> Result<()> {
+pub(crate) fn swap_results(building: &Path, root: &Path) -> Result<()> {
     let old = sibling(root, "old");
     if root.exists() {
         fs::rename(root, &old)
@@ -202,7 +202,7 @@ fn write_frames(
 }
 
 /// What every published table records of the run that made it.
-pub fn provenance(
+pub(crate) fn provenance(
     p: &Pipeline,
     path: &Path,
     sets: &[String],
@@ -260,7 +260,7 @@ pub fn provenance(
 /// the provenance `prov`.
 /// Publishes the results of one box size into `out`; returns the files
 /// they were made from.
-pub fn publish(
+pub(crate) fn publish(
     p: &Pipeline,
     cache: &Cache,
     members: &[&Member],
@@ -326,14 +326,14 @@ pub fn publish(
     scaling.write(&out.join("scaling.parquet"))?;
     let rows = grancool_io::scaling::read_rows(&scaling)?;
     if !ui.quiet {
-        crate::out(&grancool_scaling::ensemble::summary(&rows));
+        crate::term::ui::out(&grancool_scaling::ensemble::summary(&rows));
     }
     Ok(inputs)
 }
 
 /// Finishes a publish: `published.txt` (the scale entries and `--set`s),
 /// and the swap into `root`.
-pub fn publish_all(
+pub(crate) fn publish_all(
     building: &Path,
     root: &Path,
     published: &str,
@@ -349,7 +349,10 @@ pub fn publish_all(
     for (rel, path) in files_under(building)? {
         let bytes =
             std::fs::read(&path).with_context(|| format!("{}: cannot read", path.display()))?;
-        published.push_str(&format!("file {rel} {}\n", crate::plan::sha_hex(&bytes)));
+        published.push_str(&format!(
+            "file {rel} {}\n",
+            crate::cache::plan::sha_hex(&bytes)
+        ));
     }
     grancool_io::atomic_write(&building.join(PUBLISHED), |mut w| {
         std::io::Write::write_all(&mut w, published.as_bytes())
@@ -361,7 +364,7 @@ pub fn publish_all(
 
 /// Every file under `dir` but `published.txt`, as (path relative to `dir`
 /// with `/`, full path), sorted.
-pub fn files_under(dir: &Path) -> Result<Vec<(String, PathBuf)>> {
+pub(crate) fn files_under(dir: &Path) -> Result<Vec<(String, PathBuf)>> {
     let mut out = Vec::new();
     let mut todo = vec![dir.to_path_buf()];
     while let Some(d) = todo.pop() {

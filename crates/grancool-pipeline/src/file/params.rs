@@ -14,7 +14,7 @@ use serde::{Deserialize, Deserializer, Serialize};
 
 /// One field's value, as a flat parameter struct serialises it.
 #[derive(Debug, Clone, PartialEq)]
-pub enum Leaf {
+pub(crate) enum Leaf {
     Null,
     Bool(bool),
     Int(i128),
@@ -26,7 +26,7 @@ pub enum Leaf {
 impl Leaf {
     /// The value in a cache key's `name=value` line: numbers as Rust
     /// prints them, strings bare, an absent option `none`.
-    pub fn key_text(&self) -> String {
+    pub(crate) fn key_text(&self) -> String {
         match self {
             Leaf::Null => "none".into(),
             Leaf::Bool(b) => b.to_string(),
@@ -41,7 +41,7 @@ impl Leaf {
     }
 
     /// The value as YAML that reads back to the same value.
-    pub fn yaml(&self) -> String {
+    pub(crate) fn yaml(&self) -> String {
         match self {
             Leaf::Null => "null".into(),
             Leaf::Bool(b) => b.to_string(),
@@ -137,7 +137,7 @@ pub(crate) fn yaml(v: &Leaf) -> String {
 /// A field that could not be set: the field and the parser's complaint.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("`{field}`: {problem}")]
-pub struct SetError {
+pub(crate) struct SetError {
     pub field: String,
     pub problem: String,
 }
@@ -153,7 +153,7 @@ pub(crate) fn from_yaml<T: DeserializeOwned>(text: &str) -> Result<T, serde_saph
 
 /// The fields of a flat parameter struct (scalars, options, unit enums,
 /// lists), in declaration order, without the ones it does not serialise.
-pub fn fields<T: Serialize>(x: &T) -> Vec<(String, Leaf)> {
+pub(crate) fn fields<T: Serialize>(x: &T) -> Vec<(String, Leaf)> {
     let text = serde_saphyr::to_string(x).unwrap_or_default();
     from_yaml::<Fields>(&text).map_or_else(|_| Vec::new(), |f| f.0)
 }
@@ -161,7 +161,7 @@ pub fn fields<T: Serialize>(x: &T) -> Vec<(String, Leaf)> {
 /// `x` with the fields in `set` (field, YAML value) replaced, read back
 /// through `T`'s own types and defaults: an unknown field, a wrong type or
 /// an unknown variant is an error that names the field.
-pub fn with_fields<T: Serialize + DeserializeOwned>(
+pub(crate) fn with_fields<T: Serialize + DeserializeOwned>(
     x: &T,
     set: &[(String, String)],
 ) -> Result<T, SetError> {

@@ -8,19 +8,11 @@ use anyhow::{Context, Result, anyhow};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
-use crate::params::{Fields, Leaf, fields, with_fields};
-
-/// Reads a YAML file into `T`; unknown keys and wrong types are errors that
-/// name the file, the line and the key.
-pub fn read<T: DeserializeOwned>(path: &Path) -> Result<T> {
-    let text = std::fs::read_to_string(path)
-        .with_context(|| format!("{}: cannot read", path.display()))?;
-    parse(path, &text)
-}
+use crate::file::params::{Fields, Leaf, fields, with_fields};
 
 /// Parses `text` (read from `path`) into `T`.
-pub fn parse<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T> {
-    crate::params::from_yaml(text).map_err(|e| {
+pub(crate) fn parse<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T> {
+    crate::file::params::from_yaml(text).map_err(|e| {
         // The parser's message says "error:" itself and calls the file
         // "<input>"; name the file once, and the key of the line it names.
         let msg = e.to_string();
@@ -123,7 +115,7 @@ impl Layers {
             let set: Vec<(String, String)> = keys
                 .iter()
                 .filter(|(k, _)| own.contains(k))
-                .map(|(k, v)| (k.clone(), crate::params::yaml(v)))
+                .map(|(k, v)| (k.clone(), crate::file::params::yaml(v)))
                 .collect();
             out = with_fields(&out, &set).map_err(|e| {
                 let at =
@@ -135,7 +127,7 @@ impl Layers {
         let from_flags: Vec<(String, String)> = fields(flags)
             .into_iter()
             .filter(|(k, _)| self.given.contains(k))
-            .map(|(k, v)| (k, crate::params::yaml(&v)))
+            .map(|(k, v)| (k, crate::file::params::yaml(&v)))
             .collect();
         with_fields(&out, &from_flags)
             .map_err(|e| anyhow!("--{}: {}", e.field.replace('_', "-"), e.problem))

@@ -1,0 +1,8 @@
+//! The executors: who computes the members' chains (`executor`: the trait
+//! and the local one; `slurm`), one pass over the plan (`run`), and what a
+//! run would do, as `status`, `dag` and `gc` say it (`inspect`).
+
+pub(crate) mod executor;
+pub(crate) mod inspect;
+pub(crate) mod run;
+pub(crate) mod slurm;

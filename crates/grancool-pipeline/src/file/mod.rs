@@ -1,0 +1,7 @@
+//! The pipeline file and the parameters: its sections, validation and
+//! `--set` (`config`), the stages' parameter structs as data (`params`),
+//! the single-stage `--params` layers (`paramfile`).
+
+pub(crate) mod config;
+pub(crate) mod paramfile;
+pub(crate) mod params;
