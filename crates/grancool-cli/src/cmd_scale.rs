@@ -8,7 +8,7 @@ use anyhow::{Result, bail};
 use clap::Args;
 use grancool_pipeline::Ui;
 use grancool_pipeline::stages::scale::{RunFiles, scale};
-use grancool_scaling::ensemble::{AnalysisParams, summary};
+use grancool_scaling::analysis::{AnalysisParams, summary};
 
 #[derive(Args, Clone)]
 #[command(allow_negative_numbers = true)]

@@ -1,8 +1,8 @@
 //! The scaling table (`scaling/1`, docs/schemas.md): one row per quantity
-//! and μ of the ensemble analysis (grancool-scaling's `ensemble::Row`),
+//! and μ of the ensemble analysis (grancool-scaling's `analysis::Row`),
 //! written by the scale stage and read by publish, the report and compare.
 
-use grancool_scaling::ensemble::Row;
+use grancool_scaling::analysis::Row;
 
 use crate::{Column, FileError, Table};
 

@@ -24,9 +24,9 @@
 /// This crate's version: part of the cache key of what its stage computes.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 
-pub mod compare;
-pub mod ensemble;
+pub mod analysis;
 mod growth_offset;
+pub mod two_sample;
 
 pub use growth_offset::{OffsetFit, offset_growth, offset_power_fit, porod_window};
 

@@ -200,7 +200,7 @@ pub(crate) fn own_params(p: &Pipeline, m: &Member, stage: Stage) -> Params {
 }
 
 /// The ensemble analysis's parameters (every field of
-/// [`grancool_scaling::ensemble::AnalysisParams`]) and its table's tag.
+/// [`grancool_scaling::analysis::AnalysisParams`]) and its table's tag.
 pub(crate) fn scale_params(p: &Pipeline) -> Params {
     let mut v = vec![kv("const.scale.tag", SCALE_TAG)];
     v.extend(section("analysis", &p.analysis, &[]));

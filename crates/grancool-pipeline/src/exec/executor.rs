@@ -75,7 +75,7 @@ impl Job<'_> {
     pub(crate) fn member_chain(
         &self,
         m: &Member,
-        bar: &Mutex<progress::Pipeline>,
+        bar: &Mutex<progress::RunBars>,
     ) -> Result<(usize, usize)> {
         let (p, cache, ui) = (self.p, self.cache, self.ui);
         let (mut computed, mut cached) = (0usize, 0usize);
@@ -205,7 +205,7 @@ impl Job<'_> {
 }
 
 /// The pipeline's progress bar, even if a worker panicked holding it.
-fn lock_bar(bar: &Mutex<progress::Pipeline>) -> std::sync::MutexGuard<'_, progress::Pipeline> {
+fn lock_bar(bar: &Mutex<progress::RunBars>) -> std::sync::MutexGuard<'_, progress::RunBars> {
     bar.lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner)
 }
@@ -218,7 +218,7 @@ pub(crate) struct Local {
 impl Executor for Local {
     fn run(&self, job: &Job<'_>, members: &[&Member]) -> Result<Outcome> {
         let pending: Vec<&str> = job.todo(members).iter().map(|(_, s)| s.name()).collect();
-        let bar = Mutex::new(progress::Pipeline::new(&pending));
+        let bar = Mutex::new(progress::RunBars::new(&pending));
         let (mut computed, mut cached) = (0, 0);
         let jobs = self.jobs.clamp(1, members.len().max(1));
         if jobs == 1 {

@@ -11,7 +11,7 @@ use grancool_coarse::GridParams;
 use grancool_core::Model;
 use grancool_init::InitParams;
 use grancool_md::{MdParams, Protocol};
-use grancool_scaling::ensemble::AnalysisParams;
+use grancool_scaling::analysis::AnalysisParams;
 use serde::{Deserialize, Serialize};
 
 use crate::file::params::with_fields;

@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use grancool_io::{Column, Table};
-use grancool_scaling::compare::{Paired, Welch, paired, welch};
+use grancool_scaling::two_sample::{Paired, Welch, paired, welch};
 
 use crate::file::config as pipeline;
 use crate::term::ui::Ui;

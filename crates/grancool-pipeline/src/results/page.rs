@@ -11,7 +11,7 @@ use grancool_io::scaling::read_rows;
 use grancool_report::{
     Band, Cell, Chart, Layer, PowerLine, Series, chart, chart_pair, density_slices, velocity_field,
 };
-use grancool_scaling::ensemble::Row;
+use grancool_scaling::analysis::Row;
 
 use crate::cache::plan::{Stage, members, scale_key};
 use crate::cache::store::{Cache, Entry, sorted_files, stage_seconds};
@@ -998,7 +998,7 @@ fn facts(p: &Pipeline, n: usize, l_box: f64, m: u64, cell: f64, mus: &[f64]) -> 
 /// The verdict rows of the scaling table as a list, led by one sentence
 /// over all of them.
 fn verdict_section(rows: &[Row], mus: &[f64]) -> String {
-    use grancool_scaling::ensemble::VERDICTS;
+    use grancool_scaling::analysis::VERDICTS;
     let mut lines = Vec::new();
     let mut found = Vec::new();
     for &mu in mus {

@@ -326,7 +326,7 @@ pub(crate) fn publish(
     scaling.write(&out.join("scaling.parquet"))?;
     let rows = grancool_io::scaling::read_rows(&scaling)?;
     if !ui.quiet {
-        crate::term::ui::out(&grancool_scaling::ensemble::summary(&rows));
+        crate::term::ui::out(&grancool_scaling::analysis::summary(&rows));
     }
     Ok(inputs)
 }

@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 use grancool_io::Table;
 use grancool_io::correlation::read_shells;
-use grancool_scaling::ensemble::{
+use grancool_scaling::analysis::{
     AnalysisParams, Cooling, ESTIMATORS, OFFSET_FITS, Row, Run, analyse,
 };
 

@@ -205,7 +205,7 @@ impl Bar {
 
 /// The pipeline's own bar: stages computed of those to compute, the ETA
 /// from the mean time of each kind of stage already done.
-pub(crate) struct Pipeline {
+pub(crate) struct RunBars {
     pb: ProgressBar,
     total: usize,
     done: usize,
@@ -214,7 +214,7 @@ pub(crate) struct Pipeline {
     kinds: Vec<(String, f64, usize, usize)>,
 }
 
-impl Pipeline {
+impl RunBars {
     /// `pending`: the kind of each stage to compute, in order.
     pub(crate) fn new(pending: &[&str]) -> Self {
         let mut kinds: Vec<(String, f64, usize, usize)> = Vec::new();

@@ -1166,5 +1166,5 @@ pub fn summary(rows: &[Row]) -> String {
 }
 
 #[cfg(test)]
-#[path = "ensemble_tests.rs"]
+#[path = "analysis_tests.rs"]
 mod tests;
