@@ -1,5 +1,6 @@
 //! End-to-end tests of the `grancool` binary: real files, real processes.
 
+use grancool_scaling::quantity::Quantity;
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -1324,14 +1325,20 @@ fn scale_analyses_an_ensemble_made_by_hand() {
         text(&o)
     );
     let rows = grancool_io::scaling::read_rows(&grancool_io::Table::read(&out).unwrap()).unwrap();
-    let alpha = rows.iter().find(|r| r.quantity == "alpha").unwrap();
+    let alpha = rows.iter().find(|r| r.quantity == Quantity::Alpha).unwrap();
     assert_eq!((alpha.mu, alpha.n_runs), (0.2, 2));
     assert!(alpha.value.is_finite() && alpha.error > 0.0, "{alpha:?}");
     assert_eq!(alpha.window.0, 0.3);
-    let tau = rows.iter().find(|r| r.quantity == "haff_tau").unwrap();
+    let tau = rows
+        .iter()
+        .find(|r| r.quantity == Quantity::HaffTau)
+        .unwrap();
     assert!(tau.value > 0.0 && tau.value.is_finite(), "{tau:?}");
     // A verdict row for the paper's length: two runs are too few.
-    let v = rows.iter().find(|r| r.quantity == "verdict_l_v").unwrap();
+    let v = rows
+        .iter()
+        .find(|r| r.quantity == Quantity::Verdict("l_v"))
+        .unwrap();
     assert!(v.note.contains("needs at least 4"), "{v:?}");
 }
 

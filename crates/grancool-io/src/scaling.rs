@@ -3,6 +3,7 @@
 //! written by the scale stage and read by publish, the report and compare.
 
 use grancool_scaling::analysis::Row;
+use grancool_scaling::quantity::Quantity;
 
 use crate::{Column, FileError, Table};
 
@@ -14,7 +15,7 @@ pub fn rows_table(rows: &[Row]) -> Table {
     let s = |g: fn(&Row) -> String| Column::Str(rows.iter().map(g).collect());
     let f = |g: fn(&Row) -> f64| Column::F64(rows.iter().map(g).collect());
     let mut t = Table::new()
-        .with("quantity", s(|r| r.quantity.clone()))
+        .with("quantity", s(|r| r.quantity.name()))
         .with("mu", f(|r| r.mu))
         .with("value", f(|r| r.value))
         .with("error", f(|r| r.error))
@@ -53,16 +54,26 @@ pub fn read_rows(t: &Table) -> Result<Vec<Row>, FileError> {
         t.str("note")?,
         t.u64("n_runs")?,
     );
-    Ok((0..t.n_rows())
-        .map(|k| Row {
-            quantity: q[k].clone(),
-            mu: mu[k],
-            value: v[k],
-            error: e[k],
-            window: (lo[k], hi[k]),
-            method: me[k].clone(),
-            note: no[k].clone(),
-            n_runs: nr[k] as usize,
+    let path = t.source.clone().unwrap_or_default();
+    (0..t.n_rows())
+        .map(|k| {
+            let quantity = Quantity::parse(&q[k]).ok_or_else(|| {
+                FileError::field(
+                    &path,
+                    "quantity",
+                    format!("row {k}: {:?} is no quantity of the scaling table", q[k]),
+                )
+            })?;
+            Ok(Row {
+                quantity,
+                mu: mu[k],
+                value: v[k],
+                error: e[k],
+                window: (lo[k], hi[k]),
+                method: me[k].clone(),
+                note: no[k].clone(),
+                n_runs: nr[k] as usize,
+            })
         })
-        .collect())
+        .collect()
 }

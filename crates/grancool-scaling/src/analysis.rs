@@ -9,6 +9,7 @@
 
 use std::collections::BTreeMap;
 
+use crate::quantity::Quantity;
 use crate::{
     Curve, ScaleError, Series, best_collapse_exponent, collapse_quality, extrapolated_exponent,
     growth, haff_fit, local_exponent, offset_growth, porod_window, power_fit,
@@ -64,7 +65,7 @@ pub const OFFSET_FITS: [&str; 3] = ["l_v", "l_v_norm", "l_vm_norm"];
 /// One result row.
 #[derive(Debug, Clone)]
 pub struct Row {
-    pub quantity: String,
+    pub quantity: Quantity,
     pub mu: f64,
     pub value: f64,
     pub error: f64,
@@ -309,8 +310,8 @@ fn mean_curve(runs: &[&Run], t: f64, pick: fn(&Run) -> &Vec<(f64, f64, f64)>) ->
 /// The row of a collapse quality: its value, or why it was not computed
 /// (NaN quality: the errors needed 2 runs).
 fn collapse_row(
-    row: impl Fn(&str, f64, f64, (f64, f64), &str, String) -> Row,
-    quantity: &str,
+    row: impl Fn(Quantity, f64, f64, (f64, f64), &str, String) -> Row,
+    quantity: Quantity,
     method: &str,
     q: Result<(f64, usize), ScaleError>,
     window: (f64, f64),
@@ -359,8 +360,8 @@ pub fn analyse(
         let runs: Vec<&Run> = runs.iter().filter(|r| r.mu == *mu).collect();
         let th: Vec<&Cooling> = cooling.iter().filter(|c| c.mu == *mu).collect();
         let nr = runs.len();
-        let row = |q: &str, v: f64, e: f64, w: (f64, f64), m: &str, note: String| Row {
-            quantity: q.into(),
+        let row = |q: Quantity, v: f64, e: f64, w: (f64, f64), m: &str, note: String| Row {
+            quantity: q,
             mu: *mu,
             value: v,
             error: e,
@@ -370,7 +371,7 @@ pub fn analyse(
             n_runs: nr,
         };
         // A row that could not be computed, with the reason.
-        let skip = |q: &str, w: (f64, f64), why: String| {
+        let skip = |q: Quantity, w: (f64, f64), why: String| {
             row(q, f64::NAN, f64::NAN, w, "not computed", why)
         };
         let t_all = runs[0].t.clone();
@@ -405,7 +406,7 @@ pub fn analyse(
         let series = series_of("l_v");
         match growth(&series, window, a.n_boot, a.boot_seed) {
             Ok(g) => rows.push(row(
-                "alpha",
+                Quantity::Alpha,
                 g.alpha,
                 g.alpha_err,
                 window,
@@ -415,18 +416,18 @@ pub fn analyse(
                     g.n_times, g.alpha_fit_err
                 ),
             )),
-            Err(e) => rows.push(skip("alpha", window, e.to_string())),
+            Err(e) => rows.push(skip(Quantity::Alpha, window, e.to_string())),
         }
         // The other estimators: when they disagree, the regime is not yet
         // scaling.
         let mut alphas: Vec<(String, f64, f64)> = rows
             .iter()
-            .filter(|r| r.quantity == "alpha" && r.value.is_finite())
+            .filter(|r| r.quantity == Quantity::Alpha && r.value.is_finite())
             .map(|r| ("l_v".to_string(), r.value, r.error))
             .collect();
         for name in ESTIMATORS {
             let series = series_of(name);
-            let q = format!("alpha_{name}");
+            let q = Quantity::AlphaOf(name);
             match growth(&series, window, a.n_boot, a.boot_seed) {
                 Ok(g) => {
                     // The spread is over the velocity field's estimators.
@@ -434,7 +435,7 @@ pub fn analyse(
                         alphas.push((name.to_string(), g.alpha, g.alpha_err));
                     }
                     rows.push(row(
-                        &q,
+                        q,
                         g.alpha,
                         g.alpha_err,
                         window,
@@ -442,7 +443,7 @@ pub fn analyse(
                         format!("{} times", g.n_times),
                     ));
                 }
-                Err(e) => rows.push(skip(&q, window, e.to_string())),
+                Err(e) => rows.push(skip(q, window, e.to_string())),
             }
         }
         if alphas.len() >= 2 {
@@ -455,7 +456,7 @@ pub fn analyse(
                 .fold(0.0, f64::max);
             let spread = hi.1 - lo.1;
             rows.push(row(
-                "alpha_spread",
+                Quantity::AlphaSpread,
                 spread,
                 f64::NAN,
                 window,
@@ -478,12 +479,12 @@ pub fn analyse(
         let mut l0_of: BTreeMap<&str, f64> = BTreeMap::new();
         for name in OFFSET_FITS {
             let series = series_of(name);
-            let q = format!("alpha_offset_{name}");
+            let q = Quantity::AlphaOffset(name);
             match offset_growth(&series, window, a.n_boot.min(a.n_boot_offset), a.boot_seed) {
                 Ok((f, l0_err, al_err)) => {
                     l0_of.insert(name, f.l0);
                     rows.push(row(
-                    &q,
+                q,
                     f.alpha,
                     al_err,
                     window,
@@ -498,7 +499,7 @@ pub fn analyse(
                     ),
                 ));
                 }
-                Err(e) => rows.push(skip(&q, window, e.to_string())),
+                Err(e) => rows.push(skip(q, window, e.to_string())),
             }
         }
         // Ensemble-mean L_v at each time (mean of ln L over runs).
@@ -508,7 +509,7 @@ pub fn analyse(
         let per_run: Vec<Vec<f64>> = runs.iter().map(|r| r.l_v.clone()).collect();
         for (tm, s, err) in local_with_errors(&t_all, &mean_l, &per_run) {
             rows.push(row(
-                "local_alpha",
+                Quantity::LocalAlpha,
                 s,
                 err,
                 (tm, tm),
@@ -528,7 +529,7 @@ pub fn analyse(
                 .collect();
             for (tm, v, err) in local_with_errors(&t_all, &mean, &shifted) {
                 rows.push(row(
-                    "local_alpha_offset_l_v_norm",
+                    Quantity::LocalAlphaOffsetLvNorm,
                     v,
                     err,
                     (tm, tm),
@@ -539,7 +540,7 @@ pub fn analyse(
         }
         for (k, &t) in t_all.iter().enumerate() {
             rows.push(row(
-                "l_v_geomean",
+                Quantity::LvGeomean,
                 mean_l[k],
                 f64::NAN,
                 (t, t),
@@ -583,7 +584,7 @@ pub fn analyse(
         };
         rows.push(collapse_row(
             row,
-            "collapse_c",
+            Quantity::CollapseC,
             &format!(
                 "Houdayer-Hartmann S of C(r/L_v), r/L_v <= {}",
                 a.collapse_r_max
@@ -609,17 +610,17 @@ pub fn analyse(
         if nr >= 2 && raw_c.len() == ctimes.len() {
             match best_collapse_exponent(&ctimes, &raw_c, 0.0, 1.0, a.collapse_exponent_points) {
                 Ok((ab, err, smin)) => rows.push(row(
-                    "alpha_collapse",
+                    Quantity::AlphaCollapse,
                     ab,
                     err,
                     window,
                     "alpha minimising Houdayer-Hartmann S of C(r / t^alpha); error: S_min + 1 rule",
                     format!("S_min {smin:.2}"),
                 )),
-                Err(e) => rows.push(skip("alpha_collapse", window, e.to_string())),
+                Err(e) => rows.push(skip(Quantity::AlphaCollapse, window, e.to_string())),
             }
         } else {
-            rows.push(skip("alpha_collapse", window, note_err.clone()));
+            rows.push(skip(Quantity::AlphaCollapse, window, note_err.clone()));
         }
         // Porod tail: pooled (k L, S / L³) over the window's times, only
         // where S stands a decade above its large-k floor and k is below
@@ -661,7 +662,7 @@ pub fn analyse(
         let pw = (a.porod_min, a.porod_max);
         if most_shells < 5 {
             rows.push(row(
-                "porod_exponent",
+                Quantity::PorodExponent,
                 f64::NAN,
                 f64::NAN,
                 pw,
@@ -676,7 +677,7 @@ pub fn analyse(
         } else {
             match power_fit(&px, &py, pw.0, pw.1) {
                 Ok(f) => rows.push(row(
-                    "porod_exponent",
+                    Quantity::PorodExponent,
                     f.slope,
                     f.slope_err,
                     pw,
@@ -684,12 +685,12 @@ pub fn analyse(
                      floor and k <= pi / a (window in k L_v); generalized Porod: -6",
                     format!("{} points, at most {most_shells} shells a time", f.n),
                 )),
-                Err(e) => rows.push(skip("porod_exponent", pw, e.to_string())),
+                Err(e) => rows.push(skip(Quantity::PorodExponent, pw, e.to_string())),
             }
         }
         rows.push(collapse_row(
             row,
-            "collapse_s",
+            Quantity::CollapseS,
             "Houdayer-Hartmann S of ln(S L^-3) against ln(k L_v)",
             collapse_quality(&s_curves),
             window,
@@ -706,7 +707,7 @@ pub fn analyse(
                 match haff_fit(t, &temp, a.haff_t_max, a.haff_leave) {
                     Ok(h) => {
                         rows.push(row(
-                            "haff_tau",
+                            Quantity::HaffTau,
                             h.tau,
                             f64::NAN,
                             hw,
@@ -714,7 +715,7 @@ pub fn analyse(
                             format!("T0 {:.4}, rms log residual {:.3}", h.t0, h.rms_log_residual),
                         ));
                         rows.push(row(
-                            "haff_t0",
+                            Quantity::HaffT0,
                             h.t0,
                             f64::NAN,
                             hw,
@@ -722,7 +723,7 @@ pub fn analyse(
                             String::new(),
                         ));
                         rows.push(row(
-                            "haff_t_leave",
+                            Quantity::HaffTLeave,
                             h.t_leave.unwrap_or(f64::NAN),
                             f64::NAN,
                             hw,
@@ -734,7 +735,7 @@ pub fn analyse(
                             },
                         ));
                     }
-                    Err(e) => rows.push(skip("haff_tau", hw, e.to_string())),
+                    Err(e) => rows.push(skip(Quantity::HaffTau, hw, e.to_string())),
                 }
             }
         }
@@ -743,11 +744,11 @@ pub fn analyse(
         // below the box limit.
         let t_leave = rows
             .iter()
-            .find(|r| r.quantity == "haff_t_leave" && r.mu == *mu)
+            .find(|r| r.quantity == Quantity::HaffTLeave && r.mu == *mu)
             .map(|r| r.value);
         let box_l = runs[0].box_l;
         for name in AUTO_FITS {
-            let q = format!("alpha_auto_{name}");
+            let q = Quantity::AlphaAuto(name);
             let series = series_of(name);
             let lo = a
                 .t_min
@@ -768,7 +769,7 @@ pub fn analyse(
             let w = (lo, hi);
             match growth(&series, w, a.n_boot, a.boot_seed) {
                 Ok(g) => rows.push(row(
-                    &q,
+                    q,
                     g.alpha,
                     g.alpha_err,
                     w,
@@ -782,7 +783,7 @@ pub fn analyse(
                     ),
                 )),
                 Err(e) => rows.push(skip(
-                    &q,
+                    q,
                     w,
                     format!("window t = {lo:.3}..{hi:.3} (from the data): {e}"),
                 )),
@@ -795,12 +796,12 @@ pub fn analyse(
         let mut late: BTreeMap<&str, Late> = BTreeMap::new();
         for name in LATE_FITS {
             let series = series_of(name);
-            let q = format!("alpha_late_{name}");
+            let q = Quantity::AlphaLate(name);
             let (lo_l, hi_l) = (a.min_cells * cell, box_l / a.box_limit);
             let w = late_window(&t_all, &series, window, lo_l, hi_l);
             let Some((w, l_range)) = w else {
                 rows.push(skip(
-                    &q,
+                    q,
                     (f64::NAN, f64::NAN),
                     format!(
                         "mean {name} never lies between {} cells ({lo_l:.2}) and L / {} \
@@ -813,7 +814,7 @@ pub fn analyse(
             let cells = |l: f64| l / cell;
             match growth(&series, w, a.n_boot, a.boot_seed) {
                 Ok(g) => rows.push(row(
-                    &q,
+                q,
                     {
                         late.insert(
                             name,
@@ -841,17 +842,17 @@ pub fn analyse(
                         g.alpha_fit_err
                     ),
                 )),
-                Err(e) => rows.push(skip(&q, w, format!("late window: {e}"))),
+                Err(e) => rows.push(skip(q, w, format!("late window: {e}"))),
             }
             if EXTRAPOLATED.contains(&name) {
-                let q = format!("alpha_inf_{name}");
+                let q = Quantity::AlphaInf(name);
                 match extrapolated_exponent(&series, w, a.n_boot, a.boot_seed) {
                     Ok(x) => {
                         if let Some(l) = late.get_mut(name) {
                             l.inf = Some((x.alpha_inf, x.alpha_inf_err));
                         }
                         rows.push(row(
-                            &q,
+                            q,
                             x.alpha_inf,
                             x.alpha_inf_err,
                             w,
@@ -866,7 +867,7 @@ pub fn analyse(
                             ),
                         ));
                         rows.push(row(
-                            &format!("alpha_inf_slope_{name}"),
+                            Quantity::AlphaInfSlope(name),
                             x.slope,
                             f64::NAN,
                             w,
@@ -874,19 +875,19 @@ pub fn analyse(
                             String::new(),
                         ));
                     }
-                    Err(e) => rows.push(skip(&q, w, format!("late window: {e}"))),
+                    Err(e) => rows.push(skip(q, w, format!("late window: {e}"))),
                 }
             }
         }
         for name in VERDICTS {
             let why_not = rows
                 .iter()
-                .find(|r| r.mu == *mu && r.quantity == format!("alpha_late_{name}"))
+                .find(|r| r.mu == *mu && r.quantity == Quantity::AlphaLate(name))
                 .map(|r| r.note.clone())
                 .unwrap_or_default();
             let v = verdict(name, late.get(name), &late, nr, &why_not);
             rows.push(row(
-                &format!("verdict_{name}"),
+                Quantity::Verdict(name),
                 v.sigmas,
                 f64::NAN,
                 late.get(name).map_or((f64::NAN, f64::NAN), |l| l.g.window),
@@ -1111,11 +1112,14 @@ fn late_window(
 }
 pub fn summary(rows: &[Row]) -> String {
     let mut out = String::new();
-    for r in rows
+    // The families are told apart by their names' prefixes here: the
+    // summary groups what the file's readers see.
+    let named: Vec<(String, &Row)> = rows.iter().map(|r| (r.quantity.name(), r)).collect();
+    for (name, r) in named
         .iter()
-        .filter(|r| !matches!(r.quantity.as_str(), "local_alpha" | "l_v_geomean"))
-        .filter(|r| !r.quantity.starts_with("local_alpha"))
-        .filter(|r| {
+        .filter(|(q, _)| !matches!(q.as_str(), "local_alpha" | "l_v_geomean"))
+        .filter(|(q, _)| !q.starts_with("local_alpha"))
+        .filter(|(q, r)| {
             let extra = [
                 "alpha_l_",
                 "alpha_late_l_",
@@ -1123,15 +1127,12 @@ pub fn summary(rows: &[Row]) -> String {
                 "alpha_inf_slope_",
             ]
             .iter()
-            .any(|p| r.quantity.starts_with(p));
-            let headline = matches!(
-                r.quantity.as_str(),
-                "alpha_late_l_v" | "alpha_late_l_v_norm"
-            );
+            .any(|p| q.starts_with(p));
+            let headline = matches!(q.as_str(), "alpha_late_l_v" | "alpha_late_l_v_norm");
             !extra || headline || r.value.is_finite()
         })
     {
-        let paper = match r.quantity.as_str() {
+        let paper = match name.as_str() {
             q if q == "alpha"
                 || q.starts_with("alpha_l")
                 || q.starts_with("alpha_inf")
@@ -1145,7 +1146,7 @@ pub fn summary(rows: &[Row]) -> String {
             "collapse_c" | "collapse_s" => " (ideal: about 1)",
             _ => "",
         };
-        if r.value.is_nan() && r.quantity != "haff_t_leave" {
+        if r.value.is_nan() && r.quantity != Quantity::HaffTLeave {
             out.push_str(&format!(
                 "mu {:<5} {:<15} {}: {}\n",
                 r.mu, r.quantity, r.method, r.note

@@ -76,7 +76,7 @@ fn params() -> AnalysisParams {
 
 fn get<'a>(rows: &'a [Row], q: &str) -> &'a Row {
     rows.iter()
-        .find(|r| r.quantity == q)
+        .find(|r| r.quantity.name() == q)
         .unwrap_or_else(|| panic!("no row {q}"))
 }
 

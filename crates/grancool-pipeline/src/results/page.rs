@@ -12,6 +12,7 @@ use grancool_report::{
     Band, Cell, Chart, Layer, PowerLine, Series, chart, chart_pair, density_slices, velocity_field,
 };
 use grancool_scaling::analysis::Row;
+use grancool_scaling::quantity::Quantity;
 
 use crate::cache::plan::{Stage, members, scale_key};
 use crate::cache::store::{Cache, Entry, sorted_files, stage_seconds};
@@ -31,7 +32,7 @@ fn by_mu(t: &Table) -> Result<Vec<f64>> {
     Ok(mus)
 }
 
-fn headline(rows: &[Row], q: &str, mu: f64) -> Option<(f64, f64, String)> {
+fn headline(rows: &[Row], q: Quantity, mu: f64) -> Option<(f64, f64, String)> {
     rows.iter()
         .find(|r| r.quantity == q && r.mu == mu)
         .map(|r| {
@@ -97,7 +98,7 @@ pub(crate) fn report(
     let cell = l_box / m_cells as f64;
     let window = rows
         .iter()
-        .find(|r| r.quantity == "alpha")
+        .find(|r| r.quantity == Quantity::Alpha)
         .map_or((0.0, f64::INFINITY), |r| r.window);
 
     // Fig. 3: L_v(t) with the fit and t^(1/3), local exponent below.
@@ -124,20 +125,22 @@ pub(crate) fn report(
             label: format!("d ln L_v / d ln t, μ = {mu}"),
             points: rows
                 .iter()
-                .filter(|r| r.quantity == "local_alpha" && r.mu == mu)
+                .filter(|r| r.quantity == Quantity::LocalAlpha && r.mu == mu)
                 .map(|r| (r.window.0, r.value))
                 .collect(),
             errors: rows
                 .iter()
-                .filter(|r| r.quantity == "local_alpha" && r.mu == mu)
+                .filter(|r| r.quantity == Quantity::LocalAlpha && r.mu == mu)
                 .map(|r| r.error)
                 .collect(),
             ..Default::default()
         });
-        if let Some((alpha, err, _)) = headline(&rows, "alpha", mu).filter(|h| h.0.is_finite()) {
+        if let Some((alpha, err, _)) =
+            headline(&rows, Quantity::Alpha, mu).filter(|h| h.0.is_finite())
+        {
             let w = rows
                 .iter()
-                .find(|r| r.quantity == "alpha" && r.mu == mu)
+                .find(|r| r.quantity == Quantity::Alpha && r.mu == mu)
                 .map_or((0.0, f64::INFINITY), |r| r.window);
             let inw: Vec<usize> = idx
                 .iter()
@@ -191,7 +194,7 @@ pub(crate) fn report(
     if let Some(&mu) = mus.first() {
         let rs: Vec<&Row> = rows
             .iter()
-            .filter(|r| r.quantity == "local_alpha_offset_l_v_norm" && r.mu == mu)
+            .filter(|r| r.quantity == Quantity::LocalAlphaOffsetLvNorm && r.mu == mu)
             .collect();
         if !rs.is_empty() {
             local.push(Series {
@@ -202,8 +205,8 @@ pub(crate) fn report(
             });
         }
         for (q, col, colour) in [
-            ("alpha_auto_l_v", "l_v_mean", 0),
-            ("alpha_auto_l_v_norm", "l_v_norm_mean", mus.len()),
+            (Quantity::AlphaAuto("l_v"), "l_v_mean", 0),
+            (Quantity::AlphaAuto("l_v_norm"), "l_v_norm_mean", mus.len()),
         ] {
             let (Some(r), Ok(m)) = (
                 rows.iter()
@@ -239,7 +242,7 @@ pub(crate) fn report(
     // where the fit window does), drawn from there on.
     let start = rows
         .iter()
-        .find(|r| r.quantity == "alpha_late_l_v" && r.value.is_finite())
+        .find(|r| r.quantity == Quantity::AlphaLate("l_v") && r.value.is_finite())
         .map_or(window.0, |r| r.window.0);
     let through = growth.first().and_then(|s| {
         s.points
@@ -334,7 +337,7 @@ pub(crate) fn report(
         for (col, label) in [("l_v", "L_v"), ("l_v_norm", "L_v,norm")] {
             let late = rows
                 .iter()
-                .find(|r| r.mu == mu && r.quantity == format!("alpha_late_{col}"));
+                .find(|r| r.mu == mu && r.quantity == Quantity::AlphaLate(col));
             let Some(late) = late.filter(|r| r.value.is_finite()) else {
                 continue;
             };
@@ -364,10 +367,10 @@ pub(crate) fn report(
             });
             let inf = rows
                 .iter()
-                .find(|r| r.mu == mu && r.quantity == format!("alpha_inf_{col}"));
+                .find(|r| r.mu == mu && r.quantity == Quantity::AlphaInf(col));
             let slope = rows
                 .iter()
-                .find(|r| r.mu == mu && r.quantity == format!("alpha_inf_slope_{col}"));
+                .find(|r| r.mu == mu && r.quantity == Quantity::AlphaInfSlope(col));
             if let (Some(a), Some(b)) = (inf, slope)
                 && a.value.is_finite()
                 && b.value.is_finite()
@@ -492,7 +495,7 @@ pub(crate) fn report(
     // Porod window.
     let pw = rows
         .iter()
-        .find(|r| r.quantity == "porod_exponent" && r.mu == mu0)
+        .find(|r| r.quantity == Quantity::PorodExponent && r.mu == mu0)
         .map_or((2.5, 10.0), |r| r.window);
     let anchor = ss.last().and_then(|s| {
         s.points
@@ -535,7 +538,7 @@ pub(crate) fn report(
             ..Default::default()
         });
         if let Some((slope, err, _)) =
-            headline(&rows, "porod_exponent", mu0).filter(|h| h.0.is_finite())
+            headline(&rows, Quantity::PorodExponent, mu0).filter(|h| h.0.is_finite())
         {
             porod.push(PowerLine {
                 label: format!("fitted tail: {slope:.2} ± {err:.2}"),
@@ -619,14 +622,14 @@ pub(crate) fn report(
     let mut haff_w = (0.0, 0.0);
     for &mu in &mus {
         if let (Some((tau, _, _)), Some((t0, _, _))) = (
-            headline(&rows, "haff_tau", mu),
-            headline(&rows, "haff_t0", mu),
+            headline(&rows, Quantity::HaffTau, mu),
+            headline(&rows, Quantity::HaffT0, mu),
         ) && tau.is_finite()
             && t_lo < t_hi
         {
             haff_w = rows
                 .iter()
-                .find(|r| r.quantity == "haff_tau" && r.mu == mu)
+                .find(|r| r.quantity == Quantity::HaffTau && r.mu == mu)
                 .map_or(haff_w, |r| r.window);
             let pts: Vec<(f64, f64)> = (0..60)
                 .map(|i| t_lo * (t_hi / t_lo).powf(i as f64 / 59.0))
@@ -837,7 +840,7 @@ pub(crate) fn report(
         "| μ | growth exponent of L_v (C = 1/2) | of L_v,norm (C/A = 1/2) | spread over estimators | Porod exponent | collapse of C | Haff tau |\n|---|---|---|---|---|---|---|"
     )?;
     for &mu in &mus {
-        let pm = |q: &str| match headline(&rows, q, mu) {
+        let pm = |q: Quantity| match headline(&rows, q, mu) {
             Some((v, e, _)) if v.is_finite() && e.is_finite() => format!("{v:.3} ± {e:.3}"),
             Some((v, _, _)) if v.is_finite() => format!("{v:.3}"),
             Some(_) => rows
@@ -849,12 +852,12 @@ pub(crate) fn report(
         writeln!(
             head,
             "| {mu} | {} (paper: 1/3) | {} | {} | {} (paper: -6) | {} (ideal: about 1) | {} |",
-            pm("alpha"),
-            pm("alpha_l_v_norm"),
-            pm("alpha_spread"),
-            pm("porod_exponent"),
-            pm("collapse_c"),
-            pm("haff_tau")
+            pm(Quantity::Alpha),
+            pm(Quantity::AlphaOf("l_v_norm")),
+            pm(Quantity::AlphaSpread),
+            pm(Quantity::PorodExponent),
+            pm(Quantity::CollapseC),
+            pm(Quantity::HaffTau)
         )?;
     }
     let mut md = String::new();
@@ -866,24 +869,24 @@ pub(crate) fn report(
     let mut warnings = Vec::new();
     for &mu in &mus {
         for (q, refv) in [
-            ("alpha", "1/3"),
-            ("alpha_l_v_norm", "1/3"),
-            ("alpha_l_vm", "1/3"),
-            ("alpha_l_vm_norm", "1/3"),
-            ("alpha_l_v_zero", "1/3"),
-            ("alpha_l_v_int", "1/3"),
-            ("alpha_l_v_k", "1/3"),
-            ("alpha_auto_l_v", "1/3"),
-            ("alpha_auto_l_v_norm", "1/3"),
-            ("alpha_offset_l_v", "1/3"),
-            ("alpha_offset_l_v_norm", "1/3"),
-            ("alpha_spread", "0"),
-            ("alpha_collapse", "1/3"),
-            ("porod_exponent", "-6"),
-            ("collapse_c", "about 1"),
-            ("collapse_s", "about 1"),
-            ("haff_tau", "-"),
-            ("haff_t_leave", "-"),
+            (Quantity::Alpha, "1/3"),
+            (Quantity::AlphaOf("l_v_norm"), "1/3"),
+            (Quantity::AlphaOf("l_vm"), "1/3"),
+            (Quantity::AlphaOf("l_vm_norm"), "1/3"),
+            (Quantity::AlphaOf("l_v_zero"), "1/3"),
+            (Quantity::AlphaOf("l_v_int"), "1/3"),
+            (Quantity::AlphaOf("l_v_k"), "1/3"),
+            (Quantity::AlphaAuto("l_v"), "1/3"),
+            (Quantity::AlphaAuto("l_v_norm"), "1/3"),
+            (Quantity::AlphaOffset("l_v"), "1/3"),
+            (Quantity::AlphaOffset("l_v_norm"), "1/3"),
+            (Quantity::AlphaSpread, "0"),
+            (Quantity::AlphaCollapse, "1/3"),
+            (Quantity::PorodExponent, "-6"),
+            (Quantity::CollapseC, "about 1"),
+            (Quantity::CollapseS, "about 1"),
+            (Quantity::HaffTau, "-"),
+            (Quantity::HaffTLeave, "-"),
         ] {
             if let Some((v, e, m)) = headline(&rows, q, mu) {
                 let fmt = |x: f64| {
@@ -900,14 +903,14 @@ pub(crate) fn report(
                     fmt(e),
                     m.replace('|', "\\|")
                 )?;
-                if v.is_nan() && q != "haff_t_leave" {
+                if v.is_nan() && q != Quantity::HaffTLeave {
                     let how = rows
                         .iter()
                         .find(|r| r.quantity == q && r.mu == mu)
                         .map_or("not computed".to_string(), |r| r.method.clone());
                     warnings.push(format!("μ = {mu}: {q} {how}: {m}"));
                 }
-                if q == "alpha_spread" && m.contains("disagree") {
+                if q == Quantity::AlphaSpread && m.contains("disagree") {
                     warnings.push(format!(
                         "μ = {mu}: the length estimators' growth exponents span {v:.3} ({}); the \
                          growth is not yet one scaling regime at this size and time",
@@ -1003,7 +1006,7 @@ fn verdict_section(rows: &[Row], mus: &[f64]) -> String {
     let mut found = Vec::new();
     for &mu in mus {
         for name in VERDICTS {
-            let q = format!("verdict_{name}");
+            let q = Quantity::Verdict(name);
             if let Some(r) = rows.iter().find(|r| r.mu == mu && r.quantity == q) {
                 found.push((name, r.method.as_str()));
                 let label = match name {
@@ -1227,7 +1230,7 @@ pub(crate) fn sizes_report(p: &Pipeline, root: &Path, ui: Ui) -> Result<PathBuf>
         let rows = read_rows(&Table::read(
             &pipeline::results_dir_at(root, p, n).join("scaling.parquet"),
         )?)?;
-        let pm = |q: &str| {
+        let pm = |q: Quantity| {
             rows.iter()
                 .find(|r| r.quantity == q)
                 .map_or("-".to_string(), |r| {
@@ -1240,7 +1243,7 @@ pub(crate) fn sizes_report(p: &Pipeline, root: &Path, ui: Ui) -> Result<PathBuf>
                     }
                 })
         };
-        let win = |q: &str| {
+        let win = |q: Quantity| {
             rows.iter()
                 .find(|r| r.quantity == q && r.value.is_finite())
                 .map_or(String::new(), |r| {
@@ -1273,14 +1276,14 @@ pub(crate) fn sizes_report(p: &Pipeline, root: &Path, ui: Ui) -> Result<PathBuf>
             md,
             "| {n} | {:.1} | {nr} | {} | {}{} | {} | {}{} | {} | {} | {leaves} |",
             box_side(n)?,
-            pm("alpha"),
-            pm("alpha_auto_l_v"),
-            win("alpha_auto_l_v"),
-            pm("alpha_l_v_norm"),
-            pm("alpha_auto_l_v_norm"),
-            win("alpha_auto_l_v_norm"),
-            pm("alpha_l_v_k"),
-            pm("alpha_spread"),
+            pm(Quantity::Alpha),
+            pm(Quantity::AlphaAuto("l_v")),
+            win(Quantity::AlphaAuto("l_v")),
+            pm(Quantity::AlphaOf("l_v_norm")),
+            pm(Quantity::AlphaAuto("l_v_norm")),
+            win(Quantity::AlphaAuto("l_v_norm")),
+            pm(Quantity::AlphaOf("l_v_k")),
+            pm(Quantity::AlphaSpread),
         )?;
     }
     writeln!(
