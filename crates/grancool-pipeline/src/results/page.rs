@@ -25,11 +25,13 @@ struct Fig {
     caption: String,
 }
 
-fn by_mu(t: &Table) -> Result<Vec<f64>> {
-    let mut mus: Vec<f64> = t.f64("mu")?.to_vec();
+/// The ensemble's friction coefficients, ascending: from the plan. The
+/// tables' `mu` column, which publish writes from each member's plan value,
+/// is only the key that picks a member's rows (bit-equal by construction).
+fn plan_mus(p: &Pipeline) -> Vec<f64> {
+    let mut mus = p.ensemble.mu.clone();
     mus.sort_by(f64::total_cmp);
-    mus.dedup();
-    Ok(mus)
+    mus
 }
 
 fn headline(rows: &[Row], q: Quantity, mu: f64) -> Option<(f64, f64, String)> {
@@ -72,7 +74,7 @@ pub(crate) fn report(
     let scaling = read("scaling")?;
     let rows = read_rows(&scaling)?;
     let mut figs: Vec<Fig> = Vec::new();
-    let mus = by_mu(&lengths)?;
+    let mus = plan_mus(p);
     // Snapshots and grids of the first member; the box and the cell side.
     let Some(first) = inputs.members.first() else {
         anyhow::bail!("{}: no member has n = {n}", yaml.display());
