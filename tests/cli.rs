@@ -1324,7 +1324,7 @@ fn scale_analyses_an_ensemble_made_by_hand() {
         "{}",
         text(&o)
     );
-    let rows = grancool_io::scaling::read_rows(&grancool_io::Table::read(&out).unwrap()).unwrap();
+    let rows = grancool_pipeline::read_rows(&grancool_io::Table::read(&out).unwrap()).unwrap();
     let alpha = rows.iter().find(|r| r.quantity == Quantity::Alpha).unwrap();
     assert_eq!((alpha.mu, alpha.n_runs), (0.2, 2));
     assert!(alpha.value.is_finite() && alpha.error > 0.0, "{alpha:?}");

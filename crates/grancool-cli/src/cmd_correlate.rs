@@ -23,7 +23,7 @@ pub(crate) fn run(a: CorrelateArgs, ui: Ui) -> Result<()> {
     let mut tables = grancool_pipeline::stages::correlate::Tables::default();
     let mut first: Option<(usize, &PathBuf)> = None;
     for input in &a.input {
-        let g = grancool_io::grid::read_grid(input)?;
+        let g = grancool_pipeline::read_grid(input)?;
         // One table is one grid: lengths of different cells do not mix.
         match first {
             None => first = Some((g.field.m, input)),

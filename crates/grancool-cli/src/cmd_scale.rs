@@ -55,7 +55,7 @@ pub(crate) fn run(a: ScaleArgs, ui: Ui) -> Result<()> {
         .validate()
         .map_err(|e| anyhow::anyhow!("--{}: {}", e.field.replace('_', "-"), e.problem))?;
     let rows = scale(&runs, &params)?;
-    grancool_io::scaling::rows_table(&rows).write(&a.out)?;
+    grancool_pipeline::rows_table(&rows).write(&a.out)?;
     if !ui.quiet {
         grancool_pipeline::out(&summary(&rows));
         grancool_pipeline::out(&format!("wrote {}\n", a.out.display()));

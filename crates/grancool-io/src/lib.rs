@@ -9,9 +9,10 @@
 //!   `arrow` and `parquet` crates and read back with type and presence checks.
 //! - [`write_snapshot`] / [`read_snapshot`]: the snapshot format documented in
 //!   `docs/schemas.md` (columns `id x y z vx vy vz`, keys below).
-//! - One module per file schema, each with its row types and its reader
-//!   and writer: [`thermo`], [`checkpoint`], [`grid`], [`correlation`]
-//!   (correlation, structure and lengths tables), [`scaling`].
+//! - [`units`]: the unit of every column of every schema.
+//! - The stage-typed schemas (thermo, checkpoints, grids, correlation tables,
+//!   the scaling table) are grancool-pipeline's `formats`: this crate sits
+//!   below the stages and knows only particles, tables and files.
 //! - [`atomic_write`]: every file goes to a temporary name in the same folder
 //!   and is renamed into place, so a crash never leaves a half-written file
 //!   under the final name.
@@ -20,14 +21,9 @@
 //! problem.
 
 mod atomic;
-pub mod checkpoint;
-pub mod correlation;
 mod error;
-pub mod grid;
-pub mod scaling;
 mod snapshot;
 mod table;
-pub mod thermo;
 pub mod units;
 
 pub use atomic::atomic_write;
@@ -37,6 +33,6 @@ pub use snapshot::{
 };
 pub use table::{Column, Table};
 
-/// This crate's version: it writes every stage's files, so it is in every
-/// stage's cache key.
+/// This crate's version: every stage's files are written through it, so it
+/// is in every stage's cache key.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

@@ -21,12 +21,14 @@
 //!   report page (`page`) and two ensembles side by side (`compare`).
 //! - `term/`: messages and stdout (`ui`), progress bars (`progress`),
 //!   SIGTERM, SIGUSR1 and SIGINT as one stop request (`stop`).
+//! - `formats/`: the stage-typed file schemas (thermo, checkpoint, grid,
+//!   correlation, scaling) over grancool-io's `Table`.
 //! - [`stages`]: each stage as a function over files, calling its pure
 //!   crate (init, md, coarse, correlate, scale).
 //!
 //! The rooms import each other downwards only (`use crate::room`):
 //! `exec` → `results` → `cache` → `file`; `exec` → `stages` → `file`;
-//! `term` below all but `file` and `cache`. A test reads the imports and
+//! `formats` and `term` below all but `file`. A test reads the imports and
 //! fails on one that runs upwards.
 //! Everything inside is `pub(crate)` unless this file exports it.
 //!
@@ -41,6 +43,7 @@
 mod cache;
 mod exec;
 mod file;
+mod formats;
 mod results;
 pub mod stages;
 mod term;
@@ -51,6 +54,8 @@ pub use exec::inspect::{StatusRow, dag, gc, status};
 pub use exec::run::{RunOpts, run};
 pub use file::config::{ExecutorKind, Pipeline, load, load_with};
 pub use file::paramfile::Layers;
+pub use formats::grid::{GridFile, read_grid};
+pub use formats::scaling::{read_rows, rows_table};
 pub use results::compare::run as compare;
 pub use results::page::run as report;
 pub use results::publish::result_tables;
@@ -64,13 +69,17 @@ mod tests {
     use std::path::Path;
 
     /// The rooms each room may import (`crate::room`), downwards only.
-    const MAY_IMPORT: [(&str, &[&str]); 6] = [
+    const MAY_IMPORT: [(&str, &[&str]); 7] = [
         ("file", &[]),
-        ("cache", &["file"]),
+        ("cache", &["file", "formats"]),
         ("term", &[]),
-        ("stages", &["file", "term"]),
-        ("results", &["cache", "file", "term"]),
-        ("exec", &["cache", "file", "results", "stages", "term"]),
+        ("formats", &[]),
+        ("stages", &["file", "formats", "term"]),
+        ("results", &["cache", "file", "formats", "term"]),
+        (
+            "exec",
+            &["cache", "file", "formats", "results", "stages", "term"],
+        ),
     ];
 
     fn sources(dir: &Path, out: &mut Vec<(String, String)>) {

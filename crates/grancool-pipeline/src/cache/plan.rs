@@ -82,8 +82,8 @@ impl Stage {
     /// depends on, grancool-io, which writes the files, and this crate, whose
     /// `stages/` modules run the stage over its files. All of them are
     /// in the stage's cache key (a test reads the crates' manifests and
-    /// fails if a dependency is missing). grancool-io's own dependencies on
-    /// the stage crates are for their row types only and do not enter.
+    /// fails if a dependency is missing, or a crate that the stage's module
+    /// or the formats it reads and writes name).
     pub fn crates(self) -> &'static [CrateVersion] {
         const CORE: CrateVersion = ("grancool-core", grancool_core::VERSION);
         const IO: CrateVersion = ("grancool-io", grancool_io::VERSION);
@@ -193,7 +193,7 @@ pub(crate) fn own_params(p: &Pipeline, m: &Member, stage: Stage) -> Params {
         }
         Stage::Correlate => vec![kv(
             "const.correlate.schema",
-            grancool_io::correlation::LENGTHS_SCHEMA,
+            crate::formats::correlation::LENGTHS_SCHEMA,
         )],
         Stage::Scale => scale_params(p),
     }
@@ -406,12 +406,11 @@ mod tests {
             let listed: BTreeSet<&str> = stage.crates().iter().map(|c| c.0).collect();
             assert_eq!(stage.crates()[0].0, own_crate(stage));
             assert!(listed.contains("grancool-io"), "{stage}: grancool-io");
-            // The stage crate's dependencies, transitively (grancool-io's
-            // are its row types, see Stage::crates).
+            // The stage crate's dependencies, transitively.
             let mut todo = vec![own_crate(stage).to_string()];
             let mut seen = BTreeSet::new();
             while let Some(k) = todo.pop() {
-                if !seen.insert(k.clone()) || k == "grancool-io" {
+                if !seen.insert(k.clone()) {
                     continue;
                 }
                 todo.extend(deps_of(&k));
@@ -420,7 +419,22 @@ mod tests {
             let module = Path::new(env!("CARGO_MANIFEST_DIR"))
                 .join("src/stages")
                 .join(format!("{}.rs", stage.name()));
-            let text = std::fs::read_to_string(&module).unwrap();
+            let mut text = std::fs::read_to_string(&module).unwrap();
+            // With the file formats it reads and writes (`crate::formats::x`).
+            let formats: Vec<String> = text
+                .match_indices("crate::formats::")
+                .map(|(k, _)| {
+                    text[k + 16..]
+                        .chars()
+                        .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                        .collect()
+                })
+                .collect();
+            for f in formats {
+                let path =
+                    Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("src/formats/{f}.rs"));
+                text.push_str(&std::fs::read_to_string(&path).unwrap());
+            }
             let mut named = 0;
             for (k, _) in text.match_indices("grancool_") {
                 let word: String = text[k..]
@@ -432,6 +446,15 @@ mod tests {
             }
             assert!(named > 0, "{}: names no grancool crate", module.display());
             seen.insert("grancool-pipeline".into());
+            // A crate that computes an earlier stage's files, named by a
+            // format the stage reads, enters through that stage's key, an
+            // input of this one.
+            for earlier in Stage::ALL.into_iter().filter(|s| *s < stage) {
+                let own = own_crate(earlier);
+                if !deps_of(own_crate(stage)).iter().any(|d| d == own) && own != own_crate(stage) {
+                    seen.remove(own);
+                }
+            }
             for k in &seen {
                 assert!(
                     listed.contains(k.as_str()),

@@ -183,7 +183,7 @@ impl Job<'_> {
                     let mut t = stages::correlate::Tables::default();
                     for g in crate::cache::store::sorted_files(&prev(Stage::Coarse), "grid_")? {
                         crate::term::stop::check(&format!("correlate of {}", g.display()))?;
-                        t.add(&grancool_io::grid::read_grid(&g)?);
+                        t.add(&crate::formats::grid::read_grid(&g)?);
                     }
                     t.write(dir)
                 }

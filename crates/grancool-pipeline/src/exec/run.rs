@@ -171,7 +171,7 @@ fn analyse_and_publish(
             crate::term::stop::check("the ensemble analysis")?;
             let did = cache.compute(Stage::Scale, &key, forced, &params, |dir| {
                 let rows = scale(&runs, &p.analysis_params())?;
-                grancool_io::scaling::rows_table(&rows).write(&dir.join("scaling.parquet"))?;
+                crate::formats::scaling::rows_table(&rows).write(&dir.join("scaling.parquet"))?;
                 Ok(())
             })?;
             if did {

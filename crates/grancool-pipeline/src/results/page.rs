@@ -5,9 +5,9 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
+use crate::formats::scaling::read_rows;
 use anyhow::{Context, Result};
 use grancool_io::Table;
-use grancool_io::scaling::read_rows;
 use grancool_report::{
     Band, Cell, Chart, Layer, PowerLine, Series, chart, chart_pair, density_slices, velocity_field,
 };
@@ -768,7 +768,7 @@ pub(crate) fn report(
     let mut layers = Vec::new();
     let (mut m_grid, mut side) = (0, 1.0);
     for g in picked {
-        let gf = grancool_io::grid::read_grid(g)?;
+        let gf = crate::formats::grid::read_grid(g)?;
         let f = &gf.field;
         let kz = f.m / 2;
         m_grid = f.m;

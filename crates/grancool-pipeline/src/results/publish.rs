@@ -324,7 +324,7 @@ pub(crate) fn publish(
         scaling.set_meta(k, v);
     }
     scaling.write(&out.join("scaling.parquet"))?;
-    let rows = grancool_io::scaling::read_rows(&scaling)?;
+    let rows = crate::formats::scaling::read_rows(&scaling)?;
     if !ui.quiet {
         crate::term::ui::out(&grancool_scaling::analysis::summary(&rows));
     }

@@ -3,9 +3,9 @@
 
 use std::path::Path;
 
+use crate::formats::grid::grid_table;
 use anyhow::{Result, bail};
 use grancool_coarse::{coarse_grain, grid_size_for};
-use grancool_io::grid::grid_table;
 
 /// Coarse-grains one snapshot file into one grid file; returns (M, voids).
 pub fn coarse_file(

@@ -3,10 +3,10 @@
 
 use std::path::Path;
 
+use crate::formats::correlation::{FIELDS, LengthRow, ShellRow, write_correlation};
+use crate::formats::grid::GridFile;
 use anyhow::Result;
 use grancool_correlate::{Analysis, analyse, analyse_masked};
-use grancool_io::correlation::{FIELDS, LengthRow, ShellRow, write_correlation};
-use grancool_io::grid::GridFile;
 use ndarray::Axis;
 
 /// Rows of the three tables, accumulated over grid files.

@@ -5,7 +5,7 @@
 //! - `snap_NNN.parquet`: snapshots (schema `snapshot/1`) at the scheduled
 //!   times, NNN counting the schedule;
 //! - `thermo.parquet`: the thermo table (`thermo/1`);
-//! - `checkpoint.parquet`: the last checkpoint (grancool-io's `checkpoint`);
+//! - `checkpoint.parquet`: the last checkpoint (`formats::checkpoint`);
 //!   a resumed run continues from it bit-identically;
 //! - `final.parquet`: the final state (a checkpoint at t_end), from which a
 //!   resume with a later t_end extends a finished run;
@@ -15,10 +15,10 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use crate::formats::checkpoint::{checkpoint_state, checkpoint_table};
+use crate::formats::thermo::{read_thermo, thermo_table};
 use anyhow::{Context, Result, bail};
 use grancool_core::{Particles, RunMeta, SimBox};
-use grancool_io::checkpoint::{checkpoint_state, checkpoint_table};
-use grancool_io::thermo::{read_thermo, thermo_table};
 use grancool_io::{Table, write_snapshot};
 use grancool_md::{Engine, EngineState, MdParams, Observer, OutputError, Protocol, ThermoRow};
 

@@ -5,9 +5,9 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use crate::formats::correlation::read_shells;
 use anyhow::Result;
 use grancool_io::Table;
-use grancool_io::correlation::read_shells;
 use grancool_scaling::analysis::{
     AnalysisParams, Cooling, ESTIMATORS, OFFSET_FITS, Row, Run, analyse,
 };
@@ -58,12 +58,12 @@ pub fn read_cooling(path: &Path, mu: Option<f64>) -> Result<Cooling> {
     // Another of grancool's files is named as what it is.
     let schema = t.meta.get("grancool.schema").map(String::as_str);
     if let Some(s) = schema
-        && s != grancool_io::thermo::THERMO_SCHEMA
+        && s != crate::formats::thermo::THERMO_SCHEMA
     {
         anyhow::bail!(
             "{}: a `{s}` file, not a thermo table (`{}`, from grancool md's thermo.parquet)",
             path.display(),
-            grancool_io::thermo::THERMO_SCHEMA
+            crate::formats::thermo::THERMO_SCHEMA
         );
     }
     let mu = match mu {

@@ -8,24 +8,24 @@ use std::path::Path;
 
 use grancool_correlate::Lengths;
 
-use crate::{Column, FileError, Table};
+use grancool_io::{Column, FileError, Table};
 
-pub const CORR_SCHEMA: &str = "corr/1";
-pub const STRUCT_SCHEMA: &str = "struct/1";
+pub(crate) const CORR_SCHEMA: &str = "corr/1";
+pub(crate) const STRUCT_SCHEMA: &str = "struct/1";
 /// The lengths table's schema; part of the correlate stage's cache key, so
 /// a new schema recomputes the stage without rerunning md.
-pub const LENGTHS_SCHEMA: &str = "lengths/3";
+pub(crate) const LENGTHS_SCHEMA: &str = "lengths/3";
 
 /// The fields analysed, as named in the `field` column and, by
 /// [`FIELD_PREFIX`], in the lengths table's column names.
-pub const FIELDS: [&str; 3] = ["velocity", "velocity_masked", "density"];
+pub(crate) const FIELDS: [&str; 3] = ["velocity", "velocity_masked", "density"];
 /// Column prefixes of the three fields in the lengths table.
-pub const FIELD_PREFIX: [&str; 3] = ["v", "vm", "rho"];
+pub(crate) const FIELD_PREFIX: [&str; 3] = ["v", "vm", "rho"];
 
 /// One shell of C(r) (x = r, y = c) or S(k) (x = k, y = s) of one field
 /// at one snapshot.
 #[derive(Debug, Clone, PartialEq)]
-pub struct ShellRow {
+pub(crate) struct ShellRow {
     pub field: String,
     pub t: f64,
     pub step: u64,
@@ -39,7 +39,7 @@ pub struct ShellRow {
 
 /// One row of the lengths table: a snapshot's estimators of each field.
 #[derive(Debug, Clone, PartialEq)]
-pub struct LengthRow {
+pub(crate) struct LengthRow {
     pub t: f64,
     pub step: u64,
     pub mu: f64,
@@ -55,7 +55,7 @@ pub struct LengthRow {
 }
 
 /// Shell rows as a table; `x`, `y` name the two value columns.
-pub fn shell_table(rows: &[ShellRow], x: &str, y: &str, schema: &str) -> Table {
+pub(crate) fn shell_table(rows: &[ShellRow], x: &str, y: &str, schema: &str) -> Table {
     let f = |g: fn(&ShellRow) -> f64| Column::F64(rows.iter().map(g).collect());
     let u = |g: fn(&ShellRow) -> u64| Column::U64(rows.iter().map(g).collect());
     let mut t = Table::new()
@@ -75,7 +75,7 @@ pub fn shell_table(rows: &[ShellRow], x: &str, y: &str, schema: &str) -> Table {
 }
 
 /// The lengths table; an estimator that does not exist is NaN.
-pub fn lengths_table(l: &[LengthRow]) -> Table {
+pub(crate) fn lengths_table(l: &[LengthRow]) -> Table {
     let f = |g: &dyn Fn(&LengthRow) -> f64| Column::F64(l.iter().map(g).collect());
     let mut t = Table::new()
         .with("t", f(&|r| r.t))
@@ -100,7 +100,7 @@ pub fn lengths_table(l: &[LengthRow]) -> Table {
 }
 
 /// Writes the three tables into `dir`.
-pub fn write_correlation(
+pub(crate) fn write_correlation(
     dir: &Path,
     corr: &[ShellRow],
     strc: &[ShellRow],
@@ -112,7 +112,7 @@ pub fn write_correlation(
 }
 
 /// (t, x, y) of one field's shells in a correlation or structure table.
-pub fn read_shells(
+pub(crate) fn read_shells(
     path: &Path,
     field: &str,
     x: &str,

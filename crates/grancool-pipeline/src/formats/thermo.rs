@@ -6,12 +6,12 @@ use std::path::Path;
 
 use grancool_md::ThermoRow;
 
-use crate::{Column, FileError, Table};
+use grancool_io::{Column, FileError, Table};
 
-pub const THERMO_SCHEMA: &str = "thermo/1";
+pub(crate) const THERMO_SCHEMA: &str = "thermo/1";
 
 /// The thermo rows as a table (schema `thermo/1`).
-pub fn thermo_table(rows: &[ThermoRow]) -> Table {
+pub(crate) fn thermo_table(rows: &[ThermoRow]) -> Table {
     let f = |g: fn(&ThermoRow) -> f64| Column::F64(rows.iter().map(g).collect());
     let u = |g: fn(&ThermoRow) -> u64| Column::U64(rows.iter().map(g).collect());
     let mut t = Table::new()
@@ -38,7 +38,7 @@ pub fn thermo_table(rows: &[ThermoRow]) -> Table {
 }
 
 /// Reads a thermo table back into rows.
-pub fn read_thermo(path: &Path) -> Result<Vec<ThermoRow>, FileError> {
+pub(crate) fn read_thermo(path: &Path) -> Result<Vec<ThermoRow>, FileError> {
     let t = Table::read(path)?;
     let (tt, step, ek, ep, w, res, temp) = (
         t.f64("t")?,

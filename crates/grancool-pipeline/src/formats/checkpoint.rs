@@ -9,10 +9,10 @@
 use grancool_core::RunMeta;
 use grancool_md::{EngineState, Flight};
 
-use crate::{Column, FileError, Table, snapshot_from_table, snapshot_table};
+use grancool_io::{Column, FileError, Table, snapshot_from_table, snapshot_table};
 
 /// The engine's state as a checkpoint table, with the snapshot keys of `meta`.
-pub fn checkpoint_table(state: EngineState, meta: &RunMeta) -> Table {
+pub(crate) fn checkpoint_table(state: EngineState, meta: &RunMeta) -> Table {
     let mut t = snapshot_table(&state.particles, meta);
     let [xr, yr, zr] = state.x_ref;
     t.push("xr", Column::F64(xr));
@@ -36,7 +36,7 @@ pub fn checkpoint_table(state: EngineState, meta: &RunMeta) -> Table {
 }
 
 /// The engine's state and the snapshot keys of a checkpoint table.
-pub fn checkpoint_state(t: &Table) -> Result<(EngineState, RunMeta), FileError> {
+pub(crate) fn checkpoint_state(t: &Table) -> Result<(EngineState, RunMeta), FileError> {
     let (particles, meta) = snapshot_from_table(t)?;
     let state = EngineState {
         particles,

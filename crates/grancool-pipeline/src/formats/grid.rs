@@ -8,12 +8,12 @@ use grancool_coarse::{CoarseField, VOID_POLICY};
 use grancool_core::RunMeta;
 use ndarray::{Array3, Array4};
 
-use crate::{Column, FileError, Table};
+use grancool_io::{Column, FileError, Table};
 
-pub const GRID_SCHEMA: &str = "grid/1";
+pub(crate) const GRID_SCHEMA: &str = "grid/1";
 
 /// The grid as a table: one row per cell in C order (ix slowest).
-pub fn grid_table(f: &CoarseField, meta: &RunMeta) -> Table {
+pub(crate) fn grid_table(f: &CoarseField, meta: &RunMeta) -> Table {
     let m = f.m;
     let cells = m * m * m;
     let mut ix = Vec::with_capacity(cells);

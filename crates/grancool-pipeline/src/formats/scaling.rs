@@ -5,9 +5,9 @@
 use grancool_scaling::analysis::Row;
 use grancool_scaling::quantity::Quantity;
 
-use crate::{Column, FileError, Table};
+use grancool_io::{Column, FileError, Table};
 
-pub const SCALING_SCHEMA: &str = "scaling/1";
+pub(crate) const SCALING_SCHEMA: &str = "scaling/1";
 
 /// The rows as a table; `t` is the time of a per-time row (a window of
 /// one point) and NaN otherwise.
