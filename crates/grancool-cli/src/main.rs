@@ -227,13 +227,14 @@ fn query(
     }
     let p = grancool_pipeline::load(yaml)?;
     let tables = grancool_pipeline::result_tables(&p, n)?;
-    let df = grancool_ensemble::query_tables(&tables, sql).map_err(|msg| {
+    let df = grancool_ensemble::query_tables(&tables, sql).map_err(|e| {
+        let msg = e.source.to_string();
         // polars does not widen integer literals in a float IN list.
         let hint = if msg.contains("of type Float64") && msg.contains("of type Int64") {
             " (write numbers compared with a float column with a decimal point: 5.0, not 5)".into()
         } else if msg.contains("relation") && msg.contains("not found") {
             format!(
-                "; the tables are {} (`grancool query {} --tables` lists their columns)",
+                " (the tables are {}; `grancool query {} --tables` lists their columns)",
                 tables
                     .iter()
                     .map(|t| t.0.as_str())
@@ -244,7 +245,7 @@ fn query(
         } else {
             String::new()
         };
-        anyhow::anyhow!("query: {msg}{hint}")
+        anyhow::Error::new(e).context(format!("query{hint}"))
     })?;
     match out {
         None => grancool_pipeline::out(&df.render(false)),
@@ -256,7 +257,9 @@ fn query(
             ui.say(format!("wrote {} ({} rows)", path.display(), df.height()));
         }
         Some(path) => {
-            let t = df.to_table().map_err(|e| anyhow::anyhow!("query: {e}"))?;
+            let t = df
+                .to_table()
+                .map_err(|e| anyhow::Error::new(e).context("query"))?;
             t.write(path)?;
             ui.say(format!("wrote {} ({} rows)", path.display(), df.height()));
         }

@@ -130,20 +130,33 @@ pub fn aggregate_curves(curves: &DataFrame, x: &str, y: &str) -> PolarsResult<Da
         .collect()
 }
 
+/// What failed, with polars's error as its source.
+#[derive(Debug, thiserror::Error)]
+#[error("{what}")]
+pub struct EnsembleError {
+    pub what: &'static str,
+    #[source]
+    pub source: PolarsError,
+}
+
+fn failed(what: &'static str) -> impl Fn(PolarsError) -> EnsembleError {
+    move |source| EnsembleError { what, source }
+}
+
 /// [`aggregate_lengths`] of a lengths table, as a table.
-pub fn mean_lengths(t: &Table) -> Result<Table, String> {
+pub fn mean_lengths(t: &Table) -> Result<Table, EnsembleError> {
     to_frame(t)
         .and_then(|df| aggregate_lengths(&df))
         .and_then(|df| from_frame(&df))
-        .map_err(|e| e.to_string())
+        .map_err(failed("the ensemble means of the lengths"))
 }
 
 /// [`aggregate_curves`] of a correlation or structure table, as a table.
-pub fn mean_curves(t: &Table, x: &str, y: &str) -> Result<Table, String> {
+pub fn mean_curves(t: &Table, x: &str, y: &str) -> Result<Table, EnsembleError> {
     to_frame(t)
         .and_then(|df| aggregate_curves(&df, x, y))
         .and_then(|df| from_frame(&df))
-        .map_err(|e| e.to_string())
+        .map_err(failed("the ensemble means of the curves"))
 }
 
 /// The result of [`query_tables`].
@@ -159,21 +172,21 @@ impl QueryResult {
         render(&self.0, csv)
     }
 
-    pub fn to_table(&self) -> Result<Table, String> {
-        from_frame(&self.0).map_err(|e| e.to_string())
+    pub fn to_table(&self) -> Result<Table, EnsembleError> {
+        from_frame(&self.0).map_err(failed("the query's result as a table"))
     }
 }
 
-/// [`query`] over named grancool tables; errors are polars's message.
-pub fn query_tables(tables: &[(String, Table)], sql: &str) -> Result<QueryResult, String> {
+/// [`query`] over named grancool tables; polars's error is the source.
+pub fn query_tables(tables: &[(String, Table)], sql: &str) -> Result<QueryResult, EnsembleError> {
     let frames = tables
         .iter()
         .map(|(n, t)| Ok((n.as_str(), to_frame(t)?)))
         .collect::<PolarsResult<Vec<_>>>()
-        .map_err(|e| e.to_string())?;
+        .map_err(failed("the tables as frames"))?;
     query(&frames, sql)
         .map(QueryResult)
-        .map_err(|e| e.to_string())
+        .map_err(failed("the SQL query"))
 }
 
 /// Runs a polars SQL query over the named tables.

@@ -18,18 +18,22 @@ const FONT: &str = "grancool";
 static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
-/// A figure that could not be drawn.
+/// What plotters reported underneath a [`DrawError`].
+pub type Cause = Box<dyn std::error::Error + Send + Sync + 'static>;
+
+/// A figure that could not be drawn, with plotters's error as its source.
 #[derive(Debug, Error)]
-#[error("{path}: {problem}")]
+#[error("{path}: cannot draw the figure")]
 pub struct DrawError {
     pub path: String,
-    pub problem: String,
+    #[source]
+    pub source: Cause,
 }
 
-fn err<E: std::fmt::Display>(path: &Path) -> impl Fn(E) -> DrawError + '_ {
+fn err<E: Into<Cause>>(path: &Path) -> impl Fn(E) -> DrawError + '_ {
     move |e| DrawError {
         path: path.display().to_string(),
-        problem: e.to_string(),
+        source: e.into(),
     }
 }
 
@@ -163,7 +167,7 @@ fn tick_format(lo: f64, hi: f64, log: bool) -> impl Fn(&f64) -> String {
 fn draw_chart<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
     c: &Chart,
-) -> Result<(), String>
+) -> Result<(), Cause>
 where
     DB::ErrorType: 'static,
 {
@@ -196,7 +200,7 @@ where
     let mut entries: Vec<(String, RGBColor, bool)> = Vec::new();
     macro_rules! body {
         ($chart:expr) => {{
-            let mut chart = $chart.map_err(|e| e.to_string())?;
+            let mut chart = $chart?;
             chart
                 .configure_mesh()
                 .x_desc(c.x_label)
@@ -209,8 +213,7 @@ where
                 .axis_desc_style((FONT, 20))
                 .light_line_style(RGBColor(235, 235, 235))
                 .bold_line_style(RGBColor(205, 205, 205))
-                .draw()
-                .map_err(|e| e.to_string())?;
+                .draw()?;
             for band in c.bands {
                 let (rect, label) = match band {
                     Band::X(a, b, l) => ([(a.max(x0), y0), (b.min(x1), y1)], l),
@@ -221,12 +224,10 @@ where
                         Band::X(..) => RGBColor(255, 235, 170),
                         Band::Y(..) => RGBColor(215, 215, 215),
                     };
-                    chart
-                        .draw_series(std::iter::once(Rectangle::new(
-                            rect,
-                            col.mix(0.55).filled(),
-                        )))
-                        .map_err(|e| e.to_string())?;
+                    chart.draw_series(std::iter::once(Rectangle::new(
+                        rect,
+                        col.mix(0.55).filled(),
+                    )))?;
                     entries.push((label.clone(), col, false));
                 }
             }
@@ -245,14 +246,10 @@ where
                     })
                     .collect();
                 if c.join || s.line_only {
-                    chart
-                        .draw_series(LineSeries::new(pts.clone(), col.stroke_width(2)))
-                        .map_err(|e| e.to_string())?;
+                    chart.draw_series(LineSeries::new(pts.clone(), col.stroke_width(2)))?;
                 }
                 if !s.line_only {
-                    chart
-                        .draw_series(pts.iter().map(|p| Circle::new(*p, 3, col.filled())))
-                        .map_err(|e| e.to_string())?;
+                    chart.draw_series(pts.iter().map(|p| Circle::new(*p, 3, col.filled())))?;
                 }
                 entries.push((s.label.clone(), col, !s.line_only));
                 for (p, e) in s.points.iter().zip(&s.errors) {
@@ -262,12 +259,10 @@ where
                         } else {
                             p.1 - e
                         };
-                        chart
-                            .draw_series(std::iter::once(PathElement::new(
-                                vec![(p.0, lo), (p.0, p.1 + e)],
-                                col.stroke_width(1),
-                            )))
-                            .map_err(|e| e.to_string())?;
+                        chart.draw_series(std::iter::once(PathElement::new(
+                            vec![(p.0, lo), (p.0, p.1 + e)],
+                            col.stroke_width(1),
+                        )))?;
                     }
                 }
             }
@@ -290,9 +285,7 @@ where
                     None if k == 0 => BLACK,
                     None => RGBColor(110, 110, 110),
                 };
-                chart
-                    .draw_series(LineSeries::new(pts, col.stroke_width(2)))
-                    .map_err(|e| e.to_string())?;
+                chart.draw_series(LineSeries::new(pts, col.stroke_width(2)))?;
                 entries.push((l.label.clone(), col, false));
             }
         }};
@@ -307,22 +300,16 @@ where
     let mut y = 60i32;
     for (label, col, marker) in entries {
         if marker {
-            legend
-                .draw(&Circle::new((16, y + 8), 4, col.filled()))
-                .map_err(|e| e.to_string())?;
+            legend.draw(&Circle::new((16, y + 8), 4, col.filled()))?;
         } else {
-            legend
-                .draw(&Rectangle::new([(6, y + 6), (28, y + 10)], col.filled()))
-                .map_err(|e| e.to_string())?;
+            legend.draw(&Rectangle::new([(6, y + 6), (28, y + 10)], col.filled()))?;
         }
         for (i, part) in wrap(&label, 26).iter().enumerate() {
-            legend
-                .draw(&Text::new(
-                    part.clone(),
-                    (36, y + 20 * i as i32),
-                    (FONT, 16),
-                ))
-                .map_err(|e| e.to_string())?;
+            legend.draw(&Text::new(
+                part.clone(),
+                (36, y + 20 * i as i32),
+                (FONT, 16),
+            ))?;
             if i > 0 {
                 y += 20;
             }
@@ -395,7 +382,7 @@ fn xy_panel<'a, DB: DrawingBackend + 'a>(
     title: &str,
     l: f64,
     labels: usize,
-) -> Result<XyChart<'a, DB>, String>
+) -> Result<XyChart<'a, DB>, Cause>
 where
     DB::ErrorType: 'static,
 {
@@ -405,8 +392,7 @@ where
         .margin(10)
         .x_label_area_size(45)
         .y_label_area_size(55)
-        .build_cartesian_2d(0.0..l, 0.0..l)
-        .map_err(|e| e.to_string())?;
+        .build_cartesian_2d(0.0..l, 0.0..l)?;
     chart
         .configure_mesh()
         .disable_mesh()
@@ -418,8 +404,7 @@ where
         .y_label_formatter(&f)
         .label_style((FONT, 13))
         .axis_desc_style((FONT, 14))
-        .draw()
-        .map_err(|e| e.to_string())?;
+        .draw()?;
     Ok(chart)
 }
 

@@ -7,7 +7,7 @@ use std::collections::BTreeMap;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, anyhow, bail};
+use anyhow::{Context, Result, bail};
 use grancool_io::{Column, Table};
 
 use crate::cache::plan::{Member, Stage};
@@ -294,15 +294,16 @@ pub(crate) fn publish(
     concat("thermo", parts)?.write(&out.join("thermo.parquet"))?;
     // Means and errors across runs (grancool-ensemble, by polars).
     let read = |n: &str| Table::read(&out.join(format!("{n}.parquet")));
-    let write = |t: Result<Table, String>, n: &str, schema: &str| -> Result<()> {
-        let mut t = t.map_err(|e| anyhow!("{n}: {e}"))?;
-        t.set_meta("grancool.schema", schema);
-        for (k, v) in prov {
-            t.set_meta(k, v);
-        }
-        t.write(&out.join(format!("{n}.parquet")))?;
-        Ok(())
-    };
+    let write =
+        |t: Result<Table, grancool_ensemble::EnsembleError>, n: &str, schema: &str| -> Result<()> {
+            let mut t = t.map_err(|e| anyhow::Error::new(e).context(format!("{n}.parquet")))?;
+            t.set_meta("grancool.schema", schema);
+            for (k, v) in prov {
+                t.set_meta(k, v);
+            }
+            t.write(&out.join(format!("{n}.parquet")))?;
+            Ok(())
+        };
     write(
         grancool_ensemble::mean_lengths(&read("lengths")?),
         "lengths_mean",
