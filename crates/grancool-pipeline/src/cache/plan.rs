@@ -606,6 +606,28 @@ mod tests {
             compared += 1;
         }
         assert!(compared >= 25, "compared {compared}");
+        // And the other way: every documented key is a field the file
+        // reads (a field dropped from the struct's serde fails here, not
+        // silently out of the file, the docs and the key at once).
+        let all: Vec<String> = leaves(&full).into_iter().map(|(k, _)| k).collect();
+        let sections = [
+            "model.",
+            "init.",
+            "ensemble.",
+            "protocol.",
+            "grid.",
+            "analysis.",
+            "executor.",
+        ];
+        for k in documented
+            .keys()
+            .filter(|k| sections.iter().any(|s| k.starts_with(s)) || ["name", "data"].contains(k))
+        {
+            assert!(
+                all.iter().any(|a| a == k),
+                "docs/pipeline.md documents {k}, which the pipeline file does not read"
+            );
+        }
     }
 
     #[test]
