@@ -1111,39 +1111,37 @@ fn late_window(
     found
 }
 pub fn summary(rows: &[Row]) -> String {
+    use Quantity as Q;
     let mut out = String::new();
-    // The families are told apart by their names' prefixes here: the
-    // summary groups what the file's readers see.
-    let named: Vec<(String, &Row)> = rows.iter().map(|r| (r.quantity.name(), r)).collect();
-    for (name, r) in named
+    for r in rows
         .iter()
-        .filter(|(q, _)| !matches!(q.as_str(), "local_alpha" | "l_v_geomean"))
-        .filter(|(q, _)| !q.starts_with("local_alpha"))
-        .filter(|(q, r)| {
-            let extra = [
-                "alpha_l_",
-                "alpha_late_l_",
-                "alpha_inf_l_",
-                "alpha_inf_slope_",
-            ]
-            .iter()
-            .any(|p| q.starts_with(p));
-            let headline = matches!(q.as_str(), "alpha_late_l_v" | "alpha_late_l_v_norm");
+        .filter(|r| {
+            !matches!(
+                r.quantity,
+                Q::LocalAlpha | Q::LocalAlphaOffsetLvNorm | Q::LvGeomean
+            )
+        })
+        .filter(|r| {
+            // The other estimators' rows where they have a value; the late
+            // window's headline lengths always.
+            let extra = matches!(
+                r.quantity,
+                Q::AlphaOf(_) | Q::AlphaLate(_) | Q::AlphaInf(_) | Q::AlphaInfSlope(_)
+            );
+            let headline = matches!(r.quantity, Q::AlphaLate("l_v" | "l_v_norm"));
             !extra || headline || r.value.is_finite()
         })
     {
-        let paper = match name.as_str() {
-            q if q == "alpha"
-                || q.starts_with("alpha_l")
-                || q.starts_with("alpha_inf")
-                || q.starts_with("alpha_offset")
-                || q.starts_with("alpha_auto")
-                || q == "alpha_collapse" =>
-            {
-                " (paper: 1/3)"
-            }
-            "porod_exponent" => " (generalized Porod: -6)",
-            "collapse_c" | "collapse_s" => " (ideal: about 1)",
+        let paper = match r.quantity {
+            Q::Alpha
+            | Q::AlphaOf(_)
+            | Q::AlphaLate(_)
+            | Q::AlphaInf(_)
+            | Q::AlphaOffset(_)
+            | Q::AlphaAuto(_)
+            | Q::AlphaCollapse => " (paper: 1/3)",
+            Q::PorodExponent => " (generalized Porod: -6)",
+            Q::CollapseC | Q::CollapseS => " (ideal: about 1)",
             _ => "",
         };
         if r.value.is_nan() && r.quantity != Quantity::HaffTLeave {

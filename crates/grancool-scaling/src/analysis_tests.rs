@@ -202,3 +202,39 @@ fn estimators_on_both_sides_of_one_third_leave_it_open() {
         );
     }
 }
+
+#[test]
+fn the_summary_shows_the_headline_rows_and_labels_exponents_only() {
+    let row = |quantity, value: f64| Row {
+        quantity,
+        mu: 0.1,
+        value,
+        error: 0.01,
+        window: (1.0, 2.0),
+        method: "m".into(),
+        note: "why".into(),
+        n_runs: 2,
+    };
+    let rows = [
+        row(Quantity::Alpha, 0.3),
+        row(Quantity::LocalAlpha, 0.4),
+        row(Quantity::AlphaOf("l_vm"), f64::NAN),
+        row(Quantity::AlphaLate("l_v"), f64::NAN),
+        row(Quantity::AlphaInfSlope("l_v"), 2.0),
+        row(Quantity::PorodExponent, -5.0),
+    ];
+    let s = summary(&rows);
+    let line = |q: &str| s.lines().find(|l| l.split_whitespace().nth(2) == Some(q));
+    assert!(line("alpha").unwrap().contains("(paper: 1/3)"), "{s}");
+    assert!(line("local_alpha").is_none(), "{s}");
+    assert!(
+        line("alpha_l_vm").is_none(),
+        "an extra estimator without a value: {s}"
+    );
+    assert!(line("alpha_late_l_v").unwrap().contains("why"), "{s}");
+    assert!(
+        !line("alpha_inf_slope_l_v").unwrap().contains("paper"),
+        "{s}"
+    );
+    assert!(line("porod_exponent").unwrap().contains("-6"), "{s}");
+}
