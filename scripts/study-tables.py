@@ -10,9 +10,11 @@ With --update FILE, the output replaces what lies between the lines
 Reads each folder's scaling.parquet, lengths.parquet and lengths_mean.parquet
 (written by scripts/study-publish.sh) and prints Markdown: the late-window
 exponents per estimator and mu, the effective exponent against 1/L, and the
-grid check (the same estimator on two grids over the window both resolve)
-and, for each folder after the second, the box check against the first (the
-same estimators in a smaller or larger box at the same times).
+grid check (each folder NAME against NAME-cell2, the same estimator on two
+grids over the window both resolve), the clear window (every estimator and
+every μ of the first folder's box and grid over t = 251-1000), and, for each
+folder of another box size, the box check against the first (the same
+estimators in a smaller or larger box at the same times).
 Needs pyarrow and numpy. Every number it prints is computed here or read from
 the scaling tables; nothing is typed in.
 """
@@ -246,6 +248,59 @@ def box_check(small, big):
         print()
 
 
+# The window clear of grid and box in the paper's box (STUDY.md, "The
+# answer"): from the effective exponent's fall through 1/3 (t ≈ 250) to where
+# L_v reaches L / 11 at μ = 0.1 (t ≈ 1000); the smaller boxes start to lower
+# the growth from about L / 10.
+CLEAR = (251.0, 1000.0)
+
+
+def clear_window(folders):
+    """α per estimator and per μ over the clear window, from the per-run
+    lengths of every folder in the paper's box (the first folder's box and
+    grid), with the range of each length in cells and in box sides."""
+    box0 = per_run(folders[0])[2]
+    m0 = per_run(folders[0])[1]
+    data = {}
+    for f in folders:
+        pr, m, box = per_run(f)
+        if abs(box - box0) > 1e-6 or m != m0:
+            continue
+        for (mu, est), v in pr.items():
+            data.setdefault((mu, est), (v, f.name))
+    mus = sorted({mu for mu, _ in data})
+    lo, hi = CLEAR
+    cell = box0 / m0
+    print(
+        f"α over t = {lo:.0f}–{hi:.0f} (L = {box0:.2f}, {m0}³ cells of {cell:.4f}); "
+        "bootstrap error over runs; the last column compares the two frictions.\n"
+    )
+    head = " | ".join(f"μ = {mu}: α (runs) | L in cells | L / box" for mu in mus)
+    print(f"| length | {head} | difference in errors |")
+    print("|---|" + "---|---|---|" * len(mus) + "---|")
+    for est, label in LABELS.items():
+        cells, fits = [], []
+        for mu in mus:
+            if (mu, est) not in data:
+                cells.append("- | - | -")
+                fits.append(None)
+                continue
+            (t, runs), _ = data[(mu, est)]
+            a, e, n = fit(t, runs, lo, hi)
+            k = (t >= lo) & (t <= hi)
+            mean = runs[:, k].mean(axis=0)
+            cells.append(
+                f"{fmt(a, e)} ({len(runs)}) | {mean.min() / cell:.1f}..{mean.max() / cell:.1f} | "
+                f"≤ {mean.max() / box0:.3f}"
+            )
+            fits.append((a, e))
+        z = "-"
+        if len(fits) == 2 and all(fits):
+            z = f"{(fits[1][0] - fits[0][0]) / np.hypot(fits[0][1], fits[1][1]):+.1f}"
+        print(f"| {label} | {' | '.join(cells)} | {z} |")
+    print()
+
+
 def main():
     args = sys.argv[1:]
     if args[:1] == ["--update"]:
@@ -279,14 +334,22 @@ def tables(folders):
         effective(f, sc)
         print(f"### {f.name}: collapse, Porod tail and cooling (the configured window)\n")
         scaling_rows(sc)
-    if len(folders) >= 2:
-        print(f"### Grid check: {folders[0].name} against {folders[1].name}\n")
-        grid_check(folders[0], folders[1])
+    # Each folder against its twice-the-cell-side twice (NAME-cell2).
+    names = {f.name: f for f in folders}
+    for f in folders:
+        twin = names.get(f"{f.name}-cell2")
+        if twin is not None:
+            print(f"### Grid check: {f.name} against {twin.name}\n")
+            grid_check(f, twin)
     # Each further folder against the first, the smaller box first.
     def side(d):
         return pq.read_table(d / "lengths.parquet").column("box_l")[0].as_py()
 
-    for f in folders[2:]:
+    print("### The clear window: every estimator, every μ\n")
+    clear_window(folders)
+    for f in folders[1:]:
+        if abs(side(f) - side(folders[0])) < 1e-6:
+            continue  # the same box at another friction: in the clear-window table
         small, big = sorted([folders[0], f], key=side)
         print(f"### Box check: {small.name} against {big.name}\n")
         box_check(small, big)

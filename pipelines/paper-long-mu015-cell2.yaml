@@ -1,0 +1,33 @@
+# The grid check of paper-long-mu015.yaml: the same md cache entries
+# coarse-grained at twice the cell side (2.875, a 32^3 grid).
+# The paper's box (N = 400000, L = 92, the 64^3 grid of cells 1.4375) run
+# ten times longer than the paper, to t = 3000, for the late-time growth
+# exponents (issue: the paper's question answered). The event engine (auto)
+# makes the late stage cheap: one member to t = 3000 in docs/benchmarks.md.
+# The relaxation is 10 time units, not the paper's 50 (about 100 collisions
+# per particle at T = 1; docs/study/relaxation.md shows the relaxed states
+# the same in distribution). The data live outside the work tree, at a fixed path, so a study that
+# spans sessions resumes from its checkpoints and cache entries.
+name: paper-long-mu015-cell2
+data: ../../grancool-data/study
+init:
+  n: 400000
+  density: 0.514
+ensemble:
+  mu: [0.15]
+  seeds: [1, 2, 3, 4]
+protocol:
+  t_relax: 10.0
+  t_end: 3000.0
+  dt: 0.0005
+  dt_max: 0.002
+  dt_steps_per_contact: 24.0
+  engine: auto
+  thermo_every: 200
+  snapshots_per_decade: 5
+  snapshot_t_min: 0.1
+grid:
+  m: 32
+analysis:
+  t_min: 10.0
+  haff_t_max: 2.0
