@@ -155,3 +155,51 @@ fn line_of_key(text: &str, key: &str) -> Option<usize> {
         .position(|l| l.starts_with(&format!("{key}:")))
         .map(|k| k + 1)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use grancool_md::{EngineMode, Protocol};
+
+    #[test]
+    fn defaults_then_the_file_then_the_flags_given_and_no_stray_key() {
+        let dir = tempfile::tempdir().unwrap();
+        let file = dir.path().join("p.yaml");
+        std::fs::write(&file, "t_end: 40\nengine: event\nskin: 0.3\n").unwrap();
+        // The flags as clap parsed them: every field has a value, only
+        // the given ones count.
+        let flags = Protocol {
+            t_end: 50.0,
+            skin: 0.25,
+            ..Protocol::default()
+        };
+        let mut l = Layers::new(Some(&file), vec!["skin".into()]).unwrap();
+        assert!(l.has("t_end") && l.has("skin") && !l.has("dt"));
+        let p: Protocol = l.apply(&flags).unwrap();
+        assert_eq!(
+            p.t_end, 40.0,
+            "the file's, not the flags' default-filled value"
+        );
+        assert_eq!(p.engine, EngineMode::Event);
+        assert_eq!(p.skin, 0.25, "a flag given wins over the file");
+        assert_eq!(p.t_relax, Protocol::default().t_relax);
+        l.finish().unwrap();
+
+        std::fs::write(&file, "t_end: 40\nt_nd: 3\n").unwrap();
+        let mut l = Layers::new(Some(&file), Vec::new()).unwrap();
+        let _: Protocol = l.apply(&flags).unwrap();
+        let e = l.finish().unwrap_err().to_string();
+        assert!(
+            e.contains("p.yaml") && e.contains("line 2") && e.contains("`t_nd`"),
+            "{e}"
+        );
+
+        std::fs::write(&file, "engine: rk4\n").unwrap();
+        let mut l = Layers::new(Some(&file), Vec::new()).unwrap();
+        let e = l.apply::<Protocol>(&flags).unwrap_err().to_string();
+        assert!(
+            e.contains("p.yaml") && e.contains("line 1") && e.contains("`engine`"),
+            "{e}"
+        );
+    }
+}
