@@ -90,6 +90,29 @@ fn wait_for_checkpoints(md: &Path, count: usize) {
     }
 }
 
+/// Waits until the md entry of `member` ("mu=0.2 seed=1") has a checkpoint
+/// in its partial folder: the member a test is about to requeue, not any.
+fn wait_for_checkpoint_of(p: &Path, member: &str) {
+    let t0 = Instant::now();
+    let status = run(&["status", p.to_str().unwrap(), "--json"]);
+    let dir = status
+        .lines()
+        .find(|l| l.contains(&format!("\"who\": \"{member}\"")) && l.contains("\"stage\": \"md\""))
+        .and_then(|l| l.split("\"dir\": \"").nth(1))
+        .and_then(|r| r.split('"').next())
+        .unwrap_or_else(|| panic!("no md entry of {member} in\n{status}"))
+        .to_string();
+    let ckpt = PathBuf::from(format!("{dir}.partial")).join("checkpoint.parquet");
+    while !ckpt.exists() {
+        assert!(
+            t0.elapsed() < Duration::from_mins(4),
+            "no checkpoint of {member} at {}",
+            ckpt.display()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
 /// The array job id of the last submission.
 fn array_job(dir: &Path, name: &str) -> String {
     let jobs = std::fs::read_to_string(dir.join("data/slurm").join(name).join("jobs.txt")).unwrap();
@@ -204,8 +227,10 @@ fn a_requeued_task_resumes_to_identical_results() {
     run(&["run", pa.to_str().unwrap(), "--executor", "local", "-q"]);
     run(&["run", pb.to_str().unwrap()]);
     let job = array_job(&b, "rq");
-    let md = b.join("data/cache/md");
-    wait_for_checkpoints(&md, 1);
+    // Task 0 computes the first member: its own checkpoint, not the other
+    // task's, is what the requeue must find (once it raced: task 1 had
+    // written one, task 0 not yet).
+    wait_for_checkpoint_of(&pb, "mu=0.2 seed=1");
     // What a node failure or a preemption does: Slurm kills the task and
     // queues it again (it starts after Slurm's requeue delay, about 2 min).
     let o = Command::new("scontrol")
