@@ -259,8 +259,7 @@ def clear_window(folders):
     """α per estimator and per μ over the clear window, from the per-run
     lengths of every folder in the paper's box (the first folder's box and
     grid), with the range of each length in cells and in box sides."""
-    box0 = per_run(folders[0])[2]
-    m0 = per_run(folders[0])[1]
+    _, m0, box0 = per_run(folders[0])
     data = {}
     for f in folders:
         pr, m, box = per_run(f)

@@ -497,7 +497,10 @@ mod tests {
         v
     }
 
-    /// Keys that do not change what is computed.
+    /// Keys that do not change any key, written out here on purpose rather
+    /// than read from [`super::NOT_IN_KEY`]: a field wrongly added there
+    /// must still be tried (`protocol.dt` is left out there but changes the
+    /// init key, so it is tried here).
     const NOT_IN_KEY: [&str; 3] = ["name", "data", "protocol.checkpoint_secs"];
 
     /// Another valid value of a leaf of the serialised pipeline.

@@ -15,7 +15,7 @@ use anyhow::{Result, anyhow, bail};
 
 use crate::cache::plan::{Member, Stage, stage_params};
 use crate::cache::store::{Cache, Entry};
-use crate::file::config::{Pipeline, init_params, md_params, model, protocol};
+use crate::file::config::{Pipeline, init_params, md_params, model};
 use crate::stages;
 use crate::term::progress;
 use crate::term::ui::Ui;
@@ -157,7 +157,7 @@ impl Job<'_> {
                     let run = stages::md::MdStage {
                         input: input.clone(),
                         out: dir.to_path_buf(),
-                        proto: protocol(p),
+                        proto: p.protocol.clone(),
                         params: md_params(p, m.mu)?,
                         base,
                     };

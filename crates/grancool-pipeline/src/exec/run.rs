@@ -12,7 +12,7 @@ use crate::cache::store::{Cache, Entry, Lock, stage_seconds};
 use crate::exec::executor::{Executor, Job, Local, Outcome};
 use crate::exec::slurm::Slurm;
 use crate::file::config::ExecutorKind;
-use crate::file::config::{Pipeline, load_with, protocol, results_dir_at, results_root, sizes};
+use crate::file::config::{Pipeline, load_with, results_dir_at, results_root, sizes};
 use crate::results::publish::{publish, publish_all};
 use crate::stages::scale::{RunFiles, scale};
 use crate::term::ui::Ui;
@@ -170,7 +170,7 @@ fn analyse_and_publish(
             let params = crate::cache::plan::scale_params(p);
             crate::term::stop::check("the ensemble analysis")?;
             let did = cache.compute(Stage::Scale, &key, forced, &params, |dir| {
-                let rows = scale(&runs, &p.analysis_params())?;
+                let rows = scale(&runs, &p.analysis)?;
                 crate::formats::scaling::rows_table(&rows).write(&dir.join("scaling.parquet"))?;
                 Ok(())
             })?;
@@ -223,7 +223,7 @@ fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, Stage)], fresh: usize,
     }
     let (rate, basis) = if rates.is_empty() {
         let late =
-            if protocol(p).t_end > 45.0 && p.protocol.engine != grancool_md::EngineMode::Stepped {
+            if p.protocol.t_end > 45.0 && p.protocol.engine != grancool_md::EngineMode::Stepped {
                 " (the stepped engine's order; the event engine's late stage, after t of about 45, \
              ran at 4.5-9e8 at N = 400000: docs/benchmarks.md)"
             } else {
@@ -242,7 +242,7 @@ fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, Stage)], fresh: usize,
     };
     let mut total = 0.0;
     for (m, stage) in todo {
-        let proto = protocol(p);
+        let proto = &p.protocol;
         // The adaptive step takes fewer steps: 0.38 of the base steps was
         // measured for a cooling to t = 300 (README, "Time step").
         let steps = proto.n_total() as f64 * if proto.dt_max.is_some() { 0.38 } else { 1.0 };

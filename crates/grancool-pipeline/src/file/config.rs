@@ -61,13 +61,6 @@ pub struct EnsembleCfg {
     pub n: Vec<usize>,
 }
 
-impl Pipeline {
-    /// The analysis's parameters: the file's `analysis` section.
-    pub fn analysis_params(&self) -> AnalysisParams {
-        self.analysis.clone()
-    }
-}
-
 /// Reads and validates a pipeline file; errors name the file, line and key.
 pub fn load(path: &Path) -> Result<Pipeline> {
     load_with(path, &[])
@@ -235,7 +228,7 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
     grancool_core::validate_positive("cell_side", p.grid.cell_side)
         .map_err(|e| bad("grid.cell_side", e.problem))?;
 
-    p.analysis_params()
+    p.analysis
         .validate()
         .map_err(|e| bad(&format!("analysis.{}", e.field), e.problem))?;
     if p.analysis.t_min >= p.protocol.t_end {
@@ -452,11 +445,6 @@ pub(crate) fn init_params(p: &Pipeline, n: usize, seed: u64) -> InitParams {
         min_distance: p.model.r2,
         ..p.init.clone()
     }
-}
-
-/// The relax-then-cool schedule of every member.
-pub(crate) fn protocol(p: &Pipeline) -> Protocol {
-    p.protocol.clone()
 }
 
 /// The engine's parameters of a member with friction `mu`: its cooling

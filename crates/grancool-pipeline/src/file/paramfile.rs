@@ -115,7 +115,7 @@ impl Layers {
             let set: Vec<(String, String)> = keys
                 .iter()
                 .filter(|(k, _)| own.contains(k))
-                .map(|(k, v)| (k.clone(), crate::file::params::yaml(v)))
+                .map(|(k, v)| (k.clone(), v.yaml()))
                 .collect();
             out = with_fields(&out, &set).map_err(|e| {
                 let at =
@@ -127,7 +127,7 @@ impl Layers {
         let from_flags: Vec<(String, String)> = fields(flags)
             .into_iter()
             .filter(|(k, _)| self.given.contains(k))
-            .map(|(k, v)| (k, crate::file::params::yaml(&v)))
+            .map(|(k, v)| (k, v.yaml()))
             .collect();
         with_fields(&out, &from_flags)
             .map_err(|e| anyhow!("--{}: {}", e.field.replace('_', "-"), e.problem))

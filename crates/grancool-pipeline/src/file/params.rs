@@ -129,11 +129,6 @@ impl<'de> Deserialize<'de> for Fields {
     }
 }
 
-/// [`Leaf::yaml`] as a function.
-pub(crate) fn yaml(v: &Leaf) -> String {
-    v.yaml()
-}
-
 /// A field that could not be set: the field and the parser's complaint.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("`{field}`: {problem}")]

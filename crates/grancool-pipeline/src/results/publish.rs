@@ -12,7 +12,7 @@ use grancool_io::{Column, Table};
 
 use crate::cache::plan::{Member, Stage};
 use crate::cache::store::{Cache, sha_hex, sorted_files};
-use crate::file::config::{Pipeline, protocol, results_dir, sizes};
+use crate::file::config::{Pipeline, results_dir, sizes};
 use crate::term::ui::Ui;
 
 /// The cache files a published result was made from, handed to the report
@@ -149,9 +149,9 @@ fn write_frames(
 ) -> Result<()> {
     let (mut mu, mut seed, mut n, mut index, mut t, mut step, mut file) =
         (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
+    let proto = &p.protocol;
+    let sched = proto.snapshot_steps();
     for m in &inputs.members {
-        let proto = protocol(p);
-        let sched = proto.snapshot_steps();
         for f in sorted_files(&m.md, "snap_")? {
             let k: usize = f
                 .file_stem()
