@@ -1,4 +1,4 @@
-# The time-step study, adaptive step (dt_max = 4 dt): N = 20000, mu = 0.1,
+# The time-step study, adaptive step (dt_max = 8 dt, n_c = 12): N = 20000, mu = 0.1,
 # four seeds, to t = 300. Run both and compare:
 #   grancool run pipelines/dt-fixed.yaml && grancool run pipelines/dt-rule.yaml
 #   grancool compare pipelines/dt-fixed.yaml pipelines/dt-rule.yaml
@@ -15,8 +15,8 @@ protocol:
   t_relax: 10.0
   t_end: 300.0
   dt: 0.0005
-  dt_max: 0.002
-  dt_steps_per_contact: 24.0
+  dt_max: 0.004
+  dt_steps_per_contact: 12.0
   thermo_every: 200
   snapshots_per_decade: 5
   snapshot_t_min: 0.1

@@ -16,8 +16,8 @@ protocol:
   t_relax: 10.0
   t_end: 300.0
   dt: 0.0005
-  dt_max: 0.002
-  dt_steps_per_contact: 24.0
+  dt_max: 0.004
+  dt_steps_per_contact: 12.0
   engine: stepped
   thermo_every: 200
   snapshots_per_decade: 5

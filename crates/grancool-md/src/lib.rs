@@ -17,9 +17,32 @@
 //!
 //! `Split` takes the friction direction from the velocity after the full
 //! conservative step (a predictor of v(t + dt)); `HalfStep` from the
-//! half-step velocity v(t + dt/2). Both are first order in the friction; the
-//! tests show the measured observables (T(t), W_friction, contacts) agree
-//! between them and with dt / 2.
+//! half-step velocity v(t + dt/2). The tests show the measured observables
+//! (T(t), W_friction, contacts) agree between them and with dt / 2.
+//!
+//! Two corrections (the engine's module `turn`, in both engines alike) make
+//! a binary collision second order across its three non-smooth points, so
+//! that the adaptive rule can take longer steps:
+//! - **kinks**: V'' jumps at r2, so the force grows as k_s (r2 − r) from a
+//!   contact's edge (k_s = 2 V0 / (r2 − r1)²). A pair that crossed r2 in a
+//!   step's drift (found from the straight flight of the drift, at its
+//!   start and end) gets the impulse ½ K (s − dt/2)² that the kicks at the
+//!   steps' points miss of that ramp, with its friction: K is k_s times the
+//!   normal speed at the crossing, s the time between the crossing and the
+//!   point inside. Entering and leaving alike, in both schemes.
+//! - **turn** (`Split`): for a contact that is both particles' only one, the
+//!   step whose impulse reverses the normal relative velocity integrates
+//!   that impulse's kick-and-friction flow in 16 sub-steps instead of
+//!   giving all of its friction one direction.
+//!
+//! Measured 2026-12-18 on two-body collisions (μ = 0.1, 16 speeds 0.02-3,
+//! tests/collisions.rs): at the longest steps the rule allows with n_c = 12
+//! (7 base steps for cold speeds), the worst error of the outgoing relative
+//! velocity is 1.3e-3 head on and 1.7e-3 oblique, against 2.6e-3 and 3.6e-3
+//! without the corrections. Elastic, head on: 5e-5 against 3.0e-3. At the
+//! fixed dt the head-on error is 4e-6 to 3e-5 (1e-3 before). μ = 0.15 gives
+//! 2.1e-3 and μ = 0.3 4.7e-3 at n_c = 12: larger frictions want a larger
+//! n_c.
 //!
 //! The friction sub-step gives every pair (i, j) inside the shell the impulse
 //! J = min(μ |F_n| dt, m |v_rel| / (n_i + n_j)) along v_rel = v_i − v_j (onto j,
@@ -42,7 +65,9 @@
 //! the fastest speed). Velocity Verlet is self-starting, so the kick, the
 //! drift, the friction impulse μ |F_n| dt and its stick cap all use the
 //! current step; friction work stays exact. [`Engine::step`] counts base
-//! steps of dt, [`Engine::n_steps`] the integration steps taken.
+//! steps of dt, [`Engine::n_steps`] the integration steps taken. The
+//! default n_c = 12 keeps the two-body errors above under 2e-3 at μ = 0.1
+//! (it was 24 before the kinks and the turn, for the same bound).
 //!
 //! ## Neighbours
 //! A cell list (cells of side ≥ r2 + skin) feeds a half Verlet list (each

@@ -97,7 +97,7 @@ pub const MIN_CHECKPOINT_SECS: f64 = 0.05;
 
 /// Steps per contact of the adaptive rule unless set (chosen from the
 /// measurements in the crate docs).
-pub const DEFAULT_STEPS_PER_CONTACT: f64 = 24.0;
+pub const DEFAULT_STEPS_PER_CONTACT: f64 = 12.0;
 
 /// More snapshots a decade than this resolve nothing the analysis uses and
 /// fill the disk (each holds every particle).

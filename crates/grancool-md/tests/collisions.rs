@@ -63,9 +63,15 @@ fn friction(mu: f64, dt: f64) -> MdParams {
 /// gives the same to rounding.
 fn engine_relative(b: f64, v: f64, mu: f64, dt: f64, scheme: Scheme, t_end: f64) -> [f64; 3] {
     let run = |engine: EngineMode| {
+        // Started off the grid of steps: from a distance of exactly 2 these
+        // speeds reach r2 on a step's point, where rounding decides whether
+        // that step is in contact, and the two engines may see the contact
+        // begin a step apart. The kink's impulse (module `turn`) then lands
+        // a step later, O(K dt³) in the position: 2e-9 of v at v = 0.5 and
+        // 7e-8 at v = 1, μ = 0.1 (measured), not rounding.
         let (p, bx) = two(
             20.0,
-            [[9.0, 10.0, 10.0], [11.0, 10.0 + b, 10.0]],
+            [[9.0, 10.0, 10.0], [11.0 + 3.7e-5, 10.0 + b, 10.0]],
             [[v / 2.0, 0.0, 0.0], [-v / 2.0, 0.0, 0.0]],
         );
         let params = MdParams {
@@ -144,11 +150,13 @@ fn head_on_with_friction_matches_closed_form_and_rk4() {
                 let w = engine_relative(0.0, v, mu, dt, Scheme::Split, 4.0 / v);
                 errs.push((norm(w) - exact).abs() / exact);
             }
-            assert!(errs[0] < 2e-3, "mu {mu} v {v}: relative error {}", errs[0]);
-            // First order in the friction: halving dt roughly halves the error.
+            // With the kinks and the turn (module `turn`) the error is
+            // 4e-6 to 3.3e-5 at dt and dt/2 (measured 2026-12-18; the
+            // first-order friction before them left up to 1e-3): a floor
+            // that halving dt no longer lowers.
             assert!(
-                errs[1] < 0.7 * errs[0] || errs[0] < 1e-6,
-                "no convergence: {errs:?}"
+                errs.iter().all(|&e| e < 5e-5),
+                "mu {mu} v {v}: relative errors {errs:?}"
             );
         }
     }
@@ -221,9 +229,12 @@ fn engine_relative_rule_in(
 fn adaptive_step_keeps_two_body_collisions_within_2e3() {
     // At the longest step the rule allows for each speed (a cold gas's
     // 0.02 to a hot gas's 3, 16 speeds), head on against the closed form
-    // and oblique (b = 0.3, 0.6, 0.9) against RK4. Measured with the
-    // default n_c = 24: worst 9.3e-4 head on, 1.1e-3 oblique (the fixed
-    // step itself reaches 1.0e-3 for b = 0.9 at v = 1).
+    // and oblique (b = 0.3, 0.6, 0.9) against RK4. Measured 2026-12-18
+    // with the default n_c = 12 (stride 7 for the cold speeds): worst
+    // 1.3e-3 head on, 1.7e-3 oblique. Before the kinks and the turn of the
+    // engine's module `turn`, n_c = 12 gave 2.6e-3 and 3.6e-3, and n_c = 24
+    // (stride 3) 8.2e-4 and 1.3e-3; μ = 0 at n_c = 12 gave 3.0e-3 head on,
+    // and 5e-5 with the kinks.
     let mu: f64 = 0.1;
     let n_c = grancool_md::DEFAULT_STEPS_PER_CONTACT;
     let mut longest_cold = 0;
@@ -256,24 +267,31 @@ fn adaptive_step_keeps_two_body_collisions_within_2e3() {
         }
     }
     assert!(
-        longest_cold >= 3,
+        longest_cold >= 6,
         "the rule should lengthen slow collisions' steps: {longest_cold}"
     );
 }
 
 #[test]
 fn adaptive_step_error_shrinks_with_more_steps_per_contact() {
-    // The rule's parameter is a real accuracy knob: n_c = 48 beats n_c = 12.
-    let (mu, v): (f64, f64) = (0.1, 0.2);
-    let exact = v * ((1.0 - mu) / (1.0 + mu)).sqrt();
-    let err = |n_c: f64| {
-        let (w, _) = engine_relative_rule(0.0, v, mu, n_c, 4.0 / v);
-        (norm(w) - exact).abs() / exact
+    // The rule's parameter is a real accuracy knob: the worst head-on error
+    // over cold speeds (the grid's phase at the contact varies with v) at
+    // n_c = 32 beats n_c = 8.
+    let mu: f64 = 0.1;
+    let worst = |n_c: f64| {
+        (0..8)
+            .map(|k| {
+                let v = 0.02 * 1.4f64.powi(k);
+                let exact = v * ((1.0 - mu) / (1.0 + mu)).sqrt();
+                let (w, _) = engine_relative_rule(0.0, v, mu, n_c, 4.0 / v);
+                (norm(w) - exact).abs() / exact
+            })
+            .fold(0.0, f64::max)
     };
-    let (coarse, fine) = (err(12.0), err(48.0));
+    let (coarse, fine) = (worst(8.0), worst(32.0));
     assert!(
         fine < 0.5 * coarse,
-        "n_c 12: {coarse:.2e}, n_c 48: {fine:.2e}"
+        "n_c 8: {coarse:.2e}, n_c 32: {fine:.2e}"
     );
 }
 

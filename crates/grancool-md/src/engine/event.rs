@@ -21,6 +21,7 @@ use grancool_core::min_image;
 use rayon::prelude::*;
 
 use super::list::{due_limit, wake_at};
+use super::turn::{kink_dv, kink_reach, turn_friction};
 use super::{Contact, Engine, MdError, Scheme, max_nan};
 
 /// The distance that predictions aim at, beyond r2: orders of magnitude
@@ -603,6 +604,7 @@ impl Engine {
             return 0.0;
         }
         let m = self.params.model.mass;
+        let turn = self.params.scheme == Scheme::Split;
         let mut stuck = 0;
         for c in &ev.contacts {
             let (i, j) = (c.i as usize, c.j as usize);
@@ -611,6 +613,18 @@ impl Engine {
             let s = (vr[0] * vr[0] + vr[1] * vr[1] + vr[2] * vr[2]).sqrt();
             if s == 0.0 {
                 stuck += 1;
+                continue;
+            }
+            if turn
+                && ev.hot[i].ncont == 1
+                && ev.hot[j].ncont == 1
+                && let Some((dw, rest)) = turn_friction(vr, c.n, 2.0 * c.f / m, mu, h)
+            {
+                stuck += usize::from(rest);
+                for (q, d) in dw.iter().enumerate() {
+                    ev.hot[i].dv[q] += 0.5 * d;
+                    ev.hot[j].dv[q] -= 0.5 * d;
+                }
                 continue;
             }
             let cap = m * s / (ev.hot[i].ncont + ev.hot[j].ncont) as f64;
@@ -775,6 +789,10 @@ impl Engine {
                 return Err(self.non_finite(s1));
             }
             if d > half_skin {
+                // The contacts that ended in this drift, before the build
+                // renumbers the particles.
+                let ended = self.near_edge(&ev.contacts);
+                self.apply_event_kinks(&mut ev, &ended, friction);
                 self.materialise_all(&mut ev);
                 self.rebuild();
                 self.last.rebuilt = true;
@@ -809,11 +827,14 @@ impl Engine {
         let t2 = Instant::now();
         // 3. The contacts at s1.
         let mut retry = Vec::new();
+        // Pairs that crossed r2 in this step's drift (module `turn`).
+        let mut edges: Vec<(u32, u32)> = Vec::new();
         let old_active;
         if rebuilt {
             self.event_full_scan(&mut ev)?;
             old_active = Vec::new();
             Self::event_gather(&mut ev);
+            edges = self.near_edge(&ev.contacts);
         } else {
             let limit = due_limit(ev.sweep);
             let r2 = self.params.model.r2;
@@ -826,13 +847,20 @@ impl Engine {
                 checked += 1;
                 match self.measure(&ev, c.i, c.j, s1) {
                     Ok((_, Some(nc))) => cs.push((nc, kk)),
-                    Ok((r, None)) => Self::release(&mut ev, c, kk, r, r2),
+                    Ok((r, None)) => {
+                        Self::release(&mut ev, c, kk, r, r2);
+                        edges.push((c.i, c.j));
+                    }
                     Err(e) => {
                         self.event = Some(ev);
                         return Err(e);
                     }
                 }
             }
+            // The contacts that ended: the impulse their last half-cell
+            // missed, before anything reads their velocities.
+            self.apply_event_kinks(&mut ev, &edges, friction);
+            edges.clear();
             // (b) The other neighbours of the particles in contact whose
             // wake has come, scanned only when the particle's bound says one
             // may have.
@@ -913,6 +941,7 @@ impl Engine {
                 }
             }
             self.last.pairs_checked = checked + cand.len();
+            edges.extend(fresh.iter().map(|(c, _)| (c.i, c.j)));
             Self::merge_contacts(&mut ev, cs, fresh);
             old_active = Self::event_gather(&mut ev);
         }
@@ -931,6 +960,7 @@ impl Engine {
                 }
             }
         }
+        self.apply_event_kinks(&mut ev, &edges, friction);
         let t3 = Instant::now();
         // 4. The second half-kick and the friction, in the scheme's order.
         self.event_close_step(&mut ev, friction);
@@ -981,6 +1011,57 @@ impl Engine {
         self.next_dt_level();
         self.add_timings([t0, t1, t2, t3, Instant::now()]);
         Ok(true)
+    }
+
+    /// The impulses velocity Verlet misses at the pairs of `pairs` that
+    /// crossed r2 in this step's drift (module `turn`), with their
+    /// friction: all measured from the current velocities, then applied.
+    /// The particles are at the current step.
+    fn apply_event_kinks(&mut self, ev: &mut Event, pairs: &[(u32, u32)], friction: bool) {
+        if pairs.is_empty() {
+            return;
+        }
+        let model = self.params.model;
+        let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
+        let h = self.cur_dt;
+        let mu = if friction { model.mu } else { 0.0 };
+        let mut dv: Vec<(u32, u32, [f64; 3])> = Vec::new();
+        let mut removed = 0.0;
+        for &(i, j) in pairs {
+            let (a, b) = (&ev.hot[i as usize], &ev.hot[j as usize]);
+            let d: [f64; 3] = std::array::from_fn(|q| min_image(b.x[q] - a.x[q], l, half));
+            let u: [f64; 3] = std::array::from_fn(|q| b.v[q] - a.v[q]);
+            if let Some((g, e)) = kink_dv(d, u, h, &model, mu) {
+                dv.push((i, j, g));
+                removed += e;
+            }
+        }
+        for (i, j, g) in dv {
+            for (q, gq) in g.iter().enumerate() {
+                ev.hot[i as usize].v[q] -= gq;
+                ev.hot[j as usize].v[q] += gq;
+            }
+        }
+        self.w_friction += removed;
+    }
+
+    /// The kinks of the contacts that began in a step that has just entered
+    /// the event engine (at its list build).
+    pub(super) fn event_entry_kinks(&mut self, friction: bool) {
+        let mut ev = self.event.take().expect("event mode");
+        let e = self.near_edge(&ev.contacts);
+        self.apply_event_kinks(&mut ev, &e, friction);
+        self.event = Some(ev);
+    }
+
+    /// The contacts of `cs` close enough to r2 to have begun or ended in
+    /// this step (by the drift's fastest speed), as pairs.
+    fn near_edge(&self, cs: &[Contact]) -> Vec<(u32, u32)> {
+        let edge = self.params.model.r2 - kink_reach(self.cur_dt, self.v2max.sqrt());
+        cs.iter()
+            .filter(|c| c.r > edge)
+            .map(|c| (c.i, c.j))
+            .collect()
     }
 
     /// The error for a position or velocity that is not finite.

@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use grancool_core::min_image;
 
 use super::list::{due_limit, wake_at};
+use super::turn::{Kinks, kink_dv, kink_reach};
 use super::{CHUNK_MAX, Contact, Engine, MdError, chunks3};
 
 /// What the distance loop needs besides the arrays, passed by value so that
@@ -125,10 +126,46 @@ fn measure_due(
 }
 
 impl Engine {
+    /// The kinks of this step's contacts that were outside r2 at the step's
+    /// start (module `turn`), per chunk, in the contacts' order.
+    fn entry_kinks(&self, friction: bool) -> Kinks {
+        let model = self.params.model;
+        let edge = model.r2 - kink_reach(self.cur_dt, self.v2max.sqrt());
+        let mu = if friction { model.mu } else { 0.0 };
+        let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
+        let h = self.cur_dt;
+        let p = &self.p;
+        self.rec
+            .contacts
+            .par_iter()
+            .map(|cs| {
+                cs.iter()
+                    .filter(|c| c.r > edge)
+                    .filter_map(|c| {
+                        let (i, j) = (c.i as usize, c.j as usize);
+                        let d = [
+                            min_image(p.x[j] - p.x[i], l, half),
+                            min_image(p.y[j] - p.y[i], l, half),
+                            min_image(p.z[j] - p.z[i], l, half),
+                        ];
+                        let u = [p.vx[j] - p.vx[i], p.vy[j] - p.vy[i], p.vz[j] - p.vz[i]];
+                        kink_dv(d, u, h, &model, mu).map(|(g, e)| (c.i, c.j, g, e))
+                    })
+                    .collect()
+            })
+            .collect()
+    }
+
     /// Finds the contacts at the current positions, then gathers each
     /// particle's contact count and total normal force; with `kick`, applies
-    /// the half-kick at once.
-    pub(super) fn compute_forces(&mut self, kick: bool) -> Result<(), MdError> {
+    /// the half-kick at once. With `kinks` (whether friction acts), the
+    /// step's drift came before, and the contacts it began get their kinks
+    /// (module `turn`); a state being set up has no such drift.
+    pub(super) fn compute_forces(
+        &mut self,
+        kick: bool,
+        kinks: Option<bool>,
+    ) -> Result<(), MdError> {
         let cl = self.chunk;
         let model = self.params.model;
         let r2sq = model.r2 * model.r2;
@@ -216,6 +253,12 @@ impl Engine {
                 }
             }
         }
+        // The contacts that began in this step's drift (module `turn`),
+        // from the drift's velocities, applied after the gather.
+        let entered = match kinks {
+            Some(friction) => self.entry_kinks(friction),
+            None => Vec::new(),
+        };
         let tq = Instant::now();
         // Without friction (mu = 0) no one reads the contact counts.
         let counted = model.mu != 0.0;
@@ -278,6 +321,7 @@ impl Engine {
         self.rec.force = force;
         let [a, b, c] = v;
         (*vx, *vy, *vz) = (a, b, c);
+        self.apply_kinks(entered);
         self.last.contacts = self.n_contacts();
         self.last.list_pairs = self.list.pairs.iter().map(Vec::len).sum();
         self.last.pairs_checked = checked;

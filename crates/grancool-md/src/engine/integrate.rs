@@ -3,9 +3,10 @@
 
 use std::time::Instant;
 
-use grancool_core::{Particles, SimBox};
+use grancool_core::{Particles, SimBox, min_image};
 use rayon::prelude::*;
 
+use super::turn::{Kinks, kink_dv, kink_reach, turn_friction};
 use super::{Engine, EngineMode, MdError, Scheme, chunks3, max_nan};
 
 /// Lanes of the drift's maximum of v²: independent maxima, so that the
@@ -182,6 +183,8 @@ impl Engine {
         let m = self.params.model.mass;
         let (vx, vy, vz) = (&self.p.vx[..], &self.p.vy[..], &self.p.vz[..]);
         let ncont = &self.ncont[..];
+        // The split scheme's turning steps (module `turn`).
+        let turn = self.params.scheme == Scheme::Split;
         // Impulses from the velocities before the sub-step (all pairs at once).
         let mut impulse = std::mem::take(&mut self.rec.impulse);
         let stuck: usize = impulse
@@ -197,6 +200,14 @@ impl Engine {
                     if s == 0.0 {
                         stuck += 1;
                         return [0.0; 3];
+                    }
+                    if turn
+                        && ncont[i] == 1
+                        && ncont[j] == 1
+                        && let Some((dw, rest)) = turn_friction(vr, c.n, 2.0 * c.f / m, mu, h)
+                    {
+                        stuck += rest as usize;
+                        return dw.map(|d| -0.5 * d);
                     }
                     // Stick limit, shared among the contacts of both particles.
                     let cap = m * s / (ncont[i] + ncont[j]) as f64;
@@ -317,6 +328,9 @@ impl Engine {
         let t0 = Instant::now();
         let v2max = self.kick_drift();
         self.v2max = v2max;
+        // The last step's contacts that this drift ended (module `turn`),
+        // before a list build renumbers them.
+        self.exit_kinks(friction);
         let t1 = Instant::now();
         let half_skin = 0.5 * self.params.skin;
         self.last.rebuilt = false;
@@ -347,6 +361,7 @@ impl Engine {
                     self.timings.drift += (t1 - t0).as_secs_f64();
                     self.timings.rebuild += (t2 - t1).as_secs_f64();
                     r?;
+                    self.event_entry_kinks(friction);
                     self.finish_event(friction);
                     return Ok(());
                 }
@@ -358,6 +373,54 @@ impl Engine {
         self.step += stride;
         self.n_steps += 1;
         self.finish_stepped(friction, t0, t1, t2)
+    }
+
+    /// The kinks (module `turn`) of the last step's contacts that the
+    /// drift has ended: measured from the drift's velocities, then applied.
+    fn exit_kinks(&mut self, friction: bool) {
+        let model = self.params.model;
+        let edge = model.r2 - kink_reach(self.cur_dt, self.v2max.sqrt());
+        let mu = if friction { model.mu } else { 0.0 };
+        let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
+        let h = self.cur_dt;
+        let p = &self.p;
+        let found: Kinks = self
+            .rec
+            .contacts
+            .par_iter()
+            .map(|cs| {
+                cs.iter()
+                    .filter(|c| c.r > edge)
+                    .filter_map(|c| {
+                        let (i, j) = (c.i as usize, c.j as usize);
+                        let d = [
+                            min_image(p.x[j] - p.x[i], l, half),
+                            min_image(p.y[j] - p.y[i], l, half),
+                            min_image(p.z[j] - p.z[i], l, half),
+                        ];
+                        let u = [p.vx[j] - p.vx[i], p.vy[j] - p.vy[i], p.vz[j] - p.vz[i]];
+                        kink_dv(d, u, h, &model, mu).map(|(g, e)| (c.i, c.j, g, e))
+                    })
+                    .collect()
+            })
+            .collect();
+        self.apply_kinks(found);
+    }
+
+    /// Kink velocity changes (j gets +g, i −g) and the energy their friction
+    /// removes, applied in the order given.
+    pub(super) fn apply_kinks(&mut self, found: Kinks) {
+        let p = &mut self.p;
+        for (i, j, g, e) in found.into_iter().flatten() {
+            let (i, j) = (i as usize, j as usize);
+            p.vx[i] -= g[0];
+            p.vy[i] -= g[1];
+            p.vz[i] -= g[2];
+            p.vx[j] += g[0];
+            p.vy[j] += g[1];
+            p.vz[j] += g[2];
+            self.w_friction += e;
+        }
     }
 
     /// The rest of a step that has just entered the event engine at its
@@ -382,7 +445,7 @@ impl Engine {
         t2: Instant,
     ) -> Result<(), MdError> {
         let split = self.params.scheme == Scheme::Split;
-        self.compute_forces(split)?;
+        self.compute_forces(split, Some(friction))?;
         let t3 = Instant::now();
         if friction {
             self.friction(self.cur_dt);

@@ -5,7 +5,9 @@
 //!   gathers that sum them without a scatter;
 //! - `list`: the cell grid, the half Verlet list, the pairs' wakes;
 //! - `forces`: the contact search and the normal forces;
-//! - `integrate`: the kicks, the drift, the friction sub-step, the step.
+//! - `integrate`: the kicks, the drift, the friction sub-step, the step;
+//! - `turn`: a binary contact's friction in the step where it turns;
+//! - `event`: the event-aware engine for the dilute late stage.
 
 mod event;
 mod forces;
@@ -13,6 +15,7 @@ mod integrate;
 mod list;
 mod params;
 mod records;
+mod turn;
 
 use std::borrow::Cow;
 
@@ -334,7 +337,7 @@ impl Engine {
                 let n = e.p.len();
                 e.enter_event(vec![state.step; n])?;
             }
-            None => e.compute_forces(false)?,
+            None => e.compute_forces(false, None)?,
         }
         Ok(e)
     }
