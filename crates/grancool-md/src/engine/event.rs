@@ -100,7 +100,7 @@ pub(super) struct Event {
     pub(super) contacts: Vec<Contact>,
     /// Particles with at least one contact, in the order of the contacts.
     active: Vec<u32>,
-    queue: BinaryHeap<Due>,
+    queue: Queue,
     /// The free particles' v² (bits, index, epoch), largest on top; an
     /// entry is current while its particle is free with that epoch. With
     /// the active particles' speeds it gives the exact fastest speed, as the
@@ -145,6 +145,67 @@ fn predict(d: [f64; 3], u: [f64; 3], r2: f64, dt: f64, from: u64) -> Option<u64>
     Some(from + (steps as u64).max(1))
 }
 
+/// The predicted approaches: those due before `horizon` in a binary heap,
+/// the later ones in a plain list. Most pairs of the list, predicted at a
+/// build, would meet only after the next build (which predicts them all
+/// again); a heap of them all (about 10⁶ at N = 400000) made every push and
+/// pop a chain of cache misses. When the steps reach the horizon, the list's
+/// current entries up to the next horizon move to the heap and the stale
+/// ones are dropped.
+#[derive(Default)]
+struct Queue {
+    near: BinaryHeap<Due>,
+    far: Vec<Due>,
+    horizon: u64,
+    /// Steps from one horizon to the next.
+    span: u64,
+}
+
+impl Queue {
+    /// A fresh queue from step `s`, with horizons `span` steps apart.
+    fn fresh(all: Vec<Due>, s: u64, span: u64) -> Self {
+        let span = span.max(1);
+        let horizon = s.saturating_add(span);
+        let (near, far): (Vec<Due>, Vec<Due>) = all.into_iter().partition(|d| d.0.0 < horizon);
+        Self {
+            near: BinaryHeap::from(near),
+            far,
+            horizon,
+            span,
+        }
+    }
+
+    fn push(&mut self, d: Due) {
+        if d.0.0 < self.horizon {
+            self.near.push(d);
+        } else {
+            self.far.push(d);
+        }
+    }
+
+    /// Makes every entry due at or before `s` reachable from the heap.
+    fn reach(&mut self, s: u64, hot: &[Hot]) {
+        if s < self.horizon {
+            return;
+        }
+        self.horizon = s.saturating_add(self.span);
+        let h = self.horizon;
+        let mut keep = Vec::with_capacity(self.far.len());
+        for d in self.far.drain(..) {
+            let Reverse((due, i, j, ei, ej)) = d;
+            if hot[i as usize].epoch != ei || hot[j as usize].epoch != ej {
+                continue;
+            }
+            if due < h {
+                self.near.push(d);
+            } else {
+                keep.push(d);
+            }
+        }
+        self.far = keep;
+    }
+}
+
 impl Event {
     fn new(hot: Vec<Hot>) -> Self {
         Self {
@@ -159,7 +220,7 @@ impl Event {
             sweep_check: 0.0,
             contacts: Vec::new(),
             active: Vec::new(),
-            queue: BinaryHeap::new(),
+            queue: Queue::default(),
             speeds: BinaryHeap::new(),
             popped: 0,
             stale: 0,
@@ -729,7 +790,15 @@ impl Engine {
                     .collect()
             })
             .collect();
-        ev.queue = BinaryHeap::from(parts.concat());
+        // Horizons twice the steps apart in which the fastest particle can
+        // cross half the skin: no build comes sooner.
+        let vmax = self.v2max.sqrt();
+        let span = if vmax > 0.0 {
+            (self.params.skin / vmax / self.params.dt).clamp(1.0, 1e15) as u64
+        } else {
+            u64::MAX
+        };
+        ev.queue = Queue::fresh(parts.concat(), s, span);
     }
 
     /// One step of the event engine (see the module docs). Returns false
@@ -907,11 +976,12 @@ impl Engine {
                 ev.hot[i as usize].pmin = m;
             }
             let mut cand: Vec<(u32, u32)> = Vec::new();
-            while let Some(&Reverse((due, i, j, ei, ej))) = ev.queue.peek() {
+            ev.queue.reach(s1, &ev.hot);
+            while let Some(&Reverse((due, i, j, ei, ej))) = ev.queue.near.peek() {
                 if due > s1 {
                     break;
                 }
-                ev.queue.pop();
+                ev.queue.near.pop();
                 ev.popped += 1;
                 let (iu, ju) = (i as usize, j as usize);
                 if ev.hot[iu].epoch != ei
