@@ -20,9 +20,13 @@
 //! half-step velocity v(t + dt/2). The tests show the measured observables
 //! (T(t), W_friction, contacts) agree between them and with dt / 2.
 //!
-//! Two corrections (the engine's module `turn`, in both engines alike) make
-//! a binary collision second order across its three non-smooth points, so
-//! that the adaptive rule can take longer steps:
+//! With the adaptive rule, two corrections (the engine's module `turn`, in
+//! both engines alike) make a binary collision second order across its
+//! three non-smooth points, so that the rule can take longer steps. At the
+//! fixed step they are off: it stays the paper's plain velocity Verlet
+//! (errors at dt = 0.0005 up to 1e-3, first order in the friction), at the
+//! cost it had (the kinks' two passes over the contacts took 20 % of a hot
+//! gas's step at N = 400000).
 //! - **kinks**: V'' jumps at r2, so the force grows as k_s (r2 − r) from a
 //!   contact's edge (k_s = 2 V0 / (r2 − r1)²). A pair that crossed r2 in a
 //!   step's drift (found from the straight flight of the drift, at its
@@ -39,8 +43,9 @@
 //! tests/collisions.rs): at the longest steps the rule allows with n_c = 12
 //! (7 base steps for cold speeds), the worst error of the outgoing relative
 //! velocity is 1.3e-3 head on and 1.7e-3 oblique, against 2.6e-3 and 3.6e-3
-//! without the corrections. Elastic, head on: 5e-5 against 3.0e-3. At the
-//! fixed dt the head-on error is 4e-6 to 3e-5 (1e-3 before). μ = 0.15 gives
+//! without the corrections. Elastic, head on: 5e-5 against 3.0e-3. With
+//! the corrections at dt = 0.0005 the head-on error would be 4e-6 to 3e-5
+//! (1e-3 without). μ = 0.15 gives
 //! 2.1e-3 and μ = 0.3 4.7e-3 at n_c = 12: larger frictions want a larger
 //! n_c.
 //!

@@ -66,9 +66,10 @@ fn engine_relative(b: f64, v: f64, mu: f64, dt: f64, scheme: Scheme, t_end: f64)
         // Started off the grid of steps: from a distance of exactly 2 these
         // speeds reach r2 on a step's point, where rounding decides whether
         // that step is in contact, and the two engines may see the contact
-        // begin a step apart. The kink's impulse (module `turn`) then lands
-        // a step later, O(K dt³) in the position: 2e-9 of v at v = 0.5 and
-        // 7e-8 at v = 1, μ = 0.1 (measured), not rounding.
+        // begin a step apart. With the adaptive rule's kinks (module
+        // `turn`) the kink's impulse then lands a step later, O(K dt³) in
+        // the position (2e-9 of v at v = 0.5, 7e-8 at v = 1, μ = 0.1,
+        // measured): not rounding.
         let (p, bx) = two(
             20.0,
             [[9.0, 10.0, 10.0], [11.0 + 3.7e-5, 10.0 + b, 10.0]],
@@ -150,13 +151,13 @@ fn head_on_with_friction_matches_closed_form_and_rk4() {
                 let w = engine_relative(0.0, v, mu, dt, Scheme::Split, 4.0 / v);
                 errs.push((norm(w) - exact).abs() / exact);
             }
-            // With the kinks and the turn (module `turn`) the error is
-            // 4e-6 to 3.3e-5 at dt and dt/2 (measured 2026-12-18; the
-            // first-order friction before them left up to 1e-3): a floor
-            // that halving dt no longer lowers.
+            assert!(errs[0] < 2e-3, "mu {mu} v {v}: relative error {}", errs[0]);
+            // At the fixed step (plain velocity Verlet, no corrections of
+            // the engine's module `turn`) the friction is first order:
+            // halving dt roughly halves the error.
             assert!(
-                errs.iter().all(|&e| e < 5e-5),
-                "mu {mu} v {v}: relative errors {errs:?}"
+                errs[1] < 0.7 * errs[0] || errs[0] < 1e-6,
+                "no convergence: {errs:?}"
             );
         }
     }

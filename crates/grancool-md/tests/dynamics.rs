@@ -21,9 +21,9 @@ fn energy_is_conserved_at_mu_zero_and_balanced_with_friction() {
                 worst = worst.max(res.abs() / e0);
             }
         }
-        // Measured 3.0e-5 at mu = 0 and 2.0e-4 at mu = 0.1 (2026-12-18, with
-        // the kinks of module `turn`; 2.2e-5 and 1.6e-4 before them), both
-        // Verlet's O(dt²) error; the bounds leave a factor 2.5-3.
+        // Measured 3.1e-5 at mu = 0 and 1.6e-4 at mu = 0.1 (2026-12-18),
+        // both Verlet's O(dt²) error (4x smaller at dt / 2); the bounds
+        // leave a factor 3.
         eprintln!("mu {mu}: worst relative energy residual over 20000 steps {worst:.3e}");
         assert!(
             worst < bound,
@@ -246,11 +246,12 @@ fn adaptive_step_balances_energy_and_follows_the_fixed_step_in_a_cold_gas() {
         "fixed: {nf} steps, worst residual {wf:.3e}; rule: {na} steps, worst residual {wa:.3e}"
     );
     assert_eq!(nf, total);
-    // Measured 2026-12-18 with n_c = 12 and the kinks (module `turn` of the
-    // engine): 10622 steps against 40000 (the stride reaches dt_max = 4 dt),
-    // worst residual 1.35e-3 of E0 against the fixed step's 3.0e-4, both a
-    // drift that grows with the energy dissipated (W = 0.96 E0 at the end):
-    // 0.14 % and 0.03 % of it. n_c = 24 gave 4.2e-4 in 21155 steps.
+    // Measured 2026-12-18 with n_c = 12 and the corrections of the engine's
+    // module `turn` (the rule's alone): 10695 steps against 40000 (the
+    // stride reaches dt_max = 4 dt), worst residual 1.1e-3 of E0 against
+    // the fixed step's 3.4e-4, both a drift that grows with the energy
+    // dissipated (W = 0.96 E0 at the end): 0.12 % and 0.04 % of it. n_c = 24
+    // without the corrections gave 4.2e-4 in 21155 steps.
     assert!(na * 10 < nf * 4, "the rule took {na} steps of {nf}");
     assert!(tf[tf.len() - 1] < 0.5 * tf[0], "must cool: {tf:?}");
     assert!(

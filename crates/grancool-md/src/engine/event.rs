@@ -665,7 +665,7 @@ impl Engine {
             return 0.0;
         }
         let m = self.params.model.mass;
-        let turn = self.params.scheme == Scheme::Split;
+        let turn = self.corrected() && self.params.scheme == Scheme::Split;
         let mut stuck = 0;
         for c in &ev.contacts {
             let (i, j) = (c.i as usize, c.j as usize);
@@ -1088,7 +1088,7 @@ impl Engine {
     /// friction: all measured from the current velocities, then applied.
     /// The particles are at the current step.
     fn apply_event_kinks(&mut self, ev: &mut Event, pairs: &[(u32, u32)], friction: bool) {
-        if pairs.is_empty() {
+        if pairs.is_empty() || !self.corrected() {
             return;
         }
         let model = self.params.model;
@@ -1127,6 +1127,9 @@ impl Engine {
     /// The contacts of `cs` close enough to r2 to have begun or ended in
     /// this step (by the drift's fastest speed), as pairs.
     fn near_edge(&self, cs: &[Contact]) -> Vec<(u32, u32)> {
+        if !self.corrected() {
+            return Vec::new();
+        }
         let edge = self.params.model.r2 - kink_reach(self.cur_dt, self.v2max.sqrt());
         cs.iter()
             .filter(|c| c.r > edge)

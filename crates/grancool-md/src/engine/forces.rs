@@ -256,8 +256,8 @@ impl Engine {
         // The contacts that began in this step's drift (module `turn`),
         // from the drift's velocities, applied after the gather.
         let entered = match kinks {
-            Some(friction) => self.entry_kinks(friction),
-            None => Vec::new(),
+            Some(friction) if self.corrected() => self.entry_kinks(friction),
+            _ => Vec::new(),
         };
         let tq = Instant::now();
         // Without friction (mu = 0) no one reads the contact counts.

@@ -184,7 +184,7 @@ impl Engine {
         let (vx, vy, vz) = (&self.p.vx[..], &self.p.vy[..], &self.p.vz[..]);
         let ncont = &self.ncont[..];
         // The split scheme's turning steps (module `turn`).
-        let turn = self.params.scheme == Scheme::Split;
+        let turn = self.corrected() && self.params.scheme == Scheme::Split;
         // Impulses from the velocities before the sub-step (all pairs at once).
         let mut impulse = std::mem::take(&mut self.rec.impulse);
         let stuck: usize = impulse
@@ -378,6 +378,9 @@ impl Engine {
     /// The kinks (module `turn`) of the last step's contacts that the
     /// drift has ended: measured from the drift's velocities, then applied.
     fn exit_kinks(&mut self, friction: bool) {
+        if !self.corrected() {
+            return;
+        }
         let model = self.params.model;
         let edge = model.r2 - kink_reach(self.cur_dt, self.v2max.sqrt());
         let mu = if friction { model.mu } else { 0.0 };
@@ -421,6 +424,14 @@ impl Engine {
             p.vz[j] += g[2];
             self.w_friction += e;
         }
+    }
+
+    /// Whether the step carries the corrections of module `turn`: with the
+    /// adaptive rule only, so that the fixed step is the paper's plain
+    /// velocity Verlet (and costs what it did: the kinks' passes took 20 %
+    /// of a hot gas's step at N = 400000).
+    pub(super) fn corrected(&self) -> bool {
+        self.params.dt_rule.is_some()
     }
 
     /// The rest of a step that has just entered the event engine at its

@@ -22,6 +22,10 @@
 //! turn's error shrinks by the sub-step count, and every other step keeps
 //! the plain B(h) unchanged. Both engines call [`turn_friction`], so they
 //! stay equal to rounding.
+//!
+//! The kinks ([`kink_impulse`]) are the other half. Both apply with the
+//! adaptive step rule only (`Engine::corrected`): the fixed step stays the
+//! paper's plain velocity Verlet.
 
 use grancool_core::Model;
 
