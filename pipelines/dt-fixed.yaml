@@ -1,5 +1,5 @@
 # The time-step study, fixed step (the paper's dt = 0.0005): N = 20000, mu = 0.1,
-# four seeds, to t = 300. Run both and compare:
+# eight seeds, to t = 300. Run both and compare:
 #   grancool run pipelines/dt-fixed.yaml && grancool run pipelines/dt-rule.yaml
 #   grancool compare pipelines/dt-fixed.yaml pipelines/dt-rule.yaml
 # The two share their initial states (same init cache entries).
@@ -10,7 +10,7 @@ init:
   density: 0.514
 ensemble:
   mu: [0.1]
-  seeds: [1, 2, 3, 4]
+  seeds: [1, 2, 3, 4, 5, 6, 7, 8]
 protocol:
   t_relax: 10.0
   t_end: 300.0

@@ -20,13 +20,13 @@
 //! half-step velocity v(t + dt/2). The tests show the measured observables
 //! (T(t), W_friction, contacts) agree between them and with dt / 2.
 //!
-//! With the adaptive rule, two corrections (the engine's module `turn`, in
-//! both engines alike) make a binary collision second order across its
-//! three non-smooth points, so that the rule can take longer steps. At the
-//! fixed step they are off: it stays the paper's plain velocity Verlet
-//! (errors at dt = 0.0005 up to 1e-3, first order in the friction), at the
-//! cost it had (the kinks' two passes over the contacts took 20 % of a hot
-//! gas's step at N = 400000).
+//! In a step longer than the base step (the adaptive rule's), two
+//! corrections (the engine's module `turn`, in both engines alike) make a
+//! binary collision second order across its three non-smooth points, so
+//! that the rule can take longer steps. A step of dt is the paper's plain
+//! velocity Verlet (errors at dt = 0.0005 up to 1e-3, first order in the
+//! friction), with the rule or without, at the cost it had (the kinks' two
+//! passes over the contacts took 20 % of a hot gas's step at N = 400000).
 //! - **kinks**: V'' jumps at r2, so the force grows as k_s (r2 − r) from a
 //!   contact's edge (k_s = 2 V0 / (r2 − r1)²). A pair that crossed r2 in a
 //!   step's drift (found from the straight flight of the drift, at its

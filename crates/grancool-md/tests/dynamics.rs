@@ -266,6 +266,41 @@ fn adaptive_step_balances_energy_and_follows_the_fixed_step_in_a_cold_gas() {
 }
 
 #[test]
+fn steps_of_the_base_length_are_plain_verlet_with_the_rule_or_without() {
+    // A hot gas (T = 1), where a strict rule keeps every stride at 1: the
+    // corrections of the engine's module `turn` apply only to longer steps,
+    // so the rule's run is bit for bit the fixed step's.
+    let (p, b) = dense(3000, 1.1, 9);
+    let model = Model {
+        mu: 0.1,
+        ..Model::default()
+    };
+    let dt = 0.0005;
+    let run = |rule: Option<DtRule>| {
+        let params = MdParams {
+            dt_rule: rule,
+            ..MdParams::new(model, dt)
+        };
+        let mut e = Engine::new(p.clone(), b, params).unwrap();
+        let mut longest = 0;
+        while e.step() < 400 {
+            let s = e.dt_level();
+            longest = longest.max(s);
+            e.step_by(s).unwrap();
+        }
+        (e.state().particles, longest)
+    };
+    let (fixed, _) = run(None);
+    // n_c = 48: at n_c = 12 a hot gas already takes strides of 2.
+    let (ruled, longest) = run(Some(DtRule::new(dt, 8.0 * dt, 48.0).unwrap()));
+    assert_eq!(longest, 1, "the rule lengthened a hot gas's step");
+    assert!(
+        fixed == ruled,
+        "the rule's base steps differ from the fixed step's"
+    );
+}
+
+#[test]
 fn adaptive_step_restores_bit_identically() {
     let (p, b) = dense(3000, 1.1, 5);
     let mut cold = p.clone();

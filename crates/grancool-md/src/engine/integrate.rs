@@ -426,12 +426,14 @@ impl Engine {
         }
     }
 
-    /// Whether the step carries the corrections of module `turn`: with the
-    /// adaptive rule only, so that the fixed step is the paper's plain
-    /// velocity Verlet (and costs what it did: the kinks' passes took 20 %
-    /// of a hot gas's step at N = 400000).
+    /// Whether the step carries the corrections of module `turn`: only a
+    /// step longer than the base step (the adaptive rule's), so that a step
+    /// of dt is the paper's plain velocity Verlet, with the rule or without
+    /// (the two runs of a seed are bit-identical until the rule first
+    /// lengthens the step), and costs what it did: the kinks' passes took
+    /// 20 % of a hot gas's step at N = 400000.
     pub(super) fn corrected(&self) -> bool {
-        self.params.dt_rule.is_some()
+        self.params.dt_rule.is_some() && self.last.stride > 1
     }
 
     /// The rest of a step that has just entered the event engine at its

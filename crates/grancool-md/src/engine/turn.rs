@@ -23,9 +23,9 @@
 //! the plain B(h) unchanged. Both engines call [`turn_friction`], so they
 //! stay equal to rounding.
 //!
-//! The kinks ([`kink_impulse`]) are the other half. Both apply with the
-//! adaptive step rule only (`Engine::corrected`): the fixed step stays the
-//! paper's plain velocity Verlet.
+//! The kinks ([`kink_impulse`]) are the other half. Both apply only in a
+//! step longer than the base step (`Engine::corrected`): a step of dt
+//! stays the paper's plain velocity Verlet.
 
 use grancool_core::Model;
 

@@ -1,0 +1,25 @@
+# The time-step study's reference: the fixed step at dt / 2 = 0.00025 on
+# the initial states of dt-fixed.yaml and dt-rule.yaml (N = 20000, mu = 0.1,
+# eight seeds, to t = 300). `grancool compare` needs a common base step, so
+# docs/timestep.md compares its temperatures by `grancool query`.
+name: dt-half
+data: ../data
+init:
+  n: 20000
+  density: 0.514
+ensemble:
+  mu: [0.1]
+  seeds: [1, 2, 3, 4, 5, 6, 7, 8]
+protocol:
+  t_relax: 10.0
+  t_end: 300.0
+  dt: 0.00025
+
+  thermo_every: 200
+  snapshots_per_decade: 5
+  snapshot_t_min: 0.1
+grid:
+  cell_side: 1.4375
+analysis:
+  t_min: 10.0
+  haff_t_max: 2.0
