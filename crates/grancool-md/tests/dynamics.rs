@@ -56,6 +56,42 @@ fn bit_identical_for_one_and_two_threads() {
 }
 
 #[test]
+fn adaptive_step_bit_identical_for_one_and_two_threads() {
+    // Cold, so that the strides exceed 1 and the corrections of the
+    // engine's module `turn` (kinks gathered per chunk) take part.
+    let run = |threads: usize| {
+        on_threads(threads, || {
+            let (mut p, b) = dense(9000, 1.1, 3);
+            for v in [&mut p.vx, &mut p.vy, &mut p.vz] {
+                for x in v.iter_mut() {
+                    *x *= 0.05;
+                }
+            }
+            let params = MdParams {
+                dt_rule: Some(DtRule::new(0.0005, 0.004, 12.0).unwrap()),
+                ..MdParams::new(
+                    Model {
+                        mu: 0.1,
+                        ..Model::default()
+                    },
+                    0.0005,
+                )
+            };
+            let mut e = Engine::new(p, b, params).unwrap();
+            let mut longest = 0;
+            while e.step() < 6000 {
+                let s = e.dt_level();
+                longest = longest.max(s);
+                e.step_by(s).unwrap();
+            }
+            assert!(longest > 1, "the rule never lengthened the step");
+            bits(&e)
+        })
+    };
+    assert_eq!(run(1), run(2));
+}
+
+#[test]
 fn restored_state_continues_bit_identically() {
     let (p, b) = dense(6000, 1.1, 4);
     let params = MdParams::new(
