@@ -1354,3 +1354,83 @@ fn a_killed_republish_of_other_results_leaves_old_or_new_never_a_mix() {
         "never caught a publish alive ({took:?}, {publish:?})"
     );
 }
+
+/// Every table of the committed md entries under `dir/data/cache/md`, as
+/// "entry/file".
+fn md_tables(dir: &Path) -> Vec<(String, grancool_io::Table)> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir.join("data/cache/md")).unwrap() {
+        let e = e.unwrap().path();
+        if !e.is_dir() || e.extension().is_some() {
+            continue;
+        }
+        for f in std::fs::read_dir(&e).unwrap() {
+            let f = f.unwrap().path();
+            if f.extension().is_some_and(|x| x == "parquet") {
+                let mut t = grancool_io::Table::read(&f).unwrap();
+                t.source = None;
+                let name = |p: &Path| p.file_name().unwrap().to_string_lossy().into_owned();
+                out.push((format!("{}/{}", name(&e), name(&f)), t));
+            }
+        }
+    }
+    out.sort_by(|x, y| x.0.cmp(&y.0));
+    out
+}
+
+#[test]
+fn a_later_t_end_continues_the_finished_md_runs_to_a_straight_runs_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    std::fs::create_dir_all(&a).unwrap();
+    std::fs::create_dir_all(&b).unwrap();
+    let straight = pipeline(&a, "t9", 4.0, "");
+    run(&["run", straight.to_str().unwrap()]);
+    // The same members to t = 2, then to t = 4 in the same data folder.
+    let short = pipeline(&b, "t9s", 2.0, "");
+    run(&["run", short.to_str().unwrap()]);
+    let long = pipeline(&b, "t9", 4.0, "");
+    let status = run(&["status", long.to_str().unwrap()]);
+    assert_eq!(
+        status
+            .matches("continues the finished run to t = 2: computes only the rest")
+            .count(),
+        2,
+        "{status}"
+    );
+    let out = run(&["run", long.to_str().unwrap()]);
+    assert_eq!(
+        out.matches("continues the finished run to t = 2 in")
+            .count(),
+        2,
+        "{out}"
+    );
+    // Resumed at the short runs' last step (t_relax 0.5 and t = 2 at dt
+    // 0.0005), not at 0.
+    let at: Vec<u64> = out
+        .lines()
+        .filter_map(|l| {
+            l.strip_prefix("resuming ")?
+                .rsplit_once(" at step ")?
+                .1
+                .parse()
+                .ok()
+        })
+        .collect();
+    assert_eq!(at, [5000, 5000], "{out}");
+    assert_same(&results(&a, "t9"), &results(&b, "t9"));
+    // The md entries to t = 4 hold the straight runs' tables; the entries
+    // to t = 2 are still whole beside them.
+    let (ta, tb) = (md_tables(&a), md_tables(&b));
+    assert!(ta.len() >= 2 * 5, "{} md tables", ta.len());
+    for (name, x) in &ta {
+        let y = tb
+            .iter()
+            .find(|(n, _)| n == name)
+            .unwrap_or_else(|| panic!("{name}: not in the continued runs"));
+        assert_same(std::slice::from_ref(x), std::slice::from_ref(&y.1));
+    }
+    assert!(tb.len() > ta.len(), "the entries to t = 2 are gone");
+    assert_all_fresh(&run(&["status", short.to_str().unwrap()]));
+    assert_all_fresh(&run(&["status", long.to_str().unwrap()]));
+}

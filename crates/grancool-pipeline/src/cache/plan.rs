@@ -250,6 +250,54 @@ pub(crate) fn changed(now: &[(String, String)], manifest: &str) -> Vec<String> {
         })
         .collect()
 }
+/// The t_end of the finished md run a manifest describes, if the md run
+/// with parameters `now` extends it: the same stage version and crates,
+/// the same parameters, and an earlier `protocol.t_end` (the md stage
+/// continues a finished run from its final state bit-identically, so a
+/// study run to t = 1000 and then to 3000 computes t = 0-1000 once).
+pub(crate) fn extends(now: &[(String, String)], manifest: &str) -> Option<f64> {
+    const T_END: &str = "protocol.t_end";
+    let lines = |prefix: &str| -> Vec<String> {
+        manifest
+            .lines()
+            .filter(|l| l.starts_with(prefix))
+            .map(str::to_string)
+            .collect()
+    };
+    let crates: Vec<String> = crate_lines(Stage::Md.crates())
+        .lines()
+        .map(str::to_string)
+        .collect();
+    if lines("stage ") != [format!("stage {}", Stage::Md.name())]
+        || lines("version ") != [format!("version {}", Stage::Md.version())]
+        || lines("crate ") != crates
+    {
+        return None;
+    }
+    let old: BTreeMap<&str, &str> = manifest
+        .lines()
+        .filter_map(|l| l.strip_prefix("param "))
+        .filter_map(|l| l.split_once('='))
+        .collect();
+    if old.len() != now.len() {
+        return None;
+    }
+    let mut t_old = None;
+    for (k, v) in now {
+        let o = *old.get(k.as_str())?;
+        if k == T_END {
+            let (o, n) = (o.parse::<f64>().ok()?, v.parse::<f64>().ok()?);
+            if o >= n {
+                return None;
+            }
+            t_old = Some(o);
+        } else if o != v {
+            return None;
+        }
+    }
+    t_old
+}
+
 /// One ensemble member and the cache keys of its stages.
 pub struct Member {
     /// Particles (the `ensemble.n` axis, or `init.n`).
@@ -661,5 +709,44 @@ mod tests {
             tried += 1;
         }
         assert!(tried >= 30, "only {tried} parameters found in\n{full}");
+    }
+
+    #[test]
+    fn an_md_run_extends_only_the_same_run_to_an_earlier_t_end() {
+        let params = |t_end: &str, mu: &str| -> Params {
+            vec![
+                kv("init.n", 1200),
+                kv("model.mu", mu),
+                kv("protocol.t_end", t_end),
+            ]
+        };
+        let manifest = |p: &Params, version: &str| {
+            let mut m = format!("key abc\nstage md\nversion {version}\nseconds 1.0\n");
+            m.push_str(&crate_lines(Stage::Md.crates()));
+            for (k, v) in p {
+                m.push_str(&format!("param {k}={v}\n"));
+            }
+            m + "file md.done 00\nend 00\n"
+        };
+        let old = manifest(&params("1000", "0.1"), Stage::Md.version());
+        assert_eq!(extends(&params("3000", "0.1"), &old), Some(1000.0));
+        // A later or equal t_end, another parameter, another md version,
+        // a parameter more or less: not the same run.
+        assert_eq!(extends(&params("640", "0.1"), &old), None);
+        assert_eq!(extends(&params("1000", "0.1"), &old), None);
+        assert_eq!(extends(&params("3000", "0.15"), &old), None);
+        assert_eq!(
+            extends(
+                &params("3000", "0.1"),
+                &manifest(&params("1000", "0.1"), "0.0.1")
+            ),
+            None
+        );
+        let mut more = params("3000", "0.1");
+        more.push(kv("protocol.dt_max", 0.004));
+        assert_eq!(extends(&more, &old), None);
+        assert_eq!(extends(&more[..2], &old), None);
+        let coarse = old.replace("stage md", "stage coarse");
+        assert_eq!(extends(&params("3000", "0.1"), &coarse), None);
     }
 }

@@ -174,6 +174,61 @@ impl Cache {
         Entry::Fresh
     }
 
+    /// The finished md entry that the md run with `params` extends (its
+    /// longest, if several): see [`crate::cache::plan::extends`]. Entries
+    /// whose files do not match their manifest are passed over.
+    pub(crate) fn shorter_md_run(&self, params: &Params) -> Option<(f64, PathBuf)> {
+        let mut best: Option<(f64, PathBuf)> = None;
+        for e in fs::read_dir(self.stage_root(Stage::Md)).ok()?.flatten() {
+            let dir = e.path();
+            // Committed entries only, not `.partial` folders or `.lock`s.
+            if dir.extension().is_some() || !dir.is_dir() {
+                continue;
+            }
+            let Ok(text) = fs::read_to_string(dir.join("manifest.txt")) else {
+                continue;
+            };
+            let Some(t_old) = crate::cache::plan::extends(params, &text) else {
+                continue;
+            };
+            let Some(key) = text.lines().find_map(|l| l.strip_prefix("key ")) else {
+                continue;
+            };
+            if self.check(Stage::Md, key) == Entry::Fresh
+                && best.as_ref().is_none_or(|(t, _)| t_old > *t)
+            {
+                best = Some((t_old, dir));
+            }
+        }
+        best
+    }
+
+    /// Fills an empty partial folder with the files of a finished entry,
+    /// without its manifest: the snapshots as hard links where the file
+    /// system allows (a run only ever renames a new snapshot into place or
+    /// removes one, so the source entry stays whole), the rest as copies.
+    pub(crate) fn seed_from(src: &Path, partial: &Path) -> Result<()> {
+        fs::create_dir_all(partial)
+            .with_context(|| format!("{}: cannot create", partial.display()))?;
+        for e in fs::read_dir(src)
+            .with_context(|| format!("{}: cannot list", src.display()))?
+            .flatten()
+        {
+            let name = e.file_name();
+            if name == "manifest.txt" || !e.path().is_file() {
+                continue;
+            }
+            let to = partial.join(&name);
+            let snapshot = name.to_string_lossy().starts_with("snap_");
+            if !snapshot || fs::hard_link(e.path(), &to).is_err() {
+                fs::copy(e.path(), &to).with_context(|| {
+                    format!("{}: cannot copy to {}", e.path().display(), to.display())
+                })?;
+            }
+        }
+        Ok(())
+    }
+
     /// Runs `work` in a partial folder (kept between attempts) and commits
     /// it, holding the entry's lock (`<stage>/<key>.lock`): two runs that
     /// need the same entry, of any pipelines, never compute it twice. Unless

@@ -149,8 +149,19 @@ impl Job<'_> {
                 ),
                 Stage::Md => {
                     // Killed after md finished and before the commit.
-                    if dir.join("md.done").exists() {
+                    if stages::md::MdStage::finished_in(dir, &p.protocol) {
                         return Ok(());
+                    }
+                    // A new run that continues a finished shorter one.
+                    if std::fs::read_dir(dir)?.next().is_none()
+                        && let Some((t_old, src)) = cache.shorter_md_run(&params)
+                    {
+                        ui.say(format!(
+                            "md of {}: continues the finished run to t = {t_old} in {}",
+                            m.label(),
+                            crate::term::ui::shown(&src)
+                        ));
+                        Cache::seed_from(&src, dir)?;
                     }
                     let input = prev(Stage::Init).join("init.parquet");
                     let (p0, base) = grancool_io::read_snapshot(&input)?;

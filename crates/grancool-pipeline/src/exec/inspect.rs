@@ -278,6 +278,9 @@ pub(crate) enum Dirty {
     NoManifest,
     /// A killed run's partial work, which the run resumes (md) or redoes.
     Partial,
+    /// An md run to an earlier t_end with these parameters is finished:
+    /// the run continues it from its final state.
+    Continues(f64),
     /// The cache holds the stage for other parameters: these changed.
     Changed(Vec<String>),
     /// The cache holds the stage with the same parameters for other
@@ -299,6 +302,10 @@ impl std::fmt::Display for Dirty {
                  run recomputes it)",
             ),
             Dirty::Partial => f.write_str("missing (partial work present: will resume)"),
+            Dirty::Continues(t) => write!(
+                f,
+                "missing (continues the finished run to t = {t}: computes only the rest)"
+            ),
             Dirty::Changed(diff) => write!(f, "missing (stale: {})", diff.join(", ")),
             Dirty::OtherInputsOrVersion => f.write_str(
                 "missing (stale: the cache holds this stage for other inputs or another version)",
@@ -328,6 +335,11 @@ pub(crate) fn dirty(
                 Dirty::NoManifest
             } else if dir.with_extension("partial").exists() {
                 Dirty::Partial
+            } else if let Some((t, _)) = (stage == Stage::Md)
+                .then(|| cache.shorter_md_run(&stage_params(p, m, stage)))
+                .flatten()
+            {
+                Dirty::Continues(t)
             } else if let Some(old) = nearest_entry(cache, stage, m) {
                 let diff = changed(&stage_params(p, m, stage), &old);
                 if diff.is_empty() {
@@ -487,8 +499,19 @@ mod tests {
         let why = |s| dirty(&cache, &p, m, s, Verify::Quick);
         assert_eq!(why(Stage::Md), Some(Dirty::Missing));
 
-        // An md entry for another t_end: what changed is named.
+        // An md entry to an earlier t_end (the default is 300): continued.
         let q = pipeline(tmp.path(), &["protocol.t_end=7"]);
+        let mq = &members(&q).unwrap()[0];
+        let params = stage_params(&q, mq, Stage::Md);
+        cache
+            .compute(Stage::Md, mq.key(Stage::Md), false, &params, |d| {
+                Ok(fs::write(d.join("x.parquet"), b"x")?)
+            })
+            .unwrap();
+        assert_eq!(why(Stage::Md), Some(Dirty::Continues(7.0)));
+        fs::remove_dir_all(cache.dir(Stage::Md, mq.key(Stage::Md))).unwrap();
+        // An md entry for a later t_end: what changed is named.
+        let q = pipeline(tmp.path(), &["protocol.t_end=700"]);
         let mq = &members(&q).unwrap()[0];
         let params = stage_params(&q, mq, Stage::Md);
         cache
@@ -498,7 +521,7 @@ mod tests {
             .unwrap();
         match why(Stage::Md) {
             Some(Dirty::Changed(d)) => assert!(
-                d.iter().any(|c| c.starts_with("protocol.t_end: 7 -> ")),
+                d.iter().any(|c| c.starts_with("protocol.t_end: 700 -> ")),
                 "{d:?}"
             ),
             other => panic!("{other:?}"),

@@ -72,6 +72,17 @@ impl MdStage {
         self.out.join("md.done")
     }
 
+    /// Whether `dir` holds a run finished at `proto`'s t_end (not an
+    /// earlier one that a run to this t_end extends).
+    pub fn finished_in(dir: &Path, proto: &Protocol) -> bool {
+        std::fs::read_to_string(dir.join("md.done")).is_ok_and(|s| {
+            s.trim()
+                .strip_prefix("step ")
+                .and_then(|n| n.parse::<u64>().ok())
+                == Some(proto.n_total())
+        })
+    }
+
     /// The final state of a finished run (a checkpoint at t_end).
     pub fn final_path(&self) -> PathBuf {
         self.out.join("final.parquet")
@@ -128,7 +139,12 @@ impl MdStage {
         let k = old_snaps.len() - 1;
         if new_snaps.get(k) != Some(&old_total) {
             let f = self.out.join(format!("snap_{k:03}.parquet"));
-            std::fs::remove_file(&f).with_context(|| format!("{}: cannot remove", f.display()))?;
+            // Gone already if an extension was killed after this line.
+            if let Err(e) = std::fs::remove_file(&f)
+                && e.kind() != std::io::ErrorKind::NotFound
+            {
+                return Err(e).with_context(|| format!("{}: cannot remove", f.display()));
+            }
         }
         if !old_total.is_multiple_of(self.proto.thermo_every) {
             let path = self.out.join("thermo.parquet");
