@@ -173,7 +173,7 @@ def grid_check(fine, coarse):
     print()
 
 
-def box_check(small, big):
+def box_check(small, big, names=("small box", "large box")):
     """The same estimators in two boxes at the same times: where the larger
     box's lengths part from the smaller one's is where the smaller box's
     finite size begins. Each box's error is its run-to-run spread over the
@@ -188,7 +188,8 @@ def box_check(small, big):
         f"L = {box_a:.1f} ({ma}³) against L = {box_b:.1f} ({mb}³), volume ratio {vol:.2f}; "
         f"'parts by' is (big - small) / sqrt(err_small² + err_big²).\n"
     )
-    print("| μ | length | t | L, small box (runs) | L, large box (runs) | parts by | d ln L / d ln t, small | large |")
+    na, nb = names
+    print(f"| μ | length | t | L, {na} (runs) | L, {nb} (runs) | parts by | d ln L / d ln t, {na} | {nb} |")
     print("|---|---|---|---|---|---|---|---|")
     summary = []
     for key in sorted(a):
@@ -237,7 +238,7 @@ def box_check(small, big):
             summary.append((mu, est, tt.min(), tt.max(), n, fa, e_a, fb, e_b))
     print()
     if summary:
-        print("| μ | length | window t | α, small box | α, large box | difference in errors |")
+        print(f"| μ | length | window t | α, {na} | α, {nb} | difference in errors |")
         print("|---|---|---|---|---|---|")
         for mu, est, lo, hi, n, fa, e_a, fb, e_b in summary:
             z = (fb - fa) / np.hypot(e_a, e_b)
@@ -346,9 +347,20 @@ def tables(folders):
 
     print("### The clear window: every estimator, every μ\n")
     clear_window(folders)
+    def grid(d):
+        return pq.read_table(d / "lengths.parquet").column("m")[0].as_py()
+
+    def mus(d):
+        return set(pq.read_table(d / "lengths.parquet").column("mu").to_pylist())
+
     for f in folders[1:]:
         if abs(side(f) - side(folders[0])) < 1e-6:
-            continue  # the same box at another friction: in the clear-window table
+            # The same box and grid at a friction of the first folder's:
+            # another protocol (the step), compared like a box.
+            if grid(f) == grid(folders[0]) and mus(f) & mus(folders[0]):
+                print(f"### Step check: {folders[0].name} against {f.name}\n")
+                box_check(folders[0], f, names=(folders[0].name, f.name))
+            continue  # else the same box at another friction or grid: tables above
         small, big = sorted([folders[0], f], key=side)
         print(f"### Box check: {small.name} against {big.name}\n")
         box_check(small, big)
