@@ -2,7 +2,7 @@
 """The finite-size figure of docs/study/STUDY.md: the same protocol in boxes
 of several sides, from their committed per-run lengths.
 
-    scripts/study-finite-size.py OUT.png docs/study/paper-long-l46 docs/study/paper-long-l58 docs/study/paper-long
+    scripts/study-finite-size.py OUT.png docs/study/paper-long-l46 docs/study/paper-long-l58 docs/study/paper-long [docs/study/box8 ...]
 
 Panels: (a) the paper's L_v against t, ensemble mean with standard errors,
 and t^(1/3) for the eye; (b) the effective exponent d ln L_v / d ln t of
@@ -41,11 +41,11 @@ def main():
     folders = [Path(f) for f in sys.argv[2:]]
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.6))
     data = [series(f) for f in folders]
-    for t, runs, box in data:
+    for f, (t, runs, box) in zip(folders, data):
         n = len(runs)
         mean = runs.mean(axis=0)
         err = runs.std(axis=0, ddof=1) / np.sqrt(n) if n > 1 else np.zeros_like(mean)
-        label = f"L = {box:.0f} ({n} runs)"
+        label = f"L = {box:.0f}, {f.name} ({n} run{'s' if n > 1 else ''})"
         line = ax[0].errorbar(t, mean, yerr=err, marker="o", ms=3, capsize=2, label=label)
         colour = line[0].get_color()
         # Successive snapshots of the geometric mean over runs, with the

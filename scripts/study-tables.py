@@ -173,15 +173,17 @@ def grid_check(fine, coarse):
     print()
 
 
-def box_check(small, big, names=("small box", "large box")):
+def box_check(small, big, names=("small box", "large box"), spread=None):
     """The same estimators in two boxes at the same times: where the larger
     box's lengths part from the smaller one's is where the smaller box's
     finite size begins. Each box's error is its run-to-run spread over the
     square root of its runs; a larger box of one run has no spread of its
     own and takes the smaller one's, divided by the square root of the
-    volume ratio (self-averaging)."""
+    volume ratio (self-averaging). A smaller box of one run takes the
+    run-to-run spread of `spread` (a folder of the same box and grid)."""
     a, ma, box_a = per_run(small)
     b, mb, box_b = per_run(big)
+    s_ref = per_run(spread)[0] if spread is not None else {}
     vol = (box_b / box_a) ** 3
     cell = box_a / ma
     print(
@@ -203,7 +205,13 @@ def box_check(small, big, names=("small box", "large box")):
         if len(common) < 2:
             continue
         ma_, mb_ = ra[:, ia].mean(axis=0), rb[:, ib].mean(axis=0)
-        sa = ra[:, ia].std(axis=0, ddof=1) if len(ra) > 1 else np.full(len(common), np.nan)
+        if len(ra) > 1:
+            sa = ra[:, ia].std(axis=0, ddof=1)
+        elif key in s_ref and set(common) <= set(s_ref[key][0]):
+            tr, rr = s_ref[key]
+            sa = rr[:, [list(tr).index(t) for t in common]].std(axis=0, ddof=1)
+        else:
+            sa = np.full(len(common), np.nan)
         ea = sa / np.sqrt(len(ra))
         # The large box's own spread where it has one; else the small box's,
         # shrunk by the volume ratio.
@@ -230,6 +238,11 @@ def box_check(small, big, names=("small box", "large box")):
         if ok.sum() >= 3:
             tt = np.array(common)[ok]
             fa, e_a, n = fit(ta, ra, tt.min(), tt.max())
+            if len(ra) == 1 and key in s_ref:
+                # One run: the bootstrap has nothing to resample; the
+                # spread folder's error for one run instead.
+                tr, rr = s_ref[key]
+                e_a = fit(tr, rr, tt.min(), tt.max())[1] * np.sqrt(len(rr))
             if len(rb) > 1:
                 fb, e_b, _ = fit(np.array(common), rb[:, ib], tt.min(), tt.max())
             else:
@@ -353,7 +366,21 @@ def tables(folders):
     def mus(d):
         return set(pq.read_table(d / "lengths.parquet").column("mu").to_pylist())
 
-    for f in folders[1:]:
+    for i, f in enumerate(folders[1:], start=1):
+        # A folder of another box right after one of the first folder's box
+        # and grid (not the first): that one is its control, the same
+        # protocol in the first folder's box; checked against it too, with
+        # the first folder's run-to-run spread where the control has one run.
+        prev = folders[i - 1]
+        if (
+            i > 1
+            and abs(side(f) - side(folders[0])) > 1e-6
+            and abs(side(prev) - side(folders[0])) < 1e-6
+            and grid(prev) == grid(folders[0])
+        ):
+            small, big = sorted([prev, f], key=side)
+            print(f"### Box check: {small.name} against {big.name} (the same protocol)\n")
+            box_check(small, big, spread=folders[0])
         if abs(side(f) - side(folders[0])) < 1e-6:
             # The same box and grid at a friction of the first folder's:
             # another protocol (the step), compared like a box.
