@@ -22,7 +22,10 @@ for p in "$@"; do
     AVG(kurtosis) AS kurtosis_mean, AVG(contacts) AS contacts_mean, AVG(residual) AS residual_mean, \
     MAX(n_steps) AS n_steps_max, AVG(event_steps) AS event_steps_mean FROM thermo \
     WHERE step % 2000 = 0 GROUP BY mu, t ORDER BY mu, t" --out "$out/thermo_mean.parquet" -q
-  report=$("$G" report "$p" | sed -n 's/^report: \(.*\)\/report.md .*/\1/p')
+  # `report` redraws from the pipeline file's entries; a run with --set
+  # (box8 to t = 1000) has its own, written by that run: take that one.
+  report=$("$G" report "$p" 2>/dev/null | sed -n 's/^report: \(.*\)\/report.md .*/\1/p') \
+    || report="$(dirname "$p")/$(sed -n 's/^data: //p' "$p")/results/$name/report"
   [ -d "$report" ] || { echo "study-publish: no report folder for $p ($report)" >&2; exit 1; }
   rm -rf "$out/report"
   mkdir -p "$out/report"
