@@ -238,11 +238,7 @@ fn key_of(stage: Stage, crates: &[CrateVersion], params: &Params, inputs: &[&str
 /// The keys whose values differ between `now` and the `param` lines of a
 /// manifest: "key: old -> new".
 pub(crate) fn changed(now: &[(String, String)], manifest: &str) -> Vec<String> {
-    let old: BTreeMap<&str, &str> = manifest
-        .lines()
-        .filter_map(|l| l.strip_prefix("param "))
-        .filter_map(|l| l.split_once('='))
-        .collect();
+    let old = manifest_params(manifest);
     now.iter()
         .filter_map(|(k, v)| match old.get(k.as_str()) {
             Some(o) if *o != v => Some(format!("{k}: {o} -> {v}")),
@@ -250,6 +246,16 @@ pub(crate) fn changed(now: &[(String, String)], manifest: &str) -> Vec<String> {
         })
         .collect()
 }
+
+/// The `param key=value` lines of a manifest, by key.
+fn manifest_params(manifest: &str) -> BTreeMap<&str, &str> {
+    manifest
+        .lines()
+        .filter_map(|l| l.strip_prefix("param "))
+        .filter_map(|l| l.split_once('='))
+        .collect()
+}
+
 /// The t_end of the finished md run a manifest describes, if the md run
 /// with parameters `now` extends it: the same stage version and crates,
 /// the same parameters, and an earlier `protocol.t_end` (the md stage
@@ -274,11 +280,7 @@ pub(crate) fn extends(now: &[(String, String)], manifest: &str) -> Option<f64> {
     {
         return None;
     }
-    let old: BTreeMap<&str, &str> = manifest
-        .lines()
-        .filter_map(|l| l.strip_prefix("param "))
-        .filter_map(|l| l.split_once('='))
-        .collect();
+    let old = manifest_params(manifest);
     if old.len() != now.len() {
         return None;
     }
