@@ -1434,3 +1434,95 @@ fn a_later_t_end_continues_the_finished_md_runs_to_a_straight_runs_files() {
     assert_all_fresh(&run(&["status", short.to_str().unwrap()]));
     assert_all_fresh(&run(&["status", long.to_str().unwrap()]));
 }
+
+/// A pipeline of members at the frictions `mu` (seeds 1 and 2), its data
+/// folder in `dir`.
+fn pipeline_mu(dir: &Path, name: &str, mu: &str) -> PathBuf {
+    let p = dir.join(format!("{name}.yaml"));
+    std::fs::write(
+        &p,
+        format!(
+            "name: {name}\ndata: {}\ninit:\n  n: 1200\nensemble:\n  mu: {mu}\n  seeds: [1, 2]\n\
+             protocol:\n  t_relax: 0.5\n  t_end: 2.0\n  thermo_every: 100\n  checkpoint_secs: 0.05\n\
+             analysis:\n  t_min: 0.3\n  haff_t_max: 1.0\n  n_boot: 100\n",
+            dir.join("data").display()
+        ),
+    )
+    .unwrap();
+    p
+}
+
+#[test]
+fn a_member_at_another_mu_starts_from_the_relaxed_state_to_a_straight_runs_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let (x, y, b) = (
+        dir.path().join("x"),
+        dir.path().join("y"),
+        dir.path().join("b"),
+    );
+    for d in [&x, &y, &b] {
+        std::fs::create_dir_all(d).unwrap();
+    }
+    // Straight runs: each friction alone in its own data folder.
+    run(&["run", pipeline_mu(&x, "r1", "[0.1]").to_str().unwrap()]);
+    run(&["run", pipeline_mu(&y, "r2", "[0.2]").to_str().unwrap()]);
+    // The same members in one data folder: mu = 0.1 first, then both.
+    run(&["run", pipeline_mu(&b, "r1", "[0.1]").to_str().unwrap()]);
+    let both = pipeline_mu(&b, "r12", "[0.1, 0.2]");
+    let status = run(&["status", both.to_str().unwrap()]);
+    assert_eq!(
+        status
+            .matches("starts from the relaxed state of a finished run at another μ")
+            .count(),
+        2,
+        "{status}"
+    );
+    let out = run(&["run", both.to_str().unwrap()]);
+    assert_eq!(
+        out.matches("starts from the relaxed state in").count(),
+        2,
+        "{out}"
+    );
+    // Resumed where the relaxation ends (t_relax 0.5 at dt 0.0005).
+    let at: Vec<u64> = out
+        .lines()
+        .filter_map(|l| {
+            l.strip_prefix("resuming ")?
+                .rsplit_once(" at step ")?
+                .1
+                .parse()
+                .ok()
+        })
+        .collect();
+    assert_eq!(at, [1000, 1000], "{out}");
+    // Every md table of the seeded runs (relaxed state, thermo, snapshots,
+    // final state) is the straight run's.
+    let straight: Vec<_> = md_tables(&x).into_iter().chain(md_tables(&y)).collect();
+    let seeded = md_tables(&b);
+    let names =
+        |v: &[(String, grancool_io::Table)]| v.iter().map(|x| x.0.clone()).collect::<Vec<_>>();
+    assert_eq!(
+        names(&straight).len(),
+        names(&seeded).len(),
+        "{:?}\n{:?}",
+        names(&straight),
+        names(&seeded)
+    );
+    assert!(
+        seeded
+            .iter()
+            .filter(|(n, _)| n.ends_with("/relaxed.parquet"))
+            .count()
+            == 4,
+        "{:?}",
+        seeded.iter().map(|(n, _)| n).collect::<Vec<_>>()
+    );
+    for (name, t) in &seeded {
+        let s = straight
+            .iter()
+            .find(|(n, _)| n == name)
+            .unwrap_or_else(|| panic!("{name}: not among the straight runs' tables"));
+        assert_same(std::slice::from_ref(&s.1), std::slice::from_ref(t));
+    }
+    assert_all_fresh(&run(&["status", both.to_str().unwrap()]));
+}

@@ -263,21 +263,7 @@ fn manifest_params(manifest: &str) -> BTreeMap<&str, &str> {
 /// study run to t = 1000 and then to 3000 computes t = 0-1000 once).
 pub(crate) fn extends(now: &[(String, String)], manifest: &str) -> Option<f64> {
     const T_END: &str = "protocol.t_end";
-    let lines = |prefix: &str| -> Vec<String> {
-        manifest
-            .lines()
-            .filter(|l| l.starts_with(prefix))
-            .map(str::to_string)
-            .collect()
-    };
-    let crates: Vec<String> = crate_lines(Stage::Md.crates())
-        .lines()
-        .map(str::to_string)
-        .collect();
-    if lines("stage ") != [format!("stage {}", Stage::Md.name())]
-        || lines("version ") != [format!("version {}", Stage::Md.version())]
-        || lines("crate ") != crates
-    {
+    if !same_md_build(manifest) {
         return None;
     }
     let old = manifest_params(manifest);
@@ -298,6 +284,47 @@ pub(crate) fn extends(now: &[(String, String)], manifest: &str) -> Option<f64> {
         }
     }
     t_old
+}
+
+/// Whether a manifest is of an md entry of this build: the same stage
+/// version and crate versions.
+fn same_md_build(manifest: &str) -> bool {
+    let lines = |prefix: &str| -> Vec<String> {
+        manifest
+            .lines()
+            .filter(|l| l.starts_with(prefix))
+            .map(str::to_string)
+            .collect()
+    };
+    let crates: Vec<String> = crate_lines(Stage::Md.crates())
+        .lines()
+        .map(str::to_string)
+        .collect();
+    lines("stage ") == [format!("stage {}", Stage::Md.name())]
+        && lines("version ") == [format!("version {}", Stage::Md.version())]
+        && lines("crate ") == crates
+}
+
+/// Whether the md run with parameters `now` relaxes exactly as the one a
+/// manifest describes: the same stage version and crates, and the same
+/// parameters but for `ensemble.mu` and `protocol.t_end`, which the
+/// relaxation does not see (friction acts after it, and t_end only ends
+/// the run), with a relaxation at all. The run then starts from that one's
+/// relaxed state instead of relaxing again.
+pub(crate) fn relaxes_alike(now: &[(String, String)], manifest: &str) -> bool {
+    const FREE: [&str; 2] = ["ensemble.mu", "protocol.t_end"];
+    if !same_md_build(manifest) {
+        return false;
+    }
+    let old = manifest_params(manifest);
+    old.len() == now.len()
+        && now.iter().all(|(k, v)| {
+            old.get(k.as_str())
+                .is_some_and(|o| o == v || FREE.contains(&k.as_str()))
+        })
+        && now
+            .iter()
+            .any(|(k, v)| k == "protocol.t_relax" && v.parse::<f64>().is_ok_and(|t| t > 0.0))
 }
 
 /// One ensemble member and the cache keys of its stages.
@@ -750,5 +777,51 @@ mod tests {
         assert_eq!(extends(&more[..2], &old), None);
         let coarse = old.replace("stage md", "stage coarse");
         assert_eq!(extends(&params("3000", "0.1"), &coarse), None);
+    }
+
+    #[test]
+    fn an_md_run_relaxes_alike_at_another_mu_or_t_end_only() {
+        let params = |mu: &str, t_end: &str, t_relax: &str, dt_max: &str| -> Params {
+            vec![
+                kv("init.n", 1200),
+                kv("ensemble.seeds", 1),
+                kv("ensemble.mu", mu),
+                kv("protocol.t_relax", t_relax),
+                kv("protocol.t_end", t_end),
+                kv("protocol.dt_max", dt_max),
+            ]
+        };
+        let manifest = |p: &Params, version: &str| {
+            let mut m = format!("key abc\nstage md\nversion {version}\nseconds 1.0\n");
+            m.push_str(&crate_lines(Stage::Md.crates()));
+            for (k, v) in p {
+                m.push_str(&format!("param {k}={v}\n"));
+            }
+            m + "file md.done 00\nend 00\n"
+        };
+        let v = Stage::Md.version();
+        let old = manifest(&params("0.1", "300", "10", "0.004"), v);
+        assert!(relaxes_alike(&params("0.15", "300", "10", "0.004"), &old));
+        assert!(relaxes_alike(&params("0.15", "3000", "10", "0.004"), &old));
+        assert!(relaxes_alike(&params("0.1", "3000", "10", "0.004"), &old));
+        // A key the relaxation sees, another md version or stage, a key
+        // more, or no relaxation at all: not alike.
+        assert!(!relaxes_alike(&params("0.15", "300", "50", "0.004"), &old));
+        assert!(!relaxes_alike(&params("0.15", "300", "10", "0.002"), &old));
+        let other = manifest(&params("0.1", "300", "10", "0.004"), "0.0.1");
+        assert!(!relaxes_alike(
+            &params("0.15", "300", "10", "0.004"),
+            &other
+        ));
+        let coarse = old.replace("stage md", "stage coarse");
+        assert!(!relaxes_alike(
+            &params("0.15", "300", "10", "0.004"),
+            &coarse
+        ));
+        let mut more = params("0.15", "300", "10", "0.004");
+        more.push(kv("protocol.skin", 0.3));
+        assert!(!relaxes_alike(&more, &old));
+        let none = manifest(&params("0.1", "300", "0", "0.004"), v);
+        assert!(!relaxes_alike(&params("0.15", "300", "0", "0.004"), &none));
     }
 }

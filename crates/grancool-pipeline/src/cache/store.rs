@@ -203,6 +203,36 @@ impl Cache {
         best
     }
 
+    /// A finished md entry whose run relaxed exactly as the run with
+    /// `params` would (`plan::relaxes_alike`: another μ or t_end) and kept
+    /// its relaxed state; the first by folder name, so the choice does not
+    /// depend on the listing's order.
+    pub(crate) fn relaxed_sibling(&self, params: &Params) -> Option<PathBuf> {
+        let mut found: Vec<PathBuf> = Vec::new();
+        for e in fs::read_dir(self.stage_root(Stage::Md)).ok()?.flatten() {
+            let dir = e.path();
+            if dir.extension().is_some() || !dir.is_dir() {
+                continue;
+            }
+            if !dir.join(crate::formats::checkpoint::RELAXED_FILE).is_file() {
+                continue;
+            }
+            let Ok(text) = fs::read_to_string(dir.join("manifest.txt")) else {
+                continue;
+            };
+            if !crate::cache::plan::relaxes_alike(params, &text) {
+                continue;
+            }
+            let Some(key) = text.lines().find_map(|l| l.strip_prefix("key ")) else {
+                continue;
+            };
+            if self.check(Stage::Md, key) == Entry::Fresh {
+                found.push(dir);
+            }
+        }
+        found.into_iter().min()
+    }
+
     /// Fills an empty partial folder with the files of a finished entry,
     /// without its manifest: the snapshots as hard links where the file
     /// system allows (a run only ever renames a new snapshot into place or

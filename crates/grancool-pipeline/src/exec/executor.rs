@@ -152,17 +152,6 @@ impl Job<'_> {
                     if stages::md::MdStage::finished_in(dir, &p.protocol) {
                         return Ok(());
                     }
-                    // A new run that continues a finished shorter one.
-                    if std::fs::read_dir(dir)?.next().is_none()
-                        && let Some((t_old, src)) = cache.shorter_md_run(&params)
-                    {
-                        ui.say(format!(
-                            "md of {}: continues the finished run to t = {t_old} in {}",
-                            m.label(),
-                            crate::term::ui::shown(&src)
-                        ));
-                        Cache::seed_from(&src, dir)?;
-                    }
                     let input = prev(Stage::Init).join("init.parquet");
                     let (p0, base) = grancool_io::read_snapshot(&input)?;
                     let run = stages::md::MdStage {
@@ -172,6 +161,26 @@ impl Job<'_> {
                         params: md_params(p, m.mu)?,
                         base,
                     };
+                    // A new run that continues a finished shorter one, or
+                    // starts from the relaxed state of a finished run of
+                    // its placement at another μ.
+                    if std::fs::read_dir(dir)?.next().is_none() {
+                        if let Some((t_old, src)) = cache.shorter_md_run(&params) {
+                            ui.say(format!(
+                                "md of {}: continues the finished run to t = {t_old} in {}",
+                                m.label(),
+                                crate::term::ui::shown(&src)
+                            ));
+                            Cache::seed_from(&src, dir)?;
+                        } else if let Some(src) = cache.relaxed_sibling(&params) {
+                            ui.say(format!(
+                                "md of {}: starts from the relaxed state in {}",
+                                m.label(),
+                                crate::term::ui::shown(&src)
+                            ));
+                            run.seed_relaxed(&src)?;
+                        }
+                    }
                     run.execute(p0, true, p.protocol.checkpoint_secs, None, ui)
                 }
                 Stage::Coarse => {

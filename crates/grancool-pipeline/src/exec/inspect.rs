@@ -281,6 +281,9 @@ pub(crate) enum Dirty {
     /// An md run to an earlier t_end with these parameters is finished:
     /// the run continues it from its final state.
     Continues(f64),
+    /// A finished md run of the same placement and relaxation at another
+    /// μ or t_end kept its relaxed state: the run starts from it.
+    Relaxed,
     /// The cache holds the stage for other parameters: these changed.
     Changed(Vec<String>),
     /// The cache holds the stage with the same parameters for other
@@ -305,6 +308,10 @@ impl std::fmt::Display for Dirty {
             Dirty::Continues(t) => write!(
                 f,
                 "missing (continues the finished run to t = {t}: computes only the rest)"
+            ),
+            Dirty::Relaxed => f.write_str(
+                "missing (starts from the relaxed state of a finished run at another μ or t_end: \
+                 computes only the cooling)",
             ),
             Dirty::Changed(diff) => write!(f, "missing (stale: {})", diff.join(", ")),
             Dirty::OtherInputsOrVersion => f.write_str(
@@ -340,6 +347,10 @@ pub(crate) fn dirty(
                 .flatten()
             {
                 Dirty::Continues(t)
+            } else if stage == Stage::Md
+                && cache.relaxed_sibling(&stage_params(p, m, stage)).is_some()
+            {
+                Dirty::Relaxed
             } else if let Some(old) = nearest_entry(cache, stage, m) {
                 let diff = changed(&stage_params(p, m, stage), &old);
                 if diff.is_empty() {

@@ -245,7 +245,22 @@ fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, Stage)], fresh: usize,
         let proto = &p.protocol;
         // The adaptive step takes fewer steps: 0.38 of the base steps was
         // measured for a cooling to t = 300 (README, "Time step").
-        let steps = proto.n_total() as f64 * if proto.dt_max.is_some() { 0.38 } else { 1.0 };
+        // A run that continues a finished one, or starts from another μ's
+        // relaxed state, computes only the rest.
+        let start = if *stage == Stage::Md {
+            let params = crate::cache::plan::stage_params(p, m, Stage::Md);
+            if let Some((t_old, _)) = cache.shorter_md_run(&params) {
+                proto.n_relax() + (t_old / proto.dt).round() as u64
+            } else if cache.relaxed_sibling(&params).is_some() {
+                proto.n_relax()
+            } else {
+                0
+            }
+        } else {
+            0
+        };
+        let steps = proto.n_total().saturating_sub(start) as f64
+            * if proto.dt_max.is_some() { 0.38 } else { 1.0 };
         let secs = match *stage {
             Stage::Md => m.n as f64 * steps / rate,
             Stage::Init => 6.5e-5 * m.n as f64,

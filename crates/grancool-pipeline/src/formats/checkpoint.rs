@@ -11,6 +11,10 @@ use grancool_md::{EngineState, Flight};
 
 use grancool_io::{Column, FileError, Table, snapshot_from_table, snapshot_table};
 
+/// The name, in an md run folder, of the state at the end of the
+/// relaxation, in this layout (`stages::md`).
+pub const RELAXED_FILE: &str = "relaxed.parquet";
+
 /// The engine's state as a checkpoint table, with the snapshot keys of `meta`.
 pub(crate) fn checkpoint_table(state: EngineState, meta: &RunMeta) -> Table {
     let mut t = snapshot_table(&state.particles, meta);

@@ -9,12 +9,18 @@
 //!   a resumed run continues from it bit-identically;
 //! - `final.parquet`: the final state (a checkpoint at t_end), from which a
 //!   resume with a later t_end extends a finished run;
+//! - `relaxed.parquet`: the state at the end of the relaxation (a checkpoint
+//!   at t = 0; none if t_relax is 0). Friction acts only after it, so a run
+//!   of the same placement and protocol at another μ (or t_end) starts from
+//!   it ([`MdStage::seed_relaxed`]) and continues bit-identically to a
+//!   straight run;
 //! - `md.done`: written last; its presence means the run finished. A folder
 //!   holds one run: md refuses one that holds another run's files.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+pub use crate::formats::checkpoint::RELAXED_FILE;
 use crate::formats::checkpoint::{checkpoint_state, checkpoint_table};
 use crate::formats::thermo::{read_thermo, thermo_table};
 use anyhow::{Context, Result, bail};
@@ -66,6 +72,79 @@ impl MdStage {
 
     pub fn checkpoint_path(&self) -> PathBuf {
         self.out.join("checkpoint.parquet")
+    }
+
+    /// The state at the end of the relaxation.
+    pub fn relaxed_path(&self) -> PathBuf {
+        self.out.join(RELAXED_FILE)
+    }
+
+    /// Fills an empty run folder so that the run starts where the run in
+    /// `src` (the same placement and protocol, another μ or t_end) ended its
+    /// relaxation: that run's relaxed state as this run's checkpoint and
+    /// relaxed state, with this run's protocol keys, and its thermo rows and
+    /// snapshots up to it. The relaxation is elastic whatever μ is, so the files are
+    /// those a straight run of this one would have at that step.
+    pub fn seed_relaxed(&self, src: &Path) -> Result<()> {
+        let path = src.join(RELAXED_FILE);
+        let mut t = Table::read(&path)?;
+        t.set_meta("md.mu", self.params.model.mu);
+        t.set_meta("md.t_end", self.proto.t_end);
+        self.check_protocol(&t, &path)?;
+        let (state, meta) = checkpoint_state(&t)?;
+        let n_relax = self.proto.n_relax();
+        if meta.simbox != self.base.simbox || state.step != n_relax || n_relax == 0 {
+            bail!(
+                "{}: not the relaxed state of this run's placement (step {}, relaxation {n_relax} \
+                 steps)",
+                path.display(),
+                state.step
+            );
+        }
+        let rows: Vec<ThermoRow> = read_thermo(&src.join("thermo.parquet"))?
+            .into_iter()
+            .filter(|r| r.step <= n_relax)
+            .collect();
+        let engine = Engine::from_state(state, meta.simbox, self.params)?;
+        let phase = self.proto.phase_of(engine.step());
+        let table = checkpoint_table(engine.state(), &self.meta_at(&engine, phase));
+        std::fs::create_dir_all(&self.out)
+            .with_context(|| format!("{}: cannot create", self.out.display()))?;
+        table.write(&self.relaxed_path())?;
+        self.write_thermo(&rows, engine.n_particles() as f64)
+            .map_err(|e| anyhow::anyhow!(e))?;
+        // The snapshots of the relaxation (the initial state at least).
+        for (k, &step) in self.proto.snapshot_steps().iter().enumerate() {
+            if step > n_relax {
+                break;
+            }
+            let name = format!("snap_{k:03}.parquet");
+            let (p, m) = grancool_io::read_snapshot(&src.join(&name))?;
+            if m.step != step {
+                bail!(
+                    "{}: a snapshot of step {}, but this run's {name} is of step {step}",
+                    src.join(&name).display(),
+                    m.step
+                );
+            }
+            let meta = self.meta_for(step, self.params.model, self.proto.phase_of(step));
+            write_snapshot(&self.out.join(&name), &p, &meta)?;
+        }
+        // Last: a checkpoint means a run to resume.
+        table.write(&self.checkpoint_path())?;
+        Ok(())
+    }
+
+    /// The thermo table of `rows`, with this run's keys.
+    fn write_thermo(&self, rows: &[ThermoRow], n: f64) -> Result<(), OutputError> {
+        let mut t = thermo_table(rows);
+        t.set_meta("seed", self.base.seed);
+        t.set_meta("n", n);
+        t.set_meta("l", self.base.simbox.l);
+        for (k, v) in self.protocol_meta() {
+            t.set_meta(k, v);
+        }
+        Ok(t.write(&self.out.join("thermo.parquet"))?)
     }
 
     pub fn done_path(&self) -> PathBuf {
@@ -157,10 +236,11 @@ impl MdStage {
             th.set_meta("md.t_end", self.proto.t_end);
             th.write(&path)?;
         }
-        // The snapshots carry the protocol; theirs is now the longer run's.
+        // The snapshots and the relaxed state carry the protocol; theirs is
+        // now the longer run's.
         for e in std::fs::read_dir(&self.out)?.filter_map(std::result::Result::ok) {
             let name = e.file_name().to_string_lossy().into_owned();
-            if name.starts_with("snap_") && name.ends_with(".parquet") {
+            if (name.starts_with("snap_") && name.ends_with(".parquet")) || name == RELAXED_FILE {
                 let mut snap = Table::read(&e.path())?;
                 snap.source = None;
                 snap.set_meta("md.t_end", self.proto.t_end);
@@ -425,11 +505,16 @@ impl MdStage {
     }
 
     fn meta_at(&self, engine: &Engine, phase: &str) -> RunMeta {
+        self.meta_for(engine.step(), engine.params().model, phase)
+    }
+
+    /// The metadata of this run's files at `step`.
+    fn meta_for(&self, step: u64, model: grancool_core::Model, phase: &str) -> RunMeta {
         let mut m = self.base.clone();
-        m.t = self.proto.time_of(engine.step());
-        m.step = engine.step();
+        m.t = self.proto.time_of(step);
+        m.step = step;
         // The run's friction coefficient; `phase` tells whether it acts yet.
-        m.model = engine.params().model;
+        m.model = model;
         m.dt = self.proto.dt;
         m.phase = phase.to_string();
         m.writer = "grancool md".into();
@@ -458,15 +543,12 @@ struct Files<'a> {
 
 impl Files<'_> {
     fn write_thermo(&self) -> Result<(), OutputError> {
-        let s = self.stage;
-        let mut t = thermo_table(&self.rows);
-        t.set_meta("seed", s.base.seed);
-        t.set_meta("n", self.n);
-        t.set_meta("l", s.base.simbox.l);
-        for (k, v) in s.protocol_meta() {
-            t.set_meta(k, v);
-        }
-        Ok(t.write(&s.out.join("thermo.parquet"))?)
+        self.stage.write_thermo(&self.rows, self.n)
+    }
+
+    /// The step that ends the relaxation, if the run has one.
+    fn relax_end(&self) -> Option<u64> {
+        Some(self.stage.proto.n_relax()).filter(|&n| n > 0)
     }
 }
 
@@ -487,10 +569,12 @@ impl Observer for Files<'_> {
     }
 
     fn checkpoint_due(&mut self, step: u64) -> bool {
-        // Steps of the adaptive rule may jump over a multiple of k.
+        // Steps of the adaptive rule may jump over a multiple of k; every
+        // step lands on the relaxation's end.
         self.ckpt_steps
             .is_some_and(|k| k > 0 && step / k > self.last_ckpt_step / k)
             || self.last_ckpt.elapsed() >= self.ckpt_every
+            || self.relax_end() == Some(step)
     }
 
     fn checkpoint(&mut self, engine: &Engine) -> Result<(), OutputError> {
@@ -500,6 +584,9 @@ impl Observer for Files<'_> {
         let phase = self.stage.proto.phase_of(engine.step());
         let t = checkpoint_table(engine.state(), &self.stage.meta_at(engine, phase));
         t.write(&self.stage.checkpoint_path())?;
+        if self.relax_end() == Some(engine.step()) {
+            t.write(&self.stage.relaxed_path())?;
+        }
         self.last_ckpt = Instant::now();
         self.last_ckpt_step = engine.step();
         Ok(())
