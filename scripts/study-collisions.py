@@ -1,11 +1,12 @@
 #!/usr/bin/env python3
 """Collisions and wall time per decade of t for one md member.
 
-    scripts/study-collisions.py LOG THERMO.parquet
+    scripts/study-collisions.py LOG THERMO.parquet [LABEL]
 
 LOG is the member's `grancool run` (or `grancool md`) log with its progress
-lines (as `scripts/study-cost.py` reads them; of the members whose lines
-start before t = 1, the one that reaches furthest is taken), THERMO its md entry's thermo.parquet. Prints
+lines (as `scripts/study-cost.py` reads them; LABEL, such as "mu=0.1 seed=3",
+picks a member of a log of several; of the members whose lines start
+before t = 1, the one that reaches furthest is taken), THERMO its md entry's thermo.parquet. Prints
 a Markdown table per decade (1-10, 10-100, 100-1000, 1000 to the log's
 last line): the collisions, the time integral of the thermo's contacts in
 flight over the duration of a grazing contact (pi / omega at the shell's
@@ -36,10 +37,12 @@ def cost_module():
 
 
 def main():
-    if len(sys.argv) != 3:
-        sys.exit("usage: scripts/study-collisions.py LOG THERMO.parquet")
+    if len(sys.argv) not in (3, 4):
+        sys.exit("usage: scripts/study-collisions.py LOG THERMO.parquet [LABEL]")
     cost = cost_module()
-    runs = [r for r in cost.members(open(sys.argv[1]).read().splitlines()) if r[0][1] < 1]
+    label = sys.argv[3] if len(sys.argv) == 4 else None
+    lines = open(sys.argv[1]).read().splitlines()
+    runs = [r for r in cost.members(lines, label) if r[0][1] < 1]
     if not runs:
         sys.exit(f"{sys.argv[1]}: no member whose progress lines start before t = 1")
     run = max(runs, key=lambda r: r[-1][1])

@@ -10,7 +10,8 @@ seconds from its first line to t = 0, 1, 10, 100, 1000 and its last line,
 interpolated linearly in wall time between lines (members resumed after
 t = 0 are left out: their time counts from the resume). Members whose lines carry
 the same label (two at once under an older grancool) are told apart by their
-step counts, which grow along each member's own run.
+step counts, which grow along each member's own run; members with their
+own labels (`md of mu=0.1 seed=3`) are told apart by those first.
 """
 
 import re
@@ -33,20 +34,22 @@ def seconds(s):
     return total
 
 
-def members(lines):
-    """Sequences of (elapsed, t, step), each with steps growing."""
-    runs = []
+def members(lines, label=None):
+    """Sequences of (elapsed, t, step), each with steps growing: by label
+    first, then, within a label, by the steps; `label` keeps only its own."""
+    runs = {}
     for m in (LINE.match(l) for l in lines):
-        if not m:
+        if not m or (label is not None and m["label"] != label):
             continue
         p = (seconds(m["el"]), float(m["t"]), int(m["step"]))
+        mine = runs.setdefault(m["label"], [])
         # The member whose last step is the largest one still below this.
-        fits = [r for r in runs if r[-1][2] < p[2] and r[-1][0] <= p[0]]
+        fits = [r for r in mine if r[-1][2] < p[2] and r[-1][0] <= p[0]]
         if fits:
             max(fits, key=lambda r: r[-1][2]).append(p)
         else:
-            runs.append([p])
-    return [r for r in runs if len(r) > 3]
+            mine.append([p])
+    return [r for mine in runs.values() for r in mine if len(r) > 3]
 
 
 def at(run, t):
