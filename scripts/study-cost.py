@@ -7,8 +7,8 @@ Reads the progress lines ("progress: md of LABEL: P % (STEP of TOTAL),
 t = T, ... elapsed E, ...") that a run writes when stderr is a file, one a
 member a minute, and prints a Markdown table: for each member, the wall
 seconds from its first line to t = 0, 1, 10, 100, 1000 and its last line,
-interpolated linearly in wall time between lines (members resumed after
-t = 0 are left out: their time counts from the resume). Members whose lines carry
+interpolated linearly in wall time between lines; members resumed after
+t = 0 get one line, the wall seconds from their first line to their last. Members whose lines carry
 the same label (two at once under an older grancool) are told apart by their
 step counts, which grow along each member's own run; members with their
 own labels (`md of mu=0.1 seed=3`) are told apart by those first.
@@ -64,11 +64,11 @@ def main():
     marks = [0, 1, 10, 100, 1000]
     print("| member (by its steps) | t range of its lines | to t = 0 | 0-1 | 1-10 | 10-100 | 100-1000 | 1000-end | whole |")
     print("|---|---|---|---|---|---|---|---|---|")
-    resumed = 0
+    resumed = []
     for k, run in enumerate(members(lines)):
         # A member resumed from a checkpoint counts its time from the resume.
         if run[0][1] > 0:
-            resumed += 1
+            resumed.append(run)
             continue
         e = [at(run, t) for t in marks]
         first, last = run[0], run[-1]
@@ -81,7 +81,10 @@ def main():
             + f" | {last[0] - first[0]:.0f} |"
         )
     if resumed:
-        print(f"\n({resumed} sequences of lines from members resumed after t = 0 are left out.)")
+        print(f"\n{len(resumed)} sequences of lines from members resumed after t = 0, from the resume:")
+        for run in resumed:
+            first, last = run[0], run[-1]
+            print(f"- t = {first[1]:.0f} to {last[1]:.0f}: {last[0] - first[0]:.0f} s")
 
 
 if __name__ == "__main__":
