@@ -174,63 +174,58 @@ impl Cache {
         Entry::Fresh
     }
 
+    /// The committed md entries whose manifest `wanted` accepts and whose
+    /// files match it, with what `wanted` made of the manifest, in the
+    /// order of their folder names (so a choice among them does not depend
+    /// on the listing's order).
+    fn fresh_md_entries<T>(&self, wanted: impl Fn(&Path, &str) -> Option<T>) -> Vec<(PathBuf, T)> {
+        let Ok(entries) = fs::read_dir(self.stage_root(Stage::Md)) else {
+            return Vec::new();
+        };
+        let mut dirs: Vec<PathBuf> = entries
+            .flatten()
+            .map(|e| e.path())
+            // Committed entries only, not `.partial` folders or `.lock`s.
+            .filter(|d| d.extension().is_none() && d.is_dir())
+            .collect();
+        dirs.sort();
+        dirs.into_iter()
+            .filter_map(|dir| {
+                let text = fs::read_to_string(dir.join("manifest.txt")).ok()?;
+                let got = wanted(&dir, &text)?;
+                let key = text.lines().find_map(|l| l.strip_prefix("key "))?;
+                (self.check(Stage::Md, key) == Entry::Fresh).then_some((dir, got))
+            })
+            .collect()
+    }
+
     /// The finished md entry that the md run with `params` extends (its
     /// longest, if several): see [`crate::cache::plan::extends`]. Entries
     /// whose files do not match their manifest are passed over.
     pub(crate) fn shorter_md_run(&self, params: &Params) -> Option<(f64, PathBuf)> {
-        let mut best: Option<(f64, PathBuf)> = None;
-        for e in fs::read_dir(self.stage_root(Stage::Md)).ok()?.flatten() {
-            let dir = e.path();
-            // Committed entries only, not `.partial` folders or `.lock`s.
-            if dir.extension().is_some() || !dir.is_dir() {
-                continue;
-            }
-            let Ok(text) = fs::read_to_string(dir.join("manifest.txt")) else {
-                continue;
-            };
-            let Some(t_old) = crate::cache::plan::extends(params, &text) else {
-                continue;
-            };
-            let Some(key) = text.lines().find_map(|l| l.strip_prefix("key ")) else {
-                continue;
-            };
-            if self.check(Stage::Md, key) == Entry::Fresh
-                && best.as_ref().is_none_or(|(t, _)| t_old > *t)
-            {
-                best = Some((t_old, dir));
-            }
-        }
-        best
+        self.fresh_md_entries(|_, text| crate::cache::plan::extends(params, text))
+            .into_iter()
+            .fold(
+                None,
+                |best: Option<(f64, PathBuf)>, (dir, t_old)| match best {
+                    Some((t, _)) if t >= t_old => best,
+                    _ => Some((t_old, dir)),
+                },
+            )
     }
 
     /// A finished md entry whose run relaxed exactly as the run with
     /// `params` would (`plan::relaxes_alike`: another μ or t_end) and kept
-    /// its relaxed state; the first by folder name, so the choice does not
-    /// depend on the listing's order.
+    /// its relaxed state; the first by folder name.
     pub(crate) fn relaxed_sibling(&self, params: &Params) -> Option<PathBuf> {
-        let mut found: Vec<PathBuf> = Vec::new();
-        for e in fs::read_dir(self.stage_root(Stage::Md)).ok()?.flatten() {
-            let dir = e.path();
-            if dir.extension().is_some() || !dir.is_dir() {
-                continue;
-            }
-            if !dir.join(crate::formats::checkpoint::RELAXED_FILE).is_file() {
-                continue;
-            }
-            let Ok(text) = fs::read_to_string(dir.join("manifest.txt")) else {
-                continue;
-            };
-            if !crate::cache::plan::relaxes_alike(params, &text) {
-                continue;
-            }
-            let Some(key) = text.lines().find_map(|l| l.strip_prefix("key ")) else {
-                continue;
-            };
-            if self.check(Stage::Md, key) == Entry::Fresh {
-                found.push(dir);
-            }
-        }
-        found.into_iter().min()
+        self.fresh_md_entries(|dir, text| {
+            (dir.join(crate::formats::checkpoint::RELAXED_FILE).is_file()
+                && crate::cache::plan::relaxes_alike(params, text))
+            .then_some(())
+        })
+        .into_iter()
+        .next()
+        .map(|(dir, ())| dir)
     }
 
     /// Fills an empty partial folder with the files of a finished entry,

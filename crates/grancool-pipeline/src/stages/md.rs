@@ -105,13 +105,13 @@ impl MdStage {
             .into_iter()
             .filter(|r| r.step <= n_relax)
             .collect();
-        let engine = Engine::from_state(state, meta.simbox, self.params)?;
-        let phase = self.proto.phase_of(engine.step());
-        let table = checkpoint_table(engine.state(), &self.meta_at(&engine, phase));
+        let n = state.particles.len() as f64;
+        let meta = self.meta_for(n_relax, self.params.model, self.proto.phase_of(n_relax));
+        let table = checkpoint_table(state, &meta);
         std::fs::create_dir_all(&self.out)
             .with_context(|| format!("{}: cannot create", self.out.display()))?;
         table.write(&self.relaxed_path())?;
-        self.write_thermo(&rows, engine.n_particles() as f64)
+        self.write_thermo(&rows, n)
             .map_err(|e| anyhow::anyhow!(e))?;
         // The snapshots of the relaxation (the initial state at least).
         for (k, &step) in self.proto.snapshot_steps().iter().enumerate() {
