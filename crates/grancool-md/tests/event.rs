@@ -256,3 +256,83 @@ fn auto_enters_the_event_engine_once_contacts_are_few() {
     }
     assert_eq!(bits(&a), bits(&d));
 }
+
+/// Kinetic energy, momentum and kurtosis of the velocities `e.particles()`
+/// reports (in event mode, the flights'), summed in index order as the
+/// engine sums one chunk (fewer than 2048 particles).
+fn moments_of_reported(e: &Engine) -> (f64, [f64; 3], f64) {
+    let p = e.particles();
+    let m = e.params().model.mass;
+    let n = p.len() as f64;
+    let mut s = [-0.0f64; 10];
+    for i in 0..p.len() {
+        let v = p.vel(i);
+        s[0] += v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
+        for k in 0..3 {
+            s[1 + k] += v[k];
+            s[4 + k] += v[k] * v[k];
+            s[7 + k] += v[k].powi(4);
+        }
+    }
+    let mut kurtosis = 0.0;
+    for k in 0..3 {
+        let (m2, m4) = (s[4 + k] / n, s[7 + k] / n);
+        kurtosis += m4 / (m2 * m2) / 3.0;
+    }
+    (0.5 * m * s[0], [m * s[1], m * s[2], m * s[3]], kurtosis)
+}
+
+#[test]
+fn thermo_sums_follow_the_flights_velocities_at_every_step() {
+    // The thermo's pass over all velocities reads the engine's packed copy,
+    // which the event engine updates only for the particles in contact
+    // before or after a step: after every step it must give the sums of the
+    // velocities the engine reports, bit for bit. With the adaptive rule
+    // (the kinks where contacts begin and end), across list builds, and
+    // across the automatic switch into the event engine.
+    let check = |e: &mut Engine, steps: usize| {
+        let mut in_event = 0;
+        for _ in 0..steps {
+            let s = e.dt_level();
+            e.step_by(s).unwrap();
+            let vm = e.velocity_moments();
+            let (ek, mom, ku) = moments_of_reported(e);
+            let step = e.step();
+            assert_eq!(vm.e_kin.to_bits(), ek.to_bits(), "e_kin at step {step}");
+            assert_eq!(e.kinetic_energy().to_bits(), ek.to_bits(), "step {step}");
+            let bits3 = |a: [f64; 3]| a.map(f64::to_bits);
+            assert_eq!(bits3(vm.momentum), bits3(mom), "momentum at step {step}");
+            assert_eq!(
+                vm.kurtosis.to_bits(),
+                ku.to_bits(),
+                "kurtosis at step {step}"
+            );
+            in_event += usize::from(e.in_event());
+        }
+        in_event
+    };
+    let rule = Some(DtRule::new(0.0005, 0.0015, 24.0).unwrap());
+    let (p, b) = cold(1500, 0.05, 11);
+    let mut prm = params(0.1, EngineMode::Event);
+    prm.dt_rule = rule;
+    let mut e = Engine::new(p, b, prm).unwrap();
+    assert_eq!(check(&mut e, 2000), 2000);
+    assert!(e.n_rebuilds() >= 1 && e.w_friction() > 0.0);
+    // Overlapping shells in a cold gas: auto starts stepped and switches.
+    let (mut p, b) = dense(1500, 1.097, 13);
+    let t0 = p.temperature(1.0);
+    for v in [&mut p.vx, &mut p.vy, &mut p.vz] {
+        for x in v.iter_mut() {
+            *x *= (0.0005 / t0).sqrt();
+        }
+    }
+    let mut prm = params(0.5, EngineMode::Auto);
+    prm.dt_rule = rule;
+    let mut a = Engine::new(p, b, prm).unwrap();
+    assert!(!a.in_event());
+    let in_event = check(&mut a, 5000);
+    assert!(
+        in_event > 0 && in_event < 5000,
+        "{in_event} of 5000 steps event"
+    );
+}

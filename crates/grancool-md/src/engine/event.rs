@@ -69,9 +69,13 @@ pub(super) struct Hot {
 }
 
 /// What the event engine keeps besides the particles and the list. While
-/// it runs, the particles' positions and velocities live in `hot` (the
-/// engine's `Particles` keep the ids and are brought up to date at list
-/// builds and when the stepped engine takes over).
+/// it runs, the particles' positions and velocities live in `hot`. The
+/// engine's `Particles` keep the ids, the positions as of the last list
+/// build, and a mirror of the velocities that is exact after every step
+/// (the particles whose velocity a step changed are those in contact before
+/// or after it), so that a thermo row's pass over all velocities reads
+/// three packed arrays (9.6 MB at N = 400000) and not the flights' cache
+/// lines (51 MB).
 pub(super) struct Event {
     pub(super) hot: Vec<Hot>,
     /// Full neighbour lists (both directions) of the half list, CSR.
@@ -1034,8 +1038,16 @@ impl Engine {
         let t3 = Instant::now();
         // 4. The second half-kick and the friction, in the scheme's order.
         self.event_close_step(&mut ev, friction);
-        for &i in old_active.iter().chain(&ev.active) {
-            ev.hot[i as usize].epoch = ev.hot[i as usize].epoch.wrapping_add(1);
+        // Every velocity this step changed belongs to a particle in contact
+        // before or after it: their epochs move on, and the mirror follows.
+        {
+            let p = &mut self.p;
+            for &i in old_active.iter().chain(&ev.active) {
+                let h = &mut ev.hot[i as usize];
+                h.epoch = h.epoch.wrapping_add(1);
+                let i = i as usize;
+                (p.vx[i], p.vy[i], p.vz[i]) = (h.v[0], h.v[1], h.v[2]);
+            }
         }
         // 5. New predictions for the pairs whose particles fly freely now.
         if rebuilt {
@@ -1122,6 +1134,18 @@ impl Engine {
         let e = self.near_edge(&ev.contacts);
         self.apply_event_kinks(&mut ev, &e, friction);
         self.event = Some(ev);
+    }
+
+    /// The velocities of the particles in contact into the engine's
+    /// `Particles` (see [`Event`]), after a step that has just entered the
+    /// event engine.
+    pub(super) fn mirror_active_velocities(&mut self) {
+        let ev = self.event.as_ref().expect("event mode");
+        let p = &mut self.p;
+        for &i in &ev.active {
+            let (i, v) = (i as usize, ev.hot[i as usize].v);
+            (p.vx[i], p.vy[i], p.vz[i]) = (v[0], v[1], v[2]);
+        }
     }
 
     /// The contacts of `cs` close enough to r2 to have begun or ended in

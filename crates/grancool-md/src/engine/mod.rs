@@ -493,13 +493,11 @@ impl Engine {
             / self.p.len() as f64
     }
 
-    /// Particle i's velocity (the event engine keeps them in its flights).
+    /// Particle i's velocity (the event engine mirrors its flights'
+    /// velocities into `p` after every step).
     #[inline]
     fn vel(&self, i: usize) -> [f64; 3] {
-        match &self.event {
-            Some(ev) => ev.hot[i].v,
-            None => [self.p.vx[i], self.p.vy[i], self.p.vz[i]],
-        }
+        [self.p.vx[i], self.p.vy[i], self.p.vz[i]]
     }
 
     pub fn kinetic_energy(&self) -> f64 {
