@@ -14,7 +14,8 @@
 # stepped runs take a fifth (fixed) and half (adaptive) of it, as they are
 # slower); MU the friction (default 0.1). Uses target/debug/grancool (the
 # README's build); BASELINE=path/to/grancool runs the stepped columns with
-# another build (for example md 0.4's, the scheme before the corrections).
+# another build (for example md 0.3.1's, the code issue #25 set its targets
+# against, or md 0.4's, the scheme before the corrections).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 state=${1:?usage: scripts/bench-engines.sh STATE.parquet [T_SPAN] [MU]}
@@ -23,6 +24,10 @@ mu=${3:-0.1}
 bin=target/debug/grancool
 [ -x "$bin" ] || cargo build -p grancool-cli
 base=${BASELINE:-$bin}
+# Builds from before the event engine (issue #25's baseline, md 0.3.1) have
+# only the stepped engine and no --engine flag.
+stepped=(--engine stepped)
+[[ $("$base" md --help) == *--engine* ]] || stepped=()
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
 md() { # name binary span args...
@@ -46,8 +51,8 @@ new=(--engine event --dt-max 0.004 --dt-steps-per-contact 12)
 printf '%-6s %14s %14s %14s %14s   %s\n' round stepped-fixed stepped-adapt event event-pair \
   'ratios event / stepped (adaptive, fixed), pair / stepped (adaptive, fixed)'
 for round in $(seq 1 "${ROUNDS:-2}"); do
-  sf=$(run sf "$base" "$(python3 -c "print($span / 5)")" --engine stepped)
-  sa=$(run sa "$base" "$(python3 -c "print($span / 2)")" --engine stepped \
+  sf=$(run sf "$base" "$(python3 -c "print($span / 5)")" "${stepped[@]}")
+  sa=$(run sa "$base" "$(python3 -c "print($span / 2)")" "${stepped[@]}" \
     --dt-max 0.002 --dt-steps-per-contact 24)
   ea=$(run ea "$bin" "$span" "${new[@]}")
   t0=$(date +%s.%N)

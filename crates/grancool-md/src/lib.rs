@@ -142,6 +142,10 @@
 //!   list). Each particle's flight, force, friction change, counts and flags
 //!   share two cache lines (`Hot`): the particles in contact are scattered,
 //!   and one array per quantity cost a cache miss per array and visit.
+//!   A particle's velocity goes into the packed arrays when it leaves a
+//!   contact, so a thermo row's pass over all N velocities reads those (24
+//!   bytes a particle) and the flights of the particles in contact (marked,
+//!   one bit each), not every flight's cache lines.
 //!   Its cost is the contacts and the events per step, plus the list
 //!   builds (about 200 ms each at N = 400000); its steps run serially, so
 //!   in the late stage two members at once (`--jobs 2`) use two cores

@@ -70,14 +70,20 @@ pub(super) struct Hot {
 
 /// What the event engine keeps besides the particles and the list. While
 /// it runs, the particles' positions and velocities live in `hot`. The
-/// engine's `Particles` keep the ids, the positions as of the last list
-/// build, and a mirror of the velocities that is exact after every step
-/// (the particles whose velocity a step changed are those in contact before
-/// or after it), so that a thermo row's pass over all velocities reads
-/// three packed arrays (9.6 MB at N = 400000) and not the flights' cache
-/// lines (51 MB).
+/// engine's `Particles` keep the ids, the positions as of the last
+/// write-back (a list build), and the velocities of the free particles: a
+/// particle's velocity goes there when it leaves a contact, and `v_moved`
+/// marks the particles whose velocity there is not current (those in
+/// contact). A thermo row's pass over all velocities thus reads three
+/// packed arrays (9.6 MB at N = 400000) and the flights of the particles
+/// in contact, not every flight's cache lines (51 MB). Writing the packed
+/// arrays at every step instead cost as much as it saved (scattered
+/// stores).
 pub(super) struct Event {
     pub(super) hot: Vec<Hot>,
+    /// One bit per particle: its velocity in the engine's `Particles` is
+    /// not current (read it from `hot`).
+    pub(super) v_moved: Vec<u64>,
     /// Full neighbour lists (both directions) of the half list, CSR.
     nbr_start: Vec<u32>,
     nbr: Vec<u32>,
@@ -213,6 +219,7 @@ impl Queue {
 impl Event {
     fn new(hot: Vec<Hot>) -> Self {
         Self {
+            v_moved: vec![0; hot.len().div_ceil(64)],
             hot,
             nbr_start: Vec::new(),
             nbr: Vec::new(),
@@ -269,6 +276,13 @@ impl Engine {
             }
         });
         self.write_back(ev);
+        ev.v_moved.fill(0);
+    }
+
+    /// Marks particle i's velocity as changed since the write-back.
+    #[inline]
+    fn mark_moved(v_moved: &mut [u64], i: u32) {
+        v_moved[i as usize >> 6] |= 1 << (i & 63);
     }
 
     /// `hot` into the engine's `Particles` (positions at their stamps).
@@ -1039,15 +1053,26 @@ impl Engine {
         // 4. The second half-kick and the friction, in the scheme's order.
         self.event_close_step(&mut ev, friction);
         // Every velocity this step changed belongs to a particle in contact
-        // before or after it: their epochs move on, and the mirror follows.
+        // before or after it: their epochs move on. A particle that has left
+        // contact keeps its velocity until its next contact: it goes into
+        // the packed arrays now, once, and the particles in contact stay
+        // marked (see [`Event`]).
+        for &i in old_active.iter().chain(&ev.active) {
+            let h = &mut ev.hot[i as usize];
+            h.epoch = h.epoch.wrapping_add(1);
+        }
         {
             let p = &mut self.p;
-            for &i in old_active.iter().chain(&ev.active) {
-                let h = &mut ev.hot[i as usize];
-                h.epoch = h.epoch.wrapping_add(1);
-                let i = i as usize;
-                (p.vx[i], p.vy[i], p.vz[i]) = (h.v[0], h.v[1], h.v[2]);
+            for &i in &old_active {
+                let (iu, h) = (i as usize, &ev.hot[i as usize]);
+                if !h.active {
+                    (p.vx[iu], p.vy[iu], p.vz[iu]) = (h.v[0], h.v[1], h.v[2]);
+                    ev.v_moved[iu >> 6] &= !(1 << (i & 63));
+                }
             }
+        }
+        for a in 0..ev.active.len() {
+            Self::mark_moved(&mut ev.v_moved, ev.active[a]);
         }
         // 5. New predictions for the pairs whose particles fly freely now.
         if rebuilt {
@@ -1136,15 +1161,12 @@ impl Engine {
         self.event = Some(ev);
     }
 
-    /// The velocities of the particles in contact into the engine's
-    /// `Particles` (see [`Event`]), after a step that has just entered the
-    /// event engine.
-    pub(super) fn mirror_active_velocities(&mut self) {
-        let ev = self.event.as_ref().expect("event mode");
-        let p = &mut self.p;
-        for &i in &ev.active {
-            let (i, v) = (i as usize, ev.hot[i as usize].v);
-            (p.vx[i], p.vy[i], p.vz[i]) = (v[0], v[1], v[2]);
+    /// Marks the particles in contact as moved (see [`Event`]), after a
+    /// step that has just entered the event engine.
+    pub(super) fn mark_active_moved(&mut self) {
+        let ev = self.event.as_mut().expect("event mode");
+        for a in 0..ev.active.len() {
+            Self::mark_moved(&mut ev.v_moved, ev.active[a]);
         }
     }
 

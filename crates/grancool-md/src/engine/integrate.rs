@@ -444,7 +444,7 @@ impl Engine {
         let t3 = Instant::now();
         self.event_close_step(&mut ev, friction);
         self.event = Some(ev);
-        self.mirror_active_velocities();
+        self.mark_active_moved();
         self.next_dt_level();
         self.timings.friction += t3.elapsed().as_secs_f64();
     }

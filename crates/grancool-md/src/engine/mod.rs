@@ -493,10 +493,15 @@ impl Engine {
             / self.p.len() as f64
     }
 
-    /// Particle i's velocity (the event engine mirrors its flights'
-    /// velocities into `p` after every step).
+    /// Particle i's velocity: the event engine's flight for a particle it
+    /// marks (in contact), else the packed arrays (see `Event`).
     #[inline]
     fn vel(&self, i: usize) -> [f64; 3] {
+        if let Some(ev) = &self.event
+            && (ev.v_moved[i >> 6] >> (i & 63)) & 1 != 0
+        {
+            return ev.hot[i].v;
+        }
         [self.p.vx[i], self.p.vy[i], self.p.vz[i]]
     }
 
