@@ -336,3 +336,17 @@ fn thermo_sums_follow_the_flights_velocities_at_every_step() {
         "{in_event} of 5000 steps event"
     );
 }
+
+#[test]
+fn memory_per_particle_counts_the_event_engines_arrays() {
+    // The event engine keeps each particle's flight in 128 bytes besides
+    // the particles (52 bytes), their reference positions (24) and the
+    // lists: a count that left them out would stay near the stepped one.
+    let (p, b) = cold(3000, 0.05, 3);
+    let stepped = Engine::new(p.clone(), b, params(0.1, EngineMode::Stepped)).unwrap();
+    let event = Engine::new(p, b, params(0.1, EngineMode::Event)).unwrap();
+    assert!(event.in_event());
+    let (s, e) = (stepped.bytes_per_particle(), event.bytes_per_particle());
+    assert!(e >= 128.0 + 52.0 + 24.0, "event {e:.1} bytes a particle");
+    assert!(e > s + 128.0, "event {e:.1} against stepped {s:.1}");
+}

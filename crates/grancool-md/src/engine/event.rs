@@ -217,6 +217,19 @@ impl Queue {
 }
 
 impl Event {
+    /// The bytes its arrays hold (capacities).
+    pub(super) fn bytes(&self) -> usize {
+        use std::mem::size_of;
+        self.hot.capacity() * size_of::<Hot>()
+            + 8 * self.v_moved.capacity()
+            + 4 * (self.nbr_start.capacity() + self.nbr.capacity() + self.wake.capacity())
+            + self.ck.capacity() * size_of::<[u32; 2]>()
+            + self.contacts.capacity() * size_of::<Contact>()
+            + 4 * self.active.capacity()
+            + (self.queue.near.capacity() + self.queue.far.capacity()) * size_of::<Due>()
+            + self.speeds.capacity() * size_of::<(u64, u32, u32)>()
+    }
+
     fn new(hot: Vec<Hot>) -> Self {
         Self {
             v_moved: vec![0; hot.len().div_ceil(64)],

@@ -482,14 +482,16 @@ impl Engine {
         f
     }
 
-    /// Bytes held per particle by the engine's arrays (capacity, not length).
+    /// Bytes held per particle by the engine's arrays (capacity, not length),
+    /// the event engine's included while it runs.
     pub fn bytes_per_particle(&self) -> f64 {
         let f64s = 3 * self.list.xr[0].capacity() + 6 * self.p.x.capacity();
         let u32s = self.p.id.capacity() + self.ncont.capacity();
         let scratch = self.scratch.capacity() * std::mem::size_of::<[f64; 3]>();
         let pairs: usize = self.list.pairs.iter().map(|a| 8 * a.capacity()).sum();
         let wake: usize = self.list.wake.iter().map(|a| 4 * a.capacity()).sum();
-        (8 * f64s + 4 * u32s + scratch + pairs + wake + self.rec.bytes()) as f64
+        let event = self.event.as_ref().map_or(0, event::Event::bytes);
+        (8 * f64s + 4 * u32s + scratch + pairs + wake + self.rec.bytes() + event) as f64
             / self.p.len() as f64
     }
 
