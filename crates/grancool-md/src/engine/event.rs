@@ -821,6 +821,51 @@ impl Engine {
                     .collect()
             })
             .collect();
+        self.fresh_queue(ev, parts.concat());
+    }
+
+    /// [`Engine::predict_all`] in the step of a list build: every flight is
+    /// at the current step, its position and velocity those of the engine's
+    /// `Particles`, and every free particle's epoch 0, so the predictions
+    /// read the packed arrays (48 bytes a particle, near each other in the
+    /// cell order) instead of the flights' cache lines; the same queue.
+    fn predict_all_built(&self, ev: &mut Event) {
+        let s = self.step;
+        let mut act = vec![0u64; ev.hot.len().div_ceil(64)];
+        for &i in &ev.active {
+            act[i as usize >> 6] |= 1 << (i & 63);
+        }
+        let on = |i: u32| (act[i as usize >> 6] >> (i & 63)) & 1 != 0;
+        let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
+        let (r2, dt) = (self.params.model.r2, self.params.dt);
+        let p = &self.p;
+        let parts: Vec<Vec<Due>> = self
+            .list
+            .pairs
+            .par_iter()
+            .map(|pc| {
+                pc.iter()
+                    .filter(|&&[i, j]| !on(i) && !on(j))
+                    .filter_map(|&[i, j]| {
+                        let (i, j) = (i.min(j), i.max(j));
+                        let (a, b) = (i as usize, j as usize);
+                        let d = [
+                            min_image(p.x[b] - p.x[a], l, half),
+                            min_image(p.y[b] - p.y[a], l, half),
+                            min_image(p.z[b] - p.z[a], l, half),
+                        ];
+                        let u = [p.vx[b] - p.vx[a], p.vy[b] - p.vy[a], p.vz[b] - p.vz[a]];
+                        predict(d, u, r2, dt, s).map(|due| Reverse((due, i, j, 0, 0)))
+                    })
+                    .collect()
+            })
+            .collect();
+        self.fresh_queue(ev, parts.concat());
+    }
+
+    /// The queue from a full set of predictions made at the current step.
+    fn fresh_queue(&self, ev: &mut Event, all: Vec<Due>) {
+        let s = self.step;
         // Horizons twice the steps apart in which the fastest particle can
         // cross half the skin: no build comes sooner.
         let vmax = self.v2max.sqrt();
@@ -829,7 +874,7 @@ impl Engine {
         } else {
             u64::MAX
         };
-        ev.queue = Queue::fresh(parts.concat(), s, span);
+        ev.queue = Queue::fresh(all, s, span);
     }
 
     /// One step of the event engine (see the module docs). Returns false
@@ -1089,7 +1134,7 @@ impl Engine {
         }
         // 5. New predictions for the pairs whose particles fly freely now.
         if rebuilt {
-            self.predict_all(&mut ev);
+            self.predict_all_built(&mut ev);
             Self::fill_speeds(&mut ev);
         } else {
             for &i in &old_active {
