@@ -808,20 +808,32 @@ impl Engine {
     fn predict_all(&self, ev: &mut Event) {
         let s = self.step;
         let ev_ref = &*ev;
+        let all = self.predict_free_pairs(
+            |i| ev_ref.hot[i as usize].active,
+            |i, j| self.prediction(ev_ref, i, j, s),
+        );
+        self.fresh_queue(ev, all);
+    }
+
+    /// Every list pair of which neither particle is `active`, predicted by
+    /// `predict` over the list's cells in parallel, in the list's order.
+    fn predict_free_pairs(
+        &self,
+        active: impl Fn(u32) -> bool + Sync,
+        predict: impl Fn(u32, u32) -> Option<Due> + Sync,
+    ) -> Vec<Due> {
         let parts: Vec<Vec<Due>> = self
             .list
             .pairs
             .par_iter()
             .map(|pc| {
                 pc.iter()
-                    .filter(|&&[i, j]| {
-                        !ev_ref.hot[i as usize].active && !ev_ref.hot[j as usize].active
-                    })
-                    .filter_map(|&[i, j]| self.prediction(ev_ref, i, j, s))
+                    .filter(|&&[i, j]| !active(i) && !active(j))
+                    .filter_map(|&[i, j]| predict(i, j))
                     .collect()
             })
             .collect();
-        self.fresh_queue(ev, parts.concat());
+        parts.concat()
     }
 
     /// [`Engine::predict_all`] in the step of a list build: every flight is
@@ -839,28 +851,18 @@ impl Engine {
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
         let (r2, dt) = (self.params.model.r2, self.params.dt);
         let p = &self.p;
-        let parts: Vec<Vec<Due>> = self
-            .list
-            .pairs
-            .par_iter()
-            .map(|pc| {
-                pc.iter()
-                    .filter(|&&[i, j]| !on(i) && !on(j))
-                    .filter_map(|&[i, j]| {
-                        let (i, j) = (i.min(j), i.max(j));
-                        let (a, b) = (i as usize, j as usize);
-                        let d = [
-                            min_image(p.x[b] - p.x[a], l, half),
-                            min_image(p.y[b] - p.y[a], l, half),
-                            min_image(p.z[b] - p.z[a], l, half),
-                        ];
-                        let u = [p.vx[b] - p.vx[a], p.vy[b] - p.vy[a], p.vz[b] - p.vz[a]];
-                        predict(d, u, r2, dt, s).map(|due| Reverse((due, i, j, 0, 0)))
-                    })
-                    .collect()
-            })
-            .collect();
-        self.fresh_queue(ev, parts.concat());
+        let all = self.predict_free_pairs(on, |i, j| {
+            let (i, j) = (i.min(j), i.max(j));
+            let (a, b) = (i as usize, j as usize);
+            let d = [
+                min_image(p.x[b] - p.x[a], l, half),
+                min_image(p.y[b] - p.y[a], l, half),
+                min_image(p.z[b] - p.z[a], l, half),
+            ];
+            let u = [p.vx[b] - p.vx[a], p.vy[b] - p.vy[a], p.vz[b] - p.vz[a]];
+            predict(d, u, r2, dt, s).map(|due| Reverse((due, i, j, 0, 0)))
+        });
+        self.fresh_queue(ev, all);
     }
 
     /// The queue from a full set of predictions made at the current step.
