@@ -234,7 +234,9 @@ fn killed_and_resumed<'a>(
         assert!(o.status.success(), "{}", stderr(&o));
     }
     let (ra, rb) = (md_outputs(&a), md_outputs(&b));
-    assert_eq!(ra.len(), rb.len());
+    let names =
+        |r: &[(String, grancool_io::Table)]| r.iter().map(|x| x.0.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&ra), names(&rb), "files after kill and resume");
     assert!(ra.iter().any(|(n, _)| n == "thermo.parquet") && ra.len() > 5);
     for ((na, ta), (nb, tb)) in ra.iter().zip(&rb) {
         assert_eq!(na, nb);
@@ -270,6 +272,39 @@ fn md_killed_and_resumed_equals_uninterrupted() {
         steps.iter().enumerate().all(|(k, &s)| s == 50 * k as u64),
         "{steps:?}"
     );
+}
+
+#[test]
+fn md_stopped_at_the_relaxations_end_resumes_to_every_file() {
+    // The run fails where the relaxation ends, in the writes of its
+    // relaxed state and checkpoint (a folder stands where relaxed.parquet
+    // goes, as a kill between the two writes would stop it); resumed, it
+    // must leave every file of the uninterrupted run, relaxed.parquet too.
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "2000", "1.732");
+    let i = input.to_str().unwrap();
+    let (a, b) = (dir.path().join("a"), dir.path().join("b"));
+    let o = grancool(&md_args(i, a.to_str().unwrap()));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let blocker = b.join("relaxed.parquet");
+    std::fs::create_dir_all(blocker.join("x")).unwrap();
+    let o = grancool(&md_args(i, b.to_str().unwrap()));
+    assert!(
+        !o.status.success(),
+        "ran through a folder at relaxed.parquet"
+    );
+    assert!(stderr(&o).contains("relaxed.parquet"), "{}", stderr(&o));
+    std::fs::remove_dir_all(&blocker).unwrap();
+    let o = grancool(&[md_args(i, b.to_str().unwrap()), vec!["--resume"]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (ra, rb) = (md_outputs(&a), md_outputs(&b));
+    let names =
+        |r: &[(String, grancool_io::Table)]| r.iter().map(|x| x.0.clone()).collect::<Vec<_>>();
+    assert!(names(&ra).iter().any(|n| n == "relaxed.parquet"));
+    assert_eq!(names(&ra), names(&rb), "files after the stop and resume");
+    for ((na, ta), (_, tb)) in ra.iter().zip(&rb) {
+        assert_eq!(ta, tb, "{na} differs after the stop and resume");
+    }
 }
 
 #[test]
@@ -949,7 +984,9 @@ fn md_checkpoints_and_stops_on_sigterm_and_resumes_bit_identically() {
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(resumed_at(&text(&o)) > 0, "{}", text(&o));
     let (ra, rb) = (md_outputs(&a), md_outputs(&b));
-    assert_eq!(ra.len(), rb.len());
+    let names =
+        |r: &[(String, grancool_io::Table)]| r.iter().map(|x| x.0.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&ra), names(&rb), "files after kill and resume");
     for ((na, ta), (_, tb)) in ra.iter().zip(&rb) {
         assert_eq!(ta, tb, "{na} differs after the signals and the resume");
     }

@@ -583,10 +583,14 @@ impl Observer for Files<'_> {
         self.write_thermo()?;
         let phase = self.stage.proto.phase_of(engine.step());
         let t = checkpoint_table(engine.state(), &self.stage.meta_at(engine, phase));
-        t.write(&self.stage.checkpoint_path())?;
+        // The relaxed state before the checkpoint: a run stopped between the
+        // two resumes from an earlier checkpoint and writes it again. In the
+        // other order it left a checkpoint at the relaxation's end and no
+        // relaxed state, which the resumed run never wrote.
         if self.relax_end() == Some(engine.step()) {
             t.write(&self.stage.relaxed_path())?;
         }
+        t.write(&self.stage.checkpoint_path())?;
         self.last_ckpt = Instant::now();
         self.last_ckpt_step = engine.step();
         Ok(())
