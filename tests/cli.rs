@@ -233,14 +233,20 @@ fn killed_and_resumed<'a>(
     } else {
         assert!(o.status.success(), "{}", stderr(&o));
     }
-    let (ra, rb) = (md_outputs(&a), md_outputs(&b));
+    let ra = same_outputs(&a, &b, "kill and resume");
+    assert!(ra.iter().any(|(n, _)| n == "thermo.parquet") && ra.len() > 5);
+    ra
+}
+
+/// The md outputs of `a` and `b`, which must be the same files with equal
+/// tables (`what` names the interruption); returns `a`'s.
+fn same_outputs(a: &Path, b: &Path, what: &str) -> Vec<(String, grancool_io::Table)> {
+    let (ra, rb) = (md_outputs(a), md_outputs(b));
     let names =
         |r: &[(String, grancool_io::Table)]| r.iter().map(|x| x.0.clone()).collect::<Vec<_>>();
-    assert_eq!(names(&ra), names(&rb), "files after kill and resume");
-    assert!(ra.iter().any(|(n, _)| n == "thermo.parquet") && ra.len() > 5);
-    for ((na, ta), (nb, tb)) in ra.iter().zip(&rb) {
-        assert_eq!(na, nb);
-        assert_eq!(ta, tb, "{na} differs after kill and resume");
+    assert_eq!(names(&ra), names(&rb), "files after {what}");
+    for ((na, ta), (_, tb)) in ra.iter().zip(&rb) {
+        assert_eq!(ta, tb, "{na} differs after {what}");
     }
     ra
 }
@@ -297,14 +303,8 @@ fn md_stopped_at_the_relaxations_end_resumes_to_every_file() {
     std::fs::remove_dir_all(&blocker).unwrap();
     let o = grancool(&[md_args(i, b.to_str().unwrap()), vec!["--resume"]].concat());
     assert!(o.status.success(), "{}", stderr(&o));
-    let (ra, rb) = (md_outputs(&a), md_outputs(&b));
-    let names =
-        |r: &[(String, grancool_io::Table)]| r.iter().map(|x| x.0.clone()).collect::<Vec<_>>();
-    assert!(names(&ra).iter().any(|n| n == "relaxed.parquet"));
-    assert_eq!(names(&ra), names(&rb), "files after the stop and resume");
-    for ((na, ta), (_, tb)) in ra.iter().zip(&rb) {
-        assert_eq!(ta, tb, "{na} differs after the stop and resume");
-    }
+    let ra = same_outputs(&a, &b, "the stop and resume");
+    assert!(ra.iter().any(|(n, _)| n == "relaxed.parquet"));
 }
 
 #[test]
@@ -983,13 +983,7 @@ fn md_checkpoints_and_stops_on_sigterm_and_resumes_bit_identically() {
     let o = grancool(&[md_args(i, sb), vec!["--resume"]].concat());
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(resumed_at(&text(&o)) > 0, "{}", text(&o));
-    let (ra, rb) = (md_outputs(&a), md_outputs(&b));
-    let names =
-        |r: &[(String, grancool_io::Table)]| r.iter().map(|x| x.0.clone()).collect::<Vec<_>>();
-    assert_eq!(names(&ra), names(&rb), "files after kill and resume");
-    for ((na, ta), (_, tb)) in ra.iter().zip(&rb) {
-        assert_eq!(ta, tb, "{na} differs after the signals and the resume");
-    }
+    same_outputs(&a, &b, "the signals and the resume");
 }
 
 #[test]
