@@ -7,6 +7,9 @@
 name: engine-auto
 data: ../data
 init:
+  # As published in docs/study (init 0.3): the lattice melted by Monte
+  # Carlo. The paper's random placement is the default (init 0.4).
+  placement: melted
   n: 20000
   density: 0.514
 ensemble:

@@ -4,6 +4,9 @@
 name: paper-long-l58
 data: ../../grancool-data/study
 init:
+  # As published in docs/study (init 0.3): the lattice melted by Monte
+  # Carlo. The paper's random placement is the default (init 0.4).
+  placement: melted
   n: 100000
   density: 0.514
 ensemble:

@@ -9,6 +9,9 @@
 name: paper-long
 data: ../../grancool-data/study
 init:
+  # As published in docs/study (init 0.3): the lattice melted by Monte
+  # Carlo. The paper's random placement is the default (init 0.4).
+  placement: melted
   n: 400000
   density: 0.514
 ensemble:

@@ -13,6 +13,7 @@ mod cmd_export;
 mod cmd_init;
 mod cmd_md;
 mod cmd_scale;
+mod cmd_structure;
 
 use std::process::ExitCode;
 
@@ -88,6 +89,8 @@ enum Command {
     },
     /// Snapshots as extended XYZ (OVITO, VMD, ase): a pipeline member's, or given files.
     Export(cmd_export::ExportArgs),
+    /// The long waves of snapshots: particle S(k) at the smallest shells and the void fraction.
+    Structure(cmd_structure::StructureArgs),
     /// Cache entries none of the given pipelines uses: listed, removed with --yes (another pipeline's only with --all).
     Gc {
         /// The pipeline YAML files whose entries to keep (one data folder).
@@ -337,6 +340,7 @@ fn main() -> ExitCode {
         }
         Command::Report { pipeline, n } => grancool_pipeline::report(&pipeline, n, ui),
         Command::Export(a) => cmd_export::run(a, ui),
+        Command::Structure(a) => cmd_structure::run(a, ui),
         Command::Gc {
             pipelines,
             yes,

@@ -6,7 +6,7 @@
 use std::time::Instant;
 
 use grancool_core::SimBox;
-use grancool_init::{InitParams, initial_state_with_progress};
+use grancool_init::{InitParams, Placed, Placement, initial_state_with_progress};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
@@ -59,26 +59,35 @@ fn main() {
     let b = SimBox::for_density(n_rsa, density).unwrap();
     let (attempts, t_rsa) = rsa(n_rsa, b, 1.1, 1);
     println!(
-        "baseline RSA       N = {n_rsa:>6}: {t_rsa:7.2} s, {:.0} attempts per particle, {:.2} us per particle",
+        "plain RSA N = {n_rsa:>6}: {t_rsa:7.2} s, {:.0} attempts per particle, {:.2} us per particle",
         attempts as f64 / n_rsa as f64,
         1e6 * t_rsa / n_rsa as f64
     );
     for n in [n_rsa, 400_000] {
-        let p = InitParams {
-            n,
-            density,
-            ..InitParams::default()
-        };
-        let t = Instant::now();
-        let (_, _, melt) = initial_state_with_progress(&p, &mut |_| {}).unwrap();
-        let el = t.elapsed().as_secs_f64();
-        println!(
-            "lattice + HS-MC    N = {n:>6}: {el:7.2} s, {} sweeps, Bragg {:.2}, {:.2} us per particle, \
-             {:.2}x faster per particle than RSA",
-            melt.sweeps,
-            melt.bragg,
-            1e6 * el / n as f64,
-            (t_rsa / n_rsa as f64) / (el / n as f64)
-        );
+        for placement in [Placement::Random, Placement::Melted] {
+            let p = InitParams {
+                n,
+                density,
+                placement,
+                ..InitParams::default()
+            };
+            let t = Instant::now();
+            let (_, _, placed) = initial_state_with_progress(&p, &mut |_| {}).unwrap();
+            let el = t.elapsed().as_secs_f64();
+            let how = match placed {
+                Placed::Inserted(i) => format!(
+                    "{:.1} darts a particle, {} splits",
+                    i.attempts as f64 / n as f64,
+                    i.refinements
+                ),
+                Placed::Melted(m) => format!("{} sweeps, Bragg {:.2}", m.sweeps, m.bragg),
+            };
+            println!(
+                "{placement:<7} N = {n:>6}: {el:7.2} s, {how}, {:.2} us per particle, \
+                 {:.2}x faster per particle than plain RSA",
+                1e6 * el / n as f64,
+                (t_rsa / n_rsa as f64) / (el / n as f64)
+            );
+        }
     }
 }

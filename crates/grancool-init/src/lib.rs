@@ -5,16 +5,22 @@
 //! writes nothing; the CLI stores its result as a snapshot file.
 //!
 //! ## Placement
-//! Plain random sequential insertion needs about 1700 attempts per particle
-//! at the paper's packing (0.36 with diameter R2). We instead start from a
-//! lattice with spacing ≥ `min_distance` (simple cubic, or FCC when that is
-//! too tight), keep a random subset of its sites, and melt it by hard-sphere
-//! Monte Carlo: each sweep moves every particle by a uniform random step and
-//! rejects any move that brings two centres closer than `min_distance`. The
-//! result is a sample of the hard-sphere fluid: uniform density, random, no
-//! pair closer than `min_distance`, reached in O(N × sweeps). Above the
-//! hard-sphere freezing packing (0.494) no fluid exists and the lattice would
-//! not melt, so such densities are refused.
+//! Two ways, chosen by [`Placement`]:
+//!
+//! - `random` (the default, the paper's): random sequential addition, each
+//!   centre uniform over the part of the box still free (module [`rsa`]:
+//!   plain darts first, then darts at the cells not yet covered, O(N)).
+//!   Its long waves are those of a random placement: the particle structure
+//!   factor at the box's smallest wavenumbers is O(0.1), like the fluid's.
+//! - `melted`: a lattice with spacing ≥ `min_distance` (simple cubic, or
+//!   FCC when that is too tight), a random subset of its sites, melted by
+//!   hard-sphere Monte Carlo (each sweep moves every particle by a uniform
+//!   random step, rejecting moves that bring two centres closer than
+//!   `min_distance`). Locally a hard-sphere fluid, but its long waves keep
+//!   the lattice's suppression: S(k) at the smallest shells is about 0.02,
+//!   and they relax only by diffusion over the box (docs/study/relaxation.md).
+//!   Above the hard-sphere freezing packing (0.494) the lattice would not
+//!   melt, so such densities are refused.
 //!
 //! ## Velocities
 //! Every particle gets speed `v0` in a uniformly random direction; then the
@@ -29,8 +35,17 @@ use grancool_core::{ParamError, Particles, SimBox, validate_positive};
 use rand::{RngExt, SeedableRng};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
+pub mod rsa;
+pub mod structure;
+
+pub use rsa::{Insertion, place_random};
+
 /// Hard-sphere packing fraction above which the fluid cannot exist.
 pub const FREEZING_PACKING: f64 = 0.494;
+/// Packing fraction beyond which random sequential addition cannot go:
+/// its jamming limit in 3D is 0.3841 (Torquato, Uche and Stillinger 2006);
+/// a finite box may fill a little further.
+pub const RSA_PACKING: f64 = 0.39;
 
 /// Parameters of the initial state.
 ///
@@ -45,6 +60,10 @@ pub struct InitParams {
     /// Number of particles N (required: --n or the params file).
     #[arg(long, default_value_t = InitParams::default().n, hide_default_value = true)]
     pub n: usize,
+    /// How the centres are placed: random (random sequential addition, the
+    /// paper's) or melted (a lattice melted by hard-sphere Monte Carlo).
+    #[arg(long, value_enum, default_value_t = InitParams::default().placement)]
+    pub placement: Placement,
     /// Number density N / L³ (the paper's 0.514).
     #[arg(long, default_value_t = InitParams::default().density)]
     pub density: f64,
@@ -70,10 +89,34 @@ pub struct InitParams {
     pub melt_bragg: f64,
 }
 
+/// How the initial centres are placed (crate docs).
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Placement {
+    /// Random sequential addition: uniform, no two centres closer than
+    /// `min_distance` (the paper's).
+    Random,
+    /// A lattice subset melted by hard-sphere Monte Carlo (grancool before
+    /// init 0.4; its long waves keep the lattice's suppression).
+    Melted,
+}
+
+impl std::fmt::Display for Placement {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Placement::Random => "random",
+            Placement::Melted => "melted",
+        })
+    }
+}
+
 impl Default for InitParams {
     fn default() -> Self {
         Self {
             n: 20_000,
+            placement: Placement::Random,
             density: 0.514,
             seed: 1,
             v0: 3f64.sqrt(),
@@ -112,6 +155,18 @@ impl InitParams {
                 ),
             ));
         }
+        if self.placement == Placement::Random && packing > RSA_PACKING {
+            return Err(ParamError::new(
+                "density",
+                format!(
+                    "density {} with min_distance {} is a packing fraction of {packing:.3}, \
+                     past the limit of random sequential addition (about 0.384, refused \
+                     above {RSA_PACKING}): lower the density, or place with \
+                     `placement: melted` (up to {FREEZING_PACKING})",
+                    self.density, self.min_distance
+                ),
+            ));
+        }
         SimBox::for_density(self.n, self.density)
     }
 
@@ -132,44 +187,65 @@ pub struct Melt {
     pub acceptance: f64,
 }
 
+/// How the placement went, so far or at its end.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Placed {
+    /// Random sequential addition.
+    Inserted(Insertion),
+    /// A melted lattice.
+    Melted(Melt),
+}
+
 /// The initial state: particles (ids 0..N) and their box.
 pub fn initial_state(p: &InitParams) -> Result<(Particles, SimBox), ParamError> {
     initial_state_with_progress(p, &mut |_| {}).map(|(parts, b, _)| (parts, b))
 }
 
-/// As [`initial_state`], calling `progress` after every sweep.
+/// As [`initial_state`], calling `progress` as the placement goes (after
+/// every sweep of a melt, every few thousand darts of an insertion).
 pub fn initial_state_with_progress(
     p: &InitParams,
-    progress: &mut dyn FnMut(&Melt),
-) -> Result<(Particles, SimBox, Melt), ParamError> {
+    progress: &mut dyn FnMut(&Placed),
+) -> Result<(Particles, SimBox, Placed), ParamError> {
     let simbox = p.validate()?;
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(p.seed);
-    let (pos, melt) = place(
-        p.n,
-        simbox,
-        p.min_distance,
-        p.max_sweeps,
-        p.melt_bragg,
-        &mut rng,
-        progress,
-    )?;
-    if melt.bragg >= p.melt_bragg {
-        return Err(ParamError::new(
-            "max_sweeps",
-            format!(
-                "the starting lattice did not melt in {} sweeps (Bragg intensity {:.1}, \
-                 target {}): raise max_sweeps or lower the density",
-                melt.sweeps, melt.bragg, p.melt_bragg
-            ),
-        ));
-    }
+    let (pos, placed) = match p.placement {
+        Placement::Random => {
+            let (pos, ins) = place_random(p.n, simbox, p.min_distance, &mut rng, &mut |i| {
+                progress(&Placed::Inserted(*i));
+            })?;
+            (pos, Placed::Inserted(ins))
+        }
+        Placement::Melted => {
+            let (pos, melt) = place(
+                p.n,
+                simbox,
+                p.min_distance,
+                p.max_sweeps,
+                p.melt_bragg,
+                &mut rng,
+                &mut |m| progress(&Placed::Melted(*m)),
+            )?;
+            if melt.bragg >= p.melt_bragg {
+                return Err(ParamError::new(
+                    "max_sweeps",
+                    format!(
+                        "the starting lattice did not melt in {} sweeps (Bragg intensity {:.1}, \
+                         target {}): raise max_sweeps or lower the density",
+                        melt.sweeps, melt.bragg, p.melt_bragg
+                    ),
+                ));
+            }
+            (pos, Placed::Melted(melt))
+        }
+    };
     let mut vel = equal_speed_velocities(p.n, p.v0, &mut rng);
     remove_mean(&mut vel);
     let mut parts = Particles::with_capacity(p.n);
     for (i, (r, v)) in pos.into_iter().zip(vel).enumerate() {
         parts.push(i as u32, r, v);
     }
-    Ok((parts, simbox, melt))
+    Ok((parts, simbox, placed))
 }
 
 /// Speeds all equal to `v0`, directions uniform on the sphere.
@@ -272,14 +348,14 @@ fn bragg(pos: &[[f64; 3]], g: f64) -> f64 {
 }
 
 /// A uniform grid of cells of side ≥ `d` for the overlap checks.
-struct Grid {
+pub(crate) struct Grid {
     nc: usize,
     side: f64,
     count: Vec<u8>,
     slots: Vec<u32>,
 }
 
-const CAP: usize = 32;
+pub(crate) const CAP: usize = 32;
 
 impl Grid {
     fn new(l: f64, d: f64) -> Self {

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use grancool_core::{Model, RunMeta};
-use grancool_init::{InitParams, initial_state_with_progress};
+use grancool_init::{InitParams, Placed, Placement, initial_state_with_progress};
 
 use crate::term::progress;
 use crate::term::ui::Ui;
@@ -30,17 +30,30 @@ pub fn make(p: &InitParams, model: Model, dt: f64, out: &std::path::Path, ui: Ui
         );
     }
     let start = Instant::now();
-    let mut pb = progress::bar(
-        "init",
-        p.max_sweeps as u64,
-        "{prefix} init {spinner} melting the lattice: sweep {pos} of at most {len}, {msg} [{elapsed_precise}]",
-    );
-    let (parts, simbox, melt) = initial_state_with_progress(p, &mut |m| {
-        pb.set_position(m.sweeps as u64);
-        pb.set_message(format!(
-            "Bragg intensity {:.1} (melted below {})",
-            m.bragg, p.melt_bragg
-        ));
+    let mut pb = match p.placement {
+        Placement::Random => progress::bar(
+            "init",
+            p.n as u64,
+            "{prefix} init {wide_bar} {pos}/{len} centres placed, {msg} [{elapsed_precise}, ETA {eta}]",
+        ),
+        Placement::Melted => progress::bar(
+            "init",
+            p.max_sweeps as u64,
+            "{prefix} init {spinner} melting the lattice: sweep {pos} of at most {len}, {msg} [{elapsed_precise}]",
+        ),
+    };
+    let (parts, simbox, placed) = initial_state_with_progress(p, &mut |m| match m {
+        Placed::Inserted(i) => {
+            pb.set_position(i.placed as u64);
+            pb.set_message(format!("{} darts", i.attempts));
+        }
+        Placed::Melted(m) => {
+            pb.set_position(m.sweeps as u64);
+            pb.set_message(format!(
+                "Bragg intensity {:.1} (melted below {})",
+                m.bragg, p.melt_bragg
+            ));
+        }
     })?;
     pb.finish_and_clear();
     let mut meta = RunMeta::new(simbox, p.seed, model, dt, "grancool init");
@@ -48,18 +61,30 @@ pub fn make(p: &InitParams, model: Model, dt: f64, out: &std::path::Path, ui: Ui
     meta.extra
         .insert("init.density".into(), p.density.to_string());
     meta.extra
-        .insert("init.mc_sweeps".into(), melt.sweeps.to_string());
-    meta.extra
-        .insert("init.bragg".into(), melt.bragg.to_string());
+        .insert("init.placement".into(), p.placement.to_string());
+    let how = match placed {
+        Placed::Inserted(i) => {
+            meta.extra
+                .insert("init.attempts".into(), i.attempts.to_string());
+            format!(
+                "random sequential addition, {:.1} darts a particle",
+                i.attempts as f64 / p.n as f64
+            )
+        }
+        Placed::Melted(m) => {
+            meta.extra
+                .insert("init.mc_sweeps".into(), m.sweeps.to_string());
+            meta.extra.insert("init.bragg".into(), m.bragg.to_string());
+            format!("{} melting sweeps (Bragg {:.2})", m.sweeps, m.bragg)
+        }
+    };
     grancool_io::write_snapshot(out, &parts, &meta)?;
     ui.say(format!(
-        "wrote {}: N = {}, L = {:.4}, T = {:.4}, {} melting sweeps (Bragg {:.2}), {:.2} s",
+        "wrote {}: N = {}, L = {:.4}, T = {:.4}, {how}, {:.2} s",
         crate::term::ui::shown(out),
         parts.len(),
         simbox.l,
         parts.temperature(model.mass),
-        melt.sweeps,
-        melt.bragg,
         start.elapsed().as_secs_f64()
     ));
     Ok(())
