@@ -11,6 +11,21 @@ fn grancool(args: &[&str]) -> Output {
         .expect("run grancool")
 }
 
+/// Runs the built binary killed after `secs` seconds (exit 137 then): a
+/// case that used to hang fails instead of stopping the test run.
+pub(crate) fn grancool_within(secs: u32, args: &[&str]) -> Output {
+    Command::new("timeout")
+        .args([
+            "-s",
+            "KILL",
+            &secs.to_string(),
+            env!("CARGO_BIN_EXE_grancool"),
+        ])
+        .args(args)
+        .output()
+        .expect("run grancool under timeout")
+}
+
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -305,6 +320,75 @@ fn md_stopped_at_the_relaxations_end_resumes_to_every_file() {
     assert!(o.status.success(), "{}", stderr(&o));
     let ra = same_outputs(&a, &b, "the stop and resume");
     assert!(ra.iter().any(|(n, _)| n == "relaxed.parquet"));
+}
+
+#[test]
+fn md_resume_with_another_input_is_refused_before_anything_changes() {
+    // A run stopped at its relaxation's end, resumed with another placement
+    // of the same N and box: another seed, or the same seed placed another
+    // way. Both are refused naming the input, the folder left as it was;
+    // the right input resumes. Before: the old checkpoint was continued,
+    // snapshots of two runs in one folder.
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "2000", "1.732");
+    let i = input.to_str().unwrap();
+    let other_seed = dir.path().join("s4.parquet");
+    let other_way = dir.path().join("m3.parquet");
+    for (out, extra) in [
+        (&other_seed, ["--seed", "4"]),
+        (&other_way, ["--placement", "melted"]),
+    ] {
+        let mut a = vec![
+            "init",
+            "--n",
+            "2000",
+            "--v0",
+            "1.732",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        a.extend(extra);
+        if extra[0] == "--placement" {
+            a.extend(["--seed", "3"]);
+        }
+        let o = grancool(&a);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let b = dir.path().join("b");
+    std::fs::create_dir_all(b.join("relaxed.parquet").join("x")).unwrap();
+    let o = grancool(&md_args(i, b.to_str().unwrap()));
+    assert!(!o.status.success());
+    assert!(b.join("checkpoint.parquet").is_file());
+    std::fs::remove_dir_all(b.join("relaxed.parquet")).unwrap();
+    let listing = |d: &Path| {
+        let mut v: Vec<(String, Vec<u8>)> = std::fs::read_dir(d)
+            .unwrap()
+            .map(|e| {
+                let e = e.unwrap();
+                (
+                    e.file_name().to_string_lossy().into_owned(),
+                    std::fs::read(e.path()).unwrap(),
+                )
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    let before = listing(&b);
+    for (other, needle) in [(&other_seed, "of seed 4"), (&other_way, "another state")] {
+        let o = grancool(
+            &[
+                md_args(other.to_str().unwrap(), b.to_str().unwrap()),
+                vec!["--resume"],
+            ]
+            .concat(),
+        );
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{}", stderr(&o));
+        assert!(listing(&b) == before, "the folder changed");
+    }
+    let o = grancool(&[md_args(i, b.to_str().unwrap()), vec!["--resume"]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
 }
 
 #[test]
@@ -1183,6 +1267,134 @@ fn ase_reads_the_export_with_its_velocities_ids_and_unwrapped_positions() {
     assert_eq!(f[4] as u32, p.id[0]);
     assert!((f[5] - p.pos(0)[0]).abs() < 1e-12, "{said}");
     assert!((f[6] - meta.simbox.l).abs() < 1e-12, "{said}");
+}
+
+#[test]
+fn extreme_values_and_special_files_are_refused_not_panicked_on() {
+    // Issue #43's cases 4, 10, 11, 13 and 14: each exits 2 within 10 s with
+    // the key or file at fault; before, they panicked (101), hung, ran
+    // without bound, or replaced a FIFO with a Parquet file.
+    use std::os::unix::fs::FileTypeExt;
+    let dir = tempfile::tempdir().unwrap();
+    let d = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let input = init(dir.path(), "500", "1.0");
+    let i = input.to_str().unwrap().to_string();
+    let fifo = d("fifo");
+    assert!(
+        std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success()
+    );
+    let yaml = d("p.yaml");
+    std::fs::write(
+        &yaml,
+        "name: p\ninit:\n  n: 1200\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
+    )
+    .unwrap();
+    let md = |extra: &[&str]| -> Vec<String> {
+        let mut v: Vec<String> = ["md", "--input", &i, "--out", &d("md")]
+            .iter()
+            .map(ToString::to_string)
+            .collect();
+        v.extend(extra.iter().map(ToString::to_string));
+        v
+    };
+    let own = |v: &[&str]| v.iter().map(ToString::to_string).collect::<Vec<_>>();
+    let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
+        (
+            md(&["--checkpoint-secs", "1e30"]),
+            vec!["checkpoint_secs", "at most 1e9"],
+        ),
+        (
+            own(&["run", &yaml, "--set", "protocol.checkpoint_secs=1e30"]),
+            vec!["checkpoint_secs", "at most 1e9"],
+        ),
+        (
+            md(&["--dt", "1e-9", "--t-end", "1"]),
+            vec!["`dt`", "base steps", "more than 1e10"],
+        ),
+        (
+            own(&["run", &yaml, "--set", "protocol.dt=1e-12"]),
+            vec!["dt", "base steps"],
+        ),
+        (
+            own(&[
+                "init",
+                "--n",
+                "100",
+                "--density",
+                "1e-300",
+                "--out",
+                &d("x.parquet"),
+            ]),
+            vec!["density", "overlap checks"],
+        ),
+        (
+            own(&["init", "--n", "100", "--out", &fifo]),
+            vec!["fifo", "not a regular file"],
+        ),
+        (own(&["run", &fifo]), vec!["fifo", "not a regular file"]),
+        (own(&["status", &fifo]), vec!["fifo", "not a regular file"]),
+        (
+            own(&["run", "/dev/zero"]),
+            vec!["/dev/zero", "not a regular file"],
+        ),
+        (
+            own(&[
+                "init",
+                "--params",
+                &fifo,
+                "--n",
+                "100",
+                "--out",
+                &d("x.parquet"),
+            ]),
+            vec!["fifo", "not a regular file"],
+        ),
+        (
+            md(&["--params", "/dev/zero"]),
+            vec!["/dev/zero", "not a regular file"],
+        ),
+    ];
+    for (args, needles) in &cases {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        let o = grancool_within(10, &a);
+        let t = text(&o);
+        assert_eq!(o.status.code(), Some(2), "{a:?}: {t}");
+        assert!(!t.contains("panicked"), "{a:?}: {t}");
+        for n in needles {
+            assert!(t.contains(n), "{a:?}: {t:?} lacks {n:?}");
+        }
+    }
+    assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
+    assert!(!dir.path().join("x.parquet").exists() && !dir.path().join("md").exists());
+    // A progress interval past what a Duration holds is no panic.
+    let o = grancool_within(
+        30,
+        &[
+            "--progress-every",
+            "1e30",
+            "init",
+            "--n",
+            "100",
+            "--out",
+            &d("y.parquet"),
+        ],
+    );
+    assert!(o.status.success(), "{}", text(&o));
+    // A full stderr is no panic: the error is dropped, the status kept.
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_grancool"))
+        .args(["run", "nope.yaml"])
+        .stderr(full)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
 }
 
 #[test]

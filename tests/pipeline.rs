@@ -656,6 +656,27 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
         said.contains(".csv or .parquet") && !json.exists(),
         "{said}"
     );
+    // Never into the data folder: a published table or a cache file stays.
+    let published = dir.path().join("data/results/t6/scaling.parquet");
+    let before = std::fs::read(&published).unwrap();
+    for target in [
+        published.clone(),
+        dir.path().join("data/./results/../results/t6/new.parquet"),
+        dir.path().join("data/cache/x.csv"),
+    ] {
+        let o = grancool(&[
+            "query",
+            p.to_str().unwrap(),
+            "SELECT * FROM scaling",
+            "--out",
+            target.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{}", common::text(&o));
+        let said = common::text(&o);
+        assert!(said.contains("inside the pipeline's data folder"), "{said}");
+    }
+    assert_eq!(std::fs::read(&published).unwrap(), before);
+    assert!(!dir.path().join("data/results/t6/new.parquet").exists());
     // An integer literal against a float column gets a hint.
     let o = grancool(&[
         "query",
@@ -1123,8 +1144,10 @@ fn two_members_at_once_give_the_same_results() {
     let (a, b) = (dir.path().join("a"), dir.path().join("b"));
     std::fs::create_dir_all(&a).unwrap();
     std::fs::create_dir_all(&b).unwrap();
-    let pa = pipeline(&a, "j", 1.0, "");
-    let pb = pipeline(&b, "j", 1.0, "");
+    // Long enough (13000 steps) for each md to outlast a 0.05 s progress
+    // line and the other member's start on a fast machine.
+    let pa = pipeline(&a, "j", 6.0, "");
+    let pb = pipeline(&b, "j", 6.0, "");
     run(&["run", pa.to_str().unwrap()]);
     let out = run(&[
         "run",

@@ -117,10 +117,10 @@ pub(crate) fn run(a: ExportArgs, ui: Ui) -> Result<()> {
         }
     }
     if worst > 0.25 {
-        eprintln!(
+        grancool_pipeline::err_line(&format!(
             "warning: some particle moved {worst:.2} of the box between two frames; its unwrapped \
              position may be off by a box"
-        );
+        ));
     }
     grancool_io::atomic_write(&a.out, |mut w| w.write_all(&text))?;
     ui.say(format!("wrote {}: {} frames", a.out.display(), files.len()));

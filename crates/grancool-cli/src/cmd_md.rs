@@ -90,6 +90,7 @@ pub(crate) fn run(a: MdArgs, given: &[String], ui: Ui) -> Result<()> {
         out: a.out.clone(),
         proto,
         params,
+        input_sha: grancool_pipeline::stages::md::input_fingerprint(&p0),
         base: meta0,
     };
     stage.execute(p0, a.resume, ckpt_secs, extra.checkpoint_steps, ui)

@@ -229,6 +229,40 @@ fn query(
         }
     }
     let p = grancool_pipeline::load(yaml)?;
+    // Queries never change results: no --out into the data folder (its
+    // cache entries and published tables).
+    if let Some(path) = out {
+        let abs = |x: &std::path::Path| {
+            std::path::absolute(x).map(|a| {
+                a.components()
+                    .fold(std::path::PathBuf::new(), |mut acc, c| {
+                        match c {
+                            std::path::Component::ParentDir => {
+                                acc.pop();
+                            }
+                            std::path::Component::CurDir => {}
+                            c => acc.push(c),
+                        }
+                        acc
+                    })
+            })
+        };
+        let data = std::fs::canonicalize(&p.data).or_else(|_| abs(&p.data))?;
+        let parent = path.parent().filter(|d| !d.as_os_str().is_empty());
+        let dir = parent.map_or_else(
+            || std::path::PathBuf::from("."),
+            std::path::Path::to_path_buf,
+        );
+        let target = std::fs::canonicalize(&dir).or_else(|_| abs(&dir))?;
+        if target.starts_with(&data) {
+            anyhow::bail!(
+                "{}: --out is inside the pipeline's data folder {} (its cache and published \
+                 results); queries never change them: write elsewhere",
+                path.display(),
+                p.data.display()
+            );
+        }
+    }
     let tables = grancool_pipeline::result_tables(&p, n)?;
     let df = grancool_ensemble::query_tables(&tables, sql).map_err(|e| {
         let msg = e.source.to_string();
@@ -294,7 +328,7 @@ fn main() -> ExitCode {
     // From here on SIGTERM, SIGUSR1 and SIGINT ask every stage to stop at
     // its next safe point (md: after a checkpoint).
     if let Err(e) = grancool_pipeline::stop_flag() {
-        eprintln!("error: {}", chain(&e));
+        grancool_pipeline::err_line(&format!("error: {}", chain(&e)));
         return ExitCode::from(2);
     }
     // Everything runs on a worker of one rayon pool, so the engine's short
@@ -393,7 +427,7 @@ fn main() -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {}", chain(&e));
+            grancool_pipeline::err_line(&format!("error: {}", chain(&e)));
             ExitCode::from(2)
         }
     }

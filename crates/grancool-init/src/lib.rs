@@ -46,6 +46,9 @@ pub const FREEZING_PACKING: f64 = 0.494;
 /// its jamming limit in 3D is 0.3841 (Torquato, Uche and Stillinger 2006);
 /// a finite box may fill a little further.
 pub const RSA_PACKING: f64 = 0.39;
+/// Overlap-check cells a particle at most (1.46 at the paper's density):
+/// a density 40 times lower still places.
+pub const MAX_CELLS_PER_PARTICLE: f64 = 64.0;
 
 /// Parameters of the initial state.
 ///
@@ -152,6 +155,21 @@ impl InitParams {
                      above the hard-sphere freezing point {FREEZING_PACKING}: no random \
                      non-overlapping placement exists there",
                     self.density, self.min_distance
+                ),
+            ));
+        }
+        // The overlap checks' cells (side >= min_distance) grow as
+        // N / (density d³); a vanishing density would ask for more cells
+        // than memory or a usize holds.
+        let cells = self.n as f64 / (self.density * self.min_distance.powi(3));
+        if cells > MAX_CELLS_PER_PARTICLE * self.n as f64 + 1e6 {
+            return Err(ParamError::new(
+                "density",
+                format!(
+                    "density {} is so low that the box of {} particles holds {cells:.3e} cells \
+                     of side {} for the overlap checks (at most {MAX_CELLS_PER_PARTICLE} a \
+                     particle): raise it",
+                    self.density, self.n, self.min_distance
                 ),
             ));
         }

@@ -21,6 +21,7 @@ where
         Some(d) if !d.as_os_str().is_empty() => d,
         _ => Path::new("."),
     };
+    refuse_special(path)?;
     fs::create_dir_all(dir).map_err(|e| FileError::caused(path, "cannot create folder", e))?;
     let name = path
         .file_name()
@@ -46,10 +47,64 @@ where
     Ok(())
 }
 
+/// An existing device, FIFO or socket at `path` is refused: a rename would
+/// replace the node itself (as root, `--out /dev/null` would replace
+/// /dev/null). A link is judged by what it points to.
+pub fn refuse_special(path: &Path) -> Result<(), FileError> {
+    if let Ok(m) = fs::metadata(path) {
+        let t = m.file_type();
+        if !t.is_file() && !t.is_dir() {
+            return Err(FileError::new(
+                path,
+                "is a device, FIFO or socket, not a regular file: refusing to replace it",
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The whole of a text input that must be a regular file of at most
+/// `max_bytes` (a pipeline file, a `--params` file, a manifest): a FIFO or
+/// device would block or never end, so it is refused before it is opened.
+pub fn read_regular(path: &Path, max_bytes: u64) -> Result<String, FileError> {
+    use std::io::Read;
+    let m = fs::metadata(path).map_err(|e| FileError::caused(path, "cannot read", e))?;
+    if !m.is_file() {
+        return Err(FileError::new(
+            path,
+            if m.is_dir() {
+                "is a folder, not a file"
+            } else {
+                "is a device, FIFO or socket, not a regular file"
+            },
+        ));
+    }
+    if m.len() > max_bytes {
+        return Err(FileError::new(
+            path,
+            format!("has {} bytes, more than the {max_bytes} allowed", m.len()),
+        ));
+    }
+    let mut text = String::new();
+    File::open(path)
+        .map_err(|e| FileError::caused(path, "cannot read", e))?
+        .take(max_bytes + 1)
+        .read_to_string(&mut text)
+        .map_err(|e| FileError::caused(path, "cannot read", e))?;
+    if text.len() as u64 > max_bytes {
+        return Err(FileError::new(
+            path,
+            format!("grew past the {max_bytes} bytes allowed while being read"),
+        ));
+    }
+    Ok(text)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use std::io::Write;
+    use std::os::unix::fs::FileTypeExt;
 
     #[test]
     fn failed_write_leaves_nothing() {
@@ -69,5 +124,32 @@ mod tests {
         assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
         atomic_write(&p, |mut w| w.write_all(b"new")).unwrap();
         assert_eq!(fs::read(&p).unwrap(), b"new");
+    }
+
+    #[test]
+    fn special_files_are_neither_replaced_nor_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let fifo = dir.path().join("fifo");
+        let ok = std::process::Command::new("mkfifo")
+            .arg(&fifo)
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "mkfifo");
+        let e = atomic_write(&fifo, |mut w| w.write_all(b"x")).unwrap_err();
+        assert!(e.to_string().contains("not a regular file"), "{e}");
+        assert!(fs::metadata(&fifo).unwrap().file_type().is_fifo());
+        let e = read_regular(&fifo, 100).unwrap_err();
+        assert!(e.to_string().contains("not a regular file"), "{e}");
+        // /dev/null: a character device (not replaced: refused before).
+        let e = atomic_write(Path::new("/dev/null"), |mut w| w.write_all(b"x")).unwrap_err();
+        assert!(e.to_string().contains("not a regular file"), "{e}");
+        let e = read_regular(Path::new("/dev/zero"), 100).unwrap_err();
+        assert!(e.to_string().contains("not a regular file"), "{e}");
+        let big = dir.path().join("big");
+        fs::write(&big, vec![b'a'; 101]).unwrap();
+        let e = read_regular(&big, 100).unwrap_err();
+        assert!(e.to_string().contains("more than the 100"), "{e}");
+        assert_eq!(read_regular(&big, 101).unwrap().len(), 101);
     }
 }

@@ -26,7 +26,7 @@ mod snapshot;
 mod table;
 pub mod units;
 
-pub use atomic::atomic_write;
+pub use atomic::{atomic_write, read_regular, refuse_special};
 pub use error::{Cause, FileError};
 pub use snapshot::{
     SNAPSHOT_SCHEMA, read_snapshot, snapshot_from_table, snapshot_table, write_snapshot,

@@ -94,6 +94,13 @@ impl Default for Protocol {
 
 /// Checkpoints more often than this would make md write more than compute.
 pub const MIN_CHECKPOINT_SECS: f64 = 0.05;
+/// The longest wall time between checkpoints (about 30 years: beyond it a
+/// `Duration` would overflow, and no run waits that long).
+pub(crate) const MAX_CHECKPOINT_SECS: f64 = 1e9;
+/// The most base steps a run may ask for (t_relax + t_end over dt): about
+/// a day a million particles at 1e8 particle-steps/s is 1e7; 1e10 is a
+/// mistake in dt or t_end, refused with its size before anything starts.
+pub(crate) const MAX_STEPS: f64 = 1e10;
 
 /// Steps per contact of the adaptive rule unless set (chosen from the
 /// measurements in the crate docs).
@@ -127,12 +134,12 @@ impl Protocol {
         self.dt_rule()?;
         validate_positive("skin", self.skin)?;
         let ck = self.checkpoint_secs;
-        if !(ck.is_finite() && ck >= MIN_CHECKPOINT_SECS) {
+        if !(ck.is_finite() && (MIN_CHECKPOINT_SECS..=MAX_CHECKPOINT_SECS).contains(&ck)) {
             return Err(ParamError::new(
                 "checkpoint_secs",
                 format!(
                     "{ck} must be a finite number of seconds, at least {MIN_CHECKPOINT_SECS} \
-                     (each checkpoint writes the whole state)"
+                     (each checkpoint writes the whole state) and at most {MAX_CHECKPOINT_SECS:e}"
                 ),
             ));
         }
@@ -146,6 +153,18 @@ impl Protocol {
             return Err(ParamError::new(
                 "t_end",
                 format!("must be >= 0, got {}", self.t_end),
+            ));
+        }
+        let steps = (self.t_relax + self.t_end) / self.dt;
+        if steps > MAX_STEPS {
+            return Err(ParamError::new(
+                "dt",
+                format!(
+                    "t_relax + t_end = {} at dt = {} is {steps:.3e} base steps, more than \
+                     {MAX_STEPS:e}: a larger dt or a shorter run",
+                    self.t_relax + self.t_end,
+                    self.dt
+                ),
             ));
         }
         if self.thermo_every == 0 {

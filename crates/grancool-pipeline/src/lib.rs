@@ -61,7 +61,7 @@ pub use results::page::run as report;
 pub use results::publish::result_tables;
 pub use term::progress::init as init_progress;
 pub use term::stop::flag as stop_flag;
-pub use term::ui::{Ui, out, shown, stdout_error};
+pub use term::ui::{Ui, err_line, out, shown, stdout_error};
 
 #[cfg(test)]
 mod tests {

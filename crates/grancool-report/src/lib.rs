@@ -6,7 +6,7 @@
 //! writes one PNG of the size it states. Text uses an embedded DejaVu Sans
 //! (assets/, with its licence), so no system font is needed.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::sync::Once;
 
 use plotters::prelude::*;
@@ -35,6 +35,54 @@ fn err<E: Into<Cause>>(path: &Path) -> impl Fn(E) -> DrawError + '_ {
         path: path.display().to_string(),
         source: e.into(),
     }
+}
+
+/// A temporary name beside `path` with its extension (plotters picks the
+/// encoder by it): a figure is drawn there and renamed into place, so a run
+/// killed mid-write never leaves a cut figure under the real name.
+fn staged(path: &Path) -> PathBuf {
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let name = path
+        .file_stem()
+        .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    let ext = path
+        .extension()
+        .map_or_else(String::new, |e| e.to_string_lossy().into_owned());
+    path.with_file_name(format!(
+        ".{name}.tmp-{}-{}.{ext}",
+        std::process::id(),
+        COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
+    ))
+}
+
+/// Renames a figure drawn at `tmp` into place at `path` (refusing a
+/// device or FIFO there), removing `tmp` on failure.
+fn commit(tmp: &Path, path: &Path) -> Result<(), DrawError> {
+    let special = std::fs::metadata(path).is_ok_and(|m| !m.is_file() && !m.is_dir());
+    let done = if special {
+        Err(err(path)(std::io::Error::other(
+            "a device, FIFO or socket is there, not a regular file: refusing to replace it",
+        )))
+    } else {
+        std::fs::rename(tmp, path).map_err(err(path))
+    };
+    if done.is_err() {
+        let _ = std::fs::remove_file(tmp);
+    }
+    done
+}
+
+/// Draws through `draw` at a staged name and commits it to `path`.
+fn atomically(
+    path: &Path,
+    draw: impl FnOnce(&Path) -> Result<(), DrawError>,
+) -> Result<(), DrawError> {
+    let tmp = staged(path);
+    if let Err(e) = draw(&tmp) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    commit(&tmp, path)
 }
 
 fn font() {
@@ -340,34 +388,42 @@ fn wrap(text: &str, width: usize) -> Vec<String> {
 /// (`path` with the extension `svg`), to restyle or put in a paper.
 pub fn chart(path: &Path, c: &Chart) -> Result<(), DrawError> {
     font();
-    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
-    root.fill(&WHITE).map_err(err(path))?;
-    draw_chart(&root, c).map_err(err(path))?;
-    root.present().map_err(err(path))?;
+    atomically(path, |tmp| {
+        let root = BitMapBackend::new(tmp, SIZE).into_drawing_area();
+        root.fill(&WHITE).map_err(err(path))?;
+        draw_chart(&root, c).map_err(err(path))?;
+        root.present().map_err(err(path))
+    })?;
     let svg = path.with_extension("svg");
-    let root = SVGBackend::new(&svg, SIZE).into_drawing_area();
-    root.fill(&WHITE).map_err(err(&svg))?;
-    draw_chart(&root, c).map_err(err(&svg))?;
-    root.present().map_err(err(&svg))
+    atomically(&svg, |tmp| {
+        let root = SVGBackend::new(tmp, SIZE).into_drawing_area();
+        root.fill(&WHITE).map_err(err(&svg))?;
+        draw_chart(&root, c).map_err(err(&svg))?;
+        root.present().map_err(err(&svg))
+    })
 }
 
 /// Two charts stacked (the upper taller), as a PNG of [`PAIR_SIZE`] and an
 /// SVG beside it.
 pub fn chart_pair(path: &Path, top: &Chart, bottom: &Chart) -> Result<(), DrawError> {
     font();
-    let root = BitMapBackend::new(path, PAIR_SIZE).into_drawing_area();
-    root.fill(&WHITE).map_err(err(path))?;
-    let (a, b) = root.split_vertically(560);
-    draw_chart(&a, top).map_err(err(path))?;
-    draw_chart(&b, bottom).map_err(err(path))?;
-    root.present().map_err(err(path))?;
+    atomically(path, |tmp| {
+        let root = BitMapBackend::new(tmp, PAIR_SIZE).into_drawing_area();
+        root.fill(&WHITE).map_err(err(path))?;
+        let (a, b) = root.split_vertically(560);
+        draw_chart(&a, top).map_err(err(path))?;
+        draw_chart(&b, bottom).map_err(err(path))?;
+        root.present().map_err(err(path))
+    })?;
     let svg = path.with_extension("svg");
-    let root = SVGBackend::new(&svg, PAIR_SIZE).into_drawing_area();
-    root.fill(&WHITE).map_err(err(&svg))?;
-    let (a, b) = root.split_vertically(560);
-    draw_chart(&a, top).map_err(err(&svg))?;
-    draw_chart(&b, bottom).map_err(err(&svg))?;
-    root.present().map_err(err(&svg))
+    atomically(&svg, |tmp| {
+        let root = SVGBackend::new(tmp, PAIR_SIZE).into_drawing_area();
+        root.fill(&WHITE).map_err(err(&svg))?;
+        let (a, b) = root.split_vertically(560);
+        draw_chart(&a, top).map_err(err(&svg))?;
+        draw_chart(&b, bottom).map_err(err(&svg))?;
+        root.present().map_err(err(&svg))
+    })
 }
 
 type XyChart<'a, DB> = ChartContext<
@@ -418,30 +474,30 @@ pub fn density_slices(
     font();
     let n = panels.len().max(1) as u32;
     let size = (420 * n, 470);
-    let draw =
-        |root: DrawingArea<_, plotters::coord::Shift>, path: &Path| -> Result<(), DrawError> {
-            root.fill(&WHITE).map_err(err(path))?;
-            for (area, (title, pts)) in root.split_evenly((1, n as usize)).iter().zip(panels) {
-                let mut chart = xy_panel(area, title, l, 5).map_err(err(path))?;
-                chart
-                    .draw_series(pts.iter().map(|p| Circle::new(*p, 1, BLACK.filled())))
-                    .map_err(err(path))?;
-            }
-            root.present().map_err(err(path))
-        };
-    draw(BitMapBackend::new(path, size).into_drawing_area(), path)?;
+    atomically(path, |tmp| {
+        let root = BitMapBackend::new(tmp, size).into_drawing_area();
+        root.fill(&WHITE).map_err(err(path))?;
+        for (area, (title, pts)) in root.split_evenly((1, n as usize)).iter().zip(panels) {
+            let mut chart = xy_panel(area, title, l, 5).map_err(err(path))?;
+            chart
+                .draw_series(pts.iter().map(|p| Circle::new(*p, 1, BLACK.filled())))
+                .map_err(err(path))?;
+        }
+        root.present().map_err(err(path))
+    })?;
     let svg = path.with_extension("svg");
-    density_svg(&svg, size, l, panels)
+    atomically(&svg, |tmp| density_svg(tmp, &svg, size, l, panels))
 }
 
 /// The SVG copy of [`density_slices`].
 fn density_svg(
+    tmp: &Path,
     svg: &Path,
     size: (u32, u32),
     l: f64,
     panels: &[(String, Vec<(f64, f64)>)],
 ) -> Result<(), DrawError> {
-    let root = SVGBackend::new(svg, size).into_drawing_area();
+    let root = SVGBackend::new(tmp, size).into_drawing_area();
     root.fill(&WHITE).map_err(err(svg))?;
     for (area, (title, pts)) in root
         .split_evenly((1, panels.len().max(1)))
@@ -483,21 +539,25 @@ pub fn velocity_field(path: &Path, layers: &[Layer], m: usize, cell: f64) -> Res
     font();
     let n = layers.len().max(1) as u32;
     let size = (640 * n + 130, 700);
-    draw_velocity(
-        BitMapBackend::new(path, size).into_drawing_area(),
-        path,
-        layers,
-        m,
-        cell,
-    )?;
+    atomically(path, |tmp| {
+        draw_velocity(
+            BitMapBackend::new(tmp, size).into_drawing_area(),
+            path,
+            layers,
+            m,
+            cell,
+        )
+    })?;
     let svg = path.with_extension("svg");
-    draw_velocity(
-        SVGBackend::new(&svg, size).into_drawing_area(),
-        &svg,
-        layers,
-        m,
-        cell,
-    )
+    atomically(&svg, |tmp| {
+        draw_velocity(
+            SVGBackend::new(tmp, size).into_drawing_area(),
+            &svg,
+            layers,
+            m,
+            cell,
+        )
+    })
 }
 
 /// [`velocity_field`] on any backend.
@@ -603,4 +663,64 @@ where
     key.draw(&Text::new("white: void", (x0 - 10, y1 + 20), (FONT, 13)))
         .map_err(err(path))?;
     root.present().map_err(err(path))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn names(dir: &Path) -> Vec<String> {
+        let mut v: Vec<String> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn figures_are_renamed_into_place_whole() {
+        let dir = std::env::temp_dir().join(format!("grancool-report-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let series = [Series {
+            label: "a".into(),
+            points: vec![(1.0, 1.0), (2.0, 4.0)],
+            errors: vec![0.1, 0.2],
+            line_only: false,
+        }];
+        let c = Chart {
+            title: "t",
+            x_label: "x",
+            y_label: "y",
+            log_x: false,
+            log_y: false,
+            series: &series,
+            lines: &[],
+            bands: &[],
+            join: true,
+            x_max: None,
+            y_span: None,
+        };
+        let png = dir.join("f.png");
+        std::fs::write(&png, b"old").unwrap();
+        chart(&png, &c).unwrap();
+        // Only the two figures: no temporary left, neither cut.
+        assert_eq!(names(&dir), ["f.png", "f.svg"]);
+        let bytes = std::fs::read(&png).unwrap();
+        assert_eq!(&bytes[1..4], b"PNG");
+        assert!(
+            std::fs::read_to_string(dir.join("f.svg"))
+                .unwrap()
+                .contains("</svg>")
+        );
+        // A draw that fails leaves the old figure and no temporary.
+        let e = atomically(&png, |tmp| {
+            std::fs::write(tmp, b"half").unwrap();
+            Err(err(&png)(std::io::Error::other("boom")))
+        });
+        assert!(e.is_err());
+        assert_eq!(names(&dir), ["f.png", "f.svg"]);
+        assert_eq!(std::fs::read(&png).unwrap(), bytes);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

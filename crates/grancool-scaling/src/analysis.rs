@@ -187,6 +187,11 @@ pub const MIN_BOOT: usize = 50;
 /// its third digit.
 pub const MAX_BOOT: usize = 100_000;
 
+/// Fewer exponents cannot place a minimum between two neighbours.
+pub const MIN_COLLAPSE_POINTS: usize = 3;
+/// More cost a collapse quality each and resolve nothing the fit does not.
+pub const MAX_COLLAPSE_POINTS: usize = 100_001;
+
 /// A parameter of the analysis out of its range: the field and why.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BadParam {
@@ -228,6 +233,58 @@ impl AnalysisParams {
                 format!(
                     "{} must be above porod_min = {} (the Porod window in k L_v)",
                     self.porod_max, self.porod_min
+                ),
+            );
+        }
+        for (field, v, what) in [
+            ("collapse_r_max", self.collapse_r_max, "an r / L_v"),
+            (
+                "collapse_exponent_r_max",
+                self.collapse_exponent_r_max,
+                "an r in R1",
+            ),
+            ("box_limit", self.box_limit, "a divisor of the box side"),
+            ("min_cells", self.min_cells, "a number of cells"),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(field, format!("{v} must be finite and > 0 ({what})"));
+            }
+        }
+        if self.box_limit < 1.0 {
+            return bad(
+                "box_limit",
+                format!(
+                    "{} would put the box's limit above the box side; at least 1 ({BOX_LIMIT} \
+                     is the default)",
+                    self.box_limit
+                ),
+            );
+        }
+        if !(self.haff_leave.is_finite() && self.haff_leave > 0.0 && self.haff_leave < 1.0) {
+            return bad(
+                "haff_leave",
+                format!(
+                    "{} must be a fraction of T0 between 0 and 1 (0.1 is the default)",
+                    self.haff_leave
+                ),
+            );
+        }
+        if !(MIN_COLLAPSE_POINTS..=MAX_COLLAPSE_POINTS).contains(&self.collapse_exponent_points) {
+            return bad(
+                "collapse_exponent_points",
+                format!(
+                    "{} exponents: use {MIN_COLLAPSE_POINTS} to {MAX_COLLAPSE_POINTS} (201 is \
+                     the default)",
+                    self.collapse_exponent_points
+                ),
+            );
+        }
+        if !(MIN_BOOT..=MAX_BOOT).contains(&self.n_boot_offset) {
+            return bad(
+                "n_boot_offset",
+                format!(
+                    "{} resamplings: use {MIN_BOOT} to {MAX_BOOT} (400 is the default)",
+                    self.n_boot_offset
                 ),
             );
         }

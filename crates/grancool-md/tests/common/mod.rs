@@ -1,17 +1,19 @@
 #![allow(dead_code)]
 
 use grancool_core::{Model, Particles, SimBox};
-use grancool_init::{InitParams, initial_state};
+use grancool_init::{InitParams, Placement, initial_state};
 use grancool_md::{Engine, MdParams};
 
 /// A random dense state whose pairs may sit inside the shell (min distance
-/// `dmin` < r2), speeds from the equal-speed start.
+/// `dmin` < r2), speeds from the equal-speed start. The melted lattice (the
+/// states these tests were written for; random addition's would do too).
 pub(crate) fn dense(n: usize, dmin: f64, seed: u64) -> (Particles, SimBox) {
     initial_state(&InitParams {
         n,
         density: 0.514,
         seed,
         min_distance: dmin,
+        placement: Placement::Melted,
         ..InitParams::default()
     })
     .unwrap()

@@ -592,6 +592,10 @@ mod tests {
             "protocol.engine" if value == "auto" => "stepped".into(),
             "protocol.engine" => "auto".into(),
             "grid.m" => "12".into(),
+            "init.placement" if value == "random" => "melted".into(),
+            "init.placement" => "random".into(),
+            // 5 % more would pack past random addition's limit.
+            "model.r2" => "1.12".into(),
             "analysis.t_max" => format!("{t_end}"),
             _ if value.contains(['.', 'e']) => {
                 let x: f64 = value

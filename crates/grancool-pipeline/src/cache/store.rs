@@ -4,6 +4,7 @@
 //! system).
 
 use std::fs;
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -49,6 +50,11 @@ pub enum Corruption {
     },
     /// A listed file whose SHA-256 is not the recorded one.
     Hash(String),
+    /// A symbolic link, or no regular file or folder, where the entry or one
+    /// of its files belongs: never followed.
+    NotPlain(String),
+    /// A manifest line naming a file outside its entry (a path, not a name).
+    Outside(String),
 }
 
 impl std::fmt::Display for Corruption {
@@ -65,6 +71,13 @@ impl std::fmt::Display for Corruption {
                 recorded,
             } => write!(f, "{name} has {bytes} bytes, its manifest {recorded}"),
             Corruption::Hash(n) => write!(f, "{n} does not match its hash"),
+            Corruption::NotPlain(n) => write!(
+                f,
+                "{n} is a symbolic link or a special file, not a plain file or folder (not followed)"
+            ),
+            Corruption::Outside(n) => {
+                write!(f, "the manifest names {n:?}, a path outside its entry")
+            }
         }
     }
 }
@@ -107,7 +120,28 @@ impl Cache {
 
     pub fn check_with(&self, stage: Stage, key: &str, how: Verify) -> Entry {
         let dir = self.dir(stage, key);
-        let Ok(text) = fs::read_to_string(dir.join("manifest.txt")) else {
+        match fs::symlink_metadata(&dir) {
+            // A plain file there holds no entry (compute removes it).
+            Err(_) => return Entry::Missing,
+            Ok(m) if m.is_file() => return Entry::Missing,
+            Ok(m) if !m.is_dir() => {
+                return Entry::Corrupt(Corruption::NotPlain(dir.display().to_string()));
+            }
+            Ok(_) => {}
+        }
+        let manifest = dir.join("manifest.txt");
+        match fs::symlink_metadata(&manifest) {
+            Err(_) => return Entry::Missing,
+            Ok(m) if !m.is_file() => {
+                return Entry::Corrupt(Corruption::NotPlain("manifest.txt".into()));
+            }
+            // A manifest is a few kilobytes; one of megabytes is no manifest.
+            Ok(m) if m.len() > MAX_MANIFEST_BYTES => {
+                return Entry::Corrupt(Corruption::Incomplete);
+            }
+            Ok(_) => {}
+        }
+        let Ok(text) = fs::read_to_string(&manifest) else {
             return Entry::Missing;
         };
         if !text.lines().any(|l| l == format!("key {key}")) {
@@ -148,10 +182,16 @@ impl Cache {
             let Some((name, hash)) = line.rsplit_once(' ') else {
                 return Entry::Corrupt(Corruption::BadLine(line.to_string()));
             };
+            if !is_plain_name(name) {
+                return Entry::Corrupt(Corruption::Outside(name.to_string()));
+            }
             let path = dir.join(name);
-            let Ok(meta) = fs::metadata(&path) else {
+            let Ok(meta) = fs::symlink_metadata(&path) else {
                 return Entry::Corrupt(Corruption::FileMissing(name.to_string()));
             };
+            if !meta.is_file() {
+                return Entry::Corrupt(Corruption::NotPlain(name.to_string()));
+            }
             let recorded = stats.get(name);
             if let Some((size, _)) = recorded
                 && meta.len() != *size
@@ -191,7 +231,7 @@ impl Cache {
         dirs.sort();
         dirs.into_iter()
             .filter_map(|dir| {
-                let text = fs::read_to_string(dir.join("manifest.txt")).ok()?;
+                let text = read_manifest(&dir)?;
                 let got = wanted(&dir, &text)?;
                 let key = text.lines().find_map(|l| l.strip_prefix("key "))?;
                 (self.check(Stage::Md, key) == Entry::Fresh).then_some((dir, got))
@@ -274,8 +314,10 @@ impl Cache {
         }
         let partial = dir.with_extension("partial");
         // What is in the way and holds nothing of an entry (we hold its
-        // lock): a file where a folder belongs.
+        // lock): a link (removed as the link alone, its target untouched)
+        // or a file where a folder belongs.
         for p in [&dir, &partial] {
+            remove_link(p)?;
             if p.is_file() {
                 fs::remove_file(p).with_context(|| {
                     format!(
@@ -289,8 +331,10 @@ impl Cache {
             .with_context(|| format!("{}: cannot create", partial.display()))?;
         // Temporary files of writes killed before their rename: nobody else
         // works here while we hold the lock.
+        // Links planted inside are removed as links, never followed.
         for e in fs::read_dir(&partial)?.filter_map(std::result::Result::ok) {
-            if e.file_name().to_string_lossy().contains(".tmp-") {
+            let link = e.file_type().is_ok_and(|t| t.is_symlink());
+            if link || e.file_name().to_string_lossy().contains(".tmp-") {
                 let _ = fs::remove_file(e.path());
             }
         }
@@ -318,7 +362,7 @@ impl Cache {
         }
         let mut names: Vec<String> = fs::read_dir(&partial)?
             .filter_map(std::result::Result::ok)
-            .filter(|e| e.path().is_file())
+            .filter(|e| e.file_type().is_ok_and(|t| t.is_file()))
             .map(|e| e.file_name().to_string_lossy().into_owned())
             .filter(|n| n != "manifest.txt")
             .collect();
@@ -367,11 +411,42 @@ fn mtime_ns(meta: &fs::Metadata) -> Option<u128> {
     Some(t.duration_since(std::time::UNIX_EPOCH).ok()?.as_nanos())
 }
 
+/// The largest manifest read (a real one is a few kilobytes).
+const MAX_MANIFEST_BYTES: u64 = 1 << 20;
+
+/// An entry's manifest, if it is a plain file of at most
+/// [`MAX_MANIFEST_BYTES`] (never a link, a FIFO or a device).
+pub(crate) fn read_manifest(dir: &Path) -> Option<String> {
+    let path = dir.join("manifest.txt");
+    let m = fs::symlink_metadata(&path).ok()?;
+    if !m.is_file() || m.len() > MAX_MANIFEST_BYTES {
+        return None;
+    }
+    fs::read_to_string(path).ok()
+}
+
+/// A file name inside one folder: no separator, not `.` or `..`.
+fn is_plain_name(name: &str) -> bool {
+    !name.is_empty() && name != "." && name != ".." && !name.contains(['/', '\\', '\0'])
+}
+
+/// Removes `path` if it is a symbolic link (the link, never its target).
+fn remove_link(path: &Path) -> Result<()> {
+    if fs::symlink_metadata(path).is_ok_and(|m| m.file_type().is_symlink()) {
+        fs::remove_file(path).with_context(|| {
+            format!(
+                "{}: a symbolic link where a cache folder or lock belongs; cannot remove it",
+                path.display()
+            )
+        })?;
+    }
+    Ok(())
+}
+
 /// Wall seconds the stage in `dir` took (from its manifest; the last
 /// attempt only, for a resumed MD).
 pub(crate) fn stage_seconds(dir: &Path) -> Option<f64> {
-    fs::read_to_string(dir.join("manifest.txt"))
-        .ok()?
+    read_manifest(dir)?
         .lines()
         .find_map(|l| l.strip_prefix("seconds ")?.parse().ok())
 }
@@ -389,6 +464,19 @@ impl Lock {
         if let Some(d) = path.parent() {
             fs::create_dir_all(d).with_context(|| format!("{}: cannot create", d.display()))?;
         }
+        // A link is never followed (one to /etc/passwd would be opened for
+        // writing): the link alone goes.
+        remove_link(path)?;
+        if let Ok(m) = fs::symlink_metadata(path)
+            && !m.is_file()
+            && !m.is_dir()
+        {
+            bail!(
+                "{}: a special file (device, FIFO or socket) where a lock file belongs; remove it \
+                 and run again",
+                path.display()
+            );
+        }
         // A folder where the lock file belongs is no lock anyone holds: an
         // empty one goes; one with contents is the user's to remove.
         if path.is_dir() && fs::remove_dir(path).is_err() {
@@ -405,8 +493,45 @@ impl Lock {
             .write(true)
             .open(path)
             .with_context(|| format!("{}: cannot open the lock file", path.display()))?;
-        file.lock()
-            .with_context(|| format!("{}: cannot lock", path.display()))?;
+        match file.try_lock() {
+            Ok(()) => {}
+            Err(fs::TryLockError::WouldBlock) => {
+                // Say at once who holds it: a silent wait looks like a hang.
+                let holder = fs::read_to_string(path).unwrap_or_default();
+                let holder = holder.trim();
+                // Straight to stderr (the cache sits below the terminal
+                // room); a closed stderr is no error.
+                let _ = writeln!(
+                    std::io::stderr(),
+                    "waiting for {}, held by {}",
+                    path.display(),
+                    if holder.is_empty() {
+                        "another run"
+                    } else {
+                        holder
+                    }
+                );
+                file.lock()
+                    .with_context(|| format!("{}: cannot lock", path.display()))?;
+            }
+            Err(fs::TryLockError::Error(e)) => {
+                return Err(
+                    anyhow::Error::new(e).context(format!("{}: cannot lock", path.display()))
+                );
+            }
+        }
+        // Who holds it, for the next one that waits.
+        let mut f = &file;
+        let _ = f.set_len(0).and_then(|()| {
+            f.write_all(
+                format!(
+                    "pid {} ({})\n",
+                    std::process::id(),
+                    std::env::args().collect::<Vec<_>>().join(" ")
+                )
+                .as_bytes(),
+            )
+        });
         Ok(Lock { _file: file })
     }
 }
@@ -427,8 +552,7 @@ pub fn sorted_files(dir: &Path, prefix: &str) -> Result<Vec<PathBuf>> {
 
 /// The pipeline an entry's manifest says made it, if it says.
 pub(crate) fn maker_of(dir: &Path) -> Option<String> {
-    fs::read_to_string(dir.join("manifest.txt"))
-        .ok()?
+    read_manifest(dir)?
         .lines()
         .find_map(|l| l.strip_prefix("made_by ").map(str::to_string))
 }
@@ -502,5 +626,133 @@ mod tests {
         let dir3 = entry(&cache, &key3);
         tamper(&dir3.join("b.parquet"), b"abc", false);
         assert_eq!(cache.check(Stage::Coarse, &key3), Entry::Fresh);
+    }
+
+    /// Every file under `dir` with its bytes, for a decoy's checksum.
+    fn contents(dir: &Path) -> Vec<(String, Vec<u8>)> {
+        let mut v: Vec<(String, Vec<u8>)> = fs::read_dir(dir)
+            .unwrap()
+            .map(|e| {
+                let e = e.unwrap();
+                (
+                    e.file_name().to_string_lossy().into_owned(),
+                    fs::read(e.path()).unwrap_or_default(),
+                )
+            })
+            .collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn links_planted_in_the_cache_are_never_followed() {
+        use std::os::unix::fs::symlink;
+        let tmp = tempfile::tempdir().unwrap();
+        let decoy = tmp.path().join("decoy");
+        fs::create_dir(&decoy).unwrap();
+        fs::write(decoy.join("keep.txt"), b"keep").unwrap();
+        fs::write(decoy.join("x.parquet.tmp-1-2"), b"tmp").unwrap();
+        let before = contents(&decoy);
+        let cache = Cache::new(&tmp.path().join("data"));
+        // A partial folder and a lock that are links to the decoy, and a lock
+        // linked to a file that does not exist (it must not be created).
+        let key = "3".repeat(64);
+        let dir = cache.dir(Stage::Coarse, &key);
+        fs::create_dir_all(dir.parent().unwrap()).unwrap();
+        symlink(&decoy, dir.with_extension("partial")).unwrap();
+        symlink(decoy.join("nologin"), dir.with_extension("lock")).unwrap();
+        let d = entry(&cache, &key);
+        assert!(fs::symlink_metadata(&d).unwrap().is_dir());
+        assert_eq!(cache.check(Stage::Coarse, &key), Entry::Fresh);
+        let key2 = "4".repeat(64);
+        let dir2 = cache.dir(Stage::Coarse, &key2);
+        symlink(decoy.join("keep.txt"), dir2.with_extension("lock")).unwrap();
+        entry(&cache, &key2);
+        assert_eq!(contents(&decoy), before, "the decoy changed");
+        assert!(!decoy.join("nologin").exists());
+
+        // A committed entry that is a link to a copy of a real one.
+        let key3 = "5".repeat(64);
+        let copy = tmp.path().join("copy");
+        fs::create_dir(&copy).unwrap();
+        for (n, b) in contents(&d) {
+            fs::write(copy.join(n), b).unwrap();
+        }
+        let m = fs::read_to_string(copy.join("manifest.txt")).unwrap();
+        let body: String = m
+            .replace(&key, &key3)
+            .lines()
+            .filter(|l| !l.starts_with("end "))
+            .map(|l| format!("{l}\n"))
+            .collect();
+        fs::write(
+            copy.join("manifest.txt"),
+            format!("{body}end {}\n", sha_hex(body.as_bytes())),
+        )
+        .unwrap();
+        symlink(&copy, cache.dir(Stage::Coarse, &key3)).unwrap();
+        assert!(matches!(
+            cache.check(Stage::Coarse, &key3),
+            Entry::Corrupt(Corruption::NotPlain(_))
+        ));
+        // Recomputing it replaces the link, not the copy.
+        entry(&cache, &key3);
+        assert!(
+            fs::symlink_metadata(cache.dir(Stage::Coarse, &key3))
+                .unwrap()
+                .is_dir()
+        );
+        assert!(copy.join("manifest.txt").is_file());
+
+        // A manifest line naming a path out of its entry.
+        let bad: String = fs::read_to_string(d.join("manifest.txt"))
+            .unwrap()
+            .lines()
+            .filter(|l| !l.starts_with("end "))
+            .map(|l| {
+                if l.starts_with("file a.parquet ") {
+                    "file ../../../decoy/keep.txt 0\n".to_string()
+                } else {
+                    format!("{l}\n")
+                }
+            })
+            .collect();
+        fs::remove_file(d.join("a.parquet")).unwrap();
+        fs::write(
+            d.join("manifest.txt"),
+            format!("{bad}end {}\n", sha_hex(bad.as_bytes())),
+        )
+        .unwrap();
+        assert_eq!(
+            cache.check(Stage::Coarse, &key),
+            Entry::Corrupt(Corruption::Outside("../../../decoy/keep.txt".into()))
+        );
+    }
+
+    #[test]
+    fn a_lock_names_its_holder_and_a_second_waits_for_it() {
+        let tmp = tempfile::tempdir().unwrap();
+        let path = tmp.path().join("e.lock");
+        let held = Lock::wait(&path).unwrap();
+        let text = fs::read_to_string(&path).unwrap();
+        assert!(
+            text.starts_with(&format!("pid {} (", std::process::id())),
+            "{text}"
+        );
+        let p2 = path.clone();
+        let (tx, rx) = std::sync::mpsc::channel();
+        let waiter = std::thread::spawn(move || {
+            let l = Lock::wait(&p2).unwrap();
+            tx.send(()).unwrap();
+            drop(l);
+        });
+        // Still waiting while the first is held; through once it goes.
+        assert!(
+            rx.recv_timeout(std::time::Duration::from_millis(300))
+                .is_err()
+        );
+        drop(held);
+        rx.recv_timeout(std::time::Duration::from_secs(10)).unwrap();
+        waiter.join().unwrap();
     }
 }

@@ -159,6 +159,7 @@ impl Job<'_> {
                         out: dir.to_path_buf(),
                         proto: p.protocol.clone(),
                         params: md_params(p, m.mu)?,
+                        input_sha: stages::md::input_fingerprint(&p0),
                         base,
                     };
                     // A new run that continues a finished shorter one, or

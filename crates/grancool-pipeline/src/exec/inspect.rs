@@ -213,7 +213,10 @@ fn nearest_entry(cache: &Cache, stage: Stage, m: &Member) -> Option<String> {
         .filter_map(std::result::Result::ok)
     {
         let path = e.path().join("manifest.txt");
-        let (Ok(text), Ok(meta)) = (fs::read_to_string(&path), fs::metadata(&path)) else {
+        let (Some(text), Ok(meta)) = (
+            crate::cache::store::read_manifest(&e.path()),
+            fs::metadata(&path),
+        ) else {
             continue;
         };
         let same = text.contains(&format!("param ensemble.seeds={}\n", m.seed))

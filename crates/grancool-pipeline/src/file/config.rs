@@ -115,10 +115,13 @@ fn writes_init_n(text: &str) -> bool {
     crate::file::params::from_yaml::<File>(text).is_ok_and(|f| f.init.n.is_some())
 }
 
+/// The largest pipeline or parameter file read (a real one is a few
+/// kilobytes; a FIFO or device is refused before it is opened).
+pub(crate) const MAX_YAML_BYTES: u64 = 1 << 20;
+
 /// [`load`] with `--set` changes applied to the typed pipeline.
 pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
-    let text =
-        fs::read_to_string(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let text = grancool_io::read_regular(path, MAX_YAML_BYTES)?;
     let mut p: Pipeline = crate::file::paramfile::parse(path, &text)?;
     if !writes_init_n(&text) && !sets.iter().any(|s| s.trim_start().starts_with("init.n=")) {
         bail!(

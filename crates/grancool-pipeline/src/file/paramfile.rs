@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, anyhow};
+use anyhow::{Result, anyhow};
 use serde::Serialize;
 use serde::de::DeserializeOwned;
 
@@ -84,8 +84,7 @@ impl Layers {
         let file = match file {
             None => None,
             Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .with_context(|| format!("{}: cannot read", path.display()))?;
+                let text = grancool_io::read_regular(path, crate::file::config::MAX_YAML_BYTES)?;
                 let f: Fields = parse(path, &text)?;
                 Some((path.to_path_buf(), text, f.0))
             }

@@ -40,6 +40,26 @@ pub struct MdStage {
     pub params: MdParams,
     /// Metadata of the input snapshot (seed, box, model).
     pub base: RunMeta,
+    /// [`input_fingerprint`] of the input's particles: written into every
+    /// file of the run as `md.input`, so a resume can tell its input.
+    pub input_sha: String,
+}
+
+/// A short SHA-256 of a state's ids, positions and velocities (bits), in
+/// file order: two placements differ in it, the same file never.
+pub fn input_fingerprint(p: &grancool_core::Particles) -> String {
+    let mut bytes = Vec::with_capacity(p.len() * 52);
+    for i in 0..p.len() {
+        bytes.extend_from_slice(&p.id[i].to_le_bytes());
+        for x in [p.x[i], p.y[i], p.z[i], p.vx[i], p.vy[i], p.vz[i]] {
+            bytes.extend_from_slice(&x.to_bits().to_le_bytes());
+        }
+    }
+    use sha2::Digest;
+    sha2::Sha256::digest(&bytes)[..8]
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
 }
 
 impl MdStage {
@@ -214,6 +234,7 @@ impl MdStage {
                 fin.display()
             );
         }
+        self.check_started_from_input(&t, meta.seed, &fin)?;
         let (old_snaps, new_snaps) = (old.snapshot_steps(), self.proto.snapshot_steps());
         let k = old_snaps.len() - 1;
         if new_snaps.get(k) != Some(&old_total) {
@@ -343,7 +364,7 @@ impl MdStage {
             stage: self,
             rows,
             pb,
-            ckpt_every: Duration::from_secs_f64(ckpt_secs.max(0.0)),
+            ckpt_every: Duration::try_from_secs_f64(ckpt_secs.max(0.0)).unwrap_or(Duration::MAX),
             ckpt_steps,
             last_ckpt: Instant::now(),
             last_ckpt_step: engine.step(),
@@ -477,6 +498,35 @@ impl MdStage {
         Ok(())
     }
 
+    /// A resume continues only the run that started from this input: the
+    /// same seed, and the input fingerprint the saved state records
+    /// (`md.input`). Checked before anything in the folder changes.
+    fn check_started_from_input(&self, t: &Table, seed: u64, path: &Path) -> Result<()> {
+        if seed != self.base.seed {
+            bail!(
+                "{}: the run there is of seed {seed}, the input {} of seed {}: another run's \
+                 checkpoint; choose another folder, or resume with the input it started from",
+                path.display(),
+                self.input.display(),
+                self.base.seed
+            );
+        }
+        // Checkpoints before md's `md.input` key carry none: seed only.
+        if let Ok(had) = t.meta_str("md.input")
+            && had != self.input_sha
+        {
+            bail!(
+                "{}: the run there started from another state than {} (input fingerprint {had}, \
+                 this input's {}): another run's checkpoint; choose another folder, or resume \
+                 with the input it started from",
+                path.display(),
+                self.input.display(),
+                self.input_sha
+            );
+        }
+        Ok(())
+    }
+
     fn load_checkpoint(
         &self,
         path: &Path,
@@ -492,6 +542,7 @@ impl MdStage {
                 path.display()
             );
         }
+        self.check_started_from_input(&t, meta.seed, path)?;
         let thermo = self.out.join("thermo.parquet");
         let rows = if state.step == 0 {
             Vec::new()
@@ -522,6 +573,7 @@ impl MdStage {
         for (k, v) in self.protocol_meta() {
             m.extra.insert(k.into(), v);
         }
+        m.extra.insert("md.input".into(), self.input_sha.clone());
         m
     }
 }

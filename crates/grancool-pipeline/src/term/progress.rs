@@ -37,7 +37,8 @@ pub fn init(forced: bool, quiet: bool, every_secs: f64) -> Mode {
     } else if forced || std::io::stderr().is_terminal() {
         Mode::Bars
     } else if every_secs > 0.0 && every_secs.is_finite() {
-        Mode::Lines(Duration::from_secs_f64(every_secs))
+        // Past what a Duration holds, a line would never be due.
+        Duration::try_from_secs_f64(every_secs).map_or(Mode::Off, Mode::Lines)
     } else {
         Mode::Off
     };
@@ -168,14 +169,14 @@ impl Bar {
                 } else {
                     f64::NAN
                 };
-                eprintln!(
+                crate::term::ui::err_line(&format!(
                     "progress: {}: {:.1} % ({pos} of {len}), {}, elapsed {}, ETA {}",
                     self.name,
                     100.0 * pos as f64 / len as f64,
                     l.msg,
                     fmt_secs(el),
                     fmt_secs(eta)
-                );
+                ));
             }
         }
     }
@@ -274,12 +275,12 @@ impl RunBars {
         let msg = format!("{kind} of {member}, ETA {}", fmt_secs(eta));
         self.pb.set_message(msg.clone());
         if let Mode::Lines(_) = mode() {
-            eprintln!(
+            crate::term::ui::err_line(&format!(
                 "progress: pipeline: stage {} of {}: {msg}, elapsed {}",
                 self.done + 1,
                 self.total,
                 fmt_secs(self.started.elapsed().as_secs_f64())
-            );
+            ));
         }
         token
     }

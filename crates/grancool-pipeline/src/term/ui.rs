@@ -46,6 +46,17 @@ pub fn out(text: &str) {
     }
 }
 
+/// Writes a line to stderr. A closed or full stderr (`2>/dev/full`) is no
+/// panic, as `eprintln!` would be: the message is dropped, and the exit
+/// status still says what happened.
+pub fn err_line(text: &str) {
+    use std::io::Write;
+    let mut e = std::io::stderr().lock();
+    let _ = e
+        .write_all(text.as_bytes())
+        .and_then(|()| e.write_all(b"\n"));
+}
+
 static STDOUT_GONE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 static STDOUT_ERROR: std::sync::Mutex<Option<std::io::Error>> = std::sync::Mutex::new(None);
 
