@@ -36,6 +36,21 @@ fn text(o: &Output) -> String {
 }
 
 #[test]
+fn version_names_the_build_and_the_stage_versions() {
+    let o = grancool(&["--version"]);
+    assert!(o.status.success());
+    let v = String::from_utf8_lossy(&o.stdout).into_owned();
+    for part in [
+        format!("init {}", grancool_init::VERSION),
+        format!("md {}", grancool_md::VERSION),
+        format!("scaling {}", grancool_scaling::VERSION),
+        "commit ".to_string(),
+    ] {
+        assert!(v.contains(&part), "{v:?} lacks {part:?}");
+    }
+}
+
+#[test]
 fn init_writes_a_valid_snapshot() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("s.parquet");

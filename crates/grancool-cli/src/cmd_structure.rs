@@ -61,7 +61,7 @@ pub(crate) fn run(a: StructureArgs, ui: Ui) -> Result<()> {
         let d = a.diameter.unwrap_or(meta.model.r2);
         let eta = p.len() as f64 / meta.simbox.volume() * std::f64::consts::PI * d.powi(3) / 6.0;
         let mut row = format!(
-            "| {} | {} | {} | {l:.4} | {voids:.5} |",
+            "| {} | {:.4} | {} | {l:.4} | {voids:.5} |",
             path.display(),
             meta.t,
             p.len()

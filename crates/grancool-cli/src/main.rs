@@ -22,10 +22,25 @@ use clap::{ArgMatches, CommandFactory, FromArgMatches, Parser, Subcommand};
 use grancool_pipeline::ExecutorKind;
 use grancool_pipeline::{Stage, StatusRow, Ui, Verify, out};
 
+/// The build, in full: the release, the stage versions that enter the cache
+/// keys, and the commit.
+const LONG_VERSION: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("GRANCOOL_COMMIT"),
+    "; stages: init ",
+    env!("GRANCOOL_INIT_VERSION"),
+    ", md ",
+    env!("GRANCOOL_MD_VERSION"),
+    ", scaling ",
+    env!("GRANCOOL_SCALING_VERSION"),
+    ")"
+);
+
 #[derive(Parser)]
 #[command(
     name = "grancool",
-    version,
+    version = LONG_VERSION,
     about = "Free cooling of frictional granular gases: MD, coarse-graining, ordering analysis"
 )]
 struct Cli {

@@ -48,8 +48,8 @@ pub struct Model {
     /// Hard-core diameter R1 (the length unit).
     #[arg(long, default_value_t = Model::default().r1)]
     pub r1: f64,
-    /// Outer radius of the repulsive shell R2 (> r1), also the smallest
-    /// start distance.
+    /// Pair distance R2 where the repulsive shell ends (> r1): centres
+    /// closer than R2 interact. Also the smallest start distance.
     #[arg(long, default_value_t = Model::default().r2)]
     pub r2: f64,
     /// Shell amplitude V0 (the paper's 10).

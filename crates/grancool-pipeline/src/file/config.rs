@@ -273,6 +273,22 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
             ),
         ));
     }
+    // A base step longer than a quarter of a head-on contact's turn at the
+    // start cannot integrate it (the other checks would blame their keys).
+    let e0 = p.model.mass * p.init.v0 * p.init.v0;
+    let turn = std::f64::consts::PI / grancool_md::timestep::omega_at(&p.model, e0);
+    if p.protocol.dt > 0.25 * turn {
+        return Err(bad(
+            "protocol.dt",
+            format!(
+                "{} is longer than a quarter of a head-on contact's turn at the initial speed \
+                 (π/ω = {turn:.4} at v0 = {:.3}): at most {:.5}; the paper's is 0.0005",
+                p.protocol.dt,
+                p.init.v0,
+                0.25 * turn
+            ),
+        ));
+    }
     // The cooling law needs thermo rows in its window.
     let rows = p.analysis.haff_t_max.min(p.protocol.t_end)
         / (p.protocol.dt * p.protocol.thermo_every as f64);

@@ -18,6 +18,11 @@ pub(crate) fn parse<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T> {
         let msg = e.to_string();
         let msg = msg.strip_prefix("error: ").unwrap_or(&msg);
         let msg = msg.replace("<input>", &path.display().to_string());
+        // The parser's advice names its own option, not anything of ours.
+        let msg = msg.replace(
+            ", set DuplicateKeyPolicy in Options if acceptable",
+            " (each key once)",
+        );
         match line_number(&msg).and_then(|l| key_at(text, l)) {
             Some(key) if !msg.contains(&format!("`{key}`")) => {
                 anyhow!("{}: `{key}`: {msg}", path.display())
