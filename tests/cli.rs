@@ -1109,6 +1109,14 @@ fn bad_command_inputs_are_refused_with_their_flag_and_range() {
     let (g8, g10) = (d("g8.parquet"), d("g10.parquet"));
     let o = grancool(&["correlate", "--input", &g8, "--out", &d("c8")]);
     assert!(o.status.success(), "{}", text(&o));
+    let o = grancool(&["correlate", "--input", &g10, "--out", &d("c10")]);
+    assert!(o.status.success(), "{}", text(&o));
+    // A copy of a run's folder is the same run under another name.
+    std::fs::create_dir_all(d("c8copy")).unwrap();
+    for e in std::fs::read_dir(d("c8")).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), Path::new(&d("c8copy")).join(e.file_name())).unwrap();
+    }
     let yaml = dir.path().join("p.yaml");
     std::fs::write(
         &yaml,
@@ -1197,6 +1205,28 @@ fn bad_command_inputs_are_refused_with_their_flag_and_range() {
         (
             own(&["correlate", "--input", &g8, &g10, "--out", &d("c")]),
             vec!["10³ grid", "8³ grid"],
+        ),
+        (
+            own(&[
+                "scale",
+                "--input",
+                &d("c8"),
+                &d("c8copy"),
+                "--out",
+                &d("s.parquet"),
+            ]),
+            vec!["c8copy", "the same run twice"],
+        ),
+        (
+            own(&[
+                "scale",
+                "--input",
+                &d("c8"),
+                &d("c10"),
+                "--out",
+                &d("s.parquet"),
+            ]),
+            vec!["one box and one grid"],
         ),
         (
             own(&[

@@ -656,6 +656,19 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
         said.contains(".csv or .parquet") && !json.exists(),
         "{said}"
     );
+    // A WHERE of 500 ORs is refused, not a stack overflow.
+    let ors = vec!["t = 1.0"; 500].join(" OR ");
+    let o = grancool(&[
+        "query",
+        p.to_str().unwrap(),
+        &format!("SELECT t FROM lengths_mean WHERE {ors}"),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", common::text(&o));
+    assert!(
+        common::text(&o).contains("499 AND/OR terms"),
+        "{}",
+        common::text(&o)
+    );
     // Never into the data folder: a published table or a cache file stays.
     let published = dir.path().join("data/results/t6/scaling.parquet");
     let before = std::fs::read(&published).unwrap();

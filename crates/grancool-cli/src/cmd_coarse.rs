@@ -22,8 +22,12 @@ pub(crate) struct CoarseArgs {
 }
 
 pub(crate) fn run(a: CoarseArgs, ui: Ui) -> Result<()> {
-    if a.grid.m == Some(0) {
-        bail!("parameter `grid`: must be at least 1");
+    if a.grid.m.is_some_and(|m| m < 4) {
+        bail!(
+            "parameter `grid`: {} cells a side; at least 4 (a smaller grid has no shells to \
+             correlate)",
+            a.grid.m.unwrap_or(0)
+        );
     }
     grancool_core::validate_positive("cell_side", a.grid.cell_side)?;
     let single = a.input.len() == 1 && a.out.extension().is_some_and(|e| e == "parquet");

@@ -208,6 +208,12 @@ fn list_tables(tables: &[(String, grancool_io::Table)]) -> String {
     s
 }
 
+/// Bounds on a query: AND/OR terms, parenthesis depth, and the cells of a
+/// result shown as text.
+const MAX_QUERY_TERMS: usize = 256;
+const MAX_QUERY_DEPTH: i64 = 64;
+const MAX_TEXT_CELLS: usize = 20_000_000;
+
 fn query(
     yaml: &std::path::Path,
     sql: &str,
@@ -278,6 +284,32 @@ fn query(
             );
         }
     }
+    // The SQL parser recurses on nested conditions: a WHERE of hundreds of
+    // ORs would overflow the stack.
+    let words: Vec<String> = sql
+        .split(|c: char| !c.is_ascii_alphanumeric() && c != '_')
+        .map(str::to_ascii_uppercase)
+        .collect();
+    let joins = words.iter().filter(|w| *w == "AND" || *w == "OR").count();
+    let depth = sql
+        .chars()
+        .scan(0i64, |d, c| {
+            *d += match c {
+                '(' => 1,
+                ')' => -1,
+                _ => 0,
+            };
+            Some(*d)
+        })
+        .max()
+        .unwrap_or(0);
+    if joins > MAX_QUERY_TERMS || depth > MAX_QUERY_DEPTH {
+        anyhow::bail!(
+            "query: {joins} AND/OR terms and parentheses {depth} deep; at most \
+             {MAX_QUERY_TERMS} and {MAX_QUERY_DEPTH} (an IN (...) list takes many values in one \
+             term)"
+        );
+    }
     let tables = grancool_pipeline::result_tables(&p, n)?;
     let df = grancool_ensemble::query_tables(&tables, sql).map_err(|e| {
         let msg = e.source.to_string();
@@ -299,6 +331,17 @@ fn query(
         };
         anyhow::Error::new(e).context(format!("query{hint}"))
     })?;
+    // Text output holds every cell as a string: bounded; Parquet is not.
+    let cells = df.height().saturating_mul(df.width());
+    let to_parquet = out.is_some_and(|p| p.extension().is_some_and(|e| e == "parquet"));
+    if cells > MAX_TEXT_CELLS && !to_parquet {
+        anyhow::bail!(
+            "query: {} rows of {} columns ({cells} cells) are too many to print or write as \
+             CSV (at most {MAX_TEXT_CELLS}); add a LIMIT or a WHERE, or write --out FILE.parquet",
+            df.height(),
+            df.width()
+        );
+    }
     match out {
         None => grancool_pipeline::out(&df.render(false)),
         Some(path) if path.extension().is_some_and(|e| e == "csv") => {

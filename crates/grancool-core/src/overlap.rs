@@ -8,7 +8,10 @@ use crate::{Particles, SimBox};
 pub fn pair_closer_than(p: &Particles, b: SimBox, r: f64) -> Option<(usize, usize, f64)> {
     let n = p.len();
     let r2 = r * r;
-    let nc = ((b.l / r).floor() as usize).clamp(1, 1 << 10);
+    // Cells of side >= r, but no more than about 8 a particle: a sparse
+    // box (10 particles, L = 1100) would otherwise ask for 1e9 cells.
+    let most = ((8 * n).max(27) as f64).cbrt().ceil() as usize;
+    let nc = ((b.l / r).floor() as usize).clamp(1, most.min(1 << 10));
     if nc < 3 {
         // Few cells: all pairs.
         for i in 0..n {
@@ -100,5 +103,22 @@ mod tests {
         let brute = brute.unwrap();
         assert_eq!((got.0, got.1), (brute.0, brute.1));
         assert!((got.2 - 0.2).abs() < 1e-12 && (brute.2 - got.2).abs() < 1e-15);
+    }
+
+    #[test]
+    fn a_sparse_box_needs_no_more_cells_than_particles() {
+        // 10 particles in a box of side 1100: all pairs found as before,
+        // with at most a few hundred cells (the clamp), not 1e9.
+        let b = SimBox::new(1100.0).unwrap();
+        let mut p = Particles::default();
+        for i in 0..10u32 {
+            let x = 100.0 * f64::from(i);
+            p.push(i, [x, 550.0, 550.0], [0.0; 3]);
+        }
+        assert_eq!(pair_closer_than(&p, b, 1.0), None);
+        p.push(10, [300.5, 550.0, 550.0], [0.0; 3]);
+        let (i, j, d) = pair_closer_than(&p, b, 1.0).unwrap();
+        assert_eq!((i.min(j), i.max(j)), (3, 10));
+        assert!((d - 0.5).abs() < 1e-9);
     }
 }

@@ -167,6 +167,10 @@ impl QueryResult {
         self.0.height()
     }
 
+    pub fn width(&self) -> usize {
+        self.0.width()
+    }
+
     /// As text ([`render`]).
     pub fn render(&self, csv: bool) -> String {
         render(&self.0, csv)

@@ -64,6 +64,9 @@ pub struct GridFile {
     pub mu: f64,
 }
 
+/// The largest grid read: 2048³ cells (8.6e9 rows, beyond any memory here).
+const MAX_M: usize = 2048;
+
 pub fn read_grid(path: &Path) -> Result<GridFile, FileError> {
     let t = Table::read(path)?;
     let schema = t.meta_str("grancool.schema")?;
@@ -76,7 +79,22 @@ pub fn read_grid(path: &Path) -> Result<GridFile, FileError> {
     }
     let m: usize = t.meta_parse("m")?;
     let l: f64 = t.meta_parse("l")?;
-    if m == 0 || t.n_rows() != m * m * m {
+    // m³ must not overflow, and a grid smaller than 4³ has no shells.
+    if !(4..=MAX_M).contains(&m) {
+        return Err(FileError::field(
+            path,
+            "m",
+            format!("m = {m}: a grid of 4 to {MAX_M} cells a side"),
+        ));
+    }
+    if !(l.is_finite() && l > 0.0) {
+        return Err(FileError::field(
+            path,
+            "l",
+            format!("l = {l}: the box side must be finite and > 0"),
+        ));
+    }
+    if t.n_rows() != m * m * m {
         return Err(FileError::field(
             path,
             "m",

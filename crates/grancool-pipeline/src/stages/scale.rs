@@ -77,12 +77,65 @@ pub fn read_cooling(path: &Path, mu: Option<f64>) -> Result<Cooling> {
     })
 }
 
+/// One ensemble means distinct runs of one box and grid, each with finite,
+/// positive lengths and distinct times: what the pipeline's plan makes
+/// sure of, checked here for loose files (`grancool scale`).
+fn check_ensemble(runs: &[RunFiles], data: &[Run]) -> Result<()> {
+    let mut seen: Vec<(Vec<u8>, &Path)> = Vec::new();
+    for r in runs {
+        let path = r.correlate.join("lengths.parquet");
+        let bytes = std::fs::read(&path)?;
+        if let Some((_, q)) = seen.iter().find(|(b, _)| *b == bytes) {
+            anyhow::bail!(
+                "{} and {}: the same run twice (equal lengths tables); an ensemble counts each \
+                 run once",
+                q.display(),
+                r.correlate.display()
+            );
+        }
+        seen.push((bytes, &r.correlate));
+    }
+    let Some(first) = data.first() else {
+        return Ok(());
+    };
+    for d in data {
+        if !(d.box_l.is_finite() && d.box_l > 0.0 && d.cell.is_finite() && d.cell > 0.0) {
+            anyhow::bail!(
+                "{}: box side {} and cell {}: must be finite and > 0",
+                d.name,
+                d.box_l,
+                d.cell
+            );
+        }
+        if d.box_l != first.box_l || d.cell != first.cell {
+            anyhow::bail!(
+                "{} (box {}, cell {}) and {} (box {}, cell {}): one ensemble is one box and one \
+                 grid; analyse each on its own",
+                first.name,
+                first.box_l,
+                first.cell,
+                d.name,
+                d.box_l,
+                d.cell
+            );
+        }
+        if let Some(w) = d.t.windows(2).find(|w| w[0] == w[1]) {
+            anyhow::bail!("{}: the time {} twice", d.name, w[0]);
+        }
+        if let Some(bad) = d.l_v.iter().find(|x| !x.is_nan() && *x <= &0.0) {
+            anyhow::bail!("{}: a length L_v = {bad} (must be > 0)", d.name);
+        }
+    }
+    Ok(())
+}
+
 /// The ensemble analysis of `runs`.
 pub fn scale(runs: &[RunFiles], params: &AnalysisParams) -> Result<Vec<Row>> {
     let data: Vec<Run> = runs
         .iter()
         .map(|r| read_run(&r.correlate, r.mu))
         .collect::<Result<_>>()?;
+    check_ensemble(runs, &data)?;
     let cooling: Vec<Cooling> = runs
         .iter()
         .filter_map(|r| r.thermo.as_ref().map(|t| read_cooling(t, r.mu)))
