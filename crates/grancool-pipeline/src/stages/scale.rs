@@ -119,8 +119,8 @@ fn check_ensemble(runs: &[RunFiles], data: &[Run]) -> Result<()> {
                 d.cell
             );
         }
-        if let Some(w) = d.t.windows(2).find(|w| w[0] == w[1]) {
-            anyhow::bail!("{}: the time {} twice", d.name, w[0]);
+        if let Some([t, ..]) = d.t.windows(2).find(|w| w[0] == w[1]) {
+            anyhow::bail!("{}: the time {t} twice", d.name);
         }
         if let Some(bad) = d.l_v.iter().find(|x| !x.is_nan() && *x <= &0.0) {
             anyhow::bail!("{}: a length L_v = {bad} (must be > 0)", d.name);
