@@ -20,8 +20,9 @@ use std::collections::BinaryHeap;
 use grancool_core::min_image;
 use rayon::prelude::*;
 
+use super::law::contact_friction;
 use super::list::{due_limit, wake_at};
-use super::turn::{kink_dv, kink_reach, turn_friction};
+use super::turn::{kink_dv, kink_reach};
 use super::{Contact, Engine, MdError, Scheme, max_nan};
 
 /// The distance that predictions aim at, beyond r2: orders of magnitude
@@ -702,30 +703,12 @@ impl Engine {
             let (i, j) = (c.i as usize, c.j as usize);
             let (vi, vj) = (ev.hot[i].v, ev.hot[j].v);
             let vr = [vi[0] - vj[0], vi[1] - vj[1], vi[2] - vj[2]];
-            let s = (vr[0] * vr[0] + vr[1] * vr[1] + vr[2] * vr[2]).sqrt();
-            if s == 0.0 {
-                stuck += 1;
-                continue;
-            }
-            if turn
-                && ev.hot[i].ncont == 1
-                && ev.hot[j].ncont == 1
-                && let Some((dw, rest)) = turn_friction(vr, c.n, 2.0 * c.f / m, mu, h)
-            {
-                stuck += usize::from(rest);
-                for (q, d) in dw.iter().enumerate() {
-                    ev.hot[i].dv[q] += 0.5 * d;
-                    ev.hot[j].dv[q] -= 0.5 * d;
-                }
-                continue;
-            }
-            let cap = m * s / (ev.hot[i].ncont + ev.hot[j].ncont) as f64;
-            let slide = mu * c.f * h;
-            stuck += usize::from(slide >= cap);
-            let jm = slide.min(cap) / (m * s);
-            for (q, r) in vr.iter().enumerate() {
-                ev.hot[i].dv[q] -= jm * r;
-                ev.hot[j].dv[q] += jm * r;
+            let (ni, nj) = (ev.hot[i].ncont, ev.hot[j].ncont);
+            let fr = contact_friction(vr, c.n, c.f, m, mu, h, ni + nj, turn && ni == 1 && nj == 1);
+            stuck += fr.stuck;
+            for (q, w) in fr.w.iter().enumerate() {
+                ev.hot[i].dv[q] -= w;
+                ev.hot[j].dv[q] += w;
             }
         }
         let mut de = 0.0;

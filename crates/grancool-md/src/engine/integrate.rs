@@ -6,7 +6,8 @@ use std::time::Instant;
 use grancool_core::{Particles, SimBox, min_image};
 use rayon::prelude::*;
 
-use super::turn::{Kinks, kink_dv, kink_reach, turn_friction};
+use super::law::contact_friction;
+use super::turn::{Kinks, kink_dv, kink_reach};
 use super::{Engine, EngineMode, MdError, Scheme, chunks3, max_nan};
 
 /// Lanes of the drift's maximum of v²: independent maxima, so that the
@@ -196,25 +197,19 @@ impl Engine {
                 imp.extend(cs.iter().map(|c| {
                     let (i, j) = (c.i as usize, c.j as usize);
                     let vr = [vx[i] - vx[j], vy[i] - vy[j], vz[i] - vz[j]];
-                    let s = (vr[0] * vr[0] + vr[1] * vr[1] + vr[2] * vr[2]).sqrt();
-                    if s == 0.0 {
-                        stuck += 1;
-                        return [0.0; 3];
-                    }
-                    if turn
-                        && ncont[i] == 1
-                        && ncont[j] == 1
-                        && let Some((dw, rest)) = turn_friction(vr, c.n, 2.0 * c.f / m, mu, h)
-                    {
-                        stuck += rest as usize;
-                        return dw.map(|d| -0.5 * d);
-                    }
-                    // Stick limit, shared among the contacts of both particles.
-                    let cap = m * s / (ncont[i] + ncont[j]) as f64;
-                    let slide = mu * c.f * h;
-                    stuck += (slide >= cap) as usize;
-                    let jm = slide.min(cap) / (m * s);
-                    vr.map(|r| jm * r)
+                    let isolated = ncont[i] == 1 && ncont[j] == 1;
+                    let fr = contact_friction(
+                        vr,
+                        c.n,
+                        c.f,
+                        m,
+                        mu,
+                        h,
+                        ncont[i] + ncont[j],
+                        turn && isolated,
+                    );
+                    stuck += fr.stuck;
+                    fr.w
                 }));
                 stuck
             })

@@ -12,6 +12,7 @@
 mod event;
 mod forces;
 mod integrate;
+mod law;
 mod list;
 mod params;
 mod records;
