@@ -61,6 +61,7 @@ pub(super) fn contact_friction(
 }
 
 #[cfg(test)]
+#[allow(clippy::needless_range_loop)]
 mod tests {
     use super::*;
 
