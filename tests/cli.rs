@@ -965,7 +965,7 @@ fn export_writes_extended_xyz_frames() {
             "--out",
             dir.path().join("f.json").to_str().unwrap(),
         ],
-        &["extended XYZ"],
+        &["extended XYZ", "LAMMPS dump"],
     );
     let o = grancool(&[
         "export",
@@ -1029,6 +1029,93 @@ fn export_writes_extended_xyz_frames() {
         x < 1.0 && (ux - (x0 + 0.3)).abs() < 1e-9,
         "x {x}, unwrapped {ux}, from {x0}"
     );
+}
+
+/// Copies of a snapshot at the times `ts`, named t0.parquet, t1.parquet...
+fn timed_copies(dir: &Path, input: &Path, ts: &[f64]) -> Vec<String> {
+    let (p, meta) = grancool_io::read_snapshot(input).unwrap();
+    ts.iter()
+        .enumerate()
+        .map(|(k, &t)| {
+            let mut m = meta.clone();
+            m.t = t;
+            m.step = 1000 * k as u64;
+            let f = dir.join(format!("t{k}.parquet"));
+            grancool_io::write_snapshot(&f, &p, &m).unwrap();
+            f.to_str().unwrap().to_string()
+        })
+        .collect()
+}
+
+#[test]
+fn export_selects_frames_and_writes_lammps_dumps() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "200", "1.732");
+    let snaps = timed_copies(dir.path(), &input, &[0.0, 1.0, 2.0, 3.0, 4.0]);
+    let times = |f: &Path| -> Vec<String> {
+        std::fs::read_to_string(f)
+            .unwrap()
+            .lines()
+            .filter_map(|l| l.split(' ').find_map(|w| w.strip_prefix("Time=")))
+            .map(str::to_string)
+            .collect()
+    };
+    let export = |out: &Path, extra: &[&str]| {
+        let mut a = vec!["export", "--input"];
+        a.extend(snaps.iter().map(String::as_str));
+        a.extend(["--out", out.to_str().unwrap()]);
+        a.extend(extra);
+        let o = grancool(&a);
+        assert!(o.status.success(), "{extra:?}: {}", stderr(&o));
+    };
+    // Time is always a float; the selection in its documented order.
+    let out = dir.path().join("all.xyz");
+    export(&out, &[]);
+    assert_eq!(times(&out), ["0.0", "1.0", "2.0", "3.0", "4.0"]);
+    export(&out, &["--t-min", "1", "--every", "2"]);
+    assert_eq!(times(&out), ["1.0", "3.0"]);
+    export(&out, &["--t-max", "3.5", "--last", "2"]);
+    assert_eq!(times(&out), ["2.0", "3.0"]);
+    assert_fails(
+        &[
+            "export",
+            "--input",
+            &snaps[0],
+            "--out",
+            out.to_str().unwrap(),
+            "--t-min",
+            "9",
+        ],
+        &["no frame left"],
+    );
+    // A LAMMPS dump: the items of `dump custom`, one frame per snapshot.
+    let dump = dir.path().join("f.dump");
+    export(&dump, &["--last", "2"]);
+    let text = std::fs::read_to_string(&dump).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 2 * (11 + 200));
+    let (p, meta) = grancool_io::read_snapshot(&input).unwrap();
+    let l = meta.simbox.l;
+    assert_eq!(
+        lines[..11],
+        [
+            "ITEM: TIME".to_string(),
+            "3.0".into(),
+            "ITEM: TIMESTEP".into(),
+            "3000".into(),
+            "ITEM: NUMBER OF ATOMS".into(),
+            "200".into(),
+            "ITEM: BOX BOUNDS pp pp pp".into(),
+            format!("0 {l}"),
+            format!("0 {l}"),
+            format!("0 {l}"),
+            "ITEM: ATOMS id type x y z vx vy vz xu yu zu".into(),
+        ]
+    );
+    let f: Vec<f64> = lines[11].split(' ').map(|x| x.parse().unwrap()).collect();
+    assert_eq!(f[0] as u32, p.id[0] + 1);
+    assert_eq!(f[2], p.x[0]);
+    assert_eq!(f[7], p.vz[0]);
 }
 
 #[test]
@@ -1312,6 +1399,56 @@ fn ase_reads_the_export_with_its_velocities_ids_and_unwrapped_positions() {
     assert_eq!(f[4] as u32, p.id[0]);
     assert!((f[5] - p.pos(0)[0]).abs() < 1e-12, "{said}");
     assert!((f[6] - meta.simbox.l).abs() < 1e-12, "{said}");
+}
+
+#[test]
+#[ignore = "needs python3 with ase (pip install ase): .ci/run installs it and runs the ignored tests"]
+fn ase_reads_the_lammps_dump_frames_with_their_velocities() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "300", "1.732");
+    let snaps = timed_copies(dir.path(), &input, &[0.0, 2.5]);
+    let out = dir.path().join("frames.lammpstrj");
+    let mut a = vec!["export", "--input"];
+    a.extend(snaps.iter().map(String::as_str));
+    a.extend(["--out", out.to_str().unwrap()]);
+    let o = grancool(&a);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // ase's own LAMMPS reader (units "ASE" leaves the numbers as written).
+    let script = format!(
+        "import ase.io\nfr = ase.io.read({:?}, index=':', format='lammps-dump-text', units='ASE')\n\
+         a = fr[-1]\nv = a.get_velocities()\n\
+         print(len(fr), len(a), a.positions[0][0], v[0][0], v[0][2], a.cell[0][0])\n",
+        out.to_str().unwrap()
+    );
+    let py = Command::new("python3")
+        .args(["-c", &script])
+        .output()
+        .expect("python3 (with ase) on this machine");
+    assert!(
+        py.status.success(),
+        "{}",
+        String::from_utf8_lossy(&py.stderr)
+    );
+    let said = String::from_utf8_lossy(&py.stdout).into_owned();
+    let f: Vec<f64> = said
+        .split_whitespace()
+        .map(|x| x.parse().unwrap())
+        .collect();
+    let (p, meta) = grancool_io::read_snapshot(&input).unwrap();
+    assert_eq!(f[0] as usize, 2, "{said}");
+    assert_eq!(f[1] as usize, p.len());
+    // ase sorts by id: the first row is id 0 (dump id 1), the file's first.
+    let k = (0..p.len()).find(|&i| p.id[i] == 0).unwrap();
+    assert!((f[2] - p.x[k]).abs() < 1e-12, "{said}");
+    assert!(
+        (f[3] - p.vx[k]).abs() < 1e-9 * p.vx[k].abs().max(1.0),
+        "{said}"
+    );
+    assert!(
+        (f[4] - p.vz[k]).abs() < 1e-9 * p.vz[k].abs().max(1.0),
+        "{said}"
+    );
+    assert!((f[5] - meta.simbox.l).abs() < 1e-12, "{said}");
 }
 
 #[test]

@@ -1,8 +1,19 @@
-//! `grancool export`: snapshots as extended XYZ, the text format OVITO, VMD
-//! and ase read: one frame per snapshot, with the periodic box, the time,
-//! the velocities and the particle ids. The velocities are written twice:
-//! as `vel` (OVITO, VMD) and as `masses` and `momenta`, the arrays from
-//! which ase's `get_velocities()` computes them.
+//! `grancool export`: snapshots as frames of a text trajectory that OVITO,
+//! VMD and ase read, by the extension of `--out`:
+//!
+//! - `.xyz`: extended XYZ, one frame per snapshot, with the periodic box,
+//!   the time (`Time`, always a float), the velocities and the particle ids.
+//!   The velocities are written twice: as `vel` (OVITO, VMD) and as `masses`
+//!   and `momenta`, the arrays from which ase's `get_velocities()` computes
+//!   them.
+//! - `.dump` or `.lammpstrj`: LAMMPS `dump custom` (`ITEM: TIME`, as
+//!   `dump_modify time yes` writes it, then `TIMESTEP`, the box `pp pp pp`,
+//!   and `ATOMS id type x y z vx vy vz xu yu zu`), which ase reads as
+//!   `lammps-dump-text` and OVITO as a LAMMPS dump. Its ids are grancool's
+//!   plus one (LAMMPS counts from 1), every particle of type 1.
+//!
+//! `--t-min`, `--t-max`, `--every K` and `--last K` select the frames, in
+//! that order (the times from the snapshots themselves).
 //!
 //! Either `--input SNAP...` (snapshot files, in the order given) or a
 //! pipeline and a member (`PIPELINE.yaml --member mu=0.1,seed=1`, and
@@ -35,9 +46,33 @@ pub(crate) struct ExportArgs {
     /// Snapshot files instead of a pipeline member.
     #[arg(long, num_args = 1..)]
     pub input: Vec<PathBuf>,
-    /// Output file (.xyz).
+    /// Output file: .xyz (extended XYZ), or .dump / .lammpstrj (LAMMPS dump custom).
     #[arg(long)]
     pub out: PathBuf,
+    /// Only frames at t >= T_MIN.
+    #[arg(long)]
+    pub t_min: Option<f64>,
+    /// Only frames at t <= T_MAX.
+    #[arg(long)]
+    pub t_max: Option<f64>,
+    /// Every K-th of the frames left (the first, the (K+1)-th, ...).
+    #[arg(long, default_value_t = 1)]
+    pub every: usize,
+    /// Only the last K of the frames left.
+    #[arg(long)]
+    pub last: Option<usize>,
+}
+
+/// The trajectory formats, by extension.
+#[derive(Clone, Copy, PartialEq)]
+enum Format {
+    Xyz,
+    LammpsDump,
+}
+
+/// A float's text that reads back as a float (`12.0`, not `12`).
+fn float_text(x: f64) -> String {
+    format!("{x:?}")
 }
 
 /// The snapshot files of a pipeline's member given as `mu=..,seed=..`.
@@ -63,25 +98,78 @@ pub(crate) fn run(a: ExportArgs, ui: Ui) -> Result<()> {
         (None, None, false) => a.input.clone(),
         _ => bail!("give either PIPELINE.yaml with --member, or --input SNAPSHOT..."),
     };
-    if a.out.extension().is_none_or(|e| e != "xyz") {
-        bail!("{}: --out writes extended XYZ (.xyz) only", a.out.display());
+    let format = match a.out.extension().and_then(|e| e.to_str()) {
+        Some("xyz") => Format::Xyz,
+        Some("dump" | "lammpstrj") => Format::LammpsDump,
+        _ => bail!(
+            "{}: --out writes extended XYZ (.xyz) or a LAMMPS dump (.dump, .lammpstrj)",
+            a.out.display()
+        ),
+    };
+    for (flag, v) in [("--t-min", a.t_min), ("--t-max", a.t_max)] {
+        if v.is_some_and(|t| !t.is_finite()) {
+            bail!("{flag}: must be a finite time");
+        }
+    }
+    if a.every == 0 {
+        bail!("--every: at least 1 (every frame)");
+    }
+    if a.last == Some(0) {
+        bail!("--last: at least 1 frame");
+    }
+    // The frames: every file read once for its time, then selected.
+    let mut frames = Vec::with_capacity(files.len());
+    for f in &files {
+        let (p, meta) = grancool_io::read_snapshot(f)?;
+        if a.t_min.is_some_and(|t| meta.t < t) || a.t_max.is_some_and(|t| meta.t > t) {
+            continue;
+        }
+        frames.push((p, meta));
+    }
+    let mut frames: Vec<_> = frames.into_iter().step_by(a.every).collect();
+    if let Some(k) = a.last {
+        let skip = frames.len().saturating_sub(k);
+        frames.drain(..skip);
+    }
+    if frames.is_empty() {
+        bail!(
+            "no frame left of {} snapshots after --t-min, --t-max, --every and --last",
+            files.len()
+        );
     }
     let mut text = Vec::new();
     // Per id: (last wrapped position, unwrapped position).
     let mut track: std::collections::HashMap<u32, ([f64; 3], [f64; 3])> =
         std::collections::HashMap::default();
     let mut worst: f64 = 0.0;
-    for f in &files {
-        let (p, meta) = grancool_io::read_snapshot(f)?;
+    for (p, meta) in &frames {
         let l = meta.simbox.l;
-        writeln!(text, "{}", p.len())?;
-        writeln!(
-            text,
-            "Lattice=\"{l} 0 0 0 {l} 0 0 0 {l}\" \
-             Properties=species:S:1:pos:R:3:vel:R:3:id:I:1:unwrapped:R:3:masses:R:1:momenta:R:3 \
-             Time={} step={} seed={} mu={} pbc=\"T T T\"",
-            meta.t, meta.step, meta.seed, meta.model.mu
-        )?;
+        match format {
+            Format::Xyz => {
+                writeln!(text, "{}", p.len())?;
+                writeln!(
+                    text,
+                    "Lattice=\"{l} 0 0 0 {l} 0 0 0 {l}\" \
+                     Properties=species:S:1:pos:R:3:vel:R:3:id:I:1:unwrapped:R:3:masses:R:1:momenta:R:3 \
+                     Time={} step={} seed={} mu={} pbc=\"T T T\"",
+                    float_text(meta.t),
+                    meta.step,
+                    meta.seed,
+                    meta.model.mu
+                )?;
+            }
+            Format::LammpsDump => {
+                writeln!(
+                    text,
+                    "ITEM: TIME\n{}\nITEM: TIMESTEP\n{}\nITEM: NUMBER OF ATOMS\n{}\n\
+                     ITEM: BOX BOUNDS pp pp pp\n0 {l}\n0 {l}\n0 {l}\n\
+                     ITEM: ATOMS id type x y z vx vy vz xu yu zu",
+                    float_text(meta.t),
+                    meta.step,
+                    p.len()
+                )?;
+            }
+        }
         let m = meta.model.mass;
         for i in 0..p.len() {
             let r = p.pos(i);
@@ -97,23 +185,40 @@ pub(crate) fn run(a: ExportArgs, ui: Ui) -> Result<()> {
                 None => r,
             };
             track.insert(p.id[i], (r, u));
-            writeln!(
-                text,
-                "X {} {} {} {} {} {} {} {} {} {} {m} {} {} {}",
-                r[0],
-                r[1],
-                r[2],
-                p.vx[i],
-                p.vy[i],
-                p.vz[i],
-                p.id[i],
-                u[0],
-                u[1],
-                u[2],
-                m * p.vx[i],
-                m * p.vy[i],
-                m * p.vz[i]
-            )?;
+            match format {
+                Format::Xyz => writeln!(
+                    text,
+                    "X {} {} {} {} {} {} {} {} {} {} {m} {} {} {}",
+                    r[0],
+                    r[1],
+                    r[2],
+                    p.vx[i],
+                    p.vy[i],
+                    p.vz[i],
+                    p.id[i],
+                    u[0],
+                    u[1],
+                    u[2],
+                    m * p.vx[i],
+                    m * p.vy[i],
+                    m * p.vz[i]
+                )?,
+                // LAMMPS ids start at 1; type 1 for every particle.
+                Format::LammpsDump => writeln!(
+                    text,
+                    "{} 1 {} {} {} {} {} {} {} {} {}",
+                    u64::from(p.id[i]) + 1,
+                    r[0],
+                    r[1],
+                    r[2],
+                    p.vx[i],
+                    p.vy[i],
+                    p.vz[i],
+                    u[0],
+                    u[1],
+                    u[2]
+                )?,
+            }
         }
     }
     if worst > 0.25 {
@@ -123,6 +228,11 @@ pub(crate) fn run(a: ExportArgs, ui: Ui) -> Result<()> {
         ));
     }
     grancool_io::atomic_write(&a.out, |mut w| w.write_all(&text))?;
-    ui.say(format!("wrote {}: {} frames", a.out.display(), files.len()));
+    ui.say(format!(
+        "wrote {}: {} of {} frames",
+        a.out.display(),
+        frames.len(),
+        files.len()
+    ));
     Ok(())
 }
