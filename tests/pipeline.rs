@@ -1037,10 +1037,38 @@ fn status_names_changed_keys_and_set_only_json_check_work() {
     // in the results' provenance.
     let dry = run(&["run", ps, "--set", "protocol.t_end=2", "--dry-run"]);
     assert_eq!(dry.matches("would compute md").count(), 2, "{dry}");
+    // The variant's results go to a folder of its own; the baseline's
+    // files stay byte for byte.
+    let snapshot = |d: &Path| -> Vec<(PathBuf, Vec<u8>)> {
+        let mut v = Vec::new();
+        let mut stack = vec![d.to_path_buf()];
+        while let Some(x) = stack.pop() {
+            for e in std::fs::read_dir(&x).unwrap() {
+                let p = e.unwrap().path();
+                if p.is_dir() {
+                    stack.push(p);
+                } else {
+                    let b = std::fs::read(&p).unwrap();
+                    v.push((p, b));
+                }
+            }
+        }
+        v.sort();
+        v
+    };
+    let base = dir.path().join("data/results/keys");
+    let before = snapshot(&base);
+    assert!(!before.is_empty());
     run(&["run", ps, "--set", "protocol.t_end=2"]);
-    let published =
-        std::fs::read_to_string(dir.path().join("data/results/keys/published.txt")).unwrap();
+    assert!(snapshot(&base) == before, "the baseline's results changed");
+    let variant = dir.path().join("data/results/keys@protocol.t_end=2");
+    let published = std::fs::read_to_string(variant.join("published.txt")).unwrap();
     assert!(published.contains("set protocol.t_end=2"), "{published}");
+    let st = run(&["status", ps, "--set", "protocol.t_end=2"]);
+    assert_all_fresh(&st);
+    run(&["report", ps, "--set", "protocol.t_end=2"]);
+    assert!(variant.join("report/index.html").is_file());
+    assert!(snapshot(&base) == before, "the baseline's results changed");
     let o = grancool(&["run", ps, "--set", "t_end=2"]);
     assert_eq!(o.status.code(), Some(2));
 }

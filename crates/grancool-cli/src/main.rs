@@ -141,6 +141,9 @@ enum Command {
         /// its size or modification time is not its manifest's).
         #[arg(long)]
         verify: bool,
+        /// The variant run with these `--set` changes (its own results).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
     },
     /// Draw the figures and write report.md and index.html from a pipeline's results.
     Report {
@@ -149,6 +152,9 @@ enum Command {
         /// The box size to report, for a pipeline with several (`ensemble.n`).
         #[arg(long)]
         n: Option<usize>,
+        /// The variant run with these `--set` changes (its own results).
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
     },
     /// Two pipelines' ensembles side by side: T, kurtosis and L_v per time with
     /// Welch's two-sample test, alpha, energy residuals, steps taken.
@@ -430,7 +436,7 @@ fn main() -> ExitCode {
                 }
             })
         }
-        Command::Report { pipeline, n } => grancool_pipeline::report(&pipeline, n, ui),
+        Command::Report { pipeline, n, sets } => grancool_pipeline::report(&pipeline, &sets, n, ui),
         Command::Export(a) => cmd_export::run(a, ui),
         Command::Structure(a) => cmd_structure::run(a, ui),
         Command::Gc {
@@ -461,16 +467,17 @@ fn main() -> ExitCode {
             json,
             check,
             verify,
+            sets,
         } => {
-            grancool_pipeline::status(&pipeline, if verify { Verify::Full } else { Verify::Quick })
-                .map(|rows| {
-                    for r in &rows {
-                        out(&format!("{}\n", if json { r.json() } else { r.text() }));
-                    }
-                    if check && rows.iter().any(StatusRow::pending) {
-                        std::process::exit(1);
-                    }
-                })
+            let how = if verify { Verify::Full } else { Verify::Quick };
+            grancool_pipeline::status(&pipeline, &sets, how).map(|rows| {
+                for r in &rows {
+                    out(&format!("{}\n", if json { r.json() } else { r.text() }));
+                }
+                if check && rows.iter().any(StatusRow::pending) {
+                    std::process::exit(1);
+                }
+            })
         }
     };
     let result = match rayon::ThreadPoolBuilder::new().build() {

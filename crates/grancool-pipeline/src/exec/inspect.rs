@@ -370,8 +370,8 @@ pub(crate) fn dirty(
 
 /// Each entry's state; `how` says whether every file is hashed
 /// (`status --verify`) or only the changed ones.
-pub fn status(path: &Path, how: Verify) -> Result<Vec<StatusRow>> {
-    let p = load(path)?;
+pub fn status(path: &Path, sets: &[String], how: Verify) -> Result<Vec<StatusRow>> {
+    let p = crate::file::config::load_with(path, sets)?;
     let cache = Cache::new(&p.data);
     let members = members(&p)?;
     let mut lines = Vec::new();
@@ -423,7 +423,7 @@ pub fn status(path: &Path, how: Verify) -> Result<Vec<StatusRow>> {
         .filter(|r| r.stage == "scale")
         .all(|r| r.state == "fresh");
     let s = match fs::read_to_string(root.join(PUBLISHED)) {
-        Ok(text) => published_state(&root, &text, &expected, scale_fresh),
+        Ok(text) => published_state(&root, &text, &expected, sets, scale_fresh),
         Err(_) => "missing".to_string(),
     };
     lines.push(StatusRow {
@@ -449,9 +449,15 @@ pub fn status(path: &Path, how: Verify) -> Result<Vec<StatusRow>> {
 }
 
 /// The state of a results folder from its `published.txt`: made from the
-/// current scale entries, without `--set`s, every listed file there with
-/// its hash.
-fn published_state(root: &Path, text: &str, expected: &str, scale_fresh: bool) -> String {
+/// current scale entries, with the `--set`s asked for (none for the
+/// pipeline as written), every listed file there with its hash.
+fn published_state(
+    root: &Path,
+    text: &str,
+    expected: &str,
+    sets: &[String],
+    scale_fresh: bool,
+) -> String {
     let scales: String = text
         .lines()
         .filter(|l| l.starts_with("scale "))
@@ -460,8 +466,18 @@ fn published_state(root: &Path, text: &str, expected: &str, scale_fresh: bool) -
     if scales != expected {
         return "stale (published from other entries: run the pipeline)".into();
     }
-    if let Some(set) = text.lines().find_map(|l| l.strip_prefix("set ")) {
-        return format!("stale (published with --set {set}: run the pipeline as written)");
+    let published: Vec<&str> = text.lines().filter_map(|l| l.strip_prefix("set ")).collect();
+    if published.iter().copied().ne(sets.iter().map(String::as_str)) {
+        return match published.first() {
+            Some(set) if sets.is_empty() => {
+                format!("stale (published with --set {set}: run the pipeline as written)")
+            }
+            _ => format!(
+                "stale (published with --set {}, asked for --set {})",
+                published.join(" --set "),
+                sets.join(" --set ")
+            ),
+        };
     }
     if !scale_fresh {
         return "stale (its scale entry is gone from the cache: run the pipeline)".into();

@@ -169,6 +169,12 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
             format!("{:?} must be letters, digits, - or _", p.name),
         ));
     }
+    // A run with --set is an experiment of its own: its results, report
+    // and entries' maker are the variant's (`name@key=value,...`), never
+    // the baseline's.
+    if !sets.is_empty() {
+        p.name = variant_name(&p.name, sets);
+    }
     if p.ensemble.mu.is_empty() {
         return Err(bad("ensemble.mu", "give at least one value".into()));
     }
@@ -434,6 +440,37 @@ pub(crate) fn sizes(p: &Pipeline) -> Vec<usize> {
         vec![p.init.n]
     } else {
         p.ensemble.n.clone()
+    }
+}
+
+/// The name of a pipeline run with `--set`: `name@` and the sets joined by
+/// commas (characters other than letters, digits and `._=,+-` as `_`), or
+/// `name@set-` and a hash of them when that is longer than 64 characters.
+pub(crate) fn variant_name(name: &str, sets: &[String]) -> String {
+    let joined = sets
+        .iter()
+        .map(|s| s.split_whitespace().collect::<String>())
+        .collect::<Vec<_>>()
+        .join(",");
+    let slug: String = joined
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "._=,+-".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if slug.len() <= 64 {
+        format!("{name}@{slug}")
+    } else {
+        use sha2::Digest;
+        let h: String = sha2::Sha256::digest(joined.as_bytes())[..6]
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        format!("{name}@set-{h}")
     }
 }
 

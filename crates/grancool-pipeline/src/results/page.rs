@@ -1093,8 +1093,8 @@ fn html_page(title: &str, md: &str) -> String {
     )
 }
 
-pub fn run(yaml: &Path, n: Option<usize>, ui: Ui) -> Result<()> {
-    let p = pipeline::load(yaml)?;
+pub fn run(yaml: &Path, sets: &[String], n: Option<usize>, ui: Ui) -> Result<()> {
+    let p = pipeline::load_with(yaml, sets)?;
     let all = pipeline::sizes(&p);
     match n {
         Some(n) if !all.contains(&n) => anyhow::bail!(
