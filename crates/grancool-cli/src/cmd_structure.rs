@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 use clap::Args;
-use grancool_init::structure::{carnahan_starling_s0, particle_sk};
+use grancool_init::structure::{barker_henderson_diameter, carnahan_starling_s0, particle_sk};
 use grancool_pipeline::Ui;
 
 #[derive(Args)]
@@ -21,8 +21,9 @@ pub(crate) struct StructureArgs {
     /// paper's 64).
     #[arg(long, default_value_t = 64)]
     m: usize,
-    /// Diameter of the Carnahan-Starling reference S(0) [default: the
-    /// snapshot's R2, the placement's smallest distance].
+    /// Diameter of the first Carnahan-Starling reference S(0) [default: the
+    /// snapshot's R2, the placement's smallest distance]; the second is at
+    /// the shell's Barker-Henderson diameter at the snapshot's temperature.
     #[arg(long)]
     diameter: Option<f64>,
 }
@@ -43,8 +44,8 @@ pub(crate) fn run(a: StructureArgs, ui: Ui) -> Result<()> {
         head.push_str(&format!(" S, shell {m} |"));
         rule.push_str("---|");
     }
-    head.push_str(" CS S(0) |");
-    rule.push_str("---|");
+    head.push_str(" T | CS S(0), hard spheres of d | CS S(0), d_BH(T) |");
+    rule.push_str("---|---|---|");
     ui.say(head);
     ui.say(rule);
     for path in &a.input {
@@ -59,7 +60,11 @@ pub(crate) fn run(a: StructureArgs, ui: Ui) -> Result<()> {
         }
         let voids = occupied.iter().filter(|&&o| !o).count() as f64 / occupied.len() as f64;
         let d = a.diameter.unwrap_or(meta.model.r2);
-        let eta = p.len() as f64 / meta.simbox.volume() * std::f64::consts::PI * d.powi(3) / 6.0;
+        let rho = p.len() as f64 / meta.simbox.volume();
+        let eta = |d: f64| rho * std::f64::consts::PI * d.powi(3) / 6.0;
+        let temp = p.temperature(meta.model.mass);
+        let m = meta.model;
+        let d_bh = barker_henderson_diameter(m.r1, m.r2, m.v0_shell, temp);
         let mut row = format!(
             "| {} | {:.4} | {} | {l:.4} | {voids:.5} |",
             path.display(),
@@ -70,8 +75,11 @@ pub(crate) fn run(a: StructureArgs, ui: Ui) -> Result<()> {
             row.push_str(&format!(" {:.4} ({} modes) |", s.s, s.modes));
         }
         row.push_str(&format!(
-            " {:.4} (η = {eta:.3}) |",
-            carnahan_starling_s0(eta)
+            " {temp:.4} | {:.4} (d = {d}, η = {:.3}) | {:.4} (d = {d_bh:.4}, η = {:.3}) |",
+            carnahan_starling_s0(eta(d)),
+            eta(d),
+            carnahan_starling_s0(eta(d_bh)),
+            eta(d_bh)
         ));
         ui.say(row);
     }

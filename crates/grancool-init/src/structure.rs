@@ -99,6 +99,30 @@ pub fn carnahan_starling_s0(eta: f64) -> f64 {
     (1.0 - eta).powi(4) / ((1.0 + 2.0 * eta).powi(2) + eta.powi(3) * (eta - 4.0))
 }
 
+/// The Barker-Henderson diameter of the soft shell at temperature `t`
+/// (k_B = 1): d = R1 + ∫_{R1}^{R2} (1 − exp(−V(r) / T)) dr with
+/// V = V0 (r − R2)² / (r − R1)² (physics §1), the hard-sphere diameter that
+/// stands for the shell in the fluid's structure (Simpson's rule, 2000
+/// intervals; the integrand runs from 1 at R1 to 0 at R2).
+pub fn barker_henderson_diameter(r1: f64, r2: f64, v0: f64, t: f64) -> f64 {
+    let w = r2 - r1;
+    let f = |r: f64| {
+        if r <= r1 {
+            1.0
+        } else {
+            1.0 - (-v0 * (r - r2).powi(2) / ((r - r1).powi(2) * t)).exp()
+        }
+    };
+    let n = 2000;
+    let h = w / n as f64;
+    let mut sum = f(r1) + f(r2);
+    for k in 1..n {
+        let r = r1 + h * k as f64;
+        sum += if k % 2 == 1 { 4.0 } else { 2.0 } * f(r);
+    }
+    r1 + sum * h / 3.0
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -192,6 +216,22 @@ mod tests {
             (mean - 1.0).abs() < 5.0 / (modes as f64).sqrt(),
             "Poisson S = {mean} over {modes} modes"
         );
+    }
+
+    #[test]
+    fn barker_henderson_runs_from_the_core_to_the_shell() {
+        // Cold: the shell is a hard wall at R2; hot: only the core is.
+        let (r1, r2, v0) = (1.0, 1.1, 10.0);
+        assert!((barker_henderson_diameter(r1, r2, v0, 1e-6) - r2).abs() < 1e-3);
+        assert!((barker_henderson_diameter(r1, r2, v0, 1e6) - r1).abs() < 2e-3);
+        // V = T where (r - R2)/(r - R1) = sqrt(T / V0): at T = V0 / 4 the
+        // midpoint; the diameter lies between the core and the shell, and
+        // falls as T rises.
+        let (a, b) = (
+            barker_henderson_diameter(r1, r2, v0, 0.5),
+            barker_henderson_diameter(r1, r2, v0, 2.0),
+        );
+        assert!(r1 < b && b < a && a < r2, "{a} {b}");
     }
 
     #[test]

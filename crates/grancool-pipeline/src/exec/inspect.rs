@@ -466,8 +466,15 @@ fn published_state(
     if scales != expected {
         return "stale (published from other entries: run the pipeline)".into();
     }
-    let published: Vec<&str> = text.lines().filter_map(|l| l.strip_prefix("set ")).collect();
-    if published.iter().copied().ne(sets.iter().map(String::as_str)) {
+    let published: Vec<&str> = text
+        .lines()
+        .filter_map(|l| l.strip_prefix("set "))
+        .collect();
+    if published
+        .iter()
+        .copied()
+        .ne(sets.iter().map(String::as_str))
+    {
         return match published.first() {
             Some(set) if sets.is_empty() => {
                 format!("stale (published with --set {set}: run the pipeline as written)")
