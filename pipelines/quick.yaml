@@ -1,6 +1,7 @@
 # The README's main job: cooling, clustering and the growth of L_v on a
-# 2-core machine in under a minute (40 s measured 2026-12-16 with --jobs 1,
-# 24 s with --jobs 2). Two seeds, so that error bars exist.
+# 2-core machine in under a minute (18 s measured 2026-12-24 with --jobs 2).
+# Four seeds, the fewest a verdict on 1/3 takes (this box is too small for
+# one: its late window is empty, and the run says so).
 name: quick
 data: ../data
 init:
@@ -8,7 +9,7 @@ init:
   density: 0.514
 ensemble:
   mu: [0.1]
-  seeds: [1, 2]
+  seeds: [1, 2, 3, 4]
 protocol:
   t_relax: 10.0
   t_end: 200.0

@@ -332,8 +332,9 @@ fn stale_locks_are_no_obstacle_and_concurrent_pipelines_share_the_cache() {
         pipeline(dir.path(), "c2", 2.0, ""),
     );
     let spawn = |p: &Path| {
+        // -v: md's own summary line under the run, counted below.
         Command::new(env!("CARGO_BIN_EXE_grancool"))
-            .args(["run", p.to_str().unwrap()])
+            .args(["run", p.to_str().unwrap(), "-v"])
             .output()
     };
     let (oa, ob) = std::thread::scope(|s| {
@@ -1589,4 +1590,29 @@ fn a_member_at_another_mu_starts_from_the_relaxed_state_to_a_straight_runs_files
         assert_same(std::slice::from_ref(&s.1), std::slice::from_ref(t));
     }
     assert_all_fresh(&run(&["status", both.to_str().unwrap()]));
+}
+
+#[test]
+fn a_run_prints_its_answer_in_a_few_lines_and_every_row_with_v() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "few", 1.0, "");
+    let o = grancool(&["run", p.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", common::text(&o));
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(out.lines().count() <= 15, "{out}");
+    for part in [
+        "verdict on 1/3 (L_v)",
+        "verdict on 1/3 (L_v,norm)",
+        "L_v ~ t^(",
+        "stages computed",
+    ] {
+        assert!(out.contains(part), "{part:?} not in\n{out}");
+    }
+    assert!(
+        !out.contains("alpha_spread") && !out.contains("md of"),
+        "{out}"
+    );
+    let o = grancool(&["run", p.to_str().unwrap(), "--force", "scale", "-v"]);
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(out.contains("alpha_spread"), "{out}");
 }

@@ -54,6 +54,11 @@ struct Cli {
     /// Print nothing but errors.
     #[arg(long, short, global = true)]
     quiet: bool,
+    /// Print the stages' own lines under `run` and the engine's
+    /// diagnostics (where md's time went, the event queue), and every row
+    /// of the analysis.
+    #[arg(long, short, global = true, conflicts_with = "quiet")]
+    verbose: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -388,7 +393,11 @@ fn main() -> ExitCode {
     };
     let (md_given, init_given) = (given(&matches, "md"), given(&matches, "init"));
     grancool_pipeline::init_progress(cli.progress, cli.quiet, cli.progress_every);
-    let ui = Ui { quiet: cli.quiet };
+    let ui = Ui {
+        quiet: cli.quiet,
+        verbose: cli.verbose,
+        in_run: false,
+    };
     // From here on SIGTERM, SIGUSR1 and SIGINT ask every stage to stop at
     // its next safe point (md: after a checkpoint).
     if let Err(e) = grancool_pipeline::stop_flag() {

@@ -1221,6 +1221,49 @@ pub fn summary(rows: &[Row]) -> String {
     out
 }
 
+/// The answer in a few lines per μ, for a terminal: the verdicts on 1/3
+/// (the late windows of L_v and L_v,norm), the paper's L_v exponent over
+/// the configured window, and the Haff time; everything else is in the
+/// results table and the report ([`summary`] has every row).
+pub fn headline(rows: &[Row]) -> String {
+    use Quantity as Q;
+    let mut mus: Vec<f64> = Vec::new();
+    for r in rows {
+        if !mus.contains(&r.mu) {
+            mus.push(r.mu);
+        }
+    }
+    let mut out = String::new();
+    for mu in mus {
+        let of = |q: Q| rows.iter().find(|r| r.mu == mu && r.quantity == q);
+        for name in VERDICTS {
+            if let Some(r) = of(Q::Verdict(name)) {
+                let label = if name == "l_v" { "L_v" } else { "L_v,norm" };
+                out.push_str(&format!(
+                    "mu {mu}: verdict on 1/3 ({label}): {}: {}\n",
+                    r.method, r.note
+                ));
+            }
+        }
+        if let Some(r) = of(Q::Alpha) {
+            out.push_str(&format!(
+                "mu {mu}: L_v ~ t^({:.3} ± {:.3}) over t = {}..{} ({} runs; an effective \
+                 exponent, the configured window)\n",
+                r.value, r.error, r.window.0, r.window.1, r.n_runs
+            ));
+        }
+        if let Some(r) = of(Q::HaffTau)
+            && r.value.is_finite()
+        {
+            out.push_str(&format!(
+                "mu {mu}: Haff's law T0 / (1 + t / tau)^2 with tau = {:.4} over t = {}..{}\n",
+                r.value, r.window.0, r.window.1
+            ));
+        }
+    }
+    out
+}
+
 #[cfg(test)]
 #[path = "analysis_tests.rs"]
 mod tests;

@@ -136,7 +136,7 @@ impl Job<'_> {
             }
             crate::term::stop::check(&format!("{stage} of {}", m.label()))?;
             let prev = |s: Stage| cache.dir(s, m.key(s));
-            ui.say(format!("{stage} of {} ...", m.label()));
+            ui.detail(format!("{stage} of {} ...", m.label()));
             let token = lock_bar(bar).start(stage.name(), &m.label());
             let params = stage_params(p, m, stage);
             let did = cache.compute(stage, key, forced, &params, |dir| match stage {
@@ -145,7 +145,7 @@ impl Job<'_> {
                     model(p),
                     p.protocol.dt,
                     &dir.join("init.parquet"),
-                    ui,
+                    ui.for_stages(),
                 ),
                 Stage::Md => {
                     // Killed after md finished and before the commit.
@@ -182,7 +182,7 @@ impl Job<'_> {
                             run.seed_relaxed(&src)?;
                         }
                     }
-                    run.execute(p0, true, p.protocol.checkpoint_secs, None, ui)
+                    run.execute(p0, true, p.protocol.checkpoint_secs, None, ui.for_stages())
                 }
                 Stage::Coarse => {
                     for snap in crate::cache::store::sorted_files(&prev(Stage::Md), "snap_")? {

@@ -326,8 +326,10 @@ pub(crate) fn publish(
     }
     scaling.write(&out.join("scaling.parquet"))?;
     let rows = crate::formats::scaling::read_rows(&scaling)?;
-    if !ui.quiet {
+    if ui.verbose {
         crate::term::ui::out(&grancool_scaling::analysis::summary(&rows));
+    } else if !ui.quiet {
+        crate::term::ui::out(&grancool_scaling::analysis::headline(&rows));
     }
     Ok(inputs)
 }

@@ -79,7 +79,7 @@ pub fn make(p: &InitParams, model: Model, dt: f64, out: &std::path::Path, ui: Ui
         }
     };
     grancool_io::write_snapshot(out, &parts, &meta)?;
-    ui.say(format!(
+    ui.outcome(format!(
         "wrote {}: N = {}, L = {:.4}, T = {:.4}, {how}, {:.2} s",
         crate::term::ui::shown(out),
         parts.len(),

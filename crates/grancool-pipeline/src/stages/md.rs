@@ -415,7 +415,7 @@ impl MdStage {
         // rows, snapshots, checkpoints, progress.
         let tm = engine.timings();
         let stepping = tm.drift + tm.rebuild + tm.forces + tm.friction;
-        ui.say(format!(
+        ui.outcome(format!(
             "md {}: {} steps ({} of dt = {}) in {:.1} s ({:.2} M particle-steps/s; the steps \
              {:.1} s, outputs {:.1} %), {} snapshots, final T = {:.4e}, energy residual {:.2e} \
              of E0",
@@ -433,7 +433,7 @@ impl MdStage {
         ));
         // Where the steps' time went, per step (the engine's clocks).
         let per = |x: f64| 1e6 * x / (taken.max(1) as f64);
-        ui.say(format!(
+        ui.detail(format!(
             "md {}: per step {:.0} µs: kick+drift {:.0}, rebuild {:.0}, contact search {:.0}, \
              force gather {:.0}, friction {:.0}; {} list rebuilds",
             crate::term::ui::shown(&self.out),
@@ -447,7 +447,7 @@ impl MdStage {
         ));
         // Which engine took the steps (the automatic choice included).
         let (popped, stale) = engine.event_queue_counts();
-        ui.say(format!(
+        ui.detail(format!(
             "md {}: engine {}: {} of the {} steps event-aware ({}), {} stepped; now {}{}",
             crate::term::ui::shown(&self.out),
             self.params.engine.name(),

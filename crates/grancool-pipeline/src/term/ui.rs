@@ -1,16 +1,44 @@
 //! How the runner and the stages talk to the user: messages on stdout
 //! (progress bars are in [`crate::term::progress`]).
 
-/// Whether messages are shown.
-#[derive(Clone, Copy)]
+/// Whether messages are shown: none (`quiet`), the outcome (default), or
+/// the stages' own lines and engine diagnostics too (`verbose`). Under a
+/// pipeline run (`in_run`) a stage's own summary is a detail: the run's
+/// summary says what happened.
+#[derive(Clone, Copy, Default)]
 pub struct Ui {
     pub quiet: bool,
+    pub verbose: bool,
+    pub in_run: bool,
 }
 
 impl Ui {
     pub fn say(&self, msg: impl AsRef<str>) {
         if !self.quiet {
             out(&format!("{}\n", msg.as_ref()));
+        }
+    }
+
+    /// A line shown only with `-v`.
+    pub fn detail(&self, msg: impl AsRef<str>) {
+        if self.verbose {
+            self.say(msg);
+        }
+    }
+
+    /// A stage's own summary (`wrote ...`, md's rates): shown by the
+    /// stage's command, and under a pipeline run only with `-v`.
+    pub fn outcome(&self, msg: impl AsRef<str>) {
+        if !self.in_run || self.verbose {
+            self.say(msg);
+        }
+    }
+
+    /// The Ui for the stages under a pipeline run.
+    pub fn for_stages(self) -> Self {
+        Self {
+            in_run: true,
+            ..self
         }
     }
 }
