@@ -1838,3 +1838,71 @@ fn help_defaults_are_the_documented_pipeline_defaults() {
         );
     }
 }
+
+#[test]
+fn structure_reports_long_waves_per_file_and_averaged_by_time() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut files = Vec::new();
+    for seed in ["1", "2"] {
+        let out = dir.path().join(format!("s{seed}.parquet"));
+        let o = grancool(&[
+            "init",
+            "--n",
+            "3000",
+            "--seed",
+            seed,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        files.push(out.to_str().unwrap().to_string());
+    }
+    // Shell 1's S from the library, per file, then their mean.
+    let s1: Vec<f64> = files
+        .iter()
+        .map(|f| {
+            let (p, meta) = grancool_io::read_snapshot(Path::new(f)).unwrap();
+            let pos: Vec<[f64; 3]> = (0..p.len()).map(|i| p.pos(i)).collect();
+            grancool_init::structure::particle_sk(&pos, meta.simbox.l, 1)[0].s
+        })
+        .collect();
+    let cell = |line: &str, k: usize| -> f64 {
+        let c = line.split('|').nth(k).unwrap().trim();
+        c.split_whitespace().next().unwrap().parse().unwrap()
+    };
+    let o = grancool(&[
+        "structure",
+        "--shells",
+        "2",
+        "--input",
+        &files[0],
+        &files[1],
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    let rows: Vec<&str> = out.lines().skip(2).collect();
+    assert_eq!(rows.len(), 2, "{out}");
+    for (k, r) in rows.iter().enumerate() {
+        assert!((cell(r, 6) - s1[k]).abs() < 5e-5, "{r} against {}", s1[k]);
+    }
+    let o = grancool(&[
+        "structure",
+        "--shells",
+        "2",
+        "--by-time",
+        "--input",
+        &files[0],
+        &files[1],
+    ]);
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
+    let rows: Vec<&str> = out.lines().skip(2).collect();
+    assert_eq!(rows.len(), 1, "{out}");
+    assert!(
+        rows[0].contains("| 2 (") && rows[0].contains(" ± "),
+        "{out}"
+    );
+    assert!(
+        (cell(rows[0], 6) - 0.5 * (s1[0] + s1[1])).abs() < 5e-5,
+        "{out}"
+    );
+}
