@@ -278,7 +278,39 @@ fn same_outputs(a: &Path, b: &Path, what: &str) -> Vec<(String, grancool_io::Tab
     for ((na, ta), (_, tb)) in ra.iter().zip(&rb) {
         assert_eq!(ta, tb, "{na} differs after {what}");
     }
+    // The text thermo log too, byte for byte.
+    let log = |d: &Path| std::fs::read_to_string(d.join("thermo.log")).unwrap();
+    assert_eq!(log(a), log(b), "thermo.log differs after {what}");
     ra
+}
+
+#[test]
+fn md_keeps_a_text_thermo_log_of_every_thermo_row() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "1500", "1.732");
+    let out = dir.path().join("md");
+    let o = grancool(&md_args(input.to_str().unwrap(), out.to_str().unwrap()));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let t = grancool_io::Table::read(&out.join("thermo.parquet")).unwrap();
+    let log = std::fs::read_to_string(out.join("thermo.log")).unwrap();
+    let rows: Vec<Vec<f64>> = log
+        .lines()
+        .filter(|l| !l.starts_with('#'))
+        .map(|l| l.split_whitespace().map(|x| x.parse().unwrap()).collect())
+        .collect();
+    let (step, temp, w, contacts) = (
+        t.u64("step").unwrap(),
+        t.f64("temperature").unwrap(),
+        t.f64("w_friction").unwrap(),
+        t.u64("contacts").unwrap(),
+    );
+    assert_eq!(rows.len(), step.len());
+    for (k, r) in rows.iter().enumerate() {
+        assert_eq!(r[0] as u64, step[k]);
+        assert!((r[2] - temp[k]).abs() <= 1e-5 * temp[k], "{r:?}");
+        assert!((r[5] - w[k]).abs() <= 1e-6 * w[k].abs().max(1.0), "{r:?}");
+        assert_eq!(r[7] as u64, contacts[k]);
+    }
 }
 
 /// The step a run says it resumed at ("resuming DIR at step N"); 0 if it

@@ -31,6 +31,37 @@ use grancool_md::{Engine, EngineState, MdParams, Observer, OutputError, Protocol
 use crate::term::progress;
 use crate::term::ui::Ui;
 
+/// The text thermo table beside thermo.parquet.
+pub const THERMO_LOG: &str = "thermo.log";
+
+/// The thermo rows as a fixed-width text table (docs/schemas.md).
+pub fn thermo_log(rows: &[ThermoRow], seed: u64, n: f64) -> String {
+    let mut s = format!(
+        "# grancool md thermo log: seed {seed}, N = {n}; every row of thermo.parquet \
+         (which has every column); t < 0 is the elastic relaxation\n\
+         # {:>12} {:>12} {:>12} {:>13} {:>13} {:>13} {:>11} {:>9} {:>10} {:>9}\n",
+        "step", "t", "T", "E_kin", "E_pot", "W_friction", "residual", "contacts", "dt", "kurtosis"
+    );
+    for r in rows {
+        s.push_str(&format!(
+            "  {:>12} {:>12.4} {:>12.5e} {:>13.6e} {:>13.6e} {:>13.6e} {:>11.3e} {:>9} {:>10.3e} \
+             {:>9.4}\n",
+            r.step,
+            r.t + 0.0,
+            r.temperature,
+            r.e_kin,
+            // + 0.0: a -0 prints as 0.
+            r.e_pot + 0.0,
+            r.w_friction + 0.0,
+            r.residual + 0.0,
+            r.contacts,
+            r.dt,
+            r.kurtosis
+        ));
+    }
+    s
+}
+
 /// One MD run: its protocol and where its files go.
 pub struct MdStage {
     /// The input snapshot (named in errors about it).
@@ -164,7 +195,14 @@ impl MdStage {
         for (k, v) in self.protocol_meta() {
             t.set_meta(k, v);
         }
-        Ok(t.write(&self.out.join("thermo.parquet"))?)
+        t.write(&self.out.join("thermo.parquet"))?;
+        // The same rows as text, like LAMMPS's log: written whole each
+        // time from the rows alone, so a resumed run's equals a straight one's.
+        let log = thermo_log(rows, self.base.seed, n);
+        grancool_io::atomic_write(&self.out.join(THERMO_LOG), |mut w| {
+            std::io::Write::write_all(&mut w, log.as_bytes())
+        })?;
+        Ok(())
     }
 
     pub fn done_path(&self) -> PathBuf {
