@@ -451,6 +451,62 @@ pub(crate) fn stage_seconds(dir: &Path) -> Option<f64> {
         .find_map(|l| l.strip_prefix("seconds ")?.parse().ok())
 }
 
+/// The data folder's guard against collecting while it is in use: every
+/// run holds it shared (`data/cache/.in-use.lock`) for its whole length,
+/// and `gc --yes` takes it exclusive, so gc never removes an entry another
+/// run is about to read (it refuses, naming a holder, instead of waiting).
+pub struct InUse {
+    _file: fs::File,
+}
+
+impl Cache {
+    fn in_use_path(&self) -> PathBuf {
+        self.root.join(".in-use.lock")
+    }
+
+    /// Held by a run (shared with other runs).
+    pub fn in_use(&self) -> Result<InUse> {
+        let path = self.in_use_path();
+        fs::create_dir_all(&self.root)
+            .with_context(|| format!("{}: cannot create", self.root.display()))?;
+        remove_link(&path)?;
+        let file = fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .with_context(|| format!("{}: cannot open the lock file", path.display()))?;
+        file.lock_shared()
+            .with_context(|| format!("{}: cannot lock", path.display()))?;
+        Ok(InUse { _file: file })
+    }
+
+    /// Held by `gc --yes`: refused while any run holds [`Cache::in_use`].
+    pub fn collecting(&self) -> Result<InUse> {
+        let path = self.in_use_path();
+        fs::create_dir_all(&self.root)
+            .with_context(|| format!("{}: cannot create", self.root.display()))?;
+        remove_link(&path)?;
+        let file = fs::OpenOptions::new()
+            .create(true)
+            .truncate(false)
+            .write(true)
+            .open(&path)
+            .with_context(|| format!("{}: cannot open the lock file", path.display()))?;
+        match file.try_lock() {
+            Ok(()) => Ok(InUse { _file: file }),
+            Err(fs::TryLockError::WouldBlock) => bail!(
+                "{}: a grancool run is using this data folder; gc removes nothing while one \
+                 runs (run it again when none does)",
+                self.root.display()
+            ),
+            Err(fs::TryLockError::Error(e)) => {
+                Err(anyhow::Error::new(e).context(format!("{}: cannot lock", path.display())))
+            }
+        }
+    }
+}
+
 /// An OS advisory lock (flock) on a lock file, held while this value
 /// lives and released by the kernel when the process ends, however it ends:
 /// a lock file left by a killed run is no obstacle and needs no repair.
@@ -754,5 +810,22 @@ mod tests {
         drop(held);
         rx.recv_timeout(std::time::Duration::from_secs(10)).unwrap();
         waiter.join().unwrap();
+    }
+
+    #[test]
+    fn gc_is_refused_while_a_run_holds_the_data_folder() {
+        let tmp = tempfile::tempdir().unwrap();
+        let cache = Cache::new(tmp.path());
+        let a = cache.in_use().unwrap();
+        // Runs share it.
+        let b = cache.in_use().unwrap();
+        let e = cache.collecting().err().expect("refused while in use");
+        assert!(e.to_string().contains("a grancool run is using"), "{e}");
+        drop(a);
+        assert!(cache.collecting().is_err());
+        drop(b);
+        let g = cache.collecting().unwrap();
+        drop(g);
+        assert!(cache.in_use().is_ok());
     }
 }

@@ -120,6 +120,7 @@ pub fn gc(pipelines: &[PathBuf], yes: bool, all: bool) -> Result<Vec<String>> {
         bail!("give at least one pipeline file");
     };
     let cache = Cache::new(&data);
+    let _collecting = if yes { Some(cache.collecting()?) } else { None };
     let (mut lines, mut total, mut count) = (Vec::new(), 0u64, 0usize);
     let (mut kept, mut kept_bytes) = (0usize, 0u64);
     for stage in Stage::ALL {

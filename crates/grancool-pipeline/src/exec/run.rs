@@ -53,6 +53,12 @@ pub struct Summary {
 pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<Summary> {
     let p = load_with(path, &opts.sets)?;
     let cache = Cache::new(&p.data).made_by(&p.name);
+    // gc removes nothing while this is held (a dry run reads only).
+    let _in_use = if opts.dry_run {
+        None
+    } else {
+        Some(cache.in_use()?)
+    };
     let all_members = members(&p)?;
     let members: Vec<&Member> = match &opts.only {
         Some(spec) => select(&all_members, spec)?,
