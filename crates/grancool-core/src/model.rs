@@ -33,6 +33,10 @@ pub fn validate_positive(field: &str, value: f64) -> Result<(), ParamError> {
     Ok(())
 }
 
+/// The range of the model's parameters, in its own units.
+pub(crate) const MODEL_MIN: f64 = 1e-6;
+pub(crate) const MODEL_MAX: f64 = 1e6;
+
 /// The frictional soft-shell sphere model.
 ///
 /// V(r) = ∞ for r < r1; `v0_shell` (r − r2)² / (r − r1)² for r1 ≤ r < r2;
@@ -88,6 +92,24 @@ impl Model {
         }
         validate_positive("v0_shell", self.v0_shell)?;
         validate_positive("mass", self.mass)?;
+        // The model's own units are R1 = 1, V0 = 10, m = 1: a value twelve
+        // orders away is a slip, and its energies and steps overflow later.
+        for (field, v) in [
+            ("r1", self.r1),
+            ("r2", self.r2),
+            ("v0_shell", self.v0_shell),
+            ("mass", self.mass),
+        ] {
+            if !(MODEL_MIN..=MODEL_MAX).contains(&v) {
+                return Err(ParamError::new(
+                    field,
+                    format!(
+                        "{v} is outside {MODEL_MIN:e} to {MODEL_MAX:e} (the model's units: R1 = 1, \
+                         V0 = 10, m = 1)"
+                    ),
+                ));
+            }
+        }
         if !self.mu.is_finite() || self.mu < 0.0 {
             return Err(ParamError::new(
                 "mu",

@@ -46,6 +46,9 @@ pub const FREEZING_PACKING: f64 = 0.494;
 /// its jamming limit in 3D is 0.3841 (Torquato, Uche and Stillinger 2006);
 /// a finite box may fill a little further.
 pub const RSA_PACKING: f64 = 0.39;
+/// The largest initial speed (T0 = 1e12 V0-units; beyond, energies overflow).
+pub const MAX_V0: f64 = 1e6;
+
 /// Overlap-check cells a particle at most (1.46 at the paper's density):
 /// a density 40 times lower still places.
 pub const MAX_CELLS_PER_PARTICLE: f64 = 64.0;
@@ -140,10 +143,13 @@ impl InitParams {
         }
         validate_positive("density", self.density)?;
         validate_positive("min_distance", self.min_distance)?;
-        if !self.v0.is_finite() || self.v0 < 0.0 {
+        if !self.v0.is_finite() || self.v0 < 0.0 || self.v0 > MAX_V0 {
             return Err(ParamError::new(
                 "v0",
-                format!("must be finite and >= 0, got {}", self.v0),
+                format!(
+                    "must be finite, >= 0 and at most {MAX_V0:e} (√3 gives T0 = 1), got {}",
+                    self.v0
+                ),
             ));
         }
         let packing = self.packing();
