@@ -1230,6 +1230,30 @@ fn bad_command_inputs_are_refused_with_their_flag_and_range() {
     assert!(o.status.success(), "{}", text(&o));
     let o = grancool(&["correlate", "--input", &g10, "--out", &d("c10")]);
     assert!(o.status.success(), "{}", text(&o));
+    // A grid copied (the same time twice), a grid of another seed, and a
+    // second snapshot of the same file name in another folder.
+    std::fs::copy(&g8, d("g8copy.parquet")).unwrap();
+    std::fs::create_dir_all(d("s4")).unwrap();
+    let o = grancool(&[
+        "init",
+        "--n",
+        "500",
+        "--seed",
+        "4",
+        "--out",
+        &d("s4/init.parquet"),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = grancool(&[
+        "coarse",
+        "--input",
+        &d("s4/init.parquet"),
+        "--grid",
+        "8",
+        "--out",
+        &d("g8s4.parquet"),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
     // A copy of a run's folder is the same run under another name.
     std::fs::create_dir_all(d("c8copy")).unwrap();
     for e in std::fs::read_dir(d("c8")).unwrap() {
@@ -1324,6 +1348,41 @@ fn bad_command_inputs_are_refused_with_their_flag_and_range() {
         (
             own(&["correlate", "--input", &g8, &g10, "--out", &d("c")]),
             vec!["10³ grid", "8³ grid"],
+        ),
+        (
+            own(&[
+                "correlate",
+                "--input",
+                &g8,
+                &d("g8copy.parquet"),
+                "--out",
+                &d("c"),
+            ]),
+            vec!["g8copy.parquet", "each time once"],
+        ),
+        (
+            own(&[
+                "correlate",
+                "--input",
+                &g8,
+                &d("g8s4.parquet"),
+                "--out",
+                &d("c"),
+            ]),
+            vec!["of seed 4", "one correlate is one run"],
+        ),
+        (
+            own(&[
+                "coarse",
+                "--input",
+                &i,
+                &d("s4/init.parquet"),
+                "--grid",
+                "8",
+                "--out",
+                &d("gg"),
+            ]),
+            vec!["have one file name"],
         ),
         (
             own(&[
@@ -1516,7 +1575,27 @@ fn extreme_values_and_special_files_are_refused_not_panicked_on() {
         v
     };
     let own = |v: &[&str]| v.iter().map(ToString::to_string).collect::<Vec<_>>();
+    // An input with a speed of 1e200, and a data folder that is a dangling
+    // link.
+    let (mut fast, meta) = grancool_io::read_snapshot(&input).unwrap();
+    fast.vx[3] = 1e200;
+    grancool_io::write_snapshot(Path::new(&d("fast.parquet")), &fast, &meta).unwrap();
+    std::os::unix::fs::symlink(d("nowhere"), d("dangling")).unwrap();
+    let dangling = d("dangling.yaml");
+    std::fs::write(
+        &dangling,
+        "name: p\ndata: dangling\ninit:\n  n: 1200\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
+    )
+    .unwrap();
     let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
+        (
+            own(&["md", "--input", &d("fast.parquet"), "--out", &d("md")]),
+            vec!["fast.parquet", "has speed 1e200"],
+        ),
+        (
+            own(&["run", &dangling]),
+            vec!["symbolic link", "does not exist"],
+        ),
         (
             md(&["--checkpoint-secs", "1e30"]),
             vec!["checkpoint_secs", "at most 1e9"],

@@ -1616,3 +1616,40 @@ fn a_run_prints_its_answer_in_a_few_lines_and_every_row_with_v() {
     let out = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(out.contains("alpha_spread"), "{out}");
 }
+
+#[test]
+fn a_run_waiting_for_a_held_entry_says_so_and_gives_up_at_its_lock_timeout() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = pipeline(dir.path(), "lk", 1.0, "");
+    let ps = p.to_str().unwrap();
+    // The first init entry's lock, held here as another run would hold it.
+    let js = run(&["status", ps, "--json"]);
+    let entry = js
+        .lines()
+        .find(|l| l.contains("\"stage\": \"init\""))
+        .and_then(|l| l.split("\"dir\": \"").nth(1))
+        .and_then(|r| r.split('"').next())
+        .unwrap()
+        .to_string();
+    let lock = PathBuf::from(format!("{entry}.lock"));
+    std::fs::create_dir_all(lock.parent().unwrap()).unwrap();
+    std::fs::write(&lock, "pid 1 (a test holding the lock)\n").unwrap();
+    let held = std::fs::OpenOptions::new().write(true).open(&lock).unwrap();
+    held.lock().unwrap();
+    let started = std::time::Instant::now();
+    let o = Command::new("timeout")
+        .args(["-s", "KILL", "20", env!("CARGO_BIN_EXE_grancool")])
+        .args(["run", ps, "--lock-timeout", "0.5"])
+        .output()
+        .unwrap();
+    let said = common::text(&o);
+    assert_eq!(o.status.code(), Some(2), "{said}");
+    assert!(
+        said.contains("waiting for") && said.contains("a test holding the lock"),
+        "{said}"
+    );
+    assert!(said.contains("gave up after waiting"), "{said}");
+    assert!(started.elapsed().as_secs_f64() < 15.0);
+    drop(held);
+    run(&["run", ps]);
+}

@@ -31,6 +31,22 @@ pub(crate) fn run(a: CoarseArgs, ui: Ui) -> Result<()> {
     }
     grancool_core::validate_positive("cell_side", a.grid.cell_side)?;
     let single = a.input.len() == 1 && a.out.extension().is_some_and(|e| e == "parquet");
+    // Into one folder, two inputs of one name would write one grid over
+    // the other.
+    if !single {
+        crate::cmd_scale::refuse_twice("--input", &a.input)?;
+        for (k, p) in a.input.iter().enumerate() {
+            if let Some(q) = a.input[..k].iter().find(|q| q.file_name() == p.file_name()) {
+                bail!(
+                    "--input: {} and {} have one file name, so their grids would be one file in \
+                     {}; coarse-grain them into separate folders",
+                    q.display(),
+                    p.display(),
+                    a.out.display()
+                );
+            }
+        }
+    }
     for input in &a.input {
         let out = if single {
             a.out.clone()

@@ -54,6 +54,10 @@ struct Cli {
     /// Print nothing but errors.
     #[arg(long, short, global = true)]
     quiet: bool,
+    /// Give up waiting for a cache entry another run holds after this many
+    /// seconds (exit 2) [default: wait until it is free].
+    #[arg(long, global = true, value_name = "SECS")]
+    lock_timeout: Option<f64>,
     /// Print the stages' own lines under `run` and the engine's
     /// diagnostics (where md's time went, the event queue), and every row
     /// of the analysis.
@@ -393,6 +397,16 @@ fn main() -> ExitCode {
     };
     let (md_given, init_given) = (given(&matches, "md"), given(&matches, "init"));
     grancool_pipeline::init_progress(cli.progress, cli.quiet, cli.progress_every);
+    if let Some(secs) = cli.lock_timeout {
+        if let Ok(d) = std::time::Duration::try_from_secs_f64(secs) {
+            grancool_pipeline::set_lock_timeout(d);
+        } else {
+            grancool_pipeline::err_line(&format!(
+                "error: --lock-timeout: {secs} is not a number of seconds >= 0"
+            ));
+            return ExitCode::from(2);
+        }
+    }
     let ui = Ui {
         quiet: cli.quiet,
         verbose: cli.verbose,

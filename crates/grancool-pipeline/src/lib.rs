@@ -49,7 +49,7 @@ pub mod stages;
 mod term;
 
 pub use cache::plan::{Member, Stage, members, select};
-pub use cache::store::{Cache, Entry, Lock, Verify, sorted_files};
+pub use cache::store::{Cache, Entry, Lock, Verify, set_lock_timeout, sorted_files};
 pub use exec::inspect::{StatusRow, dag, gc, status};
 pub use exec::run::{RunOpts, run};
 pub use file::config::{ExecutorKind, Pipeline, load, load_with};

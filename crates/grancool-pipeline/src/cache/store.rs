@@ -507,6 +507,15 @@ impl Cache {
     }
 }
 
+/// How long [`Lock::wait`] waits for a held lock (`--lock-timeout`); for
+/// ever when unset.
+static LOCK_TIMEOUT: std::sync::OnceLock<std::time::Duration> = std::sync::OnceLock::new();
+
+/// Sets the process's lock timeout once (the CLI's `--lock-timeout`).
+pub fn set_lock_timeout(limit: std::time::Duration) {
+    let _ = LOCK_TIMEOUT.set(limit);
+}
+
 /// An OS advisory lock (flock) on a lock file, held while this value
 /// lives and released by the kernel when the process ends, however it ends:
 /// a lock file left by a killed run is no obstacle and needs no repair.
@@ -557,18 +566,42 @@ impl Lock {
                 let holder = holder.trim();
                 // Straight to stderr (the cache sits below the terminal
                 // room); a closed stderr is no error.
+                let holder = if holder.is_empty() {
+                    "another run"
+                } else {
+                    holder
+                };
                 let _ = writeln!(
                     std::io::stderr(),
-                    "waiting for {}, held by {}",
+                    "waiting for {}, held by {holder}",
                     path.display(),
-                    if holder.is_empty() {
-                        "another run"
-                    } else {
-                        holder
-                    }
                 );
-                file.lock()
-                    .with_context(|| format!("{}: cannot lock", path.display()))?;
+                match LOCK_TIMEOUT.get() {
+                    None => file
+                        .lock()
+                        .with_context(|| format!("{}: cannot lock", path.display()))?,
+                    Some(&limit) => {
+                        let start = std::time::Instant::now();
+                        loop {
+                            match file.try_lock() {
+                                Ok(()) => break,
+                                Err(fs::TryLockError::WouldBlock) if start.elapsed() < limit => {
+                                    std::thread::sleep(std::time::Duration::from_millis(50));
+                                }
+                                Err(fs::TryLockError::WouldBlock) => bail!(
+                                    "{}: gave up after waiting {:.1} s (--lock-timeout) for the \
+                                     lock held by {holder}",
+                                    path.display(),
+                                    start.elapsed().as_secs_f64()
+                                ),
+                                Err(fs::TryLockError::Error(e)) => {
+                                    return Err(anyhow::Error::new(e)
+                                        .context(format!("{}: cannot lock", path.display())));
+                                }
+                            }
+                        }
+                    }
+                }
             }
             Err(fs::TryLockError::Error(e)) => {
                 return Err(

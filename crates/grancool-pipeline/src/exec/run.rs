@@ -53,6 +53,16 @@ pub struct Summary {
 pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<Summary> {
     let p = load_with(path, &opts.sets)?;
     let cache = Cache::new(&p.data).made_by(&p.name);
+    if let Ok(target) = fs::read_link(&p.data)
+        && !p.data.exists()
+    {
+        anyhow::bail!(
+            "{}: the data folder is a symbolic link to {}, which does not exist (data: is \
+             relative to the pipeline file's folder)",
+            p.data.display(),
+            target.display()
+        );
+    }
     // gc removes nothing while this is held (a dry run reads only).
     let _in_use = if opts.dry_run {
         None
