@@ -26,6 +26,11 @@ pub(crate) fn grancool_within(secs: u32, args: &[&str]) -> Output {
         .expect("run grancool under timeout")
 }
 
+/// Arguments as owned strings, for tables of cases.
+fn own(v: &[&str]) -> Vec<String> {
+    v.iter().map(ToString::to_string).collect()
+}
+
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
@@ -1274,7 +1279,6 @@ fn bad_command_inputs_are_refused_with_their_flag_and_range() {
         v.extend(extra.iter().map(ToString::to_string));
         v
     };
-    let own = |v: &[&str]| v.iter().map(ToString::to_string).collect::<Vec<_>>();
     let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
         (
             own(&[
@@ -1574,7 +1578,6 @@ fn extreme_values_and_special_files_are_refused_not_panicked_on() {
         v.extend(extra.iter().map(ToString::to_string));
         v
     };
-    let own = |v: &[&str]| v.iter().map(ToString::to_string).collect::<Vec<_>>();
     // An input with a speed of 1e200, and a data folder that is a dangling
     // link.
     let (mut fast, meta) = grancool_io::read_snapshot(&input).unwrap();

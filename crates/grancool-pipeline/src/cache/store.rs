@@ -464,8 +464,8 @@ impl Cache {
         self.root.join(".in-use.lock")
     }
 
-    /// Held by a run (shared with other runs).
-    pub fn in_use(&self) -> Result<InUse> {
+    /// The guard's file, opened (never through a link).
+    fn open_in_use(&self) -> Result<(fs::File, PathBuf)> {
         let path = self.in_use_path();
         fs::create_dir_all(&self.root)
             .with_context(|| format!("{}: cannot create", self.root.display()))?;
@@ -476,6 +476,12 @@ impl Cache {
             .write(true)
             .open(&path)
             .with_context(|| format!("{}: cannot open the lock file", path.display()))?;
+        Ok((file, path))
+    }
+
+    /// Held by a run (shared with other runs).
+    pub fn in_use(&self) -> Result<InUse> {
+        let (file, path) = self.open_in_use()?;
         file.lock_shared()
             .with_context(|| format!("{}: cannot lock", path.display()))?;
         Ok(InUse { _file: file })
@@ -483,16 +489,7 @@ impl Cache {
 
     /// Held by `gc --yes`: refused while any run holds [`Cache::in_use`].
     pub fn collecting(&self) -> Result<InUse> {
-        let path = self.in_use_path();
-        fs::create_dir_all(&self.root)
-            .with_context(|| format!("{}: cannot create", self.root.display()))?;
-        remove_link(&path)?;
-        let file = fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(&path)
-            .with_context(|| format!("{}: cannot open the lock file", path.display()))?;
+        let (file, path) = self.open_in_use()?;
         match file.try_lock() {
             Ok(()) => Ok(InUse { _file: file }),
             Err(fs::TryLockError::WouldBlock) => bail!(
