@@ -1612,6 +1612,15 @@ fn a_run_prints_its_answer_in_a_few_lines_and_every_row_with_v() {
         !out.contains("alpha_spread") && !out.contains("md of"),
         "{out}"
     );
+    // Every frame's snapshot opens from the results folder by from_results.
+    let res = dir.path().join("data/results/few");
+    let frames = grancool_io::Table::read(&res.join("frames.parquet")).unwrap();
+    let paths = frames.str("from_results").unwrap();
+    assert!(!paths.is_empty());
+    for (k, rel) in paths.iter().enumerate() {
+        let (_, meta) = grancool_io::read_snapshot(&res.join(rel)).unwrap();
+        assert_eq!(meta.t, frames.f64("t").unwrap()[k], "{rel}");
+    }
     let o = grancool(&["run", p.to_str().unwrap(), "--force", "scale", "-v"]);
     let out = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(out.contains("alpha_spread"), "{out}");

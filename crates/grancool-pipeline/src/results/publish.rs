@@ -139,8 +139,8 @@ fn concat_tables(name: &str, parts: Vec<Table>, prov: &BTreeMap<String, String>)
 }
 
 /// `frames.parquet` (`frames/1`): one row per snapshot of every member:
-/// `mu seed n index t step file` (the cached snapshot file, relative to the
-/// data folder), in order.
+/// `mu seed n index t step file from_results` (the cached snapshot file,
+/// relative to the data folder and to the results folder), in order.
 fn write_frames(
     p: &Pipeline,
     inputs: &Inputs,
@@ -149,6 +149,10 @@ fn write_frames(
 ) -> Result<()> {
     let (mut mu, mut seed, mut n, mut index, mut t, mut step, mut file) =
         (vec![], vec![], vec![], vec![], vec![], vec![], vec![]);
+    let mut from_results = vec![];
+    // The results folder is results/<name>/ (or results/<name>/n<N>/
+    // with a size axis): that many levels below the data folder.
+    let up = "../".repeat(if p.ensemble.n.is_empty() { 2 } else { 3 });
     let proto = &p.protocol;
     let sched = proto.snapshot_steps();
     for m in &inputs.members {
@@ -177,12 +181,13 @@ fn write_frames(
             // Relative to the data folder: the same for every executor and
             // working folder.
             let rel = f.strip_prefix(&p.data).unwrap_or(&f);
-            file.push(
-                rel.components()
-                    .map(|c| c.as_os_str().to_string_lossy().into_owned())
-                    .collect::<Vec<_>>()
-                    .join("/"),
-            );
+            let rel = rel
+                .components()
+                .map(|c| c.as_os_str().to_string_lossy().into_owned())
+                .collect::<Vec<_>>()
+                .join("/");
+            from_results.push(format!("{up}{rel}"));
+            file.push(rel);
         }
     }
     let mut tab = Table::new()
@@ -192,7 +197,8 @@ fn write_frames(
         .with("index", Column::U64(index))
         .with("t", Column::F64(t))
         .with("step", Column::U64(step))
-        .with("file", Column::Str(file));
+        .with("file", Column::Str(file))
+        .with("from_results", Column::Str(from_results));
     tab.set_meta("grancool.schema", "frames/1");
     for (k, v) in prov {
         tab.set_meta(k, v);
