@@ -1666,6 +1666,24 @@ fn extreme_values_and_special_files_are_refused_not_panicked_on() {
     }
     assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
     assert!(!dir.path().join("x.parquet").exists() && !dir.path().join("md").exists());
+    // --allow-long-runs lets the same run start (killed here after 3 s).
+    let o = grancool_within(
+        3,
+        &[
+            "--allow-long-runs",
+            "md",
+            "--input",
+            &i,
+            "--out",
+            &d("long"),
+            "--dt",
+            "1e-9",
+            "--t-end",
+            "1",
+        ],
+    );
+    assert_eq!(o.status.code(), None, "{}", text(&o));
+    assert!(!text(&o).contains("base steps"), "{}", text(&o));
     // A progress interval past what a Duration holds is no panic.
     let o = grancool_within(
         30,

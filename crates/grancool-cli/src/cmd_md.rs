@@ -79,6 +79,7 @@ pub(crate) fn run(a: MdArgs, given: &[String], ui: Ui) -> Result<()> {
         proto.dt = meta0.dt;
     }
     proto.validate()?;
+    proto.check_length(grancool_pipeline::allow_long_runs())?;
     // The cooling's model: the input's, with this run's mu.
     let mut model = meta0.model;
     model.mu = extra.mu;

@@ -37,6 +37,8 @@ const LONG_VERSION: &str = concat!(
     ")"
 );
 
+// Each bool is one independent command-line switch.
+#[allow(clippy::struct_excessive_bools)]
 #[derive(Parser)]
 #[command(
     name = "grancool",
@@ -54,6 +56,10 @@ struct Cli {
     /// Print nothing but errors.
     #[arg(long, short, global = true)]
     quiet: bool,
+    /// Allow md runs of more than 1e10 base steps ((t_relax + t_end) / dt),
+    /// refused otherwise as a likely slip in dt or t_end.
+    #[arg(long, global = true)]
+    allow_long_runs: bool,
     /// Give up waiting for a cache entry another run holds after this many
     /// seconds (exit 2) [default: wait until it is free].
     #[arg(long, global = true, value_name = "SECS")]
@@ -397,6 +403,7 @@ fn main() -> ExitCode {
     };
     let (md_given, init_given) = (given(&matches, "md"), given(&matches, "init"));
     grancool_pipeline::init_progress(cli.progress, cli.quiet, cli.progress_every);
+    grancool_pipeline::set_allow_long_runs(cli.allow_long_runs);
     if let Some(secs) = cli.lock_timeout {
         if let Ok(d) = std::time::Duration::try_from_secs_f64(secs) {
             grancool_pipeline::set_lock_timeout(d);

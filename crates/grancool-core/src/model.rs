@@ -33,6 +33,9 @@ pub fn validate_positive(field: &str, value: f64) -> Result<(), ParamError> {
     Ok(())
 }
 
+/// The largest R2 / R1.
+pub(crate) const MAX_SHELL: f64 = 10.0;
+
 /// The range of the model's parameters, in its own units.
 pub(crate) const MODEL_MIN: f64 = 1e-6;
 pub(crate) const MODEL_MAX: f64 = 1e6;
@@ -88,6 +91,19 @@ impl Model {
             return Err(ParamError::new(
                 "r2",
                 format!("must be larger than r1 = {}, got {}", self.r1, self.r2),
+            ));
+        }
+        // A thin shell about a hard core (the paper's R2 = 1.1 R1); one ten
+        // times the core is another model, and would be blamed on the
+        // density as soon as the particles are placed.
+        if self.r2 > MAX_SHELL * self.r1 {
+            return Err(ParamError::new(
+                "r2",
+                format!(
+                    "{} is more than {MAX_SHELL} times r1 = {} (the shell is thin: the paper's \
+                     R2 = 1.1 R1)",
+                    self.r2, self.r1
+                ),
             ));
         }
         validate_positive("v0_shell", self.v0_shell)?;

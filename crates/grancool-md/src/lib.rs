@@ -218,8 +218,8 @@ pub use engine::{
     StepCost, Timings, VelocityMoments,
 };
 pub use protocol::{
-    DEFAULT_STEPS_PER_CONTACT, MIN_CHECKPOINT_SECS, Observer, OutputError, Protocol, RunError,
-    ThermoRow, run,
+    DEFAULT_STEPS_PER_CONTACT, MAX_STEPS, MIN_CHECKPOINT_SECS, Observer, OutputError, Protocol,
+    RunError, ThermoRow, run,
 };
 pub use timestep::DtRule;
 pub use warm::with_warm_pool;

@@ -100,7 +100,7 @@ pub(crate) const MAX_CHECKPOINT_SECS: f64 = 1e9;
 /// The most base steps a run may ask for (t_relax + t_end over dt): about
 /// a day a million particles at 1e8 particle-steps/s is 1e7; 1e10 is a
 /// mistake in dt or t_end, refused with its size before anything starts.
-pub(crate) const MAX_STEPS: f64 = 1e10;
+pub const MAX_STEPS: f64 = 1e10;
 
 /// Steps per contact of the adaptive rule unless set (chosen from the
 /// measurements in the crate docs).
@@ -155,18 +155,6 @@ impl Protocol {
                 format!("must be >= 0, got {}", self.t_end),
             ));
         }
-        let steps = (self.t_relax + self.t_end) / self.dt;
-        if steps > MAX_STEPS {
-            return Err(ParamError::new(
-                "dt",
-                format!(
-                    "t_relax + t_end = {} at dt = {} is {steps:.3e} base steps, more than \
-                     {MAX_STEPS:e}: a larger dt or a shorter run",
-                    self.t_relax + self.t_end,
-                    self.dt
-                ),
-            ));
-        }
         if self.thermo_every == 0 {
             return Err(ParamError::new("thermo_every", "must be at least 1"));
         }
@@ -182,6 +170,25 @@ impl Protocol {
             ));
         }
         validate_positive("blowup", self.blowup)?;
+        Ok(())
+    }
+
+    /// Refuses a run of more than [`MAX_STEPS`] base steps unless `allow`
+    /// (the CLI's `--allow-long-runs`): almost always a slip in dt or t_end.
+    pub fn check_length(&self, allow: bool) -> Result<(), ParamError> {
+        let steps = (self.t_relax + self.t_end) / self.dt;
+        if steps > MAX_STEPS && !allow {
+            return Err(ParamError::new(
+                "dt",
+                format!(
+                    "t_relax + t_end = {} at dt = {} is {steps:.3e} base steps, more than \
+                     {MAX_STEPS:e}: a larger dt or a shorter run (--allow-long-runs if it is \
+                     meant)",
+                    self.t_relax + self.t_end,
+                    self.dt
+                ),
+            ));
+        }
         Ok(())
     }
 

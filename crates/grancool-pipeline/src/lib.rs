@@ -52,7 +52,9 @@ pub use cache::plan::{Member, Stage, members, select};
 pub use cache::store::{Cache, Entry, Lock, Verify, set_lock_timeout, sorted_files};
 pub use exec::inspect::{StatusRow, dag, gc, status};
 pub use exec::run::{RunOpts, run};
-pub use file::config::{ExecutorKind, Pipeline, load, load_with};
+pub use file::config::{
+    ExecutorKind, Pipeline, allow_long_runs, load, load_with, set_allow_long_runs,
+};
 pub use file::paramfile::Layers;
 pub use formats::grid::{GridFile, read_grid};
 pub use formats::scaling::{read_rows, rows_table};

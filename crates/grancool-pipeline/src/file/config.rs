@@ -115,6 +115,18 @@ fn writes_init_n(text: &str) -> bool {
     crate::file::params::from_yaml::<File>(text).is_ok_and(|f| f.init.n.is_some())
 }
 
+/// Whether runs past `grancool_md::MAX_STEPS` base steps are allowed (the
+/// CLI's `--allow-long-runs`, for the whole process).
+static ALLOW_LONG_RUNS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+pub fn set_allow_long_runs(allow: bool) {
+    ALLOW_LONG_RUNS.store(allow, std::sync::atomic::Ordering::Relaxed);
+}
+
+pub fn allow_long_runs() -> bool {
+    ALLOW_LONG_RUNS.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// The largest pipeline or parameter file read (a real one is a few
 /// kilobytes; a FIFO or device is refused before it is opened).
 pub(crate) const MAX_YAML_BYTES: u64 = 1 << 20;
@@ -220,6 +232,7 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
     }
     p.protocol
         .validate()
+        .and_then(|()| p.protocol.check_length(allow_long_runs()))
         .map_err(|e| bad(&format!("protocol.{}", e.field), e.problem))?;
     for &mu in &p.ensemble.mu {
         Model { mu, ..p.model }
