@@ -1259,6 +1259,16 @@ fn bad_command_inputs_are_refused_with_their_flag_and_range() {
         &d("g8s4.parquet"),
     ]);
     assert!(o.status.success(), "{}", text(&o));
+    // Grids whose metadata say m = 2^32 (m³ overflows), m = 2, or l = NaN.
+    for (name, key, value) in [
+        ("gm32.parquet", "m", "4294967296"),
+        ("gm2.parquet", "m", "2"),
+        ("gnan.parquet", "l", "NaN"),
+    ] {
+        let mut t = grancool_io::Table::read(Path::new(&g8)).unwrap();
+        t.set_meta(key, value);
+        t.write(Path::new(&d(name))).unwrap();
+    }
     // A copy of a run's folder is the same run under another name.
     std::fs::create_dir_all(d("c8copy")).unwrap();
     for e in std::fs::read_dir(d("c8")).unwrap() {
@@ -1352,6 +1362,18 @@ fn bad_command_inputs_are_refused_with_their_flag_and_range() {
         (
             own(&["correlate", "--input", &g8, &g10, "--out", &d("c")]),
             vec!["10³ grid", "8³ grid"],
+        ),
+        (
+            own(&["correlate", "--input", &d("gm32.parquet"), "--out", &d("c")]),
+            vec!["gm32.parquet", "`m`", "4 to 2048"],
+        ),
+        (
+            own(&["correlate", "--input", &d("gm2.parquet"), "--out", &d("c")]),
+            vec!["gm2.parquet", "`m`", "4 to 2048"],
+        ),
+        (
+            own(&["correlate", "--input", &d("gnan.parquet"), "--out", &d("c")]),
+            vec!["gnan.parquet", "`l`", "finite and > 0"],
         ),
         (
             own(&[
