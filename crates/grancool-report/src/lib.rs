@@ -13,8 +13,10 @@ use plotters::prelude::*;
 use plotters::style::FontStyle;
 use thiserror::Error;
 
-/// Font family registered from the embedded TTF.
-const FONT: &str = "grancool";
+/// Font family registered from the embedded TTF, under the font's own
+/// name: the SVG copies name it, so a reader with DejaVu Sans (Debian and
+/// most Linux desktops ship it) draws them as the PNGs are drawn.
+const FONT: &str = "DejaVu Sans";
 static FONT_BYTES: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
 static REGISTER: Once = Once::new();
 
@@ -676,6 +678,36 @@ mod tests {
             .collect();
         v.sort();
         v
+    }
+
+    #[test]
+    fn svg_copies_name_a_real_font_family() {
+        let dir = std::env::temp_dir().join(format!("grancool-font-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let series = [Series {
+            label: "a".into(),
+            points: vec![(1.0, 1.0), (2.0, 4.0)],
+            errors: vec![0.1, 0.2],
+            line_only: false,
+        }];
+        let c = Chart {
+            title: "t",
+            x_label: "x",
+            y_label: "y",
+            log_x: false,
+            log_y: false,
+            series: &series,
+            lines: &[],
+            bands: &[],
+            join: true,
+            x_max: None,
+            y_span: None,
+        };
+        chart(&dir.join("f.png"), &c).unwrap();
+        let svg = std::fs::read_to_string(dir.join("f.svg")).unwrap();
+        assert!(svg.contains("font-family=\"DejaVu Sans\""), "{}", &svg[..svg.len().min(600)]);
+        assert!(!svg.contains("font-family=\"grancool\""));
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
