@@ -502,6 +502,9 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
     // Scaled to the page, full size on a click, the SVG linked.
     assert!(html.contains("<a href=\"fig3_growth.png\"><img src=\"fig3_growth.png\""));
     assert!(html.contains("max-width: 100%") && html.contains("href=\"fig3_growth.svg\""));
+    // A phone sees the page at its width, and wide tables scroll.
+    assert!(html.contains("<meta name=viewport content=\"width=device-width, initial-scale=1\">"));
+    assert!(html.contains("overflow-x: auto; max-width: 100%"));
     // Real tables, the headline first, nothing fetched from elsewhere.
     assert!(html.contains("<table>") && html.contains("<th>growth exponent of L_v"));
     assert!(html.find("Headline") < html.find("Every number"));

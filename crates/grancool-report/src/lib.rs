@@ -705,7 +705,11 @@ mod tests {
         };
         chart(&dir.join("f.png"), &c).unwrap();
         let svg = std::fs::read_to_string(dir.join("f.svg")).unwrap();
-        assert!(svg.contains("font-family=\"DejaVu Sans\""), "{}", &svg[..svg.len().min(600)]);
+        assert!(
+            svg.contains("font-family=\"DejaVu Sans\""),
+            "{}",
+            &svg[..svg.len().min(600)]
+        );
         assert!(!svg.contains("font-family=\"grancool\""));
         std::fs::remove_dir_all(&dir).unwrap();
     }

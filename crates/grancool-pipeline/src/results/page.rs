@@ -1081,9 +1081,10 @@ fn html_page(title: &str, md: &str) -> String {
     html::push_html(&mut body, events);
     let esc = title.replace('&', "&amp;").replace('<', "&lt;");
     format!(
-        "<!doctype html>\n<html lang=en><head><meta charset=utf-8><title>{esc}</title>\n<style>\n\
+        "<!doctype html>\n<html lang=en><head><meta charset=utf-8>\
+         <meta name=viewport content=\"width=device-width, initial-scale=1\"><title>{esc}</title>\n<style>\n\
          body {{ font-family: sans-serif; max-width: 1200px; margin: 1em auto; padding: 0 1em; line-height: 1.4 }}\n\
-         table {{ border-collapse: collapse; margin: 0.5em 0 1.5em }}\n\
+         table {{ border-collapse: collapse; margin: 0.5em 0 1.5em; display: block; overflow-x: auto; max-width: 100% }}\n\
          th, td {{ border: 1px solid #999; padding: 0.25em 0.6em; text-align: left; vertical-align: top }}\n\
          th {{ background: #eee }}\n\
          td {{ max-width: 40em }}\n\
