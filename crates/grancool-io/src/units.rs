@@ -4,6 +4,10 @@
 
 /// The unit of column `name`; "" for a count, a label or a pure number.
 pub fn of(name: &str) -> &'static str {
+    // `_n` is how many runs a mean is over: a count.
+    if name.ends_with("_n") {
+        return "";
+    }
     // Statistics over runs carry their column's unit.
     let base = ["_mean", "_std", "_err"]
         .iter()
@@ -32,5 +36,8 @@ mod tests {
         assert_eq!(super::of("k"), "1/R1");
         assert_eq!(super::of("seed"), "");
         assert_eq!(super::of("kurtosis"), "");
+        // The run count of a mean is a count, not a length.
+        assert_eq!(super::of("l_v_n"), "");
+        assert_eq!(super::of("l_v_norm_n"), "");
     }
 }
