@@ -206,9 +206,14 @@ pub(crate) fn report(
                 line_only: false,
             });
         }
-        for (q, col, colour) in [
-            (Quantity::AlphaAuto("l_v"), "l_v_mean", 0),
-            (Quantity::AlphaAuto("l_v_norm"), "l_v_norm_mean", mus.len()),
+        for (q, col, colour, words) in [
+            (Quantity::AlphaAuto("l_v"), "l_v_mean", 0, "L_v"),
+            (
+                Quantity::AlphaAuto("l_v_norm"),
+                "l_v_norm_mean",
+                mus.len(),
+                "L_v,norm",
+            ),
         ] {
             let (Some(r), Ok(m)) = (
                 rows.iter()
@@ -230,7 +235,7 @@ pub(crate) fn report(
                 .exp();
             lines.push(PowerLine {
                 label: format!(
-                    "{q}: {:.3} ± {:.3} (t = {:.1}-{:.1})",
+                    "{words}, window from the data: α = {:.3} ± {:.3} (t = {:.1}-{:.1})",
                     r.value, r.error, r.window.0, r.window.1
                 ),
                 prefactor: a,
@@ -271,7 +276,7 @@ pub(crate) fn report(
     let others: Vec<Series> = growth.split_off(mus.len().min(growth.len()));
     let (lines_norm, lines): (Vec<PowerLine>, Vec<PowerLine>) = lines
         .into_iter()
-        .partition(|l| l.label.starts_with("alpha_auto_l_v_norm"));
+        .partition(|l| l.label.starts_with("L_v,norm, window from the data"));
     let lines_norm: Vec<PowerLine> = lines_norm
         .into_iter()
         .map(|l| PowerLine {
@@ -307,12 +312,13 @@ pub(crate) fn report(
             y_label: "exponent",
             log_x: true,
             series: &local,
+            lines: &exponent_marks(),
             bands: std::slice::from_ref(&fit_band),
             join: true,
             ..Default::default()
         },
     )?;
-    figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) (C = 1/2, the paper's) on log-log axes, ensemble means with standard errors; its power law fitted over the configured window (black) and over the window from the data (in its colour), and t^(1/3) drawn through the data where the late window starts (3 cells); the shaded band is below one cell. Below: the local exponents of L_v and of L_v,norm − L0 (L0 from the offset fit) with their errors over runs.".into() });
+    figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) (C = 1/2, the paper's) on log-log axes, ensemble means with standard errors; its power law fitted over the configured window (black) and over the window from the data (in its colour), and t^(1/3) drawn through the data where the late window starts (3 cells); the shaded band is below one cell. Below: the local exponents of L_v and of L_v,norm − L0 (L0 from the offset fit) with their errors over runs, and the exponents 1/3 (the paper's) and 1/4 as horizontal lines.".into() });
     if !others.is_empty() {
         chart(
             &out.join("fig3b_estimators.png"),
@@ -1092,6 +1098,25 @@ fn html_page(title: &str, md: &str) -> String {
          pre {{ background: #f6f6f6; padding: 0.5em; overflow-x: auto }}\n\
          </style></head><body>\n{body}</body></html>\n"
     )
+}
+
+/// The exponents a local-exponent panel is read against: 1/3 (the paper's
+/// law) and 1/4, as horizontal lines (a x^0).
+fn exponent_marks() -> [PowerLine; 2] {
+    [
+        PowerLine {
+            label: "1/3 (the paper's law)".into(),
+            prefactor: 1.0 / 3.0,
+            exponent: 0.0,
+            ..Default::default()
+        },
+        PowerLine {
+            label: "1/4".into(),
+            prefactor: 0.25,
+            exponent: 0.0,
+            ..Default::default()
+        },
+    ]
 }
 
 pub fn run(yaml: &Path, sets: &[String], n: Option<usize>, ui: Ui) -> Result<()> {
