@@ -386,10 +386,62 @@ fn wrap(text: &str, width: usize) -> Vec<String> {
     lines
 }
 
+/// What a chart draws, as CSV: a `#` line with the axes' labels (their
+/// units), then `panel,series,x,y,error` rows of every series point and
+/// `panel,line,x,y,` rows of each reference line at its ends; `panel` is
+/// 0 (or 1 for the lower chart of a pair). The data of a figure, to
+/// restyle it in another tool.
+fn chart_csv(charts: &[&Chart]) -> String {
+    let q = |s: &str| format!("\"{}\"", s.replace('"', "\"\""));
+    let mut out = String::new();
+    for (k, c) in charts.iter().enumerate() {
+        out.push_str(&format!(
+            "# panel {k}: {}; x = {}; y = {}\n",
+            c.title, c.x_label, c.y_label
+        ));
+    }
+    out.push_str("panel,series,x,y,error\n");
+    for (k, c) in charts.iter().enumerate() {
+        for s in c.series {
+            for (i, &(x, y)) in s.points.iter().enumerate() {
+                let e = s.errors.get(i).copied().unwrap_or(f64::NAN);
+                out.push_str(&format!("{k},{},{x},{y},{e}\n", q(&s.label)));
+            }
+        }
+        for l in c.lines {
+            if let Some((a, b)) = l.x_range {
+                for x in [a, b].into_iter().filter(|x| x.is_finite()) {
+                    let y = l.prefactor * x.powf(l.exponent);
+                    out.push_str(&format!("{k},{},{x},{y},\n", q(&l.label)));
+                }
+            } else {
+                out.push_str(&format!(
+                    "{k},{},,{} x^{},\n",
+                    q(&l.label),
+                    l.prefactor,
+                    l.exponent
+                ));
+            }
+        }
+    }
+    out
+}
+
+/// Writes [`chart_csv`] beside the figure (`path` with the extension csv).
+fn write_csv(path: &Path, charts: &[&Chart]) -> Result<(), DrawError> {
+    let csv = path.with_extension("csv");
+    let text = chart_csv(charts);
+    atomically(&csv, |tmp| {
+        std::fs::write(tmp, text.as_bytes()).map_err(err(&csv))
+    })
+}
+
 /// One chart as a PNG of [`SIZE`], and the same chart as SVG beside it
-/// (`path` with the extension `svg`), to restyle or put in a paper.
+/// (`path` with the extension `svg`), to restyle or put in a paper, and its
+/// data as CSV ([`chart_csv`]).
 pub fn chart(path: &Path, c: &Chart) -> Result<(), DrawError> {
     font();
+    write_csv(path, &[c])?;
     atomically(path, |tmp| {
         let root = BitMapBackend::new(tmp, SIZE).into_drawing_area();
         root.fill(&WHITE).map_err(err(path))?;
@@ -409,6 +461,7 @@ pub fn chart(path: &Path, c: &Chart) -> Result<(), DrawError> {
 /// SVG beside it.
 pub fn chart_pair(path: &Path, top: &Chart, bottom: &Chart) -> Result<(), DrawError> {
     font();
+    write_csv(path, &[top, bottom])?;
     atomically(path, |tmp| {
         let root = BitMapBackend::new(tmp, PAIR_SIZE).into_drawing_area();
         root.fill(&WHITE).map_err(err(path))?;
@@ -740,8 +793,15 @@ mod tests {
         let png = dir.join("f.png");
         std::fs::write(&png, b"old").unwrap();
         chart(&png, &c).unwrap();
-        // Only the two figures: no temporary left, neither cut.
-        assert_eq!(names(&dir), ["f.png", "f.svg"]);
+        // Only the two figures and the data: no temporary left, none cut.
+        assert_eq!(names(&dir), ["f.csv", "f.png", "f.svg"]);
+        // The data as drawn: the axes, then each point with its error.
+        let csv = std::fs::read_to_string(dir.join("f.csv")).unwrap();
+        assert!(
+            csv.starts_with("# panel 0: t; x = x; y = y\npanel,series,x,y,error\n"),
+            "{csv}"
+        );
+        assert!(csv.contains("0,\"a\",2,4,0.2\n"), "{csv}");
         let bytes = std::fs::read(&png).unwrap();
         assert_eq!(&bytes[1..4], b"PNG");
         assert!(
@@ -755,7 +815,7 @@ mod tests {
             Err(err(&png)(std::io::Error::other("boom")))
         });
         assert!(e.is_err());
-        assert_eq!(names(&dir), ["f.png", "f.svg"]);
+        assert_eq!(names(&dir), ["f.csv", "f.png", "f.svg"]);
         assert_eq!(std::fs::read(&png).unwrap(), bytes);
         std::fs::remove_dir_all(&dir).unwrap();
     }
