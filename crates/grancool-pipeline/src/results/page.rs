@@ -600,8 +600,9 @@ pub(crate) fn report(
             .filter(|&k| tmu[k] == mu && tseed[k] == seed)
             .collect();
         let e0 = idx.first().map_or(1.0, |&k| ek[k]);
+        // Thin lines, one a run: markers of several runs hide each other.
         tser.push(Series {
-            label: format!("mu={mu} seed={seed}"),
+            label: format!("run of seed {seed}, μ = {mu}"),
             points: idx
                 .iter()
                 .filter(|&&k| tt[k] > 0.0)
@@ -609,10 +610,10 @@ pub(crate) fn report(
                 .step_by(5)
                 .collect(),
             errors: vec![],
-            ..Default::default()
+            line_only: true,
         });
         rser.push(Series {
-            label: format!("mu={mu} seed={seed}"),
+            label: format!("run of seed {seed}, μ = {mu}"),
             points: idx
                 .iter()
                 .map(|&k| (tt[k], res[k] / e0))
