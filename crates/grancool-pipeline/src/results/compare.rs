@@ -465,8 +465,8 @@ fn figure(path: &Path, rows: &[Row], a: &str, b: &str) -> Result<()> {
     let sl = [series("l_v"), series("l_v_norm")].concat();
     let top = Chart {
         title: "temperature, both ensembles (mean ± standard error)",
-        x_label: "t",
-        y_label: "T",
+        x_label: "t (R1 √(m / T0))",
+        y_label: "T / T0",
         log_x: true,
         log_y: true,
         series: &st,
@@ -476,8 +476,8 @@ fn figure(path: &Path, rows: &[Row], a: &str, b: &str) -> Result<()> {
     };
     let bottom = Chart {
         title: "L_v (C = 1/2) and L_v,norm (C / A = 1/2), both ensembles",
-        x_label: "t",
-        y_label: "L_v / R1",
+        x_label: "t (R1 √(m / T0))",
+        y_label: "L / R1",
         log_x: true,
         log_y: true,
         series: &sl,
@@ -504,8 +504,8 @@ fn figure(path: &Path, rows: &[Row], a: &str, b: &str) -> Result<()> {
         &path.with_file_name("compare_diff.png"),
         &Chart {
             title: &format!("({b} - {a}) in units of the combined standard error"),
-            x_label: "t",
-            y_label: "difference / error",
+            x_label: "t (R1 √(m / T0))",
+            y_label: "difference / combined standard error",
             log_x: true,
             series: &diff,
             bands: &[grancool_report::Band::Y(
