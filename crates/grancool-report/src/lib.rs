@@ -340,10 +340,26 @@ where
             }
         }};
     }
+    // Log axes labelled at 1-2-5 (or denser) within two decades, at the
+    // decades beyond; light grid lines at every 1..9.
+    let (bx, lx) = log_ticks(x0, x1);
+    let (by, ly) = log_ticks(y0, y1);
+    let logx = || {
+        (x0..x1)
+            .log_scale()
+            .with_key_points(bx.clone())
+            .with_light_points(lx.clone())
+    };
+    let logy = || {
+        (y0..y1)
+            .log_scale()
+            .with_key_points(by.clone())
+            .with_light_points(ly.clone())
+    };
     match (c.log_x, c.log_y) {
-        (true, true) => body!(b.build_cartesian_2d((x0..x1).log_scale(), (y0..y1).log_scale())),
-        (true, false) => body!(b.build_cartesian_2d((x0..x1).log_scale(), y0..y1)),
-        (false, true) => body!(b.build_cartesian_2d(x0..x1, (y0..y1).log_scale())),
+        (true, true) => body!(b.build_cartesian_2d(logx(), logy())),
+        (true, false) => body!(b.build_cartesian_2d(logx(), y0..y1)),
+        (false, true) => body!(b.build_cartesian_2d(x0..x1, logy())),
         (false, false) => body!(b.build_cartesian_2d(x0..x1, y0..y1)),
     }
     // The legend column: one entry a line, wrapped at about 30 characters.
@@ -354,17 +370,16 @@ where
         } else {
             legend.draw(&Rectangle::new([(6, y + 6), (28, y + 10)], col.filled()))?;
         }
-        for (i, part) in wrap(&label, 26).iter().enumerate() {
+        // Each line 20 px below the one before it, from the entry's top.
+        let lines = wrap(&label, 26);
+        for (i, part) in lines.iter().enumerate() {
             legend.draw(&Text::new(
                 part.clone(),
                 (36, y + 20 * i as i32),
                 (FONT, 16),
             ))?;
-            if i > 0 {
-                y += 20;
-            }
         }
-        y += 26;
+        y += 26 + 20 * (lines.len() as i32 - 1);
     }
     Ok(())
 }
@@ -434,6 +449,35 @@ fn write_csv(path: &Path, charts: &[&Chart]) -> Result<(), DrawError> {
     atomically(&csv, |tmp| {
         std::fs::write(tmp, text.as_bytes()).map_err(err(&csv))
     })
+}
+
+/// Tick values of a log axis over [lo, hi]: the labelled ones (the
+/// decades, or 1-2-5 of each decade when the axis spans two decades or
+/// less, or 1-1.5-2-3-...-9 when that leaves fewer than three) and the
+/// light ones (1..9 of each decade).
+fn log_ticks(lo: f64, hi: f64) -> (Vec<f64>, Vec<f64>) {
+    if !(lo > 0.0 && hi > lo && lo.is_finite() && hi.is_finite()) {
+        return (vec![], vec![]);
+    }
+    let (d0, d1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+    let within = |m: &[f64]| -> Vec<f64> {
+        (d0..=d1)
+            .flat_map(|d| m.iter().map(move |&a| a * 10f64.powi(d)))
+            .filter(|&v| v >= lo * (1.0 - 1e-9) && v <= hi * (1.0 + 1e-9))
+            .collect()
+    };
+    let light = within(&[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
+    let bold = if hi / lo > 100.0 {
+        within(&[1.0])
+    } else {
+        let b = within(&[1.0, 2.0, 5.0]);
+        if b.len() >= 3 {
+            b
+        } else {
+            within(&[1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0])
+        }
+    };
+    (bold, light)
 }
 
 /// One chart as a PNG of [`SIZE`], and the same chart as SVG beside it
@@ -731,6 +775,18 @@ mod tests {
             .collect();
         v.sort();
         v
+    }
+
+    #[test]
+    fn log_axes_are_labelled_at_1_2_5_within_two_decades() {
+        let (b, l) = log_ticks(0.8, 30.0);
+        assert_eq!(b, [1.0, 2.0, 5.0, 10.0, 20.0]);
+        assert_eq!(l.len(), 2 + 9 + 3);
+        // Wider: the decades only.
+        assert_eq!(log_ticks(0.1, 3000.0).0, [0.1, 1.0, 10.0, 100.0, 1000.0]);
+        // Narrow: denser mantissas.
+        assert_eq!(log_ticks(2.5, 9.5).0, [3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0]);
+        assert!(log_ticks(0.0, 1.0).0.is_empty());
     }
 
     #[test]

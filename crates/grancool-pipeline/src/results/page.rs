@@ -235,8 +235,8 @@ pub(crate) fn report(
                 .exp();
             lines.push(PowerLine {
                 label: format!(
-                    "{words}, window from the data: α = {:.3} ± {:.3} (t = {:.1}-{:.1})",
-                    r.value, r.error, r.window.0, r.window.1
+                    "{words}, t = {:.1}-{:.1} (from the data): α = {:.3} ± {:.3}",
+                    r.window.0, r.window.1, r.value, r.error
                 ),
                 prefactor: a,
                 exponent: r.value,
@@ -276,7 +276,7 @@ pub(crate) fn report(
     let others: Vec<Series> = growth.split_off(mus.len().min(growth.len()));
     let (lines_norm, lines): (Vec<PowerLine>, Vec<PowerLine>) = lines
         .into_iter()
-        .partition(|l| l.label.starts_with("L_v,norm, window from the data"));
+        .partition(|l| l.label.starts_with("L_v,norm, t = "));
     let lines_norm: Vec<PowerLine> = lines_norm
         .into_iter()
         .map(|l| PowerLine {
