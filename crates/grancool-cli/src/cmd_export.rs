@@ -117,21 +117,25 @@ pub(crate) fn run(a: ExportArgs, ui: Ui) -> Result<()> {
     if a.last == Some(0) {
         bail!("--last: at least 1 frame");
     }
-    // The frames: every file read once for its time, then selected.
-    let mut frames = Vec::with_capacity(files.len());
-    for f in &files {
-        let (p, meta) = grancool_io::read_snapshot(f)?;
-        if a.t_min.is_some_and(|t| meta.t < t) || a.t_max.is_some_and(|t| meta.t > t) {
-            continue;
+    // Which files become frames: all, or (with a selection) those the flags
+    // pick by the snapshots' own times, read once for them first. Frames
+    // are then read one at a time: memory holds one snapshot.
+    let selecting = a.t_min.is_some() || a.t_max.is_some() || a.every > 1 || a.last.is_some();
+    let mut picked: Vec<&PathBuf> = files.iter().collect();
+    if selecting {
+        let mut kept = Vec::with_capacity(files.len());
+        for f in &files {
+            let t = grancool_io::read_snapshot(f)?.1.t;
+            if a.t_min.is_none_or(|lo| t >= lo) && a.t_max.is_none_or(|hi| t <= hi) {
+                kept.push(f);
+            }
         }
-        frames.push((p, meta));
+        picked = kept.into_iter().step_by(a.every).collect();
+        if let Some(k) = a.last {
+            picked.drain(..picked.len().saturating_sub(k));
+        }
     }
-    let mut frames: Vec<_> = frames.into_iter().step_by(a.every).collect();
-    if let Some(k) = a.last {
-        let skip = frames.len().saturating_sub(k);
-        frames.drain(..skip);
-    }
-    if frames.is_empty() {
+    if picked.is_empty() {
         bail!(
             "no frame left of {} snapshots after --t-min, --t-max, --every and --last",
             files.len()
@@ -142,7 +146,8 @@ pub(crate) fn run(a: ExportArgs, ui: Ui) -> Result<()> {
     let mut track: std::collections::HashMap<u32, ([f64; 3], [f64; 3])> =
         std::collections::HashMap::default();
     let mut worst: f64 = 0.0;
-    for (p, meta) in &frames {
+    for f in &picked {
+        let (p, meta) = grancool_io::read_snapshot(f)?;
         let l = meta.simbox.l;
         match format {
             Format::Xyz => {
@@ -231,7 +236,7 @@ pub(crate) fn run(a: ExportArgs, ui: Ui) -> Result<()> {
     ui.say(format!(
         "wrote {}: {} of {} frames",
         a.out.display(),
-        frames.len(),
+        picked.len(),
         files.len()
     ));
     Ok(())

@@ -768,6 +768,28 @@ where
 mod tests {
     use super::*;
 
+    /// One series of two points with errors.
+    fn one_series() -> [Series; 1] {
+        [Series {
+            label: "a".into(),
+            points: vec![(1.0, 1.0), (2.0, 4.0)],
+            errors: vec![0.1, 0.2],
+            line_only: false,
+        }]
+    }
+
+    /// A linear chart of `series`, titled "t", axes "x" and "y".
+    fn chart_of(series: &[Series]) -> Chart<'_> {
+        Chart {
+            title: "t",
+            x_label: "x",
+            y_label: "y",
+            series,
+            join: true,
+            ..Default::default()
+        }
+    }
+
     fn names(dir: &Path) -> Vec<String> {
         let mut v: Vec<String> = std::fs::read_dir(dir)
             .unwrap()
@@ -793,25 +815,8 @@ mod tests {
     fn svg_copies_name_a_real_font_family() {
         let dir = std::env::temp_dir().join(format!("grancool-font-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let series = [Series {
-            label: "a".into(),
-            points: vec![(1.0, 1.0), (2.0, 4.0)],
-            errors: vec![0.1, 0.2],
-            line_only: false,
-        }];
-        let c = Chart {
-            title: "t",
-            x_label: "x",
-            y_label: "y",
-            log_x: false,
-            log_y: false,
-            series: &series,
-            lines: &[],
-            bands: &[],
-            join: true,
-            x_max: None,
-            y_span: None,
-        };
+        let series = one_series();
+        let c = chart_of(&series);
         chart(&dir.join("f.png"), &c).unwrap();
         let svg = std::fs::read_to_string(dir.join("f.svg")).unwrap();
         assert!(
@@ -827,25 +832,8 @@ mod tests {
     fn figures_are_renamed_into_place_whole() {
         let dir = std::env::temp_dir().join(format!("grancool-report-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let series = [Series {
-            label: "a".into(),
-            points: vec![(1.0, 1.0), (2.0, 4.0)],
-            errors: vec![0.1, 0.2],
-            line_only: false,
-        }];
-        let c = Chart {
-            title: "t",
-            x_label: "x",
-            y_label: "y",
-            log_x: false,
-            log_y: false,
-            series: &series,
-            lines: &[],
-            bands: &[],
-            join: true,
-            x_max: None,
-            y_span: None,
-        };
+        let series = one_series();
+        let c = chart_of(&series);
         let png = dir.join("f.png");
         std::fs::write(&png, b"old").unwrap();
         chart(&png, &c).unwrap();

@@ -162,25 +162,8 @@ impl Job<'_> {
                         input_sha: stages::md::input_fingerprint(&p0),
                         base,
                     };
-                    // A new run that continues a finished shorter one, or
-                    // starts from the relaxed state of a finished run of
-                    // its placement at another μ.
                     if std::fs::read_dir(dir)?.next().is_none() {
-                        if let Some((t_old, src)) = cache.shorter_md_run(&params) {
-                            ui.say(format!(
-                                "md of {}: continues the finished run to t = {t_old} in {}",
-                                m.label(),
-                                crate::term::ui::shown(&src)
-                            ));
-                            Cache::seed_from(&src, dir)?;
-                        } else if let Some(src) = cache.relaxed_sibling(&params) {
-                            ui.say(format!(
-                                "md of {}: starts from the relaxed state in {}",
-                                m.label(),
-                                crate::term::ui::shown(&src)
-                            ));
-                            run.seed_relaxed(&src)?;
-                        }
+                        seed_new_md(cache, &params, dir, &run, m, ui)?;
                     }
                     run.execute(p0, true, p.protocol.checkpoint_secs, None, ui.for_stages())
                 }
@@ -226,6 +209,35 @@ impl Job<'_> {
 }
 
 /// The pipeline's progress bar, even if a worker panicked holding it.
+/// Fills a new md run's empty folder from a finished run where one fits:
+/// one that it continues to a later t_end, or one of its placement at
+/// another μ whose relaxed state it starts from.
+fn seed_new_md(
+    cache: &Cache,
+    params: &crate::cache::plan::Params,
+    dir: &std::path::Path,
+    run: &stages::md::MdStage,
+    m: &Member,
+    ui: Ui,
+) -> Result<()> {
+    if let Some((t_old, src)) = cache.shorter_md_run(params) {
+        ui.say(format!(
+            "md of {}: continues the finished run to t = {t_old} in {}",
+            m.label(),
+            crate::term::ui::shown(&src)
+        ));
+        Cache::seed_from(&src, dir)?;
+    } else if let Some(src) = cache.relaxed_sibling(params) {
+        ui.say(format!(
+            "md of {}: starts from the relaxed state in {}",
+            m.label(),
+            crate::term::ui::shown(&src)
+        ));
+        run.seed_relaxed(&src)?;
+    }
+    Ok(())
+}
+
 fn lock_bar(bar: &Mutex<progress::RunBars>) -> std::sync::MutexGuard<'_, progress::RunBars> {
     bar.lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner)

@@ -321,20 +321,7 @@ impl MdStage {
         ckpt_steps: Option<u64>,
         ui: Ui,
     ) -> Result<()> {
-        // The input's fault, named as such before the folder is touched: a
-        // speed past init's bound overflows the energies.
-        for i in 0..p0.len() {
-            let s = p0.vx[i].hypot(p0.vy[i]).hypot(p0.vz[i]);
-            if s.is_nan() || s > grancool_init::MAX_V0 {
-                bail!(
-                    "{}: particle {} has speed {s:e}, more than {:e} (T0 = 1 is a speed of about \
-                     1.7): the input state cannot be integrated",
-                    self.input.display(),
-                    p0.id[i],
-                    grancool_init::MAX_V0
-                );
-            }
-        }
+        self.check_speeds(&p0)?;
         std::fs::create_dir_all(&self.out)
             .with_context(|| format!("{}: cannot create", self.out.display()))?;
         let ckpt = self.checkpoint_path();
@@ -544,6 +531,24 @@ impl MdStage {
                     "{}: `{k}` is {have} there but {v} in this run; resume with the same \
                      parameters, or remove the folder to start again",
                     path.display()
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// The input's fault, named as such before the folder is touched: a
+    /// speed past init's bound overflows the energies.
+    fn check_speeds(&self, p0: &Particles) -> Result<()> {
+        for i in 0..p0.len() {
+            let s = p0.vx[i].hypot(p0.vy[i]).hypot(p0.vz[i]);
+            if s.is_nan() || s > grancool_init::MAX_V0 {
+                bail!(
+                    "{}: particle {} has speed {s:e}, more than {:e} (T0 = 1 is a speed of about \
+                     1.7): the input state cannot be integrated",
+                    self.input.display(),
+                    p0.id[i],
+                    grancool_init::MAX_V0
                 );
             }
         }
