@@ -340,26 +340,10 @@ where
             }
         }};
     }
-    // Log axes labelled at 1-2-5 (or denser) within two decades, at the
-    // decades beyond; light grid lines at every 1..9.
-    let (bx, lx) = log_ticks(x0, x1);
-    let (by, ly) = log_ticks(y0, y1);
-    let logx = || {
-        (x0..x1)
-            .log_scale()
-            .with_key_points(bx.clone())
-            .with_light_points(lx.clone())
-    };
-    let logy = || {
-        (y0..y1)
-            .log_scale()
-            .with_key_points(by.clone())
-            .with_light_points(ly.clone())
-    };
     match (c.log_x, c.log_y) {
-        (true, true) => body!(b.build_cartesian_2d(logx(), logy())),
-        (true, false) => body!(b.build_cartesian_2d(logx(), y0..y1)),
-        (false, true) => body!(b.build_cartesian_2d(x0..x1, logy())),
+        (true, true) => body!(b.build_cartesian_2d(log_axis(x0, x1), log_axis(y0, y1))),
+        (true, false) => body!(b.build_cartesian_2d(log_axis(x0, x1), y0..y1)),
+        (false, true) => body!(b.build_cartesian_2d(x0..x1, log_axis(y0, y1))),
         (false, false) => body!(b.build_cartesian_2d(x0..x1, y0..y1)),
     }
     // The legend column: one entry a line, wrapped at about 30 characters.
@@ -449,6 +433,17 @@ fn write_csv(path: &Path, charts: &[&Chart]) -> Result<(), DrawError> {
     atomically(&csv, |tmp| {
         std::fs::write(tmp, text.as_bytes()).map_err(err(&csv))
     })
+}
+
+/// A log axis over [lo, hi] labelled at [`log_ticks`]' values (1-2-5, or
+/// denser, within two decades; the decades beyond), with light grid lines
+/// at every 1..9.
+fn log_axis(lo: f64, hi: f64) -> plotters::coord::combinators::WithKeyPoints<LogCoord<f64>> {
+    let (bold, light) = log_ticks(lo, hi);
+    (lo..hi)
+        .log_scale()
+        .with_key_points(bold)
+        .with_light_points(light)
 }
 
 /// Tick values of a log axis over [lo, hi]: the labelled ones (the

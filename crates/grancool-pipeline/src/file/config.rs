@@ -115,6 +115,22 @@ fn writes_init_n(text: &str) -> bool {
     crate::file::params::from_yaml::<File>(text).is_ok_and(|f| f.init.n.is_some())
 }
 
+/// A base step longer than a quarter of a head-on contact's turn at the
+/// start cannot integrate it (the other checks would blame their keys).
+fn step_too_long(p: &Pipeline) -> Option<String> {
+    let e0 = p.model.mass * p.init.v0 * p.init.v0;
+    let turn = std::f64::consts::PI / grancool_md::timestep::omega_at(&p.model, e0);
+    (p.protocol.dt > 0.25 * turn).then(|| {
+        format!(
+            "{} is longer than a quarter of a head-on contact's turn at the initial speed \
+             (π/ω = {turn:.4} at v0 = {:.3}): at most {:.5}; the paper's is 0.0005",
+            p.protocol.dt,
+            p.init.v0,
+            0.25 * turn
+        )
+    })
+}
+
 /// Whether runs past `grancool_md::MAX_STEPS` base steps are allowed (the
 /// CLI's `--allow-long-runs`, for the whole process).
 static ALLOW_LONG_RUNS: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
@@ -292,21 +308,8 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
             ),
         ));
     }
-    // A base step longer than a quarter of a head-on contact's turn at the
-    // start cannot integrate it (the other checks would blame their keys).
-    let e0 = p.model.mass * p.init.v0 * p.init.v0;
-    let turn = std::f64::consts::PI / grancool_md::timestep::omega_at(&p.model, e0);
-    if p.protocol.dt > 0.25 * turn {
-        return Err(bad(
-            "protocol.dt",
-            format!(
-                "{} is longer than a quarter of a head-on contact's turn at the initial speed \
-                 (π/ω = {turn:.4} at v0 = {:.3}): at most {:.5}; the paper's is 0.0005",
-                p.protocol.dt,
-                p.init.v0,
-                0.25 * turn
-            ),
-        ));
+    if let Some(e) = step_too_long(&p) {
+        return Err(bad("protocol.dt", e));
     }
     // The cooling law needs thermo rows in its window.
     let rows = p.analysis.haff_t_max.min(p.protocol.t_end)
