@@ -177,7 +177,7 @@ impl Table {
         self.columns.first().map_or(0, |(_, c)| c.len())
     }
 
-    fn path(&self) -> &Path {
+    pub fn path(&self) -> &Path {
         self.source.as_deref().unwrap_or(Path::new("<table>"))
     }
 

@@ -167,6 +167,39 @@
 //! event engine carries the stamps and the stamped positions, so a restore
 //! continues bit-identically with a heap built afresh.
 //!
+//! ## Exact collisions
+//! With `collisions: exact` ([`Collisions`], `grancool md --collisions`),
+//! the event engine solves a contact whole at its start when it can: a new
+//! contact of two free particles in no other contact of the step, that no
+//! third particle can reach before the engine next looks at the pair after
+//! its end. The contact's start is the exact crossing of r2 on the two
+//! straight flights (not the step it was found at); the relative motion
+//! through the shell, normal force and Coulomb friction, is integrated in
+//! the pair's plane by Gragg-Bulirsch-Stoer extrapolation to about 1e-11 a
+//! step (module [`exact`]); both particles then fly from the contact's end
+//! with the outgoing velocities (momentum exact: the centre of mass flies
+//! straight). Such a pair is *held*: nothing measures it until the first
+//! step at or after its end. Reachability is bounded conservatively (each
+//! particle stays within (|u0| / 2)(t − t_c) of a point flying with the
+//! centre of mass; a neighbour strays at most (v_cap + |v_k|) T from its
+//! straight flight, v_cap twice the fastest speed at the start, which every
+//! step checks while holds last). Everything else is stepped as before,
+//! and counted: `grancool md -v` reports the contacts solved whole, the
+//! stepped ones, those the solve refused (μ ≥ 1) and the holds a list build
+//! ended on their path (the pair's path state becomes a stepped contact).
+//! Thermo rows, snapshots and checkpoints read a held pair on its path at
+//! their time (from the solve's stored steps, one short step each), so T,
+//! E_pot and W_friction are those of that time; a checkpoint keeps each
+//! hold's record (the flights before the contact and the step it was
+//! found), so a restore solves it again bit for bit. Measured
+//! (tests/exact_engine.rs): 27 two-body collisions through the engine
+//! (relative speed 0.02-3, impact parameter 0-0.9 r2, μ = 0.1-0.3) within
+//! 1e-10 of an independent RK4 and of the head-on closed form
+//! |u_out| = |u_in| ((1 − μ)/(1 + μ))^½. The solve costs about 600
+//! right-hand sides (10-15 µs): on a cooled gas the exact mode is slower
+//! than the stepped contacts today (docs/benchmarks.md); it is opt-in, and
+//! `stepped` stays the default and the md 0.5 cache keys.
+//!
 //! ## How the hot loops are written
 //! The crate forbids `unsafe`, so there are no intrinsics: the loops are
 //! shaped so that the compiler keeps them in registers or vectorises them
@@ -209,13 +242,14 @@
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 
 mod engine;
+pub mod exact;
 mod protocol;
 pub mod timestep;
 mod warm;
 
 pub use engine::{
-    Contact, DEFAULT_SKIN, Engine, EngineMode, EngineState, Flight, MdError, MdParams, Scheme,
-    StepCost, Timings, VelocityMoments,
+    CollisionCounts, Collisions, Contact, DEFAULT_SKIN, Engine, EngineMode, EngineState, Flight,
+    HeldRecord, MdError, MdParams, Scheme, StepCost, Timings, VelocityMoments,
 };
 pub use protocol::{
     DEFAULT_STEPS_PER_CONTACT, MAX_STEPS, MIN_CHECKPOINT_SECS, Observer, OutputError, Protocol,

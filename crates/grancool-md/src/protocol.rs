@@ -3,7 +3,7 @@
 
 use grancool_core::{ParamError, validate_positive};
 
-use crate::{DEFAULT_SKIN, DtRule, Engine, EngineMode, MdError, MdParams, Scheme};
+use crate::{Collisions, DEFAULT_SKIN, DtRule, Engine, EngineMode, MdError, MdParams, Scheme};
 
 /// Times, step, engine and output schedule of one run: the md stage's
 /// parameters.
@@ -61,6 +61,12 @@ pub struct Protocol {
     /// contacts are many, event once they are few).
     #[arg(long, value_enum, default_value_t = Protocol::default().engine)]
     pub engine: EngineMode,
+    /// How the event engine takes a contact: stepped (by the global step)
+    /// or exact (an isolated pair's contact solved whole as one event; the
+    /// rest stepped). Left out of the md cache key at its default, so the
+    /// entries of md 0.5 stay valid.
+    #[arg(long, value_enum, default_value_t = Protocol::default().collisions)]
+    pub collisions: Collisions,
     /// Wall seconds between checkpoints (not in the cache key: it changes
     /// when a checkpoint is written, not what a run computes).
     #[arg(long, default_value_t = Protocol::default().checkpoint_secs)]
@@ -86,6 +92,7 @@ impl Default for Protocol {
             skin: DEFAULT_SKIN,
             scheme: Scheme::Split,
             engine: EngineMode::Auto,
+            collisions: Collisions::Stepped,
             checkpoint_secs: 60.0,
             blowup: 0.05,
         }
@@ -125,6 +132,7 @@ impl Protocol {
         m.skin = self.skin;
         m.scheme = self.scheme;
         m.engine = self.engine;
+        m.collisions = self.collisions;
         m.dt_rule = self.dt_rule()?;
         Ok(m)
     }

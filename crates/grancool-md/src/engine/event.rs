@@ -20,6 +20,7 @@ use std::collections::BinaryHeap;
 use grancool_core::min_image;
 use rayon::prelude::*;
 
+use super::held::{CollisionCounts, Held, HeldRecord, PairState};
 use super::law::contact_friction;
 use super::list::{due_limit, wake_at};
 use super::turn::{kink_dv, kink_reach};
@@ -30,6 +31,9 @@ use super::{Contact, Engine, MdError, Scheme, max_nan};
 /// approach is never predicted late; a grazing pair that stays in the band
 /// is measured at each step it spends there.
 const MARGIN: f64 = 1e-8;
+
+/// The held pairs' states at a (step, steps taken).
+pub(super) type HeldStates = ((u64, u64), Vec<PairState>);
 
 /// A predicted approach: (due step, i, j, epoch of i, epoch of j), i < j.
 /// The epochs tell a prediction made before a velocity changed.
@@ -49,7 +53,7 @@ pub(super) struct Hot {
     /// The step at which `x` is exact.
     pub(super) stamp: u64,
     /// Bumped whenever the particle's velocity or stamp changes.
-    epoch: u32,
+    pub(super) epoch: u32,
     /// Contacts at the current step (the stick limit's share).
     ncont: u32,
     /// Total normal force (zero unless in contact).
@@ -64,7 +68,10 @@ pub(super) struct Hot {
     /// when one of them may have come within r2.
     pmin: f32,
     /// In contact at the current step.
-    active: bool,
+    pub(super) active: bool,
+    /// In an exact contact (module `held`): `x` and `v` are the outgoing
+    /// flight from `stamp`, after the current step.
+    pub(super) held: bool,
     /// Scratch: in contact at the last step, while a step predicts.
     was: bool,
 }
@@ -86,8 +93,8 @@ pub(super) struct Event {
     /// not current (read it from `hot`).
     pub(super) v_moved: Vec<u64>,
     /// Full neighbour lists (both directions) of the half list, CSR.
-    nbr_start: Vec<u32>,
-    nbr: Vec<u32>,
+    pub(super) nbr_start: Vec<u32>,
+    pub(super) nbr: Vec<u32>,
     /// Per entry of `nbr`, the `sweep` before which its pair cannot touch
     /// (as the stepped engine's wakes): an active particle measures only
     /// its neighbours whose wake has come.
@@ -117,7 +124,15 @@ pub(super) struct Event {
     /// the active particles' speeds it gives the exact fastest speed, as the
     /// stepped engine's drift measures it (the list's displacement bound and
     /// the step rule read it).
-    speeds: BinaryHeap<(u64, u32, u32)>,
+    pub(super) speeds: BinaryHeap<(u64, u32, u32)>,
+    /// The pairs in exact contacts (module `held`), the smallest speed
+    /// bound their isolation assumed, and how the contacts went.
+    pub(super) held: Vec<Held>,
+    pub(super) v_cap_min: f64,
+    pub(super) counts: CollisionCounts,
+    /// The held pairs' states at a (step, steps taken), for the readers of
+    /// one thermo row.
+    pub(super) held_cache: std::sync::Mutex<Option<HeldStates>>,
     /// Queue entries popped, and those that were stale.
     pub(super) popped: u64,
     pub(super) stale: u64,
@@ -247,6 +262,10 @@ impl Event {
             active: Vec::new(),
             queue: Queue::default(),
             speeds: BinaryHeap::new(),
+            held: Vec::new(),
+            v_cap_min: f64::INFINITY,
+            counts: CollisionCounts::default(),
+            held_cache: std::sync::Mutex::new(None),
             popped: 0,
             stale: 0,
         }
@@ -257,12 +276,14 @@ impl Engine {
     /// Particle i's position at step `s` (its straight flight from its
     /// stamp), wrapped into the box.
     #[inline]
-    fn pos_at(&self, ev: &Event, i: usize, s: u64) -> [f64; 3] {
+    pub(super) fn pos_at(&self, ev: &Event, i: usize, s: u64) -> [f64; 3] {
         let h = &ev.hot[i];
         if h.stamp == s {
             return h.x;
         }
-        let t = (s - h.stamp) as f64 * self.params.dt;
+        // Signed: a held particle's stamp lies ahead (its flight is read
+        // backwards only by bounds that allow for it).
+        let t = (s as f64 - h.stamp as f64) * self.params.dt;
         let b = self.simbox;
         [
             b.wrap(h.x[0] + h.v[0] * t),
@@ -281,7 +302,7 @@ impl Engine {
         ev.hot.par_chunks_mut(cl).for_each(|hc| {
             for h in hc {
                 if h.stamp != s {
-                    let t = (s - h.stamp) as f64 * dt;
+                    let t = (s as f64 - h.stamp as f64) * dt;
                     for k in 0..3 {
                         h.x[k] = b.wrap(h.x[k] + h.v[k] * t);
                     }
@@ -295,7 +316,7 @@ impl Engine {
 
     /// Marks particle i's velocity as changed since the write-back.
     #[inline]
-    fn mark_moved(v_moved: &mut [u64], i: u32) {
+    pub(super) fn mark_moved(v_moved: &mut [u64], i: u32) {
         v_moved[i as usize >> 6] |= 1 << (i & 63);
     }
 
@@ -356,6 +377,17 @@ impl Engine {
                 let v = ev.hot[i].v;
                 (p.vx[i], p.vy[i], p.vz[i]) = (v[0], v[1], v[2]);
             }
+            // Held pairs on their paths.
+            let t = self.step as f64 * self.params.dt;
+            let b = self.simbox;
+            for h in &ev.held {
+                let st = h.at(t);
+                for (q, i) in [h.rec.i as usize, h.rec.j as usize].into_iter().enumerate() {
+                    (p.x[i], p.y[i], p.z[i]) =
+                        (b.wrap(st.x[q][0]), b.wrap(st.x[q][1]), b.wrap(st.x[q][2]));
+                    (p.vx[i], p.vy[i], p.vz[i]) = (st.v[q][0], st.v[q][1], st.v[q][2]);
+                }
+            }
         }
         p
     }
@@ -377,8 +409,12 @@ impl Engine {
             .map(|(c, hc)| {
                 let (mut m, mut horizon): (f64, f64) = (0.0, f64::INFINITY);
                 for (q, h) in hc.iter_mut().enumerate() {
+                    if h.held {
+                        // Bounded from the hold below.
+                        continue;
+                    }
                     let i = c * cl + q;
-                    let t = (s - h.stamp) as f64 * dt;
+                    let t = (s as f64 - h.stamp as f64) * dt;
                     let x = [0, 1, 2].map(|k| {
                         if h.stamp == s {
                             h.x[k]
@@ -404,8 +440,27 @@ impl Engine {
                 (m, horizon)
             })
             .collect();
-        let m = parts.iter().fold(0.0, |a, x| max_nan(a, x.0));
-        let horizon = parts.iter().fold(f64::INFINITY, |a, x| a.min(x.1));
+        let mut m = parts.iter().fold(0.0, |a, x| max_nan(a, x.0));
+        let mut horizon = parts.iter().fold(f64::INFINITY, |a, x| a.min(x.1));
+        // A held particle has moved at most its hold's speed bound since the
+        // contact's start, where its position is exact.
+        let now = s as f64 * dt;
+        for hd in &ev.held {
+            for (q, p) in [hd.rec.i, hd.rec.j].into_iter().enumerate() {
+                let x0 = hd.start_position(q);
+                let e = [0, 1, 2].map(|k| min_image(x0[k] - xr[k][p as usize], l, half));
+                let di = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()
+                    + hd.vbound * (now - hd.start_time()).max(0.0);
+                ev.hot[p as usize].disp = di + 1e-12;
+                m = max_nan(m, di);
+                let t = (half_skin - di - 1e-9) / hd.vbound;
+                horizon = if t < horizon || t.is_nan() {
+                    t
+                } else {
+                    horizon
+                };
+            }
+        }
         let steps = if horizon.is_nan() || horizon <= 0.0 {
             0
         } else {
@@ -554,7 +609,7 @@ impl Engine {
     }
 
     /// Pushes the prediction of pair (i, j) made at step `s`.
-    fn push_prediction(&self, ev: &mut Event, i: u32, j: u32, s: u64) {
+    pub(super) fn push_prediction(&self, ev: &mut Event, i: u32, j: u32, s: u64) {
         if let Some(d) = self.prediction(ev, i, j, s) {
             ev.queue.push(d);
         }
@@ -563,6 +618,9 @@ impl Engine {
     /// The prediction of pair (i, j) made at step `s`, if they approach.
     fn prediction(&self, ev: &Event, i: u32, j: u32, s: u64) -> Option<Due> {
         let (i, j) = (i.min(j), i.max(j));
+        if ev.hot[i as usize].held || ev.hot[j as usize].held {
+            return None;
+        }
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
         let a = self.pos_at(ev, i as usize, s);
         let b = self.pos_at(ev, j as usize, s);
@@ -593,7 +651,7 @@ impl Engine {
             .map(|(pc, wc)| {
                 let mut cs = Vec::new();
                 for (&[i, j], &w) in pc.iter().zip(wc) {
-                    if w > limit {
+                    if w > limit || ev_ref.hot[i as usize].held || ev_ref.hot[j as usize].held {
                         continue;
                     }
                     if let (_, Some(c)) = self.measure(ev_ref, i, j, s)? {
@@ -740,7 +798,7 @@ impl Engine {
         let mut m = 0.0;
         while let Some(&(bits, i, e)) = ev.speeds.peek() {
             let iu = i as usize;
-            if !ev.hot[iu].active && ev.hot[iu].epoch == e {
+            if !ev.hot[iu].active && !ev.hot[iu].held && ev.hot[iu].epoch == e {
                 m = f64::from_bits(bits);
                 break;
             }
@@ -748,6 +806,9 @@ impl Engine {
         }
         for &i in &ev.active {
             m = max_nan(m, Self::v2_of(ev, i as usize));
+        }
+        for h in &ev.held {
+            m = max_nan(m, h.vbound * h.vbound);
         }
         m
     }
@@ -757,7 +818,7 @@ impl Engine {
         let ev_ref = &*ev;
         let v: Vec<(u64, u32, u32)> = (0..ev.hot.len())
             .into_par_iter()
-            .filter(|&i| !ev_ref.hot[i].active)
+            .filter(|&i| !ev_ref.hot[i].active && !ev_ref.hot[i].held)
             .map(|i| {
                 (
                     Self::v2_of(ev_ref, i).to_bits(),
@@ -773,11 +834,16 @@ impl Engine {
     /// positions are exact at `stamp` (all the current step when coming
     /// from the stepped engine) and whose list is built. Contacts, forces,
     /// the queue and the speeds follow from the state.
-    pub(super) fn enter_event(&mut self, stamp: Vec<u64>) -> Result<(), MdError> {
+    pub(super) fn enter_event(
+        &mut self,
+        stamp: Vec<u64>,
+        held: &[HeldRecord],
+    ) -> Result<(), MdError> {
         let mut hot = vec![Hot::default(); self.p.len()];
         self.fill_hot(&mut hot, |i| stamp[i]);
         let mut ev = Event::new(hot);
         self.build_neighbours(&mut ev);
+        self.restore_holds(&mut ev, held)?;
         self.event_full_scan(&mut ev)?;
         Self::event_gather(&mut ev);
         Self::fill_speeds(&mut ev);
@@ -792,7 +858,7 @@ impl Engine {
         let s = self.step;
         let ev_ref = &*ev;
         let all = self.predict_free_pairs(
-            |i| ev_ref.hot[i as usize].active,
+            |i| ev_ref.hot[i as usize].active || ev_ref.hot[i as usize].held,
             |i, j| self.prediction(ev_ref, i, j, s),
         );
         self.fresh_queue(ev, all);
@@ -919,6 +985,9 @@ impl Engine {
                 return Err(self.non_finite(s1));
             }
             if d > half_skin {
+                // Holds end at a build (it renumbers the particles): the
+                // pairs still touching are found by the build's scan.
+                self.end_holds(&mut ev, s1);
                 // The contacts that ended in this drift, before the build
                 // renumbers the particles.
                 let ended = self.near_edge(&ev.contacts);
@@ -970,6 +1039,21 @@ impl Engine {
             let r2 = self.params.model.r2;
             let mut cs: Vec<(Contact, [u32; 2])> = Vec::with_capacity(ev.contacts.len() + 16);
             let mut fresh: Vec<(Contact, [u32; 2])> = Vec::new();
+            // Holds: released when their stamp has come; all ended (on
+            // their paths, as stepped contacts from now) if some speed has
+            // passed the bound their isolation assumed.
+            let mut unheld = Vec::new();
+            if !ev.held.is_empty() {
+                if self.v2max.sqrt() > ev.v_cap_min {
+                    unheld = self.end_holds(&mut ev, s1);
+                    for &(i, j) in &unheld {
+                        self.repredict_around(&mut ev, i, s1);
+                        self.repredict_around(&mut ev, j, s1);
+                    }
+                } else {
+                    self.release_holds(&mut ev, s1);
+                }
+            }
             let mut checked = 0;
             // (a) The last step's contacts, measured again.
             let (old_cs, old_ck) = (std::mem::take(&mut ev.contacts), std::mem::take(&mut ev.ck));
@@ -1011,6 +1095,11 @@ impl Engine {
                         continue;
                     }
                     let j = ev.nbr[k];
+                    if ev.hot[j as usize].held {
+                        // Measured after its release (module `held`).
+                        m = m.min(w);
+                        continue;
+                    }
                     checked += 1;
                     match self.measure(&ev, i.min(j), i.max(j), s1) {
                         Ok((_, Some(c))) => {
@@ -1057,19 +1146,53 @@ impl Engine {
             }
             cand.sort_unstable();
             cand.dedup();
+            let mut free_fresh: Vec<Contact> = Vec::new();
             for &(i, j) in &cand {
                 match self.measure(&ev, i, j, s1) {
-                    Ok((_, Some(c))) => {
-                        let kk = [Self::entry(&ev, i, j), Self::entry(&ev, j, i)];
-                        Self::hold(&mut ev, kk);
-                        fresh.push((c, kk));
-                    }
+                    Ok((_, Some(c))) => free_fresh.push(c),
                     Ok((_, None)) => retry.push((i, j)),
                     Err(e) => {
                         self.event = Some(ev);
                         return Err(e);
                     }
                 }
+            }
+            let mut stepped_new = Vec::with_capacity(free_fresh.len() + unheld.len());
+            for &(i, j) in &unheld {
+                match self.measure(&ev, i, j, s1) {
+                    Ok((_, Some(c))) => stepped_new.push(c),
+                    Ok((_, None)) => {}
+                    Err(e) => {
+                        self.event = Some(ev);
+                        return Err(e);
+                    }
+                }
+            }
+            // A new contact of two free particles in no other contact of
+            // this step is held whole if it is isolated (module `held`).
+            let exact = self.params.collisions == super::Collisions::Exact;
+            let single = |p: u32, fresh: &[(Contact, [u32; 2])], ff: &[Contact]| {
+                fresh.iter().filter(|(c, _)| c.i == p || c.j == p).count()
+                    + ff.iter().filter(|c| c.i == p || c.j == p).count()
+                    == 1
+            };
+            for c in &free_fresh {
+                let lone =
+                    exact && single(c.i, &fresh, &free_fresh) && single(c.j, &fresh, &free_fresh);
+                if lone {
+                    let rec = self.held_record(&ev, c.i, c.j, s1, friction);
+                    if self.try_hold(&mut ev, rec, true) {
+                        continue;
+                    }
+                } else if exact {
+                    ev.counts.clustered += 1;
+                }
+                stepped_new.push(*c);
+            }
+            for c in stepped_new {
+                let kk = [Self::entry(&ev, c.i, c.j), Self::entry(&ev, c.j, c.i)];
+                Self::hold(&mut ev, kk);
+                fresh.push((c, kk));
             }
             self.last.pairs_checked = checked + cand.len();
             edges.extend(fresh.iter().map(|(c, _)| (c.i, c.j)));

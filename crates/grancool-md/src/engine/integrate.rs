@@ -351,7 +351,7 @@ impl Engine {
                     self.n_steps += 1;
                     self.event_steps += 1;
                     let n = self.p.len();
-                    let r = self.enter_event(vec![self.step; n]);
+                    let r = self.enter_event(vec![self.step; n], &[]);
                     let t2 = Instant::now();
                     self.timings.drift += (t1 - t0).as_secs_f64();
                     self.timings.rebuild += (t2 - t1).as_secs_f64();

@@ -11,6 +11,7 @@
 
 mod event;
 mod forces;
+mod held;
 mod integrate;
 mod law;
 mod list;
@@ -24,8 +25,9 @@ use grancool_core::{Particles, SimBox, min_image};
 
 use rayon::prelude::*;
 
+pub use held::{CollisionCounts, HeldRecord};
 use list::{Grid, VerletList};
-pub use params::{DEFAULT_SKIN, EngineMode, MdError, MdParams, Scheme};
+pub use params::{Collisions, DEFAULT_SKIN, EngineMode, MdError, MdParams, Scheme};
 pub use records::Contact;
 use records::Records;
 
@@ -85,6 +87,9 @@ pub struct EngineState {
 pub struct Flight {
     pub x0: [Vec<f64>; 3],
     pub stamp: Vec<u64>,
+    /// The pairs in exact contacts: for their particles `x0` and `stamp`
+    /// are the flights before the contact (module `held`).
+    pub held: Vec<HeldRecord>,
 }
 
 /// The velocity statistics of a thermo row ([`Engine::velocity_moments`]).
@@ -333,10 +338,10 @@ impl Engine {
         };
         e.build_list();
         match flight {
-            Some(f) => e.enter_event(f.stamp)?,
+            Some(f) => e.enter_event(f.stamp, &f.held)?,
             None if params.engine == EngineMode::Event => {
                 let n = e.p.len();
-                e.enter_event(vec![state.step; n])?;
+                e.enter_event(vec![state.step; n], &[])?;
             }
             None => e.compute_forces(false, None)?,
         }
@@ -347,9 +352,21 @@ impl Engine {
     pub fn state(&self) -> EngineState {
         EngineState {
             particles: self.materialised(),
-            flight: self.event.as_ref().map(|ev| Flight {
-                x0: [0, 1, 2].map(|k| ev.hot.iter().map(|h| h.x[k]).collect()),
-                stamp: ev.hot.iter().map(|h| h.stamp).collect(),
+            flight: self.event.as_ref().map(|ev| {
+                let mut f = Flight {
+                    x0: [0, 1, 2].map(|k| ev.hot.iter().map(|h| h.x[k]).collect()),
+                    stamp: ev.hot.iter().map(|h| h.stamp).collect(),
+                    held: ev.held.iter().map(|h| h.rec).collect(),
+                };
+                for r in &f.held {
+                    for (q, p) in [r.i as usize, r.j as usize].into_iter().enumerate() {
+                        for k in 0..3 {
+                            f.x0[k][p] = r.x[q][k];
+                        }
+                        f.stamp[p] = r.stamp[q];
+                    }
+                }
+                f
             }),
             event_steps: self.event_steps,
             x_ref: self.list.xr.clone(),
@@ -413,8 +430,15 @@ impl Engine {
     pub fn dt_level(&self) -> u64 {
         self.dt_level
     }
+    /// The kinetic energy friction has removed so far (a held pair's
+    /// contact counted up to now, module `held`).
     pub fn w_friction(&self) -> f64 {
-        self.w_friction
+        let pending: f64 = self
+            .held_in_contact()
+            .iter()
+            .map(|(h, st)| h.w_total() - st.w)
+            .sum();
+        self.w_friction - pending
     }
     pub fn e0(&self) -> f64 {
         self.e0
@@ -438,7 +462,7 @@ impl Engine {
     /// Pairs inside the shell at the current positions.
     pub fn n_contacts(&self) -> usize {
         if let Some(ev) = &self.event {
-            return ev.contacts.len();
+            return ev.contacts.len() + self.held_in_contact().len();
         }
         self.rec.contacts.iter().map(Vec::len).sum()
     }
@@ -509,11 +533,34 @@ impl Engine {
     }
 
     pub fn kinetic_energy(&self) -> f64 {
-        0.5 * self.params.model.mass
-            * chunked_sum(self.p.len(), |i| {
-                let v = self.vel(i);
-                v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
-            })
+        let sum = chunked_sum(self.p.len(), |i| {
+            let v = self.vel(i);
+            v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+        });
+        0.5 * self.params.model.mass * (sum + self.held_moments()[0])
+    }
+
+    /// What the held pairs in contact add to the sums of
+    /// [`Engine::velocity_moments`]: their velocities on their paths less
+    /// the outgoing ones the flights hold.
+    fn held_moments(&self) -> [f64; 10] {
+        let mut s = [0.0; 10];
+        let Some(ev) = &self.event else {
+            return s;
+        };
+        for (h, st) in self.held_in_contact() {
+            for (q, p) in [h.rec.i as usize, h.rec.j as usize].into_iter().enumerate() {
+                for (v, sign) in [(st.v[q], 1.0), (ev.hot[p].v, -1.0)] {
+                    s[0] += sign * (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+                    for k in 0..3 {
+                        s[1 + k] += sign * v[k];
+                        s[4 + k] += sign * v[k] * v[k];
+                        s[7 + k] += sign * v[k].powi(4);
+                    }
+                }
+            }
+        }
+        s
     }
 
     /// Potential energy at the current positions (from the contacts, chunk
@@ -521,7 +568,12 @@ impl Engine {
     pub fn potential_energy(&self) -> f64 {
         let model = self.params.model;
         if let Some(ev) = &self.event {
-            return ev.contacts.iter().map(|c| model.energy(c.r)).sum();
+            let held: f64 = self
+                .held_in_contact()
+                .iter()
+                .map(|(_, st)| model.energy(st.r))
+                .sum();
+            return ev.contacts.iter().map(|c| model.energy(c.r)).sum::<f64>() + held;
         }
         let parts: Vec<f64> = self
             .rec
@@ -567,7 +619,8 @@ impl Engine {
                 s
             })
             .collect();
-        let total = |q: usize| parts.iter().map(|s| s[q]).sum::<f64>();
+        let held = self.held_moments();
+        let total = |q: usize| parts.iter().map(|s| s[q]).sum::<f64>() + held[q];
         let m = self.params.model.mass;
         let mut kurtosis = 0.0;
         for k in 0..3 {
@@ -589,8 +642,10 @@ impl Engine {
     /// the list is not read.
     pub fn min_pair_distance(&self) -> f64 {
         if let Some(ev) = &self.event {
-            if !ev.contacts.is_empty() {
-                return ev.contacts.iter().fold(f64::INFINITY, |m, c| m.min(c.r));
+            let held = self.held_in_contact();
+            if !ev.contacts.is_empty() || !held.is_empty() {
+                let m = held.iter().fold(f64::INFINITY, |m, (_, st)| m.min(st.r));
+                return ev.contacts.iter().fold(m, |m, c| m.min(c.r));
             }
             let p = self.materialised();
             return self.min_list_distance(&p);

@@ -53,6 +53,44 @@ pub enum EngineMode {
     Auto,
 }
 
+/// How the event engine integrates a contact (crate docs, "Exact
+/// collisions").
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Default,
+    serde::Serialize,
+    serde::Deserialize,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Collisions {
+    /// Every contact by the global step (md 0.5's engine).
+    #[default]
+    Stepped,
+    /// A contact of two free particles that no third can reach before it
+    /// ends is one event, solved whole (module `exact`); the rest stepped.
+    Exact,
+}
+
+impl Collisions {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Collisions::Stepped => "stepped",
+            Collisions::Exact => "exact",
+        }
+    }
+}
+
+impl std::fmt::Display for Collisions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 impl std::fmt::Display for Scheme {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
@@ -104,6 +142,8 @@ pub struct MdParams {
     pub dt_rule: Option<DtRule>,
     /// The integrator (`Stepped` unless set: the reference).
     pub engine: EngineMode,
+    /// How the event engine takes a contact (`Stepped` unless set).
+    pub collisions: Collisions,
 }
 
 impl MdParams {
@@ -115,6 +155,7 @@ impl MdParams {
             scheme: Scheme::Split,
             dt_rule: None,
             engine: EngineMode::Stepped,
+            collisions: Collisions::Stepped,
         }
     }
 

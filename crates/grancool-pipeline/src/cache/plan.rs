@@ -153,14 +153,25 @@ pub(crate) const NOT_IN_KEY: [(&str, &str); 4] = [
     ),
 ];
 
+/// Fields added after cache entries were made with them at this value:
+/// in the key only when they differ from it, so those entries keep their
+/// keys (the value is what every such entry computed).
+pub(crate) const IN_KEY_UNLESS: [(&str, &str, &str); 1] = [(
+    "protocol.collisions",
+    "stepped",
+    "md 0.5's only way (an exact contact is new in md 0.5.1's event engine)",
+)];
+
 /// A parameter struct's fields as `section.field=value` lines, in order,
-/// less [`NOT_IN_KEY`] and the fields `skip` names (given by the member).
+/// less [`NOT_IN_KEY`], [`IN_KEY_UNLESS`] at its value, and the fields
+/// `skip` names (given by the member).
 fn section(name: &str, x: &impl serde::Serialize, skip: &[&str]) -> Params {
     crate::file::params::fields(x)
         .into_iter()
         .filter(|(k, _)| !skip.contains(&k.as_str()))
         .map(|(k, v)| (format!("{name}.{k}"), v.key_text()))
         .filter(|(k, _)| !NOT_IN_KEY.iter().any(|(n, _)| n == k))
+        .filter(|(k, v)| !IN_KEY_UNLESS.iter().any(|(n, d, _)| n == k && d == v))
         .collect()
 }
 
@@ -591,6 +602,8 @@ mod tests {
             "protocol.scheme" => "split".into(),
             "protocol.engine" if value == "auto" => "stepped".into(),
             "protocol.engine" => "auto".into(),
+            "protocol.collisions" if value == "stepped" => "exact".into(),
+            "protocol.collisions" => "stepped".into(),
             "grid.m" => "12".into(),
             "init.placement" if value == "random" => "melted".into(),
             "init.placement" => "random".into(),

@@ -245,6 +245,9 @@ mod tests {
         assert_eq!(set("engine", "event").unwrap().engine, EngineMode::Event);
         assert_eq!(set("dt_max", "0.001").unwrap().dt_max, Some(0.001));
         assert_eq!(set("dt_max", "null").unwrap().dt_max, None);
+        // A field left out of the key at its default is still set.
+        let q = set("collisions", "exact").unwrap();
+        assert_eq!(q.collisions, grancool_md::Collisions::Exact);
         for (k, v, says) in [
             ("engine", "rk4", "rk4"),
             ("t_end", "long", "float"),

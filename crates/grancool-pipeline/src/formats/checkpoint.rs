@@ -4,10 +4,14 @@
 //! counters as `md.*` keys, from which a run continues bit-identically.
 //! While the event engine runs, the particles' free flights come as well:
 //! `xs ys zs` (each position at its stamp step) and `stamp`; the snapshot columns `x y z` hold the positions at the
-//! checkpoint's step, as in every snapshot.
+//! checkpoint's step, as in every snapshot. The pairs in exact contacts
+//! (`collisions: exact`) come as the key `md.held`: one record a pair,
+//! `;`-separated, each `i,j,found,stamp_i,stamp_j,` and then x_i, x_j, v_i,
+//! v_j, v_cap and μ as the 64-bit patterns of the floats in hexadecimal
+//! (exact), their flights before the contact.
 
 use grancool_core::RunMeta;
-use grancool_md::{EngineState, Flight};
+use grancool_md::{EngineState, Flight, HeldRecord};
 
 use grancool_io::{Column, FileError, Table, snapshot_from_table, snapshot_table};
 
@@ -35,8 +39,71 @@ pub(crate) fn checkpoint_table(state: EngineState, meta: &RunMeta) -> Table {
         t.push("ys", Column::F64(ys));
         t.push("zs", Column::F64(zs));
         t.push("stamp", Column::U64(f.stamp));
+        if !f.held.is_empty() {
+            t.set_meta("md.held", held_text(&f.held));
+        }
     }
     t
+}
+
+fn held_text(held: &[HeldRecord]) -> String {
+    let mut out = String::new();
+    for (q, r) in held.iter().enumerate() {
+        if q > 0 {
+            out.push(';');
+        }
+        out.push_str(&format!(
+            "{},{},{},{},{}",
+            r.i, r.j, r.found, r.stamp[0], r.stamp[1]
+        ));
+        let floats = r.x.iter().chain(&r.v).flatten().chain([&r.v_cap, &r.mu]);
+        for x in floats {
+            out.push_str(&format!(",{:x}", x.to_bits()));
+        }
+    }
+    out
+}
+
+fn held_records(t: &Table) -> Result<Vec<HeldRecord>, FileError> {
+    let Ok(text) = t.meta_str("md.held") else {
+        return Ok(Vec::new());
+    };
+    let bad = |q: usize, why: &str| {
+        FileError::field(t.path(), "md.held", format!("record {}: {why}", q + 1))
+    };
+    let mut out = Vec::new();
+    for (q, rec) in text.split(';').enumerate() {
+        let f: Vec<&str> = rec.split(',').collect();
+        if f.len() != 19 {
+            return Err(bad(q, &format!("{} fields, expected 19", f.len())));
+        }
+        let int = |k: usize| {
+            f[k].parse::<u64>()
+                .map_err(|_| bad(q, &format!("field {} is not an integer", k + 1)))
+        };
+        let float = |k: usize| {
+            u64::from_str_radix(f[k], 16)
+                .map(f64::from_bits)
+                .map_err(|_| bad(q, &format!("field {} is not a hexadecimal float", k + 1)))
+        };
+        let idx = |k: usize| {
+            int(k).and_then(|v| u32::try_from(v).map_err(|_| bad(q, "index out of range")))
+        };
+        let v3 = |k: usize| -> Result<[f64; 3], FileError> {
+            Ok([float(k)?, float(k + 1)?, float(k + 2)?])
+        };
+        out.push(HeldRecord {
+            i: idx(0)?,
+            j: idx(1)?,
+            found: int(2)?,
+            stamp: [int(3)?, int(4)?],
+            x: [v3(5)?, v3(8)?],
+            v: [v3(11)?, v3(14)?],
+            v_cap: float(17)?,
+            mu: float(18)?,
+        });
+    }
+    Ok(out)
 }
 
 /// The engine's state and the snapshot keys of a checkpoint table.
@@ -70,10 +137,43 @@ pub(crate) fn checkpoint_state(t: &Table) -> Result<(EngineState, RunMeta), File
                     t.f64("zs")?.to_vec(),
                 ],
                 stamp: t.u64("stamp")?.to_vec(),
+                held: held_records(t)?,
             })
         } else {
             None
         },
     };
     Ok((state, meta))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn held_records_round_trip_exactly_and_bad_ones_are_named() {
+        let r = HeldRecord {
+            i: 7,
+            j: 3,
+            found: 123_456_789,
+            x: [[0.1, -2.5, 1e-300], [91.999_999_999_999_9, 0.0, -0.0]],
+            v: [[1.0 / 3.0, -7e-5, 2.0], [f64::MIN_POSITIVE, 5.0, -1.0]],
+            stamp: [123_456_700, 0],
+            v_cap: 0.123,
+            mu: 0.15,
+        };
+        let mut t = Table::default();
+        t.set_meta("md.held", held_text(&[r, r]));
+        let back = held_records(&t).unwrap();
+        assert_eq!(back.len(), 2);
+        for b in back {
+            assert_eq!(b, r);
+            assert_eq!(b.x[1][2].to_bits(), r.x[1][2].to_bits(), "the sign of zero");
+        }
+        let mut t = Table::default();
+        t.set_meta("md.held", "1,2,3");
+        let e = held_records(&t).unwrap_err().to_string();
+        assert!(e.contains("md.held") && e.contains("record 1"), "{e}");
+        assert!(held_records(&Table::default()).unwrap().is_empty());
+    }
 }

@@ -96,7 +96,7 @@ pub fn input_fingerprint(p: &grancool_core::Particles) -> String {
 impl MdStage {
     fn protocol_meta(&self) -> Vec<(&'static str, String)> {
         let p = &self.proto;
-        vec![
+        let mut meta = vec![
             ("md.t_relax", p.t_relax.to_string()),
             ("md.t_end", p.t_end.to_string()),
             ("md.mu", self.params.model.mu.to_string()),
@@ -118,7 +118,13 @@ impl MdStage {
                 p.snapshots_per_decade.to_string(),
             ),
             ("md.snapshot_t_min", p.snapshot_t_min.to_string()),
-        ]
+        ];
+        // Only when not the default, so that the states of md 0.5 (which
+        // have no such key) resume and extend as before.
+        if p.collisions != grancool_md::Collisions::Stepped {
+            meta.push(("md.collisions", p.collisions.name().to_string()));
+        }
+        meta
     }
 
     pub fn checkpoint_path(&self) -> PathBuf {
@@ -516,6 +522,19 @@ impl MdStage {
                 String::new()
             },
         ));
+        if self.proto.collisions == grancool_md::Collisions::Exact {
+            let c = engine.collision_counts();
+            ui.detail(format!(
+                "md {}: collisions: {} solved whole as one event, {} stepped (a third \
+                 particle within reach, or another contact), {} refused by the solve, {} holds \
+                 ended on their path by a list build",
+                crate::term::ui::shown(&self.out),
+                c.exact,
+                c.clustered,
+                c.refused,
+                c.interrupted,
+            ));
+        }
         Ok(())
     }
 

@@ -1,0 +1,581 @@
+//! One isolated binary contact of physics §1, solved whole: the exact-event
+//! building block of the late stage (issue "Each collision one exact
+//! event"). Pure: two particles' relative state at the moment their shells
+//! start to touch in, the state at the moment they part out.
+//!
+//! The pair's centre of mass flies freely (equal masses, no other force),
+//! so the contact is the relative motion alone, d = x_j − x_i, u = v_j − v_i:
+//!
+//! ```text
+//! d' = u,   u' = (2 F(|d|) / m) (d̂ − μ û),   W' = μ F(|d|) |u|
+//! ```
+//!
+//! with F the shell's normal force and W the kinetic energy friction has
+//! removed (the friction on the relative motion is μ F along −û, twice over
+//! for the reduced mass m / 2). The motion stays in the plane of d and u,
+//! so it is integrated in two dimensions, from |d| = r2 going in to
+//! |d| = r2 going out, by Gragg-Bulirsch-Stoer extrapolation (the modified
+//! midpoint rule extrapolated in h², step and order adaptive) to a relative
+//! accuracy of about 1e-12 a step. The force is written with its analytic
+//! continuation past r2, so the solution is smooth up to the crossing, which
+//! is then found by Newton's method on the step's length.
+//!
+//! Friction's direction û turns fast only where |u| is small, which happens
+//! near head-on at the turning point: the solve is cut there (ṙ = 0), and a
+//! contact whose sideways speed is below 1e-12 of its speed is solved on
+//! the line, with û = ∓d̂ before and after the turn (Coulomb friction at a
+//! stop with μ < 1 cannot hold the pair: the shell pushes it apart with
+//! (1 − μ) F). μ ≥ 1 can hold a pair inside the shell for good, and is
+//! refused.
+
+use grancool_core::Model;
+
+/// The relative state at the end of a contact, or at a time inside it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Relative {
+    /// Steps accepted, rejected, and Newton iterations (diagnostics).
+    pub steps: [u32; 3],
+    /// Time since the contact began.
+    pub t: f64,
+    /// d = x_j − x_i.
+    pub d: [f64; 3],
+    /// u = v_j − v_i.
+    pub u: [f64; 3],
+    /// Kinetic energy removed by friction since the contact began.
+    pub w_friction: f64,
+    /// Right-hand-side evaluations spent (the solve's cost).
+    pub evals: u32,
+}
+
+/// Why a contact cannot be solved as one event.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Refused {
+    /// The pair does not start on the shell's edge going in.
+    NotEntering,
+    /// μ ≥ 1: friction may hold the pair at rest inside the shell.
+    Sticky,
+    /// The step control gave up (a non-finite state, or steps below 1e-300
+    /// of the contact): the stepped engine takes it.
+    Diverged,
+}
+
+/// Relative accuracy asked of each extrapolated step.
+const TOL: f64 = 1e-11;
+/// The step sequence of the extrapolation (Deuflhard's even numbers).
+const SEQ: [u32; 8] = [2, 4, 6, 8, 10, 12, 14, 16];
+/// Sideways speed, as a fraction of the speed, below which a contact is
+/// solved on the line.
+const HEAD_ON: f64 = 1e-12;
+
+/// The planar state: d (2), u (2), W.
+type Y = [f64; 5];
+
+#[derive(Debug, Clone, Copy)]
+struct Rhs {
+    r1: f64,
+    r2: f64,
+    /// 2 v0_shell (r2 − r1): F(r) = k (r2 − r) / (r − r1)³.
+    k: f64,
+    two_over_m: f64,
+    mu: f64,
+    /// On the line: the motion's direction û = sign · d̂ (−1 going in, +1
+    /// after the turn); None in the plane (û from u).
+    line: Option<f64>,
+}
+
+impl Rhs {
+    #[inline]
+    fn force(&self, r: f64) -> f64 {
+        let b = r - self.r1;
+        self.k * (self.r2 - r) / (b * b * b)
+    }
+
+    #[inline]
+    fn eval(&self, y: &Y) -> Y {
+        let r = (y[0] * y[0] + y[1] * y[1]).sqrt();
+        let f = self.force(r);
+        let a = self.two_over_m * f;
+        let s = (y[2] * y[2] + y[3] * y[3]).sqrt();
+        let (fx, fy) = match self.line {
+            Some(sign) => (sign * y[0] / r, sign * y[1] / r),
+            None if s > 0.0 => (y[2] / s, y[3] / s),
+            None => (0.0, 0.0),
+        };
+        [
+            y[2],
+            y[3],
+            a * (y[0] / r - self.mu * fx),
+            a * (y[1] / r - self.mu * fy),
+            self.mu * f * s,
+        ]
+    }
+}
+
+fn axpy(y: &Y, h: f64, f: &Y) -> Y {
+    std::array::from_fn(|k| y[k] + h * f[k])
+}
+
+/// The column of the extrapolation the step control aims at (0-based: the
+/// sequence's first five, 30 evaluations a step, order 10).
+const K_AIM: usize = 4;
+
+/// One extrapolated step of length `h` from `y` (its derivative `f0`): the
+/// state with the scaled error estimate and the column accepted, or the
+/// scaled error of the aimed column when no column up to the one past it
+/// converged (the step is then rejected).
+fn gbs_step(
+    rhs: &Rhs,
+    y: &Y,
+    f0: &Y,
+    h: f64,
+    scale: &Y,
+    evals: &mut u32,
+) -> Result<(Y, f64, usize), f64> {
+    // prev[k] = T(j − 1, k), cur[k] = T(j, k): Neville's scheme in h².
+    let mut prev: [Y; SEQ.len()] = [[0.0; 5]; SEQ.len()];
+    let mut cur: [Y; SEQ.len()] = [[0.0; 5]; SEQ.len()];
+    let mut err_aim = f64::INFINITY;
+    for (j, &n) in SEQ.iter().enumerate().take(K_AIM + 2) {
+        let hs = h / f64::from(n);
+        let mut z0 = *y;
+        let mut z1 = axpy(y, hs, f0);
+        for _ in 1..n {
+            let f = rhs.eval(&z1);
+            *evals += 1;
+            let z2 = axpy(&z0, 2.0 * hs, &f);
+            z0 = z1;
+            z1 = z2;
+        }
+        let f = rhs.eval(&z1);
+        *evals += 1;
+        // Gragg's smoothing step.
+        cur[0] = std::array::from_fn(|k| 0.5 * (z1[k] + z0[k] + hs * f[k]));
+        for k in 1..=j {
+            let ratio = f64::from(n) / f64::from(SEQ[j - k]);
+            let den = ratio * ratio - 1.0;
+            let (a, b) = (cur[k - 1], prev[k - 1]);
+            cur[k] = std::array::from_fn(|q| a[q] + (a[q] - b[q]) / den);
+        }
+        if j >= 2 {
+            let err = (0..5)
+                .map(|q| ((cur[j][q] - cur[j - 1][q]) / scale[q]).abs())
+                .fold(0.0, f64::max);
+            if !err.is_finite() {
+                return Err(f64::INFINITY);
+            }
+            if j == K_AIM {
+                err_aim = err;
+            }
+            if err <= 1.0 {
+                return Ok((cur[j], err, j));
+            }
+        }
+        prev = cur;
+    }
+    Err(err_aim)
+}
+
+/// The next step's length after a step of `h` accepted at column `j` with
+/// scaled error `err`, or rejected with the aimed column's error.
+fn next_h(h: f64, step: &Result<(Y, f64, usize), f64>) -> f64 {
+    match *step {
+        Ok((_, err, j)) => {
+            let order = (2 * j + 1) as f64;
+            let f = 0.9 * err.max(1e-30).powf(-1.0 / order);
+            let f = match j.cmp(&K_AIM) {
+                std::cmp::Ordering::Less => f.clamp(1.0, 2.5),
+                std::cmp::Ordering::Equal => f.clamp(0.6, 1.5),
+                std::cmp::Ordering::Greater => 0.7,
+            };
+            h * f
+        }
+        Err(err) if err.is_finite() => {
+            let order = (2 * K_AIM + 1) as f64;
+            h * (0.9 * err.powf(-1.0 / order)).clamp(0.1, 0.7)
+        }
+        Err(_) => 0.25 * h,
+    }
+}
+
+/// The adaptive integration's state: the equations, the error scale, the
+/// next step's length and the evaluations spent.
+struct Driver<'a> {
+    rhs: &'a Rhs,
+    scale: Y,
+    h: f64,
+    evals: u32,
+    steps: [u32; 3],
+    /// The accepted steps' ends, when a path is kept.
+    points: Option<Vec<(f64, Y, Option<f64>)>>,
+}
+
+/// A step over exactly `h`, subdivided until every part converges.
+fn advance(d: &mut Driver<'_>, y: &Y, h: f64) -> Option<Y> {
+    let mut y = *y;
+    let mut left = h;
+    let mut sub = h;
+    let mut guard = 0;
+    while left > 0.0 {
+        guard += 1;
+        if guard > 10_000 || sub <= h.abs() * 1e-300 {
+            return None;
+        }
+        let step = sub.min(left);
+        let f0 = d.rhs.eval(&y);
+        d.evals += 1;
+        let out = gbs_step(d.rhs, &y, &f0, step, &d.scale, &mut d.evals);
+        match out {
+            Ok((next, _, _)) => {
+                y = next;
+                left -= step;
+                if left < h * 1e-15 {
+                    left = 0.0;
+                }
+            }
+            Err(_) => sub = next_h(step, &out),
+        }
+    }
+    Some(y)
+}
+
+/// What a phase ends at.
+#[derive(Clone, Copy)]
+enum Stop {
+    /// ṙ = 0 (the turning point).
+    Turn,
+    /// |d| = r2 going out (the contact's end).
+    Exit,
+}
+
+fn g_of(stop: Stop, rhs: &Rhs, y: &Y) -> (f64, f64) {
+    let r = (y[0] * y[0] + y[1] * y[1]).sqrt();
+    let rdot = (y[0] * y[2] + y[1] * y[3]) / r;
+    match stop {
+        Stop::Exit => (r - rhs.r2, rdot),
+        Stop::Turn => {
+            let f = rhs.eval(y);
+            let u2 = y[2] * y[2] + y[3] * y[3];
+            let da = y[0] * f[2] + y[1] * f[3];
+            (rdot, (u2 - rdot * rdot + da) / r)
+        }
+    }
+}
+
+/// Runs one phase from `y` (time `t`): returns the state where `stop`'s
+/// function crosses zero, or the state at `t_until` if that comes first
+/// (then the bool is true).
+fn phase(d: &mut Driver<'_>, y: &Y, t: f64, stop: Stop, t_until: f64) -> Option<(Y, f64, bool)> {
+    let (mut y, mut t) = (*y, t);
+    let mut f0 = d.rhs.eval(&y);
+    d.evals += 1;
+    for _ in 0..100_000 {
+        if d.h.is_nan() || d.h <= 1e-300 {
+            return None;
+        }
+        let h = d.h;
+        let out = gbs_step(d.rhs, &y, &f0, h, &d.scale, &mut d.evals);
+        d.h = next_h(h, &out);
+        let Ok((next, _, _)) = out else {
+            d.steps[1] += 1;
+            continue;
+        };
+        d.steps[0] += 1;
+        let f1 = d.rhs.eval(&next);
+        d.evals += 1;
+        if g_of(stop, d.rhs, &next).0 >= 0.0 {
+            let guess = hermite_root(stop, d.rhs, [&y, &f0, &next, &f1], h);
+            let (yc, tc) = locate(d, &y, t, h, guess, stop)?;
+            if tc <= t_until {
+                return Some((yc, tc, false));
+            }
+        }
+        if t + h >= t_until {
+            let yu = advance(d, &y, t_until - t)?;
+            return Some((yu, t_until, true));
+        }
+        y = next;
+        f0 = f1;
+        t += h;
+        let line = d.rhs.line;
+        if let Some(p) = d.points.as_mut() {
+            p.push((t, y, line));
+        }
+    }
+    None
+}
+
+/// The zero of `stop`'s function on the cubic Hermite interpolant of a step
+/// (states and derivatives at both ends), by bisection: a first guess for
+/// [`locate`], costing no evaluations.
+fn hermite_root(stop: Stop, rhs: &Rhs, [y0, f0, y1, f1]: [&Y; 4], h: f64) -> f64 {
+    let at = |s: f64| -> Y {
+        let x = s / h;
+        let (h00, h10) = (
+            (1.0 + 2.0 * x) * (1.0 - x) * (1.0 - x),
+            x * (1.0 - x) * (1.0 - x),
+        );
+        let (h01, h11) = (x * x * (3.0 - 2.0 * x), x * x * (x - 1.0));
+        std::array::from_fn(|k| h00 * y0[k] + h10 * h * f0[k] + h01 * y1[k] + h11 * h * f1[k])
+    };
+    let g = |s: f64| -> f64 {
+        let y = at(s);
+        match stop {
+            Stop::Exit => (y[0] * y[0] + y[1] * y[1]).sqrt() - rhs.r2,
+            Stop::Turn => y[0] * y[2] + y[1] * y[3],
+        }
+    };
+    let (mut lo, mut hi) = (0.0, h);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if g(mid) < 0.0 {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// The zero of `stop`'s function in (t, t + h] from the state `y` at t
+/// (g(y) < 0 there), by safeguarded Newton on the sub-step's length.
+fn locate(d: &mut Driver<'_>, y: &Y, t: f64, h: f64, guess: f64, stop: Stop) -> Option<(Y, f64)> {
+    let (mut lo, mut hi) = (0.0, h);
+    let mut s = guess;
+    if !(s > 0.0 && s < h) {
+        s = 0.5 * h;
+    }
+    for _ in 0..200 {
+        d.steps[2] += 1;
+        let ys = advance(d, y, s)?;
+        let (g, dg) = g_of(stop, d.rhs, &ys);
+        if g == 0.0 {
+            return Some((ys, t + s));
+        }
+        if g < 0.0 {
+            lo = s;
+        } else {
+            hi = s;
+        }
+        let mut next = if dg > 0.0 { s - g / dg } else { f64::NAN };
+        if !(next > lo && next < hi) {
+            next = 0.5 * (lo + hi);
+        }
+        if (next - s).abs() <= 1e-13 * h || hi - lo <= 1e-13 * h {
+            let ys = advance(d, y, next)?;
+            return Some((ys, t + next));
+        }
+        s = next;
+    }
+    None
+}
+
+/// The planar frame of a contact: e1 along d0, e2 along u0's part across it.
+#[derive(Debug, Clone, Copy)]
+struct Frame {
+    e1: [f64; 3],
+    e2: [f64; 3],
+}
+
+impl Frame {
+    fn to3(&self, a: f64, b: f64) -> [f64; 3] {
+        std::array::from_fn(|k| a * self.e1[k] + b * self.e2[k])
+    }
+}
+
+fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+/// Solves the contact that begins with the relative state (`d0`, `u0`)
+/// (|d0| = r2, d0 · u0 < 0), up to its end (`t_until` = ∞) or up to the
+/// time `t_until` since its start if that comes first.
+///
+/// # Errors
+/// [`Refused`] when the contact is not one this solve takes.
+pub fn solve(model: &Model, d0: [f64; 3], u0: [f64; 3], t_until: f64) -> Result<Relative, Refused> {
+    solve_inner(model, d0, u0, t_until, false).map(|(r, _)| r)
+}
+
+/// A solved contact's path: the accepted steps' states, from which the
+/// state at any time inside the contact is one short step away.
+#[derive(Debug, Clone)]
+pub struct Path {
+    rhs: Rhs,
+    frame: Frame,
+    scale: Y,
+    points: Vec<(f64, Y, Option<f64>)>,
+}
+
+impl Path {
+    /// The relative state at time `t` since the contact's start (clamped
+    /// to the contact): the nearest stored step before it, advanced to it.
+    pub fn at(&self, t: f64) -> Relative {
+        let k = self.points.partition_point(|p| p.0 <= t).max(1) - 1;
+        let (t0, y0, line) = self.points[k];
+        let last = self.points.len() - 1;
+        let (t, y) = if k == last {
+            (t0, y0)
+        } else {
+            let rhs = Rhs { line, ..self.rhs };
+            let mut drv = Driver {
+                rhs: &rhs,
+                scale: self.scale,
+                h: t - t0,
+                evals: 0,
+                steps: [0; 3],
+                points: None,
+            };
+            match advance(&mut drv, &y0, t - t0) {
+                Some(y) => (t, y),
+                None => (t0, y0),
+            }
+        };
+        Relative {
+            t,
+            d: self.frame.to3(y[0], y[1]),
+            u: self.frame.to3(y[2], y[3]),
+            w_friction: y[4],
+            evals: 0,
+            steps: [0; 3],
+        }
+    }
+}
+
+/// The whole contact with its path ([`Path::at`]).
+///
+/// # Errors
+/// As [`solve`].
+pub fn contact_path(
+    model: &Model,
+    d0: [f64; 3],
+    u0: [f64; 3],
+) -> Result<(Relative, Path), Refused> {
+    solve_inner(model, d0, u0, f64::INFINITY, true).map(|(r, p)| (r, p.expect("recorded")))
+}
+
+fn solve_inner(
+    model: &Model,
+    d0: [f64; 3],
+    u0: [f64; 3],
+    t_until: f64,
+    record: bool,
+) -> Result<(Relative, Option<Path>), Refused> {
+    if model.mu >= 1.0 {
+        return Err(Refused::Sticky);
+    }
+    let r0 = dot(&d0, &d0).sqrt();
+    let udotd = dot(&u0, &d0);
+    if udotd.is_nan() || udotd >= 0.0 || !r0.is_finite() {
+        return Err(Refused::NotEntering);
+    }
+    let s0 = dot(&u0, &u0).sqrt();
+    let e1 = d0.map(|c| c / r0);
+    let un = dot(&u0, &e1);
+    let perp: [f64; 3] = std::array::from_fn(|k| u0[k] - un * e1[k]);
+    let sp = dot(&perp, &perp).sqrt();
+    let on_line = sp <= HEAD_ON * s0;
+    let e2 = if on_line {
+        // Any unit vector across e1; unused on the line.
+        let a = if e1[0].abs() < 0.9 {
+            [1.0, 0.0, 0.0]
+        } else {
+            [0.0, 1.0, 0.0]
+        };
+        let c = [
+            e1[1] * a[2] - e1[2] * a[1],
+            e1[2] * a[0] - e1[0] * a[2],
+            e1[0] * a[1] - e1[1] * a[0],
+        ];
+        let l = dot(&c, &c).sqrt();
+        c.map(|x| x / l)
+    } else {
+        perp.map(|c| c / sp)
+    };
+    let frame = Frame { e1, e2 };
+    let y0: Y = [r0, 0.0, un, if on_line { 0.0 } else { sp }, 0.0];
+    let mut rhs = Rhs {
+        r1: model.r1,
+        r2: model.r2,
+        k: 2.0 * model.v0_shell * (model.r2 - model.r1),
+        two_over_m: 2.0 / model.mass,
+        mu: model.mu,
+        line: on_line.then_some(-1.0),
+    };
+    let e0 = 0.25 * model.mass * s0 * s0;
+    let scale: Y = [
+        TOL * model.r2,
+        TOL * model.r2,
+        TOL * s0,
+        TOL * s0,
+        TOL * e0.max(f64::MIN_POSITIVE),
+    ];
+    // A first step of an eighth of the period of the shell's edge (the
+    // force grows as k_s (r2 − r), k_s = 2 v0_shell / (r2 − r1)², on the
+    // reduced mass), or of the time to fly across the shell, if shorter.
+    let k_s = 2.0 * model.v0_shell / ((model.r2 - model.r1) * (model.r2 - model.r1));
+    let omega = (2.0 * k_s / model.mass).sqrt();
+    let h0 = (0.25 * std::f64::consts::PI / omega).min(0.5 * (model.r2 - model.r1) / s0);
+    let mut drv = Driver {
+        rhs: &rhs,
+        scale,
+        h: h0,
+        evals: 0,
+        steps: [0; 3],
+        points: record.then(|| vec![(0.0, y0, rhs.line)]),
+    };
+    let finish = |y: &Y, t: f64, drv: &Driver<'_>, frame: &Frame| Relative {
+        t,
+        d: frame.to3(y[0], y[1]),
+        u: frame.to3(y[2], y[3]),
+        w_friction: y[4],
+        evals: drv.evals,
+        steps: drv.steps,
+    };
+    // In the plane the flow is smooth through the turn; on the line the
+    // friction's direction flips there, so the solve stops at it.
+    let mut y1 = y0;
+    let mut t1 = 0.0;
+    if on_line {
+        let (y, t, stopped) =
+            phase(&mut drv, &y0, 0.0, Stop::Turn, t_until).ok_or(Refused::Diverged)?;
+        if stopped {
+            return Ok((finish(&y, t, &drv, &frame), None));
+        }
+        // The relative velocity passes through rest.
+        (y1, t1) = ([y[0], y[1], 0.0, 0.0, y[4]], t);
+    }
+    let (h, evals, steps) = (drv.h, drv.evals, drv.steps);
+    let mut points = drv.points.take();
+    rhs.line = rhs.line.map(|_| 1.0);
+    if on_line && let Some(p) = points.as_mut() {
+        p.push((t1, y1, rhs.line));
+    }
+    let mut drv = Driver {
+        rhs: &rhs,
+        scale,
+        h,
+        evals,
+        steps,
+        points,
+    };
+    let (y2, t2, _) = phase(&mut drv, &y1, t1, Stop::Exit, t_until).ok_or(Refused::Diverged)?;
+    let out = finish(&y2, t2, &drv, &frame);
+    let path = drv.points.take().map(|mut points| {
+        points.push((t2, y2, rhs.line));
+        Path {
+            rhs,
+            frame,
+            scale,
+            points,
+        }
+    });
+    Ok((out, path))
+}
+
+/// The whole contact: [`solve`] to its end.
+///
+/// # Errors
+/// As [`solve`].
+pub fn contact(model: &Model, d0: [f64; 3], u0: [f64; 3]) -> Result<Relative, Refused> {
+    solve(model, d0, u0, f64::INFINITY)
+}

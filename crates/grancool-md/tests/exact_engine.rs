@@ -1,0 +1,249 @@
+//! Exact collisions in the event engine (`collisions: exact`): an isolated
+//! pair's contact solved whole, against an independent fine RK4 of the same
+//! contact; a gas's momentum and energy balance with pairs held mid-contact;
+//! bit-identical restores from a state with held pairs and across thread
+//! counts; the contacts counted by how they went.
+
+mod common;
+use common::*;
+
+use grancool_core::{Model, Particles, SimBox};
+use grancool_md::{Collisions, Engine, EngineMode, EngineState, MdParams};
+
+fn params(mu: f64) -> MdParams {
+    MdParams {
+        engine: EngineMode::Event,
+        collisions: Collisions::Exact,
+        ..MdParams::new(
+            Model {
+                mu,
+                ..Model::default()
+            },
+            0.0005,
+        )
+    }
+}
+
+fn cold(n: usize, t: f64, seed: u64) -> (Particles, SimBox) {
+    let (mut p, b) = dense(n, 1.1, seed);
+    let t0 = p.temperature(1.0);
+    let s = (t / t0).sqrt();
+    for v in [&mut p.vx, &mut p.vy, &mut p.vz] {
+        for x in v.iter_mut() {
+            *x *= s;
+        }
+    }
+    (p, b)
+}
+
+/// The relative motion d' = u, u' = (2F/m)(d̂ − μ û) by classical RK4 at a
+/// fixed step from a state outside the shell (free flight until inside),
+/// until the pair is outside again going apart; the last step bisected to
+/// the crossing, then free flight to `t_end`.
+fn rk4_relative(m: &Model, d0: [f64; 3], u0: [f64; 3], t_end: f64, h: f64) -> [f64; 3] {
+    let f = |y: &[f64; 6]| -> [f64; 6] {
+        let r = (y[0] * y[0] + y[1] * y[1] + y[2] * y[2]).sqrt();
+        let s = (y[3] * y[3] + y[4] * y[4] + y[5] * y[5]).sqrt();
+        let b = r - m.r1;
+        let fr = 2.0 * m.v0_shell * (m.r2 - r) * (m.r2 - m.r1) / (b * b * b);
+        let a = 2.0 * fr / m.mass;
+        let mut o = [0.0; 6];
+        for k in 0..3 {
+            o[k] = y[3 + k];
+            o[3 + k] = a * (y[k] / r - m.mu * y[3 + k] / s);
+        }
+        o
+    };
+    let step = |y: &[f64; 6], h: f64| -> [f64; 6] {
+        let add = |a: &[f64; 6], b: &[f64; 6], c: f64| -> [f64; 6] {
+            std::array::from_fn(|k| a[k] + c * b[k])
+        };
+        let k1 = f(y);
+        let k2 = f(&add(y, &k1, 0.5 * h));
+        let k3 = f(&add(y, &k2, 0.5 * h));
+        let k4 = f(&add(y, &k3, h));
+        std::array::from_fn(|k| y[k] + h / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]))
+    };
+    let rad = |y: &[f64; 6]| (y[0] * y[0] + y[1] * y[1] + y[2] * y[2]).sqrt();
+    // Free flight to the entry (exact, as the engine's).
+    let a: f64 = u0.iter().map(|x| x * x).sum();
+    let b: f64 = (0..3).map(|k| d0[k] * u0[k]).sum();
+    let c: f64 = d0.iter().map(|x| x * x).sum::<f64>() - m.r2 * m.r2;
+    let t_in = c / (-b + (b * b - a * c).sqrt());
+    let mut y = [0.0; 6];
+    for k in 0..3 {
+        y[k] = d0[k] + u0[k] * t_in;
+        y[3 + k] = u0[k];
+    }
+    let mut t = t_in;
+    loop {
+        let next = step(&y, h);
+        let rd: f64 = (0..3).map(|k| next[k] * next[3 + k]).sum();
+        if rad(&next) >= m.r2 && rd > 0.0 {
+            let (mut lo, mut hi) = (0.0, h);
+            for _ in 0..80 {
+                let mid = 0.5 * (lo + hi);
+                if rad(&step(&y, mid)) < m.r2 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            y = step(&y, lo);
+            t += lo;
+            break;
+        }
+        y = next;
+        t += h;
+    }
+    assert!(
+        t < t_end,
+        "the reference contact ends at {t}, after t_end = {t_end} (d0 {d0:?}, u0 {u0:?})"
+    );
+    [y[3], y[4], y[5]]
+}
+
+#[test]
+fn a_two_body_collision_through_the_engine_is_exact() {
+    // Cold and hot speeds, head on to grazing, three frictions, run by the
+    // engine to well past the contact: the outgoing relative velocity
+    // against the independent RK4 (step 5e-8, its own error about 1e-10).
+    let mut worst: f64 = 0.0;
+    for mu in [0.1, 0.15, 0.3] {
+        for s in [0.02, 0.2, 3.0] {
+            for bfrac in [0.0, 0.45, 0.9] {
+                let m = Model {
+                    mu,
+                    ..Model::default()
+                };
+                let r2 = m.r2;
+                let gap = 0.02;
+                let x0 = 3.0;
+                let bimp = bfrac * r2;
+                // The flights enter the shell after `gap` of relative travel.
+                let dx = (r2 * r2 - bimp * bimp).sqrt() + gap;
+                let start = [[x0, x0, x0], [x0 + dx, x0 + bimp, x0]];
+                let vel = [[0.5 * s, 0.0, 0.0], [-0.5 * s, 0.0, 0.0]];
+                let (p, b) = two(8.0, start, vel);
+                let mut e = Engine::new(p, b, params(mu)).unwrap();
+                let e0 = e.kinetic_energy();
+                let t_end = gap / s + 0.2;
+                let steps = (t_end / 0.0005).ceil() as u64;
+                for _ in 0..steps {
+                    e.step_once().unwrap();
+                    // Held mid-contact: the path's kinetic and shell energy
+                    // and the friction so far.
+                    let bal = e.kinetic_energy() + e.potential_energy() + e.w_friction() - e0;
+                    assert!(bal.abs() < 1e-10 * e0, "balance {bal:e} of {e0:e}");
+                }
+                let (vi, vj) = (vel_of(&e, 0), vel_of(&e, 1));
+                let u: [f64; 3] = std::array::from_fn(|k| vj[k] - vi[k]);
+                let d0 = [dx, bimp, 0.0];
+                let u0 = [-s, 0.0, 0.0];
+                let want = if bfrac == 0.0 {
+                    // Head on, closed form: |u_out| = |u_in| sqrt((1 − μ)/(1 + μ)),
+                    // straight back.
+                    [s * ((1.0 - mu) / (1.0 + mu)).sqrt(), 0.0, 0.0]
+                } else {
+                    rk4_relative(&m, d0, u0, t_end, 5e-8 * (0.05f64).min(0.1 / s) / 0.05)
+                };
+                let n = want.iter().map(|x| x * x).sum::<f64>().sqrt();
+                let err = (0..3).map(|k| (u[k] - want[k]).powi(2)).sum::<f64>().sqrt() / n;
+                worst = worst.max(err);
+                assert!(err < 1e-8, "mu {mu}, s {s}, b {bfrac}: {err:e}");
+                let c = e.collision_counts();
+                assert_eq!(
+                    (c.exact, c.clustered, c.refused),
+                    (1, 0, 0),
+                    "mu {mu}, s {s}, b {bfrac}"
+                );
+                // Momentum exact to round-off.
+                let mom: Vec<f64> = (0..3).map(|k| vi[k] + vj[k]).collect();
+                assert!(mom.iter().all(|x| x.abs() < 1e-15), "{mom:?}");
+            }
+        }
+    }
+    eprintln!("worst relative error of the outgoing relative velocity: {worst:e}");
+}
+
+#[test]
+fn a_cold_gas_keeps_momentum_and_held_pairs_add_nothing_to_the_energy_residual() {
+    // The same gas with stepped and with exact collisions: the energy
+    // residual E_kin + E_pot + W − E_0 comes from the stepped contacts'
+    // integration (the paper's dt); the held pairs, read on their paths at
+    // every check, add none, so the exact run's residual stays within the
+    // stepped run's. Momentum is exact in both.
+    let run = |mode: Collisions| {
+        let (p, b) = cold(4000, 0.01, 5);
+        let mut e = Engine::new(
+            p,
+            b,
+            MdParams {
+                collisions: mode,
+                ..params(0.1)
+            },
+        )
+        .unwrap();
+        let e0 = e.kinetic_energy() + e.potential_energy();
+        let (mut res, mut held_seen) = (Vec::new(), 0);
+        for k in 0..4000 {
+            e.step_once().unwrap();
+            if k % 200 == 0 {
+                held_seen += e.state().flight.as_ref().map_or(0, |f| f.held.len());
+                res.push((e.kinetic_energy() + e.potential_energy() + e.w_friction() - e0) / e0);
+                let mo = e.momentum();
+                assert!(mo.iter().all(|x| x.abs() < 1e-11), "{mo:?}");
+            }
+        }
+        (res, held_seen, e.collision_counts(), e.w_friction())
+    };
+    let (stepped, _, _, _) = run(Collisions::Stepped);
+    let (exact, held_seen, c, w) = run(Collisions::Exact);
+    for (k, (a, b)) in exact.iter().zip(&stepped).enumerate() {
+        assert!(
+            a.abs() <= 1.5 * b.abs() + 1e-12,
+            "check {k}: exact {a:e}, stepped {b:e}"
+        );
+    }
+    assert!(held_seen > 0, "no pair held at a check");
+    assert!(c.exact > 100, "{c:?}");
+    assert!(w > 0.0);
+    eprintln!("{c:?}, held at the checks: {held_seen}");
+}
+
+#[test]
+fn a_state_with_held_pairs_restores_bit_identically_on_any_thread_count() {
+    let (p, b) = cold(3000, 0.02, 9);
+    let prm = params(0.15);
+    let run = |threads: usize, p: Particles| {
+        on_threads(threads, move || {
+            let mut a = Engine::new(p, b, prm).unwrap();
+            for _ in 0..3000 {
+                a.step_once().unwrap();
+            }
+            bits(&a)
+        })
+    };
+    let whole = run(1, p.clone());
+    assert_eq!(whole, run(2, p.clone()), "one and two threads");
+    // Stop at a step with pairs held, restore, go on.
+    let mut c = Engine::new(p, b, prm).unwrap();
+    let mut state: Option<EngineState> = None;
+    for k in 0..3000 {
+        c.step_once().unwrap();
+        if k >= 1200 {
+            let s = c.state();
+            if s.flight.as_ref().is_some_and(|f| !f.held.is_empty()) {
+                state = Some(s);
+                break;
+            }
+        }
+    }
+    let state = state.expect("a step with held pairs");
+    let done = state.step;
+    let mut d = Engine::from_state(state, b, prm).unwrap();
+    for _ in done..3000 {
+        d.step_once().unwrap();
+    }
+    assert_eq!(bits(&d), whole, "restored at step {done}");
+}
