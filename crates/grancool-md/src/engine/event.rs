@@ -957,6 +957,59 @@ impl Engine {
         // The drift's fastest speed, as the stepped engine measures it.
         self.v2max = Self::event_v2max(&mut ev);
         let t1 = Instant::now();
+        // 2. The list.
+        let rebuilt = match self.event_list_step(&mut ev, s1, h, friction) {
+            Ok(ListStep::Kept) => false,
+            Ok(ListStep::Rebuilt) => true,
+            Ok(ListStep::Left) => {
+                self.event_steps -= 1;
+                self.timings.drift += (t1 - t0).as_secs_f64();
+                self.timings.rebuild += t1.elapsed().as_secs_f64();
+                return Ok(false);
+            }
+            Err(e) => {
+                self.event = Some(ev);
+                return Err(e);
+            }
+        };
+        let t2 = Instant::now();
+        // 3. The contacts at s1.
+        let mut retry = Vec::new();
+        // Pairs that crossed r2 in this step's drift (module `turn`).
+        let mut edges: Vec<(u32, u32)> = Vec::new();
+        let old_active = if rebuilt {
+            self.event_full_scan(&mut ev)?;
+            Self::event_gather(&mut ev);
+            edges = self.near_edge(&ev.contacts);
+            Vec::new()
+        } else {
+            match self.event_contacts(&mut ev, s1, friction, &mut edges, &mut retry) {
+                Ok(a) => a,
+                Err(e) => {
+                    self.event = Some(ev);
+                    return Err(e);
+                }
+            }
+        };
+        // 4-5. The end of the step.
+        let t3 = self.event_close(&mut ev, s1, friction, (old_active, &edges, retry), rebuilt);
+        self.last.contacts = ev.contacts.len();
+        self.last.list_pairs = ev.nbr.len() / 2;
+        self.event = Some(ev);
+        self.next_dt_level();
+        self.add_timings([t0, t1, t2, t3, Instant::now()]);
+        Ok(true)
+    }
+
+    /// Step 2 of [`Engine::event_step`]: the list, rebuilt when some
+    /// particle may have moved skin / 2 (the step's counters move on here).
+    fn event_list_step(
+        &mut self,
+        ev: &mut Event,
+        s1: u64,
+        h: f64,
+        friction: bool,
+    ) -> Result<ListStep, MdError> {
         // 2. The list: rebuilt when some particle may have moved skin / 2.
         let half_skin = 0.5 * self.params.skin;
         self.last.rebuilt = false;
@@ -966,7 +1019,6 @@ impl Engine {
         let reach = self.v2max.sqrt() * h;
         self.list.disp_bound += reach;
         ev.sweep += reach;
-        let mut rebuilt = false;
         // The particles in contact in this step's drift have moved by their
         // changed velocities: their bound is the sweep's growth.
         for &i in &ev.active {
@@ -974,40 +1026,35 @@ impl Engine {
         }
         let touched = ev.touched_max + (ev.sweep - ev.sweep_check);
         if s1 >= ev.free_until || touched.is_nan() || touched > half_skin {
-            let (d, until) = self.event_check_displacement(&mut ev, half_skin);
+            let (d, until) = self.event_check_displacement(ev, half_skin);
             ev.free_until = until;
             ev.sweep_check = ev.sweep;
             ev.touched_max = 0.0;
             self.list.disp_bound = self.list.disp_bound.min(d);
             if !d.is_finite() {
-                self.write_back(&ev);
-                self.event = Some(ev);
+                self.write_back(ev);
                 return Err(self.non_finite(s1));
             }
             if d > half_skin {
                 // Holds end at a build (it renumbers the particles): the
                 // pairs still touching are found by the build's scan.
-                self.end_holds(&mut ev, s1);
+                self.end_holds(ev, s1);
                 // The contacts that ended in this drift, before the build
                 // renumbers the particles.
                 let ended = self.near_edge(&ev.contacts);
-                self.apply_event_kinks(&mut ev, &ended, friction);
-                self.materialise_all(&mut ev);
+                self.apply_event_kinks(ev, &ended, friction);
+                self.materialise_all(ev);
                 self.rebuild();
                 self.last.rebuilt = true;
-                rebuilt = true;
                 if self.params.engine == super::EngineMode::Auto
                     && ev.contacts.len() as f64 > LEAVE_EVENT * self.p.len() as f64
                 {
                     // Back to the stepped engine for the rest of the step.
-                    self.event_steps -= 1;
-                    self.timings.drift += (t1 - t0).as_secs_f64();
-                    self.timings.rebuild += t1.elapsed().as_secs_f64();
-                    return Ok(false);
+                    return Ok(ListStep::Left);
                 }
                 // The build may have reordered the particles.
                 self.fill_hot(&mut ev.hot, |_| s1);
-                self.build_neighbours(&mut ev);
+                self.build_neighbours(ev);
                 // Everyone at the build position; the fastest sets the
                 // free horizon.
                 ev.hot.iter_mut().for_each(|h| h.disp = 0.0);
@@ -1021,184 +1068,217 @@ impl Engine {
                 };
                 ev.touched_max = 0.0;
                 ev.sweep_check = ev.sweep;
+                return Ok(ListStep::Rebuilt);
             }
         }
-        let t2 = Instant::now();
-        // 3. The contacts at s1.
-        let mut retry = Vec::new();
-        // Pairs that crossed r2 in this step's drift (module `turn`).
-        let mut edges: Vec<(u32, u32)> = Vec::new();
-        let old_active;
-        if rebuilt {
-            self.event_full_scan(&mut ev)?;
-            old_active = Vec::new();
-            Self::event_gather(&mut ev);
-            edges = self.near_edge(&ev.contacts);
-        } else {
-            let limit = due_limit(ev.sweep);
-            let r2 = self.params.model.r2;
-            let mut cs: Vec<(Contact, [u32; 2])> = Vec::with_capacity(ev.contacts.len() + 16);
-            let mut fresh: Vec<(Contact, [u32; 2])> = Vec::new();
-            // Holds: released when their stamp has come; all ended (on
-            // their paths, as stepped contacts from now) if some speed has
-            // passed the bound their isolation assumed.
-            let mut unheld = Vec::new();
-            if !ev.held.is_empty() {
-                if self.v2max.sqrt() > ev.v_cap_min {
-                    unheld = self.end_holds(&mut ev, s1);
-                    for &(i, j) in &unheld {
-                        self.repredict_around(&mut ev, i, s1);
-                        self.repredict_around(&mut ev, j, s1);
-                    }
-                } else {
-                    self.release_holds(&mut ev, s1);
+        Ok(ListStep::Kept)
+    }
+
+    /// The holds at the start of a step's contact search: released when
+    /// their stamp has come; all ended (on their paths, as stepped contacts
+    /// from now) if some speed has passed the bound their isolation
+    /// assumed. Returns the pairs so ended that still touch.
+    fn settle_holds(&mut self, ev: &mut Event, s1: u64) -> Vec<(u32, u32)> {
+        let mut unheld = Vec::new();
+        if !ev.held.is_empty() {
+            if self.v2max.sqrt() > ev.v_cap_min {
+                unheld = self.end_holds(ev, s1);
+                for &(i, j) in &unheld {
+                    self.repredict_around(ev, i, s1);
+                    self.repredict_around(ev, j, s1);
                 }
+            } else {
+                self.release_holds(ev, s1);
             }
-            let mut checked = 0;
-            // (a) The last step's contacts, measured again.
-            let (old_cs, old_ck) = (std::mem::take(&mut ev.contacts), std::mem::take(&mut ev.ck));
-            for (c, &kk) in old_cs.iter().zip(&old_ck) {
+        }
+        unheld
+    }
+
+    /// Step 3 of [`Engine::event_step`] between list builds: the last
+    /// step's contacts measured again, the neighbours of the particles in
+    /// contact whose wake has come, the predictions come due (new contacts
+    /// of free pairs held whole where they can be, module `held`); the
+    /// contacts settled and gathered. Returns the old active set.
+    fn event_contacts(
+        &mut self,
+        ev: &mut Event,
+        s1: u64,
+        friction: bool,
+        edges: &mut Vec<(u32, u32)>,
+        retry: &mut Vec<(u32, u32)>,
+    ) -> Result<Vec<u32>, MdError> {
+        let limit = due_limit(ev.sweep);
+        let r2 = self.params.model.r2;
+        let mut cs: Vec<(Contact, [u32; 2])> = Vec::with_capacity(ev.contacts.len() + 16);
+        let mut fresh: Vec<(Contact, [u32; 2])> = Vec::new();
+        let unheld = self.settle_holds(ev, s1);
+        let mut checked = 0;
+        // (a) The last step's contacts, measured again.
+        let (old_cs, old_ck) = (std::mem::take(&mut ev.contacts), std::mem::take(&mut ev.ck));
+        for (c, &kk) in old_cs.iter().zip(&old_ck) {
+            checked += 1;
+            match self.measure(ev, c.i, c.j, s1) {
+                Ok((_, Some(nc))) => cs.push((nc, kk)),
+                Ok((r, None)) => {
+                    Self::release(ev, c, kk, r, r2);
+                    edges.push((c.i, c.j));
+                }
+                Err(e) => return Err(e),
+            }
+        }
+        // The contacts that ended: the impulse their last half-cell
+        // missed, before anything reads their velocities.
+        self.apply_event_kinks(ev, edges, friction);
+        edges.clear();
+        // (b) The other neighbours of the particles in contact whose
+        // wake has come, scanned only when the particle's bound says one
+        // may have.
+        for a in 0..ev.active.len() {
+            let i = ev.active[a];
+            if ev.hot[i as usize].pmin > limit {
+                continue;
+            }
+            let (k0, k1) = (
+                ev.nbr_start[i as usize] as usize,
+                ev.nbr_start[i as usize + 1] as usize,
+            );
+            let mut m = f32::INFINITY;
+            for k in k0..k1 {
+                let w = ev.wake[k];
+                if w > limit {
+                    m = m.min(w);
+                    continue;
+                }
+                let j = ev.nbr[k];
+                if ev.hot[j as usize].held {
+                    // Measured after its release (module `held`).
+                    m = m.min(w);
+                    continue;
+                }
                 checked += 1;
-                match self.measure(&ev, c.i, c.j, s1) {
-                    Ok((_, Some(nc))) => cs.push((nc, kk)),
+                match self.measure(ev, i.min(j), i.max(j), s1) {
+                    Ok((_, Some(c))) => {
+                        let back = Self::entry(ev, j, i);
+                        let kk = if i < j {
+                            [k as u32, back]
+                        } else {
+                            [back, k as u32]
+                        };
+                        Self::hold(ev, kk);
+                        fresh.push((c, kk));
+                    }
                     Ok((r, None)) => {
-                        Self::release(&mut ev, c, kk, r, r2);
-                        edges.push((c.i, c.j));
-                    }
-                    Err(e) => {
-                        self.event = Some(ev);
-                        return Err(e);
-                    }
-                }
-            }
-            // The contacts that ended: the impulse their last half-cell
-            // missed, before anything reads their velocities.
-            self.apply_event_kinks(&mut ev, &edges, friction);
-            edges.clear();
-            // (b) The other neighbours of the particles in contact whose
-            // wake has come, scanned only when the particle's bound says one
-            // may have.
-            for a in 0..ev.active.len() {
-                let i = ev.active[a];
-                if ev.hot[i as usize].pmin > limit {
-                    continue;
-                }
-                let (k0, k1) = (
-                    ev.nbr_start[i as usize] as usize,
-                    ev.nbr_start[i as usize + 1] as usize,
-                );
-                let mut m = f32::INFINITY;
-                for k in k0..k1 {
-                    let w = ev.wake[k];
-                    if w > limit {
+                        let w = wake_at(ev.sweep, r, r2);
+                        ev.wake[k] = w;
                         m = m.min(w);
-                        continue;
                     }
-                    let j = ev.nbr[k];
-                    if ev.hot[j as usize].held {
-                        // Measured after its release (module `held`).
-                        m = m.min(w);
-                        continue;
-                    }
-                    checked += 1;
-                    match self.measure(&ev, i.min(j), i.max(j), s1) {
-                        Ok((_, Some(c))) => {
-                            let back = Self::entry(&ev, j, i);
-                            let kk = if i < j {
-                                [k as u32, back]
-                            } else {
-                                [back, k as u32]
-                            };
-                            Self::hold(&mut ev, kk);
-                            fresh.push((c, kk));
-                        }
-                        Ok((r, None)) => {
-                            let w = wake_at(ev.sweep, r, r2);
-                            ev.wake[k] = w;
-                            m = m.min(w);
-                        }
-                        Err(e) => {
-                            self.event = Some(ev);
-                            return Err(e);
-                        }
-                    }
-                }
-                ev.hot[i as usize].pmin = m;
-            }
-            let mut cand: Vec<(u32, u32)> = Vec::new();
-            ev.queue.reach(s1, &ev.hot);
-            while let Some(&Reverse((due, i, j, ei, ej))) = ev.queue.near.peek() {
-                if due > s1 {
-                    break;
-                }
-                ev.queue.near.pop();
-                ev.popped += 1;
-                let (iu, ju) = (i as usize, j as usize);
-                if ev.hot[iu].epoch != ei
-                    || ev.hot[ju].epoch != ej
-                    || ev.hot[iu].active
-                    || ev.hot[ju].active
-                {
-                    ev.stale += 1;
-                    continue;
-                }
-                cand.push((i, j));
-            }
-            cand.sort_unstable();
-            cand.dedup();
-            let mut free_fresh: Vec<Contact> = Vec::new();
-            for &(i, j) in &cand {
-                match self.measure(&ev, i, j, s1) {
-                    Ok((_, Some(c))) => free_fresh.push(c),
-                    Ok((_, None)) => retry.push((i, j)),
-                    Err(e) => {
-                        self.event = Some(ev);
-                        return Err(e);
-                    }
+                    Err(e) => return Err(e),
                 }
             }
-            let mut stepped_new = Vec::with_capacity(free_fresh.len() + unheld.len());
-            for &(i, j) in &unheld {
-                match self.measure(&ev, i, j, s1) {
-                    Ok((_, Some(c))) => stepped_new.push(c),
-                    Ok((_, None)) => {}
-                    Err(e) => {
-                        self.event = Some(ev);
-                        return Err(e);
-                    }
-                }
-            }
-            // A new contact of two free particles in no other contact of
-            // this step is held whole if it is isolated (module `held`).
-            let exact = self.params.collisions == super::Collisions::Exact;
-            let single = |p: u32, fresh: &[(Contact, [u32; 2])], ff: &[Contact]| {
-                fresh.iter().filter(|(c, _)| c.i == p || c.j == p).count()
-                    + ff.iter().filter(|c| c.i == p || c.j == p).count()
-                    == 1
-            };
-            for c in &free_fresh {
-                let lone =
-                    exact && single(c.i, &fresh, &free_fresh) && single(c.j, &fresh, &free_fresh);
-                if lone {
-                    let rec = self.held_record(&ev, c.i, c.j, s1, friction);
-                    if self.try_hold(&mut ev, rec, true) {
-                        continue;
-                    }
-                } else if exact {
-                    ev.counts.clustered += 1;
-                }
-                stepped_new.push(*c);
-            }
-            for c in stepped_new {
-                let kk = [Self::entry(&ev, c.i, c.j), Self::entry(&ev, c.j, c.i)];
-                Self::hold(&mut ev, kk);
-                fresh.push((c, kk));
-            }
-            self.last.pairs_checked = checked + cand.len();
-            edges.extend(fresh.iter().map(|(c, _)| (c.i, c.j)));
-            Self::merge_contacts(&mut ev, cs, fresh);
-            old_active = Self::event_gather(&mut ev);
+            ev.hot[i as usize].pmin = m;
         }
+        let cand = Self::due_pairs(ev, s1);
+        self.new_contacts(ev, s1, friction, (&cand, &unheld), &mut fresh, retry)?;
+        self.last.pairs_checked = checked + cand.len();
+        edges.extend(fresh.iter().map(|(c, _)| (c.i, c.j)));
+        Self::merge_contacts(ev, cs, fresh);
+        Ok(Self::event_gather(ev))
+    }
+
+    /// The pairs whose predicted approach has come due by step `s1`, less
+    /// the stale ones, sorted.
+    fn due_pairs(ev: &mut Event, s1: u64) -> Vec<(u32, u32)> {
+        let mut cand: Vec<(u32, u32)> = Vec::new();
+        ev.queue.reach(s1, &ev.hot);
+        while let Some(&Reverse((due, i, j, ei, ej))) = ev.queue.near.peek() {
+            if due > s1 {
+                break;
+            }
+            ev.queue.near.pop();
+            ev.popped += 1;
+            let (iu, ju) = (i as usize, j as usize);
+            if ev.hot[iu].epoch != ei
+                || ev.hot[ju].epoch != ej
+                || ev.hot[iu].active
+                || ev.hot[ju].active
+            {
+                ev.stale += 1;
+                continue;
+            }
+            cand.push((i, j));
+        }
+        cand.sort_unstable();
+        cand.dedup();
+        cand
+    }
+
+    /// The due pairs (and the pairs whose hold ended still touching)
+    /// measured: those inside r2 become contacts, stepped or, where they can
+    /// be, held whole; the rest are predicted again (`retry`).
+    fn new_contacts(
+        &mut self,
+        ev: &mut Event,
+        s1: u64,
+        friction: bool,
+        (cand, unheld): (&[Pair], &[Pair]),
+        fresh: &mut Vec<(Contact, [u32; 2])>,
+        retry: &mut Vec<(u32, u32)>,
+    ) -> Result<(), MdError> {
+        let mut free_fresh: Vec<Contact> = Vec::new();
+        for &(i, j) in cand {
+            match self.measure(ev, i, j, s1) {
+                Ok((_, Some(c))) => free_fresh.push(c),
+                Ok((_, None)) => retry.push((i, j)),
+                Err(e) => return Err(e),
+            }
+        }
+        let mut stepped_new = Vec::with_capacity(free_fresh.len() + unheld.len());
+        for &(i, j) in unheld {
+            match self.measure(ev, i, j, s1) {
+                Ok((_, Some(c))) => stepped_new.push(c),
+                Ok((_, None)) => {}
+                Err(e) => return Err(e),
+            }
+        }
+        // A new contact of two free particles in no other contact of
+        // this step is held whole if it is isolated (module `held`).
+        let exact = self.params.collisions == super::Collisions::Exact;
+        let single = |p: u32, fresh: &[(Contact, [u32; 2])], ff: &[Contact]| {
+            fresh.iter().filter(|(c, _)| c.i == p || c.j == p).count()
+                + ff.iter().filter(|c| c.i == p || c.j == p).count()
+                == 1
+        };
+        for c in &free_fresh {
+            let lone = exact && single(c.i, fresh, &free_fresh) && single(c.j, fresh, &free_fresh);
+            if lone {
+                let rec = self.held_record(ev, c.i, c.j, s1, friction);
+                if self.try_hold(ev, rec, true) {
+                    continue;
+                }
+            } else if exact {
+                ev.counts.clustered += 1;
+            }
+            stepped_new.push(*c);
+        }
+        for c in stepped_new {
+            let kk = [Self::entry(ev, c.i, c.j), Self::entry(ev, c.j, c.i)];
+            Self::hold(ev, kk);
+            fresh.push((c, kk));
+        }
+        Ok(())
+    }
+
+    /// Steps 4 and 5 of [`Engine::event_step`]: the flights of new
+    /// contacts written out, the kinks, the second half-kick and the
+    /// friction; epochs, packed velocities and new predictions.
+    fn event_close(
+        &mut self,
+        ev: &mut Event,
+        s1: u64,
+        friction: bool,
+        (old_active, edges, retry): (Vec<u32>, &[Pair], Vec<Pair>),
+        rebuilt: bool,
+    ) -> std::time::Instant {
         // Particles that start a contact have their flights written out.
         {
             let b = self.simbox;
@@ -1214,10 +1294,10 @@ impl Engine {
                 }
             }
         }
-        self.apply_event_kinks(&mut ev, &edges, friction);
-        let t3 = Instant::now();
+        self.apply_event_kinks(ev, edges, friction);
+        let t3 = std::time::Instant::now();
         // 4. The second half-kick and the friction, in the scheme's order.
-        self.event_close_step(&mut ev, friction);
+        self.event_close_step(ev, friction);
         // Every velocity this step changed belongs to a particle in contact
         // before or after it: their epochs move on. A particle that has left
         // contact keeps its velocity until its next contact: it goes into
@@ -1242,8 +1322,8 @@ impl Engine {
         }
         // 5. New predictions for the pairs whose particles fly freely now.
         if rebuilt {
-            self.predict_all_built(&mut ev);
-            Self::fill_speeds(&mut ev);
+            self.predict_all_built(ev);
+            Self::fill_speeds(ev);
         } else {
             for &i in &old_active {
                 ev.hot[i as usize].was = true;
@@ -1253,7 +1333,7 @@ impl Engine {
                     continue;
                 }
                 ev.speeds.push((
-                    Self::v2_of(&ev, i as usize).to_bits(),
+                    Self::v2_of(ev, i as usize).to_bits(),
                     i,
                     ev.hot[i as usize].epoch,
                 ));
@@ -1266,7 +1346,7 @@ impl Engine {
                     if j < i && ev.hot[j as usize].was {
                         continue;
                     }
-                    self.push_prediction(&mut ev, i, j, s1);
+                    self.push_prediction(ev, i, j, s1);
                 }
             }
             for &i in &old_active {
@@ -1274,16 +1354,11 @@ impl Engine {
             }
             for (i, j) in retry {
                 if !ev.hot[i as usize].active && !ev.hot[j as usize].active {
-                    self.push_prediction(&mut ev, i, j, s1);
+                    self.push_prediction(ev, i, j, s1);
                 }
             }
         }
-        self.last.contacts = ev.contacts.len();
-        self.last.list_pairs = ev.nbr.len() / 2;
-        self.event = Some(ev);
-        self.next_dt_level();
-        self.add_timings([t0, t1, t2, t3, Instant::now()]);
-        Ok(true)
+        t3
     }
 
     /// The impulses velocity Verlet misses at the pairs of `pairs` that
@@ -1363,6 +1438,17 @@ impl Engine {
             step,
         }
     }
+}
+
+/// Two particles, by index.
+type Pair = (u32, u32);
+
+/// What step 2 of an event step did with the list.
+enum ListStep {
+    Kept,
+    Rebuilt,
+    /// Rebuilt, and the automatic choice went back to the stepped engine.
+    Left,
 }
 
 /// The automatic choice enters the event engine at a list build when the
