@@ -166,10 +166,31 @@ impl Engine {
         kick: bool,
         kinks: Option<bool>,
     ) -> Result<(), MdError> {
+        let checked = self.search_contacts()?;
+        // The contacts that began in this step's drift (module `turn`),
+        // from the drift's velocities, applied after the gather.
+        let entered = match kinks {
+            Some(friction) if self.corrected() => self.entry_kinks(friction),
+            _ => Vec::new(),
+        };
+        let tq = Instant::now();
+        self.gather_forces(kick);
+
+        self.apply_kinks(entered);
+        self.last.contacts = self.n_contacts();
+        self.last.list_pairs = self.list.pairs.iter().map(Vec::len).sum();
+        self.last.pairs_checked = checked;
+        self.timings.gather += tq.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// The contact search of [`Engine::compute_forces`]: every list pair
+    /// whose wake has come measured, the contacts with their normals and
+    /// forces per chunk; returns the pairs measured.
+    fn search_contacts(&mut self) -> Result<usize, MdError> {
         let cl = self.chunk;
         let model = self.params.model;
         let r2sq = model.r2 * model.r2;
-        let h = 0.5 * self.cur_dt / model.mass;
         let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
         // Slices, not &Vec, so that pointer and length stay in registers.
         let (x, y, z) = (&self.p.x[..], &self.p.y[..], &self.p.z[..]);
@@ -253,13 +274,16 @@ impl Engine {
                 }
             }
         }
-        // The contacts that began in this step's drift (module `turn`),
-        // from the drift's velocities, applied after the gather.
-        let entered = match kinks {
-            Some(friction) if self.corrected() => self.entry_kinks(friction),
-            _ => Vec::new(),
-        };
-        let tq = Instant::now();
+        Ok(checked)
+    }
+
+    /// The gather of [`Engine::compute_forces`]: each chunk's contacts
+    /// summed into its particles' forces (and contact counts when friction
+    /// reads them), the half-kick given at once where `kick`.
+    fn gather_forces(&mut self, kick: bool) {
+        let cl = self.chunk;
+        let model = self.params.model;
+        let h = 0.5 * self.cur_dt / model.mass;
         // Without friction (mu = 0) no one reads the contact counts.
         let counted = model.mu != 0.0;
         self.rec.link();
@@ -321,11 +345,5 @@ impl Engine {
         self.rec.force = force;
         let [a, b, c] = v;
         (*vx, *vy, *vz) = (a, b, c);
-        self.apply_kinks(entered);
-        self.last.contacts = self.n_contacts();
-        self.last.list_pairs = self.list.pairs.iter().map(Vec::len).sum();
-        self.last.pairs_checked = checked;
-        self.timings.gather += tq.elapsed().as_secs_f64();
-        Ok(())
     }
 }
