@@ -222,22 +222,7 @@ where
     DB::ErrorType: 'static,
 {
     let keep = |p: &(f64, f64)| c.x_max.is_none_or(|m| p.0 <= m);
-    let xs = c
-        .series
-        .iter()
-        .flat_map(|s| s.points.iter().filter(|p| keep(p)).map(|p| p.0));
-    let ys = c
-        .series
-        .iter()
-        .flat_map(|s| s.points.iter().filter(|p| keep(p)).map(|p| p.1));
-    let (x0, mut x1) = range(xs, c.log_x);
-    if let Some(m) = c.x_max {
-        x1 = x1.min(m);
-    }
-    let (mut y0, mut y1) = range(ys, c.log_y);
-    if let Some((a, b)) = c.y_span {
-        (y0, y1) = (y0.min(a), y1.max(b));
-    }
+    let ((x0, x1), (y0, y1)) = chart_ranges(c);
     let (w, _) = area.dim_in_pixel();
     let (plot, legend) = area.split_horizontally(w.saturating_sub(LEGEND_W));
     let mut b = ChartBuilder::on(&plot);
@@ -346,7 +331,41 @@ where
         (false, true) => body!(b.build_cartesian_2d(x0..x1, log_axis(y0, y1))),
         (false, false) => body!(b.build_cartesian_2d(x0..x1, y0..y1)),
     }
-    // The legend column: one entry a line, wrapped at about 30 characters.
+    draw_legend(&legend, entries)
+}
+
+/// A chart's axis ranges: its points' (those up to `x_max`), widened to
+/// `y_span`.
+fn chart_ranges(c: &Chart) -> ((f64, f64), (f64, f64)) {
+    let keep = |p: &(f64, f64)| c.x_max.is_none_or(|m| p.0 <= m);
+    let xs = c
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter().filter(|p| keep(p)).map(|p| p.0));
+    let ys = c
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter().filter(|p| keep(p)).map(|p| p.1));
+    let (x0, mut x1) = range(xs, c.log_x);
+    if let Some(m) = c.x_max {
+        x1 = x1.min(m);
+    }
+    let (mut y0, mut y1) = range(ys, c.log_y);
+    if let Some((a, b)) = c.y_span {
+        (y0, y1) = (y0.min(a), y1.max(b));
+    }
+    ((x0, x1), (y0, y1))
+}
+
+/// The legend column: one entry a line (label, colour, marker or line),
+/// wrapped at about 30 characters.
+fn draw_legend<DB: DrawingBackend>(
+    legend: &DrawingArea<DB, plotters::coord::Shift>,
+    entries: Vec<(String, RGBColor, bool)>,
+) -> Result<(), Cause>
+where
+    DB::ErrorType: 'static,
+{
     let mut y = 60i32;
     for (label, col, marker) in entries {
         if marker {
