@@ -13,10 +13,11 @@
 //! with F the shell's normal force and W the kinetic energy friction has
 //! removed (the friction on the relative motion is μ F along −û, twice over
 //! for the reduced mass m / 2). The motion stays in the plane of d and u,
-//! so it is integrated in two dimensions, from |d| = r2 going in to
+//! so it is integrated in two dimensions (polar coordinates of that
+//! plane, r, θ, u_r, u_θ: θ does not enter the flow), from |d| = r2 going in to
 //! |d| = r2 going out, by Gragg-Bulirsch-Stoer extrapolation (the modified
 //! midpoint rule extrapolated in h², step and order adaptive) to a relative
-//! accuracy of about 1e-12 a step. The force is written with its analytic
+//! accuracy of about 1e-11 a step. The force is written with its analytic
 //! continuation past r2, so the solution is smooth up to the crossing, which
 //! is then found by Newton's method on the step's length.
 //!
@@ -90,22 +91,31 @@ impl Rhs {
         self.k * (self.r2 - r) / (b * b * b)
     }
 
+    /// The flow in polar coordinates of the plane, y = (r, θ, u_r, u_θ,
+    /// W): θ does not enter it, and r and the friction's direction take
+    /// one square root between them.
     #[inline]
     fn eval(&self, y: &Y) -> Y {
-        let r = (y[0] * y[0] + y[1] * y[1]).sqrt();
+        let (r, ur, ut) = (y[0], y[2], y[3]);
+        let inv_r = 1.0 / r;
         let f = self.force(r);
         let a = self.two_over_m * f;
-        let s = (y[2] * y[2] + y[3] * y[3]).sqrt();
-        let (fx, fy) = match self.line {
-            Some(sign) => (sign * y[0] / r, sign * y[1] / r),
-            None if s > 0.0 => (y[2] / s, y[3] / s),
-            None => (0.0, 0.0),
+        let (s, fr, ft) = if let Some(sign) = self.line {
+            (ur.abs(), sign, 0.0)
+        } else {
+            let s = (ur * ur + ut * ut).sqrt();
+            if s > 0.0 {
+                let inv = 1.0 / s;
+                (s, ur * inv, ut * inv)
+            } else {
+                (0.0, 0.0, 0.0)
+            }
         };
         [
-            y[2],
-            y[3],
-            a * (y[0] / r - self.mu * fx),
-            a * (y[1] / r - self.mu * fy),
+            ur,
+            ut * inv_r,
+            ut * ut * inv_r + a * (1.0 - self.mu * fr),
+            -ur * ut * inv_r - a * self.mu * ft,
             self.mu * f * s,
         ]
     }
@@ -248,16 +258,9 @@ enum Stop {
 }
 
 fn g_of(stop: Stop, rhs: &Rhs, y: &Y) -> (f64, f64) {
-    let r = (y[0] * y[0] + y[1] * y[1]).sqrt();
-    let rdot = (y[0] * y[2] + y[1] * y[3]) / r;
     match stop {
-        Stop::Exit => (r - rhs.r2, rdot),
-        Stop::Turn => {
-            let f = rhs.eval(y);
-            let u2 = y[2] * y[2] + y[3] * y[3];
-            let da = y[0] * f[2] + y[1] * f[3];
-            (rdot, (u2 - rdot * rdot + da) / r)
-        }
+        Stop::Exit => (y[0] - rhs.r2, y[2]),
+        Stop::Turn => (y[2], rhs.eval(y)[2]),
     }
 }
 
@@ -320,8 +323,8 @@ fn hermite_root(stop: Stop, rhs: &Rhs, [y0, f0, y1, f1]: [&Y; 4], h: f64) -> f64
     let g = |s: f64| -> f64 {
         let y = at(s);
         match stop {
-            Stop::Exit => (y[0] * y[0] + y[1] * y[1]).sqrt() - rhs.r2,
-            Stop::Turn => y[0] * y[2] + y[1] * y[3],
+            Stop::Exit => y[0] - rhs.r2,
+            Stop::Turn => y[2],
         }
     };
     let (mut lo, mut hi) = (0.0, h);
@@ -380,6 +383,14 @@ impl Frame {
     fn to3(&self, a: f64, b: f64) -> [f64; 3] {
         std::array::from_fn(|k| a * self.e1[k] + b * self.e2[k])
     }
+
+    /// A polar state's d and u in three dimensions.
+    fn cart(&self, y: &Y) -> ([f64; 3], [f64; 3]) {
+        let (sn, cs) = y[1].sin_cos();
+        let d = self.to3(y[0] * cs, y[0] * sn);
+        let u = self.to3(y[2] * cs - y[3] * sn, y[2] * sn + y[3] * cs);
+        (d, u)
+    }
 }
 
 fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
@@ -430,10 +441,11 @@ impl Path {
                 None => (t0, y0),
             }
         };
+        let (d, u) = self.frame.cart(&y);
         Relative {
             t,
-            d: self.frame.to3(y[0], y[1]),
-            u: self.frame.to3(y[2], y[3]),
+            d,
+            u,
             w_friction: y[4],
             evals: 0,
             steps: [0; 3],
@@ -504,7 +516,7 @@ fn solve_inner(
     let e0 = 0.25 * model.mass * s0 * s0;
     let scale: Y = [
         TOL * model.r2,
-        TOL * model.r2,
+        TOL,
         TOL * s0,
         TOL * s0,
         TOL * e0.max(f64::MIN_POSITIVE),
@@ -523,13 +535,16 @@ fn solve_inner(
         steps: [0; 3],
         points: record.then(|| vec![(0.0, y0, rhs.line)]),
     };
-    let finish = |y: &Y, t: f64, drv: &Driver<'_>, frame: &Frame| Relative {
-        t,
-        d: frame.to3(y[0], y[1]),
-        u: frame.to3(y[2], y[3]),
-        w_friction: y[4],
-        evals: drv.evals,
-        steps: drv.steps,
+    let finish = |y: &Y, t: f64, drv: &Driver<'_>, frame: &Frame| {
+        let (d, u) = frame.cart(y);
+        Relative {
+            t,
+            d,
+            u,
+            w_friction: y[4],
+            evals: drv.evals,
+            steps: drv.steps,
+        }
     };
     // In the plane the flow is smooth through the turn; on the line the
     // friction's direction flips there, so the solve stops at it.
