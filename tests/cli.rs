@@ -2060,3 +2060,111 @@ fn structure_reports_long_waves_per_file_and_averaged_by_time() {
         "{out}"
     );
 }
+
+/// Two pipelines' results made up with known exponents (no MD): a study
+/// over them recovers the exponents, the shift between them, paired by
+/// seed, and names its inputs; bad study files are refused by field.
+#[test]
+fn a_study_recovers_known_exponents_and_their_shift() {
+    use grancool_io::{Column, Table};
+    let dir = tempfile::tempdir().unwrap();
+    let d = dir.path();
+    // L = c_s t^alpha_s per seed; b's exponent is a's less 0.05 plus a
+    // per-seed offset of mean zero.
+    let seeds = [1u64, 2, 3, 4];
+    let offs = [0.01, -0.01, 0.02, -0.02];
+    for (name, alpha) in [("sa", 0.30), ("sb", 0.25)] {
+        std::fs::write(
+            d.join(format!("{name}.yaml")),
+            format!(
+                "name: {name}\ndata: data\ninit:\n  n: 600\n  density: 0.514\nensemble:\n  mu: [0.1]\n  seeds: [1, 2, 3, 4]\n"
+            ),
+        )
+        .unwrap();
+        let (mut t, mut mu, mut seed, mut l) = (vec![], vec![], vec![], vec![]);
+        for (k, &s) in seeds.iter().enumerate() {
+            let a = if name == "sb" { alpha + offs[k] } else { alpha };
+            for i in 0..13 {
+                let tt = 10f64.powf(0.25 * f64::from(i));
+                t.push(tt);
+                mu.push(0.1);
+                seed.push(s);
+                l.push((1.0 + 0.2 * k as f64) * tt.powf(a));
+            }
+        }
+        let mut tab = Table::default();
+        tab.push("t", Column::F64(t));
+        tab.push("mu", Column::F64(mu));
+        tab.push("seed", Column::U64(seed));
+        for est in ["l_v", "l_v_norm", "l_vm"] {
+            tab.push(est, Column::F64(l.clone()));
+        }
+        let res = d.join("data/results").join(name);
+        std::fs::create_dir_all(&res).unwrap();
+        tab.write(&res.join("lengths.parquet")).unwrap();
+    }
+    let study = d.join("s.yaml");
+    std::fs::write(
+        &study,
+        "name: known\npipelines:\n  - {label: a, file: sa.yaml}\n  - {label: b, file: sb.yaml}\n\
+         baseline: a\nwindows:\n  - {name: all, from: 1.0, to: 1000.0}\n\
+         systematics:\n  - {what: \"the exponent made up\", a: a, b: b}\n",
+    )
+    .unwrap();
+    let out = grancool(&["study", study.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let folder = d.join("data/results/study-known");
+    let md = std::fs::read_to_string(folder.join("study.md")).unwrap();
+    let first: String = md.lines().take(4).collect::<Vec<_>>().join("\n");
+    assert!(first.contains("α = 0.300 ± 0.000"), "{first}");
+    let budget = std::fs::read_to_string(folder.join("budget.csv")).unwrap();
+    let row = budget
+        .lines()
+        .find(|l| l.starts_with("systematic,"))
+        .unwrap();
+    let f: Vec<&str> = row.split(',').collect();
+    let delta: f64 = f[4].parse().unwrap();
+    assert!((delta + 0.05).abs() < 1e-9, "{row}");
+    // Paired: the offsets' spread, s = 0.01826, s / 2 = 0.00913.
+    let err: f64 = f[5].parse().unwrap();
+    assert!((err - 0.018_257 / 2.0).abs() < 1e-5, "{row}");
+    assert!(budget.starts_with("# study"), "{budget}");
+    assert!(budget.contains("# a: sa (sa.yaml): N = 600"), "{budget}");
+    let local = std::fs::read_to_string(folder.join("local_exponents.csv")).unwrap();
+    let a_rows: Vec<&str> = local.lines().filter(|l| l.starts_with("a,l_v,")).collect();
+    assert_eq!(a_rows.len(), 12);
+    for r in a_rows {
+        let v: f64 = r.split(',').nth(3).unwrap().parse().unwrap();
+        assert!((v - 0.3).abs() < 1e-9, "{r}");
+    }
+    assert!(folder.join("local.png").exists() && folder.join("local.svg").exists());
+    // A label that names no pipeline, and a window backwards.
+    for (bad, says) in [
+        (
+            "systematics:\n  - {what: x, a: a, b: c}\n",
+            "`c` is not the label",
+        ),
+        ("", "0 < from < to"),
+    ] {
+        let windows = if bad.is_empty() {
+            "windows:\n  - {name: back, from: 100.0, to: 1.0}\n"
+        } else {
+            "windows:\n  - {name: all, from: 1.0, to: 1000.0}\n"
+        };
+        std::fs::write(
+            &study,
+            format!(
+                "name: known\npipelines:\n  - {{label: a, file: sa.yaml}}\n  - {{label: b, file: sb.yaml}}\nbaseline: a\n{windows}{bad}"
+            ),
+        )
+        .unwrap();
+        let out = grancool(&["study", study.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(says), "{err}");
+        assert!(err.contains("s.yaml") && !err.contains("panicked"), "{err}");
+    }
+}

@@ -182,6 +182,18 @@ enum Command {
         #[arg(long)]
         out: Option<std::path::PathBuf>,
     },
+    /// Several pipelines as one study (a study file: the pipelines by label,
+    /// the baseline, estimators, windows, the pairs that differ in one
+    /// thing): exponents with Student-t intervals, the error budget, the
+    /// effective exponents against t, a page that opens with the answer.
+    Study {
+        /// The study YAML file (its pipelines' results must exist).
+        file: std::path::PathBuf,
+        /// Output folder [default: the file's `out`, or <data of the
+        /// baseline>/results/study-<name>/].
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+    },
     /// A polars SQL query over a pipeline's result tables (thermo, lengths,
     /// correlation, structure, scaling, lengths_mean, correlation_mean, structure_mean).
     Query {
@@ -480,6 +492,7 @@ fn main() -> ExitCode {
         }),
         Command::Dag { pipeline, dot } => grancool_pipeline::dag(&pipeline, dot).map(|s| out(&s)),
         Command::Compare { a, b, out } => grancool_pipeline::compare(&a, &b, out, ui),
+        Command::Study { file, out } => grancool_pipeline::study(&file, out, ui),
         Command::Query {
             pipeline,
             sql,

@@ -27,6 +27,7 @@ pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 pub mod analysis;
 mod growth_offset;
 pub mod quantity;
+pub mod study;
 pub mod two_sample;
 
 pub use growth_offset::{OffsetFit, offset_growth, offset_power_fit, porod_window};

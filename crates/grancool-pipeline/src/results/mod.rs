@@ -5,3 +5,4 @@
 pub(crate) mod compare;
 pub(crate) mod page;
 pub(crate) mod publish;
+pub(crate) mod study;

@@ -1,0 +1,520 @@
+//! `grancool study FILE.yaml`: several pipelines' published ensembles as
+//! one study (issue "Studies and reports a physicist can use"). The study
+//! file names the pipelines by label, the baseline, the length estimators,
+//! named time windows and the systematics: pairs of pipelines that differ
+//! in one thing. Reads each pipeline's `lengths.parquet` (its results
+//! folder); writes into the study's folder (default `<data of the
+//! baseline>/results/study-<name>/`, or `out`, relative to the study file):
+//!
+//! - `study.md`: the answer first (the baseline's exponent over the first
+//!   window with its statistical and total error), then the tables;
+//! - `exponents.csv`: every pipeline × estimator × window, the runs' fits
+//!   averaged with Student-t 95 % intervals;
+//! - `budget.csv`: each systematic's shift of the headline exponent, and
+//!   the total;
+//! - `local.png` (+ `.svg`, `.csv`): the effective exponent against t of
+//!   every pipeline for the first estimator, 1/3 and 1/4 marked.
+//!
+//! Every file names its provenance: the study file, each pipeline's name,
+//! N, box, seeds, μ and the grancool build that wrote it.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use grancool_io::Table;
+use grancool_scaling::study::{self, Estimate, Run};
+use serde::Deserialize;
+
+use crate::file::config as pipeline;
+use crate::term::ui::Ui;
+
+/// The study file.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct StudyFile {
+    name: String,
+    /// Output folder, relative to the study file.
+    #[serde(default)]
+    out: Option<PathBuf>,
+    pipelines: Vec<Entry>,
+    /// The label of the pipeline whose exponent is the answer.
+    baseline: String,
+    /// μ of the ensembles compared (default: the baseline's first).
+    #[serde(default)]
+    mu: Option<f64>,
+    /// Length estimators (columns of the lengths table); the first is the
+    /// headline's.
+    #[serde(default = "d_estimators")]
+    estimators: Vec<String>,
+    /// Named windows [from, to] of t; the first is the headline's.
+    windows: Vec<Window>,
+    /// Pairs that differ in one thing.
+    #[serde(default)]
+    systematics: Vec<Systematic>,
+}
+
+fn d_estimators() -> Vec<String> {
+    ["l_v", "l_v_norm", "l_vm"].map(String::from).to_vec()
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Entry {
+    label: String,
+    /// The pipeline file, relative to the study file.
+    file: PathBuf,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Window {
+    name: String,
+    from: f64,
+    to: f64,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Systematic {
+    /// What differs, in words.
+    what: String,
+    a: String,
+    b: String,
+}
+
+/// One pipeline's runs of one μ.
+struct Ensemble {
+    label: String,
+    /// The pipeline's data folder.
+    data: PathBuf,
+    provenance: String,
+    /// estimator → runs.
+    runs: Vec<(String, Vec<Run>)>,
+}
+
+impl Ensemble {
+    fn runs(&self, est: &str) -> &[Run] {
+        self.runs
+            .iter()
+            .find(|(e, _)| e == est)
+            .map_or(&[][..], |(_, r)| r.as_slice())
+    }
+}
+
+fn read_ensemble(
+    e: &Entry,
+    base: &Path,
+    mu: Option<f64>,
+    estimators: &[String],
+) -> Result<Ensemble> {
+    let file = base.join(&e.file);
+    let p = pipeline::load(&file)?;
+    let path = p.data.join("results").join(&p.name).join("lengths.parquet");
+    if !path.exists() {
+        bail!(
+            "{}: missing; run the pipeline `{}` ({}) first",
+            path.display(),
+            p.name,
+            file.display()
+        );
+    }
+    let t = Table::read(&path)?;
+    let mu = mu.unwrap_or_else(|| p.ensemble.mu.first().copied().unwrap_or(f64::NAN));
+    let (tm, ts, tt) = (t.f64("mu")?, t.u64("seed")?, t.f64("t")?);
+    let rows: Vec<usize> = (0..t.n_rows())
+        .filter(|&k| (tm[k] - mu).abs() <= 1e-12 * mu.abs().max(1.0))
+        .collect();
+    if rows.is_empty() {
+        bail!("{}: no rows with mu = {mu}", path.display());
+    }
+    let mut seeds: Vec<u64> = rows.iter().map(|&k| ts[k]).collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    let mut runs = Vec::new();
+    for est in estimators {
+        let l = t
+            .f64(est)
+            .with_context(|| format!("{}: estimator `{est}`", path.display()))?;
+        let per: Vec<Run> = seeds
+            .iter()
+            .map(|&s| {
+                let mut pts: Vec<(f64, f64)> = rows
+                    .iter()
+                    .filter(|&&k| ts[k] == s)
+                    .map(|&k| (tt[k], l[k]))
+                    .collect();
+                pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+                Run {
+                    seed: s,
+                    t: pts.iter().map(|p| p.0).collect(),
+                    l: pts.iter().map(|p| p.1).collect(),
+                }
+            })
+            .collect();
+        runs.push((est.clone(), per));
+    }
+    let n = p.ensemble.n.first().copied().unwrap_or(p.init.n);
+    let box_l = (n as f64 / p.init.density).cbrt();
+    let provenance = format!(
+        "{} ({}): N = {n}, L = {box_l:.2}, mu = {mu}, seeds {:?}, t_relax {}, dt {}{}, placement {}",
+        p.name,
+        e.file.display(),
+        seeds,
+        p.protocol.t_relax,
+        p.protocol.dt,
+        p.protocol
+            .dt_max
+            .map_or(String::new(), |m| format!(", dt_max {m}")),
+        p.init.placement,
+    );
+    Ok(Ensemble {
+        label: e.label.clone(),
+        data: p.data.clone(),
+        provenance,
+        runs,
+    })
+}
+
+fn fmt_est(e: &Estimate) -> String {
+    format!("{:.3} ± {:.3} (n = {})", e.mean, e.half95, e.n)
+}
+
+/// Runs the study of `file`.
+pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
+    let text = grancool_io::read_regular(file, 1 << 20)?;
+    let s: StudyFile = crate::file::paramfile::parse(file, &text)?;
+    let base = file.parent().unwrap_or(Path::new("."));
+    check(&s, file)?;
+    let ens: Vec<Ensemble> = s
+        .pipelines
+        .iter()
+        .map(|e| read_ensemble(e, base, s.mu, &s.estimators))
+        .collect::<Result<_>>()?;
+    let get = |l: &str| ens.iter().find(|e| e.label == l).expect("checked");
+    let baseline = get(&s.baseline);
+    let out = out
+        .or_else(|| s.out.as_ref().map(|o| base.join(o)))
+        .unwrap_or_else(|| {
+            baseline
+                .data
+                .join("results")
+                .join(format!("study-{}", s.name))
+        });
+    let prov = provenance(file, &ens);
+    let (csv, rows_md) = exponents(&ens, &s, &prov);
+    let (est0, w0) = (&s.estimators[0], &s.windows[0]);
+    let head = study::exponent(baseline.runs(est0), w0.from, w0.to).with_context(|| {
+        format!(
+            "the headline: `{}`, {est0}, window `{}`",
+            s.baseline, w0.name
+        )
+    })?;
+    let (budget, budget_md, tot, n_sys) = error_budget(&ens, &s, &head, &prov)?;
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let local_csv = local_figure(&ens, est0, &out, &prov)?;
+    let md = page(&s, &head, tot, n_sys, [&budget_md, &rows_md], &prov);
+    for (name, body) in [
+        ("study.md", md.as_str()),
+        ("exponents.csv", csv.as_str()),
+        ("budget.csv", budget.as_str()),
+        ("local_exponents.csv", local_csv.as_str()),
+    ] {
+        grancool_io::atomic_write(&out.join(name), |mut w| {
+            std::io::Write::write_all(&mut w, body.as_bytes())
+        })?;
+    }
+    if !ui.quiet {
+        crate::term::ui::out(&format!(
+            "study {}: {est0} over t = {}-{} ({}): alpha = {:.3} ± {:.3} (statistical, {} runs) ± {:.3} total\n",
+            s.name, w0.from, w0.to, s.baseline, head.mean, head.half95, head.n, tot
+        ));
+    }
+    ui.say(format!("study in {}", out.display()));
+    Ok(())
+}
+
+/// The study file's own consistency: windows, estimators, labels.
+fn check(s: &StudyFile, file: &Path) -> Result<()> {
+    if s.windows.is_empty() {
+        bail!("{}: `windows`: name at least one window", file.display());
+    }
+    for w in &s.windows {
+        if !(w.from > 0.0 && w.to > w.from) {
+            bail!(
+                "{}: `windows`: `{}` must have 0 < from < to, got [{}, {}]",
+                file.display(),
+                w.name,
+                w.from,
+                w.to
+            );
+        }
+    }
+    if s.estimators.is_empty() {
+        bail!("{}: `estimators`: name at least one", file.display());
+    }
+    let label_ok = |l: &str| s.pipelines.iter().any(|p| p.label == l);
+    for (field, l) in std::iter::once(("baseline", &s.baseline)).chain(
+        s.systematics
+            .iter()
+            .flat_map(|x| [("systematics", &x.a), ("systematics", &x.b)]),
+    ) {
+        if !label_ok(l) {
+            bail!(
+                "{}: `{field}`: `{l}` is not the label of a pipeline (labels: {})",
+                file.display(),
+                s.pipelines
+                    .iter()
+                    .map(|p| p.label.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Every pipeline × estimator × window's exponent: the CSV and the
+/// Markdown rows.
+fn exponents(ens: &[Ensemble], s: &StudyFile, prov: &str) -> (String, String) {
+    // Exponents: every pipeline, estimator, window.
+    let mut csv = prov.to_string();
+    csv += "pipeline,estimator,window,t_from,t_to,alpha,half95,err,n\n";
+    let mut rows_md = String::new();
+    for e in ens {
+        for est in &s.estimators {
+            for w in &s.windows {
+                match study::exponent(e.runs(est), w.from, w.to) {
+                    Ok(a) => {
+                        let _ = writeln!(
+                            csv,
+                            "{},{est},{},{},{},{},{},{},{}",
+                            e.label, w.name, w.from, w.to, a.mean, a.half95, a.err, a.n
+                        );
+                        let _ = writeln!(
+                            rows_md,
+                            "| {} | {est} | {} ({}-{}) | {} |",
+                            e.label,
+                            w.name,
+                            w.from,
+                            w.to,
+                            fmt_est(&a)
+                        );
+                    }
+                    Err(err) => {
+                        let _ = writeln!(
+                            rows_md,
+                            "| {} | {est} | {} ({}-{}) | not measurable: {err} |",
+                            e.label, w.name, w.from, w.to
+                        );
+                    }
+                }
+            }
+        }
+    }
+    (csv, rows_md)
+}
+
+/// The headline's error budget: the CSV, the Markdown table, the total
+/// and the systematics counted.
+fn error_budget(
+    ens: &[Ensemble],
+    s: &StudyFile,
+    head: &Estimate,
+    prov: &str,
+) -> Result<(String, String, f64, usize)> {
+    let get = |l: &str| ens.iter().find(|e| e.label == l).expect("checked");
+    let (est0, w0) = (&s.estimators[0], &s.windows[0]);
+    let mut budget = prov.to_string();
+    budget += "source,what,a,b,delta,err,half95,counted\n";
+    let _ = writeln!(
+        budget,
+        "statistical,runs of {},{},{},{},{},{},{}",
+        s.baseline, s.baseline, s.baseline, 0.0, head.err, head.half95, head.half95
+    );
+    let mut budget_md = format!(
+        "| source | pair | shift of α | its error (95 %) | counted |\n|---|---|---|---|---|\n| statistical | {} runs of `{}` | – | ± {:.3} | {:.3} |\n",
+        head.n, s.baseline, head.half95, head.half95
+    );
+    let mut shifts = Vec::new();
+    for x in &s.systematics {
+        let (a, b) = (get(&x.a), get(&x.b));
+        let ra = study::run_exponents(a.runs(est0), w0.from, w0.to);
+        let rb = study::run_exponents(b.runs(est0), w0.from, w0.to);
+        let seeds = |e: &Ensemble| e.runs(est0).iter().map(|r| r.seed).collect::<Vec<_>>();
+        let same_seeds = seeds(a) == seeds(b);
+        match (ra, rb) {
+            (Ok(ra), Ok(rb)) => {
+                // The same seeds start from the same states: paired.
+                let sh = if same_seeds {
+                    study::paired_shift(&ra, &rb)?
+                } else {
+                    study::shift(&ra, &rb)?
+                };
+                // What the pair can exclude: its shift, or its error where
+                // the shift is smaller (an unresolved systematic is bounded,
+                // not zero).
+                shifts.push(sh.delta.abs().max(sh.half95));
+                let _ = writeln!(
+                    budget,
+                    "systematic,{},{},{},{},{},{},{}",
+                    x.what.replace(',', ";"),
+                    x.a,
+                    x.b,
+                    sh.delta,
+                    sh.err,
+                    sh.half95,
+                    sh.delta.abs().max(sh.half95)
+                );
+                let _ = writeln!(
+                    budget_md,
+                    "| {} | `{}` → `{}`{} | {:+.3} | ± {:.3} | {:.3} |",
+                    x.what,
+                    x.a,
+                    x.b,
+                    if same_seeds { ", paired by seed" } else { "" },
+                    sh.delta,
+                    sh.half95,
+                    sh.delta.abs().max(sh.half95)
+                );
+            }
+            (Err(e), _) | (_, Err(e)) => {
+                let _ = writeln!(
+                    budget_md,
+                    "| {} | `{}` → `{}` | not measurable: {e} | | |",
+                    x.what, x.a, x.b
+                );
+            }
+        }
+    }
+    let tot = study::total(head.half95, &shifts);
+    let _ = writeln!(budget, "total,quadrature,,,,,,{tot}");
+    let _ = writeln!(
+        budget_md,
+        "| **total** | in quadrature | | | **{tot:.3}** |"
+    );
+    Ok((budget, budget_md, tot, shifts.len()))
+}
+
+/// The effective exponents of `est0` against t for every pipeline: the
+/// figure (`local.png`, `.svg`, `.csv`) and the full table's CSV.
+fn local_figure(ens: &[Ensemble], est0: &str, out: &Path, prov: &str) -> Result<String> {
+    // Effective exponents of the first estimator.
+    let mut series = Vec::new();
+    let mut local_csv = prov.to_string();
+    local_csv += "pipeline,estimator,t,alpha_eff,half95,n\n";
+    for e in ens {
+        let Ok(loc) = study::local_exponents(e.runs(est0)) else {
+            continue;
+        };
+        for (t, a) in &loc {
+            let _ = writeln!(
+                local_csv,
+                "{},{est0},{t},{},{},{}",
+                e.label, a.mean, a.half95, a.n
+            );
+        }
+        series.push(grancool_report::Series {
+            label: format!("{} ({} runs)", e.label, loc.first().map_or(0, |l| l.1.n)),
+            points: loc.iter().map(|(t, a)| (*t, a.mean)).collect(),
+            errors: loc.iter().map(|(_, a)| a.half95).collect(),
+            line_only: false,
+        });
+    }
+    let lines = [
+        grancool_report::PowerLine {
+            label: "1/3 (the paper's)".into(),
+            prefactor: 1.0 / 3.0,
+            exponent: 0.0,
+            x_range: None,
+            colour: None,
+        },
+        grancool_report::PowerLine {
+            label: "1/4".into(),
+            prefactor: 0.25,
+            exponent: 0.0,
+            x_range: None,
+            colour: None,
+        },
+    ];
+    let title = format!("effective exponent of {est0}");
+    let chart = grancool_report::Chart {
+        title: &title,
+        x_label: "t (R1 sqrt(m / T0))",
+        y_label: "d ln L / d ln t (95 % Student-t)",
+        log_x: true,
+        log_y: false,
+        series: &series,
+        lines: &lines,
+        bands: &[],
+        join: true,
+        x_max: None,
+        y_span: Some((0.0, 0.6)),
+    };
+    grancool_report::chart(&out.join("local.png"), &chart)?;
+    Ok(local_csv)
+}
+
+/// The study page: the answer first, then the budget, the exponents, the
+/// figure and the provenance.
+fn page(
+    s: &StudyFile,
+    head: &Estimate,
+    tot: f64,
+    n_sys: usize,
+    [budget_md, rows_md]: [&str; 2],
+    prov: &str,
+) -> String {
+    let (est0, w0) = (&s.estimators[0], &s.windows[0]);
+    // The page.
+    let mut md = format!("# Study `{}`\n\n", s.name);
+    let _ = writeln!(
+        md,
+        "**{est0} ∝ t^α over t = {}-{} (window `{}`), pipeline `{}`: α = {:.3} ± {:.3} \
+         (statistical, Student-t 95 % over {} runs) ± {:.3} total** with the {} systematic{} \
+         below in quadrature. An effective exponent over that window, not an asymptote.\n",
+        w0.from,
+        w0.to,
+        w0.name,
+        s.baseline,
+        head.mean,
+        head.half95,
+        head.n,
+        tot,
+        n_sys,
+        if n_sys == 1 { "" } else { "s" }
+    );
+    md += "## Error budget\n\nEach systematic is the shift of the headline exponent between two \
+           pipelines that differ in that alone: paired by seed where both ran the same seeds \
+           (the same initial states; Student-t 95 % of the per-seed differences), else Welch's \
+           (Student-t on its Welch-Satterthwaite degrees of freedom). It is counted as its shift, or as its error \
+           where the shift is smaller (a pair bounds what it does not resolve); the total adds \
+           the statistical half-width and the counted systematics in quadrature.\n\n";
+    md += budget_md;
+    md += "\n## Exponents\n\nEach run's log-log fit over the window, averaged; ± the Student-t \
+           95 % half-width on n − 1 degrees of freedom.\n\n| pipeline | estimator | window | α |\n|---|---|---|---|\n";
+    md += rows_md;
+    md += "\n## Effective exponents\n\n![effective exponent](local.png)\n\nd ln L / d ln t of each \
+           run between consecutive snapshots, averaged (Student-t 95 %); data in \
+           `local_exponents.csv` (and what is drawn in `local.csv`).\n\n";
+    md += "## Provenance\n\n";
+    for l in prov.lines() {
+        let _ = writeln!(md, "- {}", l.trim_start_matches("# "));
+    }
+    md
+}
+
+/// The provenance lines of every file: the study file, the build, each
+/// pipeline.
+fn provenance(file: &Path, ens: &[Ensemble]) -> String {
+    let mut s = format!(
+        "# study {} by grancool {} (commit {})\n",
+        file.display(),
+        env!("CARGO_PKG_VERSION"),
+        env!("GRANCOOL_COMMIT")
+    );
+    for e in ens {
+        let _ = writeln!(s, "# {}: {}", e.label, e.provenance);
+    }
+    s
+}

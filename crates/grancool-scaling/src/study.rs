@@ -1,0 +1,231 @@
+//! A study's arithmetic (`grancool study`): exponents from per-run fits
+//! with Student-t intervals, effective exponents against t with their
+//! intervals, and an error budget from pairs of ensembles that differ in
+//! one thing. Pure: runs in, numbers out.
+//!
+//! Few runs make Gaussian errors too narrow, so every interval here is the
+//! Student-t one on n − 1 degrees of freedom of the per-run values: the
+//! mean of the runs' exponents and t(0.975, n − 1) s / √n.
+
+use statrs::distribution::{ContinuousCDF, StudentsT};
+
+use crate::{ScaleError, power_fit, too_little, two_sample};
+
+/// One run's length against time.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Run {
+    pub seed: u64,
+    pub t: Vec<f64>,
+    pub l: Vec<f64>,
+}
+
+/// The mean of per-run values with its Student-t 95 % half-width.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Estimate {
+    pub mean: f64,
+    /// t(0.975, n − 1) s / √n.
+    pub half95: f64,
+    /// The standard error s / √n.
+    pub err: f64,
+    pub n: usize,
+}
+
+/// The Student-t estimate of the values (at least 2, all finite).
+pub fn estimate(x: &[f64]) -> Result<Estimate, ScaleError> {
+    if x.len() < 2 {
+        return Err(too_little("a Student-t interval", 2, "runs", x.len()));
+    }
+    if x.iter().any(|v| !v.is_finite()) {
+        return Err(ScaleError::Bad(format!(
+            "a Student-t interval over {} runs: a value is not finite",
+            x.len()
+        )));
+    }
+    let m = two_sample::moments(x);
+    let q = t975(x.len() - 1);
+    Ok(Estimate {
+        mean: m.mean,
+        half95: q * m.err,
+        err: m.err,
+        n: m.n,
+    })
+}
+
+/// The 97.5 % quantile of Student's t with `df` degrees of freedom.
+pub fn t975(df: usize) -> f64 {
+    StudentsT::new(0.0, 1.0, df as f64).map_or(f64::NAN, |d| d.inverse_cdf(0.975))
+}
+
+/// Each run's exponent of L ∝ t^α fitted over t in [lo, hi].
+pub fn run_exponents(runs: &[Run], lo: f64, hi: f64) -> Result<Vec<f64>, ScaleError> {
+    runs.iter()
+        .map(|r| {
+            power_fit(&r.t, &r.l, lo, hi)
+                .map(|f| f.slope)
+                .map_err(|e| ScaleError::Bad(format!("seed {}: {e}", r.seed)))
+        })
+        .collect()
+}
+
+/// The exponent over [lo, hi]: the runs' fits averaged, Student-t.
+pub fn exponent(runs: &[Run], lo: f64, hi: f64) -> Result<Estimate, ScaleError> {
+    estimate(&run_exponents(runs, lo, hi)?)
+}
+
+/// The effective exponent d ln L / d ln t between consecutive snapshots
+/// that every run has (matched by time to 1e-9 relative), at the
+/// geometric mean of the two times: each run's slope, averaged with its
+/// Student-t interval.
+pub fn local_exponents(runs: &[Run]) -> Result<Vec<(f64, Estimate)>, ScaleError> {
+    let Some(first) = runs.first() else {
+        return Err(too_little("effective exponents", 2, "runs", 0));
+    };
+    let at = |r: &Run, t: f64| {
+        r.t.iter()
+            .position(|&x| (x - t).abs() <= 1e-9 * t.abs().max(1.0))
+            .map(|k| r.l[k])
+    };
+    let times: Vec<f64> = first
+        .t
+        .iter()
+        .copied()
+        .filter(|&t| t > 0.0 && runs.iter().all(|r| at(r, t).is_some_and(|l| l > 0.0)))
+        .collect();
+    let mut out = Vec::new();
+    for w in times.windows(2) {
+        let (t0, t1) = (w[0], w[1]);
+        if t1 <= t0 {
+            continue;
+        }
+        let slopes: Vec<f64> = runs
+            .iter()
+            .map(|r| {
+                let (a, b) = (at(r, t0).unwrap_or(f64::NAN), at(r, t1).unwrap_or(f64::NAN));
+                (b / a).ln() / (t1 / t0).ln()
+            })
+            .collect();
+        out.push(((t0 * t1).sqrt(), estimate(&slopes)?));
+    }
+    Ok(out)
+}
+
+/// A systematic: the shift of an exponent between two ensembles that
+/// differ in one thing, with its standard error (Welch: unequal variances)
+/// and the Student-t 95 % half-width on the Welch-Satterthwaite degrees of
+/// freedom.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Shift {
+    /// b − a.
+    pub delta: f64,
+    pub err: f64,
+    pub half95: f64,
+}
+
+/// The shift from the runs' exponents `a` to `b`.
+pub fn shift(a: &[f64], b: &[f64]) -> Result<Shift, ScaleError> {
+    let w = two_sample::welch(a, b)?;
+    let err = (w.a.err * w.a.err + w.b.err * w.b.err).sqrt();
+    let q = StudentsT::new(0.0, 1.0, w.df.max(1.0)).map_or(f64::NAN, |d| d.inverse_cdf(0.975));
+    Ok(Shift {
+        delta: w.b.mean - w.a.mean,
+        err,
+        half95: q * err,
+    })
+}
+
+/// The shift from `a` to `b` for runs paired by seed (the same initial
+/// states: their difference run by run, Student-t on n − 1 degrees of
+/// freedom); the runs' exponents in the same seed order.
+pub fn paired_shift(a: &[f64], b: &[f64]) -> Result<Shift, ScaleError> {
+    if a.len() != b.len() {
+        return Err(ScaleError::Bad(format!(
+            "a paired shift needs the same runs: {} against {}",
+            a.len(),
+            b.len()
+        )));
+    }
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| y - x).collect();
+    let e = estimate(&d)?;
+    Ok(Shift {
+        delta: e.mean,
+        err: e.err,
+        half95: e.half95,
+    })
+}
+
+/// The total error of a budget: the statistical half-width and every
+/// systematic shift in quadrature (a shift is counted whole, however
+/// well it is resolved: the budget does not subtract what chance may
+/// have put into it).
+pub fn total(stat: f64, shifts: &[f64]) -> f64 {
+    (stat * stat + shifts.iter().map(|s| s * s).sum::<f64>()).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn runs(alphas: &[f64]) -> Vec<Run> {
+        alphas
+            .iter()
+            .enumerate()
+            .map(|(k, &a)| {
+                let t: Vec<f64> = (0..12).map(|i| 10f64.powf(0.25 * i as f64)).collect();
+                let l = t
+                    .iter()
+                    .map(|&x| (1.0 + 0.1 * k as f64) * x.powf(a))
+                    .collect();
+                Run {
+                    seed: k as u64 + 1,
+                    t,
+                    l,
+                }
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_interval_is_students_and_the_fits_recover_exact_powers() {
+        // t(0.975, 7) = 2.3646 (tables); (3, 2.447 for 6; 12.706 for 1).
+        assert!((t975(7) - 2.3646).abs() < 1e-4);
+        assert!((t975(1) - 12.706).abs() < 1e-3);
+        let e = estimate(&[1.0, 2.0, 3.0, 4.0]).unwrap();
+        // s = 1.29099, err = 0.645497, t(0.975, 3) = 3.18245.
+        assert!((e.mean - 2.5).abs() < 1e-12);
+        assert!((e.err - 0.645_497).abs() < 1e-6);
+        assert!((e.half95 - 3.182_45 * 0.645_497).abs() < 1e-4);
+        assert!(estimate(&[1.0]).is_err());
+        // Exact powers, prefactors differing by run: every fit is the power.
+        let rs = runs(&[0.3, 0.3, 0.3]);
+        let a = exponent(&rs, 1.0, 100.0).unwrap();
+        assert!((a.mean - 0.3).abs() < 1e-12 && a.half95 < 1e-12);
+        for (t, e) in local_exponents(&rs).unwrap() {
+            assert!(t > 0.0 && (e.mean - 0.3).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn a_shift_is_the_difference_of_means_with_welchs_error() {
+        let a = [0.30, 0.32, 0.31, 0.29];
+        let b = [0.26, 0.27, 0.25, 0.28];
+        let s = shift(&a, &b).unwrap();
+        let (ma, mb) = (0.305, 0.265);
+        assert!((s.delta - (mb - ma)).abs() < 1e-12);
+        let ea = two_sample::moments(&a).err;
+        let eb = two_sample::moments(&b).err;
+        assert!((s.err - (ea * ea + eb * eb).sqrt()).abs() < 1e-12);
+        assert!(s.half95 > 2.0 * s.err);
+        assert!((total(0.03, &[0.04]) - 0.05).abs() < 1e-12);
+        // Paired: a common run-to-run spread cancels.
+        let p = paired_shift(&a, &[0.27, 0.29, 0.28, 0.26]).unwrap();
+        assert!((p.delta + 0.03).abs() < 1e-12 && p.err < 1e-12);
+        assert!(paired_shift(&a, &b[..3]).is_err());
+        // Runs with different exponents: the local exponents see them.
+        let rs = runs(&[0.2, 0.4]);
+        let l = local_exponents(&rs).unwrap();
+        assert!(
+            l.iter()
+                .all(|(_, e)| (e.mean - 0.3).abs() < 1e-12 && e.n == 2)
+        );
+    }
+}
