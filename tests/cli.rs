@@ -2132,7 +2132,7 @@ fn a_study_recovers_known_exponents_and_their_shift() {
     // Paired: the offsets' spread, s = 0.01826, s / 2 = 0.00913.
     let err: f64 = f[5].parse().unwrap();
     assert!((err - 0.018_257 / 2.0).abs() < 1e-5, "{row}");
-    assert!(budget.starts_with("# study"), "{budget}");
+    assert!(budget.starts_with("# `grancool study "), "{budget}");
     assert!(budget.contains("# a: sa (sa.yaml): N = 600"), "{budget}");
     let local = std::fs::read_to_string(folder.join("local_exponents.csv")).unwrap();
     let a_rows: Vec<&str> = local.lines().filter(|l| l.starts_with("a,l_v,")).collect();

@@ -1052,7 +1052,7 @@ fn verdict_section(rows: &[Row], mus: &[f64]) -> String {
 }
 
 /// Today's date and time in UTC, `YYYY-MM-DD HH:MM`.
-fn utc_now() -> String {
+pub(crate) fn utc_now() -> String {
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs() as i64);

@@ -508,10 +508,11 @@ fn page(
 /// pipeline.
 fn provenance(file: &Path, ens: &[Ensemble]) -> String {
     let mut s = format!(
-        "# study {} by grancool {} (commit {})\n",
+        "# `grancool study {}` by grancool {} (commit {}), {} UTC\n",
         file.display(),
         env!("CARGO_PKG_VERSION"),
-        env!("GRANCOOL_COMMIT")
+        env!("GRANCOOL_COMMIT"),
+        super::page::utc_now()
     );
     for e in ens {
         let _ = writeln!(s, "# {}: {}", e.label, e.provenance);
