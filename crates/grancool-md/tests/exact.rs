@@ -138,7 +138,8 @@ fn head_on_contacts_match_the_closed_form() {
             );
             // Straight back out along d0.
             let dn = (out.d[0].powi(2) + out.d[1].powi(2) + out.d[2].powi(2)).sqrt();
-            assert!((dn - m.r2).abs() < 1e-13);
+            // The exit is found to a tenth of the integration's tolerance.
+            assert!((dn - m.r2).abs() < 2e-12 * m.r2);
             for k in 0..3 {
                 assert!((out.u[k] / s_out - d0[k] / m.r2).abs() < 1e-12);
             }
@@ -167,7 +168,7 @@ fn the_energy_balance_closes_and_elastic_contacts_keep_their_speed() {
                 assert!((e_out - e_in).abs() < 1e-10 * e_in, "mu {mu}, s {s}, b {b}");
                 assert!(out.w_friction >= 0.0);
                 let dn = out.d.iter().map(|x| x * x).sum::<f64>().sqrt();
-                assert!((dn - m.r2).abs() < 1e-12 * m.r2, "ends on the edge: {dn}");
+                assert!((dn - m.r2).abs() < 2e-12 * m.r2, "ends on the edge: {dn}");
                 let rd: f64 = (0..3).map(|k| out.d[k] * out.u[k]).sum();
                 assert!(rd > 0.0, "going out");
             }
