@@ -64,6 +64,14 @@ struct Entry {
     label: String,
     /// The pipeline file, relative to the study file.
     file: PathBuf,
+    /// Read the lengths from this folder instead of the pipeline's results
+    /// (relative to the study file): its `lengths.parquet`, or every
+    /// `*/lengths.parquet` below it (committed tables, one a member).
+    #[serde(default)]
+    results: Option<PathBuf>,
+    /// μ of this pipeline's runs (default: the study's).
+    #[serde(default)]
+    mu: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -110,17 +118,25 @@ fn read_ensemble(
 ) -> Result<Ensemble> {
     let file = base.join(&e.file);
     let p = pipeline::load(&file)?;
-    let path = p.data.join("results").join(&p.name).join("lengths.parquet");
-    if !path.exists() {
-        bail!(
-            "{}: missing; run the pipeline `{}` ({}) first",
-            path.display(),
-            p.name,
-            file.display()
-        );
-    }
-    let t = Table::read(&path)?;
-    let mu = mu.unwrap_or_else(|| p.ensemble.mu.first().copied().unwrap_or(f64::NAN));
+    let (path, t) = match &e.results {
+        Some(dir) => read_lengths_dir(&base.join(dir))?,
+        None => {
+            let path = p.data.join("results").join(&p.name).join("lengths.parquet");
+            if !path.exists() {
+                bail!(
+                    "{}: missing; run the pipeline `{}` ({}) first",
+                    path.display(),
+                    p.name,
+                    file.display()
+                );
+            }
+            let t = Table::read(&path)?;
+            (path, t)
+        }
+    };
+    let mu =
+        e.mu.or(mu)
+            .unwrap_or_else(|| p.ensemble.mu.first().copied().unwrap_or(f64::NAN));
     let (tm, ts, tt) = (t.f64("mu")?, t.u64("seed")?, t.f64("t")?);
     let rows: Vec<usize> = (0..t.n_rows())
         .filter(|&k| (tm[k] - mu).abs() <= 1e-12 * mu.abs().max(1.0))
@@ -167,13 +183,43 @@ fn read_ensemble(
             .dt_max
             .map_or(String::new(), |m| format!(", dt_max {m}")),
         p.init.placement,
-    );
+    ) + &e
+        .results
+        .as_ref()
+        .map_or(String::new(), |r| format!("; tables from {}", r.display()));
     Ok(Ensemble {
         label: e.label.clone(),
         data: p.data.clone(),
         provenance,
         runs,
     })
+}
+
+/// The lengths of a folder: its `lengths.parquet`, or every
+/// `*/lengths.parquet` below it stacked (in the order of the folder names).
+fn read_lengths_dir(dir: &Path) -> Result<(PathBuf, Table)> {
+    let one = dir.join("lengths.parquet");
+    if one.exists() {
+        let t = Table::read(&one)?;
+        return Ok((one, t));
+    }
+    let mut parts: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot read the folder", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path().join("lengths.parquet")))
+        .filter(|p| p.exists())
+        .collect();
+    parts.sort();
+    if parts.is_empty() {
+        bail!(
+            "{}: holds no lengths.parquet, nor folders with one",
+            dir.display()
+        );
+    }
+    let tables = parts
+        .iter()
+        .map(|p| Table::read(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok((dir.to_path_buf(), Table::concat(tables, dir)?))
 }
 
 fn fmt_est(e: &Estimate) -> String {
@@ -343,14 +389,14 @@ fn error_budget(
         let rb = study::run_exponents(b.runs(est0), w0.from, w0.to);
         let seeds = |e: &Ensemble| e.runs(est0).iter().map(|r| r.seed).collect::<Vec<_>>();
         let same_seeds = seeds(a) == seeds(b);
-        match (ra, rb) {
-            (Ok(ra), Ok(rb)) => {
-                // The same seeds start from the same states: paired.
-                let sh = if same_seeds {
-                    study::paired_shift(&ra, &rb)?
-                } else {
-                    study::shift(&ra, &rb)?
-                };
+        // The same seeds start from the same states: paired.
+        let sh = match (ra, rb) {
+            (Ok(ra), Ok(rb)) if same_seeds => study::paired_shift(&ra, &rb),
+            (Ok(ra), Ok(rb)) => study::shift(&ra, &rb),
+            (Err(e), _) | (_, Err(e)) => Err(e),
+        };
+        match sh {
+            Ok(sh) => {
                 // What the pair can exclude: its shift, or its error where
                 // the shift is smaller (an unresolved systematic is bounded,
                 // not zero).
@@ -378,7 +424,7 @@ fn error_budget(
                     sh.delta.abs().max(sh.half95)
                 );
             }
-            (Err(e), _) | (_, Err(e)) => {
+            Err(e) => {
                 let _ = writeln!(
                     budget_md,
                     "| {} | `{}` → `{}` | not measurable: {e} | | |",

@@ -1,0 +1,31 @@
+# The paper's question as a study (grancool study): the paper-box study of
+# issue #40 (paper-study.yaml: random placement, t_relax 50, the fixed dt,
+# N = 400000, to t = 3000) from its committed member tables, beside the
+# earlier ensembles of docs/study (melted lattice, t_relax 10, the adaptive
+# step), whose pairs measure the step, the cell side and the box. Each
+# entry reads committed tables (`results`), so the study reruns from a
+# fresh clone:
+#   grancool study pipelines/study-paper.yaml
+name: paper
+out: ../docs/study/paper
+mu: 0.1
+pipelines:
+  - {label: paper, file: paper-study.yaml, results: ../docs/study/paper-study/members}
+  - {label: earlier, file: paper-long.yaml, results: ../docs/study/paper-long}
+  - {label: nc12, file: paper-long-nc12.yaml, results: ../docs/study/paper-long-nc12}
+  - {label: cell2, file: paper-long-cell2.yaml, results: ../docs/study/paper-long-cell2}
+  - {label: l46, file: paper-long-l46.yaml, results: ../docs/study/paper-long-l46}
+  - {label: l58, file: paper-long-l58.yaml, results: ../docs/study/paper-long-l58}
+  - {label: box8, file: box8.yaml, results: ../docs/study/box8}
+baseline: paper
+windows:
+  - {name: paper, from: 10.0, to: 300.0}
+  - {name: late, from: 251.0, to: 1000.0}
+  - {name: last, from: 1000.0, to: 3000.0}
+systematics:
+  - {what: "initial state, relaxation and step together (earlier study -> the paper's protocol)", a: earlier, b: paper}
+  - {what: "step (n_c 24, dt_max 0.002 -> n_c 12, dt_max 0.004)", a: earlier, b: nc12}
+  - {what: "cell side (1.44 -> 2.88, grid 64 -> 32)", a: earlier, b: cell2}
+  - {what: "box (L = 46 -> 92)", a: l46, b: earlier}
+  - {what: "box (L = 58 -> 92)", a: l58, b: earlier}
+  - {what: "box (L = 92 -> 184)", a: earlier, b: box8}
