@@ -118,21 +118,20 @@ fn read_ensemble(
 ) -> Result<Ensemble> {
     let file = base.join(&e.file);
     let p = pipeline::load(&file)?;
-    let (path, t) = match &e.results {
-        Some(dir) => read_lengths_dir(&base.join(dir))?,
-        None => {
-            let path = p.data.join("results").join(&p.name).join("lengths.parquet");
-            if !path.exists() {
-                bail!(
-                    "{}: missing; run the pipeline `{}` ({}) first",
-                    path.display(),
-                    p.name,
-                    file.display()
-                );
-            }
-            let t = Table::read(&path)?;
-            (path, t)
+    let (path, t) = if let Some(dir) = &e.results {
+        read_lengths_dir(&base.join(dir))?
+    } else {
+        let path = p.data.join("results").join(&p.name).join("lengths.parquet");
+        if !path.exists() {
+            bail!(
+                "{}: missing; run the pipeline `{}` ({}) first",
+                path.display(),
+                p.name,
+                file.display()
+            );
         }
+        let t = Table::read(&path)?;
+        (path, t)
     };
     let mu =
         e.mu.or(mu)
@@ -256,7 +255,7 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
             s.baseline, w0.name
         )
     })?;
-    let (budget, budget_md, tot, n_sys) = error_budget(&ens, &s, &head, &prov)?;
+    let (budget, budget_md, tot, n_sys) = error_budget(&ens, &s, &head, &prov);
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let local_csv = local_figure(&ens, est0, &out, &prov)?;
     let md = page(&s, &head, tot, n_sys, [&budget_md, &rows_md], &prov);
@@ -368,7 +367,7 @@ fn error_budget(
     s: &StudyFile,
     head: &Estimate,
     prov: &str,
-) -> Result<(String, String, f64, usize)> {
+) -> (String, String, f64, usize) {
     let get = |l: &str| ens.iter().find(|e| e.label == l).expect("checked");
     let (est0, w0) = (&s.estimators[0], &s.windows[0]);
     let mut budget = prov.to_string();
@@ -439,7 +438,7 @@ fn error_budget(
         budget_md,
         "| **total** | in quadrature | | | **{tot:.3}** |"
     );
-    Ok((budget, budget_md, tot, shifts.len()))
+    (budget, budget_md, tot, shifts.len())
 }
 
 /// The effective exponents of `est0` against t for every pipeline: the
