@@ -17,6 +17,19 @@ pipelines:
   - {label: l46, file: paper-long-l46.yaml, results: ../docs/study/paper-long-l46}
   - {label: l58, file: paper-long-l58.yaml, results: ../docs/study/paper-long-l58}
   - {label: box8, file: box8.yaml, results: ../docs/study/box8}
+  # The paper-box members coarse-grained on other grids (run --set grid.m=M).
+  - {label: m80, file: paper-study.yaml, results: ../docs/study/paper-study/grid-m80}
+  - {label: m48, file: paper-study.yaml, results: ../docs/study/paper-study/grid-m48}
+  - {label: m32, file: paper-study.yaml, results: ../docs/study/paper-study/grid-m32}
+extrapolations:
+  # L on the grids of cells 1.150, 1.437, 1.916, 2.874, linear in the
+  # cell side, to zero.
+  - label: cell0
+    from:
+      - {label: m80, cell_side: 1.1498}
+      - {label: paper, cell_side: 1.4372}
+      - {label: m48, cell_side: 1.9163}
+      - {label: m32, cell_side: 2.8744}
 baseline: paper
 windows:
   - {name: paper, from: 10.0, to: 300.0}
@@ -29,3 +42,5 @@ systematics:
   - {what: "box (L = 46 -> 92)", a: l46, b: earlier}
   - {what: "box (L = 58 -> 92)", a: l58, b: earlier}
   - {what: "box (L = 92 -> 184)", a: earlier, b: box8}
+  - {what: "cell side (1.44 -> 1.15)", a: paper, b: m80}
+  - {what: "cell side (1.44 -> 0, extrapolated linearly from 4 grids)", a: paper, b: cell0}

@@ -1,6 +1,7 @@
 #!/bin/bash
 # Copies each finished member's small tables of a study's data folder into
-# docs/study/<name>/members/mu<mu>-seed<seed>/: the correlate stage's
+# docs/study/<name>/members/mu<mu>-seed<seed>/ (a grid variant, `run --set
+# grid.m=M`, into docs/study/<name>/grid-mM/): the correlate stage's
 # lengths.parquet (every length at every snapshot, schema lengths/3 of
 # docs/schemas.md) with its manifest (the member's full provenance: every
 # parameter, the crate versions, the file hashes) and the md stage's
@@ -16,7 +17,11 @@ for m in "$data"/cache/correlate/*/manifest.txt; do
   grep -q '^end ' "$m" || continue
   mu=$(sed -n 's/^param ensemble.mu=//p' "$m")
   seed=$(sed -n 's/^param ensemble.seeds=//p' "$m")
-  dest="$out/members/mu$mu-seed$seed"
+  grid=$(sed -n 's/^param grid.m=//p' "$m")
+  # The pipeline's own grid (64) under members/, a variant's apart.
+  sub=members
+  [ -n "$grid" ] && [ "$grid" != 64 ] && sub="grid-m$grid"
+  dest="$out/$sub/mu$mu-seed$seed"
   mkdir -p "$dest"
   cp "$dir/lengths.parquet" "$dest/lengths.parquet.tmp" && mv "$dest/lengths.parquet.tmp" "$dest/lengths.parquet"
   cp "$m" "$dest/correlate-manifest.txt"
@@ -29,4 +34,4 @@ for m in "$data"/cache/correlate/*/manifest.txt; do
   done
   n=$((n + 1))
 done
-echo "$n members in $out/members"
+echo "$n tables copied under $out"

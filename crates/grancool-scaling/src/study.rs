@@ -9,7 +9,7 @@
 
 use statrs::distribution::{ContinuousCDF, StudentsT};
 
-use crate::{ScaleError, power_fit, too_little, two_sample};
+use crate::{ScaleError, line_fit, power_fit, too_little, two_sample};
 
 /// One run's length against time.
 #[derive(Debug, Clone, PartialEq)]
@@ -105,6 +105,58 @@ pub fn local_exponents(runs: &[Run]) -> Result<Vec<(f64, Estimate)>, ScaleError>
             })
             .collect();
         out.push(((t0 * t1).sqrt(), estimate(&slopes)?));
+    }
+    Ok(out)
+}
+
+/// Runs extrapolated to zero cell side: for each seed every series has,
+/// at each time they all have, the intercept of L against the cell side a
+/// (least squares over the series, at least 2): L(t; a → 0). `series` are
+/// (a, the runs on grids of side a), the same trajectories coarse-grained
+/// on each grid.
+pub fn extrapolate_to_zero(series: &[(f64, &[Run])]) -> Result<Vec<Run>, ScaleError> {
+    if series.len() < 2 {
+        return Err(too_little(
+            "an extrapolation in the cell side",
+            2,
+            "grids",
+            series.len(),
+        ));
+    }
+    let at = |r: &Run, t: f64| {
+        r.t.iter()
+            .position(|&x| (x - t).abs() <= 1e-9 * t.abs().max(1.0))
+            .map(|k| r.l[k])
+    };
+    let mut out = Vec::new();
+    for r0 in series[0].1 {
+        let others: Option<Vec<(f64, &Run)>> = series
+            .iter()
+            .map(|(a, runs)| runs.iter().find(|r| r.seed == r0.seed).map(|r| (*a, r)))
+            .collect();
+        let Some(others) = others else { continue };
+        let (mut t, mut l) = (Vec::new(), Vec::new());
+        for &tt in &r0.t {
+            let pts: Option<Vec<(f64, f64)>> = others
+                .iter()
+                .map(|(a, r)| at(r, tt).filter(|v| v.is_finite()).map(|v| (*a, v)))
+                .collect();
+            let Some(pts) = pts else { continue };
+            let (xa, yl): (Vec<f64>, Vec<f64>) = pts.into_iter().unzip();
+            let f = line_fit(&xa, &yl)?;
+            t.push(tt);
+            l.push(f.intercept);
+        }
+        out.push(Run {
+            seed: r0.seed,
+            t,
+            l,
+        });
+    }
+    if out.is_empty() {
+        return Err(ScaleError::Bad(
+            "an extrapolation in the cell side: no seed is in every series".into(),
+        ));
     }
     Ok(out)
 }
@@ -220,6 +272,25 @@ mod tests {
         let p = paired_shift(&a, &[0.27, 0.29, 0.28, 0.26]).unwrap();
         assert!((p.delta + 0.03).abs() < 1e-12 && p.err < 1e-12);
         assert!(paired_shift(&a, &b[..3]).is_err());
+        // L = L0 + c a on every grid: the extrapolation gives L0 exactly.
+        let grid = |a: f64| -> Vec<Run> {
+            runs(&[0.3, 0.3])
+                .into_iter()
+                .map(|mut r| {
+                    r.l = r.l.iter().map(|l| l + 0.7 * a).collect();
+                    r
+                })
+                .collect()
+        };
+        let (g1, g2, g3) = (grid(1.15), grid(1.44), grid(2.87));
+        let z = extrapolate_to_zero(&[(1.15, &g1), (1.44, &g2), (2.87, &g3)]).unwrap();
+        let want = runs(&[0.3, 0.3]);
+        for (a, b) in z.iter().zip(&want) {
+            for (x, y) in a.l.iter().zip(&b.l) {
+                assert!((x - y).abs() < 1e-9 * y, "{x} {y}");
+            }
+        }
+        assert!(extrapolate_to_zero(&[(1.0, &g1)]).is_err());
         // Runs with different exponents: the local exponents see them.
         let rs = runs(&[0.2, 0.4]);
         let l = local_exponents(&rs).unwrap();

@@ -52,6 +52,25 @@ struct StudyFile {
     /// Pairs that differ in one thing.
     #[serde(default)]
     systematics: Vec<Systematic>,
+    /// Ensembles made from others: the same runs on several grids,
+    /// extrapolated to zero cell side (usable as labels above).
+    #[serde(default)]
+    extrapolations: Vec<Extrapolation>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Extrapolation {
+    label: String,
+    /// The labels of the grids and their cell sides.
+    from: Vec<GridPoint>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GridPoint {
+    label: String,
+    cell_side: f64,
 }
 
 fn d_estimators() -> Vec<String> {
@@ -171,8 +190,17 @@ fn read_ensemble(
     }
     let n = p.ensemble.n.first().copied().unwrap_or(p.init.n);
     let box_l = (n as f64 / p.init.density).cbrt();
+    // The grid from the tables themselves (a variant's may not be the
+    // file's).
+    let grid = match (t.u64("m"), t.f64("box_l")) {
+        (Ok(m), Ok(bl)) if !rows.is_empty() => {
+            let (m, bl) = (m[rows[0]], bl[rows[0]]);
+            format!(", grid {m}³ of cells {:.4}", bl / m as f64)
+        }
+        _ => String::new(),
+    };
     let provenance = format!(
-        "{} ({}): N = {n}, L = {box_l:.2}, mu = {mu}, seeds {:?}, t_relax {}, dt {}{}, placement {}",
+        "{} ({}): N = {n}, L = {box_l:.2}{grid}, mu = {mu}, seeds {:?}, t_relax {}, dt {}{}, placement {}",
         p.name,
         e.file.display(),
         seeds,
@@ -189,6 +217,40 @@ fn read_ensemble(
     Ok(Ensemble {
         label: e.label.clone(),
         data: p.data.clone(),
+        provenance,
+        runs,
+    })
+}
+
+/// The ensemble of an extrapolation to zero cell side, from the ensembles
+/// it names (read already).
+fn extrapolated(ens: &[Ensemble], x: &Extrapolation, estimators: &[String]) -> Result<Ensemble> {
+    let from: Vec<(&Ensemble, f64)> = x
+        .from
+        .iter()
+        .map(|g| {
+            let e = ens.iter().find(|e| e.label == g.label).expect("checked");
+            (e, g.cell_side)
+        })
+        .collect();
+    let mut runs = Vec::new();
+    for est in estimators {
+        let series: Vec<(f64, &[Run])> = from.iter().map(|(e, a)| (*a, e.runs(est))).collect();
+        let r = study::extrapolate_to_zero(&series)
+            .with_context(|| format!("extrapolation `{}`, {est}", x.label))?;
+        runs.push((est.clone(), r));
+    }
+    let provenance = format!(
+        "L extrapolated linearly to zero cell side from {}",
+        x.from
+            .iter()
+            .map(|g| format!("{} (cell {})", g.label, g.cell_side))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(Ensemble {
+        label: x.label.clone(),
+        data: from[0].0.data.clone(),
         provenance,
         runs,
     })
@@ -231,11 +293,15 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
     let s: StudyFile = crate::file::paramfile::parse(file, &text)?;
     let base = file.parent().unwrap_or(Path::new("."));
     check(&s, file)?;
-    let ens: Vec<Ensemble> = s
+    let mut ens: Vec<Ensemble> = s
         .pipelines
         .iter()
         .map(|e| read_ensemble(e, base, s.mu, &s.estimators))
         .collect::<Result<_>>()?;
+    for x in &s.extrapolations {
+        let made = extrapolated(&ens, x, &s.estimators)?;
+        ens.push(made);
+    }
     let get = |l: &str| ens.iter().find(|e| e.label == l).expect("checked");
     let baseline = get(&s.baseline);
     let out = out
@@ -298,7 +364,29 @@ fn check(s: &StudyFile, file: &Path) -> Result<()> {
     if s.estimators.is_empty() {
         bail!("{}: `estimators`: name at least one", file.display());
     }
-    let label_ok = |l: &str| s.pipelines.iter().any(|p| p.label == l);
+    let label_ok = |l: &str| {
+        s.pipelines.iter().any(|p| p.label == l) || s.extrapolations.iter().any(|x| x.label == l)
+    };
+    for x in &s.extrapolations {
+        for g in &x.from {
+            if !s.pipelines.iter().any(|p| p.label == g.label) {
+                bail!(
+                    "{}: `extrapolations`: `{}` of `{}` is not the label of a pipeline",
+                    file.display(),
+                    g.label,
+                    x.label
+                );
+            }
+            if !(g.cell_side > 0.0) {
+                bail!(
+                    "{}: `extrapolations`: `{}` needs a cell_side > 0, got {}",
+                    file.display(),
+                    g.label,
+                    g.cell_side
+                );
+            }
+        }
+    }
     for (field, l) in std::iter::once(("baseline", &s.baseline)).chain(
         s.systematics
             .iter()
