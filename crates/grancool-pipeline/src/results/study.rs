@@ -377,7 +377,7 @@ fn check(s: &StudyFile, file: &Path) -> Result<()> {
                     x.label
                 );
             }
-            if !(g.cell_side > 0.0) {
+            if g.cell_side.is_nan() || g.cell_side <= 0.0 {
                 bail!(
                     "{}: `extrapolations`: `{}` needs a cell_side > 0, got {}",
                     file.display(),
