@@ -330,73 +330,9 @@ impl MdStage {
         self.check_speeds(&p0)?;
         std::fs::create_dir_all(&self.out)
             .with_context(|| format!("{}: cannot create", self.out.display()))?;
+        self.check_folder(p0.len(), resume)?;
         let ckpt = self.checkpoint_path();
-        // A folder is one run's: refuse to mix a new run into another's
-        // files. A finished run with --resume and a later t_end is extended
-        // from its final state, as an uninterrupted run to that t_end.
-        if self.done_path().exists() {
-            if !resume {
-                bail!(
-                    "{}: holds a finished run; choose another folder, or pass --resume with a \
-                     later --t-end to extend it",
-                    self.out.display()
-                );
-            }
-            self.prepare_extension(p0.len())?;
-        }
-        if !ckpt.exists() && !resume {
-            let other = std::fs::read_dir(&self.out)
-                .with_context(|| format!("{}: cannot list", self.out.display()))?
-                .filter_map(std::result::Result::ok)
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .find(|n| n.starts_with("snap_") || n == "thermo.parquet");
-            if let Some(f) = other {
-                bail!(
-                    "{}: holds another run's files ({f}); choose another folder, or pass --resume \
-                     to continue a run that was interrupted",
-                    self.out.display()
-                );
-            }
-        }
-        let simbox = self.base.simbox;
-        // An input that already overlaps is the input's fault, not the step's.
-        let overlap = |e: grancool_md::MdError| -> anyhow::Error {
-            match e {
-                grancool_md::MdError::Overlap {
-                    id_i,
-                    id_j,
-                    r,
-                    r1,
-                    step: 0,
-                } => anyhow::anyhow!(
-                    "{}: particles {id_i} and {id_j} are {r:.6} apart, inside the hard core r1 = \
-                     {r1}: the input state cannot be integrated",
-                    self.input.display()
-                ),
-                e => e.into(),
-            }
-        };
-        let (mut engine, rows) = if ckpt.exists() {
-            if !resume {
-                bail!(
-                    "{}: a checkpoint of an unfinished run is there; pass --resume to continue it, \
-                     or remove it to start again",
-                    ckpt.display()
-                );
-            }
-            let (state, rows) = self.load_checkpoint(&ckpt, simbox, p0.len())?;
-            ui.say(format!(
-                "resuming {} at step {}",
-                crate::term::ui::shown(&self.out),
-                state.step
-            ));
-            (Engine::from_state(state, simbox, self.params)?, rows)
-        } else {
-            (
-                Engine::new(p0, simbox, self.params).map_err(overlap)?,
-                Vec::new(),
-            )
-        };
+        let (mut engine, rows) = self.start_engine(p0, resume, ui)?;
         let total = self.proto.n_total();
         let mut pb = progress::bar(
             "md",
@@ -452,8 +388,107 @@ impl MdStage {
             .with_context(|| format!("{}: cannot write", self.final_path().display()))?;
         std::fs::write(self.done_path(), format!("step {}\n", engine.step()))
             .with_context(|| format!("{}: cannot write", self.done_path().display()))?;
-        let secs = started.elapsed().as_secs_f64();
         let last = obs.rows.last().copied();
+        self.summarise(&engine, last, started, (step0, taken0, event0), ui);
+        Ok(())
+    }
+
+    /// A folder is one run's: a new run is refused where another's files
+    /// are; a finished run with `resume` is prepared to be extended.
+    fn check_folder(&self, n: usize, resume: bool) -> Result<()> {
+        let ckpt = self.checkpoint_path();
+        // A folder is one run's: refuse to mix a new run into another's
+        // files. A finished run with --resume and a later t_end is extended
+        // from its final state, as an uninterrupted run to that t_end.
+        if self.done_path().exists() {
+            if !resume {
+                bail!(
+                    "{}: holds a finished run; choose another folder, or pass --resume with a \
+                     later --t-end to extend it",
+                    self.out.display()
+                );
+            }
+            self.prepare_extension(n)?;
+        }
+        if !ckpt.exists() && !resume {
+            let other = std::fs::read_dir(&self.out)
+                .with_context(|| format!("{}: cannot list", self.out.display()))?
+                .filter_map(std::result::Result::ok)
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .find(|n| n.starts_with("snap_") || n == "thermo.parquet");
+            if let Some(f) = other {
+                bail!(
+                    "{}: holds another run's files ({f}); choose another folder, or pass --resume \
+                     to continue a run that was interrupted",
+                    self.out.display()
+                );
+            }
+        }
+        Ok(())
+    }
+
+    /// The engine at the run's start: from the checkpoint with `resume`,
+    /// else from `p0`; with the thermo rows the checkpoint had.
+    fn start_engine(
+        &self,
+        p0: Particles,
+        resume: bool,
+        ui: Ui,
+    ) -> Result<(Engine, Vec<ThermoRow>)> {
+        let ckpt = self.checkpoint_path();
+        let simbox = self.base.simbox;
+        // An input that already overlaps is the input's fault, not the step's.
+        let overlap = |e: grancool_md::MdError| -> anyhow::Error {
+            match e {
+                grancool_md::MdError::Overlap {
+                    id_i,
+                    id_j,
+                    r,
+                    r1,
+                    step: 0,
+                } => anyhow::anyhow!(
+                    "{}: particles {id_i} and {id_j} are {r:.6} apart, inside the hard core r1 = \
+                     {r1}: the input state cannot be integrated",
+                    self.input.display()
+                ),
+                e => e.into(),
+            }
+        };
+        Ok(if ckpt.exists() {
+            if !resume {
+                bail!(
+                    "{}: a checkpoint of an unfinished run is there; pass --resume to continue it, \
+                     or remove it to start again",
+                    ckpt.display()
+                );
+            }
+            let (state, rows) = self.load_checkpoint(&ckpt, simbox, p0.len())?;
+            ui.say(format!(
+                "resuming {} at step {}",
+                crate::term::ui::shown(&self.out),
+                state.step
+            ));
+            (Engine::from_state(state, simbox, self.params)?, rows)
+        } else {
+            (
+                Engine::new(p0, simbox, self.params).map_err(overlap)?,
+                Vec::new(),
+            )
+        })
+    }
+
+    /// The run's summary: its rate and residual, where the steps' time
+    /// went, which engine took them, how the collisions went.
+    fn summarise(
+        &self,
+        engine: &Engine,
+        last: Option<ThermoRow>,
+        started: Instant,
+        (step0, taken0, event0): (u64, u64, u64),
+        ui: Ui,
+    ) {
+        let n = engine.n_particles() as f64;
+        let secs = started.elapsed().as_secs_f64();
         let taken = engine.n_steps() - taken0;
         // What the steps themselves took (the engine's own clocks, this
         // process only); the rest of the wall time is the outputs: thermo
@@ -535,7 +570,6 @@ impl MdStage {
                 c.interrupted,
             ));
         }
-        Ok(())
     }
 
     /// The checkpoint's state and the thermo rows up to its step; every
