@@ -230,6 +230,31 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
             .join("results")
             .join(format!("compare-{}-{}", ea.name, eb.name))
     });
+    let rows = compare_rows(&ea, &eb)?;
+    if rows.is_empty() {
+        bail!(
+            "{} and {}: no mu and time in common to compare",
+            a.display(),
+            b.display()
+        );
+    }
+    std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
+    write_table(&rows, &ea, &eb, &out)?;
+    let text = summary(&ea, &eb, &rows, &differ, shared);
+    figure(&out.join("compare.png"), &rows, &ea.name, &eb.name)?;
+    grancool_io::atomic_write(&out.join("compare.txt"), |mut w| {
+        std::io::Write::write_all(&mut w, text.as_bytes())
+    })?;
+    if !ui.quiet {
+        crate::term::ui::out(&text);
+    }
+    ui.say(format!("comparison in {}", out.display()));
+    Ok(())
+}
+
+/// Every quantity at every time both ensembles have, per μ: Welch's test,
+/// and the paired one where the seeds agree.
+fn compare_rows(ea: &Ensemble, eb: &Ensemble) -> Result<Vec<Row>> {
     let mut rows = Vec::new();
     for (&mu_bits, qa) in &ea.quantities {
         let Some(qb) = eb.quantities.get(&mu_bits) else {
@@ -274,14 +299,11 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
             }
         }
     }
-    if rows.is_empty() {
-        bail!(
-            "{} and {}: no mu and time in common to compare",
-            a.display(),
-            b.display()
-        );
-    }
-    std::fs::create_dir_all(&out).with_context(|| format!("{}: cannot create", out.display()))?;
+    Ok(rows)
+}
+
+/// `compare.parquet` (schema `compare/1`).
+fn write_table(rows: &[Row], ea: &Ensemble, eb: &Ensemble, out: &Path) -> Result<()> {
     let f = |g: fn(&Row) -> f64| Column::F64(rows.iter().map(g).collect());
     let u = |g: fn(&Row) -> u64| Column::U64(rows.iter().map(g).collect());
     let mut t = Table::new()
@@ -307,12 +329,24 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
     t.set_meta("a", &ea.name);
     t.set_meta("b", &eb.name);
     t.write(&out.join("compare.parquet"))?;
+    Ok(())
+}
+
+/// The comparison in words: the keys that differ, the steps and
+/// residuals, each quantity's largest differences, α.
+fn summary(
+    ea: &Ensemble,
+    eb: &Ensemble,
+    rows: &[Row],
+    differ: &[(String, String, String)],
+    shared: usize,
+) -> String {
     let mut text = format!("compare a = {} with b = {}\n", ea.name, eb.name);
     if differ.is_empty() {
         text += "the two pipelines differ in no key of their stages\n";
     } else {
         text += "keys that differ (a -> b):\n";
-        for (k, va, vb) in &differ {
+        for (k, va, vb) in differ {
             text += &format!("  {k}: {va} -> {vb}\n");
         }
     }
@@ -393,15 +427,7 @@ pub fn run(a: &Path, b: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
             }
         }
     }
-    figure(&out.join("compare.png"), &rows, &ea.name, &eb.name)?;
-    grancool_io::atomic_write(&out.join("compare.txt"), |mut w| {
-        std::io::Write::write_all(&mut w, text.as_bytes())
-    })?;
-    if !ui.quiet {
-        crate::term::ui::out(&text);
-    }
-    ui.say(format!("comparison in {}", out.display()));
-    Ok(())
+    text
 }
 
 /// Every stage parameter (of each pipeline's first member) and analysis
