@@ -21,20 +21,6 @@ fn params(mu: f64, mode: EngineMode) -> MdParams {
     }
 }
 
-/// A gas at the paper's density with its velocities scaled to temperature
-/// about `t`: cold gases have few contacts, as late in a cooling run.
-fn cold(n: usize, t: f64, seed: u64) -> (Particles, SimBox) {
-    let (mut p, b) = dense(n, 1.1, seed);
-    let t0 = p.temperature(1.0);
-    let s = (t / t0).sqrt();
-    for v in [&mut p.vx, &mut p.vy, &mut p.vz] {
-        for x in v.iter_mut() {
-            *x *= s;
-        }
-    }
-    (p, b)
-}
-
 /// Every pair closer than r2 by brute force, as (id, id, r) with the lower
 /// id first, sorted.
 fn all_pair_contacts(p: &Particles, b: SimBox, r2: f64) -> Vec<(u32, u32, f64)> {

@@ -7,7 +7,7 @@
 mod common;
 use common::*;
 
-use grancool_core::{Model, Particles, SimBox};
+use grancool_core::{Model, Particles};
 use grancool_md::{Collisions, Engine, EngineMode, EngineState, MdParams};
 
 fn params(mu: f64) -> MdParams {
@@ -22,18 +22,6 @@ fn params(mu: f64) -> MdParams {
             0.0005,
         )
     }
-}
-
-fn cold(n: usize, t: f64, seed: u64) -> (Particles, SimBox) {
-    let (mut p, b) = dense(n, 1.1, seed);
-    let t0 = p.temperature(1.0);
-    let s = (t / t0).sqrt();
-    for v in [&mut p.vx, &mut p.vy, &mut p.vz] {
-        for x in v.iter_mut() {
-            *x *= s;
-        }
-    }
-    (p, b)
 }
 
 /// The relative motion d' = u, u' = (2F/m)(d̂ − μ û) by classical RK4 at a

@@ -19,6 +19,20 @@ pub(crate) fn dense(n: usize, dmin: f64, seed: u64) -> (Particles, SimBox) {
     .unwrap()
 }
 
+/// A gas at the paper's density with its velocities scaled to temperature
+/// about `t`: cold gases have few contacts, as late in a cooling run.
+pub(crate) fn cold(n: usize, t: f64, seed: u64) -> (Particles, SimBox) {
+    let (mut p, b) = dense(n, 1.1, seed);
+    let t0 = p.temperature(1.0);
+    let s = (t / t0).sqrt();
+    for v in [&mut p.vx, &mut p.vy, &mut p.vz] {
+        for x in v.iter_mut() {
+            *x *= s;
+        }
+    }
+    (p, b)
+}
+
 pub(crate) fn engine(p: Particles, b: SimBox, mu: f64) -> Engine {
     let model = Model {
         mu,
