@@ -203,6 +203,18 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
     if !sets.is_empty() {
         p.name = variant_name(&p.name, sets);
     }
+    check_ensemble(&p, &bad)?;
+    check_parameters(&p, &bad)?;
+    check_schedule(&p, &bad)?;
+    check_sizes(&p, &bad)?;
+    Ok(p)
+}
+
+/// An error naming the key (and its line or its `--set`).
+type Bad<'a> = dyn Fn(&str, String) -> anyhow::Error + 'a;
+
+/// The ensemble's lists: not empty, no value twice.
+fn check_ensemble(p: &Pipeline, bad: &Bad<'_>) -> Result<()> {
     if p.ensemble.mu.is_empty() {
         return Err(bad("ensemble.mu", "give at least one value".into()));
     }
@@ -225,11 +237,15 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
             return Err(bad(k, format!("{d} is listed twice")));
         }
     }
+    Ok(())
+}
 
+/// Each section's own ranges: model, init, protocol, μ, grid.
+fn check_parameters(p: &Pipeline, bad: &Bad<'_>) -> Result<()> {
     p.model
         .validate()
         .map_err(|e| bad(&format!("model.{}", e.field), e.problem))?;
-    init_params(&p, p.init.n, 1)
+    init_params(p, p.init.n, 1)
         .validate()
         .map_err(|e| bad(&format!("init.{}", e.field), e.problem))?;
     if p.init.v0 <= 0.0 {
@@ -242,7 +258,7 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
         ));
     }
     for &n in &p.ensemble.n {
-        init_params(&p, n, 1)
+        init_params(p, n, 1)
             .validate()
             .map_err(|e| bad("ensemble.n", format!("n = {n}: {}", e.problem)))?;
     }
@@ -265,7 +281,12 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
     }
     grancool_core::validate_positive("cell_side", p.grid.cell_side)
         .map_err(|e| bad("grid.cell_side", e.problem))?;
+    Ok(())
+}
 
+/// The analysis against the run's schedule: snapshots in the fit window,
+/// thermo rows in the Haff window, a step the rule allows.
+fn check_schedule(p: &Pipeline, bad: &Bad<'_>) -> Result<()> {
     p.analysis
         .validate()
         .map_err(|e| bad(&format!("analysis.{}", e.field), e.problem))?;
@@ -308,7 +329,7 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
             ),
         ));
     }
-    if let Some(e) = step_too_long(&p) {
+    if let Some(e) = step_too_long(p) {
         return Err(bad("protocol.dt", e));
     }
     // The cooling law needs thermo rows in its window.
@@ -326,9 +347,14 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
             ),
         ));
     }
+    Ok(())
+}
+
+/// The box and the memory of every size, before anything is allocated.
+fn check_sizes(p: &Pipeline, bad: &Bad<'_>) -> Result<()> {
     // The box, the memory: refuse before allocating.
     let avail = available_memory();
-    for n in sizes(&p) {
+    for n in sizes(p) {
         let key = if p.ensemble.n.is_empty() {
             "init.n"
         } else {
@@ -374,7 +400,7 @@ pub fn load_with(path: &Path, sets: &[String]) -> Result<Pipeline> {
             ));
         }
     }
-    Ok(p)
+    Ok(())
 }
 
 /// `a/b/../c` as `a/c`, without touching the file system.
