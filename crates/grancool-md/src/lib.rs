@@ -195,7 +195,7 @@
 //! (tests/exact_engine.rs): 27 two-body collisions through the engine
 //! (relative speed 0.02-3, impact parameter 0-0.9 r2, μ = 0.1-0.3) within
 //! 1e-10 of an independent RK4 and of the head-on closed form
-//! |u_out| = |u_in| ((1 − μ)/(1 + μ))^½. The solve costs about 600
+//! |u_out| = |u_in| ((1 − μ)/(1 + μ))^½. The solve costs about 520
 //! right-hand sides (10-15 µs): on a cooled gas the exact mode is slower
 //! than the stepped contacts today (docs/benchmarks.md); it is opt-in, and
 //! `stepped` stays the default and the md 0.5 cache keys.
