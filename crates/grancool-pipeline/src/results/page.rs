@@ -582,236 +582,9 @@ pub(crate) fn report(
     });
     figs.push(Fig { file: "fig4b_collapse_s.png", caption: "Fig. 4(b): S L_v⁻³ against k L_v on log-log axes with the k⁻⁶ (generalized Porod) line through the last time's data at the start of the Porod window and the fitted tail where it is resolved, both drawn over the range where the last time's tail is resolved (a decade above its large-k floor, k below π over a cell) inside the window.".into() });
 
-    // Cooling: T(t) per member with the Haff fit; energy-balance residual.
-    let (tt, tmu, tseed, temp, res, ek) = (
-        thermo.f64("t")?,
-        thermo.f64("mu")?,
-        thermo.u64("seed")?,
-        thermo.f64("temperature")?,
-        thermo.f64("residual")?,
-        thermo.f64("e_kin")?,
-    );
-    let mut members: Vec<(f64, u64)> = (0..tt.len()).map(|k| (tmu[k], tseed[k])).collect();
-    members.dedup();
-    let mut tser = Vec::new();
-    let mut rser = Vec::new();
-    for &(mu, seed) in &members {
-        let idx: Vec<usize> = (0..tt.len())
-            .filter(|&k| tmu[k] == mu && tseed[k] == seed)
-            .collect();
-        let e0 = idx.first().map_or(1.0, |&k| ek[k]);
-        // Thin lines, one a run: markers of several runs hide each other.
-        tser.push(Series {
-            label: format!("run of seed {seed}, μ = {mu}"),
-            points: idx
-                .iter()
-                .filter(|&&k| tt[k] > 0.0)
-                .map(|&k| (tt[k], temp[k]))
-                .step_by(5)
-                .collect(),
-            errors: vec![],
-            line_only: true,
-        });
-        rser.push(Series {
-            label: format!("run of seed {seed}, μ = {mu}"),
-            points: idx
-                .iter()
-                .map(|&k| (tt[k], res[k] / e0))
-                .step_by(5)
-                .collect(),
-            errors: vec![],
-            ..Default::default()
-        });
-    }
-    let t_pos: Vec<f64> = tt.iter().copied().filter(|&t| t > 0.0).collect();
-    let (t_lo, t_hi) = (
-        t_pos.iter().copied().fold(f64::INFINITY, f64::min),
-        t_pos.iter().copied().fold(0.0, f64::max),
-    );
-    let mut haff_w = (0.0, 0.0);
-    for &mu in &mus {
-        if let (Some((tau, _, _)), Some((t0, _, _))) = (
-            headline(&rows, Quantity::HaffTau, mu),
-            headline(&rows, Quantity::HaffT0, mu),
-        ) && tau.is_finite()
-            && t_lo < t_hi
-        {
-            haff_w = rows
-                .iter()
-                .find(|r| r.quantity == Quantity::HaffTau && r.mu == mu)
-                .map_or(haff_w, |r| r.window);
-            let pts: Vec<(f64, f64)> = (0..60)
-                .map(|i| t_lo * (t_hi / t_lo).powf(i as f64 / 59.0))
-                .map(|t| (t, t0 / (1.0 + t / tau).powi(2)))
-                .collect();
-            tser.push(Series {
-                label: format!("Haff law, μ = {mu}: τ = {tau:.3}"),
-                points: pts,
-                errors: vec![],
-                line_only: true,
-            });
-        }
-    }
-    chart(
-        &out.join("cooling.png"),
-        &Chart {
-            title: "T(t) per run and the Haff law T0 / (1 + t/tau)^2",
-            x_label: "t (R1 √(m / T0))",
-            y_label: "T / T0",
-            log_x: true,
-            log_y: true,
-            series: &tser,
-            bands: &[Band::X(
-                haff_w.0,
-                haff_w.1,
-                format!("Haff fit window t <= {}", haff_w.1),
-            )],
-            ..Default::default()
-        },
-    )?;
-    chart(
-        &out.join("energy.png"),
-        &Chart {
-            title: "energy balance (E_kin + E_pot + W - E0) / E0",
-            x_label: "t (R1 √(m / T0))",
-            y_label: "relative residual",
-            series: &rser,
-            join: true,
-            ..Default::default()
-        },
-    )?;
-    figs.push(Fig { file: "cooling.png", caption: "Granular temperature per run (log-log, every fifth thermo row) with the Haff law fitted over the shaded homogeneous stage.".into() });
-    figs.push(Fig {
-        file: "energy.png",
-        caption:
-            "Energy-balance residual per run, relative to E0 (t < 0 is the elastic relaxation)."
-                .into(),
-    });
-
-    let mut chosen: Vec<PathBuf> = Vec::new();
-    if !snaps.is_empty() {
-        let n = snaps.len();
-        for f in [0.0, 0.5, 0.8, 1.0] {
-            let k = ((n - 1) as f64 * f).round() as usize;
-            if !chosen.contains(&snaps[k]) {
-                chosen.push(snaps[k].clone());
-            }
-        }
-    }
-    let mut panels = Vec::new();
-    let mut dist = Vec::new();
-    for (k, s) in chosen.iter().enumerate() {
-        let (parts, meta) = grancool_io::read_snapshot(s)?;
-        // Two cells thick, about 2 N a / L particles: enough to see clusters.
-        let (z0, z1) = (0.5 * l_box - cell, 0.5 * l_box + cell);
-        panels.push((
-            format!("t = {:.2}", meta.t),
-            (0..parts.len())
-                .filter(|&i| parts.z[i] > z0 && parts.z[i] < z1)
-                .map(|i| (parts.x[i], parts.y[i]))
-                .collect(),
-        ));
-        if k == 0 || k + 1 == chosen.len() {
-            let t = parts.temperature(meta.model.mass);
-            let sd = t.sqrt();
-            let bins = 40;
-            let mut h = vec![0.0; bins];
-            let total = 3 * parts.len();
-            for c in [&parts.vx, &parts.vy, &parts.vz] {
-                for v in c {
-                    let z = v / sd;
-                    let b = ((z + 5.0) / 10.0 * bins as f64).floor();
-                    if b >= 0.0 && (b as usize) < bins {
-                        h[b as usize] += 1.0;
-                    }
-                }
-            }
-            let w = 10.0 / bins as f64;
-            dist.push(Series {
-                label: format!("t = {:.2} (T = {t:.2e})", meta.t),
-                points: (0..bins)
-                    .map(|b| (-5.0 + (b as f64 + 0.5) * w, h[b] / (total as f64 * w)))
-                    .collect(),
-                errors: vec![],
-                line_only: false,
-            });
-        }
-    }
-    let gauss: Vec<(f64, f64)> = (0..101)
-        .map(|i| -5.0 + 0.1 * i as f64)
-        .map(|z| (z, (-z * z / 2.0).exp() / (std::f64::consts::TAU).sqrt()))
-        .collect();
-    dist.push(Series {
-        label: "Maxwell-Boltzmann".into(),
-        points: gauss,
-        errors: vec![],
-        line_only: true,
-    });
-    chart(
-        &out.join("velocity_distribution.png"),
-        &Chart {
-            title: "velocity components v_k / √T",
-            x_label: "v / √T",
-            y_label: "probability density",
-            log_y: true,
-            series: &dist,
-            ..Default::default()
-        },
-    )?;
-    figs.push(Fig { file: "velocity_distribution.png", caption: "Distribution of the velocity components at t = 0 and at the last snapshot (first member), against the Maxwell-Boltzmann Gaussian.".into() });
-    density_slices(&out.join("fig1_density.png"), l_box, &panels)?;
-    figs.insert(0, Fig { file: "fig1_density.png", caption: format!("Fig. 1: particle centres with z in ({:.2}, {:.2}) (a slab two cells thick at L/2; the paper's slab, 0.013 L thick, holds too few particles in a small box) at four times, first member.", 0.5 * l_box - cell, 0.5 * l_box + cell) });
-    let grids = sorted_files(&first.coarse, "grid_")?;
-    // Fig. 2 at three times: the middle layer of the grids at about half,
-    // four fifths and all of the log-spaced schedule.
-    let mut picked: Vec<&PathBuf> = Vec::new();
-    for frac in [0.5, 0.8, 1.0] {
-        if let Some(g) = grids.get(((grids.len().max(1) - 1) as f64 * frac).round() as usize)
-            && !picked.contains(&g)
-        {
-            picked.push(g);
-        }
-    }
-    let mut layers = Vec::new();
-    let (mut m_grid, mut side) = (0, 1.0);
-    for g in picked {
-        let gf = crate::formats::grid::read_grid(g)?;
-        let f = &gf.field;
-        let kz = f.m / 2;
-        m_grid = f.m;
-        side = f.l / f.m as f64;
-        let cells: Vec<Cell> = (0..f.m)
-            .flat_map(|ix| (0..f.m).map(move |iy| (ix, iy)))
-            .map(|(ix, iy)| {
-                let u = [
-                    f.u[(0, ix, iy, kz)],
-                    f.u[(1, ix, iy, kz)],
-                    f.u[(2, ix, iy, kz)],
-                ];
-                Cell {
-                    ix,
-                    iy,
-                    ux: u[0],
-                    uy: u[1],
-                    speed: (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt(),
-                    empty: f.count[(ix, iy, kz)] == 0,
-                }
-            })
-            .collect();
-        layers.push(Layer {
-            title: format!(
-                "t = {:.1}, layer z = {:.1} to {:.1}",
-                gf.t,
-                kz as f64 * side,
-                (kz + 1) as f64 * side
-            ),
-            cells,
-        });
-    }
-    if !layers.is_empty() {
-        velocity_field(&out.join("fig2_velocity.png"), &layers, m_grid, side)?;
-        figs.insert(1, Fig { file: "fig2_velocity.png", caption: format!("Fig. 2: the coarse-grained velocity of the middle grid layer ({m_grid}² cells of side {side:.3}) at three times, first member: arrows along the x-y direction of each cell's mean velocity, grey for its magnitude on one logarithmic scale for the three panels (relative to the figure's fastest cell, over three decades; darker is slower), voids white.") });
-    }
+    fig_cooling(&out, &thermo, &rows, &mus, &mut figs)?;
+    fig_snapshots(&out, &snaps, (l_box, cell), &mut figs)?;
+    fig_velocity_layers(&out, &first.coarse, &mut figs)?;
 
     // report.md and index.html.
     // Sections, assembled below in reading order: headline, notes,
@@ -985,6 +758,267 @@ pub(crate) fn report(
         figs.len()
     ));
     Ok(out)
+}
+
+/// The cooling figures: T(t) per run with the Haff law over its window,
+/// and the energy-balance residual per run.
+fn fig_cooling(
+    out: &Path,
+    thermo: &Table,
+    rows: &[Row],
+    mus: &[f64],
+    figs: &mut Vec<Fig>,
+) -> Result<()> {
+    // Cooling: T(t) per member with the Haff fit; energy-balance residual.
+    let (tt, tmu, tseed, temp, res, ek) = (
+        thermo.f64("t")?,
+        thermo.f64("mu")?,
+        thermo.u64("seed")?,
+        thermo.f64("temperature")?,
+        thermo.f64("residual")?,
+        thermo.f64("e_kin")?,
+    );
+    let mut members: Vec<(f64, u64)> = (0..tt.len()).map(|k| (tmu[k], tseed[k])).collect();
+    members.dedup();
+    let mut tser = Vec::new();
+    let mut rser = Vec::new();
+    for &(mu, seed) in &members {
+        let idx: Vec<usize> = (0..tt.len())
+            .filter(|&k| tmu[k] == mu && tseed[k] == seed)
+            .collect();
+        let e0 = idx.first().map_or(1.0, |&k| ek[k]);
+        // Thin lines, one a run: markers of several runs hide each other.
+        tser.push(Series {
+            label: format!("run of seed {seed}, μ = {mu}"),
+            points: idx
+                .iter()
+                .filter(|&&k| tt[k] > 0.0)
+                .map(|&k| (tt[k], temp[k]))
+                .step_by(5)
+                .collect(),
+            errors: vec![],
+            line_only: true,
+        });
+        rser.push(Series {
+            label: format!("run of seed {seed}, μ = {mu}"),
+            points: idx
+                .iter()
+                .map(|&k| (tt[k], res[k] / e0))
+                .step_by(5)
+                .collect(),
+            errors: vec![],
+            ..Default::default()
+        });
+    }
+    let t_pos: Vec<f64> = tt.iter().copied().filter(|&t| t > 0.0).collect();
+    let (t_lo, t_hi) = (
+        t_pos.iter().copied().fold(f64::INFINITY, f64::min),
+        t_pos.iter().copied().fold(0.0, f64::max),
+    );
+    let mut haff_w = (0.0, 0.0);
+    for &mu in mus {
+        if let (Some((tau, _, _)), Some((t0, _, _))) = (
+            headline(rows, Quantity::HaffTau, mu),
+            headline(rows, Quantity::HaffT0, mu),
+        ) && tau.is_finite()
+            && t_lo < t_hi
+        {
+            haff_w = rows
+                .iter()
+                .find(|r| r.quantity == Quantity::HaffTau && r.mu == mu)
+                .map_or(haff_w, |r| r.window);
+            let pts: Vec<(f64, f64)> = (0..60)
+                .map(|i| t_lo * (t_hi / t_lo).powf(i as f64 / 59.0))
+                .map(|t| (t, t0 / (1.0 + t / tau).powi(2)))
+                .collect();
+            tser.push(Series {
+                label: format!("Haff law, μ = {mu}: τ = {tau:.3}"),
+                points: pts,
+                errors: vec![],
+                line_only: true,
+            });
+        }
+    }
+    chart(
+        &out.join("cooling.png"),
+        &Chart {
+            title: "T(t) per run and the Haff law T0 / (1 + t/tau)^2",
+            x_label: "t (R1 √(m / T0))",
+            y_label: "T / T0",
+            log_x: true,
+            log_y: true,
+            series: &tser,
+            bands: &[Band::X(
+                haff_w.0,
+                haff_w.1,
+                format!("Haff fit window t <= {}", haff_w.1),
+            )],
+            ..Default::default()
+        },
+    )?;
+    chart(
+        &out.join("energy.png"),
+        &Chart {
+            title: "energy balance (E_kin + E_pot + W - E0) / E0",
+            x_label: "t (R1 √(m / T0))",
+            y_label: "relative residual",
+            series: &rser,
+            join: true,
+            ..Default::default()
+        },
+    )?;
+    figs.push(Fig { file: "cooling.png", caption: "Granular temperature per run (log-log, every fifth thermo row) with the Haff law fitted over the shaded homogeneous stage.".into() });
+    figs.push(Fig {
+        file: "energy.png",
+        caption:
+            "Energy-balance residual per run, relative to E0 (t < 0 is the elastic relaxation)."
+                .into(),
+    });
+
+    Ok(())
+}
+
+/// Fig. 1 (a slab of particle centres at four times) and the velocity
+/// distribution at the first and last of them, from the first member's
+/// snapshots.
+fn fig_snapshots(
+    out: &Path,
+    snaps: &[PathBuf],
+    (l_box, cell): (f64, f64),
+    figs: &mut Vec<Fig>,
+) -> Result<()> {
+    let mut chosen: Vec<PathBuf> = Vec::new();
+    if !snaps.is_empty() {
+        let n = snaps.len();
+        for f in [0.0, 0.5, 0.8, 1.0] {
+            let k = ((n - 1) as f64 * f).round() as usize;
+            if !chosen.contains(&snaps[k]) {
+                chosen.push(snaps[k].clone());
+            }
+        }
+    }
+    let mut panels = Vec::new();
+    let mut dist = Vec::new();
+    for (k, s) in chosen.iter().enumerate() {
+        let (parts, meta) = grancool_io::read_snapshot(s)?;
+        // Two cells thick, about 2 N a / L particles: enough to see clusters.
+        let (z0, z1) = (0.5 * l_box - cell, 0.5 * l_box + cell);
+        panels.push((
+            format!("t = {:.2}", meta.t),
+            (0..parts.len())
+                .filter(|&i| parts.z[i] > z0 && parts.z[i] < z1)
+                .map(|i| (parts.x[i], parts.y[i]))
+                .collect(),
+        ));
+        if k == 0 || k + 1 == chosen.len() {
+            let t = parts.temperature(meta.model.mass);
+            let sd = t.sqrt();
+            let bins = 40;
+            let mut h = vec![0.0; bins];
+            let total = 3 * parts.len();
+            for c in [&parts.vx, &parts.vy, &parts.vz] {
+                for v in c {
+                    let z = v / sd;
+                    let b = ((z + 5.0) / 10.0 * bins as f64).floor();
+                    if b >= 0.0 && (b as usize) < bins {
+                        h[b as usize] += 1.0;
+                    }
+                }
+            }
+            let w = 10.0 / bins as f64;
+            dist.push(Series {
+                label: format!("t = {:.2} (T = {t:.2e})", meta.t),
+                points: (0..bins)
+                    .map(|b| (-5.0 + (b as f64 + 0.5) * w, h[b] / (total as f64 * w)))
+                    .collect(),
+                errors: vec![],
+                line_only: false,
+            });
+        }
+    }
+    let gauss: Vec<(f64, f64)> = (0..101)
+        .map(|i| -5.0 + 0.1 * i as f64)
+        .map(|z| (z, (-z * z / 2.0).exp() / (std::f64::consts::TAU).sqrt()))
+        .collect();
+    dist.push(Series {
+        label: "Maxwell-Boltzmann".into(),
+        points: gauss,
+        errors: vec![],
+        line_only: true,
+    });
+    chart(
+        &out.join("velocity_distribution.png"),
+        &Chart {
+            title: "velocity components v_k / √T",
+            x_label: "v / √T",
+            y_label: "probability density",
+            log_y: true,
+            series: &dist,
+            ..Default::default()
+        },
+    )?;
+    figs.push(Fig { file: "velocity_distribution.png", caption: "Distribution of the velocity components at t = 0 and at the last snapshot (first member), against the Maxwell-Boltzmann Gaussian.".into() });
+    density_slices(&out.join("fig1_density.png"), l_box, &panels)?;
+    figs.insert(0, Fig { file: "fig1_density.png", caption: format!("Fig. 1: particle centres with z in ({:.2}, {:.2}) (a slab two cells thick at L/2; the paper's slab, 0.013 L thick, holds too few particles in a small box) at four times, first member.", 0.5 * l_box - cell, 0.5 * l_box + cell) });
+    Ok(())
+}
+
+/// Fig. 2: the middle grid layer's coarse-grained velocity at three times,
+/// from the first member's grids in `coarse`.
+fn fig_velocity_layers(out: &Path, coarse: &Path, figs: &mut Vec<Fig>) -> Result<()> {
+    let grids = sorted_files(coarse, "grid_")?;
+    // Fig. 2 at three times: the middle layer of the grids at about half,
+    // four fifths and all of the log-spaced schedule.
+    let mut picked: Vec<&PathBuf> = Vec::new();
+    for frac in [0.5, 0.8, 1.0] {
+        if let Some(g) = grids.get(((grids.len().max(1) - 1) as f64 * frac).round() as usize)
+            && !picked.contains(&g)
+        {
+            picked.push(g);
+        }
+    }
+    let mut layers = Vec::new();
+    let (mut m_grid, mut side) = (0, 1.0);
+    for g in picked {
+        let gf = crate::formats::grid::read_grid(g)?;
+        let f = &gf.field;
+        let kz = f.m / 2;
+        m_grid = f.m;
+        side = f.l / f.m as f64;
+        let cells: Vec<Cell> = (0..f.m)
+            .flat_map(|ix| (0..f.m).map(move |iy| (ix, iy)))
+            .map(|(ix, iy)| {
+                let u = [
+                    f.u[(0, ix, iy, kz)],
+                    f.u[(1, ix, iy, kz)],
+                    f.u[(2, ix, iy, kz)],
+                ];
+                Cell {
+                    ix,
+                    iy,
+                    ux: u[0],
+                    uy: u[1],
+                    speed: (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]).sqrt(),
+                    empty: f.count[(ix, iy, kz)] == 0,
+                }
+            })
+            .collect();
+        layers.push(Layer {
+            title: format!(
+                "t = {:.1}, layer z = {:.1} to {:.1}",
+                gf.t,
+                kz as f64 * side,
+                (kz + 1) as f64 * side
+            ),
+            cells,
+        });
+    }
+    if !layers.is_empty() {
+        velocity_field(&out.join("fig2_velocity.png"), &layers, m_grid, side)?;
+        figs.insert(1, Fig { file: "fig2_velocity.png", caption: format!("Fig. 2: the coarse-grained velocity of the middle grid layer ({m_grid}² cells of side {side:.3}) at three times, first member: arrows along the x-y direction of each cell's mean velocity, grey for its magnitude on one logarithmic scale for the three panels (relative to the figure's fastest cell, over three decades; darker is slower), voids white.") });
+    }
+
+    Ok(())
 }
 
 /// The run's facts, under the report's title.
