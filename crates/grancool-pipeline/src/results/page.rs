@@ -337,250 +337,14 @@ pub(crate) fn report(
         figs.push(Fig { file: "fig3b_estimators.png", caption: format!("Fig. 3b: for μ = {}, the other length estimators (amplitude-normalised, masked, first zero, integral, 2π/⟨k⟩) on log-log axes, ensemble means with standard errors, and the power law of L_v,norm over the window from the data; the shaded band is below one cell.", mus.first().copied().unwrap_or(f64::NAN)) });
     }
 
-    // Fig. 5: the effective exponent against 1 / L over each late window,
-    // with its straight-line extrapolation to 1 / L = 0.
-    let mut eff = Vec::new();
-    let mut x_hi: f64 = 0.0;
-    for &mu in &mus {
-        for (col, label) in [("l_v", "L_v"), ("l_v_norm", "L_v,norm")] {
-            let late = rows
-                .iter()
-                .find(|r| r.mu == mu && r.quantity == Quantity::AlphaLate(col));
-            let Some(late) = late.filter(|r| r.value.is_finite()) else {
-                continue;
-            };
-            let Ok(m) = lengths.f64(&format!("{col}_mean")) else {
-                continue;
-            };
-            let idx: Vec<usize> = (0..lt.len())
-                .filter(|&k| {
-                    lmu[k] == mu && lt[k] >= late.window.0 && lt[k] <= late.window.1 && m[k] > 0.0
-                })
-                .collect();
-            let points: Vec<(f64, f64)> = idx
-                .windows(2)
-                .map(|w| {
-                    let (a, b) = (w[0], w[1]);
-                    (
-                        (m[a] * m[b]).sqrt().recip(),
-                        (m[b] / m[a]).ln() / (lt[b] / lt[a]).ln(),
-                    )
-                })
-                .collect();
-            x_hi = points.iter().map(|p| p.0).fold(x_hi, f64::max);
-            eff.push(Series {
-                label: format!("{label}, μ = {mu}"),
-                points,
-                ..Default::default()
-            });
-            let inf = rows
-                .iter()
-                .find(|r| r.mu == mu && r.quantity == Quantity::AlphaInf(col));
-            let slope = rows
-                .iter()
-                .find(|r| r.mu == mu && r.quantity == Quantity::AlphaInfSlope(col));
-            if let (Some(a), Some(b)) = (inf, slope)
-                && a.value.is_finite()
-                && b.value.is_finite()
-            {
-                let x1 = 1.1
-                    * eff
-                        .last()
-                        .map_or(0.0, |s| s.points.iter().map(|p| p.0).fold(0.0, f64::max));
-                eff.push(Series {
-                    label: format!(
-                        "{label}, μ = {mu}: extrapolated {:.3} ± {:.3}",
-                        a.value, a.error
-                    ),
-                    points: vec![(0.0, a.value), (x1, a.value + b.value * x1)],
-                    line_only: true,
-                    ..Default::default()
-                });
-            }
-        }
-    }
-    if !eff.is_empty() {
-        let x1 = 1.15 * x_hi;
-        eff.push(Series {
-            label: "1/3 (the paper's exponent)".into(),
-            points: vec![(0.0, 1.0 / 3.0), (x1, 1.0 / 3.0)],
-            line_only: true,
-            ..Default::default()
-        });
-        chart(
-            &out.join("fig5_effective_exponent.png"),
-            &Chart {
-                title: "effective exponent against 1 / L over the late window",
-                x_label: "1 / L (1 / R1)",
-                y_label: "d ln L / d ln t",
-                series: &eff,
-                join: true,
-                ..Default::default()
-            },
-        )?;
-        figs.push(Fig { file: "fig5_effective_exponent.png", caption: "Fig. 5: the effective exponent d ln L / d ln t between successive snapshots of each length's late window (its ensemble mean from 3 cells to L / 5.5), against 1 / L at the pair's midpoint (arithmetic ensemble means), with the straight line fitted to the local exponents of the geometric ensemble mean and its value at 1 / L = 0 (the scaling table's alpha_inf rows), and 1/3.".into() });
-    }
-
-    // Fig. 4: collapse of C and S at several times for the first mu.
-    let mu0 = mus.first().copied().unwrap_or(f64::NAN);
-    let lmap: Vec<(f64, f64)> = (0..lt.len())
-        .filter(|&k| lmu[k] == mu0 && lt[k] > 0.0 && lm[k].is_finite())
-        .map(|k| (lt[k], lm[k]))
-        .collect();
-    let pick: Vec<(f64, f64)> = {
-        let n = lmap.len();
-        let want = 5.min(n);
-        (0..want)
-            .map(|i| {
-                lmap[if want > 1 {
-                    (n - 1) - (want - 1 - i) * ((n - 1) / (want - 1).max(1)).max(1)
-                } else {
-                    n - 1
-                }
-                .min(n - 1)]
-            })
-            .collect()
-    };
-    let curves = |t: &Table,
-                  x: &str,
-                  y: &str,
-                  scale: &dyn Fn(f64, f64, f64) -> (f64, f64)|
-     -> Result<Vec<Series>> {
-        let (f, tt, mm, xx, yy, ee) = (
-            t.str("field")?,
-            t.f64("t")?,
-            t.f64("mu")?,
-            t.f64(x)?,
-            t.f64(&format!("{y}_mean"))?,
-            t.f64(&format!("{y}_err"))?,
-        );
-        Ok(pick
-            .iter()
-            .map(|&(ti, li)| {
-                let idx: Vec<usize> = (0..t.n_rows())
-                    .filter(|&k| f[k] == "velocity" && tt[k] == ti && mm[k] == mu0)
-                    .collect();
-                Series {
-                    label: format!("t = {ti:.1}, L_v = {li:.2}"),
-                    points: idx.iter().map(|&k| scale(xx[k], yy[k], li)).collect(),
-                    // The error scales as the value does.
-                    errors: idx
-                        .iter()
-                        .map(|&k| {
-                            let (_, v) = scale(xx[k], yy[k], li);
-                            if yy[k] == 0.0 {
-                                f64::NAN
-                            } else {
-                                ee[k] * v / yy[k]
-                            }
-                        })
-                        .collect(),
-                    line_only: false,
-                }
-            })
-            .collect())
-    };
-    let cs = curves(&corr, "r", "c", &|r, c, l| (r / l, c))?;
-    chart(
-        &out.join("fig4a_collapse_c.png"),
-        &Chart {
-            title: &format!("C(r, t) against r / L_v (μ = {mu0}), mean ± error"),
-            x_label: "r / L_v",
-            y_label: "C",
-            series: &cs,
-            bands: &[Band::X(
-                0.0,
-                3.0,
-                "collapse measured over r / L_v <= 3".into(),
-            )],
-            join: true,
-            x_max: Some(4.0),
-            ..Default::default()
-        },
+    fig_effective_exponent(&out, &lengths, &rows, &mus, &mut figs)?;
+    fig_collapse(
+        &out,
+        [&lengths, &corr, &strc],
+        (&rows, cell),
+        &mus,
+        &mut figs,
     )?;
-    let ss: Vec<Series> = curves(&strc, "k", "s", &|k, s, l| (k * l, s / l.powi(3)))?;
-    // The k^-6 line through the last time's point nearest the start of the
-    // Porod window.
-    let pw = rows
-        .iter()
-        .find(|r| r.quantity == Quantity::PorodExponent && r.mu == mu0)
-        .map_or((2.5, 10.0), |r| r.window);
-    let anchor = ss.last().and_then(|s| {
-        s.points
-            .iter()
-            .filter(|p| p.0 > 0.0 && p.1 > 0.0)
-            .min_by(|a, b| {
-                (a.0.ln() - pw.0.ln())
-                    .abs()
-                    .total_cmp(&(b.0.ln() - pw.0.ln()).abs())
-            })
-            .copied()
-    });
-    // Where the last time's tail is resolved (a decade above its large-k
-    // floor, k below π over a cell) inside the Porod window: the lines span
-    // that range, the one the fit uses.
-    let resolved = pick.last().zip(ss.last()).and_then(|(&(_, l_last), s)| {
-        let (x, y): (Vec<f64>, Vec<f64>) = s.points.iter().copied().unzip();
-        let (keep, _) =
-            grancool_scaling::porod_window(&x, &y, std::f64::consts::PI / cell * l_last);
-        let xs: Vec<f64> = keep
-            .into_iter()
-            .map(|i| x[i])
-            .filter(|v| (pw.0..=pw.1).contains(v))
-            .collect();
-        (xs.len() >= 2).then(|| {
-            (
-                xs.iter().copied().fold(f64::INFINITY, f64::min),
-                xs.iter().copied().fold(0.0, f64::max),
-            )
-        })
-    });
-    let span = resolved.unwrap_or(pw);
-    let mut porod: Vec<PowerLine> = Vec::new();
-    if let Some((x, y)) = anchor {
-        porod.push(PowerLine {
-            label: "k⁻⁶ (generalized Porod)".into(),
-            prefactor: y * x.powi(6),
-            exponent: -6.0,
-            x_range: Some(span),
-            ..Default::default()
-        });
-        if let Some((slope, err, _)) =
-            headline(&rows, Quantity::PorodExponent, mu0).filter(|h| h.0.is_finite())
-        {
-            porod.push(PowerLine {
-                label: format!("fitted tail: {slope:.2} ± {err:.2}"),
-                prefactor: y * x.powf(-slope),
-                exponent: slope,
-                x_range: Some(span),
-                ..Default::default()
-            });
-        }
-    }
-    chart(
-        &out.join("fig4b_collapse_s.png"),
-        &Chart {
-            title: &format!("S(k, t) L_v⁻³ against k L_v (μ = {mu0}), mean ± error"),
-            x_label: "k L_v",
-            y_label: "S / L_v³",
-            log_x: true,
-            log_y: true,
-            series: &ss,
-            lines: &porod,
-            bands: &[Band::X(
-                pw.0,
-                pw.1,
-                format!("Porod window k L_v = {}..{}", pw.0, pw.1),
-            )],
-            join: true,
-            ..Default::default()
-        },
-    )?;
-    figs.push(Fig {
-        file: "fig4a_collapse_c.png",
-        caption: "Fig. 4(a): the velocity correlation C against r / L_v at several times, ensemble mean with standard errors; the shaded range is where the collapse quality is measured.".into(),
-    });
-    figs.push(Fig { file: "fig4b_collapse_s.png", caption: "Fig. 4(b): S L_v⁻³ against k L_v on log-log axes with the k⁻⁶ (generalized Porod) line through the last time's data at the start of the Porod window and the fitted tail where it is resolved, both drawn over the range where the last time's tail is resolved (a decade above its large-k floor, k below π over a cell) inside the window.".into() });
 
     fig_cooling(&out, &thermo, &rows, &mus, &mut figs)?;
     fig_snapshots(&out, &snaps, (l_box, cell), &mut figs)?;
@@ -758,6 +522,281 @@ pub(crate) fn report(
         figs.len()
     ));
     Ok(out)
+}
+
+/// Fig. 5: the effective exponent against 1 / L over each late window,
+/// with its straight-line extrapolation to 1 / L = 0.
+fn fig_effective_exponent(
+    out: &Path,
+    lengths: &Table,
+    rows: &[Row],
+    mus: &[f64],
+    figs: &mut Vec<Fig>,
+) -> Result<()> {
+    let (lt, lmu) = (lengths.f64("t")?, lengths.f64("mu")?);
+    // Fig. 5: the effective exponent against 1 / L over each late window,
+    // with its straight-line extrapolation to 1 / L = 0.
+    let mut eff = Vec::new();
+    let mut x_hi: f64 = 0.0;
+    for &mu in mus {
+        for (col, label) in [("l_v", "L_v"), ("l_v_norm", "L_v,norm")] {
+            let late = rows
+                .iter()
+                .find(|r| r.mu == mu && r.quantity == Quantity::AlphaLate(col));
+            let Some(late) = late.filter(|r| r.value.is_finite()) else {
+                continue;
+            };
+            let Ok(m) = lengths.f64(&format!("{col}_mean")) else {
+                continue;
+            };
+            let idx: Vec<usize> = (0..lt.len())
+                .filter(|&k| {
+                    lmu[k] == mu && lt[k] >= late.window.0 && lt[k] <= late.window.1 && m[k] > 0.0
+                })
+                .collect();
+            let points: Vec<(f64, f64)> = idx
+                .windows(2)
+                .map(|w| {
+                    let (a, b) = (w[0], w[1]);
+                    (
+                        (m[a] * m[b]).sqrt().recip(),
+                        (m[b] / m[a]).ln() / (lt[b] / lt[a]).ln(),
+                    )
+                })
+                .collect();
+            x_hi = points.iter().map(|p| p.0).fold(x_hi, f64::max);
+            eff.push(Series {
+                label: format!("{label}, μ = {mu}"),
+                points,
+                ..Default::default()
+            });
+            let inf = rows
+                .iter()
+                .find(|r| r.mu == mu && r.quantity == Quantity::AlphaInf(col));
+            let slope = rows
+                .iter()
+                .find(|r| r.mu == mu && r.quantity == Quantity::AlphaInfSlope(col));
+            if let (Some(a), Some(b)) = (inf, slope)
+                && a.value.is_finite()
+                && b.value.is_finite()
+            {
+                let x1 = 1.1
+                    * eff
+                        .last()
+                        .map_or(0.0, |s| s.points.iter().map(|p| p.0).fold(0.0, f64::max));
+                eff.push(Series {
+                    label: format!(
+                        "{label}, μ = {mu}: extrapolated {:.3} ± {:.3}",
+                        a.value, a.error
+                    ),
+                    points: vec![(0.0, a.value), (x1, a.value + b.value * x1)],
+                    line_only: true,
+                    ..Default::default()
+                });
+            }
+        }
+    }
+    if !eff.is_empty() {
+        let x1 = 1.15 * x_hi;
+        eff.push(Series {
+            label: "1/3 (the paper's exponent)".into(),
+            points: vec![(0.0, 1.0 / 3.0), (x1, 1.0 / 3.0)],
+            line_only: true,
+            ..Default::default()
+        });
+        chart(
+            &out.join("fig5_effective_exponent.png"),
+            &Chart {
+                title: "effective exponent against 1 / L over the late window",
+                x_label: "1 / L (1 / R1)",
+                y_label: "d ln L / d ln t",
+                series: &eff,
+                join: true,
+                ..Default::default()
+            },
+        )?;
+        figs.push(Fig { file: "fig5_effective_exponent.png", caption: "Fig. 5: the effective exponent d ln L / d ln t between successive snapshots of each length's late window (its ensemble mean from 3 cells to L / 5.5), against 1 / L at the pair's midpoint (arithmetic ensemble means), with the straight line fitted to the local exponents of the geometric ensemble mean and its value at 1 / L = 0 (the scaling table's alpha_inf rows), and 1/3.".into() });
+    }
+
+    Ok(())
+}
+
+/// Fig. 4: the collapse of C and of S at several times for the first μ,
+/// with the Porod line where the tail is resolved.
+fn fig_collapse(
+    out: &Path,
+    [lengths, corr, strc]: [&Table; 3],
+    (rows, cell): (&[Row], f64),
+    mus: &[f64],
+    figs: &mut Vec<Fig>,
+) -> Result<()> {
+    let (lt, lmu, lm) = (
+        lengths.f64("t")?,
+        lengths.f64("mu")?,
+        lengths.f64("l_v_mean")?,
+    );
+    // Fig. 4: collapse of C and S at several times for the first mu.
+    let mu0 = mus.first().copied().unwrap_or(f64::NAN);
+    let lmap: Vec<(f64, f64)> = (0..lt.len())
+        .filter(|&k| lmu[k] == mu0 && lt[k] > 0.0 && lm[k].is_finite())
+        .map(|k| (lt[k], lm[k]))
+        .collect();
+    let pick: Vec<(f64, f64)> = {
+        let n = lmap.len();
+        let want = 5.min(n);
+        (0..want)
+            .map(|i| {
+                lmap[if want > 1 {
+                    (n - 1) - (want - 1 - i) * ((n - 1) / (want - 1).max(1)).max(1)
+                } else {
+                    n - 1
+                }
+                .min(n - 1)]
+            })
+            .collect()
+    };
+    let curves = |t: &Table,
+                  x: &str,
+                  y: &str,
+                  scale: &dyn Fn(f64, f64, f64) -> (f64, f64)|
+     -> Result<Vec<Series>> {
+        let (f, tt, mm, xx, yy, ee) = (
+            t.str("field")?,
+            t.f64("t")?,
+            t.f64("mu")?,
+            t.f64(x)?,
+            t.f64(&format!("{y}_mean"))?,
+            t.f64(&format!("{y}_err"))?,
+        );
+        Ok(pick
+            .iter()
+            .map(|&(ti, li)| {
+                let idx: Vec<usize> = (0..t.n_rows())
+                    .filter(|&k| f[k] == "velocity" && tt[k] == ti && mm[k] == mu0)
+                    .collect();
+                Series {
+                    label: format!("t = {ti:.1}, L_v = {li:.2}"),
+                    points: idx.iter().map(|&k| scale(xx[k], yy[k], li)).collect(),
+                    // The error scales as the value does.
+                    errors: idx
+                        .iter()
+                        .map(|&k| {
+                            let (_, v) = scale(xx[k], yy[k], li);
+                            if yy[k] == 0.0 {
+                                f64::NAN
+                            } else {
+                                ee[k] * v / yy[k]
+                            }
+                        })
+                        .collect(),
+                    line_only: false,
+                }
+            })
+            .collect())
+    };
+    let cs = curves(corr, "r", "c", &|r, c, l| (r / l, c))?;
+    chart(
+        &out.join("fig4a_collapse_c.png"),
+        &Chart {
+            title: &format!("C(r, t) against r / L_v (μ = {mu0}), mean ± error"),
+            x_label: "r / L_v",
+            y_label: "C",
+            series: &cs,
+            bands: &[Band::X(
+                0.0,
+                3.0,
+                "collapse measured over r / L_v <= 3".into(),
+            )],
+            join: true,
+            x_max: Some(4.0),
+            ..Default::default()
+        },
+    )?;
+    let ss: Vec<Series> = curves(strc, "k", "s", &|k, s, l| (k * l, s / l.powi(3)))?;
+    // The k^-6 line through the last time's point nearest the start of the
+    // Porod window.
+    let pw = rows
+        .iter()
+        .find(|r| r.quantity == Quantity::PorodExponent && r.mu == mu0)
+        .map_or((2.5, 10.0), |r| r.window);
+    let anchor = ss.last().and_then(|s| {
+        s.points
+            .iter()
+            .filter(|p| p.0 > 0.0 && p.1 > 0.0)
+            .min_by(|a, b| {
+                (a.0.ln() - pw.0.ln())
+                    .abs()
+                    .total_cmp(&(b.0.ln() - pw.0.ln()).abs())
+            })
+            .copied()
+    });
+    // Where the last time's tail is resolved (a decade above its large-k
+    // floor, k below π over a cell) inside the Porod window: the lines span
+    // that range, the one the fit uses.
+    let resolved = pick.last().zip(ss.last()).and_then(|(&(_, l_last), s)| {
+        let (x, y): (Vec<f64>, Vec<f64>) = s.points.iter().copied().unzip();
+        let (keep, _) =
+            grancool_scaling::porod_window(&x, &y, std::f64::consts::PI / cell * l_last);
+        let xs: Vec<f64> = keep
+            .into_iter()
+            .map(|i| x[i])
+            .filter(|v| (pw.0..=pw.1).contains(v))
+            .collect();
+        (xs.len() >= 2).then(|| {
+            (
+                xs.iter().copied().fold(f64::INFINITY, f64::min),
+                xs.iter().copied().fold(0.0, f64::max),
+            )
+        })
+    });
+    let span = resolved.unwrap_or(pw);
+    let mut porod: Vec<PowerLine> = Vec::new();
+    if let Some((x, y)) = anchor {
+        porod.push(PowerLine {
+            label: "k⁻⁶ (generalized Porod)".into(),
+            prefactor: y * x.powi(6),
+            exponent: -6.0,
+            x_range: Some(span),
+            ..Default::default()
+        });
+        if let Some((slope, err, _)) =
+            headline(rows, Quantity::PorodExponent, mu0).filter(|h| h.0.is_finite())
+        {
+            porod.push(PowerLine {
+                label: format!("fitted tail: {slope:.2} ± {err:.2}"),
+                prefactor: y * x.powf(-slope),
+                exponent: slope,
+                x_range: Some(span),
+                ..Default::default()
+            });
+        }
+    }
+    chart(
+        &out.join("fig4b_collapse_s.png"),
+        &Chart {
+            title: &format!("S(k, t) L_v⁻³ against k L_v (μ = {mu0}), mean ± error"),
+            x_label: "k L_v",
+            y_label: "S / L_v³",
+            log_x: true,
+            log_y: true,
+            series: &ss,
+            lines: &porod,
+            bands: &[Band::X(
+                pw.0,
+                pw.1,
+                format!("Porod window k L_v = {}..{}", pw.0, pw.1),
+            )],
+            join: true,
+            ..Default::default()
+        },
+    )?;
+    figs.push(Fig {
+        file: "fig4a_collapse_c.png",
+        caption: "Fig. 4(a): the velocity correlation C against r / L_v at several times, ensemble mean with standard errors; the shaded range is where the collapse quality is measured.".into(),
+    });
+    figs.push(Fig { file: "fig4b_collapse_s.png", caption: "Fig. 4(b): S L_v⁻³ against k L_v on log-log axes with the k⁻⁶ (generalized Porod) line through the last time's data at the start of the Porod window and the fitted tail where it is resolved, both drawn over the range where the last time's tail is resolved (a decade above its large-k floor, k below π over a cell) inside the window.".into() });
+
+    Ok(())
 }
 
 /// The cooling figures: T(t) per run with the Haff law over its window,
