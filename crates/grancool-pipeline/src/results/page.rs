@@ -103,6 +103,208 @@ pub(crate) fn report(
         .find(|r| r.quantity == Quantity::Alpha)
         .map_or((0.0, f64::INFINITY), |r| r.window);
 
+    fig_growth(&out, &lengths, (&rows, window, cell), &mus, &mut figs)?;
+    let (lt, lmu, lm) = (
+        lengths.f64("t")?,
+        lengths.f64("mu")?,
+        lengths.f64("l_v_mean")?,
+    );
+    fig_effective_exponent(&out, &lengths, &rows, &mus, &mut figs)?;
+    fig_collapse(
+        &out,
+        [&lengths, &corr, &strc],
+        (&rows, cell),
+        &mus,
+        &mut figs,
+    )?;
+
+    fig_cooling(&out, &thermo, &rows, &mus, &mut figs)?;
+    fig_snapshots(&out, &snaps, (l_box, cell), &mut figs)?;
+    fig_velocity_layers(&out, &first.coarse, &mut figs)?;
+
+    // report.md and index.html.
+    // Sections, assembled below in reading order: headline, notes,
+    // figures, every number, what was run.
+    let mut setup = String::new();
+    writeln!(setup, "## What was run\n")?;
+    writeln!(setup, "| member | stage | seconds |\n|---|---|---|")?;
+    for m in &inputs.members {
+        for (s, dir) in Stage::MEMBER
+            .iter()
+            .zip([&m.init, &m.md, &m.coarse, &m.correlate])
+        {
+            let secs = stage_seconds(dir).map_or("?".into(), |v| format!("{v:.1}"));
+            writeln!(setup, "| {} | {s} | {secs} |", m.label)?;
+        }
+    }
+    writeln!(
+        setup,
+        "\nPipeline file `{}`:\n\n```yaml\n{}```\n",
+        yaml.display(),
+        std::fs::read_to_string(yaml).unwrap_or_default()
+    )?;
+    let mut head = String::new();
+    if pipeline::sizes(p).len() > 1 {
+        writeln!(head, "# grancool report: {}, N = {n}\n", p.name)?;
+    } else {
+        writeln!(head, "# grancool report: {}\n", p.name)?;
+    }
+    writeln!(head, "{}\n", facts(p, n, l_box, m_cells, cell, &mus))?;
+    writeln!(head, "## Verdict: does L_v grow as t^(1/3)?\n")?;
+    writeln!(head, "{}\n", verdict_section(&rows, &mus))?;
+    writeln!(head, "## Headline\n")?;
+    writeln!(
+        head,
+        "| μ | growth exponent of L_v (C = 1/2) | of L_v,norm (C/A = 1/2) | spread over estimators | Porod exponent | collapse of C | Haff tau |\n|---|---|---|---|---|---|---|"
+    )?;
+    for &mu in &mus {
+        let pm = |q: Quantity| match headline(&rows, q, mu) {
+            Some((v, e, _)) if v.is_finite() && e.is_finite() => format!("{v:.3} ± {e:.3}"),
+            Some((v, _, _)) if v.is_finite() => format!("{v:.3}"),
+            Some(_) => rows
+                .iter()
+                .find(|r| r.quantity == q && r.mu == mu)
+                .map_or("-".into(), |r| r.method.clone()),
+            None => "-".into(),
+        };
+        writeln!(
+            head,
+            "| {mu} | {} (paper: 1/3) | {} | {} | {} (paper: -6) | {} (ideal: about 1) | {} |",
+            pm(Quantity::Alpha),
+            pm(Quantity::AlphaOf("l_v_norm")),
+            pm(Quantity::AlphaSpread),
+            pm(Quantity::PorodExponent),
+            pm(Quantity::CollapseC),
+            pm(Quantity::HaffTau)
+        )?;
+    }
+    let mut md = String::new();
+    writeln!(md, "\n## Every number\n")?;
+    writeln!(
+        md,
+        "| μ | quantity | value | error | paper / ideal | method |\n|---|---|---|---|---|---|"
+    )?;
+    let mut warnings = Vec::new();
+    for &mu in &mus {
+        for (q, refv) in [
+            (Quantity::Alpha, "1/3"),
+            (Quantity::AlphaOf("l_v_norm"), "1/3"),
+            (Quantity::AlphaOf("l_vm"), "1/3"),
+            (Quantity::AlphaOf("l_vm_norm"), "1/3"),
+            (Quantity::AlphaOf("l_v_zero"), "1/3"),
+            (Quantity::AlphaOf("l_v_int"), "1/3"),
+            (Quantity::AlphaOf("l_v_k"), "1/3"),
+            (Quantity::AlphaAuto("l_v"), "1/3"),
+            (Quantity::AlphaAuto("l_v_norm"), "1/3"),
+            (Quantity::AlphaOffset("l_v"), "1/3"),
+            (Quantity::AlphaOffset("l_v_norm"), "1/3"),
+            (Quantity::AlphaSpread, "0"),
+            (Quantity::AlphaCollapse, "1/3"),
+            (Quantity::PorodExponent, "-6"),
+            (Quantity::CollapseC, "about 1"),
+            (Quantity::CollapseS, "about 1"),
+            (Quantity::HaffTau, "-"),
+            (Quantity::HaffTLeave, "-"),
+        ] {
+            if let Some((v, e, m)) = headline(&rows, q, mu) {
+                let fmt = |x: f64| {
+                    if x.is_finite() {
+                        format!("{x:.4}")
+                    } else {
+                        "-".into()
+                    }
+                };
+                writeln!(
+                    md,
+                    "| {mu} | {q} | {} | {} | {refv} | {} |",
+                    fmt(v),
+                    fmt(e),
+                    m.replace('|', "\\|")
+                )?;
+                if v.is_nan() && q != Quantity::HaffTLeave {
+                    let how = rows
+                        .iter()
+                        .find(|r| r.quantity == q && r.mu == mu)
+                        .map_or("not computed".to_string(), |r| r.method.clone());
+                    warnings.push(format!("μ = {mu}: {q} {how}: {m}"));
+                }
+                if q == Quantity::AlphaSpread && m.contains("disagree") {
+                    warnings.push(format!(
+                        "μ = {mu}: the length estimators' growth exponents span {v:.3} ({}); the \
+                         growth is not yet one scaling regime at this size and time",
+                        m.split("; ").nth(1).unwrap_or("")
+                    ));
+                }
+            }
+        }
+        let ls: Vec<f64> = (0..lt.len())
+            .filter(|&k| lmu[k] == mu && lt[k] > 0.0 && lm[k].is_finite())
+            .map(|k| lm[k])
+            .collect();
+        if let (Some(a), Some(b)) = (ls.first(), ls.last()) {
+            if b / a < 3.0 {
+                warnings.push(format!(
+                    "μ = {mu}: L_v grew only {:.1}-fold; too short a run to pin an exponent",
+                    b / a
+                ));
+            }
+            if *b > l_box / 4.0 {
+                warnings.push(format!("μ = {mu}: L_v = {b:.2} exceeds L/4 = {:.2}: the box limits the late-time growth", l_box / 4.0));
+            }
+        }
+        let nr = rows.iter().find(|r| r.mu == mu).map_or(0, |r| r.n_runs);
+        if nr < 5 {
+            warnings.push(format!("μ = {mu}: {nr} runs; error bars from so few runs are rough and collapse measures use their spread"));
+        }
+    }
+    writeln!(head, "\n## Notes\n")?;
+    if warnings.is_empty() {
+        writeln!(head, "None.")?;
+    }
+    for w in &warnings {
+        writeln!(head, "- {w}")?;
+    }
+    writeln!(head, "\n## Figures\n")?;
+    for f in &figs {
+        // Scaled to the page; a click opens it at full size. The data charts
+        // have a vector copy beside them.
+        let svg = f.file.replace(".png", ".svg");
+        let vector = if out.join(&svg).exists() {
+            format!(" Vector copy: [{svg}]({svg}).")
+        } else {
+            String::new()
+        };
+        writeln!(
+            head,
+            "[![{}]({})]({})\n\n{}{vector}\n",
+            f.file, f.file, f.file, f.caption
+        )?;
+    }
+    let md = format!("{head}{md}\n{setup}");
+    grancool_io::atomic_write(&out.join("report.md"), |mut w| {
+        std::io::Write::write_all(&mut w, md.as_bytes())
+    })?;
+    let html = html_page(&format!("grancool report: {}", p.name), &md);
+    grancool_io::atomic_write(&out.join("index.html"), |mut w| {
+        std::io::Write::write_all(&mut w, html.as_bytes())
+    })?;
+    ui.say(format!(
+        "report: {} ({} figures)",
+        crate::results::publish::shown_result(&out.join("report.md")),
+        figs.len()
+    ));
+    Ok(out)
+}
+
+/// Fig. 3: L_v(t) with its fits and t^(1/3) through it, the local exponent
+/// below; Fig. 3b: the other length estimators of the first μ.
+fn fig_growth(
+    out: &Path,
+    lengths: &Table,
+    (rows, window, cell): (&[Row], (f64, f64), f64),
+    mus: &[f64],
+    figs: &mut Vec<Fig>,
+) -> Result<()> {
     // Fig. 3: L_v(t) with the fit and t^(1/3), local exponent below.
     let (lt, lmu, lm, le) = (
         lengths.f64("t")?,
@@ -113,7 +315,7 @@ pub(crate) fn report(
     let mut growth = Vec::new();
     let mut lines = Vec::new();
     let mut local = Vec::new();
-    for &mu in &mus {
+    for &mu in mus {
         let idx: Vec<usize> = (0..lt.len())
             .filter(|&k| lmu[k] == mu && lt[k] > 0.0)
             .collect();
@@ -138,7 +340,7 @@ pub(crate) fn report(
             ..Default::default()
         });
         if let Some((alpha, err, _)) =
-            headline(&rows, Quantity::Alpha, mu).filter(|h| h.0.is_finite())
+            headline(rows, Quantity::Alpha, mu).filter(|h| h.0.is_finite())
         {
             let w = rows
                 .iter()
@@ -337,191 +539,7 @@ pub(crate) fn report(
         figs.push(Fig { file: "fig3b_estimators.png", caption: format!("Fig. 3b: for μ = {}, the other length estimators (amplitude-normalised, masked, first zero, integral, 2π/⟨k⟩) on log-log axes, ensemble means with standard errors, and the power law of L_v,norm over the window from the data; the shaded band is below one cell.", mus.first().copied().unwrap_or(f64::NAN)) });
     }
 
-    fig_effective_exponent(&out, &lengths, &rows, &mus, &mut figs)?;
-    fig_collapse(
-        &out,
-        [&lengths, &corr, &strc],
-        (&rows, cell),
-        &mus,
-        &mut figs,
-    )?;
-
-    fig_cooling(&out, &thermo, &rows, &mus, &mut figs)?;
-    fig_snapshots(&out, &snaps, (l_box, cell), &mut figs)?;
-    fig_velocity_layers(&out, &first.coarse, &mut figs)?;
-
-    // report.md and index.html.
-    // Sections, assembled below in reading order: headline, notes,
-    // figures, every number, what was run.
-    let mut setup = String::new();
-    writeln!(setup, "## What was run\n")?;
-    writeln!(setup, "| member | stage | seconds |\n|---|---|---|")?;
-    for m in &inputs.members {
-        for (s, dir) in Stage::MEMBER
-            .iter()
-            .zip([&m.init, &m.md, &m.coarse, &m.correlate])
-        {
-            let secs = stage_seconds(dir).map_or("?".into(), |v| format!("{v:.1}"));
-            writeln!(setup, "| {} | {s} | {secs} |", m.label)?;
-        }
-    }
-    writeln!(
-        setup,
-        "\nPipeline file `{}`:\n\n```yaml\n{}```\n",
-        yaml.display(),
-        std::fs::read_to_string(yaml).unwrap_or_default()
-    )?;
-    let mut head = String::new();
-    if pipeline::sizes(p).len() > 1 {
-        writeln!(head, "# grancool report: {}, N = {n}\n", p.name)?;
-    } else {
-        writeln!(head, "# grancool report: {}\n", p.name)?;
-    }
-    writeln!(head, "{}\n", facts(p, n, l_box, m_cells, cell, &mus))?;
-    writeln!(head, "## Verdict: does L_v grow as t^(1/3)?\n")?;
-    writeln!(head, "{}\n", verdict_section(&rows, &mus))?;
-    writeln!(head, "## Headline\n")?;
-    writeln!(
-        head,
-        "| μ | growth exponent of L_v (C = 1/2) | of L_v,norm (C/A = 1/2) | spread over estimators | Porod exponent | collapse of C | Haff tau |\n|---|---|---|---|---|---|---|"
-    )?;
-    for &mu in &mus {
-        let pm = |q: Quantity| match headline(&rows, q, mu) {
-            Some((v, e, _)) if v.is_finite() && e.is_finite() => format!("{v:.3} ± {e:.3}"),
-            Some((v, _, _)) if v.is_finite() => format!("{v:.3}"),
-            Some(_) => rows
-                .iter()
-                .find(|r| r.quantity == q && r.mu == mu)
-                .map_or("-".into(), |r| r.method.clone()),
-            None => "-".into(),
-        };
-        writeln!(
-            head,
-            "| {mu} | {} (paper: 1/3) | {} | {} | {} (paper: -6) | {} (ideal: about 1) | {} |",
-            pm(Quantity::Alpha),
-            pm(Quantity::AlphaOf("l_v_norm")),
-            pm(Quantity::AlphaSpread),
-            pm(Quantity::PorodExponent),
-            pm(Quantity::CollapseC),
-            pm(Quantity::HaffTau)
-        )?;
-    }
-    let mut md = String::new();
-    writeln!(md, "\n## Every number\n")?;
-    writeln!(
-        md,
-        "| μ | quantity | value | error | paper / ideal | method |\n|---|---|---|---|---|---|"
-    )?;
-    let mut warnings = Vec::new();
-    for &mu in &mus {
-        for (q, refv) in [
-            (Quantity::Alpha, "1/3"),
-            (Quantity::AlphaOf("l_v_norm"), "1/3"),
-            (Quantity::AlphaOf("l_vm"), "1/3"),
-            (Quantity::AlphaOf("l_vm_norm"), "1/3"),
-            (Quantity::AlphaOf("l_v_zero"), "1/3"),
-            (Quantity::AlphaOf("l_v_int"), "1/3"),
-            (Quantity::AlphaOf("l_v_k"), "1/3"),
-            (Quantity::AlphaAuto("l_v"), "1/3"),
-            (Quantity::AlphaAuto("l_v_norm"), "1/3"),
-            (Quantity::AlphaOffset("l_v"), "1/3"),
-            (Quantity::AlphaOffset("l_v_norm"), "1/3"),
-            (Quantity::AlphaSpread, "0"),
-            (Quantity::AlphaCollapse, "1/3"),
-            (Quantity::PorodExponent, "-6"),
-            (Quantity::CollapseC, "about 1"),
-            (Quantity::CollapseS, "about 1"),
-            (Quantity::HaffTau, "-"),
-            (Quantity::HaffTLeave, "-"),
-        ] {
-            if let Some((v, e, m)) = headline(&rows, q, mu) {
-                let fmt = |x: f64| {
-                    if x.is_finite() {
-                        format!("{x:.4}")
-                    } else {
-                        "-".into()
-                    }
-                };
-                writeln!(
-                    md,
-                    "| {mu} | {q} | {} | {} | {refv} | {} |",
-                    fmt(v),
-                    fmt(e),
-                    m.replace('|', "\\|")
-                )?;
-                if v.is_nan() && q != Quantity::HaffTLeave {
-                    let how = rows
-                        .iter()
-                        .find(|r| r.quantity == q && r.mu == mu)
-                        .map_or("not computed".to_string(), |r| r.method.clone());
-                    warnings.push(format!("μ = {mu}: {q} {how}: {m}"));
-                }
-                if q == Quantity::AlphaSpread && m.contains("disagree") {
-                    warnings.push(format!(
-                        "μ = {mu}: the length estimators' growth exponents span {v:.3} ({}); the \
-                         growth is not yet one scaling regime at this size and time",
-                        m.split("; ").nth(1).unwrap_or("")
-                    ));
-                }
-            }
-        }
-        let ls: Vec<f64> = (0..lt.len())
-            .filter(|&k| lmu[k] == mu && lt[k] > 0.0 && lm[k].is_finite())
-            .map(|k| lm[k])
-            .collect();
-        if let (Some(a), Some(b)) = (ls.first(), ls.last()) {
-            if b / a < 3.0 {
-                warnings.push(format!(
-                    "μ = {mu}: L_v grew only {:.1}-fold; too short a run to pin an exponent",
-                    b / a
-                ));
-            }
-            if *b > l_box / 4.0 {
-                warnings.push(format!("μ = {mu}: L_v = {b:.2} exceeds L/4 = {:.2}: the box limits the late-time growth", l_box / 4.0));
-            }
-        }
-        let nr = rows.iter().find(|r| r.mu == mu).map_or(0, |r| r.n_runs);
-        if nr < 5 {
-            warnings.push(format!("μ = {mu}: {nr} runs; error bars from so few runs are rough and collapse measures use their spread"));
-        }
-    }
-    writeln!(head, "\n## Notes\n")?;
-    if warnings.is_empty() {
-        writeln!(head, "None.")?;
-    }
-    for w in &warnings {
-        writeln!(head, "- {w}")?;
-    }
-    writeln!(head, "\n## Figures\n")?;
-    for f in &figs {
-        // Scaled to the page; a click opens it at full size. The data charts
-        // have a vector copy beside them.
-        let svg = f.file.replace(".png", ".svg");
-        let vector = if out.join(&svg).exists() {
-            format!(" Vector copy: [{svg}]({svg}).")
-        } else {
-            String::new()
-        };
-        writeln!(
-            head,
-            "[![{}]({})]({})\n\n{}{vector}\n",
-            f.file, f.file, f.file, f.caption
-        )?;
-    }
-    let md = format!("{head}{md}\n{setup}");
-    grancool_io::atomic_write(&out.join("report.md"), |mut w| {
-        std::io::Write::write_all(&mut w, md.as_bytes())
-    })?;
-    let html = html_page(&format!("grancool report: {}", p.name), &md);
-    grancool_io::atomic_write(&out.join("index.html"), |mut w| {
-        std::io::Write::write_all(&mut w, html.as_bytes())
-    })?;
-    ui.say(format!(
-        "report: {} ({} figures)",
-        crate::results::publish::shown_result(&out.join("report.md")),
-        figs.len()
-    ));
-    Ok(out)
+    Ok(())
 }
 
 /// Fig. 5: the effective exponent against 1 / L over each late window,
