@@ -104,11 +104,6 @@ pub(crate) fn report(
         .map_or((0.0, f64::INFINITY), |r| r.window);
 
     fig_growth(&out, &lengths, (&rows, window, cell), &mus, &mut figs)?;
-    let (lt, lmu, lm) = (
-        lengths.f64("t")?,
-        lengths.f64("mu")?,
-        lengths.f64("l_v_mean")?,
-    );
     fig_effective_exponent(&out, &lengths, &rows, &mus, &mut figs)?;
     fig_collapse(
         &out,
@@ -122,6 +117,34 @@ pub(crate) fn report(
     fig_snapshots(&out, &snaps, (l_box, cell), &mut figs)?;
     fig_velocity_layers(&out, &first.coarse, &mut figs)?;
 
+    write_page(
+        p,
+        (yaml, n, inputs),
+        &out,
+        &figs,
+        (&rows, &mus, l_box, m_cells),
+        &lengths,
+        ui,
+    )?;
+    Ok(out)
+}
+
+/// `report.md` and `index.html`: the headline, the notes, the figures,
+/// every number and what was run, in reading order.
+fn write_page(
+    p: &Pipeline,
+    (yaml, n, inputs): (&Path, usize, &Inputs),
+    out: &Path,
+    figs: &[Fig],
+    (rows, mus, l_box, m_cells): (&[Row], &[f64], f64, u64),
+    lengths: &Table,
+    ui: Ui,
+) -> Result<()> {
+    let (lt, lmu, lm) = (
+        lengths.f64("t")?,
+        lengths.f64("mu")?,
+        lengths.f64("l_v_mean")?,
+    );
     // report.md and index.html.
     // Sections, assembled below in reading order: headline, notes,
     // figures, every number, what was run.
@@ -149,16 +172,17 @@ pub(crate) fn report(
     } else {
         writeln!(head, "# grancool report: {}\n", p.name)?;
     }
-    writeln!(head, "{}\n", facts(p, n, l_box, m_cells, cell, &mus))?;
+    let cell = l_box / m_cells as f64;
+    writeln!(head, "{}\n", facts(p, n, l_box, m_cells, cell, mus))?;
     writeln!(head, "## Verdict: does L_v grow as t^(1/3)?\n")?;
-    writeln!(head, "{}\n", verdict_section(&rows, &mus))?;
+    writeln!(head, "{}\n", verdict_section(rows, mus))?;
     writeln!(head, "## Headline\n")?;
     writeln!(
         head,
         "| μ | growth exponent of L_v (C = 1/2) | of L_v,norm (C/A = 1/2) | spread over estimators | Porod exponent | collapse of C | Haff tau |\n|---|---|---|---|---|---|---|"
     )?;
-    for &mu in &mus {
-        let pm = |q: Quantity| match headline(&rows, q, mu) {
+    for &mu in mus {
+        let pm = |q: Quantity| match headline(rows, q, mu) {
             Some((v, e, _)) if v.is_finite() && e.is_finite() => format!("{v:.3} ± {e:.3}"),
             Some((v, _, _)) if v.is_finite() => format!("{v:.3}"),
             Some(_) => rows
@@ -185,7 +209,7 @@ pub(crate) fn report(
         "| μ | quantity | value | error | paper / ideal | method |\n|---|---|---|---|---|---|"
     )?;
     let mut warnings = Vec::new();
-    for &mu in &mus {
+    for &mu in mus {
         for (q, refv) in [
             (Quantity::Alpha, "1/3"),
             (Quantity::AlphaOf("l_v_norm"), "1/3"),
@@ -206,7 +230,7 @@ pub(crate) fn report(
             (Quantity::HaffTau, "-"),
             (Quantity::HaffTLeave, "-"),
         ] {
-            if let Some((v, e, m)) = headline(&rows, q, mu) {
+            if let Some((v, e, m)) = headline(rows, q, mu) {
                 let fmt = |x: f64| {
                     if x.is_finite() {
                         format!("{x:.4}")
@@ -265,7 +289,7 @@ pub(crate) fn report(
         writeln!(head, "- {w}")?;
     }
     writeln!(head, "\n## Figures\n")?;
-    for f in &figs {
+    for f in figs {
         // Scaled to the page; a click opens it at full size. The data charts
         // have a vector copy beside them.
         let svg = f.file.replace(".png", ".svg");
@@ -293,7 +317,7 @@ pub(crate) fn report(
         crate::results::publish::shown_result(&out.join("report.md")),
         figs.len()
     ));
-    Ok(out)
+    Ok(())
 }
 
 /// Fig. 3: L_v(t) with its fits and t^(1/3) through it, the local exponent
