@@ -755,13 +755,53 @@ fn fig_collapse(
         },
     )?;
     let ss: Vec<Series> = curves(strc, "k", "s", &|k, s, l| (k * l, s / l.powi(3)))?;
+    let l_last = pick.last().map(|&(_, l)| l);
+    let (pw, porod) = porod_lines(rows, mu0, ss.last(), l_last, cell);
+    chart(
+        &out.join("fig4b_collapse_s.png"),
+        &Chart {
+            title: &format!("S(k, t) L_v⁻³ against k L_v (μ = {mu0}), mean ± error"),
+            x_label: "k L_v",
+            y_label: "S / L_v³",
+            log_x: true,
+            log_y: true,
+            series: &ss,
+            lines: &porod,
+            bands: &[Band::X(
+                pw.0,
+                pw.1,
+                format!("Porod window k L_v = {}..{}", pw.0, pw.1),
+            )],
+            join: true,
+            ..Default::default()
+        },
+    )?;
+    figs.push(Fig {
+        file: "fig4a_collapse_c.png",
+        caption: "Fig. 4(a): the velocity correlation C against r / L_v at several times, ensemble mean with standard errors; the shaded range is where the collapse quality is measured.".into(),
+    });
+    figs.push(Fig { file: "fig4b_collapse_s.png", caption: "Fig. 4(b): S L_v⁻³ against k L_v on log-log axes with the k⁻⁶ (generalized Porod) line through the last time's data at the start of the Porod window and the fitted tail where it is resolved, both drawn over the range where the last time's tail is resolved (a decade above its large-k floor, k below π over a cell) inside the window.".into() });
+
+    Ok(())
+}
+
+/// Fig. 4(b)'s lines: the Porod window, k⁻⁶ through the last time's point
+/// nearest its start and the fitted tail, both over the range where that
+/// tail is resolved.
+fn porod_lines(
+    rows: &[Row],
+    mu0: f64,
+    last: Option<&Series>,
+    l_last: Option<f64>,
+    cell: f64,
+) -> ((f64, f64), Vec<PowerLine>) {
     // The k^-6 line through the last time's point nearest the start of the
     // Porod window.
     let pw = rows
         .iter()
         .find(|r| r.quantity == Quantity::PorodExponent && r.mu == mu0)
         .map_or((2.5, 10.0), |r| r.window);
-    let anchor = ss.last().and_then(|s| {
+    let anchor = last.and_then(|s| {
         s.points
             .iter()
             .filter(|p| p.0 > 0.0 && p.1 > 0.0)
@@ -775,7 +815,7 @@ fn fig_collapse(
     // Where the last time's tail is resolved (a decade above its large-k
     // floor, k below π over a cell) inside the Porod window: the lines span
     // that range, the one the fit uses.
-    let resolved = pick.last().zip(ss.last()).and_then(|(&(_, l_last), s)| {
+    let resolved = l_last.zip(last).and_then(|(l_last, s)| {
         let (x, y): (Vec<f64>, Vec<f64>) = s.points.iter().copied().unzip();
         let (keep, _) =
             grancool_scaling::porod_window(&x, &y, std::f64::consts::PI / cell * l_last);
@@ -813,32 +853,7 @@ fn fig_collapse(
             });
         }
     }
-    chart(
-        &out.join("fig4b_collapse_s.png"),
-        &Chart {
-            title: &format!("S(k, t) L_v⁻³ against k L_v (μ = {mu0}), mean ± error"),
-            x_label: "k L_v",
-            y_label: "S / L_v³",
-            log_x: true,
-            log_y: true,
-            series: &ss,
-            lines: &porod,
-            bands: &[Band::X(
-                pw.0,
-                pw.1,
-                format!("Porod window k L_v = {}..{}", pw.0, pw.1),
-            )],
-            join: true,
-            ..Default::default()
-        },
-    )?;
-    figs.push(Fig {
-        file: "fig4a_collapse_c.png",
-        caption: "Fig. 4(a): the velocity correlation C against r / L_v at several times, ensemble mean with standard errors; the shaded range is where the collapse quality is measured.".into(),
-    });
-    figs.push(Fig { file: "fig4b_collapse_s.png", caption: "Fig. 4(b): S L_v⁻³ against k L_v on log-log axes with the k⁻⁶ (generalized Porod) line through the last time's data at the start of the Porod window and the fitted tail where it is resolved, both drawn over the range where the last time's tail is resolved (a decade above its large-k floor, k below π over a cell) inside the window.".into() });
-
-    Ok(())
+    (pw, porod)
 }
 
 /// The cooling figures: T(t) per run with the Haff law over its window,
