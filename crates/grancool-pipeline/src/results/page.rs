@@ -148,24 +148,7 @@ fn write_page(
     // report.md and index.html.
     // Sections, assembled below in reading order: headline, notes,
     // figures, every number, what was run.
-    let mut setup = String::new();
-    writeln!(setup, "## What was run\n")?;
-    writeln!(setup, "| member | stage | seconds |\n|---|---|---|")?;
-    for m in &inputs.members {
-        for (s, dir) in Stage::MEMBER
-            .iter()
-            .zip([&m.init, &m.md, &m.coarse, &m.correlate])
-        {
-            let secs = stage_seconds(dir).map_or("?".into(), |v| format!("{v:.1}"));
-            writeln!(setup, "| {} | {s} | {secs} |", m.label)?;
-        }
-    }
-    writeln!(
-        setup,
-        "\nPipeline file `{}`:\n\n```yaml\n{}```\n",
-        yaml.display(),
-        std::fs::read_to_string(yaml).unwrap_or_default()
-    )?;
+    let setup = what_was_run(yaml, inputs)?;
     let mut head = String::new();
     if pipeline::sizes(p).len() > 1 {
         writeln!(head, "# grancool report: {}, N = {n}\n", p.name)?;
@@ -176,32 +159,7 @@ fn write_page(
     writeln!(head, "{}\n", facts(p, n, l_box, m_cells, cell, mus))?;
     writeln!(head, "## Verdict: does L_v grow as t^(1/3)?\n")?;
     writeln!(head, "{}\n", verdict_section(rows, mus))?;
-    writeln!(head, "## Headline\n")?;
-    writeln!(
-        head,
-        "| μ | growth exponent of L_v (C = 1/2) | of L_v,norm (C/A = 1/2) | spread over estimators | Porod exponent | collapse of C | Haff tau |\n|---|---|---|---|---|---|---|"
-    )?;
-    for &mu in mus {
-        let pm = |q: Quantity| match headline(rows, q, mu) {
-            Some((v, e, _)) if v.is_finite() && e.is_finite() => format!("{v:.3} ± {e:.3}"),
-            Some((v, _, _)) if v.is_finite() => format!("{v:.3}"),
-            Some(_) => rows
-                .iter()
-                .find(|r| r.quantity == q && r.mu == mu)
-                .map_or("-".into(), |r| r.method.clone()),
-            None => "-".into(),
-        };
-        writeln!(
-            head,
-            "| {mu} | {} (paper: 1/3) | {} | {} | {} (paper: -6) | {} (ideal: about 1) | {} |",
-            pm(Quantity::Alpha),
-            pm(Quantity::AlphaOf("l_v_norm")),
-            pm(Quantity::AlphaSpread),
-            pm(Quantity::PorodExponent),
-            pm(Quantity::CollapseC),
-            pm(Quantity::HaffTau)
-        )?;
-    }
+    head += &headline_table(rows, mus)?;
     let mut md = String::new();
     writeln!(md, "\n## Every number\n")?;
     writeln!(
@@ -318,6 +276,62 @@ fn write_page(
         figs.len()
     ));
     Ok(())
+}
+
+/// The page's last section: each member's stages with their seconds, and
+/// the pipeline file.
+fn what_was_run(yaml: &Path, inputs: &Inputs) -> Result<String> {
+    let mut setup = String::new();
+    writeln!(setup, "## What was run\n")?;
+    writeln!(setup, "| member | stage | seconds |\n|---|---|---|")?;
+    for m in &inputs.members {
+        for (s, dir) in Stage::MEMBER
+            .iter()
+            .zip([&m.init, &m.md, &m.coarse, &m.correlate])
+        {
+            let secs = stage_seconds(dir).map_or("?".into(), |v| format!("{v:.1}"));
+            writeln!(setup, "| {} | {s} | {secs} |", m.label)?;
+        }
+    }
+    writeln!(
+        setup,
+        "\nPipeline file `{}`:\n\n```yaml\n{}```\n",
+        yaml.display(),
+        std::fs::read_to_string(yaml).unwrap_or_default()
+    )?;
+    Ok(setup)
+}
+
+/// The headline table: one row a μ, the paper's numbers beside.
+fn headline_table(rows: &[Row], mus: &[f64]) -> Result<String> {
+    let mut head = String::new();
+    writeln!(head, "## Headline\n")?;
+    writeln!(
+        head,
+        "| μ | growth exponent of L_v (C = 1/2) | of L_v,norm (C/A = 1/2) | spread over estimators | Porod exponent | collapse of C | Haff tau |\n|---|---|---|---|---|---|---|"
+    )?;
+    for &mu in mus {
+        let pm = |q: Quantity| match headline(rows, q, mu) {
+            Some((v, e, _)) if v.is_finite() && e.is_finite() => format!("{v:.3} ± {e:.3}"),
+            Some((v, _, _)) if v.is_finite() => format!("{v:.3}"),
+            Some(_) => rows
+                .iter()
+                .find(|r| r.quantity == q && r.mu == mu)
+                .map_or("-".into(), |r| r.method.clone()),
+            None => "-".into(),
+        };
+        writeln!(
+            head,
+            "| {mu} | {} (paper: 1/3) | {} | {} | {} (paper: -6) | {} (ideal: about 1) | {} |",
+            pm(Quantity::Alpha),
+            pm(Quantity::AlphaOf("l_v_norm")),
+            pm(Quantity::AlphaSpread),
+            pm(Quantity::PorodExponent),
+            pm(Quantity::CollapseC),
+            pm(Quantity::HaffTau)
+        )?;
+    }
+    Ok(head)
 }
 
 /// Fig. 3: L_v(t) with its fits and t^(1/3) through it, the local exponent
