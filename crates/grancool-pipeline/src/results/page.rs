@@ -343,6 +343,85 @@ fn fig_growth(
     mus: &[f64],
     figs: &mut Vec<Fig>,
 ) -> Result<()> {
+    let (mut growth, lines, local) = growth_series(lengths, rows, mus, window)?;
+    // The paper's L_v in Fig. 3 with its fits; the other estimators (of the
+    // first mu) in Fig. 3b, each in its own colour.
+    let others: Vec<Series> = growth.split_off(mus.len().min(growth.len()));
+    let (lines_norm, lines): (Vec<PowerLine>, Vec<PowerLine>) = lines
+        .into_iter()
+        .partition(|l| l.label.starts_with("L_v,norm, t = "));
+    let lines_norm: Vec<PowerLine> = lines_norm
+        .into_iter()
+        .map(|l| PowerLine {
+            colour: Some(0),
+            ..l
+        })
+        .collect();
+    let fit_band = Band::X(
+        window.0,
+        window.1,
+        format!("fit window t = {}..{}", window.0, window.1),
+    );
+    let growth_bands = [
+        fit_band.clone(),
+        Band::Y(0.0, cell, format!("below one cell ({cell:.3}): unresolved")),
+    ];
+    chart_pair(
+        &out.join("fig3_growth.png"),
+        &Chart {
+            title: "L_v (C = 1/2), ensemble mean ± standard error",
+            x_label: "t (R1 √(m / T0))",
+            y_label: "L_v / R1",
+            log_x: true,
+            log_y: true,
+            series: &growth,
+            lines: &lines,
+            bands: &growth_bands,
+            ..Default::default()
+        },
+        &Chart {
+            title: "local exponents (± error over runs)",
+            x_label: "t (R1 √(m / T0))",
+            y_label: "exponent",
+            log_x: true,
+            series: &local,
+            lines: &exponent_marks(),
+            bands: std::slice::from_ref(&fit_band),
+            join: true,
+            ..Default::default()
+        },
+    )?;
+    figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) (C = 1/2, the paper's) on log-log axes, ensemble means with standard errors; its power law fitted over the configured window (black) and over the window from the data (in its colour), and t^(1/3) drawn through the data where the late window starts (3 cells); the shaded band is below one cell. Below: the local exponents of L_v and of L_v,norm − L0 (L0 from the offset fit) with their errors over runs, and the exponents 1/3 (the paper's) and 1/4 as horizontal lines.".into() });
+    if !others.is_empty() {
+        chart(
+            &out.join("fig3b_estimators.png"),
+            &Chart {
+                title: "the other length estimators, ensemble mean ± standard error",
+                x_label: "t (R1 √(m / T0))",
+                y_label: "L / R1",
+                log_x: true,
+                log_y: true,
+                series: &others,
+                lines: &lines_norm,
+                bands: &growth_bands,
+                ..Default::default()
+            },
+        )?;
+        figs.push(Fig { file: "fig3b_estimators.png", caption: format!("Fig. 3b: for μ = {}, the other length estimators (amplitude-normalised, masked, first zero, integral, 2π/⟨k⟩) on log-log axes, ensemble means with standard errors, and the power law of L_v,norm over the window from the data; the shaded band is below one cell.", mus.first().copied().unwrap_or(f64::NAN)) });
+    }
+
+    Ok(())
+}
+
+/// Fig. 3's data: each μ's L_v(t) (then the other estimators of the first
+/// μ), the power laws fitted and t^(1/3) through the data, and the local
+/// exponents.
+fn growth_series(
+    lengths: &Table,
+    rows: &[Row],
+    mus: &[f64],
+    window: (f64, f64),
+) -> Result<(Vec<Series>, Vec<PowerLine>, Vec<Series>)> {
     // Fig. 3: L_v(t) with the fit and t^(1/3), local exponent below.
     let (lt, lmu, lm, le) = (
         lengths.f64("t")?,
@@ -511,73 +590,7 @@ fn fig_growth(
             ..Default::default()
         });
     }
-    // The paper's L_v in Fig. 3 with its fits; the other estimators (of the
-    // first mu) in Fig. 3b, each in its own colour.
-    let others: Vec<Series> = growth.split_off(mus.len().min(growth.len()));
-    let (lines_norm, lines): (Vec<PowerLine>, Vec<PowerLine>) = lines
-        .into_iter()
-        .partition(|l| l.label.starts_with("L_v,norm, t = "));
-    let lines_norm: Vec<PowerLine> = lines_norm
-        .into_iter()
-        .map(|l| PowerLine {
-            colour: Some(0),
-            ..l
-        })
-        .collect();
-    let fit_band = Band::X(
-        window.0,
-        window.1,
-        format!("fit window t = {}..{}", window.0, window.1),
-    );
-    let growth_bands = [
-        fit_band.clone(),
-        Band::Y(0.0, cell, format!("below one cell ({cell:.3}): unresolved")),
-    ];
-    chart_pair(
-        &out.join("fig3_growth.png"),
-        &Chart {
-            title: "L_v (C = 1/2), ensemble mean ± standard error",
-            x_label: "t (R1 √(m / T0))",
-            y_label: "L_v / R1",
-            log_x: true,
-            log_y: true,
-            series: &growth,
-            lines: &lines,
-            bands: &growth_bands,
-            ..Default::default()
-        },
-        &Chart {
-            title: "local exponents (± error over runs)",
-            x_label: "t (R1 √(m / T0))",
-            y_label: "exponent",
-            log_x: true,
-            series: &local,
-            lines: &exponent_marks(),
-            bands: std::slice::from_ref(&fit_band),
-            join: true,
-            ..Default::default()
-        },
-    )?;
-    figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) (C = 1/2, the paper's) on log-log axes, ensemble means with standard errors; its power law fitted over the configured window (black) and over the window from the data (in its colour), and t^(1/3) drawn through the data where the late window starts (3 cells); the shaded band is below one cell. Below: the local exponents of L_v and of L_v,norm − L0 (L0 from the offset fit) with their errors over runs, and the exponents 1/3 (the paper's) and 1/4 as horizontal lines.".into() });
-    if !others.is_empty() {
-        chart(
-            &out.join("fig3b_estimators.png"),
-            &Chart {
-                title: "the other length estimators, ensemble mean ± standard error",
-                x_label: "t (R1 √(m / T0))",
-                y_label: "L / R1",
-                log_x: true,
-                log_y: true,
-                series: &others,
-                lines: &lines_norm,
-                bands: &growth_bands,
-                ..Default::default()
-            },
-        )?;
-        figs.push(Fig { file: "fig3b_estimators.png", caption: format!("Fig. 3b: for μ = {}, the other length estimators (amplitude-normalised, masked, first zero, integral, 2π/⟨k⟩) on log-log axes, ensemble means with standard errors, and the power law of L_v,norm over the window from the data; the shaded band is below one cell.", mus.first().copied().unwrap_or(f64::NAN)) });
-    }
-
-    Ok(())
+    Ok((growth, lines, local))
 }
 
 /// Fig. 5: the effective exponent against 1 / L over each late window,
