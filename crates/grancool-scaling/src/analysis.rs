@@ -367,7 +367,7 @@ fn mean_curve(runs: &[&Run], t: f64, pick: fn(&Run) -> &Vec<(f64, f64, f64)>) ->
 /// The row of a collapse quality: its value, or why it was not computed
 /// (NaN quality: the errors needed 2 runs).
 fn collapse_row(
-    row: impl Fn(Quantity, f64, f64, (f64, f64), &str, String) -> Row,
+    r: RowOf,
     quantity: Quantity,
     method: &str,
     q: Result<(f64, usize), ScaleError>,
@@ -376,9 +376,9 @@ fn collapse_row(
 ) -> Row {
     match q {
         Ok((q, n)) if q.is_finite() => {
-            row(quantity, q, f64::NAN, window, method, format!("{n} points"))
+            r.row(quantity, q, f64::NAN, window, method, format!("{n} points"))
         }
-        Ok(_) => row(
+        Ok(_) => r.row(
             quantity,
             f64::NAN,
             f64::NAN,
@@ -386,7 +386,7 @@ fn collapse_row(
             "not computed",
             note_err.to_string(),
         ),
-        Err(e) => row(
+        Err(e) => r.row(
             quantity,
             f64::NAN,
             f64::NAN,
@@ -396,6 +396,33 @@ fn collapse_row(
         ),
     }
 }
+/// The rows of one μ's ensemble: its μ and run count in every row.
+#[derive(Debug, Clone, Copy)]
+struct RowOf {
+    mu: f64,
+    nr: usize,
+}
+
+impl RowOf {
+    fn row(self, q: Quantity, v: f64, e: f64, w: (f64, f64), m: &str, note: String) -> Row {
+        Row {
+            quantity: q,
+            mu: self.mu,
+            value: v,
+            error: e,
+            window: w,
+            method: m.into(),
+            note,
+            n_runs: self.nr,
+        }
+    }
+
+    /// A row that could not be computed, with the reason.
+    fn skip(self, q: Quantity, w: (f64, f64), why: String) -> Row {
+        self.row(q, f64::NAN, f64::NAN, w, "not computed", why)
+    }
+}
+
 /// The rows of the scaling table for an ensemble: `runs` (any number of
 /// μ, grouped here) and their cooling curves.
 pub fn analyse(
@@ -417,20 +444,7 @@ pub fn analyse(
         let runs: Vec<&Run> = runs.iter().filter(|r| r.mu == *mu).collect();
         let th: Vec<&Cooling> = cooling.iter().filter(|c| c.mu == *mu).collect();
         let nr = runs.len();
-        let row = |q: Quantity, v: f64, e: f64, w: (f64, f64), m: &str, note: String| Row {
-            quantity: q,
-            mu: *mu,
-            value: v,
-            error: e,
-            window: w,
-            method: m.into(),
-            note,
-            n_runs: nr,
-        };
-        // A row that could not be computed, with the reason.
-        let skip = |q: Quantity, w: (f64, f64), why: String| {
-            row(q, f64::NAN, f64::NAN, w, "not computed", why)
-        };
+        let r = RowOf { mu: *mu, nr };
         let t_all = runs[0].t.clone();
         // Everything below indexes every run by the first run's times.
         if let Some(k) = runs.iter().position(|r| r.t != t_all) {
@@ -462,7 +476,7 @@ pub fn analyse(
         };
         let series = series_of("l_v");
         match growth(&series, window, a.n_boot, a.boot_seed) {
-            Ok(g) => rows.push(row(
+            Ok(g) => rows.push(r.row(
                 Quantity::Alpha,
                 g.alpha,
                 g.alpha_err,
@@ -473,7 +487,7 @@ pub fn analyse(
                     g.n_times, g.alpha_fit_err
                 ),
             )),
-            Err(e) => rows.push(skip(Quantity::Alpha, window, e.to_string())),
+            Err(e) => rows.push(r.skip(Quantity::Alpha, window, e.to_string())),
         }
         // The other estimators: when they disagree, the regime is not yet
         // scaling.
@@ -491,7 +505,7 @@ pub fn analyse(
                     if !name.starts_with("l_rho") {
                         alphas.push((name.to_string(), g.alpha, g.alpha_err));
                     }
-                    rows.push(row(
+                    rows.push(r.row(
                         q,
                         g.alpha,
                         g.alpha_err,
@@ -500,7 +514,7 @@ pub fn analyse(
                         format!("{} times", g.n_times),
                     ));
                 }
-                Err(e) => rows.push(skip(q, window, e.to_string())),
+                Err(e) => rows.push(r.skip(q, window, e.to_string())),
             }
         }
         if alphas.len() >= 2 {
@@ -512,7 +526,7 @@ pub fn analyse(
                 .filter(|e| e.is_finite())
                 .fold(0.0, f64::max);
             let spread = hi.1 - lo.1;
-            rows.push(row(
+            rows.push(r.row(
                 Quantity::AlphaSpread,
                 spread,
                 f64::NAN,
@@ -540,7 +554,7 @@ pub fn analyse(
             match offset_growth(&series, window, a.n_boot.min(a.n_boot_offset), a.boot_seed) {
                 Ok((f, l0_err, al_err)) => {
                     l0_of.insert(name, f.l0);
-                    rows.push(row(
+                    rows.push(r.row(
                 q,
                     f.alpha,
                     al_err,
@@ -556,7 +570,7 @@ pub fn analyse(
                     ),
                 ));
                 }
-                Err(e) => rows.push(skip(q, window, e.to_string())),
+                Err(e) => rows.push(r.skip(q, window, e.to_string())),
             }
         }
         // Ensemble-mean L_v at each time (mean of ln L over runs).
@@ -565,7 +579,7 @@ pub fn analyse(
             .collect();
         let per_run: Vec<Vec<f64>> = runs.iter().map(|r| r.l_v.clone()).collect();
         for (tm, s, err) in local_with_errors(&t_all, &mean_l, &per_run) {
-            rows.push(row(
+            rows.push(r.row(
                 Quantity::LocalAlpha,
                 s,
                 err,
@@ -585,7 +599,7 @@ pub fn analyse(
                 .map(|k| shifted.iter().map(|s| s[k]).sum::<f64>() / nr as f64)
                 .collect();
             for (tm, v, err) in local_with_errors(&t_all, &mean, &shifted) {
-                rows.push(row(
+                rows.push(r.row(
                     Quantity::LocalAlphaOffsetLvNorm,
                     v,
                     err,
@@ -596,7 +610,7 @@ pub fn analyse(
             }
         }
         for (k, &t) in t_all.iter().enumerate() {
-            rows.push(row(
+            rows.push(r.row(
                 Quantity::LvGeomean,
                 mean_l[k],
                 f64::NAN,
@@ -640,7 +654,7 @@ pub fn analyse(
             String::new()
         };
         rows.push(collapse_row(
-            row,
+            r,
             Quantity::CollapseC,
             &format!(
                 "Houdayer-Hartmann S of C(r/L_v), r/L_v <= {}",
@@ -666,7 +680,7 @@ pub fn analyse(
         let ctimes: Vec<f64> = times.iter().map(|&k| t_all[k]).collect();
         if nr >= 2 && raw_c.len() == ctimes.len() {
             match best_collapse_exponent(&ctimes, &raw_c, 0.0, 1.0, a.collapse_exponent_points) {
-                Ok((ab, err, smin)) => rows.push(row(
+                Ok((ab, err, smin)) => rows.push(r.row(
                     Quantity::AlphaCollapse,
                     ab,
                     err,
@@ -674,128 +688,19 @@ pub fn analyse(
                     "alpha minimising Houdayer-Hartmann S of C(r / t^alpha); error: S_min + 1 rule",
                     format!("S_min {smin:.2}"),
                 )),
-                Err(e) => rows.push(skip(Quantity::AlphaCollapse, window, e.to_string())),
+                Err(e) => rows.push(r.skip(Quantity::AlphaCollapse, window, e.to_string())),
             }
         } else {
-            rows.push(skip(Quantity::AlphaCollapse, window, note_err.clone()));
+            rows.push(r.skip(Quantity::AlphaCollapse, window, note_err.clone()));
         }
-        // Porod tail: pooled (k L, S / L³) over the window's times, only
-        // where S stands a decade above its large-k floor and k is below
-        // 2π over two cells.
-        let (mut px, mut py) = (Vec::new(), Vec::new());
-        let mut s_curves = Vec::new();
-        let cell = runs[0]
-            .corr
-            .iter()
-            .map(|p| p.1)
-            .filter(|&r| r > 0.0)
-            .fold(f64::INFINITY, f64::min);
-        let k_cut = std::f64::consts::PI / cell;
-        let (mut most_shells, mut floor_last) = (0usize, f64::NAN);
-        for &k in &times {
-            if let Some(c) = mean_curve(&refs, t_all[k], |r| &r.strc) {
-                let l = mean_l[k];
-                let keep: Vec<usize> = (0..c.x.len())
-                    .filter(|&i| c.x[i] > 0.0 && c.y[i] > 0.0)
-                    .collect();
-                let (resolved, floor) = porod_window(&c.x, &c.y, k_cut);
-                let in_window: Vec<usize> = resolved
-                    .into_iter()
-                    .filter(|&i| (a.porod_min..=a.porod_max).contains(&(c.x[i] * l)))
-                    .collect();
-                most_shells = most_shells.max(in_window.len());
-                floor_last = floor;
-                for &i in &in_window {
-                    px.push(c.x[i] * l);
-                    py.push(c.y[i] / l.powi(3));
-                }
-                s_curves.push(Curve {
-                    x: keep.iter().map(|&i| (c.x[i] * l).ln()).collect(),
-                    y: keep.iter().map(|&i| (c.y[i] / l.powi(3)).ln()).collect(),
-                    dy: keep.iter().map(|&i| c.dy[i] / c.y[i]).collect(),
-                });
-            }
-        }
-        let pw = (a.porod_min, a.porod_max);
-        if most_shells < 5 {
-            rows.push(row(
-                Quantity::PorodExponent,
-                f64::NAN,
-                f64::NAN,
-                pw,
-                "not resolved",
-                format!(
-                    "at most {most_shells} shells of S per time lie a decade above the large-k \
-                     floor ({floor_last:.3} at the last time), below k = pi / a = {k_cut:.3} and in \
-                     k L_v {}..{}; 5 needed",
-                    pw.0, pw.1
-                ),
-            ));
-        } else {
-            match power_fit(&px, &py, pw.0, pw.1) {
-                Ok(f) => rows.push(row(
-                    Quantity::PorodExponent,
-                    f.slope,
-                    f.slope_err,
-                    pw,
-                    "log-log fit of S L_v^-3 against k L_v where S is a decade above its large-k \
-                     floor and k <= pi / a (window in k L_v); generalized Porod: -6",
-                    format!("{} points, at most {most_shells} shells a time", f.n),
-                )),
-                Err(e) => rows.push(skip(Quantity::PorodExponent, pw, e.to_string())),
-            }
-        }
-        rows.push(collapse_row(
-            row,
-            Quantity::CollapseS,
-            "Houdayer-Hartmann S of ln(S L^-3) against ln(k L_v)",
-            collapse_quality(&s_curves),
-            window,
-            &note_err,
+        rows.extend(porod_rows(
+            r,
+            &runs,
+            (&times, &t_all, &mean_l),
+            a,
+            (window, &note_err),
         ));
-        // Cooling law.
-        if !th.is_empty() {
-            let t = &th[0].t;
-            if th.iter().all(|c| &c.t == t) {
-                let temp: Vec<f64> = (0..t.len())
-                    .map(|k| th.iter().map(|c| c.temperature[k]).sum::<f64>() / th.len() as f64)
-                    .collect();
-                let hw = (0.0, a.haff_t_max);
-                match haff_fit(t, &temp, a.haff_t_max, a.haff_leave) {
-                    Ok(h) => {
-                        rows.push(row(
-                            Quantity::HaffTau,
-                            h.tau,
-                            f64::NAN,
-                            hw,
-                            "least squares of ln T = ln T0 - 2 ln(1 + t/tau)",
-                            format!("T0 {:.4}, rms log residual {:.3}", h.t0, h.rms_log_residual),
-                        ));
-                        rows.push(row(
-                            Quantity::HaffT0,
-                            h.t0,
-                            f64::NAN,
-                            hw,
-                            "same fit",
-                            String::new(),
-                        ));
-                        rows.push(row(
-                            Quantity::HaffTLeave,
-                            h.t_leave.unwrap_or(f64::NAN),
-                            f64::NAN,
-                            hw,
-                            "first t where |T/T_Haff - 1| > 0.1",
-                            if h.t_leave.is_none() {
-                                "never leaves".into()
-                            } else {
-                                String::new()
-                            },
-                        ));
-                    }
-                    Err(e) => rows.push(skip(Quantity::HaffTau, hw, e.to_string())),
-                }
-            }
-        }
+        rows.extend(cooling_rows(r, &th, a));
         // Growth over a window from the data: after T leaves Haff's law (the
         // homogeneous stage ends) and while the ensemble-mean length stays
         // below the box limit.
@@ -825,7 +730,7 @@ pub fn analyse(
             }
             let w = (lo, hi);
             match growth(&series, w, a.n_boot, a.boot_seed) {
-                Ok(g) => rows.push(row(
+                Ok(g) => rows.push(r.row(
                     q,
                     g.alpha,
                     g.alpha_err,
@@ -839,7 +744,7 @@ pub fn analyse(
                         g.n_times
                     ),
                 )),
-                Err(e) => rows.push(skip(
+                Err(e) => rows.push(r.skip(
                     q,
                     w,
                     format!("window t = {lo:.3}..{hi:.3} (from the data): {e}"),
@@ -857,7 +762,7 @@ pub fn analyse(
             let (lo_l, hi_l) = (a.min_cells * cell, box_l / a.box_limit);
             let w = late_window(&t_all, &series, window, lo_l, hi_l);
             let Some((w, l_range)) = w else {
-                rows.push(skip(
+                rows.push(r.skip(
                     q,
                     (f64::NAN, f64::NAN),
                     format!(
@@ -870,7 +775,7 @@ pub fn analyse(
             };
             let cells = |l: f64| l / cell;
             match growth(&series, w, a.n_boot, a.boot_seed) {
-                Ok(g) => rows.push(row(
+                Ok(g) => rows.push(r.row(
                 q,
                     {
                         late.insert(
@@ -899,7 +804,7 @@ pub fn analyse(
                         g.alpha_fit_err
                     ),
                 )),
-                Err(e) => rows.push(skip(q, w, format!("late window: {e}"))),
+                Err(e) => rows.push(r.skip(q, w, format!("late window: {e}"))),
             }
             if EXTRAPOLATED.contains(&name) {
                 let q = Quantity::AlphaInf(name);
@@ -908,7 +813,7 @@ pub fn analyse(
                         if let Some(l) = late.get_mut(name) {
                             l.inf = Some((x.alpha_inf, x.alpha_inf_err));
                         }
-                        rows.push(row(
+                        rows.push(r.row(
                             q,
                             x.alpha_inf,
                             x.alpha_inf_err,
@@ -923,7 +828,7 @@ pub fn analyse(
                                 x.slope, x.n_points
                             ),
                         ));
-                        rows.push(row(
+                        rows.push(r.row(
                             Quantity::AlphaInfSlope(name),
                             x.slope,
                             f64::NAN,
@@ -932,7 +837,7 @@ pub fn analyse(
                             String::new(),
                         ));
                     }
-                    Err(e) => rows.push(skip(q, w, format!("late window: {e}"))),
+                    Err(e) => rows.push(r.skip(q, w, format!("late window: {e}"))),
                 }
             }
         }
@@ -943,7 +848,7 @@ pub fn analyse(
                 .map(|r| r.note.clone())
                 .unwrap_or_default();
             let v = verdict(name, late.get(name), &late, nr, &why_not);
-            rows.push(row(
+            rows.push(r.row(
                 Quantity::Verdict(name),
                 v.sigmas,
                 f64::NAN,
@@ -954,6 +859,143 @@ pub fn analyse(
         }
     }
     Ok(rows)
+}
+
+/// The Porod tail's rows: S L⁻³ against k L pooled over the window's times
+/// where resolved, its fitted exponent, and the collapse of S.
+fn porod_rows(
+    r: RowOf,
+    refs: &[&Run],
+    (times, t_all, mean_l): (&[usize], &[f64], &[f64]),
+    a: &AnalysisParams,
+    (window, note_err): ((f64, f64), &str),
+) -> Vec<Row> {
+    let runs = refs;
+    let mut rows = Vec::new();
+    // Porod tail: pooled (k L, S / L³) over the window's times, only
+    // where S stands a decade above its large-k floor and k is below
+    // 2π over two cells.
+    let (mut px, mut py) = (Vec::new(), Vec::new());
+    let mut s_curves = Vec::new();
+    let cell = runs[0]
+        .corr
+        .iter()
+        .map(|p| p.1)
+        .filter(|&r| r > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let k_cut = std::f64::consts::PI / cell;
+    let (mut most_shells, mut floor_last) = (0usize, f64::NAN);
+    for &k in times {
+        if let Some(c) = mean_curve(refs, t_all[k], |r| &r.strc) {
+            let l = mean_l[k];
+            let keep: Vec<usize> = (0..c.x.len())
+                .filter(|&i| c.x[i] > 0.0 && c.y[i] > 0.0)
+                .collect();
+            let (resolved, floor) = porod_window(&c.x, &c.y, k_cut);
+            let in_window: Vec<usize> = resolved
+                .into_iter()
+                .filter(|&i| (a.porod_min..=a.porod_max).contains(&(c.x[i] * l)))
+                .collect();
+            most_shells = most_shells.max(in_window.len());
+            floor_last = floor;
+            for &i in &in_window {
+                px.push(c.x[i] * l);
+                py.push(c.y[i] / l.powi(3));
+            }
+            s_curves.push(Curve {
+                x: keep.iter().map(|&i| (c.x[i] * l).ln()).collect(),
+                y: keep.iter().map(|&i| (c.y[i] / l.powi(3)).ln()).collect(),
+                dy: keep.iter().map(|&i| c.dy[i] / c.y[i]).collect(),
+            });
+        }
+    }
+    let pw = (a.porod_min, a.porod_max);
+    if most_shells < 5 {
+        rows.push(r.row(
+            Quantity::PorodExponent,
+            f64::NAN,
+            f64::NAN,
+            pw,
+            "not resolved",
+            format!(
+                "at most {most_shells} shells of S per time lie a decade above the large-k \
+                 floor ({floor_last:.3} at the last time), below k = pi / a = {k_cut:.3} and in \
+                 k L_v {}..{}; 5 needed",
+                pw.0, pw.1
+            ),
+        ));
+    } else {
+        match power_fit(&px, &py, pw.0, pw.1) {
+            Ok(f) => rows.push(r.row(
+                Quantity::PorodExponent,
+                f.slope,
+                f.slope_err,
+                pw,
+                "log-log fit of S L_v^-3 against k L_v where S is a decade above its large-k \
+                 floor and k <= pi / a (window in k L_v); generalized Porod: -6",
+                format!("{} points, at most {most_shells} shells a time", f.n),
+            )),
+            Err(e) => rows.push(r.skip(Quantity::PorodExponent, pw, e.to_string())),
+        }
+    }
+    rows.push(collapse_row(
+        r,
+        Quantity::CollapseS,
+        "Houdayer-Hartmann S of ln(S L^-3) against ln(k L_v)",
+        collapse_quality(&s_curves),
+        window,
+        note_err,
+    ));
+    rows
+}
+
+/// The cooling law's rows: Haff's law fitted to the runs' mean T(t).
+fn cooling_rows(r: RowOf, th: &[&Cooling], a: &AnalysisParams) -> Vec<Row> {
+    let mut rows = Vec::new();
+    // Cooling law.
+    if !th.is_empty() {
+        let t = &th[0].t;
+        if th.iter().all(|c| &c.t == t) {
+            let temp: Vec<f64> = (0..t.len())
+                .map(|k| th.iter().map(|c| c.temperature[k]).sum::<f64>() / th.len() as f64)
+                .collect();
+            let hw = (0.0, a.haff_t_max);
+            match haff_fit(t, &temp, a.haff_t_max, a.haff_leave) {
+                Ok(h) => {
+                    rows.push(r.row(
+                        Quantity::HaffTau,
+                        h.tau,
+                        f64::NAN,
+                        hw,
+                        "least squares of ln T = ln T0 - 2 ln(1 + t/tau)",
+                        format!("T0 {:.4}, rms log residual {:.3}", h.t0, h.rms_log_residual),
+                    ));
+                    rows.push(r.row(
+                        Quantity::HaffT0,
+                        h.t0,
+                        f64::NAN,
+                        hw,
+                        "same fit",
+                        String::new(),
+                    ));
+                    rows.push(r.row(
+                        Quantity::HaffTLeave,
+                        h.t_leave.unwrap_or(f64::NAN),
+                        f64::NAN,
+                        hw,
+                        "first t where |T/T_Haff - 1| > 0.1",
+                        if h.t_leave.is_none() {
+                            "never leaves".into()
+                        } else {
+                            String::new()
+                        },
+                    ));
+                }
+                Err(e) => rows.push(r.skip(Quantity::HaffTau, hw, e.to_string())),
+            }
+        }
+    }
+    rows
 }
 
 /// The estimators whose late growth exponent gets a verdict on 1/3: the
