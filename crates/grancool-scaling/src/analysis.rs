@@ -461,19 +461,7 @@ pub fn analyse(
             .t_max
             .unwrap_or_else(|| t_all.iter().copied().fold(f64::NAN, f64::max));
         let window = (a.t_min, t_max);
-        // One estimator's L(t) in every run.
-        let series_of = |name: &str| -> Vec<Series> {
-            runs.iter()
-                .map(|r| Series {
-                    t: r.t.clone(),
-                    y: if name == "l_v" {
-                        r.l_v.clone()
-                    } else {
-                        r.est[name].clone()
-                    },
-                })
-                .collect()
-        };
+        let series_of = |name: &str| series_of(&runs, name);
         let series = series_of("l_v");
         match growth(&series, window, a.n_boot, a.boot_seed) {
             Ok(g) => rows.push(r.row(
@@ -751,96 +739,8 @@ pub fn analyse(
                 )),
             }
         }
-        // The late window of each estimator: from t_min, the times at which
-        // its ensemble mean is resolved by the grid (at least min_cells
-        // cells) and not yet limited by the box (at most L / box_limit).
-        let cell = runs[0].cell;
-        let mut late: BTreeMap<&str, Late> = BTreeMap::new();
-        for name in LATE_FITS {
-            let series = series_of(name);
-            let q = Quantity::AlphaLate(name);
-            let (lo_l, hi_l) = (a.min_cells * cell, box_l / a.box_limit);
-            let w = late_window(&t_all, &series, window, lo_l, hi_l);
-            let Some((w, l_range)) = w else {
-                rows.push(r.skip(
-                    q,
-                    (f64::NAN, f64::NAN),
-                    format!(
-                        "mean {name} never lies between {} cells ({lo_l:.2}) and L / {} \
-                         ({hi_l:.2}) for t in [{}, {}]",
-                        a.min_cells, a.box_limit, window.0, window.1
-                    ),
-                ));
-                continue;
-            };
-            let cells = |l: f64| l / cell;
-            match growth(&series, w, a.n_boot, a.boot_seed) {
-                Ok(g) => rows.push(r.row(
-                q,
-                    {
-                        late.insert(
-                            name,
-                            Late {
-                                g: g.clone(),
-                                cells: (cells(l_range.0), cells(l_range.1)),
-                                inf: None,
-                            },
-                        );
-                        g.alpha
-                    },
-                    g.alpha_err,
-                    w,
-                    &format!(
-                        "as alpha, on {name}, over the times its mean lies between {} cells and                          L / {}",
-                        a.min_cells, a.box_limit
-                    ),
-                    format!(
-                        "L = {:.2}..{:.2} ({:.1}..{:.1} cells of {cell:.4}); {} times;                          regression error {:.3}",
-                        l_range.0,
-                        l_range.1,
-                        cells(l_range.0),
-                        cells(l_range.1),
-                        g.n_times,
-                        g.alpha_fit_err
-                    ),
-                )),
-                Err(e) => rows.push(r.skip(q, w, format!("late window: {e}"))),
-            }
-            if EXTRAPOLATED.contains(&name) {
-                let q = Quantity::AlphaInf(name);
-                match extrapolated_exponent(&series, w, a.n_boot, a.boot_seed) {
-                    Ok(x) => {
-                        if let Some(l) = late.get_mut(name) {
-                            l.inf = Some((x.alpha_inf, x.alpha_inf_err));
-                        }
-                        rows.push(r.row(
-                            q,
-                            x.alpha_inf,
-                            x.alpha_inf_err,
-                            w,
-                            &format!(
-                                "d ln {name} / d ln t between successive times of the late \
-                                 window, fitted linearly against 1 / L and read at 1 / L = 0; \
-                                 error: bootstrap over runs"
-                            ),
-                            format!(
-                                "slope {:.3} against 1 / L; {} local exponents",
-                                x.slope, x.n_points
-                            ),
-                        ));
-                        rows.push(r.row(
-                            Quantity::AlphaInfSlope(name),
-                            x.slope,
-                            f64::NAN,
-                            w,
-                            "the slope of that line: d(local exponent) / d(1 / L)",
-                            String::new(),
-                        ));
-                    }
-                    Err(e) => rows.push(r.skip(q, w, format!("late window: {e}"))),
-                }
-            }
-        }
+        let (late_rows, late) = late_fits(r, &runs, (&t_all, window), a);
+        rows.extend(late_rows);
         for name in VERDICTS {
             let why_not = rows
                 .iter()
@@ -859,6 +759,124 @@ pub fn analyse(
         }
     }
     Ok(rows)
+}
+
+/// One estimator's L(t) in every run.
+fn series_of(runs: &[&Run], name: &str) -> Vec<Series> {
+    runs.iter()
+        .map(|r| Series {
+            t: r.t.clone(),
+            y: if name == "l_v" {
+                r.l_v.clone()
+            } else {
+                r.est[name].clone()
+            },
+        })
+        .collect()
+}
+
+/// Each estimator's late window and its fits: the exponent there and,
+/// for some, its extrapolation to 1 / L = 0.
+fn late_fits(
+    r: RowOf,
+    runs: &[&Run],
+    (t_all, window): (&[f64], (f64, f64)),
+    a: &AnalysisParams,
+) -> (Vec<Row>, BTreeMap<&'static str, Late>) {
+    let mut rows = Vec::new();
+    let series_of = |name: &str| series_of(runs, name);
+    let box_l = runs[0].box_l;
+    // The late window of each estimator: from t_min, the times at which
+    // its ensemble mean is resolved by the grid (at least min_cells
+    // cells) and not yet limited by the box (at most L / box_limit).
+    let cell = runs[0].cell;
+    let mut late: BTreeMap<&str, Late> = BTreeMap::new();
+    for name in LATE_FITS {
+        let series = series_of(name);
+        let q = Quantity::AlphaLate(name);
+        let (lo_l, hi_l) = (a.min_cells * cell, box_l / a.box_limit);
+        let w = late_window(t_all, &series, window, lo_l, hi_l);
+        let Some((w, l_range)) = w else {
+            rows.push(r.skip(
+                q,
+                (f64::NAN, f64::NAN),
+                format!(
+                    "mean {name} never lies between {} cells ({lo_l:.2}) and L / {} \
+                     ({hi_l:.2}) for t in [{}, {}]",
+                    a.min_cells, a.box_limit, window.0, window.1
+                ),
+            ));
+            continue;
+        };
+        let cells = |l: f64| l / cell;
+        match growth(&series, w, a.n_boot, a.boot_seed) {
+            Ok(g) => rows.push(r.row(
+            q,
+                {
+                    late.insert(
+                        name,
+                        Late {
+                            g: g.clone(),
+                            cells: (cells(l_range.0), cells(l_range.1)),
+                            inf: None,
+                        },
+                    );
+                    g.alpha
+                },
+                g.alpha_err,
+                w,
+                &format!(
+                    "as alpha, on {name}, over the times its mean lies between {} cells and                          L / {}",
+                    a.min_cells, a.box_limit
+                ),
+                format!(
+                    "L = {:.2}..{:.2} ({:.1}..{:.1} cells of {cell:.4}); {} times;                          regression error {:.3}",
+                    l_range.0,
+                    l_range.1,
+                    cells(l_range.0),
+                    cells(l_range.1),
+                    g.n_times,
+                    g.alpha_fit_err
+                ),
+            )),
+            Err(e) => rows.push(r.skip(q, w, format!("late window: {e}"))),
+        }
+        if EXTRAPOLATED.contains(&name) {
+            let q = Quantity::AlphaInf(name);
+            match extrapolated_exponent(&series, w, a.n_boot, a.boot_seed) {
+                Ok(x) => {
+                    if let Some(l) = late.get_mut(name) {
+                        l.inf = Some((x.alpha_inf, x.alpha_inf_err));
+                    }
+                    rows.push(r.row(
+                        q,
+                        x.alpha_inf,
+                        x.alpha_inf_err,
+                        w,
+                        &format!(
+                            "d ln {name} / d ln t between successive times of the late \
+                             window, fitted linearly against 1 / L and read at 1 / L = 0; \
+                             error: bootstrap over runs"
+                        ),
+                        format!(
+                            "slope {:.3} against 1 / L; {} local exponents",
+                            x.slope, x.n_points
+                        ),
+                    ));
+                    rows.push(r.row(
+                        Quantity::AlphaInfSlope(name),
+                        x.slope,
+                        f64::NAN,
+                        w,
+                        "the slope of that line: d(local exponent) / d(1 / L)",
+                        String::new(),
+                    ));
+                }
+                Err(e) => rows.push(r.skip(q, w, format!("late window: {e}"))),
+            }
+        }
+    }
+    (rows, late)
 }
 
 /// The Porod tail's rows: S L⁻³ against k L pooled over the window's times
