@@ -689,56 +689,11 @@ pub fn analyse(
             (window, &note_err),
         ));
         rows.extend(cooling_rows(r, &th, a));
-        // Growth over a window from the data: after T leaves Haff's law (the
-        // homogeneous stage ends) and while the ensemble-mean length stays
-        // below the box limit.
         let t_leave = rows
             .iter()
             .find(|r| r.quantity == Quantity::HaffTLeave && r.mu == *mu)
             .map(|r| r.value);
-        let box_l = runs[0].box_l;
-        for name in AUTO_FITS {
-            let q = Quantity::AlphaAuto(name);
-            let series = series_of(name);
-            let lo = a
-                .t_min
-                .max(t_leave.filter(|v| v.is_finite()).unwrap_or(a.t_min));
-            let cap = box_l / a.box_limit;
-            // The last time before the mean first reaches the box limit.
-            let mut hi = lo;
-            for (k, &t) in t_all.iter().enumerate() {
-                let mean = series.iter().map(|s| s.y[k]).sum::<f64>() / nr as f64;
-                if t < lo {
-                    continue;
-                }
-                if mean.is_nan() || mean >= cap || t > window.1 {
-                    break;
-                }
-                hi = t;
-            }
-            let w = (lo, hi);
-            match growth(&series, w, a.n_boot, a.boot_seed) {
-                Ok(g) => rows.push(r.row(
-                    q,
-                    g.alpha,
-                    g.alpha_err,
-                    w,
-                    &format!("as alpha, on {name}, over a window from the data"),
-                    format!(
-                        "t = {lo:.3}..{hi:.3}: from T leaving Haff's law (t = {}) to the last time \
-                         with mean {name} below L / {} = {cap:.2}; {} times",
-                        t_leave.map_or("?".into(), |v| format!("{v:.3}")),
-                        a.box_limit,
-                        g.n_times
-                    ),
-                )),
-                Err(e) => rows.push(r.skip(
-                    q,
-                    w,
-                    format!("window t = {lo:.3}..{hi:.3} (from the data): {e}"),
-                )),
-            }
-        }
+        rows.extend(auto_fits(r, &runs, (&t_all, window), t_leave, a));
         let (late_rows, late) = late_fits(r, &runs, (&t_all, window), a);
         rows.extend(late_rows);
         for name in VERDICTS {
@@ -759,6 +714,64 @@ pub fn analyse(
         }
     }
     Ok(rows)
+}
+
+/// Growth over a window from the data: after T leaves Haff's law (the
+/// homogeneous stage ends, `t_leave`) and while the ensemble-mean length
+/// stays below the box limit.
+fn auto_fits(
+    r: RowOf,
+    runs: &[&Run],
+    (t_all, window): (&[f64], (f64, f64)),
+    t_leave: Option<f64>,
+    a: &AnalysisParams,
+) -> Vec<Row> {
+    let mut rows = Vec::new();
+    let nr = runs.len();
+    let box_l = runs[0].box_l;
+    for name in AUTO_FITS {
+        let q = Quantity::AlphaAuto(name);
+        let series = series_of(runs, name);
+        let lo = a
+            .t_min
+            .max(t_leave.filter(|v| v.is_finite()).unwrap_or(a.t_min));
+        let cap = box_l / a.box_limit;
+        // The last time before the mean first reaches the box limit.
+        let mut hi = lo;
+        for (k, &t) in t_all.iter().enumerate() {
+            let mean = series.iter().map(|s| s.y[k]).sum::<f64>() / nr as f64;
+            if t < lo {
+                continue;
+            }
+            if mean.is_nan() || mean >= cap || t > window.1 {
+                break;
+            }
+            hi = t;
+        }
+        let w = (lo, hi);
+        match growth(&series, w, a.n_boot, a.boot_seed) {
+            Ok(g) => rows.push(r.row(
+                q,
+                g.alpha,
+                g.alpha_err,
+                w,
+                &format!("as alpha, on {name}, over a window from the data"),
+                format!(
+                    "t = {lo:.3}..{hi:.3}: from T leaving Haff's law (t = {}) to the last time \
+                     with mean {name} below L / {} = {cap:.2}; {} times",
+                    t_leave.map_or("?".into(), |v| format!("{v:.3}")),
+                    a.box_limit,
+                    g.n_times
+                ),
+            )),
+            Err(e) => rows.push(r.skip(
+                q,
+                w,
+                format!("window t = {lo:.3}..{hi:.3} (from the data): {e}"),
+            )),
+        }
+    }
+    rows
 }
 
 /// One estimator's L(t) in every run.
