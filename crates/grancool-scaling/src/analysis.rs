@@ -609,7 +609,6 @@ pub fn analyse(
             ));
         }
         // Collapse of C(r / L_v) and S L^-3 (k L_v) over the growth window.
-        let refs: Vec<&Run> = runs.clone();
         let times: Vec<usize> = (0..t_all.len())
             .filter(|&k| {
                 t_all[k] >= window.0
@@ -618,69 +617,18 @@ pub fn analyse(
                     && t_all[k] > 0.0
             })
             .collect();
-        let c_curves: Vec<(f64, Curve)> = times
-            .iter()
-            .filter_map(|&k| mean_curve(&refs, t_all[k], |r| &r.corr).map(|c| (k, c)))
-            .map(|(k, c)| (mean_l[k], c))
-            .collect();
-        let scaled_c: Vec<Curve> = c_curves
-            .iter()
-            .map(|(l, c)| {
-                let keep: Vec<usize> = (0..c.x.len())
-                    .filter(|&i| c.x[i] / l <= a.collapse_r_max)
-                    .collect();
-                Curve {
-                    x: keep.iter().map(|&i| c.x[i] / l).collect(),
-                    y: keep.iter().map(|&i| c.y[i]).collect(),
-                    dy: keep.iter().map(|&i| c.dy[i]).collect(),
-                }
-            })
-            .collect();
         let note_err = if nr < 2 {
             "needs 2 runs for error bars".to_string()
         } else {
             String::new()
         };
-        rows.push(collapse_row(
+        rows.extend(collapse_c(
             r,
-            Quantity::CollapseC,
-            &format!(
-                "Houdayer-Hartmann S of C(r/L_v), r/L_v <= {}",
-                a.collapse_r_max
-            ),
-            collapse_quality(&scaled_c),
-            window,
-            &note_err,
+            &runs,
+            (&times, &t_all, &mean_l),
+            a,
+            (window, &note_err),
         ));
-        let raw_c: Vec<Curve> = c_curves
-            .iter()
-            .map(|(_, c)| {
-                let keep: Vec<usize> = (0..c.x.len())
-                    .filter(|&i| c.x[i] <= a.collapse_exponent_r_max)
-                    .collect();
-                Curve {
-                    x: keep.iter().map(|&i| c.x[i]).collect(),
-                    y: keep.iter().map(|&i| c.y[i]).collect(),
-                    dy: keep.iter().map(|&i| c.dy[i]).collect(),
-                }
-            })
-            .collect();
-        let ctimes: Vec<f64> = times.iter().map(|&k| t_all[k]).collect();
-        if nr >= 2 && raw_c.len() == ctimes.len() {
-            match best_collapse_exponent(&ctimes, &raw_c, 0.0, 1.0, a.collapse_exponent_points) {
-                Ok((ab, err, smin)) => rows.push(r.row(
-                    Quantity::AlphaCollapse,
-                    ab,
-                    err,
-                    window,
-                    "alpha minimising Houdayer-Hartmann S of C(r / t^alpha); error: S_min + 1 rule",
-                    format!("S_min {smin:.2}"),
-                )),
-                Err(e) => rows.push(r.skip(Quantity::AlphaCollapse, window, e.to_string())),
-            }
-        } else {
-            rows.push(r.skip(Quantity::AlphaCollapse, window, note_err.clone()));
-        }
         rows.extend(porod_rows(
             r,
             &runs,
@@ -714,6 +662,78 @@ pub fn analyse(
         }
     }
     Ok(rows)
+}
+
+/// The collapse of C(r / L_v) over the growth window's times, and the
+/// exponent that collapses C(r / t^α) best.
+fn collapse_c(
+    r: RowOf,
+    refs: &[&Run],
+    (times, t_all, mean_l): (&[usize], &[f64], &[f64]),
+    a: &AnalysisParams,
+    (window, note_err): ((f64, f64), &str),
+) -> Vec<Row> {
+    let mut rows = Vec::new();
+    let nr = refs.len();
+    let c_curves: Vec<(f64, Curve)> = times
+        .iter()
+        .filter_map(|&k| mean_curve(refs, t_all[k], |r| &r.corr).map(|c| (k, c)))
+        .map(|(k, c)| (mean_l[k], c))
+        .collect();
+    let scaled_c: Vec<Curve> = c_curves
+        .iter()
+        .map(|(l, c)| {
+            let keep: Vec<usize> = (0..c.x.len())
+                .filter(|&i| c.x[i] / l <= a.collapse_r_max)
+                .collect();
+            Curve {
+                x: keep.iter().map(|&i| c.x[i] / l).collect(),
+                y: keep.iter().map(|&i| c.y[i]).collect(),
+                dy: keep.iter().map(|&i| c.dy[i]).collect(),
+            }
+        })
+        .collect();
+    rows.push(collapse_row(
+        r,
+        Quantity::CollapseC,
+        &format!(
+            "Houdayer-Hartmann S of C(r/L_v), r/L_v <= {}",
+            a.collapse_r_max
+        ),
+        collapse_quality(&scaled_c),
+        window,
+        note_err,
+    ));
+    let raw_c: Vec<Curve> = c_curves
+        .iter()
+        .map(|(_, c)| {
+            let keep: Vec<usize> = (0..c.x.len())
+                .filter(|&i| c.x[i] <= a.collapse_exponent_r_max)
+                .collect();
+            Curve {
+                x: keep.iter().map(|&i| c.x[i]).collect(),
+                y: keep.iter().map(|&i| c.y[i]).collect(),
+                dy: keep.iter().map(|&i| c.dy[i]).collect(),
+            }
+        })
+        .collect();
+    let ctimes: Vec<f64> = times.iter().map(|&k| t_all[k]).collect();
+    if nr >= 2 && raw_c.len() == ctimes.len() {
+        match best_collapse_exponent(&ctimes, &raw_c, 0.0, 1.0, a.collapse_exponent_points) {
+            Ok((ab, err, smin)) => rows.push(r.row(
+                Quantity::AlphaCollapse,
+                ab,
+                err,
+                window,
+                "alpha minimising Houdayer-Hartmann S of C(r / t^alpha); error: S_min + 1 rule",
+                format!("S_min {smin:.2}"),
+            )),
+            Err(e) => rows.push(r.skip(Quantity::AlphaCollapse, window, e.to_string())),
+        }
+    } else {
+        rows.push(r.skip(Quantity::AlphaCollapse, window, note_err.to_string()));
+    }
+    rows
 }
 
 /// Growth over a window from the data: after T leaves Haff's law (the
