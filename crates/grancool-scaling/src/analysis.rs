@@ -477,90 +477,14 @@ pub fn analyse(
             )),
             Err(e) => rows.push(r.skip(Quantity::Alpha, window, e.to_string())),
         }
-        // The other estimators: when they disagree, the regime is not yet
-        // scaling.
-        let mut alphas: Vec<(String, f64, f64)> = rows
+        // This μ's own (the rows of the μ before are in `rows` too).
+        let alpha_lv = rows
             .iter()
-            .filter(|r| r.quantity == Quantity::Alpha && r.value.is_finite())
-            .map(|r| ("l_v".to_string(), r.value, r.error))
-            .collect();
-        for name in ESTIMATORS {
-            let series = series_of(name);
-            let q = Quantity::AlphaOf(name);
-            match growth(&series, window, a.n_boot, a.boot_seed) {
-                Ok(g) => {
-                    // The spread is over the velocity field's estimators.
-                    if !name.starts_with("l_rho") {
-                        alphas.push((name.to_string(), g.alpha, g.alpha_err));
-                    }
-                    rows.push(r.row(
-                        q,
-                        g.alpha,
-                        g.alpha_err,
-                        window,
-                        &format!("as alpha, on {name}"),
-                        format!("{} times", g.n_times),
-                    ));
-                }
-                Err(e) => rows.push(r.skip(q, window, e.to_string())),
-            }
-        }
-        if alphas.len() >= 2 {
-            let lo = alphas.iter().min_by(|x, y| x.1.total_cmp(&y.1)).unwrap();
-            let hi = alphas.iter().max_by(|x, y| x.1.total_cmp(&y.1)).unwrap();
-            let err = alphas
-                .iter()
-                .map(|x| x.2)
-                .filter(|e| e.is_finite())
-                .fold(0.0, f64::max);
-            let spread = hi.1 - lo.1;
-            rows.push(r.row(
-                Quantity::AlphaSpread,
-                spread,
-                f64::NAN,
-                window,
-                "largest minus smallest growth exponent over the velocity field's length estimators",
-                format!(
-                    "{} ({:.3}) to {} ({:.3}) over {} estimators; {}",
-                    lo.0,
-                    lo.1,
-                    hi.0,
-                    hi.1,
-                    alphas.len(),
-                    if spread > 2.0 * err {
-                        "they disagree beyond twice the largest error: no common scaling regime"
-                    } else {
-                        "within twice the largest error"
-                    }
-                ),
-            ));
-        }
-        let mut l0_of: BTreeMap<&str, f64> = BTreeMap::new();
-        for name in OFFSET_FITS {
-            let series = series_of(name);
-            let q = Quantity::AlphaOffset(name);
-            match offset_growth(&series, window, a.n_boot.min(a.n_boot_offset), a.boot_seed) {
-                Ok((f, l0_err, al_err)) => {
-                    l0_of.insert(name, f.l0);
-                    rows.push(r.row(
-                q,
-                    f.alpha,
-                    al_err,
-                    window,
-                    &format!("least squares of {name} = L0 + A t^alpha on the ensemble mean; error: bootstrap over runs"),
-                    format!(
-                        "L0 {:.3} ± {:.3}, A {:.3}, rms residual {:.1} % of L, {} times",
-                        f.l0,
-                        l0_err,
-                        f.amplitude,
-                        100.0 * f.rms_rel,
-                        f.n
-                    ),
-                ));
-                }
-                Err(e) => rows.push(r.skip(q, window, e.to_string())),
-            }
-        }
+            .find(|q| q.quantity == Quantity::Alpha && q.mu == *mu && q.value.is_finite())
+            .map(|q| (q.value, q.error));
+        rows.extend(estimator_fits(r, &runs, window, alpha_lv, a));
+        let (offset_rows, l0_of) = offset_fits(r, &runs, window, a);
+        rows.extend(offset_rows);
         // Ensemble-mean L_v at each time (mean of ln L over runs).
         let mean_l: Vec<f64> = (0..t_all.len())
             .map(|k| (runs.iter().map(|r| r.l_v[k].ln()).sum::<f64>() / nr as f64).exp())
@@ -662,6 +586,115 @@ pub fn analyse(
         }
     }
     Ok(rows)
+}
+
+/// The growth exponents of the other estimators, and their spread: when
+/// they disagree, the regime is not yet scaling. `alpha_lv`: the paper's
+/// L_v exponent, with its error, if it was measured.
+fn estimator_fits(
+    r: RowOf,
+    runs: &[&Run],
+    window: (f64, f64),
+    alpha_lv: Option<(f64, f64)>,
+    a: &AnalysisParams,
+) -> Vec<Row> {
+    let mut rows = Vec::new();
+    // The other estimators: when they disagree, the regime is not yet
+    // scaling.
+    let mut alphas: Vec<(String, f64, f64)> = alpha_lv
+        .map(|(v, e)| ("l_v".to_string(), v, e))
+        .into_iter()
+        .collect();
+    for name in ESTIMATORS {
+        let series = series_of(runs, name);
+        let q = Quantity::AlphaOf(name);
+        match growth(&series, window, a.n_boot, a.boot_seed) {
+            Ok(g) => {
+                // The spread is over the velocity field's estimators.
+                if !name.starts_with("l_rho") {
+                    alphas.push((name.to_string(), g.alpha, g.alpha_err));
+                }
+                rows.push(r.row(
+                    q,
+                    g.alpha,
+                    g.alpha_err,
+                    window,
+                    &format!("as alpha, on {name}"),
+                    format!("{} times", g.n_times),
+                ));
+            }
+            Err(e) => rows.push(r.skip(q, window, e.to_string())),
+        }
+    }
+    if alphas.len() >= 2 {
+        let lo = alphas.iter().min_by(|x, y| x.1.total_cmp(&y.1)).unwrap();
+        let hi = alphas.iter().max_by(|x, y| x.1.total_cmp(&y.1)).unwrap();
+        let err = alphas
+            .iter()
+            .map(|x| x.2)
+            .filter(|e| e.is_finite())
+            .fold(0.0, f64::max);
+        let spread = hi.1 - lo.1;
+        rows.push(r.row(
+            Quantity::AlphaSpread,
+            spread,
+            f64::NAN,
+            window,
+            "largest minus smallest growth exponent over the velocity field's length estimators",
+            format!(
+                "{} ({:.3}) to {} ({:.3}) over {} estimators; {}",
+                lo.0,
+                lo.1,
+                hi.0,
+                hi.1,
+                alphas.len(),
+                if spread > 2.0 * err {
+                    "they disagree beyond twice the largest error: no common scaling regime"
+                } else {
+                    "within twice the largest error"
+                }
+            ),
+        ));
+    }
+    rows
+}
+
+/// L = L0 + A t^α on the ensemble means of the offset fits' estimators,
+/// with each fit's L0.
+fn offset_fits(
+    r: RowOf,
+    runs: &[&Run],
+    window: (f64, f64),
+    a: &AnalysisParams,
+) -> (Vec<Row>, BTreeMap<&'static str, f64>) {
+    let mut rows = Vec::new();
+    let mut l0_of: BTreeMap<&str, f64> = BTreeMap::new();
+    for name in OFFSET_FITS {
+        let series = series_of(runs, name);
+        let q = Quantity::AlphaOffset(name);
+        match offset_growth(&series, window, a.n_boot.min(a.n_boot_offset), a.boot_seed) {
+            Ok((f, l0_err, al_err)) => {
+                l0_of.insert(name, f.l0);
+                rows.push(r.row(
+            q,
+                f.alpha,
+                al_err,
+                window,
+                &format!("least squares of {name} = L0 + A t^alpha on the ensemble mean; error: bootstrap over runs"),
+                format!(
+                    "L0 {:.3} ± {:.3}, A {:.3}, rms residual {:.1} % of L, {} times",
+                    f.l0,
+                    l0_err,
+                    f.amplitude,
+                    100.0 * f.rms_rel,
+                    f.n
+                ),
+            ));
+            }
+            Err(e) => rows.push(r.skip(q, window, e.to_string())),
+        }
+    }
+    (rows, l0_of)
 }
 
 /// The collapse of C(r / L_v) over the growth window's times, and the

@@ -238,3 +238,28 @@ fn the_summary_shows_the_headline_rows_and_labels_exponents_only() {
     );
     assert!(line("porod_exponent").unwrap().contains("-6"), "{s}");
 }
+
+#[test]
+fn each_mu_spreads_its_own_estimators_only() {
+    // Two μ with exponents far apart, every estimator alike within a μ:
+    // each μ's spread is zero (up to the scatter). Before, the second μ's
+    // spread took in the first μ's L_v exponent too.
+    let (mut runs, mut cooling) = ensemble(4, 0.5, 0.25, 0.0);
+    let (runs2, cooling2) = ensemble(4, 0.5, 0.45, 0.0);
+    for mut r in runs2 {
+        r.mu = 0.2;
+        runs.push(r);
+    }
+    for mut c in cooling2 {
+        c.mu = 0.2;
+        cooling.push(c);
+    }
+    let rows = analyse(&runs, &cooling, &params()).unwrap();
+    for mu in [0.1, 0.2] {
+        let s = rows
+            .iter()
+            .find(|r| r.quantity == Quantity::AlphaSpread && r.mu == mu)
+            .unwrap_or_else(|| panic!("no spread for mu {mu}"));
+        assert!(s.value < 0.02, "mu {mu}: spread {} ({})", s.value, s.note);
+    }
+}
