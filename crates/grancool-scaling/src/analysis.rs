@@ -489,49 +489,12 @@ pub fn analyse(
         let mean_l: Vec<f64> = (0..t_all.len())
             .map(|k| (runs.iter().map(|r| r.l_v[k].ln()).sum::<f64>() / nr as f64).exp())
             .collect();
-        let per_run: Vec<Vec<f64>> = runs.iter().map(|r| r.l_v.clone()).collect();
-        for (tm, s, err) in local_with_errors(&t_all, &mean_l, &per_run) {
-            rows.push(r.row(
-                Quantity::LocalAlpha,
-                s,
-                err,
-                (tm, tm),
-                "d ln L_v / d ln t between successive snapshots; error: over runs",
-                String::new(),
-            ));
-        }
-        // The local exponent of L − L0 (L0 from the offset fit of l_v_norm),
-        // on the arithmetic mean as that fit, with its error over runs.
-        if let Some(&l0) = l0_of.get("l_v_norm") {
-            let shifted: Vec<Vec<f64>> = runs
-                .iter()
-                .map(|r| r.est["l_v_norm"].iter().map(|l| l - l0).collect())
-                .collect();
-            let mean: Vec<f64> = (0..t_all.len())
-                .map(|k| shifted.iter().map(|s| s[k]).sum::<f64>() / nr as f64)
-                .collect();
-            for (tm, v, err) in local_with_errors(&t_all, &mean, &shifted) {
-                rows.push(r.row(
-                    Quantity::LocalAlphaOffsetLvNorm,
-                    v,
-                    err,
-                    (tm, tm),
-                    "d ln(L_v,norm - L0) / d ln t between successive snapshots, L0 from alpha_offset_l_v_norm; error: over runs",
-                    format!("L0 {l0:.3}"),
-                ));
-            }
-        }
-        for (k, &t) in t_all.iter().enumerate() {
-            rows.push(r.row(
-                Quantity::LvGeomean,
-                mean_l[k],
-                f64::NAN,
-                (t, t),
-                "geometric mean over runs of L_v (C = 1/2), the L_v of the collapse; lengths_mean's \
-                 l_v_mean is the arithmetic mean",
-                String::new(),
-            ));
-        }
+        rows.extend(local_rows(
+            r,
+            &runs,
+            (&t_all, &mean_l),
+            l0_of.get("l_v_norm").copied(),
+        ));
         // Collapse of C(r / L_v) and S L^-3 (k L_v) over the growth window.
         let times: Vec<usize> = (0..t_all.len())
             .filter(|&k| {
@@ -586,6 +549,63 @@ pub fn analyse(
         }
     }
     Ok(rows)
+}
+
+/// The local exponents: of L_v between successive snapshots, of
+/// L_v,norm − L0 (`l0_norm`, from its offset fit), and the geometric-mean
+/// L_v at every time.
+fn local_rows(
+    r: RowOf,
+    runs: &[&Run],
+    (t_all, mean_l): (&[f64], &[f64]),
+    l0_norm: Option<f64>,
+) -> Vec<Row> {
+    let mut rows = Vec::new();
+    let nr = runs.len();
+    let per_run: Vec<Vec<f64>> = runs.iter().map(|r| r.l_v.clone()).collect();
+    for (tm, s, err) in local_with_errors(t_all, mean_l, &per_run) {
+        rows.push(r.row(
+            Quantity::LocalAlpha,
+            s,
+            err,
+            (tm, tm),
+            "d ln L_v / d ln t between successive snapshots; error: over runs",
+            String::new(),
+        ));
+    }
+    // The local exponent of L − L0 (L0 from the offset fit of l_v_norm),
+    // on the arithmetic mean as that fit, with its error over runs.
+    if let Some(l0) = l0_norm {
+        let shifted: Vec<Vec<f64>> = runs
+            .iter()
+            .map(|r| r.est["l_v_norm"].iter().map(|l| l - l0).collect())
+            .collect();
+        let mean: Vec<f64> = (0..t_all.len())
+            .map(|k| shifted.iter().map(|s| s[k]).sum::<f64>() / nr as f64)
+            .collect();
+        for (tm, v, err) in local_with_errors(t_all, &mean, &shifted) {
+            rows.push(r.row(
+                Quantity::LocalAlphaOffsetLvNorm,
+                v,
+                err,
+                (tm, tm),
+                "d ln(L_v,norm - L0) / d ln t between successive snapshots, L0 from alpha_offset_l_v_norm; error: over runs",
+                format!("L0 {l0:.3}"),
+            ));
+        }
+    }
+    for (k, &t) in t_all.iter().enumerate() {
+        rows.push(r.row(
+            Quantity::LvGeomean,
+            mean_l[k],
+            f64::NAN,
+            (t, t),
+            "geometric mean over runs of L_v (C = 1/2), the L_v of the collapse; lengths_mean's \
+             l_v_mean is the arithmetic mean",
+            String::new(),
+        ));
+    }
+    rows
 }
 
 /// The growth exponents of the other estimators, and their spread: when
