@@ -510,6 +510,46 @@ fn growth_series(
             });
         }
     }
+    first_mu_extras(lengths, rows, mus, (&mut lines, &mut local))?;
+    // t^(1/3) through the paper's L_v where its late window starts (else
+    // where the fit window does), drawn from there on.
+    let start = rows
+        .iter()
+        .find(|r| r.quantity == Quantity::AlphaLate("l_v") && r.value.is_finite())
+        .map_or(window.0, |r| r.window.0);
+    let through = growth.first().and_then(|s| {
+        s.points
+            .iter()
+            .filter(|p| p.0 > 0.0 && p.1 > 0.0)
+            .min_by(|a, b| {
+                (a.0.ln() - start.ln())
+                    .abs()
+                    .total_cmp(&(b.0.ln() - start.ln()).abs())
+            })
+            .copied()
+    });
+    if let Some((t0, l0)) = through {
+        lines.push(PowerLine {
+            label: format!("t^(1/3) (the paper's law) through L_v at t = {t0:.3}"),
+            prefactor: l0 / t0.powf(1.0 / 3.0),
+            exponent: 1.0 / 3.0,
+            x_range: Some((t0, f64::INFINITY)),
+            ..Default::default()
+        });
+    }
+    Ok((growth, lines, local))
+}
+
+/// For the first μ: the local exponent of L_v,norm − L0 (into `local`),
+/// and the power laws over the windows from the data, in their series'
+/// colours (into `lines`).
+fn first_mu_extras(
+    lengths: &Table,
+    rows: &[Row],
+    mus: &[f64],
+    (lines, local): (&mut Vec<PowerLine>, &mut Vec<Series>),
+) -> Result<()> {
+    let (lt, lmu) = (lengths.f64("t")?, lengths.f64("mu")?);
     // For the first mu: the local exponent of L_v,norm - L0 below, and the
     // power laws over the windows from the data, in their series' colours.
     if let Some(&mu) = mus.first() {
@@ -564,33 +604,7 @@ fn growth_series(
             });
         }
     }
-    // t^(1/3) through the paper's L_v where its late window starts (else
-    // where the fit window does), drawn from there on.
-    let start = rows
-        .iter()
-        .find(|r| r.quantity == Quantity::AlphaLate("l_v") && r.value.is_finite())
-        .map_or(window.0, |r| r.window.0);
-    let through = growth.first().and_then(|s| {
-        s.points
-            .iter()
-            .filter(|p| p.0 > 0.0 && p.1 > 0.0)
-            .min_by(|a, b| {
-                (a.0.ln() - start.ln())
-                    .abs()
-                    .total_cmp(&(b.0.ln() - start.ln()).abs())
-            })
-            .copied()
-    });
-    if let Some((t0, l0)) = through {
-        lines.push(PowerLine {
-            label: format!("t^(1/3) (the paper's law) through L_v at t = {t0:.3}"),
-            prefactor: l0 / t0.powf(1.0 / 3.0),
-            exponent: 1.0 / 3.0,
-            x_range: Some((t0, f64::INFINITY)),
-            ..Default::default()
-        });
-    }
-    Ok((growth, lines, local))
+    Ok(())
 }
 
 /// Fig. 5: the effective exponent against 1 / L over each late window,
