@@ -1209,6 +1209,8 @@ fn md_checkpoints_and_stops_on_sigterm_and_resumes_bit_identically() {
     same_outputs(&a, &b, "the signals and the resume");
 }
 
+// A table of cases with its setup: one case a few lines.
+#[allow(clippy::too_many_lines)]
 #[test]
 fn bad_command_inputs_are_refused_with_their_flag_and_range() {
     // Each case: exit 2, no panic, and the fragments that name the flag or
@@ -1568,6 +1570,8 @@ fn ase_reads_the_lammps_dump_frames_with_their_velocities() {
     assert!((f[5] - meta.simbox.l).abs() < 1e-12, "{said}");
 }
 
+// A table of cases with its setup: one case a few lines.
+#[allow(clippy::too_many_lines)]
 #[test]
 fn extreme_values_and_special_files_are_refused_not_panicked_on() {
     // Issue #43's cases 4, 10, 11, 13 and 14: each exits 2 within 10 s with

@@ -445,6 +445,8 @@ fn png_info(path: &Path) -> (u32, u32, usize) {
     (info.width, info.height, seen.len())
 }
 
+// One pipeline run, then a check a figure or table: one check a few lines.
+#[allow(clippy::too_many_lines)]
 #[test]
 fn report_draws_every_figure_and_quotes_the_scaling_table() {
     let dir = tempfile::tempdir().unwrap();

@@ -155,168 +155,180 @@ fn main() {
         return;
     }
     for &(n, steps) in &[(50_000usize, 2000usize), (400_000, 600)] {
-        let (n, steps) = if quick {
-            (n / 10, steps / 4)
-        } else {
-            (n, steps)
-        };
-        // A lattice melted only briefly is enough for timing; 1000 MD steps
-        // then bring the contact count to its T = 1 level.
-        let (p, b) = initial_state(&InitParams {
+        bench_size(n, steps, quick);
+    }
+}
+
+/// One size's figures: the baseline, 1 and 2 threads hot and cold, the
+/// steady state and a really cooled gas.
+fn bench_size(n: usize, steps: usize, quick: bool) {
+    let (n, steps) = if quick {
+        (n / 10, steps / 4)
+    } else {
+        (n, steps)
+    };
+    // A lattice melted only briefly is enough for timing; 1000 MD steps
+    // then bring the contact count to its T = 1 level.
+    let (p, b) = initial_state(&InitParams {
+        n,
+        density: 0.514,
+        max_sweeps: 10,
+        melt_bragg: 0.0,
+        ..InitParams::default()
+    })
+    .unwrap_or_else(|_| {
+        initial_state(&InitParams {
             n,
-            density: 0.514,
-            max_sweeps: 10,
-            melt_bragg: 0.0,
             ..InitParams::default()
         })
-        .unwrap_or_else(|_| {
-            initial_state(&InitParams {
-                n,
-                ..InitParams::default()
-            })
-            .unwrap()
-        });
-        let params = MdParams::new(
-            Model {
-                mu: 0.0,
-                ..Model::default()
-            },
-            0.0005,
-        );
-        let mut warm = Engine::new(p, b, params).unwrap();
-        for _ in 0..1000 {
-            warm.step_once().unwrap();
+        .unwrap()
+    });
+    let params = MdParams::new(
+        Model {
+            mu: 0.0,
+            ..Model::default()
+        },
+        0.0005,
+    );
+    let mut warm = Engine::new(p, b, params).unwrap();
+    for _ in 0..1000 {
+        warm.step_once().unwrap();
+    }
+    let state = warm.state();
+    let t_warm = 2.0 * warm.kinetic_energy() / (3.0 * n as f64);
+    drop(warm);
+    let base_steps = (steps / 10).max(5);
+    // The machine is shared: every figure is the median of REPS runs,
+    // engine and baseline interleaved, with the spread beside it.
+    let pools: Vec<_> = [1usize, 2]
+        .iter()
+        .map(|&t| {
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(t)
+                .build()
+                .unwrap()
+        })
+        .collect();
+    let mut base = Vec::new();
+    let mut runs: [Vec<Run>; 2] = [Vec::new(), Vec::new()];
+    for _ in 0..REPS {
+        base.push(baseline_steps(&state.particles, b, 0.1, base_steps));
+        for (k, pool) in pools.iter().enumerate() {
+            runs[k].push(pool.install(|| measure(&state, b, steps)));
         }
-        let state = warm.state();
-        let t_warm = 2.0 * warm.kinetic_energy() / (3.0 * n as f64);
-        drop(warm);
-        let base_steps = (steps / 10).max(5);
-        // The machine is shared: every figure is the median of REPS runs,
-        // engine and baseline interleaved, with the spread beside it.
-        let pools: Vec<_> = [1usize, 2]
-            .iter()
-            .map(|&t| {
-                rayon::ThreadPoolBuilder::new()
-                    .num_threads(t)
-                    .build()
-                    .unwrap()
-            })
-            .collect();
-        let mut base = Vec::new();
-        let mut runs: [Vec<Run>; 2] = [Vec::new(), Vec::new()];
-        for _ in 0..REPS {
-            base.push(baseline_steps(&state.particles, b, 0.1, base_steps));
-            for (k, pool) in pools.iter().enumerate() {
-                runs[k].push(pool.install(|| measure(&state, b, steps)));
-            }
+    }
+    // The same gas with every velocity scaled by 0.1 (T = 0.01): what a
+    // cooled gas costs per step (fewer list rebuilds, a narrower filter).
+    let mut cold = state.clone();
+    for v in [
+        &mut cold.particles.vx,
+        &mut cold.particles.vy,
+        &mut cold.particles.vz,
+    ] {
+        for c in v.iter_mut() {
+            *c *= 0.1;
         }
-        // The same gas with every velocity scaled by 0.1 (T = 0.01): what a
-        // cooled gas costs per step (fewer list rebuilds, a narrower filter).
-        let mut cold = state.clone();
-        for v in [
-            &mut cold.particles.vx,
-            &mut cold.particles.vy,
-            &mut cold.particles.vz,
-        ] {
-            for c in v.iter_mut() {
-                *c *= 0.1;
-            }
-        }
-        let cold_runs: Vec<Run> = (0..REPS)
-            .map(|_| pools[1].install(|| measure(&cold, b, steps)))
-            .collect();
-        let base_med = median(&base);
-        println!(
-            "N = {n}: T = {t_warm:.3}; baseline (plain cell list, 1 thread): {:.2} M particle-steps/s \
-             (median of {REPS}, {:.2}-{:.2})",
-            base_med / 1e6,
-            base.iter().copied().fold(f64::INFINITY, f64::min) / 1e6,
-            base.iter().copied().fold(0.0, f64::max) / 1e6,
-        );
-        for (k, rs) in runs.iter().enumerate() {
-            let rates: Vec<f64> = rs.iter().map(|r| r.rate).collect();
-            let med = median(&rates);
-            let r = &rs[0];
-            let tm = rs.iter().fold(Timings::default(), |a, r| Timings {
-                drift: a.drift + r.timings.drift,
-                rebuild: a.rebuild + r.timings.rebuild,
-                forces: a.forces + r.timings.forces,
-                gather: a.gather + r.timings.gather,
-                friction: a.friction + r.timings.friction,
-            });
-            let total = tm.drift + tm.rebuild + tm.forces + tm.friction;
-            println!(
-                "  {} thread(s): {:7.2} M particle-steps/s (median of {REPS}, {:.2}-{:.2}) = {:5.2}x baseline; \
-                 contacts/N {:.3}, {} rebuilds in {steps} steps; list pairs/N {:.2}, of which checked {:.0}%",
-                k + 1,
-                med / 1e6,
-                rates.iter().copied().fold(f64::INFINITY, f64::min) / 1e6,
-                rates.iter().copied().fold(0.0, f64::max) / 1e6,
-                med / base_med,
-                r.contacts as f64 / n as f64,
-                r.rebuilds,
-                r.listed as f64 / (steps * n) as f64,
-                100.0 * r.checked as f64 / r.listed as f64
-            );
-            println!(
-                "     time: kick+drift {:.0}%, contact search {:.0}%, force gather+kick {:.0}%, \
-                 rebuild {:.0}%, friction {:.0}%; memory {:.0} B/particle (arrays), RSS growth {:.0} B/particle",
-                100.0 * tm.drift / total,
-                100.0 * (tm.forces - tm.gather) / total,
-                100.0 * tm.gather / total,
-                100.0 * tm.rebuild / total,
-                100.0 * tm.friction / total,
-                r.bytes,
-                r.rss_growth / n as f64
-            );
-        }
-        // Steady state: mu = 0 at T = 1 (no cooling), 1 and 2 threads.
-        let steady: Vec<f64> = pools
+    }
+    let cold_runs: Vec<Run> = (0..REPS)
+        .map(|_| pools[1].install(|| measure(&cold, b, steps)))
+        .collect();
+    let base_med = median(&base);
+    println!(
+        "N = {n}: T = {t_warm:.3}; baseline (plain cell list, 1 thread): {:.2} M particle-steps/s \
+         (median of {REPS}, {:.2}-{:.2})",
+        base_med / 1e6,
+        base.iter().copied().fold(f64::INFINITY, f64::min) / 1e6,
+        base.iter().copied().fold(0.0, f64::max) / 1e6,
+    );
+    print_threads(&runs, base_med, n, steps);
+    // Steady state: mu = 0 at T = 1 (no cooling), 1 and 2 threads.
+    let steady: Vec<f64> = pools
+        .iter()
+        .map(|pool| {
+            let rs: Vec<f64> = (0..REPS)
+                .map(|_| pool.install(|| measure_with(&state, b, steps, 0.0, None).rate))
+                .collect();
+            median(&rs)
+        })
+        .collect();
+    println!(
+        "  mu = 0 at T = {t_warm:.2} (steady): 1 thread {:.2}, 2 threads {:.2} M particle-steps/s \
+         (medians of {REPS}); the mu = 0.1 runs above end at T = {:.3}",
+        steady[0] / 1e6,
+        steady[1] / 1e6,
+        runs[0][0].t_end
+    );
+    // A gas cooled by a real run (μ = 0.1 with the adaptive step from
+    // the warm state until T <= 0.01), then timed at the fixed step: at
+    // N = 50000 only (cooling 400000 particles takes minutes here).
+    if n <= 50_000 {
+        let (cooled, t_cool, t_reached) = cool(&state, b, 0.01);
+        let rates: Vec<f64> = pools
             .iter()
             .map(|pool| {
                 let rs: Vec<f64> = (0..REPS)
-                    .map(|_| pool.install(|| measure_with(&state, b, steps, 0.0, None).rate))
+                    .map(|_| pool.install(|| measure(&cooled, b, steps).rate))
                     .collect();
                 median(&rs)
             })
             .collect();
         println!(
-            "  mu = 0 at T = {t_warm:.2} (steady): 1 thread {:.2}, 2 threads {:.2} M particle-steps/s \
-             (medians of {REPS}); the mu = 0.1 runs above end at T = {:.3}",
-            steady[0] / 1e6,
-            steady[1] / 1e6,
-            runs[0][0].t_end
+            "  cooled by a real run to T = {t_reached:.4} (t = {t_cool:.1}), mu = 0.1: 1 thread \
+             {:.2}, 2 threads {:.2} M particle-steps/s (medians of {REPS})",
+            rates[0] / 1e6,
+            rates[1] / 1e6
         );
-        // A gas cooled by a real run (μ = 0.1 with the adaptive step from
-        // the warm state until T <= 0.01), then timed at the fixed step: at
-        // N = 50000 only (cooling 400000 particles takes minutes here).
-        if n <= 50_000 {
-            let (cooled, t_cool, t_reached) = cool(&state, b, 0.01);
-            let rates: Vec<f64> = pools
-                .iter()
-                .map(|pool| {
-                    let rs: Vec<f64> = (0..REPS)
-                        .map(|_| pool.install(|| measure(&cooled, b, steps).rate))
-                        .collect();
-                    median(&rs)
-                })
-                .collect();
-            println!(
-                "  cooled by a real run to T = {t_reached:.4} (t = {t_cool:.1}), mu = 0.1: 1 thread \
-                 {:.2}, 2 threads {:.2} M particle-steps/s (medians of {REPS})",
-                rates[0] / 1e6,
-                rates[1] / 1e6
-            );
-        }
-        let rates: Vec<f64> = cold_runs.iter().map(|r| r.rate).collect();
-        let r = &cold_runs[0];
+    }
+    let rates: Vec<f64> = cold_runs.iter().map(|r| r.rate).collect();
+    let r = &cold_runs[0];
+    println!(
+        "  velocities scaled by 0.1 (T = 0.01), 2 threads: {:7.2} M particle-steps/s (median of {REPS}); contacts/N {:.3}, \
+         {} rebuilds in {steps} steps; list pairs checked {:.0}%",
+        median(&rates) / 1e6,
+        r.contacts as f64 / n as f64,
+        r.rebuilds,
+        100.0 * r.checked as f64 / r.listed as f64
+    );
+}
+
+/// Each thread count's rate, its ratio to the baseline and where its time
+/// went.
+fn print_threads(runs: &[Vec<Run>; 2], base_med: f64, n: usize, steps: usize) {
+    for (k, rs) in runs.iter().enumerate() {
+        let rates: Vec<f64> = rs.iter().map(|r| r.rate).collect();
+        let med = median(&rates);
+        let r = &rs[0];
+        let tm = rs.iter().fold(Timings::default(), |a, r| Timings {
+            drift: a.drift + r.timings.drift,
+            rebuild: a.rebuild + r.timings.rebuild,
+            forces: a.forces + r.timings.forces,
+            gather: a.gather + r.timings.gather,
+            friction: a.friction + r.timings.friction,
+        });
+        let total = tm.drift + tm.rebuild + tm.forces + tm.friction;
         println!(
-            "  velocities scaled by 0.1 (T = 0.01), 2 threads: {:7.2} M particle-steps/s (median of {REPS}); contacts/N {:.3}, \
-             {} rebuilds in {steps} steps; list pairs checked {:.0}%",
-            median(&rates) / 1e6,
+            "  {} thread(s): {:7.2} M particle-steps/s (median of {REPS}, {:.2}-{:.2}) = {:5.2}x baseline; \
+             contacts/N {:.3}, {} rebuilds in {steps} steps; list pairs/N {:.2}, of which checked {:.0}%",
+            k + 1,
+            med / 1e6,
+            rates.iter().copied().fold(f64::INFINITY, f64::min) / 1e6,
+            rates.iter().copied().fold(0.0, f64::max) / 1e6,
+            med / base_med,
             r.contacts as f64 / n as f64,
             r.rebuilds,
+            r.listed as f64 / (steps * n) as f64,
             100.0 * r.checked as f64 / r.listed as f64
+        );
+        println!(
+            "     time: kick+drift {:.0}%, contact search {:.0}%, force gather+kick {:.0}%, \
+             rebuild {:.0}%, friction {:.0}%; memory {:.0} B/particle (arrays), RSS growth {:.0} B/particle",
+            100.0 * tm.drift / total,
+            100.0 * (tm.forces - tm.gather) / total,
+            100.0 * tm.gather / total,
+            100.0 * tm.rebuild / total,
+            100.0 * tm.friction / total,
+            r.bytes,
+            r.rss_growth / n as f64
         );
     }
 }
