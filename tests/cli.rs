@@ -2142,10 +2142,15 @@ fn a_study_recovers_known_exponents_and_their_shift() {
     let a_rows: Vec<&str> = local.lines().filter(|l| l.starts_with("a,l_v,")).collect();
     assert_eq!(a_rows.len(), 12);
     for r in a_rows {
-        let v: f64 = r.split(',').nth(3).unwrap().parse().unwrap();
-        assert!((v - 0.3).abs() < 1e-9, "{r}");
+        let f: Vec<f64> = r.split(',').skip(2).map(|x| x.parse().unwrap()).collect();
+        // t, L at the midpoint (c t^0.3, c the prefactors' geometric mean),
+        // the exponent.
+        let c = (1.0f64 * 1.2 * 1.4 * 1.6).powf(0.25);
+        assert!((f[1] - c * f[0].powf(0.3)).abs() < 1e-9 * f[1], "{r}");
+        assert!((f[2] - 0.3).abs() < 1e-9, "{r}");
     }
     assert!(folder.join("local.png").exists() && folder.join("local.svg").exists());
+    assert!(folder.join("local_vs_length.png").exists());
     // A label that names no pipeline, and a window backwards.
     for (bad, says) in [
         (

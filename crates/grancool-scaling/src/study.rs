@@ -77,6 +77,16 @@ pub fn exponent(runs: &[Run], lo: f64, hi: f64) -> Result<Estimate, ScaleError> 
 /// geometric mean of the two times: each run's slope, averaged with its
 /// Student-t interval.
 pub fn local_exponents(runs: &[Run]) -> Result<Vec<(f64, Estimate)>, ScaleError> {
+    Ok(local_exponents_with_length(runs)?
+        .into_iter()
+        .map(|(t, _, e)| (t, e))
+        .collect())
+}
+
+/// [`local_exponents`] with the length at each pair's midpoint: the
+/// geometric mean over runs and over the pair's two times (for the
+/// effective exponent against 1 / L).
+pub fn local_exponents_with_length(runs: &[Run]) -> Result<Vec<(f64, f64, Estimate)>, ScaleError> {
     let Some(first) = runs.first() else {
         return Err(too_little("effective exponents", 2, "runs", 0));
     };
@@ -104,7 +114,12 @@ pub fn local_exponents(runs: &[Run]) -> Result<Vec<(f64, Estimate)>, ScaleError>
                 (b / a).ln() / (t1 / t0).ln()
             })
             .collect();
-        out.push(((t0 * t1).sqrt(), estimate(&slopes)?));
+        let ln_l: f64 = runs
+            .iter()
+            .map(|r| 0.5 * (at(r, t0).unwrap_or(f64::NAN) * at(r, t1).unwrap_or(f64::NAN)).ln())
+            .sum::<f64>()
+            / runs.len() as f64;
+        out.push(((t0 * t1).sqrt(), ln_l.exp(), estimate(&slopes)?));
     }
     Ok(out)
 }
@@ -253,6 +268,12 @@ mod tests {
         assert!((a.mean - 0.3).abs() < 1e-12 && a.half95 < 1e-12);
         for (t, e) in local_exponents(&rs).unwrap() {
             assert!(t > 0.0 && (e.mean - 0.3).abs() < 1e-12);
+        }
+        // The midpoint's length: the geometric mean of the runs' (prefactors
+        // 1, 1.1, 1.2) at the geometric mean of the two times.
+        let g = (1.0f64 * 1.1 * 1.2).cbrt();
+        for (t, l, _) in local_exponents_with_length(&rs).unwrap() {
+            assert!((l - g * t.powf(0.3)).abs() < 1e-9 * l, "{t} {l}");
         }
     }
 

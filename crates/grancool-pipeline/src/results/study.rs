@@ -323,7 +323,7 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
     })?;
     let (budget, budget_md, tot, n_sys) = error_budget(&ens, &s, &head, &prov);
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    let local_csv = local_figure(&ens, est0, &out, &prov)?;
+    let local_csv = local_figure(&ens, (est0, w0.from), &out, &prov)?;
     let md = page(&s, &head, tot, n_sys, [&budget_md, &rows_md], &prov);
     for (name, body) in [
         ("study.md", md.as_str()),
@@ -531,26 +531,45 @@ fn error_budget(
 
 /// The effective exponents of `est0` against t for every pipeline: the
 /// figure (`local.png`, `.svg`, `.csv`) and the full table's CSV.
-fn local_figure(ens: &[Ensemble], est0: &str, out: &Path, prov: &str) -> Result<String> {
-    // Effective exponents of the first estimator.
-    let mut series = Vec::new();
+fn local_figure(
+    ens: &[Ensemble],
+    (est0, t_from): (&str, f64),
+    out: &Path,
+    prov: &str,
+) -> Result<String> {
+    // Effective exponents of the first estimator, against t and against
+    // 1 / L (the length at each pair's midpoint).
+    let (mut by_t, mut by_l) = (Vec::new(), Vec::new());
     let mut local_csv = prov.to_string();
-    local_csv += "pipeline,estimator,t,alpha_eff,half95,n\n";
+    local_csv += "pipeline,estimator,t,l,alpha_eff,half95,n\n";
     for e in ens {
-        let Ok(loc) = study::local_exponents(e.runs(est0)) else {
+        let Ok(loc) = study::local_exponents_with_length(e.runs(est0)) else {
             continue;
         };
-        for (t, a) in &loc {
+        for (t, l, a) in &loc {
             let _ = writeln!(
                 local_csv,
-                "{},{est0},{t},{},{},{}",
+                "{},{est0},{t},{l},{},{},{}",
                 e.label, a.mean, a.half95, a.n
             );
         }
-        series.push(grancool_report::Series {
-            label: format!("{} ({} runs)", e.label, loc.first().map_or(0, |l| l.1.n)),
-            points: loc.iter().map(|(t, a)| (*t, a.mean)).collect(),
-            errors: loc.iter().map(|(_, a)| a.half95).collect(),
+        let label = format!("{} ({} runs)", e.label, loc.first().map_or(0, |l| l.2.n));
+        by_t.push(grancool_report::Series {
+            label: label.clone(),
+            points: loc.iter().map(|(t, _, a)| (*t, a.mean)).collect(),
+            errors: loc.iter().map(|(_, _, a)| a.half95).collect(),
+            line_only: false,
+        });
+        // Against 1 / L from the first window's start and L >= 1 R1 only:
+        // the early, sub-cell lengths would squeeze the rest to the axis.
+        let late: Vec<&(f64, f64, Estimate)> = loc
+            .iter()
+            .filter(|(t, l, _)| *t >= t_from && *l >= 1.0)
+            .collect();
+        by_l.push(grancool_report::Series {
+            label,
+            points: late.iter().map(|(_, l, a)| (1.0 / l, a.mean)).collect(),
+            errors: late.iter().map(|(_, _, a)| a.half95).collect(),
             line_only: false,
         });
     }
@@ -577,7 +596,7 @@ fn local_figure(ens: &[Ensemble], est0: &str, out: &Path, prov: &str) -> Result<
         y_label: "d ln L / d ln t (95 % Student-t)",
         log_x: true,
         log_y: false,
-        series: &series,
+        series: &by_t,
         lines: &lines,
         bands: &[],
         join: true,
@@ -585,6 +604,15 @@ fn local_figure(ens: &[Ensemble], est0: &str, out: &Path, prov: &str) -> Result<
         y_span: Some((0.0, 0.6)),
     };
     grancool_report::chart(&out.join("local.png"), &chart)?;
+    let title = format!("effective exponent of {est0} against 1 / L (t >= {t_from}, L >= 1)");
+    let chart = grancool_report::Chart {
+        title: &title,
+        x_label: "1 / L (1 / R1)",
+        series: &by_l,
+        log_x: false,
+        ..chart
+    };
+    grancool_report::chart(&out.join("local_vs_length.png"), &chart)?;
     Ok(local_csv)
 }
 
@@ -627,9 +655,13 @@ fn page(
     md += "\n## Exponents\n\nEach run's log-log fit over the window, averaged; ± the Student-t \
            95 % half-width on n − 1 degrees of freedom.\n\n| pipeline | estimator | window | α |\n|---|---|---|---|\n";
     md += rows_md;
-    md += "\n## Effective exponents\n\n![effective exponent](local.png)\n\nd ln L / d ln t of each \
-           run between consecutive snapshots, averaged (Student-t 95 %); data in \
-           `local_exponents.csv` (and what is drawn in `local.csv`).\n\n";
+    md += "\n## Effective exponents\n\n![effective exponent](local.png)\n\n\
+           ![against 1 / L](local_vs_length.png)\n\nd ln L / d ln t of each run between \
+           consecutive snapshots, averaged (Student-t 95 %), against t and against 1 / L (L the \
+           geometric mean over runs at the pair's midpoint, from the first window's start and \
+           L >= 1 R1: an asymptote is where a curve meets \
+           1 / L = 0, read only where neither the grid nor the box acts); data in \
+           `local_exponents.csv` (and what is drawn in `local.csv`, `local_vs_length.csv`).\n\n";
     md += "## Provenance\n\n";
     for l in prov.lines() {
         let _ = writeln!(md, "- {}", l.trim_start_matches("# "));
