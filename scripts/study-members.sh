@@ -25,7 +25,9 @@ for m in "$data"/cache/correlate/*/manifest.txt; do
   mkdir -p "$dest"
   cp "$dir/lengths.parquet" "$dest/lengths.parquet.tmp" && mv "$dest/lengths.parquet.tmp" "$dest/lengths.parquet"
   cp "$m" "$dest/correlate-manifest.txt"
-  # The md entry of this member: the one with the same mu and seed, done.
+  # The md entry of this member: the one with the same mu and seed, done
+  # (not beside a grid variant: its md is the pipeline's, counted there).
+  [ "$sub" = members ] || { n=$((n + 1)); continue; }
   for mm in "$data"/cache/md/*/manifest.txt; do
     if grep -qx "param ensemble.mu=$mu" "$mm" && grep -qx "param ensemble.seeds=$seed" "$mm" \
        && [ -f "$(dirname "$mm")/md.done" ]; then

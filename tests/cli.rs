@@ -2151,6 +2151,12 @@ fn a_study_recovers_known_exponents_and_their_shift() {
     }
     assert!(folder.join("local.png").exists() && folder.join("local.svg").exists());
     assert!(folder.join("local_vs_length.png").exists());
+    // No member manifests beside made-up tables: a cost table of no rows.
+    let cost = std::fs::read_to_string(folder.join("cost.csv")).unwrap();
+    assert!(
+        cost.lines().last().unwrap().starts_with("pipeline,members"),
+        "{cost}"
+    );
     // A label that names no pipeline, and a window backwards.
     for (bad, says) in [
         (

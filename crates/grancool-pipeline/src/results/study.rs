@@ -118,6 +118,9 @@ struct Ensemble {
     provenance: String,
     /// estimator → runs.
     runs: Vec<(String, Vec<Run>)>,
+    /// The md stage's wall seconds of each member whose committed tables
+    /// carry its manifest (`md-manifest.txt` beside them).
+    md_seconds: Vec<f64>,
 }
 
 impl Ensemble {
@@ -214,11 +217,16 @@ fn read_ensemble(
         .results
         .as_ref()
         .map_or(String::new(), |r| format!("; tables from {}", r.display()));
+    let md_seconds = e
+        .results
+        .as_ref()
+        .map_or_else(Vec::new, |dir| md_seconds_below(&base.join(dir), mu));
     Ok(Ensemble {
         label: e.label.clone(),
         data: p.data.clone(),
         provenance,
         runs,
+        md_seconds,
     })
 }
 
@@ -253,7 +261,37 @@ fn extrapolated(ens: &[Ensemble], x: &Extrapolation, estimators: &[String]) -> R
         data: from[0].0.data.clone(),
         provenance,
         runs,
+        md_seconds: Vec::new(),
     })
+}
+
+/// The `seconds` of every `*/md-manifest.txt` below `dir` whose member has
+/// this `mu` (the md stage's wall time of its last execution: a resumed
+/// member counts its last part).
+fn md_seconds_below(dir: &Path, mu: f64) -> Vec<f64> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut paths: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path().join("md-manifest.txt")))
+        .filter(|p| p.exists())
+        .collect();
+    paths.sort();
+    paths
+        .iter()
+        .filter_map(|p| grancool_io::read_regular(p, 1 << 20).ok())
+        .filter(|t| {
+            t.lines()
+                .find_map(|l| l.strip_prefix("param ensemble.mu="))
+                .and_then(|v| v.trim().parse::<f64>().ok())
+                .is_some_and(|m| (m - mu).abs() <= 1e-12 * mu.abs().max(1.0))
+        })
+        .filter_map(|t| {
+            t.lines()
+                .find_map(|l| l.strip_prefix("seconds "))
+                .and_then(|v| v.trim().parse().ok())
+        })
+        .collect()
 }
 
 /// The lengths of a folder: its `lengths.parquet`, or every
@@ -324,12 +362,21 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
     let (budget, budget_md, tot, n_sys) = error_budget(&ens, &s, &head, &prov);
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let local_csv = local_figure(&ens, (est0, w0.from), &out, &prov)?;
-    let md = page(&s, &head, tot, n_sys, [&budget_md, &rows_md], &prov);
+    let (cost_md, cost_csv) = cost_tables(&ens, &prov);
+    let md = page(
+        &s,
+        &head,
+        tot,
+        n_sys,
+        [&budget_md, &rows_md, &cost_md],
+        &prov,
+    );
     for (name, body) in [
         ("study.md", md.as_str()),
         ("exponents.csv", csv.as_str()),
         ("budget.csv", budget.as_str()),
         ("local_exponents.csv", local_csv.as_str()),
+        ("cost.csv", cost_csv.as_str()),
     ] {
         grancool_io::atomic_write(&out.join(name), |mut w| {
             std::io::Write::write_all(&mut w, body.as_bytes())
@@ -616,6 +663,43 @@ fn local_figure(
     Ok(local_csv)
 }
 
+/// The md stage's cost of each pipeline whose tables carry manifests: the
+/// Markdown table and the CSV.
+fn cost_tables(ens: &[Ensemble], prov: &str) -> (String, String) {
+    let mut csv = prov.to_string();
+    csv += "pipeline,members,md_seconds_mean,md_seconds_min,md_seconds_max,md_seconds_total\n";
+    let mut md = String::new();
+    for e in ens.iter().filter(|e| !e.md_seconds.is_empty()) {
+        let v = &e.md_seconds;
+        let total: f64 = v.iter().sum();
+        let (lo, hi) = (
+            v.iter().copied().fold(f64::INFINITY, f64::min),
+            v.iter().copied().fold(0.0, f64::max),
+        );
+        let mean = total / v.len() as f64;
+        let _ = writeln!(csv, "{},{},{mean},{lo},{hi},{total}", e.label, v.len());
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.0} | {:.0}-{:.0} | {:.1} |",
+            e.label,
+            v.len(),
+            mean,
+            lo,
+            hi,
+            total / 3600.0
+        );
+    }
+    if !md.is_empty() {
+        md = format!(
+            "\n## Cost\n\nThe md stage's wall seconds per member, from the manifests beside \
+             the committed tables (the last execution of each: a resumed member counts its last \
+             part only; the machine's other work is in them too).\n\n| pipeline | members | mean s \
+             | range s | total h |\n|---|---|---|---|---|\n{md}"
+        );
+    }
+    (md, csv)
+}
+
 /// The study page: the answer first, then the budget, the exponents, the
 /// figure and the provenance.
 fn page(
@@ -623,7 +707,7 @@ fn page(
     head: &Estimate,
     tot: f64,
     n_sys: usize,
-    [budget_md, rows_md]: [&str; 2],
+    [budget_md, rows_md, cost_md]: [&str; 3],
     prov: &str,
 ) -> String {
     let (est0, w0) = (&s.estimators[0], &s.windows[0]);
@@ -662,7 +746,8 @@ fn page(
            L >= 1 R1: an asymptote is where a curve meets \
            1 / L = 0, read only where neither the grid nor the box acts); data in \
            `local_exponents.csv` (and what is drawn in `local.csv`, `local_vs_length.csv`).\n\n";
-    md += "## Provenance\n\n";
+    md += cost_md;
+    md += "\n## Provenance\n\n";
     for l in prov.lines() {
         let _ = writeln!(md, "- {}", l.trim_start_matches("# "));
     }
