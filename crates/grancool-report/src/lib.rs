@@ -98,7 +98,7 @@ pub const SIZE: (u32, u32) = (1100, 650);
 /// Size of the two-panel figures.
 pub const PAIR_SIZE: (u32, u32) = (1100, 960);
 
-const PALETTE: [RGBColor; 8] = [
+const PALETTE: [RGBColor; 14] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -107,6 +107,14 @@ const PALETTE: [RGBColor; 8] = [
     RGBColor(140, 86, 75),
     RGBColor(227, 119, 194),
     RGBColor(127, 127, 127),
+    // Past eight series (a study's pipelines): the category-10 palette's
+    // last two, then darker shades, so that eleven or more stay apart.
+    RGBColor(188, 189, 34),
+    RGBColor(23, 190, 207),
+    RGBColor(31, 60, 110),
+    RGBColor(140, 60, 0),
+    RGBColor(20, 90, 20),
+    RGBColor(110, 20, 20),
 ];
 
 /// The colour of the k-th series.

@@ -51,6 +51,20 @@ pub fn estimate(x: &[f64]) -> Result<Estimate, ScaleError> {
     })
 }
 
+/// [`estimate`], or for a single run its value with no interval (NaN): a
+/// curve can be drawn from one run, an error cannot.
+fn estimate_or_one(x: &[f64]) -> Result<Estimate, ScaleError> {
+    match x {
+        [v] if v.is_finite() => Ok(Estimate {
+            mean: *v,
+            half95: f64::NAN,
+            err: f64::NAN,
+            n: 1,
+        }),
+        _ => estimate(x),
+    }
+}
+
 /// The 97.5 % quantile of Student's t with `df` degrees of freedom.
 pub fn t975(df: usize) -> f64 {
     StudentsT::new(0.0, 1.0, df as f64).map_or(f64::NAN, |d| d.inverse_cdf(0.975))
@@ -75,7 +89,7 @@ pub fn exponent(runs: &[Run], lo: f64, hi: f64) -> Result<Estimate, ScaleError> 
 /// The effective exponent d ln L / d ln t between consecutive snapshots
 /// that every run has (matched by time to 1e-9 relative), at the
 /// geometric mean of the two times: each run's slope, averaged with its
-/// Student-t interval.
+/// Student-t interval (none for a single run).
 pub fn local_exponents(runs: &[Run]) -> Result<Vec<(f64, Estimate)>, ScaleError> {
     Ok(local_exponents_with_length(runs)?
         .into_iter()
@@ -119,7 +133,31 @@ pub fn local_exponents_with_length(runs: &[Run]) -> Result<Vec<(f64, f64, Estima
             .map(|r| 0.5 * (at(r, t0).unwrap_or(f64::NAN) * at(r, t1).unwrap_or(f64::NAN)).ln())
             .sum::<f64>()
             / runs.len() as f64;
-        out.push(((t0 * t1).sqrt(), ln_l.exp(), estimate(&slopes)?));
+        out.push(((t0 * t1).sqrt(), ln_l.exp(), estimate_or_one(&slopes)?));
+    }
+    Ok(out)
+}
+
+/// The runs' mean length at every time they all have, with its Student-t
+/// interval (none for a single run).
+pub fn mean_lengths(runs: &[Run]) -> Result<Vec<(f64, Estimate)>, ScaleError> {
+    let Some(first) = runs.first() else {
+        return Err(too_little("mean lengths", 2, "runs", 0));
+    };
+    let mut out = Vec::new();
+    for &t in &first.t {
+        let ls: Option<Vec<f64>> = runs
+            .iter()
+            .map(|r| {
+                r.t.iter()
+                    .position(|&x| (x - t).abs() <= 1e-9 * t.abs().max(1.0))
+                    .map(|q| r.l[q])
+            })
+            .collect();
+        let Some(ls) = ls else { continue };
+        if ls.iter().all(|l| l.is_finite()) {
+            out.push((t, estimate_or_one(&ls)?));
+        }
     }
     Ok(out)
 }
@@ -269,6 +307,13 @@ mod tests {
         for (t, e) in local_exponents(&rs).unwrap() {
             assert!(t > 0.0 && (e.mean - 0.3).abs() < 1e-12);
         }
+        let m = mean_lengths(&rs).unwrap();
+        assert_eq!(m.len(), 12);
+        assert!(
+            (m[4].1.mean - 1.1 * 10f64.powf(0.3)).abs() < 1e-9,
+            "{:?}",
+            m[4]
+        );
         // The midpoint's length: the geometric mean of the runs' (prefactors
         // 1, 1.1, 1.2) at the geometric mean of the two times.
         let g = (1.0f64 * 1.1 * 1.2).cbrt();

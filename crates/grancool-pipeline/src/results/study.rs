@@ -118,6 +118,8 @@ struct Ensemble {
     provenance: String,
     /// estimator → runs.
     runs: Vec<(String, Vec<Run>)>,
+    /// The box side of the runs (NaN where the tables do not say).
+    box_l: f64,
     /// The md stage's wall seconds of each member whose committed tables
     /// carry its manifest (`md-manifest.txt` beside them).
     md_seconds: Vec<f64>,
@@ -195,6 +197,10 @@ fn read_ensemble(
     let box_l = (n as f64 / p.init.density).cbrt();
     // The grid from the tables themselves (a variant's may not be the
     // file's).
+    let box_from_table = t
+        .f64("box_l")
+        .ok()
+        .and_then(|b| rows.first().map(|&k| b[k]));
     let grid = match (t.u64("m"), t.f64("box_l")) {
         (Ok(m), Ok(bl)) if !rows.is_empty() => {
             let (m, bl) = (m[rows[0]], bl[rows[0]]);
@@ -226,6 +232,7 @@ fn read_ensemble(
         data: p.data.clone(),
         provenance,
         runs,
+        box_l: box_from_table.unwrap_or(f64::NAN),
         md_seconds,
     })
 }
@@ -261,6 +268,7 @@ fn extrapolated(ens: &[Ensemble], x: &Extrapolation, estimators: &[String]) -> R
         data: from[0].0.data.clone(),
         provenance,
         runs,
+        box_l: from[0].0.box_l,
         md_seconds: Vec::new(),
     })
 }
@@ -319,6 +327,15 @@ fn read_lengths_dir(dir: &Path) -> Result<(PathBuf, Table)> {
         .map(|p| Table::read(p))
         .collect::<Result<Vec<_>, _>>()?;
     Ok((dir.to_path_buf(), Table::concat(tables, dir)?))
+}
+
+/// A series' label: the pipeline and its runs.
+fn runs_label(label: &str, n: usize) -> String {
+    if n == 1 {
+        format!("{label} (1 run, no interval)")
+    } else {
+        format!("{label} ({n} runs)")
+    }
 }
 
 fn fmt_est(e: &Estimate) -> String {
@@ -600,7 +617,7 @@ fn local_figure(
                 e.label, a.mean, a.half95, a.n
             );
         }
-        let label = format!("{} ({} runs)", e.label, loc.first().map_or(0, |l| l.2.n));
+        let label = runs_label(&e.label, loc.first().map_or(0, |l| l.2.n));
         by_t.push(grancool_report::Series {
             label: label.clone(),
             points: loc.iter().map(|(t, _, a)| (*t, a.mean)).collect(),
@@ -660,6 +677,71 @@ fn local_figure(
         ..chart
     };
     grancool_report::chart(&out.join("local_vs_length.png"), &chart)?;
+    // The same against L / L_box, where a box's curve leaving the others
+    // shows the box acting; and the lengths themselves.
+    let (mut by_box, mut lengths) = (Vec::new(), Vec::new());
+    for e in ens {
+        let runs = e.runs(est0);
+        if let Ok(loc) = study::local_exponents_with_length(runs)
+            && e.box_l.is_finite()
+        {
+            let late: Vec<&(f64, f64, Estimate)> = loc
+                .iter()
+                .filter(|(t, l, _)| *t >= t_from && *l >= 1.0)
+                .collect();
+            by_box.push(grancool_report::Series {
+                label: format!("{} (L = {:.0})", e.label, e.box_l),
+                points: late.iter().map(|(_, l, a)| (l / e.box_l, a.mean)).collect(),
+                errors: late.iter().map(|(_, _, a)| a.half95).collect(),
+                line_only: false,
+            });
+        }
+        if let Ok(m) = study::mean_lengths(runs) {
+            // Lengths below half a core diameter resolve nothing (an
+            // extrapolation to zero cell side gives them at early times).
+            let pos: Vec<&(f64, Estimate)> = m
+                .iter()
+                .filter(|(t, a)| *t > 0.0 && a.mean >= 0.5)
+                .collect();
+            lengths.push(grancool_report::Series {
+                label: runs_label(&e.label, pos.first().map_or(0, |p| p.1.n)),
+                points: pos.iter().map(|(t, a)| (*t, a.mean)).collect(),
+                errors: pos.iter().map(|(_, a)| a.half95).collect(),
+                line_only: false,
+            });
+        }
+    }
+    let title = format!("effective exponent of {est0} against L / L_box (t >= {t_from}, L >= 1)");
+    let chart = grancool_report::Chart {
+        title: &title,
+        x_label: "L / L_box",
+        series: &by_box,
+        ..chart
+    };
+    grancool_report::chart(&out.join("local_vs_box.png"), &chart)?;
+    let title = format!("{est0} against t, mean over runs (95 % Student-t; L >= 0.5)");
+    let third = [grancool_report::PowerLine {
+        label: "t^(1/3) for the eye".into(),
+        prefactor: lengths
+            .first()
+            .and_then(|s| s.points.iter().find(|p| p.0 >= t_from))
+            .map_or(1.0, |p| p.1 / p.0.powf(1.0 / 3.0)),
+        exponent: 1.0 / 3.0,
+        x_range: Some((t_from, f64::INFINITY)),
+        colour: None,
+    }];
+    let chart = grancool_report::Chart {
+        title: &title,
+        x_label: "t (R1 sqrt(m / T0))",
+        y_label: "L (R1)",
+        log_x: true,
+        log_y: true,
+        series: &lengths,
+        lines: &third,
+        y_span: None,
+        ..chart
+    };
+    grancool_report::chart(&out.join("lengths.png"), &chart)?;
     Ok(local_csv)
 }
 
@@ -745,7 +827,11 @@ fn page(
            geometric mean over runs at the pair's midpoint, from the first window's start and \
            L >= 1 R1: an asymptote is where a curve meets \
            1 / L = 0, read only where neither the grid nor the box acts); data in \
-           `local_exponents.csv` (and what is drawn in `local.csv`, `local_vs_length.csv`).\n\n";
+           `local_exponents.csv` (and what is drawn in `local.csv`, `local_vs_length.csv`).\n\n\
+           ![against L / L_box](local_vs_box.png)\n\nThe same against L / L_box: where a box's \
+           curve leaves the others at the same L / L_box, the box limits the growth.\n\n\
+           ![lengths](lengths.png)\n\nThe lengths themselves, each pipeline's mean over its \
+           runs with its Student-t 95 % interval.\n\n";
     md += cost_md;
     md += "\n## Provenance\n\n";
     for l in prov.lines() {
