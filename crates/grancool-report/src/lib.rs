@@ -186,6 +186,9 @@ pub struct Chart<'a> {
     pub x_max: Option<f64>,
     /// A y range the axis covers whatever the data.
     pub y_span: Option<(f64, f64)>,
+    /// An x range the axis covers whatever the data (two panels sharing
+    /// their x axis).
+    pub x_span: Option<(f64, f64)>,
 }
 
 /// Width of the legend column beside each chart.
@@ -354,9 +357,12 @@ fn chart_ranges(c: &Chart) -> ((f64, f64), (f64, f64)) {
         .series
         .iter()
         .flat_map(|s| s.points.iter().filter(|p| keep(p)).map(|p| p.1));
-    let (x0, mut x1) = range(xs, c.log_x);
+    let (mut x0, mut x1) = range(xs, c.log_x);
     if let Some(m) = c.x_max {
         x1 = x1.min(m);
+    }
+    if let Some((a, b)) = c.x_span {
+        (x0, x1) = (x0.min(a), x1.max(b));
     }
     let (mut y0, mut y1) = range(ys, c.log_y);
     if let Some((a, b)) = c.y_span {
@@ -528,6 +534,20 @@ pub fn chart(path: &Path, c: &Chart) -> Result<(), DrawError> {
 pub fn chart_pair(path: &Path, top: &Chart, bottom: &Chart) -> Result<(), DrawError> {
     font();
     write_csv(path, &[top, bottom])?;
+    // Both panels on one x range where they share the quantity (a log
+    // or a linear axis alike): their times line up.
+    let span = shared_x(top, bottom);
+    let (top, bottom) = (
+        Chart {
+            x_span: span.or(top.x_span),
+            ..*top
+        },
+        Chart {
+            x_span: span.or(bottom.x_span),
+            ..*bottom
+        },
+    );
+    let (top, bottom) = (&top, &bottom);
     atomically(path, |tmp| {
         let root = BitMapBackend::new(tmp, PAIR_SIZE).into_drawing_area();
         root.fill(&WHITE).map_err(err(path))?;
@@ -544,6 +564,16 @@ pub fn chart_pair(path: &Path, top: &Chart, bottom: &Chart) -> Result<(), DrawEr
         draw_chart(&a, top).map_err(err(&svg))?;
         draw_chart(&b, bottom).map_err(err(&svg))?;
         root.present().map_err(err(&svg))
+    })
+}
+
+/// The x range two stacked panels share: the union of theirs, where both
+/// axes are of one kind (log or linear).
+fn shared_x(top: &Chart, bottom: &Chart) -> Option<(f64, f64)> {
+    (top.log_x == bottom.log_x).then(|| {
+        let ((a0, a1), _) = chart_ranges(top);
+        let ((b0, b1), _) = chart_ranges(bottom);
+        (a0.min(b0), a1.max(b1))
     })
 }
 
@@ -789,6 +819,50 @@ where
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn stacked_panels_share_their_x_range() {
+        let a = [Series {
+            label: "a".into(),
+            points: vec![(0.1, 1.0), (200.0, 3.0)],
+            ..Default::default()
+        }];
+        let b = [Series {
+            label: "b".into(),
+            points: vec![(0.13, 0.0), (160.0, 0.5)],
+            ..Default::default()
+        }];
+        let top = Chart {
+            log_x: true,
+            log_y: true,
+            series: &a,
+            ..Default::default()
+        };
+        let bottom = Chart {
+            log_x: true,
+            series: &b,
+            ..Default::default()
+        };
+        assert_ne!(chart_ranges(&top).0, chart_ranges(&bottom).0);
+        let span = shared_x(&top, &bottom);
+        let (t2, b2) = (
+            Chart {
+                x_span: span,
+                ..top
+            },
+            Chart {
+                x_span: span,
+                ..bottom
+            },
+        );
+        assert_eq!(chart_ranges(&t2).0, chart_ranges(&b2).0);
+        // A log axis over a linear one: nothing shared.
+        let lin = Chart {
+            log_x: false,
+            ..bottom
+        };
+        assert_eq!(shared_x(&top, &lin), None);
+    }
 
     /// One series of two points with errors.
     fn one_series() -> [Series; 1] {

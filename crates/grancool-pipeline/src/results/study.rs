@@ -666,6 +666,7 @@ fn local_figure(
         join: true,
         x_max: None,
         y_span: Some((0.0, 0.6)),
+        x_span: None,
     };
     grancool_report::chart(&out.join("local.png"), &chart)?;
     let title = format!("effective exponent of {est0} against 1 / L (t >= {t_from}, L >= 1)");
