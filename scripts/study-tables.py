@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
-"""The tables of docs/study/STUDY.md, from the committed study files.
+"""The tables of docs/study/TABLES.md (the appendix of STUDY.md), from the committed study files.
 
     scripts/study-tables.py docs/study/paper-long docs/study/paper-long-cell2
-    scripts/study-tables.py --update docs/study/STUDY.md docs/study/paper-long ...
+    scripts/study-tables.py --update docs/study/TABLES.md docs/study/paper-long ...
 
 With --update FILE, the output replaces what lies between the lines
 `<!-- tables -->` and `<!-- end tables -->` of FILE.
