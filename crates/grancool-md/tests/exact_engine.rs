@@ -235,3 +235,55 @@ fn a_state_with_held_pairs_restores_bit_identically_on_any_thread_count() {
     }
     assert_eq!(bits(&d), whole, "restored at step {done}");
 }
+
+/// The 27 cold two-body collisions (relative speed 0.02, 0.06, 0.2; impact
+/// parameter 0, 0.45, 0.9 r2; μ 0.1, 0.15, 0.3) through every engine mode,
+/// their outgoing relative velocities printed for an independent ODE
+/// solution to judge (scripts/two-body-check.py, scipy's DOP853).
+#[test]
+#[ignore = "a measurement: prints for scripts/two-body-check.py"]
+fn print_two_body_collisions_for_an_ode_check() {
+    use grancool_md::DtRule;
+    for mu in [0.1, 0.15, 0.3] {
+        for s in [0.02, 0.06, 0.2] {
+            for bfrac in [0.0, 0.45, 0.9] {
+                let r2 = Model::default().r2;
+                let (gap, x0, bimp) = (0.02, 3.0, bfrac * r2);
+                let dx = (r2 * r2 - bimp * bimp).sqrt() + gap;
+                let start = [[x0, x0, x0], [x0 + dx, x0 + bimp, x0]];
+                let vel = [[0.5 * s, 0.0, 0.0], [-0.5 * s, 0.0, 0.0]];
+                let t_end = gap / s + 0.3;
+                for mode in ["stepped-fixed", "event-study-step", "exact-study-step"] {
+                    let mut prm = params(mu);
+                    prm.engine = if mode == "stepped-fixed" {
+                        EngineMode::Stepped
+                    } else {
+                        EngineMode::Event
+                    };
+                    prm.collisions = if mode.starts_with("exact") {
+                        Collisions::Exact
+                    } else {
+                        Collisions::Stepped
+                    };
+                    if mode != "stepped-fixed" {
+                        prm.dt_rule = Some(DtRule::new(0.0005, 0.004, 12.0).unwrap());
+                    }
+                    let (p, b) = two(8.0, start, vel);
+                    let mut e = Engine::new(p, b, prm).unwrap();
+                    let target = (t_end / 0.0005).ceil() as u64;
+                    while e.step() < target {
+                        let st = e.dt_level().min(target - e.step());
+                        e.step_by(st).unwrap();
+                    }
+                    let (vi, vj) = (vel_of(&e, 0), vel_of(&e, 1));
+                    println!(
+                        "case {mu} {s} {bfrac} {dx} {bimp} {mode} {:e} {:e} {:e}",
+                        vj[0] - vi[0],
+                        vj[1] - vi[1],
+                        vj[2] - vi[2]
+                    );
+                }
+            }
+        }
+    }
+}
