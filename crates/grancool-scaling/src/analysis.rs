@@ -1114,7 +1114,7 @@ pub const PAPER_ALPHA: f64 = 1.0 / 3.0;
 const MIN_VERDICT_RUNS: usize = 4;
 
 /// Agreement within this many errors counts as consistent.
-const CONSISTENT_WITHIN: f64 = 2.0;
+pub const CONSISTENT_WITHIN: f64 = 2.0;
 
 /// One estimator's late fit, as the verdict needs it.
 #[derive(Debug, Clone)]

@@ -11,7 +11,7 @@ use grancool_io::Table;
 use grancool_report::{
     Band, Cell, Chart, Layer, PowerLine, Series, chart, chart_pair, density_slices, velocity_field,
 };
-use grancool_scaling::analysis::Row;
+use grancool_scaling::analysis::{AnalysisParams, Row};
 use grancool_scaling::quantity::Quantity;
 
 use crate::cache::plan::{Stage, members, scale_key};
@@ -158,7 +158,7 @@ fn write_page(
     let cell = l_box / m_cells as f64;
     writeln!(head, "{}\n", facts(p, n, l_box, m_cells, cell, mus))?;
     writeln!(head, "## Verdict: does L_v grow as t^(1/3)?\n")?;
-    writeln!(head, "{}\n", verdict_section(rows, mus))?;
+    writeln!(head, "{}\n", verdict_section(rows, mus, &p.analysis))?;
     head += &headline_table(rows, mus)?;
     let mut md = String::new();
     writeln!(md, "\n## Every number\n")?;
@@ -302,34 +302,94 @@ fn what_was_run(yaml: &Path, inputs: &Inputs) -> Result<String> {
     Ok(setup)
 }
 
-/// The headline table: one row a μ, the paper's numbers beside.
+/// A row's value with its error, else its method (why it has none).
+fn value_or_why(rows: &[Row], q: Quantity, mu: f64) -> String {
+    match headline(rows, q, mu) {
+        Some((v, e, _)) if v.is_finite() && e.is_finite() => format!("{v:.3} ± {e:.3}"),
+        Some((v, _, _)) if v.is_finite() => format!("{v:.3}"),
+        Some(_) => rows
+            .iter()
+            .find(|r| r.quantity == q && r.mu == mu)
+            .map_or("-".into(), |r| r.method.clone()),
+        None => "-".into(),
+    }
+}
+
+/// The headline table: one row a μ, the verdict's numbers (the late
+/// windows') with the paper's beside; every other fit in the table of fits.
 fn headline_table(rows: &[Row], mus: &[f64]) -> Result<String> {
     let mut head = String::new();
-    writeln!(head, "## Headline\n")?;
     writeln!(
         head,
-        "| μ | growth exponent of L_v (C = 1/2) | of L_v,norm (C/A = 1/2) | spread over estimators | Porod exponent | collapse of C | Haff tau |\n|---|---|---|---|---|---|---|"
+        "## Headline
+"
     )?;
-    for &mu in mus {
-        let pm = |q: Quantity| match headline(rows, q, mu) {
-            Some((v, e, _)) if v.is_finite() && e.is_finite() => format!("{v:.3} ± {e:.3}"),
-            Some((v, _, _)) if v.is_finite() => format!("{v:.3}"),
-            Some(_) => rows
+    writeln!(
+        head,
+        "| μ | growth exponent of L_v (C = 1/2), late window | of L_v,norm (C/A = 1/2), late window | spread over estimators | Porod exponent | collapse of C | Haff tau |\n|---|---|---|---|---|---|---|"
+    )?;
+    // The late window's fit with its window, else the verdict's word on it.
+    let late = |col: &'static str, mu: f64| {
+        let q = Quantity::AlphaLate(col);
+        match rows.iter().find(|r| r.quantity == q && r.mu == mu) {
+            Some(r) if r.value.is_finite() => format!(
+                "{} (t = {:.0}-{:.0})",
+                value_or_why(rows, q, mu),
+                r.window.0,
+                r.window.1
+            ),
+            _ => rows
                 .iter()
-                .find(|r| r.quantity == q && r.mu == mu)
-                .map_or("-".into(), |r| r.method.clone()),
-            None => "-".into(),
-        };
+                .find(|r| r.quantity == Quantity::Verdict(col) && r.mu == mu)
+                .map_or_else(|| value_or_why(rows, q, mu), |r| r.method.clone()),
+        }
+    };
+    for &mu in mus {
         writeln!(
             head,
             "| {mu} | {} (paper: 1/3) | {} | {} | {} (paper: -6) | {} (ideal: about 1) | {} |",
-            pm(Quantity::Alpha),
-            pm(Quantity::AlphaOf("l_v_norm")),
-            pm(Quantity::AlphaSpread),
-            pm(Quantity::PorodExponent),
-            pm(Quantity::CollapseC),
-            pm(Quantity::HaffTau)
+            late("l_v", mu),
+            late("l_v_norm", mu),
+            value_or_why(rows, Quantity::AlphaSpread, mu),
+            value_or_why(rows, Quantity::PorodExponent, mu),
+            value_or_why(rows, Quantity::CollapseC, mu),
+            value_or_why(rows, Quantity::HaffTau, mu)
         )?;
+    }
+    writeln!(
+        head,
+        "\n### Fits by window\n\nThe same power law L = A t^α over each window; only the late window answers the question (the headline).\n\n| μ | length | window | t from | t to | α |\n|---|---|---|---|---|---|"
+    )?;
+    for &mu in mus {
+        for (col, words) in [
+            ("l_v", "L_v (C = 1/2)"),
+            ("l_v_norm", "L_v,norm (C/A = 1/2)"),
+        ] {
+            let configured = if col == "l_v" {
+                Quantity::Alpha
+            } else {
+                Quantity::AlphaOf("l_v_norm")
+            };
+            for (q, which) in [
+                (Quantity::AlphaLate(col), "late (the verdict's)"),
+                (Quantity::AlphaAuto(col), "from the data"),
+                (configured, "configured (analysis.window)"),
+            ] {
+                let Some(r) = rows.iter().find(|r| r.quantity == q && r.mu == mu) else {
+                    continue;
+                };
+                let (from, to) = if r.value.is_finite() {
+                    (format!("{:.1}", r.window.0), format!("{:.1}", r.window.1))
+                } else {
+                    ("-".into(), "-".into())
+                };
+                writeln!(
+                    head,
+                    "| {mu} | {words} | {which} | {from} | {to} | {} |",
+                    value_or_why(rows, q, mu)
+                )?;
+            }
+        }
     }
     Ok(head)
 }
@@ -357,15 +417,32 @@ fn fig_growth(
             ..l
         })
         .collect();
-    let fit_band = Band::X(
-        window.0,
-        window.1,
-        format!("fit window t = {}..{}", window.0, window.1),
-    );
-    let growth_bands = [
-        fit_band.clone(),
-        Band::Y(0.0, cell, format!("below one cell ({cell:.3}): unresolved")),
-    ];
+    // The verdict's window, shaded in both panels (none where it is empty).
+    let late: Vec<Band> = rows
+        .iter()
+        .find(|r| {
+            r.quantity == Quantity::AlphaLate("l_v")
+                && mus.first() == Some(&r.mu)
+                && r.value.is_finite()
+        })
+        .map(|r| {
+            Band::X(
+                r.window.0,
+                r.window.1,
+                format!(
+                    "late window t = {:.0}..{:.0} (the verdict's)",
+                    r.window.0, r.window.1
+                ),
+            )
+        })
+        .into_iter()
+        .collect();
+    let mut growth_bands = late.clone();
+    growth_bands.push(Band::Y(
+        0.0,
+        cell,
+        format!("below one cell ({cell:.3}): unresolved"),
+    ));
     chart_pair(
         &out.join("fig3_growth.png"),
         &Chart {
@@ -386,12 +463,12 @@ fn fig_growth(
             log_x: true,
             series: &local,
             lines: &exponent_marks(),
-            bands: std::slice::from_ref(&fit_band),
+            bands: &late,
             join: true,
             ..Default::default()
         },
     )?;
-    figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) (C = 1/2, the paper's) on log-log axes, ensemble means with standard errors; its power law fitted over the configured window (black) and over the window from the data (in its colour), and t^(1/3) drawn through the data where the late window starts (3 cells); the shaded band is below one cell. Below: the local exponents of L_v and of L_v,norm − L0 (L0 from the offset fit) with their errors over runs, and the exponents 1/3 (the paper's) and 1/4 as horizontal lines.".into() });
+    figs.push(Fig { file: "fig3_growth.png", caption: "Fig. 3: L_v(t) (C = 1/2, the paper's) on log-log axes, ensemble means with standard errors; the verdict's power law over the late window (shaded, where the data have one; the report's headline number), the power law over the window from the data (in the series' colour), and t^(1/3) (the paper's law) drawn through the data where the late window starts (3 cells); the grey band is below one cell. Fits over other windows are in the table of fits. Below: the local exponents of L_v and of L_v,norm − L0 (L0 from the offset fit) with their errors over runs, and the exponents 1/3 (the paper's) and 1/4 as horizontal lines.".into() });
     if !others.is_empty() {
         chart(
             &out.join("fig3b_estimators.png"),
@@ -456,29 +533,26 @@ fn growth_series(
                 .collect(),
             ..Default::default()
         });
-        if let Some((alpha, err, _)) =
-            headline(rows, Quantity::Alpha, mu).filter(|h| h.0.is_finite())
+        // The verdict's fit: the late window's power law, the one number
+        // the report answers with.
+        if let Some(r) = rows
+            .iter()
+            .find(|r| r.quantity == Quantity::AlphaLate("l_v") && r.mu == mu)
+            .filter(|r| r.value.is_finite())
         {
-            let w = rows
+            let inw: Vec<(f64, f64)> = idx
                 .iter()
-                .find(|r| r.quantity == Quantity::Alpha && r.mu == mu)
-                .map_or((0.0, f64::INFINITY), |r| r.window);
-            let inw: Vec<usize> = idx
-                .iter()
-                .copied()
-                .filter(|&k| lt[k] >= w.0 && lt[k] <= w.1 && lm[k] > 0.0)
+                .filter(|&&k| lt[k] >= r.window.0 && lt[k] <= r.window.1 && lm[k] > 0.0)
+                .map(|&k| (lt[k], lm[k]))
                 .collect();
-            let a = (inw
-                .iter()
-                .map(|&k| lm[k].ln() - alpha * lt[k].ln())
-                .sum::<f64>()
-                / inw.len().max(1) as f64)
-                .exp();
             lines.push(PowerLine {
-                label: format!("fit of L_v, μ = {mu}: α = {alpha:.3} ± {err:.3}"),
-                prefactor: a,
-                exponent: alpha,
-                x_range: Some(w),
+                label: format!(
+                    "verdict's fit of L_v, μ = {mu}, late window t = {:.0}-{:.0}: α = {:.3} ± {:.3}",
+                    r.window.0, r.window.1, r.value, r.error
+                ),
+                prefactor: prefactor_through(&inw, r.value),
+                exponent: r.value,
+                x_range: Some(r.window),
                 ..Default::default()
             });
         }
@@ -540,6 +614,17 @@ fn growth_series(
     Ok((growth, lines, local))
 }
 
+/// The prefactor A of A t^alpha through points (t, L) in the least-squares
+/// sense of ln L (1 without points).
+fn prefactor_through(points: &[(f64, f64)], alpha: f64) -> f64 {
+    (points
+        .iter()
+        .map(|&(t, l)| l.ln() - alpha * t.ln())
+        .sum::<f64>()
+        / points.len().max(1) as f64)
+        .exp()
+}
+
 /// For the first μ: the local exponent of L_v,norm − L0 (into `local`),
 /// and the power laws over the windows from the data, in their series'
 /// colours (into `lines`).
@@ -581,17 +666,13 @@ fn first_mu_extras(
             ) else {
                 continue;
             };
-            let inw: Vec<usize> = (0..lt.len())
+            let inw: Vec<(f64, f64)> = (0..lt.len())
                 .filter(|&k| {
                     lmu[k] == mu && lt[k] >= r.window.0 && lt[k] <= r.window.1 && m[k] > 0.0
                 })
+                .map(|k| (lt[k], m[k]))
                 .collect();
-            let a = (inw
-                .iter()
-                .map(|&k| m[k].ln() - r.value * lt[k].ln())
-                .sum::<f64>()
-                / inw.len().max(1) as f64)
-                .exp();
+            let a = prefactor_through(&inw, r.value);
             lines.push(PowerLine {
                 label: format!(
                     "{words}, t = {:.1}-{:.1} (from the data): α = {:.3} ± {:.3}",
@@ -1180,7 +1261,7 @@ fn facts(p: &Pipeline, n: usize, l_box: f64, m: u64, cell: f64, mus: &[f64]) -> 
 
 /// The verdict rows of the scaling table as a list, led by one sentence
 /// over all of them.
-fn verdict_section(rows: &[Row], mus: &[f64]) -> String {
+fn verdict_section(rows: &[Row], mus: &[f64], a: &AnalysisParams) -> String {
     use grancool_scaling::analysis::VERDICTS;
     let mut lines = Vec::new();
     let mut found = Vec::new();
@@ -1215,9 +1296,12 @@ fn verdict_section(rows: &[Row], mus: &[f64]) -> String {
     };
     format!(
         "{lead} The late window of each length: from analysis.t_min, the times at which its \
-         ensemble mean is at least 3 grid cells and at most L / 5.5; the error is the larger \
-         of the bootstrap over runs and the regression error; consistent means within 2 \
-         errors of 1/3.\n\n{}",
+         ensemble mean is at least {} grid cells (analysis.min_cells) and at most L / {} \
+         (analysis.box_limit); the error is the larger of the bootstrap over runs and the \
+         regression error; consistent means within {} errors of 1/3.\n\n{}",
+        a.min_cells,
+        a.box_limit,
+        grancool_scaling::analysis::CONSISTENT_WITHIN,
         lines.join("\n")
     )
 }
@@ -1502,4 +1586,59 @@ pub(crate) fn sizes_report(p: &Pipeline, root: &Path, ui: Ui) -> Result<PathBuf>
         crate::results::publish::shown_result(&out.join("sizes.md"))
     ));
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use grancool_io::Column;
+
+    fn row(quantity: Quantity, value: f64, window: (f64, f64)) -> Row {
+        Row {
+            quantity,
+            mu: 0.1,
+            value,
+            error: 0.01,
+            window,
+            method: "fit".into(),
+            note: String::new(),
+            n_runs: 4,
+        }
+    }
+
+    /// Fig. 3 draws the verdict's fit over its late window, through the
+    /// data, and the configured window's fit nowhere (it is in the table).
+    #[test]
+    fn fig3_draws_the_verdicts_fit_through_the_data_and_not_the_configured_one() {
+        let t: Vec<f64> = (0..12).map(|k| 10f64.powf(0.25 * k as f64)).collect();
+        let l: Vec<f64> = t.iter().map(|t| 1.7 * t.powf(0.3)).collect();
+        let n = t.len();
+        let lengths = Table::new()
+            .with("t", Column::F64(t))
+            .with("mu", Column::F64(vec![0.1; n]))
+            .with("l_v_mean", Column::F64(l))
+            .with("l_v_err", Column::F64(vec![0.01; n]));
+        let rows = [
+            row(Quantity::Alpha, 0.45, (1.0, 300.0)),
+            row(Quantity::AlphaLate("l_v"), 0.3, (31.6, 300.0)),
+        ];
+        let (_, lines, _) = growth_series(&lengths, &rows, &[0.1], (1.0, 300.0)).unwrap();
+        let verdict: Vec<&PowerLine> = lines
+            .iter()
+            .filter(|l| l.label.starts_with("verdict's fit"))
+            .collect();
+        assert_eq!(verdict.len(), 1, "{lines:?}");
+        let v = verdict[0];
+        assert_eq!((v.exponent, v.x_range), (0.3, Some((31.6, 300.0))));
+        assert!((v.prefactor - 1.7).abs() < 1e-9, "{}", v.prefactor);
+        assert!(lines.iter().all(|l| l.exponent != 0.45), "{lines:?}");
+        // t^(1/3) starts where the late window does.
+        let third = lines.iter().find(|l| l.exponent == 1.0 / 3.0).unwrap();
+        assert!((third.x_range.unwrap().0 - 31.62).abs() < 0.01);
+        // The headline quotes the late window, the table every window.
+        let head = headline_table(&rows, &[0.1]).unwrap();
+        let first = head.lines().find(|l| l.starts_with("| 0.1 |")).unwrap();
+        assert!(first.contains("0.300 ± 0.010 (t = 32-300)"), "{head}");
+        assert!(head.contains("| configured (analysis.window) | 1.0 | 300.0 | 0.450 ± 0.010 |"));
+    }
 }
