@@ -466,6 +466,10 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
         let (pw, ph, colours) = png_info(&rep.join(f));
         assert_eq!((pw, ph), (w, h), "{f}");
         assert!(colours > 5, "{f} looks blank ({colours} colours)");
+        // Every figure has what it draws beside it, with a header.
+        let csv = std::fs::read_to_string(rep.join(f.replace(".png", ".csv")))
+            .unwrap_or_else(|e| panic!("{f}: no data beside it: {e}"));
+        assert!(csv.starts_with("# ") && csv.lines().count() > 3, "{f}");
     }
     // The data are drawn: the first series' colour inside the plot area (left
     // of the legend column), in the upper chart of the pairs and in the

@@ -461,11 +461,7 @@ fn chart_csv(charts: &[&Chart]) -> String {
 
 /// Writes [`chart_csv`] beside the figure (`path` with the extension csv).
 fn write_csv(path: &Path, charts: &[&Chart]) -> Result<(), DrawError> {
-    let csv = path.with_extension("csv");
-    let text = chart_csv(charts);
-    atomically(&csv, |tmp| {
-        std::fs::write(tmp, text.as_bytes()).map_err(err(&csv))
-    })
+    write_text(&path.with_extension("csv"), &chart_csv(charts))
 }
 
 /// A log axis over [lo, hi] labelled at [`log_ticks`]' values (1-2-5, or
@@ -637,7 +633,26 @@ pub fn density_slices(
         root.present().map_err(err(path))
     })?;
     let svg = path.with_extension("svg");
-    atomically(&svg, |tmp| density_svg(tmp, &svg, size, l, panels))
+    atomically(&svg, |tmp| density_svg(tmp, &svg, size, l, panels))?;
+    // The data drawn: each panel's particle centres.
+    let q = |s: &str| format!("\"{}\"", s.replace('"', "\"\""));
+    let mut text = format!(
+        "# Fig. 1: particle centres of a slab; box side {l} R1; x, y in R1\npanel,title,x,y\n"
+    );
+    for (k, (title, pts)) in panels.iter().enumerate() {
+        for (x, y) in pts {
+            text.push_str(&format!("{k},{},{x},{y}\n", q(title)));
+        }
+    }
+    write_text(&path.with_extension("csv"), &text)
+}
+
+/// Writes a text file beside a figure, at a temporary name renamed into
+/// place.
+fn write_text(path: &Path, text: &str) -> Result<(), DrawError> {
+    atomically(path, |tmp| {
+        std::fs::write(tmp, text.as_bytes()).map_err(err(path))
+    })
 }
 
 /// The SVG copy of [`density_slices`].
@@ -708,7 +723,29 @@ pub fn velocity_field(path: &Path, layers: &[Layer], m: usize, cell: f64) -> Res
             m,
             cell,
         )
-    })
+    })?;
+    // The data drawn: every cell of each layer (empty: a void, drawn white).
+    let q = |s: &str| format!("\"{}\"", s.replace('"', "\"\""));
+    let mut text = format!(
+        "# Fig. 2: coarse-grained velocity of one grid layer; {m}^2 cells of side {cell} R1; \
+         ix, iy cell indices (x = ix * cell); ux, uy the cell's mean velocity (x, y), speed its \
+         full magnitude, in sqrt(T0 / m)\npanel,title,ix,iy,ux,uy,speed,empty\n"
+    );
+    for (k, layer) in layers.iter().enumerate() {
+        for c in &layer.cells {
+            text.push_str(&format!(
+                "{k},{},{},{},{},{},{},{}\n",
+                q(&layer.title),
+                c.ix,
+                c.iy,
+                c.ux,
+                c.uy,
+                c.speed,
+                c.empty
+            ));
+        }
+    }
+    write_text(&path.with_extension("csv"), &text)
 }
 
 /// [`velocity_field`] on any backend.
@@ -957,6 +994,49 @@ mod tests {
         assert!(e.is_err());
         assert_eq!(names(&dir), ["f.csv", "f.png", "f.svg"]);
         assert_eq!(std::fs::read(&png).unwrap(), bytes);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Fig. 1 and 2 keep what they draw beside them, value for value.
+    #[test]
+    fn maps_keep_their_data_beside_them() {
+        let dir = std::env::temp_dir().join(format!("grancool-maps-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let pts = vec![(1.25, 2.5), (3.0, 0.125)];
+        density_slices(&dir.join("d.png"), 4.0, &[("t = 1".into(), pts.clone())]).unwrap();
+        let csv = std::fs::read_to_string(dir.join("d.csv")).unwrap();
+        let rows: Vec<&str> = csv.lines().skip(2).collect();
+        assert_eq!(
+            rows,
+            ["0,\"t = 1\",1.25,2.5", "0,\"t = 1\",3,0.125"],
+            "{csv}"
+        );
+        let cell = |ix, iy, ux: f64, empty| Cell {
+            ix,
+            iy,
+            ux,
+            uy: -0.5,
+            speed: ux.hypot(0.5),
+            empty,
+        };
+        let layer = Layer {
+            title: "t = 2".into(),
+            cells: vec![cell(0, 0, 0.25, false), cell(1, 0, 0.0, true)],
+        };
+        velocity_field(&dir.join("v.png"), &[layer], 2, 1.5).unwrap();
+        let csv = std::fs::read_to_string(dir.join("v.csv")).unwrap();
+        assert!(
+            csv.contains("\npanel,title,ix,iy,ux,uy,speed,empty\n"),
+            "{csv}"
+        );
+        let first: Vec<&str> = csv.lines().nth(2).unwrap().split(',').collect();
+        assert_eq!(first[2..6], ["0", "0", "0.25", "-0.5"]);
+        assert_eq!(first[6].parse::<f64>().unwrap(), 0.25f64.hypot(0.5));
+        assert!(csv.lines().nth(3).unwrap().ends_with(",true"));
+        assert_eq!(
+            names(&dir),
+            ["d.csv", "d.png", "d.svg", "v.csv", "v.png", "v.svg"]
+        );
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

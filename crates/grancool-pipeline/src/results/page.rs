@@ -251,11 +251,14 @@ fn write_page(
         // Scaled to the page; a click opens it at full size. The data charts
         // have a vector copy beside them.
         let svg = f.file.replace(".png", ".svg");
-        let vector = if out.join(&svg).exists() {
-            format!(" Vector copy: [{svg}]({svg}).")
-        } else {
-            String::new()
-        };
+        let csv = f.file.replace(".png", ".csv");
+        let mut vector = String::new();
+        if out.join(&svg).exists() {
+            vector += &format!(" Vector copy: [{svg}]({svg}).");
+        }
+        if out.join(&csv).exists() {
+            vector += &format!(" Data drawn: [{csv}]({csv}).");
+        }
         writeln!(
             head,
             "[![{}]({})]({})\n\n{}{vector}\n",
