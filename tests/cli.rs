@@ -318,6 +318,32 @@ fn md_keeps_a_text_thermo_log_of_every_thermo_row() {
     }
 }
 
+#[test]
+fn md_prints_every_kth_thermo_row_with_thermo_and_keeps_them_all() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "1500", "1.732");
+    let out = dir.path().join("md");
+    let args = with_flags(
+        md_args(input.to_str().unwrap(), out.to_str().unwrap()),
+        &["--thermo", "3"],
+    );
+    let o = grancool(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let log = std::fs::read_to_string(out.join("thermo.log")).unwrap();
+    let kept: Vec<&str> = log.lines().filter(|l| !l.starts_with('#')).collect();
+    let header = log.lines().nth(1).unwrap();
+    let shown = text(&o);
+    let lines: Vec<&str> = shown.lines().filter(|l| l.starts_with("  ")).collect();
+    let every3: Vec<&str> = kept.iter().copied().step_by(3).collect();
+    assert!(kept.len() > 6, "{log}");
+    assert_eq!(lines, every3, "{shown}");
+    assert_eq!(shown.lines().next(), Some(header), "{shown}");
+    // Without the flag, no row is printed.
+    let out2 = dir.path().join("md2");
+    let o = grancool(&md_args(input.to_str().unwrap(), out2.to_str().unwrap()));
+    assert!(!text(&o).contains(kept[1]), "{}", text(&o));
+}
+
 /// The step a run says it resumed at ("resuming DIR at step N"); 0 if it
 /// started from the beginning.
 fn resumed_at(stderr: &str) -> u64 {

@@ -29,6 +29,10 @@ pub(crate) struct MdArgs {
     /// Input snapshot (from `grancool init`, or any valid snapshot file).
     #[arg(long)]
     pub input: PathBuf,
+    /// Print the thermo table on stdout as it runs, every K-th row
+    /// (`--thermo` alone: every row): the table thermo.log keeps.
+    #[arg(long, value_name = "K", num_args = 0..=1, default_value_t = 0, default_missing_value = "1")]
+    pub thermo: u64,
     /// Output folder.
     #[arg(long)]
     pub out: PathBuf,

@@ -116,6 +116,11 @@ enum Command {
         /// file's executor.kind, or local].
         #[arg(long, value_parser = ExecutorKind::parse)]
         executor: Option<ExecutorKind>,
+        /// Print md's thermo table on stdout as it runs, every K-th row
+        /// (`--thermo` alone: every row), each line led by its member:
+        /// the table each md entry keeps in thermo.log.
+        #[arg(long, value_name = "K", num_args = 0..=1, default_value_t = 0, default_missing_value = "1")]
+        thermo: u64,
     },
     /// Snapshots as extended XYZ (OVITO, VMD, ase): a pipeline member's, or given files.
     Export(cmd_export::ExportArgs),
@@ -430,6 +435,7 @@ fn main() -> ExitCode {
         quiet: cli.quiet,
         verbose: cli.verbose,
         in_run: false,
+        thermo: 0,
     };
     // From here on SIGTERM, SIGUSR1 and SIGINT ask every stage to stop at
     // its next safe point (md: after a checkpoint).
@@ -441,7 +447,13 @@ fn main() -> ExitCode {
     // parallel passes don't each pay a wake-up of the main thread.
     let work = move || match cli.command {
         Command::Init(a) => cmd_init::run(a, &init_given, ui),
-        Command::Md(a) => cmd_md::run(a, &md_given, ui),
+        Command::Md(a) => {
+            let ui = Ui {
+                thermo: a.thermo,
+                ..ui
+            };
+            cmd_md::run(a, &md_given, ui)
+        }
         Command::Coarse(a) => cmd_coarse::run(a, ui),
         Command::Correlate(a) => cmd_correlate::run(a, ui),
         Command::Scale(a) => cmd_scale::run(a, ui),
@@ -454,7 +466,9 @@ fn main() -> ExitCode {
             only,
             jobs,
             executor,
+            thermo,
         } => {
+            let ui = Ui { thermo, ..ui };
             let start = std::time::Instant::now();
             let opts = grancool_pipeline::RunOpts {
                 stage,

@@ -38,28 +38,41 @@ pub const THERMO_LOG: &str = "thermo.log";
 pub fn thermo_log(rows: &[ThermoRow], seed: u64, n: f64) -> String {
     let mut s = format!(
         "# grancool md thermo log: seed {seed}, N = {n}; every row of thermo.parquet \
-         (which has every column); t < 0 is the elastic relaxation\n\
-         # {:>12} {:>12} {:>12} {:>13} {:>13} {:>13} {:>11} {:>9} {:>10} {:>9}\n",
-        "step", "t", "T", "E_kin", "E_pot", "W_friction", "residual", "contacts", "dt", "kurtosis"
+         (which has every column); t < 0 is the elastic relaxation\n{}\n",
+        thermo_header()
     );
     for r in rows {
-        s.push_str(&format!(
-            "  {:>12} {:>12.4} {:>12.5e} {:>13.6e} {:>13.6e} {:>13.6e} {:>11.3e} {:>9} {:>10.3e} \
-             {:>9.4}\n",
-            r.step,
-            r.t + 0.0,
-            r.temperature,
-            r.e_kin,
-            // + 0.0: a -0 prints as 0.
-            r.e_pot + 0.0,
-            r.w_friction + 0.0,
-            r.residual + 0.0,
-            r.contacts,
-            r.dt,
-            r.kurtosis
-        ));
+        s.push_str(&thermo_line(r));
+        s.push('\n');
     }
     s
+}
+
+/// The column line of [`thermo_log`].
+pub fn thermo_header() -> String {
+    format!(
+        "# {:>12} {:>12} {:>12} {:>13} {:>13} {:>13} {:>11} {:>9} {:>10} {:>9}",
+        "step", "t", "T", "E_kin", "E_pot", "W_friction", "residual", "contacts", "dt", "kurtosis"
+    )
+}
+
+/// One row of [`thermo_log`].
+pub fn thermo_line(r: &ThermoRow) -> String {
+    format!(
+        "  {:>12} {:>12.4} {:>12.5e} {:>13.6e} {:>13.6e} {:>13.6e} {:>11.3e} {:>9} {:>10.3e} \
+         {:>9.4}",
+        r.step,
+        r.t + 0.0,
+        r.temperature,
+        r.e_kin,
+        // + 0.0: a -0 prints as 0.
+        r.e_pot + 0.0,
+        r.w_friction + 0.0,
+        r.residual + 0.0,
+        r.contacts,
+        r.dt,
+        r.kurtosis
+    )
 }
 
 /// One MD run: its protocol and where its files go.
@@ -353,6 +366,8 @@ impl MdStage {
             fresh: true,
             stop: stop_flag()?,
             n,
+            echo: if ui.quiet { 0 } else { ui.thermo },
+            echoed: 0,
         };
         let started = Instant::now();
         let (step0, taken0) = (engine.step(), engine.n_steps());
@@ -701,6 +716,10 @@ struct Files<'a> {
     /// Set by SIGTERM, SIGUSR1 or SIGINT: checkpoint and stop.
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
     n: f64,
+    /// `--thermo K`: every K-th row echoed on stdout (0: none).
+    echo: u64,
+    /// Rows echoed so far.
+    echoed: u64,
 }
 
 impl Files<'_> {
@@ -717,6 +736,24 @@ impl Files<'_> {
 impl Observer for Files<'_> {
     fn thermo(&mut self, row: &ThermoRow) -> Result<(), OutputError> {
         self.rows.push(*row);
+        let k = self.rows.len() as u64 - 1;
+        if self.echo > 0 && k.is_multiple_of(self.echo) {
+            // The column names first and again every 40 lines.
+            // Under a run, each line names its member (members run side by side).
+            let tag = progress::label();
+            let tag = if tag.is_empty() {
+                tag
+            } else {
+                format!("{tag}: ")
+            };
+            let head = if self.echoed.is_multiple_of(40) {
+                format!("{tag}{}\n", thermo_header())
+            } else {
+                String::new()
+            };
+            progress::print_above(&format!("{head}{tag}{}\n", thermo_line(row)));
+            self.echoed += 1;
+        }
         Ok(())
     }
 

@@ -49,12 +49,20 @@ pub(crate) fn mode() -> Mode {
     *MODE.get().unwrap_or(&Mode::Off)
 }
 
+/// Writes text to stdout above the bars (they are drawn again below it).
+pub(crate) fn print_above(text: &str) {
+    match (mode(), MULTI.get()) {
+        (Mode::Bars, Some(m)) => m.suspend(|| crate::term::ui::out(text)),
+        _ => crate::term::ui::out(text),
+    }
+}
+
 /// Names the member of the stages that follow ("mu=0.1 seed=2").
 pub(crate) fn set_label(label: &str) {
     LABEL.with(|l| *l.borrow_mut() = label.to_string());
 }
 
-fn label() -> String {
+pub(crate) fn label() -> String {
     LABEL.with(|l| l.borrow().clone())
 }
 

@@ -10,6 +10,9 @@ pub struct Ui {
     pub quiet: bool,
     pub verbose: bool,
     pub in_run: bool,
+    /// `--thermo K`: md prints every K-th thermo row on stdout as it comes
+    /// (0: none), the table thermo.log keeps.
+    pub thermo: u64,
 }
 
 impl Ui {
