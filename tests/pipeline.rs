@@ -1079,6 +1079,22 @@ fn status_names_changed_keys_and_set_only_json_check_work() {
     run(&["report", ps, "--set", "protocol.t_end=2"]);
     assert!(variant.join("report/index.html").is_file());
     assert!(snapshot(&base) == before, "the baseline's results changed");
+    // `variants` lists it with the key it differs by; `gc` keeps its
+    // entries as the pipeline's (none unused, none another's).
+    let vs = run(&["variants", ps]);
+    let line = vs
+        .lines()
+        .find(|l| l.contains("keys@protocol.t_end=2"))
+        .unwrap();
+    assert!(line.contains("protocol.t_end=2"), "{vs}");
+    assert_eq!(vs.lines().count(), 3, "{vs}");
+    // (The file's t_end is 1.5 now, never run: the t_end 1 entries go.)
+    let gc = run(&["gc", ps, "--yes"]);
+    assert!(
+        gc.contains("7 entries") && gc.contains("removed") && !gc.contains("kept:"),
+        "{gc}"
+    );
+    assert_all_fresh(&run(&["status", ps, "--set", "protocol.t_end=2"]));
     let o = grancool(&["run", ps, "--set", "t_end=2"]);
     assert_eq!(o.status.code(), Some(2));
 }

@@ -139,6 +139,11 @@ enum Command {
         #[arg(long)]
         all: bool,
     },
+    /// A pipeline's `run --set` experiments: each results folder, the keys it differs by, and its L_v exponents.
+    Variants {
+        /// The pipeline YAML file.
+        pipeline: std::path::PathBuf,
+    },
     /// The stage graph of a pipeline, with each entry's state (text, or DOT for Graphviz).
     Dag {
         /// The pipeline YAML file.
@@ -500,6 +505,11 @@ fn main() -> ExitCode {
             yes,
             all,
         } => grancool_pipeline::gc(&pipelines, yes, all).map(|lines| {
+            for l in lines {
+                out(&format!("{l}\n"));
+            }
+        }),
+        Command::Variants { pipeline } => grancool_pipeline::variants(&pipeline).map(|lines| {
             for l in lines {
                 out(&format!("{l}\n"));
             }

@@ -50,7 +50,7 @@ mod term;
 
 pub use cache::plan::{Member, Stage, members, select};
 pub use cache::store::{Cache, Entry, Lock, Verify, set_lock_timeout, sorted_files};
-pub use exec::inspect::{StatusRow, dag, gc, status};
+pub use exec::inspect::{StatusRow, dag, gc, status, variants};
 pub use exec::run::{RunOpts, run};
 pub use file::config::{
     ExecutorKind, Pipeline, allow_long_runs, load, load_with, set_allow_long_runs,

@@ -81,6 +81,96 @@ pub fn dag(path: &Path, dot: bool) -> Result<String> {
     Ok(out)
 }
 
+/// A `--set` experiment of a pipeline: its results folder and its sets.
+pub(crate) struct Variant {
+    pub dir: PathBuf,
+    pub sets: Vec<String>,
+}
+
+/// The `--set` experiments run from a pipeline: each `<data>/results/
+/// <name>@.../published.txt` with its `set` lines, sorted by folder.
+pub(crate) fn variants_of(p: &Pipeline) -> Vec<Variant> {
+    let root = p.data.join("results");
+    let prefix = format!("{}@", p.name);
+    let Ok(entries) = fs::read_dir(&root) else {
+        return Vec::new();
+    };
+    let mut found: Vec<Variant> = entries
+        .filter_map(std::result::Result::ok)
+        .filter(|e| e.file_name().to_string_lossy().starts_with(&prefix))
+        .filter_map(|e| {
+            let text = fs::read_to_string(e.path().join(PUBLISHED)).ok()?;
+            let sets = text
+                .lines()
+                .filter_map(|l| l.strip_prefix("set "))
+                .map(str::to_string)
+                .collect::<Vec<_>>();
+            (!sets.is_empty()).then(|| Variant {
+                dir: e.path(),
+                sets,
+            })
+        })
+        .collect();
+    found.sort_by(|a, b| a.dir.cmp(&b.dir));
+    found
+}
+
+/// `grancool variants`: the pipeline and each of its `--set` experiments,
+/// a line each, with the keys that differ and the L_v exponents of their
+/// scaling tables (the late window's, the verdict's, and the configured
+/// window's), like `dvc exp show`.
+pub fn variants(path: &Path) -> Result<Vec<String>> {
+    let p = load(path)?;
+    let mut lines = vec![format!(
+        "{:<40} {:<36} {:>22} {:>22}",
+        "results", "differs by", "alpha of L_v, late", "alpha, configured"
+    )];
+    let mut row = |dir: &Path, differs: String| {
+        let (late, conf) = exponents_in(dir);
+        lines.push(format!(
+            "{:<40} {:<36} {late:>22} {conf:>22}",
+            crate::term::ui::shown(dir),
+            differs
+        ));
+    };
+    row(&results_root(&p), "(the pipeline file)".into());
+    for v in variants_of(&p) {
+        // Each variant's sets still apply to the file as it is now.
+        if let Err(e) = crate::file::config::load_with(path, &v.sets) {
+            row(
+                &v.dir,
+                format!("{} (no longer applies: {e})", v.sets.join(" ")),
+            );
+        } else {
+            row(&v.dir, v.sets.join(" "));
+        }
+    }
+    Ok(lines)
+}
+
+/// The first μ's L_v exponents in a results folder's scaling table: over
+/// the late window and over the configured one ("-" where there is none).
+fn exponents_in(dir: &Path) -> (String, String) {
+    use grancool_scaling::quantity::Quantity;
+    let rows = grancool_io::Table::read(&dir.join("scaling.parquet"))
+        .ok()
+        .and_then(|t| crate::formats::scaling::read_rows(&t).ok())
+        .unwrap_or_default();
+    let mu = rows.iter().map(|r| r.mu).fold(f64::INFINITY, f64::min);
+    let of = |q: Quantity| {
+        rows.iter()
+            .find(|r| r.quantity == q && r.mu == mu)
+            .map_or("-".to_string(), |r| {
+                if r.value.is_finite() {
+                    format!("{:.3} ± {:.3} (μ = {mu})", r.value, r.error)
+                } else {
+                    r.method.clone()
+                }
+            })
+    };
+    (of(Quantity::AlphaLate("l_v")), of(Quantity::Alpha))
+}
+
 /// Cache entries none of `pipelines` uses (all sharing one data folder):
 /// listed, with their sizes, and removed with `yes` (each under its entry
 /// lock, so no running stage loses its work). Returns the lines to print.
@@ -88,8 +178,23 @@ pub fn gc(pipelines: &[PathBuf], yes: bool, all: bool) -> Result<Vec<String>> {
     let mut used: BTreeMap<Stage, std::collections::BTreeSet<String>> = BTreeMap::new();
     let mut data: Option<PathBuf> = None;
     let mut named = std::collections::BTreeSet::new();
+    // Each pipeline and each of its `--set` experiments keep their entries.
+    let mut loaded = Vec::new();
+    let mut notes = Vec::new();
     for path in pipelines {
         let p = load(path)?;
+        for v in variants_of(&p) {
+            match crate::file::config::load_with(path, &v.sets) {
+                Ok(pv) => loaded.push((path.clone(), pv)),
+                Err(e) => notes.push(format!(
+                    "variant {} is not kept: its sets no longer apply ({e})",
+                    v.dir.display()
+                )),
+            }
+        }
+        loaded.push((path.clone(), p));
+    }
+    for (path, p) in loaded {
         named.insert(p.name.clone());
         match &data {
             None => data = Some(p.data.clone()),
@@ -121,7 +226,7 @@ pub fn gc(pipelines: &[PathBuf], yes: bool, all: bool) -> Result<Vec<String>> {
     };
     let cache = Cache::new(&data);
     let _collecting = if yes { Some(cache.collecting()?) } else { None };
-    let (mut lines, mut total, mut count) = (Vec::new(), 0u64, 0usize);
+    let (mut lines, mut total, mut count) = (notes, 0u64, 0usize);
     let (mut kept, mut kept_bytes) = (0usize, 0u64);
     for stage in Stage::ALL {
         let Ok(entries) = fs::read_dir(cache.stage_root(stage)) else {
