@@ -286,7 +286,49 @@ fn same_outputs(a: &Path, b: &Path, what: &str) -> Vec<(String, grancool_io::Tab
     // The text thermo log too, byte for byte.
     let log = |d: &Path| std::fs::read_to_string(d.join("thermo.log")).unwrap();
     assert_eq!(log(a), log(b), "thermo.log differs after {what}");
+    same_cost(a, b, what);
     ra
+}
+
+/// cost.csv's rows (t, step, wall_s, n_steps, event_steps, collisions,
+/// contacts) as numbers.
+fn cost_rows(dir: &Path) -> Vec<Vec<f64>> {
+    let text = std::fs::read_to_string(dir.join("cost.csv")).unwrap();
+    let mut lines = text.lines().filter(|l| !l.starts_with('#'));
+    assert_eq!(
+        lines.next(),
+        Some("t,step,wall_s,n_steps,event_steps,collisions,contacts")
+    );
+    lines
+        .map(|l| l.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect()
+}
+
+/// The cost records of two runs of one trajectory: every step both
+/// recorded (the snapshots and the end) with the same work, and the wall
+/// seconds growing along each.
+fn same_cost(a: &Path, b: &Path, what: &str) {
+    let (ca, cb) = (cost_rows(a), cost_rows(b));
+    for c in [&ca, &cb] {
+        assert!(
+            c.windows(2)
+                .all(|w| w[1][1] > w[0][1] && w[1][2] >= w[0][2]),
+            "{c:?}"
+        );
+    }
+    let mut common = 0;
+    for ra in &ca {
+        if let Some(rb) = cb.iter().find(|rb| rb[1] == ra[1]) {
+            assert_eq!(
+                [&ra[..2], &ra[3..]],
+                [&rb[..2], &rb[3..]],
+                "cost.csv after {what}"
+            );
+            common += 1;
+        }
+    }
+    assert!(common > 5, "{common} rows in common: {ca:?} {cb:?}");
+    assert_eq!(ca.last().unwrap()[1], cb.last().unwrap()[1]);
 }
 
 #[test]
@@ -310,6 +352,15 @@ fn md_keeps_a_text_thermo_log_of_every_thermo_row() {
         t.u64("contacts").unwrap(),
     );
     assert_eq!(rows.len(), step.len());
+    // The cost record ends where thermo does, with its collision count.
+    let cost = cost_rows(&out);
+    let last = cost.last().unwrap();
+    assert_eq!(last[1] as u64, *step.last().unwrap());
+    assert_eq!(
+        last[5] as u64,
+        *t.u64("collisions").unwrap().last().unwrap()
+    );
+    assert!(last[5] > 100.0 && last[2] > 0.0, "{last:?}");
     for (k, r) in rows.iter().enumerate() {
         assert_eq!(r[0] as u64, step[k]);
         assert!((r[2] - temp[k]).abs() <= 1e-5 * temp[k], "{r:?}");

@@ -277,6 +277,9 @@ pub struct ThermoRow {
     /// Integration steps taken by the event engine so far (the rest of
     /// `n_steps` by the stepped one).
     pub event_steps: u64,
+    /// Collisions so far: pairs that entered the shell (r < r2), each
+    /// contact once ([`Engine::collisions`]).
+    pub collisions: u64,
 }
 
 impl ThermoRow {
@@ -302,6 +305,7 @@ impl ThermoRow {
             n_steps: engine.n_steps(),
             stuck: engine.last_cost().stuck as u64,
             event_steps: engine.event_steps(),
+            collisions: engine.collisions(),
         }
     }
 }

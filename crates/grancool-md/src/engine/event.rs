@@ -853,6 +853,22 @@ impl Engine {
         Ok(())
     }
 
+    /// After a full scan at the end of a step's drift: the contacts that
+    /// began in it, judged as the stepped engine's count does (the pair at
+    /// r2 or beyond at x − h v).
+    pub(super) fn entered_in_drift(&self, ev: &Event) -> u64 {
+        let r2 = self.params.model.r2;
+        let h = self.cur_dt;
+        ev.contacts
+            .iter()
+            .filter(|c| {
+                let (vi, vj) = (ev.hot[c.i as usize].v, ev.hot[c.j as usize].v);
+                let d: [f64; 3] = std::array::from_fn(|k| c.n[k] * c.r - h * (vj[k] - vi[k]));
+                d[0] * d[0] + d[1] * d[1] + d[2] * d[2] >= r2 * r2
+            })
+            .count() as u64
+    }
+
     /// Predictions for every list pair of two free particles (a fresh queue).
     fn predict_all(&self, ev: &mut Event) {
         let s = self.step;
@@ -979,6 +995,7 @@ impl Engine {
         let mut edges: Vec<(u32, u32)> = Vec::new();
         let old_active = if rebuilt {
             self.event_full_scan(&mut ev)?;
+            self.collisions += self.entered_in_drift(&ev);
             Self::event_gather(&mut ev);
             edges = self.near_edge(&ev.contacts);
             Vec::new()
@@ -1166,6 +1183,7 @@ impl Engine {
                         };
                         Self::hold(ev, kk);
                         fresh.push((c, kk));
+                        self.collisions += 1;
                     }
                     Ok((r, None)) => {
                         let w = wake_at(ev.sweep, r, r2);
@@ -1232,6 +1250,7 @@ impl Engine {
                 Err(e) => return Err(e),
             }
         }
+        self.collisions += free_fresh.len() as u64;
         let mut stepped_new = Vec::with_capacity(free_fresh.len() + unheld.len());
         for &(i, j) in unheld {
             match self.measure(ev, i, j, s1) {

@@ -156,6 +156,33 @@ impl Engine {
             .collect()
     }
 
+    /// The contacts that began in this step's drift: the pair was at r2 or
+    /// beyond before it (x − h v, v the drift's velocities). Only pairs
+    /// within the drift's reach of r2 can have; a pair whose velocity an
+    /// exit kink changed after the drift (the adaptive step's corrections)
+    /// is judged from its new one.
+    fn count_entries(&self) -> u64 {
+        let r2 = self.params.model.r2;
+        let h = self.cur_dt;
+        let edge = r2 - 2.0 * self.v2max.sqrt() * h;
+        let p = &self.p;
+        self.rec
+            .contacts
+            .par_iter()
+            .map(|cs| {
+                cs.iter()
+                    .filter(|c| c.r > edge)
+                    .filter(|c| {
+                        let (i, j) = (c.i as usize, c.j as usize);
+                        let u = [p.vx[j] - p.vx[i], p.vy[j] - p.vy[i], p.vz[j] - p.vz[i]];
+                        let d: [f64; 3] = std::array::from_fn(|k| c.n[k] * c.r - h * u[k]);
+                        d[0] * d[0] + d[1] * d[1] + d[2] * d[2] >= r2 * r2
+                    })
+                    .count() as u64
+            })
+            .sum()
+    }
+
     /// Finds the contacts at the current positions, then gathers each
     /// particle's contact count and total normal force; with `kick`, applies
     /// the half-kick at once. With `kinks` (whether friction acts), the
@@ -167,6 +194,9 @@ impl Engine {
         kinks: Option<bool>,
     ) -> Result<(), MdError> {
         let checked = self.search_contacts()?;
+        if kinks.is_some() {
+            self.collisions += self.count_entries();
+        }
         // The contacts that began in this step's drift (module `turn`),
         // from the drift's velocities, applied after the gather.
         let entered = match kinks {

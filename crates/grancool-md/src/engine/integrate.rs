@@ -352,6 +352,9 @@ impl Engine {
                     self.event_steps += 1;
                     let n = self.p.len();
                     let r = self.enter_event(vec![self.step; n], &[]);
+                    if let Some(ev) = &self.event {
+                        self.collisions += self.entered_in_drift(ev);
+                    }
                     let t2 = Instant::now();
                     self.timings.drift += (t1 - t0).as_secs_f64();
                     self.timings.rebuild += (t2 - t1).as_secs_f64();

@@ -76,6 +76,8 @@ pub struct EngineState {
     pub disp_bound: f64,
     /// Integration steps taken by the event engine so far.
     pub event_steps: u64,
+    /// Pairs that entered the shell (r < r2) so far: the collisions.
+    pub collisions: u64,
     /// The free flights of the event engine (None: the stepped engine, and
     /// `particles` is all there is).
     pub flight: Option<Flight>,
@@ -164,6 +166,8 @@ pub struct Engine {
     /// The event engine's state while it drives the steps.
     event: Option<event::Event>,
     event_steps: u64,
+    /// Pairs that entered the shell so far (the collisions).
+    collisions: u64,
 }
 
 /// max that keeps a NaN once it has seen one.
@@ -222,6 +226,7 @@ impl Engine {
             n_rebuilds: 0,
             disp_bound: 0.0,
             event_steps: 0,
+            collisions: 0,
             flight: None,
         };
         let mut e = Self::from_state(state, simbox, params)?;
@@ -335,6 +340,7 @@ impl Engine {
             timings: Timings::default(),
             event: None,
             event_steps: state.event_steps,
+            collisions: state.collisions,
         };
         e.build_list();
         match flight {
@@ -369,6 +375,7 @@ impl Engine {
                 f
             }),
             event_steps: self.event_steps,
+            collisions: self.collisions,
             x_ref: self.list.xr.clone(),
             step: self.step,
             n_steps: self.n_steps,
@@ -404,6 +411,12 @@ impl Engine {
     /// Integration steps the event engine took.
     pub fn event_steps(&self) -> u64 {
         self.event_steps
+    }
+
+    /// Pairs that entered the shell (r < r2) in the steps so far, each
+    /// contact counted once when it begins: the collisions.
+    pub fn collisions(&self) -> u64 {
+        self.collisions
     }
 
     /// Queue entries the event engine popped since it was entered, and how

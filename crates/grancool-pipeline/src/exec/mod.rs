@@ -2,6 +2,7 @@
 //! and the local one; `slurm`), one pass over the plan (`run`), and what a
 //! run would do, as `status`, `dag` and `gc` say it (`inspect`).
 
+pub(crate) mod estimate;
 pub(crate) mod executor;
 pub(crate) mod inspect;
 pub(crate) mod run;

@@ -212,51 +212,17 @@ fn analyse_and_publish(
     Ok((computed, cached))
 }
 
-/// Prints what a run would compute, with times estimated from the md
-/// entries already in the cache (particle-steps per second of each, from
-/// its manifest's seconds and its thermo table) or, with none, from 1e8
-/// particle-steps/s (the order measured on a 2-core machine).
+/// Prints what a run would compute, with times estimated from the cost
+/// records of the md entries already in the cache (module `estimate`: their
+/// wall time between the member's start and end times, scaled by N; those
+/// with the member's engine and step first) or, with none, from the
+/// particle-steps per second of the cached md runs, or from 1e8 (the order
+/// measured on a 2-core machine).
 fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, Stage)], fresh: usize, ui: Ui) {
-    let mut rates = Vec::new();
-    if let Ok(entries) = fs::read_dir(cache.stage_root(Stage::Md)) {
-        for e in entries.filter_map(std::result::Result::ok) {
-            let dir = e.path();
-            let (Some(secs), Ok(t)) = (
-                stage_seconds(&dir),
-                grancool_io::Table::read(&dir.join("thermo.parquet")),
-            ) else {
-                continue;
-            };
-            let (Ok(n), Ok(steps)) = (t.meta_parse::<f64>("n"), t.u64("n_steps")) else {
-                continue;
-            };
-            if let Some(&s) = steps.last()
-                && secs > 0.0
-            {
-                rates.push(n * s as f64 / secs);
-            }
-        }
-    }
-    let (rate, basis) = if rates.is_empty() {
-        let late =
-            if p.protocol.t_end > 45.0 && p.protocol.engine != grancool_md::EngineMode::Stepped {
-                " (the stepped engine's order; the event engine's late stage, after t of about 45, \
-             ran at 4.5-9e8 at N = 400000: docs/benchmarks.md)"
-            } else {
-                ""
-            };
-        (1e8, format!("an assumed 1e8 particle-steps/s{late}"))
-    } else {
-        let r = rates.iter().sum::<f64>() / rates.len() as f64;
-        (
-            r,
-            format!(
-                "{r:.3e} particle-steps/s, the mean of {} cached md runs",
-                rates.len()
-            ),
-        )
-    };
+    let records = crate::exec::estimate::records(cache);
+    let (rate, basis) = steps_rate(p, cache);
     let mut total = 0.0;
+    let mut used_records = 0;
     for (m, stage) in todo {
         let proto = &p.protocol;
         // The adaptive step takes fewer steps: 0.38 of the base steps was
@@ -277,11 +243,21 @@ fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, Stage)], fresh: usize,
         };
         let steps = proto.n_total().saturating_sub(start) as f64
             * if proto.dt_max.is_some() { 0.38 } else { 1.0 };
+        let from_records = (*stage == Stage::Md)
+            .then(|| {
+                let params = crate::cache::plan::stage_params(p, m, Stage::Md);
+                let span = (proto.time_of(start), proto.t_end);
+                crate::exec::estimate::md_seconds(&records, &params, m.n as f64, span)
+            })
+            .flatten();
         let secs = match *stage {
-            Stage::Md => m.n as f64 * steps / rate,
+            Stage::Md => from_records.map_or(m.n as f64 * steps / rate, |e| e.0),
             Stage::Init => 6.5e-5 * m.n as f64,
             _ => 1.0,
         };
+        if let Some((_, k)) = from_records {
+            used_records = used_records.max(k);
+        }
         total += secs;
         ui.say(format!(
             "would compute {stage} of {} (about {:.0} s)",
@@ -289,10 +265,62 @@ fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, Stage)], fresh: usize,
             secs.max(1.0)
         ));
     }
+    let basis = if used_records > 0 {
+        format!(
+            "md from the wall time of {used_records} cached md runs of the same kind (their \
+             cost records, scaled by N)"
+        )
+    } else {
+        format!("md at {basis}")
+    };
     ui.say(format!(
-        "dry run: {} stages to compute, {fresh} cached; about {:.0} s in all at {basis}, then the \
+        "dry run: {} stages to compute, {fresh} cached; about {:.0} s in all, {basis}; then the \
          analysis, publishing and report",
         todo.len(),
         total
     ));
+}
+
+/// The particle-steps per second of the cached md runs (their manifests'
+/// seconds and thermo tables), or an assumed 1e8; with what it is.
+fn steps_rate(p: &Pipeline, cache: &Cache) -> (f64, String) {
+    let mut rates = Vec::new();
+    if let Ok(entries) = fs::read_dir(cache.stage_root(Stage::Md)) {
+        for e in entries.filter_map(std::result::Result::ok) {
+            let dir = e.path();
+            let (Some(secs), Ok(t)) = (
+                stage_seconds(&dir),
+                grancool_io::Table::read(&dir.join("thermo.parquet")),
+            ) else {
+                continue;
+            };
+            let (Ok(n), Ok(steps)) = (t.meta_parse::<f64>("n"), t.u64("n_steps")) else {
+                continue;
+            };
+            if let Some(&s) = steps.last()
+                && secs > 0.0
+            {
+                rates.push(n * s as f64 / secs);
+            }
+        }
+    }
+    if rates.is_empty() {
+        let late =
+            if p.protocol.t_end > 45.0 && p.protocol.engine != grancool_md::EngineMode::Stepped {
+                " (the stepped engine's order; the event engine's late stage, after t of about 45, \
+             ran at 4.5-9e8 at N = 400000: docs/benchmarks.md)"
+            } else {
+                ""
+            };
+        (1e8, format!("an assumed 1e8 particle-steps/s{late}"))
+    } else {
+        let r = rates.iter().sum::<f64>() / rates.len() as f64;
+        (
+            r,
+            format!(
+                "{r:.3e} particle-steps/s, the mean of {} cached md runs",
+                rates.len()
+            ),
+        )
+    }
 }

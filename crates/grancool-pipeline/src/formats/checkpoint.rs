@@ -33,6 +33,7 @@ pub(crate) fn checkpoint_table(state: EngineState, meta: &RunMeta) -> Table {
     t.set_meta("md.n_steps", state.n_steps);
     t.set_meta("md.dt_level", state.dt_level);
     t.set_meta("md.event_steps", state.event_steps);
+    t.set_meta("md.collisions", state.collisions);
     if let Some(f) = state.flight {
         let [xs, ys, zs] = f.x0;
         t.push("xs", Column::F64(xs));
@@ -126,6 +127,12 @@ pub(crate) fn checkpoint_state(t: &Table) -> Result<(EngineState, RunMeta), File
         // Checkpoints from before the event engine have neither.
         event_steps: if t.meta_str("md.event_steps").is_ok() {
             t.meta_parse("md.event_steps")?
+        } else {
+            0
+        },
+        // Checkpoints from before md counted collisions count from here.
+        collisions: if t.meta_str("md.collisions").is_ok() {
+            t.meta_parse("md.collisions")?
         } else {
             0
         },

@@ -6,6 +6,7 @@
 
 pub(crate) mod checkpoint;
 pub(crate) mod correlation;
+pub(crate) mod cost;
 pub(crate) mod grid;
 pub(crate) mod scaling;
 pub(crate) mod thermo;

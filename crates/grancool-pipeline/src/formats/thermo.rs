@@ -32,7 +32,8 @@ pub(crate) fn thermo_table(rows: &[ThermoRow]) -> Table {
         .with("dt", f(|r| r.dt))
         .with("n_steps", u(|r| r.n_steps))
         .with("stuck", u(|r| r.stuck))
-        .with("event_steps", u(|r| r.event_steps));
+        .with("event_steps", u(|r| r.event_steps))
+        .with("collisions", u(|r| r.collisions));
     t.set_meta("grancool.schema", THERMO_SCHEMA);
     t
 }
@@ -54,6 +55,12 @@ pub(crate) fn read_thermo(path: &Path) -> Result<Vec<ThermoRow>, FileError> {
     // Tables from before the event engine have no such column.
     let event_steps = if t.has_column("event_steps") {
         Some(t.u64("event_steps")?)
+    } else {
+        None
+    };
+    // Nor from before md counted collisions.
+    let collisions = if t.has_column("collisions") {
+        Some(t.u64("collisions")?)
     } else {
         None
     };
@@ -83,6 +90,7 @@ pub(crate) fn read_thermo(path: &Path) -> Result<Vec<ThermoRow>, FileError> {
             n_steps: n_steps[k],
             stuck: stuck[k],
             event_steps: event_steps.map_or(0, |e| e[k]),
+            collisions: collisions.map_or(0, |c| c[k]),
         })
         .collect())
 }

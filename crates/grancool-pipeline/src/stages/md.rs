@@ -28,6 +28,7 @@ use grancool_core::{Particles, RunMeta, SimBox};
 use grancool_io::{Table, write_snapshot};
 use grancool_md::{Engine, EngineState, MdParams, Observer, OutputError, Protocol, ThermoRow};
 
+use crate::formats::cost::{COST_FILE, CostRow, read_cost, write_cost};
 use crate::term::progress;
 use crate::term::ui::Ui;
 
@@ -368,7 +369,10 @@ impl MdStage {
             n,
             echo: if ui.quiet { 0 } else { ui.thermo },
             echoed: 0,
+            cost: Vec::new(),
+            wall: (Instant::now(), 0.0),
         };
+        obs.resume_cost(&engine);
         let started = Instant::now();
         let (step0, taken0) = (engine.step(), engine.n_steps());
         let event0 = engine.event_steps();
@@ -720,9 +724,45 @@ struct Files<'a> {
     echo: u64,
     /// Rows echoed so far.
     echoed: u64,
+    /// The cost record so far (`cost.csv`), and the wall clock it reads:
+    /// seconds since this process's start of the run, plus the seconds of
+    /// the record before a resume.
+    cost: Vec<CostRow>,
+    wall: (Instant, f64),
 }
 
 impl Files<'_> {
+    /// The cost record of the run this one continues: its rows up to the
+    /// engine's step (a record from before a resume, or of the finished run
+    /// being extended), else a first row here at wall 0.
+    fn resume_cost(&mut self, engine: &Engine) {
+        let path = self.stage.out.join(COST_FILE);
+        if path.exists() {
+            // An unreadable record is no reason to stop a run: it starts again.
+            self.cost = read_cost(&path).unwrap_or_default();
+            self.cost.retain(|r| r.step <= engine.step());
+        }
+        self.wall.1 = self.cost.last().map_or(0.0, |r| r.wall_s);
+        self.cost_row(engine);
+    }
+
+    /// A cost row at the engine's step (replacing one at the same step).
+    fn cost_row(&mut self, engine: &Engine) {
+        let row = CostRow {
+            t: self.stage.proto.time_of(engine.step()),
+            step: engine.step(),
+            wall_s: self.wall.1 + self.wall.0.elapsed().as_secs_f64(),
+            n_steps: engine.n_steps(),
+            event_steps: engine.event_steps(),
+            collisions: engine.collisions(),
+            contacts: engine.n_contacts() as u64,
+        };
+        if self.cost.last().is_some_and(|r| r.step == row.step) {
+            self.cost.pop();
+        }
+        self.cost.push(row);
+    }
+
     fn write_thermo(&self) -> Result<(), OutputError> {
         self.stage.write_thermo(&self.rows, self.n)
     }
@@ -758,6 +798,7 @@ impl Observer for Files<'_> {
     }
 
     fn snapshot(&mut self, engine: &Engine, index: usize, _t: f64) -> Result<(), OutputError> {
+        self.cost_row(engine);
         let phase = self.stage.proto.phase_of(engine.step());
         let path = self.stage.out.join(format!("snap_{index:03}.parquet"));
         Ok(write_snapshot(
@@ -778,8 +819,15 @@ impl Observer for Files<'_> {
 
     fn checkpoint(&mut self, engine: &Engine) -> Result<(), OutputError> {
         // Thermo first: a crash between the two writes leaves thermo rows
-        // past the checkpoint, which the resume drops.
+        // past the checkpoint, which the resume drops (and cost rows, which
+        // it drops too).
         self.write_thermo()?;
+        self.cost_row(engine);
+        write_cost(
+            &self.stage.out.join(COST_FILE),
+            &self.cost,
+            engine.n_particles(),
+        )?;
         let phase = self.stage.proto.phase_of(engine.step());
         let t = checkpoint_table(engine.state(), &self.stage.meta_at(engine, phase));
         // The relaxed state before the checkpoint: a run stopped between the
