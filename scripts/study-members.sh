@@ -5,7 +5,8 @@
 # lengths.parquet (every length at every snapshot, schema lengths/3 of
 # docs/schemas.md) with its manifest (the member's full provenance: every
 # parameter, the crate versions, the file hashes) and the md stage's
-# manifest (its wall time and the engine's counters). A lost machine then
+# manifest (its wall time and the engine's counters) and cost record
+# (md-cost.csv: wall time and collisions to each snapshot, docs/schemas.md). A lost machine then
 # costs only the members not yet copied. Usage:
 #   scripts/study-members.sh /work/grancool-data/paper-study docs/study/paper-study
 set -euo pipefail
@@ -32,6 +33,9 @@ for m in "$data"/cache/correlate/*/manifest.txt; do
     if grep -qx "param ensemble.mu=$mu" "$mm" && grep -qx "param ensemble.seeds=$seed" "$mm" \
        && [ -f "$(dirname "$mm")/md.done" ]; then
       cp "$mm" "$dest/md-manifest.txt"
+      # The md cost record (wall time and collisions to each snapshot), where
+      # the member's md made one.
+      [ -f "$(dirname "$mm")/cost.csv" ] && cp "$(dirname "$mm")/cost.csv" "$dest/md-cost.csv"
     fi
   done
   n=$((n + 1))
