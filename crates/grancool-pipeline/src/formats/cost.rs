@@ -100,6 +100,17 @@ pub(crate) fn read_cost(path: &Path) -> Result<Vec<CostRow>, FileError> {
         .collect()
 }
 
+/// A quantity of the record at time t, linear in t between the rows that
+/// bracket it; None outside the record.
+pub(crate) fn at(rows: &[CostRow], t: f64, f: impl Fn(&CostRow) -> f64) -> Option<f64> {
+    let k = rows.partition_point(|r| r.t < t);
+    match (k.checked_sub(1).map(|j| &rows[j]), rows.get(k)) {
+        (_, Some(b)) if b.t == t => Some(f(b)),
+        (Some(a), Some(b)) => Some(f(a) + (f(b) - f(a)) * (t - a.t) / (b.t - a.t)),
+        _ => None,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

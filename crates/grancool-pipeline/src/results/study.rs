@@ -18,6 +18,7 @@
 //! Every file names its provenance: the study file, each pipeline's name,
 //! N, box, seeds, μ and the grancool build that wrote it.
 
+use crate::formats::cost::{CostRow, at, read_cost};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -123,6 +124,8 @@ struct Ensemble {
     /// The md stage's wall seconds of each member whose committed tables
     /// carry its manifest (`md-manifest.txt` beside them).
     md_seconds: Vec<f64>,
+    /// The md cost records beside them (`md-cost.csv`), one a member.
+    md_costs: Vec<Vec<CostRow>>,
 }
 
 impl Ensemble {
@@ -227,6 +230,10 @@ fn read_ensemble(
         .results
         .as_ref()
         .map_or_else(Vec::new, |dir| md_seconds_below(&base.join(dir), mu));
+    let md_costs = e
+        .results
+        .as_ref()
+        .map_or_else(Vec::new, |dir| md_costs_below(&base.join(dir), mu));
     Ok(Ensemble {
         label: e.label.clone(),
         data: p.data.clone(),
@@ -234,6 +241,7 @@ fn read_ensemble(
         runs,
         box_l: box_from_table.unwrap_or(f64::NAN),
         md_seconds,
+        md_costs,
     })
 }
 
@@ -270,6 +278,7 @@ fn extrapolated(ens: &[Ensemble], x: &Extrapolation, estimators: &[String]) -> R
         runs,
         box_l: from[0].0.box_l,
         md_seconds: Vec::new(),
+        md_costs: Vec::new(),
     })
 }
 
@@ -299,6 +308,29 @@ fn md_seconds_below(dir: &Path, mu: f64) -> Vec<f64> {
                 .find_map(|l| l.strip_prefix("seconds "))
                 .and_then(|v| v.trim().parse().ok())
         })
+        .collect()
+}
+
+/// The cost records (`*/md-cost.csv`) below `dir` of the members with this
+/// `mu` (their `md-manifest.txt` beside them says).
+fn md_costs_below(dir: &Path, mu: f64) -> Vec<Vec<CostRow>> {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return Vec::new();
+    };
+    let mut dirs: Vec<PathBuf> = entries.filter_map(|e| e.ok().map(|e| e.path())).collect();
+    dirs.sort();
+    dirs.iter()
+        .filter(|d| {
+            grancool_io::read_regular(&d.join("md-manifest.txt"), 1 << 20)
+                .ok()
+                .and_then(|t| {
+                    t.lines()
+                        .find_map(|l| l.strip_prefix("param ensemble.mu="))
+                        .and_then(|v| v.trim().parse::<f64>().ok())
+                })
+                .is_some_and(|m| (m - mu).abs() <= 1e-12 * mu.abs().max(1.0))
+        })
+        .filter_map(|d| read_cost(&d.join("md-cost.csv")).ok())
         .collect()
 }
 
@@ -380,6 +412,7 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let local_csv = local_figure(&ens, (est0, w0.from), &out, &prov)?;
     let (cost_md, cost_csv) = cost_tables(&ens, &prov);
+    let dec_csv = decade_costs(&ens).1;
     let md = page(
         &s,
         &head,
@@ -394,7 +427,11 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
         ("budget.csv", budget.as_str()),
         ("local_exponents.csv", local_csv.as_str()),
         ("cost.csv", cost_csv.as_str()),
+        ("cost_per_decade.csv", &format!("{prov}{dec_csv}")),
     ] {
+        if name == "cost_per_decade.csv" && dec_csv.is_empty() {
+            continue;
+        }
         grancool_io::atomic_write(&out.join(name), |mut w| {
             std::io::Write::write_all(&mut w, body.as_bytes())
         })?;
@@ -772,12 +809,87 @@ fn cost_tables(ens: &[Ensemble], prov: &str) -> (String, String) {
             total / 3600.0
         );
     }
+    let dec_md = decade_costs(ens).0;
     if !md.is_empty() {
         md = format!(
-            "\n## Cost\n\nThe md stage's wall seconds per member, from the manifests beside \
+            "{dec_md}\n## Cost\n\nThe md stage's wall seconds per member, from the manifests beside \
              the committed tables (the last execution of each: a resumed member counts its last \
              part only; the machine's other work is in them too).\n\n| pipeline | members | mean s \
              | range s | total h |\n|---|---|---|---|---|\n{md}"
+        );
+    }
+    (md, csv)
+}
+
+/// The md cost per decade of t of each pipeline whose members carry cost
+/// records: the relaxation, then t = 0-1, 1-10, ... (the last up to where
+/// every record reaches): wall seconds and collisions a member (means over
+/// the members), and the wall time a collision. Markdown and CSV rows.
+fn decade_costs(ens: &[Ensemble]) -> (String, String) {
+    let mut csv = String::new();
+    let mut md = String::new();
+    for e in ens.iter().filter(|e| !e.md_costs.is_empty()) {
+        let recs = &e.md_costs;
+        let start = recs
+            .iter()
+            .map(|r| r[0].t)
+            .fold(f64::NEG_INFINITY, f64::max);
+        let end = recs
+            .iter()
+            .map(|r| r[r.len() - 1].t)
+            .fold(f64::INFINITY, f64::min);
+        let mut bounds = vec![start];
+        if start < 0.0 {
+            bounds.push(0.0);
+        }
+        let mut b = 1.0;
+        while b < end {
+            if b > start {
+                bounds.push(b);
+            }
+            b *= 10.0;
+        }
+        bounds.push(end);
+        for w in bounds.windows(2).filter(|w| w[1] > w[0]) {
+            let (lo, hi) = (w[0], w[1]);
+            let of = |f: fn(&CostRow) -> f64| {
+                let v: Vec<f64> = recs
+                    .iter()
+                    .filter_map(|r| Some(at(r, hi, f)? - at(r, lo, f)?))
+                    .collect();
+                v.iter().sum::<f64>() / v.len().max(1) as f64
+            };
+            let (wall, coll) = (of(|r| r.wall_s), of(|r| r.collisions as f64));
+            let per = if coll > 0.0 {
+                1e6 * wall / coll
+            } else {
+                f64::NAN
+            };
+            let _ = writeln!(
+                csv,
+                "{},{},decade,{lo},{hi},{wall},{coll},{per}",
+                e.label,
+                recs.len()
+            );
+            let _ = writeln!(
+                md,
+                "| {} | {} | {lo}-{hi} | {wall:.0} | {coll:.3e} | {per:.2} |",
+                e.label,
+                recs.len()
+            );
+        }
+    }
+    if !md.is_empty() {
+        md = format!(
+            "\n## Cost per decade of t\n\nFrom the md cost records beside the committed tables \
+             (`md-cost.csv`: wall seconds and collisions counted at each snapshot, docs/schemas.md), \
+             each read at the decade's ends (linear in t between its rows) and averaged over the \
+             members that carry one; negative t is the elastic relaxation. The machine's other \
+             work is in the wall times.\n\n| pipeline | members | t | wall s a member | \
+             collisions a member | µs a collision |\n|---|---|---|---|---|---|\n{md}"
+        );
+        csv = format!(
+            "pipeline,members,row,t_from,t_to,wall_seconds,collisions,us_per_collision\n{csv}"
         );
     }
     (md, csv)
@@ -855,4 +967,89 @@ fn provenance(file: &Path, ens: &[Ensemble]) -> String {
         let _ = writeln!(s, "# {}: {}", e.label, e.provenance);
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rec(rows: &[(f64, f64, u64)]) -> Vec<CostRow> {
+        rows.iter()
+            .map(|&(t, wall_s, collisions)| CostRow {
+                t,
+                step: 0,
+                wall_s,
+                n_steps: 0,
+                event_steps: 0,
+                collisions,
+                contacts: 0,
+            })
+            .collect()
+    }
+
+    /// Each decade's cost is read at its ends from every member's record
+    /// and averaged; the last decade stops where the shortest record does.
+    #[test]
+    fn the_cost_per_decade_reads_each_record_at_the_decades_ends() {
+        let a = rec(&[
+            (-10.0, 0.0, 0),
+            (0.0, 10.0, 100),
+            (1.0, 12.0, 200),
+            (10.0, 20.0, 1000),
+            (100.0, 25.0, 1500),
+        ]);
+        // The second member twice as slow, and ending at t = 50.
+        let b = rec(&[
+            (-10.0, 0.0, 0),
+            (0.0, 20.0, 100),
+            (1.0, 24.0, 200),
+            (10.0, 40.0, 1000),
+            (50.0, 45.0, 1250),
+        ]);
+        let e = Ensemble {
+            label: "x".into(),
+            data: PathBuf::new(),
+            provenance: String::new(),
+            runs: Vec::new(),
+            box_l: f64::NAN,
+            md_seconds: Vec::new(),
+            md_costs: vec![a, b],
+        };
+        let (md, csv) = decade_costs(&[e]);
+        let rows: Vec<Vec<f64>> = csv
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').skip(3).map(|x| x.parse().unwrap()).collect())
+            .collect();
+        // from, to, wall, collisions, µs a collision.
+        let want = [
+            [-10.0, 0.0, 15.0, 100.0, 1.5e5],
+            [0.0, 1.0, 3.0, 100.0, 3e4],
+            [1.0, 10.0, 12.0, 800.0, 1.5e4],
+            // a at t = 50: 20 + 5 (40 / 90) = 22.22, collisions 1222.2.
+            [
+                10.0,
+                50.0,
+                0.5 * (20.0 / 9.0 + 5.0),
+                0.5 * (2000.0 / 9.0 + 250.0),
+                f64::NAN,
+            ],
+        ];
+        assert_eq!(rows.len(), want.len(), "{csv}");
+        for (r, w) in rows.iter().zip(&want) {
+            for k in 0..4 {
+                assert!(
+                    (r[k] - w[k]).abs() < 1e-9 * w[k].abs().max(1.0),
+                    "{r:?} against {w:?}"
+                );
+            }
+            if w[4].is_finite() {
+                assert!((r[4] - w[4]).abs() < 1e-6 * w[4], "{r:?}");
+            }
+        }
+        assert!(
+            md.contains("| x | 2 | 1-10 | 12 | 8.000e2 | 15000.00 |"),
+            "{md}"
+        );
+    }
 }
