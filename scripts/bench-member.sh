@@ -3,8 +3,9 @@
 # by side: each build runs its own pipeline file cut to its first μ and
 # first seed, in a data folder of its own under WORK, both started together
 # on one thread each (as `grancool run --jobs 2` would run two members).
-# Prints each wall time and the wall time per part of t from the progress
-# lines (scripts/study-cost.py).
+# Prints each wall time and the wall time per decade of t from each side's
+# md cost record (`grancool cost`, read by NEW_BIN; a build from before
+# 2026-12-24 writes none).
 #
 #   scripts/bench-member.sh WORK BASE_BIN BASE_YAML NEW_BIN NEW_YAML
 #
@@ -55,6 +56,6 @@ status=0
 for p in "${pids[@]}"; do wait "$p" || status=1; done
 for side in base new; do
   cat "$work/$side/wall.txt" 2>/dev/null || echo "$side: failed, see $work/$side/run.log"
-  python3 scripts/study-cost.py "$work/$side/run.log"
+  "$(realpath "$4")" cost "$work/$side"/data/cache/md/*/ || echo "$side: no md cost record"
 done
 exit $status

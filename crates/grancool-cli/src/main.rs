@@ -139,6 +139,12 @@ enum Command {
         #[arg(long)]
         all: bool,
     },
+    /// The cost per decade of t of md runs: wall seconds, collisions and the time a collision, from each folder's cost.csv.
+    Cost {
+        /// md output folders (or md cache entries).
+        #[arg(required = true)]
+        dirs: Vec<std::path::PathBuf>,
+    },
     /// A pipeline's `run --set` experiments: each results folder, the keys it differs by, and its L_v exponents.
     Variants {
         /// The pipeline YAML file.
@@ -509,6 +515,7 @@ fn main() -> ExitCode {
                 out(&format!("{l}\n"));
             }
         }),
+        Command::Cost { dirs } => grancool_pipeline::cost_report(&dirs).map(|s| out(&s)),
         Command::Variants { pipeline } => grancool_pipeline::variants(&pipeline).map(|lines| {
             for l in lines {
                 out(&format!("{l}\n"));

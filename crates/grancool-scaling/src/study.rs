@@ -258,6 +258,73 @@ pub fn paired_shift(a: &[f64], b: &[f64]) -> Result<Shift, ScaleError> {
     })
 }
 
+/// Two ensembles' lengths at one time both have: their means, b's over a's
+/// less one, and b − a in its errors.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LengthShift {
+    pub t: f64,
+    pub a: f64,
+    pub b: f64,
+    /// mean b / mean a − 1.
+    pub rel: f64,
+    /// (b − a) / its standard error: paired by seed where both have the
+    /// same seeds in the same order, else Welch's; NaN with fewer than 2
+    /// runs (or pairs).
+    pub z: f64,
+}
+
+/// [`LengthShift`] at every time of a's first run that every run of both
+/// has.
+pub fn length_shifts(a: &[Run], b: &[Run]) -> Result<Vec<LengthShift>, ScaleError> {
+    let Some(first) = a.first() else {
+        return Err(too_little("a length comparison", 1, "runs", 0));
+    };
+    if b.is_empty() {
+        return Err(too_little("a length comparison", 1, "runs", 0));
+    }
+    let paired = a.iter().map(|r| r.seed).eq(b.iter().map(|r| r.seed));
+    let at = |runs: &[Run], t: f64| -> Option<Vec<f64>> {
+        runs.iter()
+            .map(|r| {
+                r.t.iter()
+                    .position(|&x| (x - t).abs() <= 1e-9 * t.abs().max(1.0))
+                    .map(|q| r.l[q])
+                    .filter(|l| l.is_finite())
+            })
+            .collect()
+    };
+    let mean = |x: &[f64]| x.iter().sum::<f64>() / x.len() as f64;
+    let se = |x: &[f64]| {
+        if x.len() < 2 {
+            return f64::NAN;
+        }
+        let m = mean(x);
+        (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (x.len() - 1) as f64 / x.len() as f64)
+            .sqrt()
+    };
+    let mut out = Vec::new();
+    for &t in &first.t {
+        let (Some(la), Some(lb)) = (at(a, t), at(b, t)) else {
+            continue;
+        };
+        let (ma, mb) = (mean(&la), mean(&lb));
+        let z = if paired {
+            let d: Vec<f64> = la.iter().zip(&lb).map(|(x, y)| y - x).collect();
+            mean(&d) / se(&d)
+        } else {
+            (mb - ma) / se(&la).hypot(se(&lb))
+        };
+        out.push(LengthShift {
+            t,
+            a: ma,
+            b: mb,
+            rel: mb / ma - 1.0,
+            z,
+        });
+    }
+    Ok(out)
+}
+
 /// The total error of a budget: the statistical half-width and every
 /// systematic shift in quadrature (a shift is counted whole, however
 /// well it is resolved: the budget does not subtract what chance may
@@ -268,6 +335,31 @@ pub fn total(stat: f64, shifts: &[f64]) -> f64 {
 
 #[cfg(test)]
 mod tests {
+
+    /// Paired by seed: the per-seed differences' mean over their standard
+    /// error; other seeds: Welch's; times that not every run has are left.
+    #[test]
+    fn length_shifts_part_each_time_by_its_errors() {
+        let run = |seed, l: [f64; 3]| Run {
+            seed,
+            t: vec![1.0, 2.0, 3.0],
+            l: l.to_vec(),
+        };
+        let a = [run(1, [1.0, 2.0, 3.0]), run(2, [1.2, 2.2, 3.2])];
+        let mut b = [run(1, [1.1, 2.3, 3.0]), run(2, [1.3, 2.3, 3.4])];
+        b[1].t[2] = 3.5;
+        let s = length_shifts(&a, &b).unwrap();
+        assert_eq!(s.len(), 2);
+        // t = 1: differences 0.1, 0.1: no spread, z infinite.
+        assert!((s[0].rel - (1.2 / 1.1 - 1.0)).abs() < 1e-12 && s[0].z > 1e6);
+        // t = 2: differences 0.3, 0.1: mean 0.2, se 0.1.
+        assert!((s[1].z - 2.0).abs() < 1e-9, "{:?}", s[1]);
+        // Welch with other seeds: (2.3 - 2.1) / hypot(0.1, 0.0) = 2 at t = 2.
+        let b2 = [run(3, [1.1, 2.3, 3.0]), run(4, [1.3, 2.3, 3.4])];
+        let w = length_shifts(&a, &b2).unwrap();
+        assert!((w[1].z - 2.0).abs() < 1e-9, "{:?}", w[1]);
+        assert!((w[0].z - 0.1 / 0.02f64.sqrt()).abs() < 1e-9, "{:?}", w[0]);
+    }
     use super::*;
 
     fn runs(alphas: &[f64]) -> Vec<Run> {

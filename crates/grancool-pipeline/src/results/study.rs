@@ -412,6 +412,8 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let local_csv = local_figure(&ens, (est0, w0.from), &out, &prov)?;
     let (cost_md, cost_csv) = cost_tables(&ens, &prov);
+    let (pairs_md, pairs_csv) = length_comparisons(&ens, &s, &prov);
+    let cost_md = format!("{pairs_md}{cost_md}");
     let dec_csv = decade_costs(&ens).1;
     let md = page(
         &s,
@@ -427,6 +429,7 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
         ("budget.csv", budget.as_str()),
         ("local_exponents.csv", local_csv.as_str()),
         ("cost.csv", cost_csv.as_str()),
+        ("length_shifts.csv", pairs_csv.as_str()),
         ("cost_per_decade.csv", &format!("{prov}{dec_csv}")),
     ] {
         if name == "cost_per_decade.csv" && dec_csv.is_empty() {
@@ -821,15 +824,134 @@ fn cost_tables(ens: &[Ensemble], prov: &str) -> (String, String) {
     (md, csv)
 }
 
+/// Each systematic pair's lengths compared at every time both have, for
+/// every estimator: the CSV of every row, and a Markdown table with one
+/// line a pair and estimator (the times, how many lie more than 2 and 3
+/// errors apart, the largest relative difference and where).
+fn length_comparisons(ens: &[Ensemble], s: &StudyFile, prov: &str) -> (String, String) {
+    let get = |l: &str| ens.iter().find(|e| e.label == l).expect("checked");
+    let mut csv = format!("{prov}what,a,b,estimator,t,mean_a,mean_b,rel,z\n");
+    let mut md = String::new();
+    for x in &s.systematics {
+        let (a, b) = (get(&x.a), get(&x.b));
+        for est in &s.estimators {
+            let Ok(rows) = study::length_shifts(a.runs(est), b.runs(est)) else {
+                continue;
+            };
+            if rows.is_empty() {
+                continue;
+            }
+            for r in &rows {
+                let _ = writeln!(
+                    csv,
+                    "{},{},{},{est},{},{},{},{},{}",
+                    x.what.replace(',', ";"),
+                    x.a,
+                    x.b,
+                    r.t,
+                    r.a,
+                    r.b,
+                    r.rel,
+                    r.z
+                );
+            }
+            let count = |k: f64| rows.iter().filter(|r| r.z.abs() > k).count();
+            let worst = rows
+                .iter()
+                .max_by(|p, q| p.rel.abs().total_cmp(&q.rel.abs()))
+                .expect("rows");
+            let tt = |t: f64| {
+                if t >= 10.0 {
+                    format!("{t:.0}")
+                } else {
+                    format!("{t:.3}")
+                }
+            };
+            let z = if worst.z.is_finite() {
+                format!("{:+.1} errors", worst.z)
+            } else {
+                "no error: a single run".into()
+            };
+            let _ = writeln!(
+                md,
+                "| {} | `{}` → `{}` | {est} | {}-{} ({}) | {} | {} | {:+.1} % at t = {} ({z}) |",
+                x.what,
+                x.a,
+                x.b,
+                tt(rows[0].t),
+                tt(rows[rows.len() - 1].t),
+                rows.len(),
+                count(2.0),
+                count(3.0),
+                100.0 * worst.rel,
+                tt(worst.t)
+            );
+        }
+    }
+    if !md.is_empty() {
+        md = format!(
+            "\n## Lengths by pair\n\nEach pair's mean lengths at every time both have \
+             (`length_shifts.csv`: b / a − 1 and b − a in its errors, paired by seed where the \
+             seeds agree, else Welch's): how many times lie more than 2 and 3 errors apart, and \
+             the largest relative difference.\n\n| pair | labels | estimator | t (times) | > 2 \
+             errors | > 3 errors | largest difference |\n|---|---|---|---|---|---|---|\n{md}"
+        );
+    }
+    (md, csv)
+}
+
 /// The md cost per decade of t of each pipeline whose members carry cost
 /// records: the relaxation, then t = 0-1, 1-10, ... (the last up to where
 /// every record reaches): wall seconds and collisions a member (means over
 /// the members), and the wall time a collision. Markdown and CSV rows.
 fn decade_costs(ens: &[Ensemble]) -> (String, String) {
+    let groups: Vec<(&str, &[Vec<CostRow>])> = ens
+        .iter()
+        .map(|e| (e.label.as_str(), e.md_costs.as_slice()))
+        .collect();
+    decade_table(&groups)
+}
+
+/// `grancool cost`: the cost per decade of t of md folders (each its own
+/// row group, labelled by the folder), from their `cost.csv`.
+pub fn cost_report(dirs: &[PathBuf]) -> Result<String> {
+    let mut recs = Vec::new();
+    for d in dirs {
+        let path = d.join(crate::formats::cost::COST_FILE);
+        let r = read_cost(&path).with_context(|| {
+            format!(
+                "{}: no cost record of an md run (md writes cost.csv since 2026-12-24)",
+                d.display()
+            )
+        })?;
+        if r.len() < 2 {
+            bail!(
+                "{}: a cost record of {} row; it needs 2",
+                path.display(),
+                r.len()
+            );
+        }
+        recs.push((d.display().to_string(), vec![r]));
+    }
+    let groups: Vec<(&str, &[Vec<CostRow>])> = recs
+        .iter()
+        .map(|(l, r)| (l.as_str(), r.as_slice()))
+        .collect();
+    let (md, _) = decade_table(&groups);
+    Ok(md
+        .replace(
+            "From the md cost records beside the committed tables (`md-cost.csv`: ",
+            "From each md folder's cost record (`cost.csv`: ",
+        )
+        .replace(" and averaged over the members that carry one", "")
+        .replace("| pipeline | members |", "| md folder | records |"))
+}
+
+/// [`decade_costs`] of labelled groups of cost records.
+pub(crate) fn decade_table(groups: &[(&str, &[Vec<CostRow>])]) -> (String, String) {
     let mut csv = String::new();
     let mut md = String::new();
-    for e in ens.iter().filter(|e| !e.md_costs.is_empty()) {
-        let recs = &e.md_costs;
+    for &(label, recs) in groups.iter().filter(|g| !g.1.is_empty()) {
         let start = recs
             .iter()
             .map(|r| r[0].t)
@@ -867,15 +989,18 @@ fn decade_costs(ens: &[Ensemble]) -> (String, String) {
             };
             let _ = writeln!(
                 csv,
-                "{},{},decade,{lo},{hi},{wall},{coll},{per}",
-                e.label,
+                "{label},{},decade,{lo},{hi},{wall},{coll},{per}",
                 recs.len()
             );
             let _ = writeln!(
                 md,
-                "| {} | {} | {lo}-{hi} | {wall:.0} | {coll:.3e} | {per:.2} |",
-                e.label,
-                recs.len()
+                "| {label} | {} | {lo}-{hi} | {} | {coll:.3e} | {per:.2} |",
+                recs.len(),
+                if wall >= 100.0 {
+                    format!("{wall:.0}")
+                } else {
+                    format!("{wall:.2}")
+                }
             );
         }
     }
@@ -1048,7 +1173,7 @@ mod tests {
             }
         }
         assert!(
-            md.contains("| x | 2 | 1-10 | 12 | 8.000e2 | 15000.00 |"),
+            md.contains("| x | 2 | 1-10 | 12.00 | 8.000e2 | 15000.00 |"),
             "{md}"
         );
     }
