@@ -41,6 +41,7 @@ systematics:
   - {what: "cell side (1.44 -> 2.88, grid 64 -> 32)", a: earlier, b: cell2}
   - {what: "box (L = 46 -> 92)", a: l46, b: earlier}
   - {what: "box (L = 58 -> 92)", a: l58, b: earlier}
-  - {what: "box (L = 92 -> 184)", a: earlier, b: box8}
+  # box8 ran at md 0.5's step (n_c 12): its control in the paper's box is nc12.
+  - {what: "box (L = 92 -> 184)", a: nc12, b: box8}
   - {what: "cell side (1.44 -> 1.15)", a: paper, b: m80}
   - {what: "cell side (1.44 -> 0, extrapolated linearly from 4 grids)", a: paper, b: cell0}
