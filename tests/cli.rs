@@ -1647,6 +1647,98 @@ fn ase_reads_the_lammps_dump_frames_with_their_velocities() {
     assert!((f[5] - meta.simbox.l).abs() < 1e-12, "{said}");
 }
 
+#[test]
+#[ignore = "needs python3 with gsd (pip install gsd): .ci/run installs it and runs the ignored tests"]
+fn gsd_readers_read_the_selected_frames_with_their_particles() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "400", "1.732");
+    let md = dir.path().join("md");
+    let o = grancool(&md_args(input.to_str().unwrap(), md.to_str().unwrap()));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let snaps: Vec<std::path::PathBuf> = {
+        let mut v: Vec<_> = std::fs::read_dir(&md)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .filter(|p| {
+                p.file_name()
+                    .unwrap()
+                    .to_string_lossy()
+                    .starts_with("snap_")
+            })
+            .collect();
+        v.sort();
+        v
+    };
+    let out = dir.path().join("frames.gsd");
+    let mut a = vec!["export", "--input"];
+    a.extend(snaps.iter().map(|p| p.to_str().unwrap()));
+    a.extend([
+        "--out",
+        out.to_str().unwrap(),
+        "--t-min",
+        "0.5",
+        "--every",
+        "2",
+    ]);
+    let o = grancool(&a);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The frames the selection keeps: t >= 0.5, every second.
+    let kept: Vec<(grancool_core::Particles, grancool_core::RunMeta)> = snaps
+        .iter()
+        .map(|f| grancool_io::read_snapshot(f).unwrap())
+        .filter(|(_, m)| m.t >= 0.5)
+        .step_by(2)
+        .collect();
+    assert!(kept.len() >= 2);
+    // gsd's C reader (gsd.hoomd) and its pure-Python one (gsd.pygsd).
+    let script = format!(
+        "import gsd.hoomd, gsd.pygsd\nt = gsd.hoomd.open({path:?}, 'r')\n\
+         for f in t:\n    p = f.particles\n    print(f.configuration.step, f.log['grancool/t'][0], \
+         p.N, f.configuration.box[0], p.position[0][0], p.position[0][2], p.velocity[0][1], \
+         p.diameter[0], f.log['particles/id'][0], abs(p.image).max())\n\
+         g = gsd.pygsd.GSDFile(open({path:?}, 'rb'))\nprint(g.nframes, g.read_chunk(0, 'particles/N')[0])\n",
+        path = out.to_str().unwrap()
+    );
+    let py = Command::new("python3")
+        .args(["-c", &script])
+        .output()
+        .expect("python3 (with gsd) on this machine");
+    assert!(
+        py.status.success(),
+        "{}",
+        String::from_utf8_lossy(&py.stderr)
+    );
+    let said = String::from_utf8_lossy(&py.stdout).into_owned();
+    let lines: Vec<Vec<f64>> = said
+        .lines()
+        .map(|l| l.split_whitespace().map(|x| x.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(lines.len(), kept.len() + 1, "{said}");
+    for ((p, m), f) in kept.iter().zip(&lines) {
+        let k = (0..p.len()).min_by_key(|&i| p.id[i]).unwrap();
+        let l = m.simbox.l;
+        assert_eq!(f[0] as u64, m.step, "{said}");
+        assert!((f[1] - m.t).abs() < 1e-12, "{said}");
+        assert_eq!(f[2] as usize, p.len());
+        assert!((f[3] - l).abs() < 1e-5 * l, "{said}");
+        // 32-bit floats: within their rounding.
+        assert!((f[4] - (p.x[k] - 0.5 * l)).abs() < 1e-5 * l, "{said}");
+        assert!((f[5] - (p.z[k] - 0.5 * l)).abs() < 1e-5 * l, "{said}");
+        assert!(
+            (f[6] - p.vy[k]).abs() < 1e-6 * p.vy[k].abs().max(1.0),
+            "{said}"
+        );
+        assert_eq!((f[7], f[8]), (m.model.r1, f64::from(p.id[k])), "{said}");
+    }
+    // The first frame's images are zero (unwrapped from there).
+    assert_eq!(lines[0][9], 0.0, "{said}");
+    let last = lines.last().unwrap();
+    assert_eq!(
+        (last[0] as usize, last[1] as usize),
+        (kept.len(), kept[0].0.len())
+    );
+}
+
 // A table of cases with its setup: one case a few lines.
 #[allow(clippy::too_many_lines)]
 #[test]

@@ -11,6 +11,12 @@
 //!   and `ATOMS id type x y z vx vy vz xu yu zu`), which ase reads as
 //!   `lammps-dump-text` and OVITO as a LAMMPS dump. Its ids are grancool's
 //!   plus one (LAMMPS counts from 1), every particle of type 1.
+//! - `.gsd`: HOOMD-blue's GSD (schema `hoomd`), which OVITO and the `gsd`
+//!   Python package read: per frame the step, the box (centred on the
+//!   origin, as HOOMD's), the positions shifted by −L/2, the velocities, the
+//!   images (from the unwrapped positions), the diameter r1 and mass, in
+//!   32-bit floats, particles sorted by id (their grancool ids in
+//!   `log/particles/id`), and `log/grancool/t`, `seed` and `mu`.
 //!
 //! `--t-min`, `--t-max`, `--every K` and `--last K` select the frames, in
 //! that order (the times from the snapshots themselves).
@@ -46,7 +52,7 @@ pub(crate) struct ExportArgs {
     /// Snapshot files instead of a pipeline member.
     #[arg(long, num_args = 1..)]
     pub input: Vec<PathBuf>,
-    /// Output file: .xyz (extended XYZ), or .dump / .lammpstrj (LAMMPS dump custom).
+    /// Output file: .xyz (extended XYZ), .dump / .lammpstrj (LAMMPS dump custom) or .gsd (HOOMD-blue's GSD).
     #[arg(long)]
     pub out: PathBuf,
     /// Only frames at t >= T_MIN.
@@ -68,6 +74,7 @@ pub(crate) struct ExportArgs {
 enum Format {
     Xyz,
     LammpsDump,
+    Gsd,
 }
 
 /// A float's text that reads back as a float (`12.0`, not `12`).
@@ -101,54 +108,26 @@ pub(crate) fn run(a: ExportArgs, ui: Ui) -> Result<()> {
     let format = match a.out.extension().and_then(|e| e.to_str()) {
         Some("xyz") => Format::Xyz,
         Some("dump" | "lammpstrj") => Format::LammpsDump,
+        Some("gsd") => Format::Gsd,
         _ => bail!(
-            "{}: --out writes extended XYZ (.xyz) or a LAMMPS dump (.dump, .lammpstrj)",
+            "{}: --out writes extended XYZ (.xyz), a LAMMPS dump (.dump, .lammpstrj) or GSD (.gsd)",
             a.out.display()
         ),
     };
-    for (flag, v) in [("--t-min", a.t_min), ("--t-max", a.t_max)] {
-        if v.is_some_and(|t| !t.is_finite()) {
-            bail!("{flag}: must be a finite time");
-        }
-    }
-    if a.every == 0 {
-        bail!("--every: at least 1 (every frame)");
-    }
-    if a.last == Some(0) {
-        bail!("--last: at least 1 frame");
-    }
-    // Which files become frames: all, or (with a selection) those the flags
-    // pick by the snapshots' own times, read once for them first. Frames
-    // are then read one at a time: memory holds one snapshot.
-    let selecting = a.t_min.is_some() || a.t_max.is_some() || a.every > 1 || a.last.is_some();
-    let mut picked: Vec<&PathBuf> = files.iter().collect();
-    if selecting {
-        let mut kept = Vec::with_capacity(files.len());
-        for f in &files {
-            let t = grancool_io::read_snapshot(f)?.1.t;
-            if a.t_min.is_none_or(|lo| t >= lo) && a.t_max.is_none_or(|hi| t <= hi) {
-                kept.push(f);
-            }
-        }
-        picked = kept.into_iter().step_by(a.every).collect();
-        if let Some(k) = a.last {
-            picked.drain(..picked.len().saturating_sub(k));
-        }
-    }
-    if picked.is_empty() {
-        bail!(
-            "no frame left of {} snapshots after --t-min, --t-max, --every and --last",
-            files.len()
-        );
-    }
+    let picked = pick_frames(&a, &files)?;
     let mut text = Vec::new();
     // Per id: (last wrapped position, unwrapped position).
     let mut track: std::collections::HashMap<u32, ([f64; 3], [f64; 3])> =
         std::collections::HashMap::default();
     let mut worst: f64 = 0.0;
+    let mut gsd_frames = Vec::new();
     for f in &picked {
         let (p, meta) = grancool_io::read_snapshot(f)?;
         let l = meta.simbox.l;
+        if format == Format::Gsd {
+            gsd_frames.push(gsd_frame(&p, &meta, &mut track, &mut worst));
+            continue;
+        }
         match format {
             Format::Xyz => {
                 writeln!(text, "{}", p.len())?;
@@ -174,6 +153,7 @@ pub(crate) fn run(a: ExportArgs, ui: Ui) -> Result<()> {
                     p.len()
                 )?;
             }
+            Format::Gsd => unreachable!("written above"),
         }
         let m = meta.model.mass;
         for i in 0..p.len() {
@@ -223,6 +203,7 @@ pub(crate) fn run(a: ExportArgs, ui: Ui) -> Result<()> {
                     u[1],
                     u[2]
                 )?,
+                Format::Gsd => unreachable!("written above"),
             }
         }
     }
@@ -232,7 +213,12 @@ pub(crate) fn run(a: ExportArgs, ui: Ui) -> Result<()> {
              position may be off by a box"
         ));
     }
-    grancool_io::atomic_write(&a.out, |mut w| w.write_all(&text))?;
+    if format == Format::Gsd {
+        let app = format!("grancool {}", env!("CARGO_PKG_VERSION"));
+        grancool_io::write_gsd(&a.out, &app, &gsd_frames)?;
+    } else {
+        grancool_io::atomic_write(&a.out, |mut w| w.write_all(&text))?;
+    }
     ui.say(format!(
         "wrote {}: {} of {} frames",
         a.out.display(),
@@ -240,4 +226,120 @@ pub(crate) fn run(a: ExportArgs, ui: Ui) -> Result<()> {
         files.len()
     ));
     Ok(())
+}
+
+/// The files that become frames: all, or (with a selection) those the
+/// flags pick by the snapshots' own times, read once for them first.
+fn pick_frames<'f>(a: &ExportArgs, files: &'f [PathBuf]) -> Result<Vec<&'f PathBuf>> {
+    for (flag, v) in [("--t-min", a.t_min), ("--t-max", a.t_max)] {
+        if v.is_some_and(|t| !t.is_finite()) {
+            bail!("{flag}: must be a finite time");
+        }
+    }
+    if a.every == 0 {
+        bail!("--every: at least 1 (every frame)");
+    }
+    if a.last == Some(0) {
+        bail!("--last: at least 1 frame");
+    }
+    // Which files become frames: all, or (with a selection) those the flags
+    // pick by the snapshots' own times, read once for them first. Frames
+    // are then read one at a time: memory holds one snapshot.
+    let selecting = a.t_min.is_some() || a.t_max.is_some() || a.every > 1 || a.last.is_some();
+    let mut picked: Vec<&PathBuf> = files.iter().collect();
+    if selecting {
+        let mut kept = Vec::with_capacity(files.len());
+        for f in files {
+            let t = grancool_io::read_snapshot(f)?.1.t;
+            if a.t_min.is_none_or(|lo| t >= lo) && a.t_max.is_none_or(|hi| t <= hi) {
+                kept.push(f);
+            }
+        }
+        picked = kept.into_iter().step_by(a.every).collect();
+        if let Some(k) = a.last {
+            picked.drain(..picked.len().saturating_sub(k));
+        }
+    }
+    if picked.is_empty() {
+        bail!(
+            "no frame left of {} snapshots after --t-min, --t-max, --every and --last",
+            files.len()
+        );
+    }
+    Ok(picked)
+}
+
+/// Per id: (last wrapped position, unwrapped position).
+type Track = std::collections::HashMap<u32, ([f64; 3], [f64; 3])>;
+
+/// One snapshot as a GSD frame of the hoomd schema (module docs), the
+/// unwrapped positions carried in `track` as the text formats carry them.
+fn gsd_frame(
+    p: &grancool_core::Particles,
+    meta: &grancool_core::RunMeta,
+    track: &mut Track,
+    worst: &mut f64,
+) -> Vec<grancool_io::GsdChunk> {
+    use grancool_io::{GsdChunk, GsdData};
+    let l = meta.simbox.l;
+    let mut order: Vec<usize> = (0..p.len()).collect();
+    order.sort_by_key(|&i| p.id[i]);
+    let (mut pos, mut vel, mut image) = (Vec::new(), Vec::new(), Vec::new());
+    for &i in &order {
+        let r = p.pos(i);
+        let u = match track.get(&p.id[i]) {
+            Some((prev, u)) => {
+                let mut d = [0.0f64; 3];
+                for q in 0..3 {
+                    d[q] = meta.simbox.min_image(r[q] - prev[q]);
+                    *worst = worst.max(d[q].abs() / l);
+                }
+                [u[0] + d[0], u[1] + d[1], u[2] + d[2]]
+            }
+            None => r,
+        };
+        track.insert(p.id[i], (r, u));
+        for q in 0..3 {
+            pos.push((r[q] - 0.5 * l) as f32);
+            image.push(((u[q] - r[q]) / l).round() as i32);
+        }
+        vel.extend([p.vx[i] as f32, p.vy[i] as f32, p.vz[i] as f32]);
+    }
+    let n = p.len();
+    let c = |name: &str, m: u32, data: GsdData| GsdChunk {
+        name: name.into(),
+        m,
+        data,
+    };
+    vec![
+        c("configuration/step", 1, GsdData::U64(vec![meta.step])),
+        c("configuration/dimensions", 1, GsdData::U8(vec![3])),
+        c(
+            "configuration/box",
+            1,
+            GsdData::F32(vec![l as f32, l as f32, l as f32, 0.0, 0.0, 0.0]),
+        ),
+        c("particles/N", 1, GsdData::U32(vec![n as u32])),
+        c("particles/position", 3, GsdData::F32(pos)),
+        c("particles/velocity", 3, GsdData::F32(vel)),
+        c("particles/image", 3, GsdData::I32(image)),
+        c(
+            "particles/diameter",
+            1,
+            GsdData::F32(vec![meta.model.r1 as f32; n]),
+        ),
+        c(
+            "particles/mass",
+            1,
+            GsdData::F32(vec![meta.model.mass as f32; n]),
+        ),
+        c(
+            "log/particles/id",
+            1,
+            GsdData::U32(order.iter().map(|&i| p.id[i]).collect()),
+        ),
+        c("log/grancool/t", 1, GsdData::F64(vec![meta.t])),
+        c("log/grancool/seed", 1, GsdData::U64(vec![meta.seed])),
+        c("log/grancool/mu", 1, GsdData::F64(vec![meta.model.mu])),
+    ]
 }

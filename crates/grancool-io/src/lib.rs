@@ -13,6 +13,7 @@
 //! - The stage-typed schemas (thermo, checkpoints, grids, correlation tables,
 //!   the scaling table) are grancool-pipeline's `formats`: this crate sits
 //!   below the stages and knows only particles, tables and files.
+//! - [`write_gsd`]: HOOMD-blue's GSD trajectory format (for `grancool export`).
 //! - [`atomic_write`]: every file goes to a temporary name in the same folder
 //!   and is renamed into place, so a crash never leaves a half-written file
 //!   under the final name.
@@ -22,12 +23,14 @@
 
 mod atomic;
 mod error;
+mod gsd;
 mod snapshot;
 mod table;
 pub mod units;
 
 pub use atomic::{atomic_write, read_regular, refuse_special};
 pub use error::{Cause, FileError};
+pub use gsd::{GsdChunk, GsdData, gsd_bytes, write_gsd};
 pub use snapshot::{
     SNAPSHOT_SCHEMA, read_snapshot, snapshot_from_table, snapshot_table, write_snapshot,
 };
