@@ -791,6 +791,19 @@ fn coarse_and_correlate_stages_write_their_tables() {
             assert!(v.iter().all(|x| x.is_finite()), "{col}: {v:?}");
         }
     }
+    // Every length of the registry is a column, and each column of the
+    // table named l_* is a registered length.
+    for e in &grancool_core::estimator::ESTIMATORS {
+        assert!(l.f64(e.column).is_ok(), "lengths table lacks {}", e.column);
+    }
+    for (name, _) in &l.columns {
+        if name.starts_with("l_") {
+            assert!(
+                grancool_core::estimator::estimator(name).is_some(),
+                "{name}"
+            );
+        }
+    }
     let vf = l.f64("void_fraction").unwrap()[0];
     assert!(vf > 0.05 && vf < 0.5, "void fraction {vf}");
     assert_fails(

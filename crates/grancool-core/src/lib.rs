@@ -9,12 +9,14 @@
 //! - [`SimBox`]: the cubic periodic box of side `l` (minimum image).
 //! - [`Particles`]: structure-of-arrays storage of ids, positions, velocities.
 //! - [`pair_closer_than`]: the first pair of centres closer than a distance.
+//! - [`estimator`]: the length estimators, defined once (column, words, fits).
 //! - [`RunMeta`]: the identity of a state (time, step, seed, parameters,
 //!   provenance) that travels with every snapshot file.
 //!
 //! Units are the paper's: lengths in R1, energies in V0 (numerically, since
 //! `v0_shell` = 10 is kept as given), time in sqrt(m R1² / V0), k_B = 1.
 
+pub mod estimator;
 mod model;
 mod overlap;
 mod particles;

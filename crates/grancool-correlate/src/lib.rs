@@ -70,6 +70,20 @@ pub struct Lengths {
     pub amplitude: f64,
 }
 
+impl Lengths {
+    /// The length of a measure of the registry ([`grancool_core::estimator`]).
+    pub fn of(&self, m: grancool_core::estimator::Measure) -> Option<f64> {
+        use grancool_core::estimator::Measure;
+        match m {
+            Measure::Half => self.half,
+            Measure::Zero => self.zero,
+            Measure::Integral => self.integral,
+            Measure::KMoment => self.k_moment,
+            Measure::Norm => self.norm,
+        }
+    }
+}
+
 /// Every estimator of [`Lengths`] from the shell-averaged C and S.
 pub fn lengths(c: &Shells, s: &Shells) -> Lengths {
     let zero = crossing(c, 0.0);

@@ -15,42 +15,9 @@ use crate::{
     growth, haff_fit, local_exponent, offset_growth, porod_window, power_fit,
 };
 
-/// Length estimators fitted besides the paper's `l_v` (columns of the
-/// lengths table): their growth exponents enter the scaling table as
-/// `alpha_<column>`.
-pub const ESTIMATORS: [&str; 9] = [
-    "l_v_zero",
-    "l_v_int",
-    "l_v_k",
-    "l_v_norm",
-    "l_vm",
-    "l_vm_zero",
-    "l_vm_int",
-    "l_vm_norm",
-    "l_rho_k",
-];
-
-/// Estimators also fitted over a window chosen from the data (`alpha_auto_*`).
-pub const AUTO_FITS: [&str; 3] = ["l_v", "l_v_norm", "l_vm_norm"];
-
-/// Estimators fitted over the late window (`alpha_late_*`): the paper's
-/// `l_v` and every estimator of [`ESTIMATORS`].
-pub const LATE_FITS: [&str; 10] = [
-    "l_v",
-    "l_v_zero",
-    "l_v_int",
-    "l_v_k",
-    "l_v_norm",
-    "l_vm",
-    "l_vm_zero",
-    "l_vm_int",
-    "l_vm_norm",
-    "l_rho_k",
-];
-
-/// Estimators whose local exponent is extrapolated to 1 / L = 0 over the
-/// late window (`alpha_inf_*`).
-pub const EXTRAPOLATED: [&str; 2] = ["l_v", "l_v_norm"];
+/// The estimators of each fit, from the registry
+/// ([`grancool_core::estimator`]), in the lengths table's order.
+pub use grancool_core::estimator::columns;
 
 /// A length below this many grid cells is not resolved by the grid.
 const MIN_CELLS: f64 = 3.0;
@@ -58,9 +25,6 @@ const MIN_CELLS: f64 = 3.0;
 /// The box limits the growth beyond L = box_l / BOX_LIMIT (about L / 5.5 in
 /// reference runs of this model).
 const BOX_LIMIT: f64 = 5.5;
-
-/// Estimators also fitted with a finite initial length, L0 + A t^alpha.
-pub const OFFSET_FITS: [&str; 3] = ["l_v", "l_v_norm", "l_vm_norm"];
 
 /// One result row.
 #[derive(Debug, Clone)]
@@ -90,8 +54,9 @@ pub struct Run {
     pub t: Vec<f64>,
     /// The paper's L_v (C = 1/2) at each time.
     pub l_v: Vec<f64>,
-    /// Every estimator of [`ESTIMATORS`] and [`OFFSET_FITS`] (columns of the
-    /// lengths table) in the order of `t`.
+    /// Every estimator fitted over the window or with an offset (the
+    /// registry's `window` and `offset`; columns of the lengths table) in
+    /// the order of `t`.
     pub est: BTreeMap<String, Vec<f64>>,
     /// (t, r, c) of the velocity field.
     pub corr: Vec<(f64, f64, f64)>,
@@ -531,7 +496,7 @@ pub fn analyse(
         rows.extend(auto_fits(r, &runs, (&t_all, window), t_leave, a));
         let (late_rows, late) = late_fits(r, &runs, (&t_all, window), a);
         rows.extend(late_rows);
-        for name in VERDICTS {
+        for name in verdicts() {
             let why_not = rows
                 .iter()
                 .find(|r| r.mu == *mu && r.quantity == Quantity::AlphaLate(name))
@@ -625,7 +590,7 @@ fn estimator_fits(
         .map(|(v, e)| ("l_v".to_string(), v, e))
         .into_iter()
         .collect();
-    for name in ESTIMATORS {
+    for name in columns(|f| f.window) {
         let series = series_of(runs, name);
         let q = Quantity::AlphaOf(name);
         match growth(&series, window, a.n_boot, a.boot_seed) {
@@ -689,7 +654,7 @@ fn offset_fits(
 ) -> (Vec<Row>, BTreeMap<&'static str, f64>) {
     let mut rows = Vec::new();
     let mut l0_of: BTreeMap<&str, f64> = BTreeMap::new();
-    for name in OFFSET_FITS {
+    for name in columns(|f| f.offset) {
         let series = series_of(runs, name);
         let q = Quantity::AlphaOffset(name);
         match offset_growth(&series, window, a.n_boot.min(a.n_boot_offset), a.boot_seed) {
@@ -802,7 +767,7 @@ fn auto_fits(
     let mut rows = Vec::new();
     let nr = runs.len();
     let box_l = runs[0].box_l;
-    for name in AUTO_FITS {
+    for name in columns(|f| f.auto) {
         let q = Quantity::AlphaAuto(name);
         let series = series_of(runs, name);
         let lo = a
@@ -877,7 +842,7 @@ fn late_fits(
     // cells) and not yet limited by the box (at most L / box_limit).
     let cell = runs[0].cell;
     let mut late: BTreeMap<&str, Late> = BTreeMap::new();
-    for name in LATE_FITS {
+    for name in columns(|f| f.late) {
         let series = series_of(name);
         let q = Quantity::AlphaLate(name);
         let (lo_l, hi_l) = (a.min_cells * cell, box_l / a.box_limit);
@@ -927,7 +892,7 @@ fn late_fits(
             )),
             Err(e) => rows.push(r.skip(q, w, format!("late window: {e}"))),
         }
-        if EXTRAPOLATED.contains(&name) {
+        if columns(|f| f.extrapolated).contains(&name) {
             let q = Quantity::AlphaInf(name);
             match extrapolated_exponent(&series, w, a.n_boot, a.boot_seed) {
                 Ok(x) => {
@@ -1103,8 +1068,10 @@ fn cooling_rows(r: RowOf, th: &[&Cooling], a: &AnalysisParams) -> Vec<Row> {
 }
 
 /// The estimators whose late growth exponent gets a verdict on 1/3: the
-/// paper's L_v and the amplitude-free L_v,norm.
-pub const VERDICTS: [&str; 2] = ["l_v", "l_v_norm"];
+/// paper's L_v and the amplitude-free L_v,norm (the registry's `verdict`).
+pub fn verdicts() -> Vec<&'static str> {
+    columns(|f| f.verdict)
+}
 
 /// The exponent the paper claims for L_v.
 pub const PAPER_ALPHA: f64 = 1.0 / 3.0;
@@ -1218,7 +1185,7 @@ fn verdict(
     // alike. When they differ and do not even fall on the same side of 1/3,
     // the data hold no one exponent to test.
     let mut others = Vec::new();
-    for (o, x) in VERDICTS
+    for (o, x) in verdicts()
         .iter()
         .filter(|o| **o != name)
         .filter_map(|o| all.get(o).map(|x| (o, x)))
@@ -1382,7 +1349,7 @@ pub fn headline(rows: &[Row]) -> String {
     let mut out = String::new();
     for mu in mus {
         let of = |q: Q| rows.iter().find(|r| r.mu == mu && r.quantity == q);
-        for name in VERDICTS {
+        for name in verdicts() {
             if let Some(r) = of(Q::Verdict(name)) {
                 let label = if name == "l_v" { "L_v" } else { "L_v,norm" };
                 out.push_str(&format!(

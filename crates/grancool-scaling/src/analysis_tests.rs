@@ -30,7 +30,7 @@ fn ensemble(n: usize, a: f64, alpha: f64, l0: f64) -> (Vec<Run>, Vec<Cooling>) {
             .map(|&t| (l0 + a * t.powf(alpha)) * f * (0.02 * (rng.random::<f64>() - 0.5)).exp())
             .collect();
         let mut est = BTreeMap::new();
-        for name in LATE_FITS {
+        for name in columns(|f| f.late) {
             est.insert(name.to_string(), l.clone());
         }
         let (mut corr, mut strc) = (Vec::new(), Vec::new());

@@ -4,7 +4,7 @@
 
 use std::fmt;
 
-use crate::analysis::{AUTO_FITS, ESTIMATORS, EXTRAPOLATED, LATE_FITS, OFFSET_FITS, VERDICTS};
+use grancool_core::estimator::{Fits, columns};
 
 /// A quantity of the scaling table.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -67,21 +67,24 @@ const PLAIN: [(Quantity, &str); 11] = [
     (Quantity::HaffT0, "haff_t0"),
 ];
 
-/// The estimator-named families: prefix, constructor, the estimators it has.
+/// The estimator-named families: prefix, constructor, which estimators
+/// have it (the registry's fits, grancool_core::estimator).
 type Family = (
     &'static str,
     fn(&'static str) -> Quantity,
-    &'static [&'static str],
+    fn(&Fits) -> bool,
 );
 const FAMILIES: [Family; 7] = [
     // Longest prefixes first: `alpha_inf_slope_` before `alpha_inf_`.
-    ("alpha_inf_slope_", Quantity::AlphaInfSlope, &EXTRAPOLATED),
-    ("alpha_inf_", Quantity::AlphaInf, &EXTRAPOLATED),
-    ("alpha_offset_", Quantity::AlphaOffset, &OFFSET_FITS),
-    ("alpha_auto_", Quantity::AlphaAuto, &AUTO_FITS),
-    ("alpha_late_", Quantity::AlphaLate, &LATE_FITS),
-    ("verdict_", Quantity::Verdict, &VERDICTS),
-    ("alpha_", Quantity::AlphaOf, &ESTIMATORS),
+    ("alpha_inf_slope_", Quantity::AlphaInfSlope, |f| {
+        f.extrapolated
+    }),
+    ("alpha_inf_", Quantity::AlphaInf, |f| f.extrapolated),
+    ("alpha_offset_", Quantity::AlphaOffset, |f| f.offset),
+    ("alpha_auto_", Quantity::AlphaAuto, |f| f.auto),
+    ("alpha_late_", Quantity::AlphaLate, |f| f.late),
+    ("verdict_", Quantity::Verdict, |f| f.verdict),
+    ("alpha_", Quantity::AlphaOf, |f| f.window),
 ];
 
 impl Quantity {
@@ -114,9 +117,9 @@ impl Quantity {
         if let Some((q, _)) = PLAIN.iter().find(|(_, n)| *n == name) {
             return Some(*q);
         }
-        FAMILIES.iter().find_map(|(prefix, make, cols)| {
+        FAMILIES.iter().find_map(|(prefix, make, pick)| {
             let col = name.strip_prefix(prefix)?;
-            cols.iter().find(|c| **c == col).map(|c| make(c))
+            columns(pick).into_iter().find(|c| *c == col).map(make)
         })
     }
 
@@ -124,8 +127,8 @@ impl Quantity {
     pub fn all() -> Vec<Quantity> {
         let mut v: Vec<Quantity> = PLAIN.iter().map(|p| p.0).collect();
         v.push(Quantity::HaffTLeave);
-        for (_, make, cols) in FAMILIES {
-            v.extend(cols.iter().map(|c| make(c)));
+        for (_, make, pick) in FAMILIES {
+            v.extend(columns(pick).into_iter().map(make));
         }
         v
     }

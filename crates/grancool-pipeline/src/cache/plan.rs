@@ -99,7 +99,10 @@ impl Stage {
             Stage::Md => &[MD, INIT, CORE, IO, RUNNER],
             Stage::Coarse => &[COARSE, CORE, IO, RUNNER],
             Stage::Correlate => &[CORRELATE, COARSE, CORE, IO, RUNNER],
-            Stage::Scale => &[SCALING, IO, RUNNER],
+            // The scale stage reads the estimators from grancool-core's registry
+            // (added 2026-12-24: every scale entry made before is stale, and
+            // recomputed in seconds from the cached correlate entries).
+            Stage::Scale => &[SCALING, CORE, IO, RUNNER],
         }
     }
 }

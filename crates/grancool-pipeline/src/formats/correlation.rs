@@ -4,6 +4,7 @@
 //! field at each snapshot), written by correlate and read by the analysis,
 //! publish and the report.
 
+use grancool_core::estimator::{ESTIMATORS, Field};
 use std::path::Path;
 
 use grancool_correlate::Lengths;
@@ -17,10 +18,9 @@ pub(crate) const STRUCT_SCHEMA: &str = "struct/1";
 pub(crate) const LENGTHS_SCHEMA: &str = "lengths/3";
 
 /// The fields analysed, as named in the `field` column and, by
-/// [`FIELD_PREFIX`], in the lengths table's column names.
+/// their registry prefixes ([`Field::prefix`]), in the lengths table's
+/// column names.
 pub(crate) const FIELDS: [&str; 3] = ["velocity", "velocity_masked", "density"];
-/// Column prefixes of the three fields in the lengths table.
-pub(crate) const FIELD_PREFIX: [&str; 3] = ["v", "vm", "rho"];
 
 /// One shell of C(r) (x = r, y = c) or S(k) (x = k, y = s) of one field
 /// at one snapshot.
@@ -83,13 +83,16 @@ pub(crate) fn lengths_table(l: &[LengthRow]) -> Table {
         .with("mu", f(&|r| r.mu))
         .with("seed", Column::U64(l.iter().map(|r| r.seed).collect()));
     let nan = |x: Option<f64>| x.unwrap_or(f64::NAN);
-    for (k, p) in FIELD_PREFIX.iter().enumerate() {
-        t.push(&format!("l_{p}"), f(&|r| nan(r.fields[k].half)));
-        t.push(&format!("l_{p}_zero"), f(&|r| nan(r.fields[k].zero)));
-        t.push(&format!("l_{p}_int"), f(&|r| nan(r.fields[k].integral)));
-        t.push(&format!("l_{p}_k"), f(&|r| nan(r.fields[k].k_moment)));
-        t.push(&format!("l_{p}_norm"), f(&|r| nan(r.fields[k].norm)));
-        t.push(&format!("amp_{p}"), f(&|r| r.fields[k].amplitude));
+    // Every length of the registry, field by field, then the field's
+    // amplitude.
+    for (k, field) in Field::ALL.iter().enumerate() {
+        for e in ESTIMATORS.iter().filter(|e| e.field == *field) {
+            t.push(e.column, f(&|r| nan(r.fields[k].of(e.measure))));
+        }
+        t.push(
+            &format!("amp_{}", field.prefix()),
+            f(&|r| r.fields[k].amplitude),
+        );
     }
     t.push("n_void", Column::U64(l.iter().map(|r| r.n_void).collect()));
     t.push("void_fraction", f(&|r| r.void_fraction));

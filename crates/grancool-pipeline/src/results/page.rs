@@ -364,10 +364,7 @@ fn headline_table(rows: &[Row], mus: &[f64]) -> Result<String> {
         "\n### Fits by window\n\nThe same power law L = A t^α over each window; only the late window answers the question (the headline).\n\n| μ | length | window | t from | t to | α |\n|---|---|---|---|---|---|"
     )?;
     for &mu in mus {
-        for (col, words) in [
-            ("l_v", "L_v (C = 1/2)"),
-            ("l_v_norm", "L_v,norm (C/A = 1/2)"),
-        ] {
+        for (col, words) in ["l_v", "l_v_norm"].map(|c| (c, grancool_core::estimator::words(c))) {
             let configured = if col == "l_v" {
                 Quantity::Alpha
             } else {
@@ -563,13 +560,9 @@ fn growth_series(
     // The other length estimators of the first mu: where they disagree,
     // the growth is not yet a scaling regime.
     if let Some(&mu) = mus.first() {
-        for (col, label) in [
-            ("l_v_norm", "L_v,norm (C/A = 1/2)"),
-            ("l_vm", "L_vm (masked C = 1/2)"),
-            ("l_v_zero", "first zero of C"),
-            ("l_v_int", "integral of C"),
-            ("l_v_k", "2π / ⟨k⟩"),
-        ] {
+        for (col, label) in ["l_v_norm", "l_vm", "l_v_zero", "l_v_int", "l_v_k"]
+            .map(|c| (c, grancool_core::estimator::words(c)))
+        {
             let (Ok(m), Ok(e)) = (
                 lengths.f64(&format!("{col}_mean")),
                 lengths.f64(&format!("{col}_err")),
@@ -1265,18 +1258,14 @@ fn facts(p: &Pipeline, n: usize, l_box: f64, m: u64, cell: f64, mus: &[f64]) -> 
 /// The verdict rows of the scaling table as a list, led by one sentence
 /// over all of them.
 fn verdict_section(rows: &[Row], mus: &[f64], a: &AnalysisParams) -> String {
-    use grancool_scaling::analysis::VERDICTS;
     let mut lines = Vec::new();
     let mut found = Vec::new();
     for &mu in mus {
-        for name in VERDICTS {
+        for name in grancool_scaling::analysis::verdicts() {
             let q = Quantity::Verdict(name);
             if let Some(r) = rows.iter().find(|r| r.mu == mu && r.quantity == q) {
                 found.push((name, r.method.as_str()));
-                let label = match name {
-                    "l_v" => "L_v (C = 1/2)",
-                    _ => "L_v,norm (C/A = 1/2)",
-                };
+                let label = grancool_core::estimator::words(name);
                 lines.push(format!("- μ = {mu}, {label}: **{}**: {}", r.method, r.note));
             }
         }
@@ -1460,10 +1449,7 @@ pub(crate) fn sizes_report(p: &Pipeline, root: &Path, ui: Ui) -> Result<PathBuf>
     };
     let mut md = format!("# grancool sizes: {}\n\n", p.name);
     let mut panels = Vec::new();
-    for (col, what) in [
-        ("l_v", "L_v (C = 1/2)"),
-        ("l_v_norm", "L_v,norm (C / A = 1/2)"),
-    ] {
+    for (col, what) in ["l_v", "l_v_norm"].map(|c| (c, grancool_core::estimator::words(c))) {
         let mut series = Vec::new();
         let mut lines = Vec::new();
         for (k, &n) in all.iter().enumerate() {

@@ -8,9 +8,7 @@ use std::path::{Path, PathBuf};
 use crate::formats::correlation::read_shells;
 use anyhow::Result;
 use grancool_io::Table;
-use grancool_scaling::analysis::{
-    AnalysisParams, Cooling, ESTIMATORS, OFFSET_FITS, Row, Run, analyse,
-};
+use grancool_scaling::analysis::{AnalysisParams, Cooling, Row, Run, analyse, columns};
 
 /// One run's inputs: its correlation folder, its thermo table (if the
 /// cooling law is wanted) and its friction coefficient from the plan.
@@ -34,7 +32,7 @@ pub fn read_run(dir: &Path, mu: Option<f64>) -> Result<Run> {
     order.sort_by(|&a, &b| tt[a].total_cmp(&tt[b]));
     let l_v = l.f64("l_v")?;
     let mut est = BTreeMap::new();
-    for name in ESTIMATORS.iter().chain(OFFSET_FITS.iter()) {
+    for name in columns(|f| f.window || f.offset) {
         let col = l.f64(name)?;
         est.insert(name.to_string(), order.iter().map(|&k| col[k]).collect());
     }
