@@ -42,9 +42,32 @@ pub(crate) enum Outcome {
     Submitted(Vec<String>),
 }
 
-/// An executor of the members' chains.
+/// An executor of the members' chains. A new one is a file of this folder
+/// with its `ExecutorKind` variant and a line of [`executor`].
 pub(crate) trait Executor {
+    /// Computes the members' chains, or hands them to a scheduler.
     fn run(&self, job: &Job<'_>, members: &[&Member]) -> Result<Outcome>;
+
+    /// `status` lines of work it was handed earlier, as (who, state).
+    fn status(&self, _p: &Pipeline, _members: &[Member]) -> Vec<(String, String)> {
+        Vec::new()
+    }
+}
+
+/// The executor of a kind for a pipeline run from `path` with `sets`:
+/// Local with `jobs` members at once; Slurm with the ensemble's job after
+/// the members' when `ensemble`.
+pub(crate) fn executor(
+    kind: crate::file::config::ExecutorKind,
+    (p, path, sets): (&Pipeline, &std::path::Path, &[String]),
+    jobs: usize,
+    ensemble: bool,
+) -> Result<Box<dyn Executor>> {
+    use crate::file::config::ExecutorKind;
+    Ok(match kind {
+        ExecutorKind::Local => Box::new(Local { jobs }),
+        ExecutorKind::Slurm => Box::new(crate::exec::slurm::Slurm::new(p, path, sets, ensemble)?),
+    })
 }
 
 impl Job<'_> {

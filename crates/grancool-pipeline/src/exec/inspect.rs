@@ -540,8 +540,15 @@ pub fn status(path: &Path, sets: &[String], how: Verify) -> Result<Vec<StatusRow
         dir: root.display().to_string(),
         job: false,
     });
-    // Work submitted to Slurm: each member's latest task, the ensemble job.
-    for (who, state) in crate::exec::slurm::status_lines(&p, &members) {
+    // Work handed to a scheduler: each executor says what it knows of it
+    // (Slurm: each member's latest task, the ensemble job).
+    let mut handed = Vec::new();
+    for kind in crate::file::config::ExecutorKind::ALL {
+        if let Ok(e) = crate::exec::executor::executor(kind, (&p, path, sets), 1, true) {
+            handed.extend(e.status(&p, &members));
+        }
+    }
+    for (who, state) in handed {
         lines.push(StatusRow {
             who,
             stage: "job".into(),

@@ -9,8 +9,7 @@ use anyhow::{Result, bail};
 
 use crate::cache::plan::{Member, Stage, members, scale_key, select};
 use crate::cache::store::{Cache, Entry, Lock, stage_seconds};
-use crate::exec::executor::{Executor, Job, Local, Outcome};
-use crate::exec::slurm::Slurm;
+use crate::exec::executor::{Job, Outcome, executor};
 use crate::file::config::ExecutorKind;
 use crate::file::config::{Pipeline, load_with, results_dir_at, results_root, sizes};
 use crate::results::publish::{publish, publish_all};
@@ -51,6 +50,17 @@ pub struct Summary {
 
 /// Runs the pipeline.
 pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<Summary> {
+    run_with(path, opts, ui, None)
+}
+
+/// [`run`], with the members handed to `given` instead of the executor the
+/// file and the flags name (a test's executor).
+pub(crate) fn run_with(
+    path: &Path,
+    opts: &RunOpts,
+    ui: Ui,
+    given: Option<&dyn crate::exec::executor::Executor>,
+) -> Result<Summary> {
     let p = load_with(path, &opts.sets)?;
     let cache = Cache::new(&p.data).made_by(&p.name);
     if let Ok(target) = fs::read_link(&p.data)
@@ -92,17 +102,11 @@ pub fn run(path: &Path, opts: &RunOpts, ui: Ui) -> Result<Summary> {
         });
     }
     let kind = opts.executor.unwrap_or(p.executor.kind);
-    let outcome = match kind {
-        ExecutorKind::Local => {
-            let jobs = opts.jobs.unwrap_or(p.executor.jobs);
-            Local { jobs }.run(&job, &members)?
-        }
-        ExecutorKind::Slurm => {
-            if opts.stage.is_some() || opts.force.is_some() {
-                bail!("--stage and --force run locally: give them with --executor local");
-            }
-            Slurm::new(&p, path, &opts.sets)?.submit(&job, &members, opts.only.is_none())?
-        }
+    let jobs = opts.jobs.unwrap_or(p.executor.jobs);
+    let outcome = match given {
+        Some(e) => e.run(&job, &members)?,
+        None => executor(kind, (&p, path, &opts.sets), jobs, opts.only.is_none())?
+            .run(&job, &members)?,
     };
     let (mut computed, mut cached) = match outcome {
         Outcome::Done { computed, cached } => (computed, cached),
@@ -322,5 +326,54 @@ fn steps_rate(p: &Pipeline, cache: &Cache) -> (f64, String) {
                 rates.len()
             ),
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::exec::executor::Executor;
+    use std::sync::Mutex;
+
+    /// A test executor: notes the members it is handed and submits them to
+    /// nowhere.
+    struct Recorder(Mutex<Vec<String>>);
+
+    impl Executor for Recorder {
+        fn run(&self, _job: &Job<'_>, members: &[&Member]) -> Result<Outcome> {
+            let mut seen = self.0.lock().unwrap();
+            seen.extend(members.iter().map(|m| m.label()));
+            Ok(Outcome::Submitted(vec![format!(
+                "{} members",
+                members.len()
+            )]))
+        }
+    }
+
+    /// The runner hands the selected members to any executor through the
+    /// trait, and a submission ends the run without the analysis.
+    #[test]
+    fn any_executor_gets_the_members_through_the_trait() {
+        let dir = tempfile::tempdir().unwrap();
+        let yaml = dir.path().join("t.yaml");
+        std::fs::write(
+            &yaml,
+            "name: t\ndata: data\ninit:\n  n: 200\nensemble:\n  mu: [0.1, 0.2]\n  seeds: [1, 2]\n",
+        )
+        .unwrap();
+        let rec = Recorder(Mutex::new(Vec::new()));
+        let opts = RunOpts {
+            only: Some("mu=0.2".into()),
+            ..RunOpts::default()
+        };
+        let ui = Ui {
+            quiet: true,
+            ..Ui::default()
+        };
+        let s = run_with(&yaml, &opts, ui, Some(&rec)).unwrap();
+        assert_eq!(s.submitted, Some(vec!["2 members".to_string()]));
+        assert_eq!(*rec.0.lock().unwrap(), ["mu=0.2 seed=1", "mu=0.2 seed=2"]);
+        // Nothing was computed or published here.
+        assert!(!dir.path().join("data/results/t").exists());
     }
 }

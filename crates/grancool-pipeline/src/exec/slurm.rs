@@ -26,7 +26,7 @@ use anyhow::{Context, Result, bail};
 
 use crate::cache::plan::Member;
 use crate::cache::store::Lock;
-use crate::exec::executor::{Job, Outcome};
+use crate::exec::executor::{Executor, Job, Outcome};
 use crate::file::config::{ExecutorCfg, Pipeline};
 
 /// The Slurm executor of one pipeline.
@@ -39,6 +39,21 @@ pub(crate) struct Slurm {
     /// The pipeline file, absolute.
     pipeline: PathBuf,
     sets: Vec<String>,
+    /// Whether the ensemble's job follows the members' (not under `--only`).
+    ensemble: bool,
+}
+
+impl Executor for Slurm {
+    fn run(&self, job: &Job<'_>, members: &[&Member]) -> Result<Outcome> {
+        if job.only.is_some() || job.force_from.is_some() {
+            bail!("--stage and --force run locally: give them with --executor local");
+        }
+        self.submit(job, members, self.ensemble)
+    }
+
+    fn status(&self, p: &Pipeline, members: &[Member]) -> Vec<(String, String)> {
+        status_lines(p, members)
+    }
 }
 
 /// A submitted array task or ensemble job, from `jobs.txt`.
@@ -99,7 +114,7 @@ fn client(cmd: &str, args: &[String]) -> Result<String> {
 }
 
 impl Slurm {
-    pub(crate) fn new(p: &Pipeline, path: &Path, sets: &[String]) -> Result<Self> {
+    pub(crate) fn new(p: &Pipeline, path: &Path, sets: &[String], ensemble: bool) -> Result<Self> {
         let pipeline = std::path::absolute(path)
             .with_context(|| format!("{}: cannot make the path absolute", path.display()))?;
         let data = std::path::absolute(&p.data)
@@ -111,6 +126,7 @@ impl Slurm {
             exe,
             pipeline,
             sets: sets.to_vec(),
+            ensemble,
         })
     }
 

@@ -561,6 +561,9 @@ pub enum ExecutorKind {
 }
 
 impl ExecutorKind {
+    /// Every executor (`status` asks each what it was handed).
+    pub const ALL: [ExecutorKind; 2] = [ExecutorKind::Local, ExecutorKind::Slurm];
+
     pub fn parse(s: &str) -> Result<Self> {
         match s {
             "local" => Ok(ExecutorKind::Local),
