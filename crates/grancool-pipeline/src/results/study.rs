@@ -913,11 +913,17 @@ fn decade_costs(ens: &[Ensemble]) -> (String, String) {
 }
 
 /// `grancool cost`: the cost per decade of t of md folders (each its own
-/// row group, labelled by the folder), from their `cost.csv`.
+/// row group, labelled by the folder), from their `cost.csv` (or a study
+/// member's `md-cost.csv`).
 pub fn cost_report(dirs: &[PathBuf]) -> Result<String> {
     let mut recs = Vec::new();
     for d in dirs {
-        let path = d.join(crate::formats::cost::COST_FILE);
+        // An md folder's record, or a study member's copy of it.
+        let path = [crate::formats::cost::COST_FILE, "md-cost.csv"]
+            .iter()
+            .map(|f| d.join(f))
+            .find(|p| p.exists())
+            .unwrap_or_else(|| d.join(crate::formats::cost::COST_FILE));
         let r = read_cost(&path).with_context(|| {
             format!(
                 "{}: no cost record of an md run (md writes cost.csv since 2026-12-24)",
