@@ -364,8 +364,9 @@ fn run_steps(
 ) -> Result<bool, RunError> {
     let in_event = engine.in_event();
     let input = |e: String| RunError::Md(MdError::Input(e));
-    proto.validate().map_err(|e| input(e.to_string()))?;
-    let rule = proto.dt_rule().map_err(|e| input(e.to_string()))?;
+    let params = |e: ParamError| RunError::Md(MdError::Params(e));
+    proto.validate().map_err(params)?;
+    let rule = proto.dt_rule().map_err(params)?;
     if engine.params().dt_rule != rule || engine.params().dt != proto.dt {
         return Err(input(format!(
             "the engine's step (dt {}, rule {:?}) is not the protocol's (dt {}, rule {rule:?})",
@@ -482,7 +483,7 @@ impl RunError {
             MdError::Overlap { step, .. }
             | MdError::NonFinite { step, .. }
             | MdError::Blowup { step, .. } => *step,
-            MdError::Input(_) => 0,
+            MdError::Input(_) | MdError::Params(_) => 0,
         };
         RunError::MdAt {
             t: proto.time_of(step),

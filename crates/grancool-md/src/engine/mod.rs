@@ -243,9 +243,7 @@ impl Engine {
         simbox: SimBox,
         params: MdParams,
     ) -> Result<Self, MdError> {
-        params
-            .validate()
-            .map_err(|e| MdError::Input(e.to_string()))?;
+        params.validate()?;
         let n = state.particles.len();
         if n == 0 {
             return Err(MdError::Input("no particles".into()));

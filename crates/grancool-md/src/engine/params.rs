@@ -199,6 +199,9 @@ pub enum MdError {
         limit: f64,
         step: u64,
     },
+    /// The engine's parameters are out of range (the error names the field).
+    #[error(transparent)]
+    Params(#[from] ParamError),
     #[error("bad input state: {0}")]
     Input(String),
 }

@@ -23,7 +23,14 @@ pub(crate) fn parse<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T> {
             ", set DuplicateKeyPolicy in Options if acceptable",
             " (each key once)",
         );
-        match line_number(&msg).and_then(|l| key_at(text, l)) {
+        // The line from the parser's own location (its message's text as
+        // the fallback, for errors that carry none).
+        let line = e
+            .location()
+            .and_then(|l| usize::try_from(l.line()).ok())
+            .filter(|&l| l > 0)
+            .or_else(|| line_number(&msg));
+        match line.and_then(|l| key_at(text, l)) {
             Some(key) if !msg.contains(&format!("`{key}`")) => {
                 anyhow!("{}: `{key}`: {msg}", path.display())
             }
