@@ -251,14 +251,34 @@ fn key_of(stage: Stage, crates: &[CrateVersion], params: &Params, inputs: &[&str
 
 /// The keys whose values differ between `now` and the `param` lines of a
 /// manifest: "key: old -> new".
-pub(crate) fn changed(now: &[(String, String)], manifest: &str) -> Vec<String> {
+pub(crate) fn changed(now: &[(String, String)], manifest: &str) -> Vec<KeyChange> {
     let old = manifest_params(manifest);
     now.iter()
         .filter_map(|(k, v)| match old.get(k.as_str()) {
-            Some(o) if *o != v => Some(format!("{k}: {o} -> {v}")),
+            Some(o) if *o != v => Some(KeyChange {
+                field: k.clone(),
+                old: (*o).to_string(),
+                new: v.clone(),
+            }),
             _ => None,
         })
         .collect()
+}
+
+/// A parameter whose value differs from the one a cache entry was made
+/// with (as cargo's `DirtyReason` names a changed input).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) struct KeyChange {
+    /// `section.key`.
+    pub field: String,
+    pub old: String,
+    pub new: String,
+}
+
+impl std::fmt::Display for KeyChange {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}: {} -> {}", self.field, self.old, self.new)
+    }
 }
 
 /// The `param key=value` lines of a manifest, by key.

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 
-use crate::cache::plan::{Member, Stage, changed, members, scale_key, stage_params};
+use crate::cache::plan::{KeyChange, Member, Stage, changed, members, scale_key, stage_params};
 use crate::cache::store::{Cache, Corruption, Entry, Lock, Verify};
 use crate::file::config::{Pipeline, load, results_root, sizes};
 use crate::results::publish::PUBLISHED;
@@ -394,7 +394,7 @@ pub(crate) enum Dirty {
     /// μ or t_end kept its relaxed state: the run starts from it.
     Relaxed,
     /// The cache holds the stage for other parameters: these changed.
-    Changed(Vec<String>),
+    Changed(Vec<KeyChange>),
     /// The cache holds the stage with the same parameters for other
     /// inputs or crate versions.
     OtherInputsOrVersion,
@@ -422,7 +422,10 @@ impl std::fmt::Display for Dirty {
                 "missing (starts from the relaxed state of a finished run at another μ or t_end: \
                  computes only the cooling)",
             ),
-            Dirty::Changed(diff) => write!(f, "missing (stale: {})", diff.join(", ")),
+            Dirty::Changed(diff) => {
+                let d: Vec<String> = diff.iter().map(ToString::to_string).collect();
+                write!(f, "missing (stale: {})", d.join(", "))
+            }
             Dirty::OtherInputsOrVersion => f.write_str(
                 "missing (stale: the cache holds this stage for other inputs or another version)",
             ),
@@ -671,7 +674,8 @@ mod tests {
             .unwrap();
         match why(Stage::Md) {
             Some(Dirty::Changed(d)) => assert!(
-                d.iter().any(|c| c.starts_with("protocol.t_end: 700 -> ")),
+                d.iter()
+                    .any(|c| c.field == "protocol.t_end" && c.old == "700" && c.new != "700"),
                 "{d:?}"
             ),
             other => panic!("{other:?}"),
@@ -710,9 +714,13 @@ mod tests {
         );
         // One place words them.
         assert!(
-            Dirty::Changed(vec!["a: 1 -> 2".into()])
-                .to_string()
-                .contains("stale: a: 1 -> 2")
+            Dirty::Changed(vec![KeyChange {
+                field: "a".into(),
+                old: "1".into(),
+                new: "2".into()
+            }])
+            .to_string()
+            .contains("stale: a: 1 -> 2")
         );
     }
 }
