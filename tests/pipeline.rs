@@ -446,7 +446,6 @@ fn png_info(path: &Path) -> (u32, u32, usize) {
 }
 
 // One pipeline run, then a check a figure or table: one check a few lines.
-#[allow(clippy::too_many_lines)]
 #[test]
 fn report_draws_every_figure_and_quotes_the_scaling_table() {
     let dir = tempfile::tempdir().unwrap();
@@ -577,6 +576,12 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
         md.contains(&format!("| 0.2 | alpha | {alpha:.4} |")),
         "{md}"
     );
+    query_reads_the_published_tables(dir.path(), &p, alpha);
+}
+
+/// The query command over the tables the report test published (`dir`,
+/// its pipeline `p`, the scaling table's `alpha`).
+fn query_reads_the_published_tables(dir: &Path, p: &Path, alpha: f64) {
     // The query command over the same tables.
     let out = run(&[
         "query",
@@ -587,7 +592,7 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
         out.contains("alpha") && out.contains(&format!("{alpha}")),
         "{out}"
     );
-    let csv = dir.path().join("q.csv");
+    let csv = dir.join("q.csv");
     run(&[
         "query",
         p.to_str().unwrap(),
@@ -601,7 +606,7 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
         "{text}"
     );
     // Fields with commas (the methods) are quoted: every record has 3.
-    let csv2 = dir.path().join("m.csv");
+    let csv2 = dir.join("m.csv");
     run(&[
         "query",
         p.to_str().unwrap(),
@@ -652,7 +657,7 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
     assert_eq!(o.status.code(), Some(2));
     let said = String::from_utf8_lossy(&o.stderr).into_owned();
     assert!(said.contains("only SELECT"), "{said}");
-    let json = dir.path().join("q.json");
+    let json = dir.join("q.json");
     let o = grancool(&[
         "query",
         p.to_str().unwrap(),
@@ -680,12 +685,12 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
         common::text(&o)
     );
     // Never into the data folder: a published table or a cache file stays.
-    let published = dir.path().join("data/results/t6/scaling.parquet");
+    let published = dir.join("data/results/t6/scaling.parquet");
     let before = std::fs::read(&published).unwrap();
     for target in [
         published.clone(),
-        dir.path().join("data/./results/../results/t6/new.parquet"),
-        dir.path().join("data/cache/x.csv"),
+        dir.join("data/./results/../results/t6/new.parquet"),
+        dir.join("data/cache/x.csv"),
     ] {
         let o = grancool(&[
             "query",
@@ -699,7 +704,7 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
         assert!(said.contains("inside the pipeline's data folder"), "{said}");
     }
     assert_eq!(std::fs::read(&published).unwrap(), before);
-    assert!(!dir.path().join("data/results/t6/new.parquet").exists());
+    assert!(!dir.join("data/results/t6/new.parquet").exists());
     // An integer literal against a float column gets a hint.
     let o = grancool(&[
         "query",
