@@ -21,6 +21,15 @@ extrapolations:
       - {label: m48, cell_side: 1.9163}
       - {label: m32, cell_side: 2.8744}
 baseline: paper
+estimators: [l_v, l_v_norm, l_vm, l_rho_k]
+# The four questions of issue #40, one number each. The asymptote needs
+# the larger boxes (box8-study.yaml): until they have runs, the last
+# window stands for it and says no more than its own exponent.
+questions:
+  - {ask: "(a) the paper's window", estimator: l_v, window: paper}
+  - {ask: "(b) the late window", estimator: l_v, window: late}
+  - {ask: "(c) the last window (the asymptote needs box8)", estimator: l_v, window: last}
+  - {ask: "(d) the density field", estimator: l_rho_k, window: late}
 windows:
   - {name: paper, from: 10.0, to: 300.0}
   - {name: late, from: 251.0, to: 1000.0}

@@ -2308,15 +2308,16 @@ fn a_study_recovers_known_exponents_and_their_shift() {
     let first: String = md.lines().take(4).collect::<Vec<_>>().join("\n");
     assert!(first.contains("α = 0.300 ± 0.000"), "{first}");
     let budget = std::fs::read_to_string(folder.join("budget.csv")).unwrap();
+    // question, source, what, a, b, delta, err, half95, counted.
     let row = budget
         .lines()
-        .find(|l| l.starts_with("systematic,"))
+        .find(|l| l.split(',').nth(1) == Some("systematic"))
         .unwrap();
     let f: Vec<&str> = row.split(',').collect();
-    let delta: f64 = f[4].parse().unwrap();
+    let delta: f64 = f[5].parse().unwrap();
     assert!((delta + 0.05).abs() < 1e-9, "{row}");
     // Paired: the offsets' spread, s = 0.01826, s / 2 = 0.00913.
-    let err: f64 = f[5].parse().unwrap();
+    let err: f64 = f[6].parse().unwrap();
     assert!((err - 0.018_257 / 2.0).abs() < 1e-5, "{row}");
     assert!(budget.starts_with("# `grancool study "), "{budget}");
     assert!(budget.contains("# a: sa (sa.yaml): N = 600"), "{budget}");
@@ -2338,6 +2339,48 @@ fn a_study_recovers_known_exponents_and_their_shift() {
     assert!(
         cost.lines().last().unwrap().starts_with("pipeline,members"),
         "{cost}"
+    );
+    // Two questions: each its answer in the first lines, its budget; one
+    // asked of an estimator the study does not read is refused by field.
+    std::fs::write(
+        &study,
+        "name: known\npipelines:\n  - {label: a, file: sa.yaml}\n  - {label: b, file: sb.yaml}\n\
+         baseline: a\nwindows:\n  - {name: all, from: 1.0, to: 1000.0}\n  - {name: late, from: 100.0, to: 1000.0}\n\
+         questions:\n  - {ask: \"early\", estimator: l_v, window: all}\n  - {ask: \"late\", estimator: l_vm, window: late}\n\
+         systematics:\n  - {what: \"the exponent made up\", a: a, b: b}\n",
+    )
+    .unwrap();
+    let out = grancool(&["study", study.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let md = std::fs::read_to_string(folder.join("study.md")).unwrap();
+    let head: Vec<&str> = md.lines().filter(|l| l.contains("α = ")).take(2).collect();
+    assert!(
+        head[0].starts_with("early: **l_v") && head[0].contains("α = 0.300 ± 0.000"),
+        "{md}"
+    );
+    assert!(
+        head[1].starts_with("late: **l_vm") && head[1].contains("t = 100-1000"),
+        "{md}"
+    );
+    let budget = std::fs::read_to_string(folder.join("budget.csv")).unwrap();
+    assert_eq!(
+        budget
+            .lines()
+            .filter(|l| l.starts_with("late,systematic,"))
+            .count(),
+        1
+    );
+    std::fs::write(
+        &study,
+        "name: known\npipelines:\n  - {label: a, file: sa.yaml}\nbaseline: a\n\
+         windows:\n  - {name: all, from: 1.0, to: 1000.0}\nquestions:\n  - {ask: x, estimator: l_rho_k, window: all}\n",
+    )
+    .unwrap();
+    let out = grancool(&["study", study.to_str().unwrap()]);
+    assert!(
+        !out.status.success() && stderr(&out).contains("`questions`: `x` asks of l_rho_k"),
+        "{}",
+        stderr(&out)
     );
     // A label that names no pipeline, and a window backwards.
     for (bad, says) in [

@@ -53,6 +53,11 @@ struct StudyFile {
     /// Pairs that differ in one thing.
     #[serde(default)]
     systematics: Vec<Systematic>,
+    /// The questions the study answers, each with one number and its total
+    /// error: an estimator over a named window (default: the first
+    /// estimator over the first window).
+    #[serde(default)]
+    questions: Vec<Question>,
     /// Ensembles made from others: the same runs on several grids,
     /// extrapolated to zero cell side (usable as labels above).
     #[serde(default)]
@@ -92,6 +97,16 @@ struct Entry {
     /// μ of this pipeline's runs (default: the study's).
     #[serde(default)]
     mu: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Question {
+    /// The question in words.
+    ask: String,
+    estimator: String,
+    /// The name of a window.
+    window: String,
 }
 
 #[derive(Debug, Deserialize)]
@@ -402,27 +417,44 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
     let prov = provenance(file, &ens);
     let (csv, rows_md) = exponents(&ens, &s, &prov);
     let (est0, w0) = (&s.estimators[0], &s.windows[0]);
-    let head = study::exponent(baseline.runs(est0), w0.from, w0.to).with_context(|| {
-        format!(
-            "the headline: `{}`, {est0}, window `{}`",
-            s.baseline, w0.name
-        )
-    })?;
-    let (budget, budget_md, tot, n_sys) = error_budget(&ens, &s, &head, &prov);
+    let mut answers = Vec::new();
+    let mut budget = prov.clone();
+    budget += "question,source,what,a,b,delta,err,half95,counted\n";
+    for (k, (ask, est, w)) in questions(&s).into_iter().enumerate() {
+        let head = study::exponent(baseline.runs(est), w.from, w.to)
+            .with_context(|| format!("the headline: `{}`, {est}, window `{}`", s.baseline, w.name));
+        // The first question must be answerable; a later one says why not.
+        let head = match head {
+            Ok(h) => h,
+            Err(e) if k > 0 => {
+                answers.push(Answer {
+                    ask,
+                    est,
+                    w,
+                    got: Err(format!("{e:#}")),
+                });
+                continue;
+            }
+            Err(e) => return Err(e),
+        };
+        let (csv_rows, budget_md, tot, n_sys) = error_budget(&ens, &s, (est, w), &head);
+        for l in csv_rows.lines() {
+            let _ = writeln!(budget, "{},{l}", ask.replace(',', ";"));
+        }
+        answers.push(Answer {
+            ask,
+            est,
+            w,
+            got: Ok((head, budget_md, tot, n_sys)),
+        });
+    }
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let local_csv = local_figure(&ens, (est0, w0.from), &out, &prov)?;
     let (cost_md, cost_csv) = cost_tables(&ens, &prov);
     let (pairs_md, pairs_csv) = length_comparisons(&ens, &s, &prov);
     let cost_md = format!("{pairs_md}{cost_md}");
     let dec_csv = decade_costs(&ens).1;
-    let md = page(
-        &s,
-        &head,
-        tot,
-        n_sys,
-        [&budget_md, &rows_md, &cost_md],
-        &prov,
-    );
+    let md = page(&s, &answers, [&rows_md, &cost_md], &prov);
     for (name, body) in [
         ("study.md", md.as_str()),
         ("exponents.csv", csv.as_str()),
@@ -440,10 +472,9 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
         })?;
     }
     if !ui.quiet {
-        crate::term::ui::out(&format!(
-            "study {}: {est0} over t = {}-{} ({}): alpha = {:.3} ± {:.3} (statistical, {} runs) ± {:.3} total\n",
-            s.name, w0.from, w0.to, s.baseline, head.mean, head.half95, head.n, tot
-        ));
+        for a in &answers {
+            crate::term::ui::out(&format!("study {}: {}\n", s.name, a.line(&s.baseline)));
+        }
     }
     ui.say(format!("study in {}", out.display()));
     Ok(())
@@ -467,6 +498,25 @@ fn check(s: &StudyFile, file: &Path) -> Result<()> {
     }
     if s.estimators.is_empty() {
         bail!("{}: `estimators`: name at least one", file.display());
+    }
+    for q in &s.questions {
+        if !s.estimators.contains(&q.estimator) {
+            bail!(
+                "{}: `questions`: `{}` asks of {}, which is not one of `estimators` ({})",
+                file.display(),
+                q.ask,
+                q.estimator,
+                s.estimators.join(", ")
+            );
+        }
+        if !s.windows.iter().any(|w| w.name == q.window) {
+            bail!(
+                "{}: `questions`: `{}` asks over window `{}`, which `windows` does not name",
+                file.display(),
+                q.ask,
+                q.window
+            );
+        }
     }
     let label_ok = |l: &str| {
         s.pipelines.iter().any(|p| p.label == l) || s.extrapolations.iter().any(|x| x.label == l)
@@ -557,13 +607,11 @@ fn exponents(ens: &[Ensemble], s: &StudyFile, prov: &str) -> (String, String) {
 fn error_budget(
     ens: &[Ensemble],
     s: &StudyFile,
+    (est0, w0): (&str, &Window),
     head: &Estimate,
-    prov: &str,
 ) -> (String, String, f64, usize) {
     let get = |l: &str| ens.iter().find(|e| e.label == l).expect("checked");
-    let (est0, w0) = (&s.estimators[0], &s.windows[0]);
-    let mut budget = prov.to_string();
-    budget += "source,what,a,b,delta,err,half95,counted\n";
+    let mut budget = String::new();
     let _ = writeln!(
         budget,
         "statistical,runs of {},{},{},{},{},{},{}",
@@ -1027,41 +1075,99 @@ pub(crate) fn decade_table(groups: &[(&str, &[Vec<CostRow>])]) -> (String, Strin
 }
 
 /// The study page: the answer first, then the budget, the exponents, the
-/// figure and the provenance.
+/// A question of the study and its answer: the estimate with its budget
+/// (Markdown), total and count of systematics, or why there is none.
+struct Answer<'s> {
+    ask: String,
+    est: &'s str,
+    w: &'s Window,
+    got: std::result::Result<(Estimate, String, f64, usize), String>,
+}
+
+impl Answer<'_> {
+    /// The answer in one line (Markdown bold where there is a number).
+    fn line(&self, baseline: &str) -> String {
+        let what = format!(
+            "{} ∝ t^α over t = {}-{} (window `{}`), pipeline `{baseline}`",
+            self.est, self.w.from, self.w.to, self.w.name
+        );
+        let ask = if self.ask.is_empty() {
+            String::new()
+        } else {
+            format!("{}: ", self.ask)
+        };
+        match &self.got {
+            Ok((h, _, tot, n_sys)) => format!(
+                "{ask}**{what}: α = {:.3} ± {:.3} (statistical, Student-t 95 % over {} runs) ± \
+                 {tot:.3} total** with the {n_sys} systematic{} of its budget in quadrature",
+                h.mean,
+                h.half95,
+                h.n,
+                if *n_sys == 1 { "" } else { "s" }
+            ),
+            Err(e) => format!("{ask}{what}: not measurable: {e}"),
+        }
+    }
+}
+
+/// The questions of a study file, as (words, estimator, window); the
+/// first estimator over the first window when it names none.
+fn questions(s: &StudyFile) -> Vec<(String, &str, &Window)> {
+    if s.questions.is_empty() {
+        return vec![(String::new(), s.estimators[0].as_str(), &s.windows[0])];
+    }
+    s.questions
+        .iter()
+        .map(|q| {
+            let w = s
+                .windows
+                .iter()
+                .find(|w| w.name == q.window)
+                .expect("checked");
+            (q.ask.clone(), q.estimator.as_str(), w)
+        })
+        .collect()
+}
+
+/// The study page: the answers first, then the budgets, the exponents,
+/// the figures and the provenance.
 fn page(
     s: &StudyFile,
-    head: &Estimate,
-    tot: f64,
-    n_sys: usize,
-    [budget_md, rows_md, cost_md]: [&str; 3],
+    answers: &[Answer<'_>],
+    [rows_md, cost_md]: [&str; 2],
     prov: &str,
 ) -> String {
-    let (est0, w0) = (&s.estimators[0], &s.windows[0]);
-    // The page.
     let mut md = format!("# Study `{}`\n\n", s.name);
-    let _ = writeln!(
-        md,
-        "**{est0} ∝ t^α over t = {}-{} (window `{}`), pipeline `{}`: α = {:.3} ± {:.3} \
-         (statistical, Student-t 95 % over {} runs) ± {:.3} total** with the {} systematic{} \
-         below in quadrature. An effective exponent over that window, not an asymptote.\n",
-        w0.from,
-        w0.to,
-        w0.name,
-        s.baseline,
-        head.mean,
-        head.half95,
-        head.n,
-        tot,
-        n_sys,
-        if n_sys == 1 { "" } else { "s" }
-    );
-    md += "## Error budget\n\nEach systematic is the shift of the headline exponent between two \
+    for a in answers {
+        let _ = writeln!(md, "{}.\n", a.line(&s.baseline));
+    }
+    md += "Each an effective exponent over its window, not an asymptote.\n\n";
+    md += "## Error budget\n\nEach systematic is the shift of the answer's exponent between two \
            pipelines that differ in that alone: paired by seed where both ran the same seeds \
            (the same initial states; Student-t 95 % of the per-seed differences), else Welch's \
            (Student-t on its Welch-Satterthwaite degrees of freedom). It is counted as its shift, or as its error \
            where the shift is smaller (a pair bounds what it does not resolve); the total adds \
            the statistical half-width and the counted systematics in quadrature.\n\n";
-    md += budget_md;
+    for a in answers {
+        if let Ok((_, budget_md, _, _)) = &a.got {
+            if answers.len() > 1 {
+                let _ = writeln!(
+                    md,
+                    "### {}{} over t = {}-{}\n",
+                    if a.ask.is_empty() {
+                        String::new()
+                    } else {
+                        format!("{}: ", a.ask)
+                    },
+                    a.est,
+                    a.w.from,
+                    a.w.to
+                );
+            }
+            md += budget_md;
+            md += "\n";
+        }
+    }
     md += "\n## Exponents\n\nEach run's log-log fit over the window, averaged; ± the Student-t \
            95 % half-width on n − 1 degrees of freedom.\n\n| pipeline | estimator | window | α |\n|---|---|---|---|\n";
     md += rows_md;
