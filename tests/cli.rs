@@ -2370,6 +2370,26 @@ fn a_study_recovers_known_exponents_and_their_shift() {
             .count(),
         1
     );
+    // The correction to scaling of a pure power law: L0 = 0, the exponent
+    // itself, the fit through every point.
+    let off = std::fs::read_to_string(folder.join("offset_fits.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = off
+        .lines()
+        .filter(|l| l.starts_with("early,a,"))
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert!(rows.len() >= 4 * 12, "{off}");
+    for r in &rows {
+        let (resid, l0, alpha): (f64, f64, f64) = (
+            r[6].parse().unwrap(),
+            r[7].parse().unwrap(),
+            r[8].parse().unwrap(),
+        );
+        assert!(
+            resid.abs() < 1e-6 && l0.abs() < 1e-6 && (alpha - 0.3).abs() < 1e-6,
+            "{r:?}"
+        );
+    }
     std::fs::write(
         &study,
         "name: known\npipelines:\n  - {label: a, file: sa.yaml}\nbaseline: a\n\

@@ -452,7 +452,8 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
     let local_csv = local_figure(&ens, (est0, w0.from), &out, &prov)?;
     let (cost_md, cost_csv) = cost_tables(&ens, &prov);
     let (pairs_md, pairs_csv) = length_comparisons(&ens, &s, &prov);
-    let cost_md = format!("{pairs_md}{cost_md}");
+    let (offset_md, offset_csv) = offset_fits(&ens, &s, &prov);
+    let cost_md = format!("{offset_md}{pairs_md}{cost_md}");
     let dec_csv = decade_costs(&ens).1;
     let md = page(&s, &answers, [&rows_md, &cost_md], &prov);
     for (name, body) in [
@@ -462,6 +463,7 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
         ("local_exponents.csv", local_csv.as_str()),
         ("cost.csv", cost_csv.as_str()),
         ("length_shifts.csv", pairs_csv.as_str()),
+        ("offset_fits.csv", offset_csv.as_str()),
         ("cost_per_decade.csv", &format!("{prov}{dec_csv}")),
     ] {
         if name == "cost_per_decade.csv" && dec_csv.is_empty() {
@@ -867,6 +869,77 @@ fn cost_tables(ens: &[Ensemble], prov: &str) -> (String, String) {
              the committed tables (the last execution of each: a resumed member counts its last \
              part only; the machine's other work is in them too).\n\n| pipeline | members | mean s \
              | range s | total h |\n|---|---|---|---|---|\n{md}"
+        );
+    }
+    (md, csv)
+}
+
+/// The correction to scaling of each question: L = L0 + A t^α fitted to
+/// each run of every pipeline over the question's window (L0 ≥ 0, profiled;
+/// `grancool_scaling::offset_power_fit`), α and L0 averaged over runs with
+/// Student-t intervals; the Markdown table, and the CSV of every run's fit
+/// and its residuals at each time.
+fn offset_fits(ens: &[Ensemble], s: &StudyFile, prov: &str) -> (String, String) {
+    let mut csv = format!("{prov}question,pipeline,seed,t,l,fit,residual_rel,l0,alpha\n");
+    let mut md = String::new();
+    for (ask, est, w) in questions(s) {
+        for e in ens {
+            let mut fits = Vec::new();
+            for r in e.runs(est) {
+                let (t, l): (Vec<f64>, Vec<f64>) =
+                    r.t.iter()
+                        .zip(&r.l)
+                        .filter(|(t, l)| **t >= w.from && **t <= w.to && l.is_finite())
+                        .map(|(t, l)| (*t, *l))
+                        .unzip();
+                let Ok(f) = grancool_scaling::offset_power_fit(&t, &l) else {
+                    continue;
+                };
+                for (t, l) in t.iter().zip(&l) {
+                    let fit = f.l0 + f.amplitude * t.powf(f.alpha);
+                    let _ = writeln!(
+                        csv,
+                        "{},{},{},{t},{l},{fit},{},{},{}",
+                        ask.replace(',', ";"),
+                        e.label,
+                        r.seed,
+                        l / fit - 1.0,
+                        f.l0,
+                        f.alpha
+                    );
+                }
+                fits.push(f);
+            }
+            let alphas: Vec<f64> = fits.iter().map(|f| f.alpha).collect();
+            let l0s: Vec<f64> = fits.iter().map(|f| f.l0).collect();
+            let (Ok(a), Ok(l0)) = (study::estimate(&alphas), study::estimate(&l0s)) else {
+                continue;
+            };
+            let rms = fits.iter().map(|f| f.rms_rel).fold(0.0, f64::max);
+            let _ = writeln!(
+                md,
+                "| {} | {} | {est} | {}-{} | {:.3} ± {:.3} | {:.2} ± {:.2} | {:.1} % | {} |",
+                if ask.is_empty() { "-" } else { ask.as_str() },
+                e.label,
+                w.from,
+                w.to,
+                a.mean,
+                a.half95,
+                l0.mean,
+                l0.half95,
+                100.0 * rms,
+                a.n
+            );
+        }
+    }
+    if !md.is_empty() {
+        md = format!(
+            "\n## Corrections to scaling\n\nL = L0 + A t^α fitted to each run over each question's \
+             window (L0 profiled in [0, min L)), α and L0 averaged over the runs (Student-t 95 %); \
+             the largest run's rms residual relative to L; every run's fit and residuals at each \
+             time in `offset_fits.csv`. A finite L0 takes up an initial length the pure power law \
+             reads as a smaller exponent.\n\n| question | pipeline | estimator | window | α | L0 \
+             (R1) | worst rms residual | runs |\n|---|---|---|---|---|---|---|---|\n{md}"
         );
     }
     (md, csv)
