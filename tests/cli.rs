@@ -2340,10 +2340,41 @@ fn a_study_recovers_known_exponents_and_their_shift() {
         cost.lines().last().unwrap().starts_with("pipeline,members"),
         "{cost}"
     );
+    questions_are_answered_each_with_its_budget(&study, &folder);
+    // A label that names no pipeline, and a window backwards.
+    for (bad, says) in [
+        (
+            "systematics:\n  - {what: x, a: a, b: c}\n",
+            "`c` is not the label",
+        ),
+        ("", "0 < from < to"),
+    ] {
+        let windows = if bad.is_empty() {
+            "windows:\n  - {name: back, from: 100.0, to: 1.0}\n"
+        } else {
+            "windows:\n  - {name: all, from: 1.0, to: 1000.0}\n"
+        };
+        std::fs::write(
+            &study,
+            format!(
+                "name: known\npipelines:\n  - {{label: a, file: sa.yaml}}\n  - {{label: b, file: sb.yaml}}\nbaseline: a\n{windows}{bad}"
+            ),
+        )
+        .unwrap();
+        let out = grancool(&["study", study.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success() && err.contains(says), "{err}");
+        assert!(err.contains("s.yaml") && !err.contains("panicked"), "{err}");
+    }
+}
+
+/// [`a_study_recovers_known_exponents_and_their_shift`]'s study file with
+/// two questions, then one asked of an estimator it does not read.
+fn questions_are_answered_each_with_its_budget(study: &Path, folder: &Path) {
     // Two questions: each its answer in the first lines, its budget; one
     // asked of an estimator the study does not read is refused by field.
     std::fs::write(
-        &study,
+        study,
         "name: known\npipelines:\n  - {label: a, file: sa.yaml}\n  - {label: b, file: sb.yaml}\n\
          baseline: a\nwindows:\n  - {name: all, from: 1.0, to: 1000.0}\n  - {name: late, from: 100.0, to: 1000.0}\n\
          questions:\n  - {ask: \"early\", estimator: l_v, window: all}\n  - {ask: \"late\", estimator: l_vm, window: late}\n\
@@ -2391,7 +2422,7 @@ fn a_study_recovers_known_exponents_and_their_shift() {
         );
     }
     std::fs::write(
-        &study,
+        study,
         "name: known\npipelines:\n  - {label: a, file: sa.yaml}\nbaseline: a\n\
          windows:\n  - {name: all, from: 1.0, to: 1000.0}\nquestions:\n  - {ask: x, estimator: l_rho_k, window: all}\n",
     )
@@ -2402,29 +2433,4 @@ fn a_study_recovers_known_exponents_and_their_shift() {
         "{}",
         stderr(&out)
     );
-    // A label that names no pipeline, and a window backwards.
-    for (bad, says) in [
-        (
-            "systematics:\n  - {what: x, a: a, b: c}\n",
-            "`c` is not the label",
-        ),
-        ("", "0 < from < to"),
-    ] {
-        let windows = if bad.is_empty() {
-            "windows:\n  - {name: back, from: 100.0, to: 1.0}\n"
-        } else {
-            "windows:\n  - {name: all, from: 1.0, to: 1000.0}\n"
-        };
-        std::fs::write(
-            &study,
-            format!(
-                "name: known\npipelines:\n  - {{label: a, file: sa.yaml}}\n  - {{label: b, file: sb.yaml}}\nbaseline: a\n{windows}{bad}"
-            ),
-        )
-        .unwrap();
-        let out = grancool(&["study", study.to_str().unwrap()]);
-        let err = String::from_utf8_lossy(&out.stderr);
-        assert!(!out.status.success() && err.contains(says), "{err}");
-        assert!(err.contains("s.yaml") && !err.contains("panicked"), "{err}");
-    }
 }
