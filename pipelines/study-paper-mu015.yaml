@@ -22,18 +22,20 @@ extrapolations:
       - {label: m32, cell_side: 2.8744}
 baseline: paper
 estimators: [l_v, l_v_norm, l_vm, l_rho_k]
-# The four questions of issue #40, one number each. The asymptote needs
-# the larger boxes (box8-study.yaml): until they have runs, the last
-# window stands for it and says no more than its own exponent.
+# The four questions of issue #40, one number each. The asymptote is
+# read under a model (α_eff = α∞ + b / L, a constant offset to the length)
+# from this box alone: the larger boxes (box8-study.yaml) test the model.
 questions:
   - {ask: "(a) the paper's window", estimator: l_v, window: paper}
   - {ask: "(b) the late window", estimator: l_v, window: late}
-  - {ask: "(c) the last window (the asymptote needs box8)", estimator: l_v, window: last}
+  - {ask: "(c) the asymptote under a model, from this box", estimator: l_v, window: tail, model: asymptote}
+  - {ask: "(c') the last window's exponent", estimator: l_v, window: last}
   - {ask: "(d) the density field", estimator: l_rho_k, window: late}
 windows:
   - {name: paper, from: 10.0, to: 300.0}
   - {name: late, from: 251.0, to: 1000.0}
   - {name: last, from: 1000.0, to: 3000.0}
+  - {name: tail, from: 251.0, to: 3000.0}
 systematics:
   - {what: "initial state, relaxation and step together (earlier study -> the paper's protocol)", a: earlier, b: paper}
   - {what: "cell side (1.44 -> 2.88, grid 64 -> 32)", a: earlier, b: cell2}

@@ -2378,13 +2378,19 @@ fn questions_are_answered_each_with_its_budget(study: &Path, folder: &Path) {
         "name: known\npipelines:\n  - {label: a, file: sa.yaml}\n  - {label: b, file: sb.yaml}\n\
          baseline: a\nwindows:\n  - {name: all, from: 1.0, to: 1000.0}\n  - {name: late, from: 100.0, to: 1000.0}\n\
          questions:\n  - {ask: \"early\", estimator: l_v, window: all}\n  - {ask: \"late\", estimator: l_vm, window: late}\n\
+         \x20 - {ask: \"inf\", estimator: l_v, window: all, model: asymptote}\n\
          systematics:\n  - {what: \"the exponent made up\", a: a, b: b}\n",
     )
     .unwrap();
     let out = grancool(&["study", study.to_str().unwrap()]);
     assert!(out.status.success(), "{}", stderr(&out));
     let md = std::fs::read_to_string(folder.join("study.md")).unwrap();
-    let head: Vec<&str> = md.lines().filter(|l| l.contains("α = ")).take(2).collect();
+    let head: Vec<&str> = md.lines().filter(|l| l.contains("α = ")).take(3).collect();
+    // A pure power law's effective exponent is flat: its asymptote is it.
+    assert!(
+        head[2].starts_with("inf: **l_v") && head[2].contains("α = 0.300 ± 0.000"),
+        "{md}"
+    );
     assert!(
         head[0].starts_with("early: **l_v") && head[0].contains("α = 0.300 ± 0.000"),
         "{md}"

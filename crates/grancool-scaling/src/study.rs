@@ -81,6 +81,41 @@ pub fn run_exponents(runs: &[Run], lo: f64, hi: f64) -> Result<Vec<f64>, ScaleEr
         .collect()
 }
 
+/// Each run's asymptotic exponent under the model α_eff = α∞ + b / L: the
+/// run's effective exponents d ln L / d ln t between consecutive snapshots
+/// in [lo, hi] (L the pair's geometric mean) fitted by least squares on
+/// 1 / L, read at 1 / L = 0. The model is an assumption: it holds for
+/// L = C t^α∞ − b / α∞ (a constant offset to the length), not in general.
+pub fn run_asymptotes(runs: &[Run], lo: f64, hi: f64) -> Result<Vec<f64>, ScaleError> {
+    runs.iter()
+        .map(|r| {
+            let pts: Vec<(f64, f64)> =
+                r.t.iter()
+                    .zip(&r.l)
+                    .filter(|(t, l)| **t >= lo && **t <= hi && **t > 0.0 && **l > 0.0)
+                    .map(|(t, l)| (*t, *l))
+                    .collect();
+            let (inv, slope): (Vec<f64>, Vec<f64>) = pts
+                .windows(2)
+                .filter(|w| w[1].0 > w[0].0)
+                .map(|w| {
+                    let ((t0, l0), (t1, l1)) = (w[0], w[1]);
+                    (1.0 / (l0 * l1).sqrt(), (l1 / l0).ln() / (t1 / t0).ln())
+                })
+                .unzip();
+            if inv.len() < 3 {
+                return Err(too_little(
+                    &format!("seed {}: the asymptote over [{lo}, {hi}]", r.seed),
+                    3,
+                    "effective exponents",
+                    inv.len(),
+                ));
+            }
+            line_fit(&inv, &slope).map(|f| f.intercept)
+        })
+        .collect()
+}
+
 /// The exponent over [lo, hi]: the runs' fits averaged, Student-t.
 pub fn exponent(runs: &[Run], lo: f64, hi: f64) -> Result<Estimate, ScaleError> {
     estimate(&run_exponents(runs, lo, hi)?)
@@ -335,6 +370,36 @@ pub fn total(stat: f64, shifts: &[f64]) -> f64 {
 
 #[cfg(test)]
 mod tests {
+
+    /// L = C t^a − b / a has α_eff = a + b / L exactly: the fit on 1 / L
+    /// reads a at 1 / L = 0 (to the finite differences' error).
+    #[test]
+    fn the_asymptote_of_a_length_with_an_offset_is_its_exponent() {
+        let (a, b) = (1.0 / 3.0, 0.8);
+        let runs: Vec<Run> = [1.0, 1.3]
+            .iter()
+            .enumerate()
+            .map(|(k, &c)| {
+                let t: Vec<f64> = (0..60)
+                    .map(|i| 10f64.powf(2.0 + 0.025 * i as f64))
+                    .collect();
+                let l = t.iter().map(|&x| c * x.powf(a) - b / a).collect();
+                Run {
+                    seed: k as u64,
+                    t,
+                    l,
+                }
+            })
+            .collect();
+        let got = run_asymptotes(&runs, 100.0, 3000.0).unwrap();
+        for g in &got {
+            assert!((g - a).abs() < 2e-3, "{got:?}");
+        }
+        // The pure power law of the same runs misses it by the offset's pull.
+        let plain = run_exponents(&runs, 100.0, 3000.0).unwrap();
+        assert!(plain.iter().all(|p| (p - a).abs() > 0.02), "{plain:?}");
+        assert!(run_asymptotes(&runs, 100.0, 110.0).is_err());
+    }
 
     /// Paired by seed: the per-seed differences' mean over their standard
     /// error; other seeds: Welch's; times that not every run has are left.

@@ -107,6 +107,43 @@ struct Question {
     estimator: String,
     /// The name of a window.
     window: String,
+    /// How the number is read from each run (default: `power`).
+    #[serde(default)]
+    model: Model,
+}
+
+/// How a question's number is read from each run over its window.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum Model {
+    /// The exponent of L ∝ t^α (least squares of ln L on ln t).
+    #[default]
+    Power,
+    /// α∞ of α_eff = α∞ + b / L, the effective exponents fitted on 1 / L
+    /// and read at 1 / L = 0 (`grancool_scaling::study::run_asymptotes`).
+    Asymptote,
+}
+
+impl Model {
+    /// Each run's number.
+    fn per_run(
+        self,
+        runs: &[Run],
+        lo: f64,
+        hi: f64,
+    ) -> std::result::Result<Vec<f64>, grancool_scaling::ScaleError> {
+        match self {
+            Model::Power => study::run_exponents(runs, lo, hi),
+            Model::Asymptote => study::run_asymptotes(runs, lo, hi),
+        }
+    }
+
+    fn words(self) -> &'static str {
+        match self {
+            Model::Power => "",
+            Model::Asymptote => ", read at 1 / L = 0 from α_eff = α∞ + b / L",
+        }
+    }
 }
 
 #[derive(Debug, Deserialize)]
@@ -420,8 +457,10 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
     let mut answers = Vec::new();
     let mut budget = prov.clone();
     budget += "question,source,what,a,b,delta,err,half95,counted\n";
-    for (k, (ask, est, w)) in questions(&s).into_iter().enumerate() {
-        let head = study::exponent(baseline.runs(est), w.from, w.to)
+    for (k, (ask, est, w, model)) in questions(&s).into_iter().enumerate() {
+        let head = model
+            .per_run(baseline.runs(est), w.from, w.to)
+            .and_then(|v| study::estimate(&v))
             .with_context(|| format!("the headline: `{}`, {est}, window `{}`", s.baseline, w.name));
         // The first question must be answerable; a later one says why not.
         let head = match head {
@@ -431,13 +470,14 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
                     ask,
                     est,
                     w,
+                    model,
                     got: Err(format!("{e:#}")),
                 });
                 continue;
             }
             Err(e) => return Err(e),
         };
-        let (csv_rows, budget_md, tot, n_sys) = error_budget(&ens, &s, (est, w), &head);
+        let (csv_rows, budget_md, tot, n_sys) = error_budget(&ens, &s, (est, w, model), &head);
         for l in csv_rows.lines() {
             let _ = writeln!(budget, "{},{l}", ask.replace(',', ";"));
         }
@@ -445,6 +485,7 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
             ask,
             est,
             w,
+            model,
             got: Ok((head, budget_md, tot, n_sys)),
         });
     }
@@ -609,7 +650,7 @@ fn exponents(ens: &[Ensemble], s: &StudyFile, prov: &str) -> (String, String) {
 fn error_budget(
     ens: &[Ensemble],
     s: &StudyFile,
-    (est0, w0): (&str, &Window),
+    (est0, w0, model): (&str, &Window, Model),
     head: &Estimate,
 ) -> (String, String, f64, usize) {
     let get = |l: &str| ens.iter().find(|e| e.label == l).expect("checked");
@@ -626,8 +667,8 @@ fn error_budget(
     let mut shifts = Vec::new();
     for x in &s.systematics {
         let (a, b) = (get(&x.a), get(&x.b));
-        let ra = study::run_exponents(a.runs(est0), w0.from, w0.to);
-        let rb = study::run_exponents(b.runs(est0), w0.from, w0.to);
+        let ra = model.per_run(a.runs(est0), w0.from, w0.to);
+        let rb = model.per_run(b.runs(est0), w0.from, w0.to);
         let seeds = |e: &Ensemble| e.runs(est0).iter().map(|r| r.seed).collect::<Vec<_>>();
         let same_seeds = seeds(a) == seeds(b);
         // The same seeds start from the same states: paired.
@@ -882,7 +923,7 @@ fn cost_tables(ens: &[Ensemble], prov: &str) -> (String, String) {
 fn offset_fits(ens: &[Ensemble], s: &StudyFile, prov: &str) -> (String, String) {
     let mut csv = format!("{prov}question,pipeline,seed,t,l,fit,residual_rel,l0,alpha\n");
     let mut md = String::new();
-    for (ask, est, w) in questions(s) {
+    for (ask, est, w, _) in questions(s) {
         for e in ens {
             let mut fits = Vec::new();
             for r in e.runs(est) {
@@ -1154,6 +1195,7 @@ struct Answer<'s> {
     ask: String,
     est: &'s str,
     w: &'s Window,
+    model: Model,
     got: std::result::Result<(Estimate, String, f64, usize), String>,
 }
 
@@ -1161,8 +1203,12 @@ impl Answer<'_> {
     /// The answer in one line (Markdown bold where there is a number).
     fn line(&self, baseline: &str) -> String {
         let what = format!(
-            "{} ∝ t^α over t = {}-{} (window `{}`), pipeline `{baseline}`",
-            self.est, self.w.from, self.w.to, self.w.name
+            "{} ∝ t^α over t = {}-{} (window `{}`{}), pipeline `{baseline}`",
+            self.est,
+            self.w.from,
+            self.w.to,
+            self.w.name,
+            self.model.words()
         );
         let ask = if self.ask.is_empty() {
             String::new()
@@ -1185,9 +1231,14 @@ impl Answer<'_> {
 
 /// The questions of a study file, as (words, estimator, window); the
 /// first estimator over the first window when it names none.
-fn questions(s: &StudyFile) -> Vec<(String, &str, &Window)> {
+fn questions(s: &StudyFile) -> Vec<(String, &str, &Window, Model)> {
     if s.questions.is_empty() {
-        return vec![(String::new(), s.estimators[0].as_str(), &s.windows[0])];
+        return vec![(
+            String::new(),
+            s.estimators[0].as_str(),
+            &s.windows[0],
+            Model::Power,
+        )];
     }
     s.questions
         .iter()
@@ -1197,7 +1248,7 @@ fn questions(s: &StudyFile) -> Vec<(String, &str, &Window)> {
                 .iter()
                 .find(|w| w.name == q.window)
                 .expect("checked");
-            (q.ask.clone(), q.estimator.as_str(), w)
+            (q.ask.clone(), q.estimator.as_str(), w, q.model)
         })
         .collect()
 }
