@@ -1300,7 +1300,6 @@ fn md_checkpoints_and_stops_on_sigterm_and_resumes_bit_identically() {
 }
 
 // A table of cases with its setup: one case a few lines.
-#[allow(clippy::too_many_lines)]
 #[test]
 fn bad_command_inputs_are_refused_with_their_flag_and_range() {
     // Each case: exit 2, no panic, and the fragments that name the flag or
@@ -1373,181 +1372,15 @@ fn bad_command_inputs_are_refused_with_their_flag_and_range() {
         "name: p\ninit:\n  n: 1200\nensemble:\n  mu: [0.1]\n  seeds: [1]\n",
     )
     .unwrap();
-    let md = |extra: &[&str]| -> Vec<String> {
-        let mut v: Vec<String> = ["md", "--input", &i, "--out", &d("md"), "--t-end", "1"]
-            .iter()
-            .map(ToString::to_string)
-            .collect();
-        v.extend(extra.iter().map(ToString::to_string));
-        v
+    let b = BadInputs {
+        dir: dir.path().to_path_buf(),
+        i: i.clone(),
+        g8: g8.clone(),
+        g10: g10.clone(),
+        yaml: yaml.to_str().unwrap().to_string(),
     };
-    let cases: Vec<(Vec<String>, Vec<&str>)> = vec![
-        (
-            own(&[
-                "init",
-                "--n",
-                "100",
-                "--density",
-                "-1",
-                "--out",
-                &d("x.parquet"),
-            ]),
-            vec!["density", "-1"],
-        ),
-        (
-            own(&["init", "--n", "4000000000", "--out", &d("x.parquet")]),
-            vec!["N = 4000000000", "GB", "available"],
-        ),
-        (
-            md(&["--checkpoint-secs", "-1"]),
-            vec!["checkpoint_secs", "at least 0.05"],
-        ),
-        (
-            md(&["--checkpoint-secs", "NaN"]),
-            vec!["checkpoint_secs", "NaN"],
-        ),
-        (
-            md(&["--snapshots-per-decade", "100000"]),
-            vec!["snapshots_per_decade", "at most 100"],
-        ),
-        (
-            own(&[
-                "scale",
-                "--input",
-                &d("c"),
-                &d("c"),
-                "--out",
-                &d("s.parquet"),
-            ]),
-            vec!["--input", "same file"],
-        ),
-        (
-            own(&[
-                "scale",
-                "--input",
-                &d("c1"),
-                &d("c2"),
-                "--out",
-                &d("s.parquet"),
-                "--n-boot",
-                "0",
-            ]),
-            vec!["--n-boot", "use 50 to 100000"],
-        ),
-        (
-            own(&[
-                "scale",
-                "--input",
-                &d("c1"),
-                &d("c2"),
-                "--out",
-                &d("s.parquet"),
-                "--t-min",
-                "nan",
-            ]),
-            vec!["--t-min", "NaN"],
-        ),
-        (
-            own(&["correlate", "--input", &g8, &g8, "--out", &d("c")]),
-            vec!["--input", "same file"],
-        ),
-        (
-            own(&["correlate", "--input", &g8, &g10, "--out", &d("c")]),
-            vec!["10³ grid", "8³ grid"],
-        ),
-        (
-            own(&["correlate", "--input", &d("gm32.parquet"), "--out", &d("c")]),
-            vec!["gm32.parquet", "`m`", "4 to 2048"],
-        ),
-        (
-            own(&["correlate", "--input", &d("gm2.parquet"), "--out", &d("c")]),
-            vec!["gm2.parquet", "`m`", "4 to 2048"],
-        ),
-        (
-            own(&["correlate", "--input", &d("gnan.parquet"), "--out", &d("c")]),
-            vec!["gnan.parquet", "`l`", "finite and > 0"],
-        ),
-        (
-            own(&[
-                "correlate",
-                "--input",
-                &g8,
-                &d("g8copy.parquet"),
-                "--out",
-                &d("c"),
-            ]),
-            vec!["g8copy.parquet", "each time once"],
-        ),
-        (
-            own(&[
-                "correlate",
-                "--input",
-                &g8,
-                &d("g8s4.parquet"),
-                "--out",
-                &d("c"),
-            ]),
-            vec!["of seed 4", "one correlate is one run"],
-        ),
-        (
-            own(&[
-                "coarse",
-                "--input",
-                &i,
-                &d("s4/init.parquet"),
-                "--grid",
-                "8",
-                "--out",
-                &d("gg"),
-            ]),
-            vec!["have one file name"],
-        ),
-        (
-            own(&[
-                "scale",
-                "--input",
-                &d("c8"),
-                &d("c8copy"),
-                "--out",
-                &d("s.parquet"),
-            ]),
-            vec!["c8copy", "the same run twice"],
-        ),
-        (
-            own(&[
-                "scale",
-                "--input",
-                &d("c8"),
-                &d("c10"),
-                "--out",
-                &d("s.parquet"),
-            ]),
-            vec!["one box and one grid"],
-        ),
-        (
-            own(&[
-                "scale",
-                "--input",
-                &d("c8"),
-                "--thermo",
-                &g8,
-                "--out",
-                &d("s.parquet"),
-            ]),
-            vec!["a `grid/1` file, not a thermo table"],
-        ),
-        (
-            own(&[
-                "run",
-                yaml.to_str().unwrap(),
-                "--stage",
-                "md",
-                "--force",
-                "coarse",
-            ]),
-            vec!["'--stage <STAGE>' cannot be used with '--force <FORCE>'"],
-        ),
-    ];
+    let mut cases = bad_input_cases_files(&b);
+    cases.extend(bad_input_cases_flags(&b));
     for (args, needles) in &cases {
         let a: Vec<&str> = args.iter().map(String::as_str).collect();
         let o = grancool(&a);
@@ -1561,6 +1394,233 @@ fn bad_command_inputs_are_refused_with_their_flag_and_range() {
     // Nothing was written by a refusal.
     assert!(!dir.path().join("c").exists() && !dir.path().join("s.parquet").exists());
     assert!(!dir.path().join("x.parquet").exists());
+}
+
+/// The files [`bad_command_inputs_are_refused_with_their_flag_and_range`]
+/// made, as its cases name them.
+struct BadInputs {
+    dir: std::path::PathBuf,
+    /// An initial state.
+    i: String,
+    /// Its grids of 8³ and 10³.
+    g8: String,
+    g10: String,
+    /// A pipeline file.
+    yaml: String,
+}
+
+type Cases = Vec<(Vec<String>, Vec<&'static str>)>;
+
+impl BadInputs {
+    fn d(&self, n: &str) -> String {
+        self.dir.join(n).to_str().unwrap().to_string()
+    }
+
+    /// An md command on the initial state with `extra` flags.
+    fn md(&self, extra: &[&str]) -> Vec<String> {
+        let mut v: Vec<String> = [
+            "md",
+            "--input",
+            &self.i,
+            "--out",
+            &self.d("md"),
+            "--t-end",
+            "1",
+        ]
+        .iter()
+        .map(ToString::to_string)
+        .collect();
+        v.extend(extra.iter().map(ToString::to_string));
+        v
+    }
+}
+
+/// The first half of the cases: each command, and what its error names.
+fn bad_input_cases_files(b: &BadInputs) -> Cases {
+    vec![
+        (
+            own(&[
+                "init",
+                "--n",
+                "100",
+                "--density",
+                "-1",
+                "--out",
+                &b.d("x.parquet"),
+            ]),
+            vec!["density", "-1"],
+        ),
+        (
+            own(&["init", "--n", "4000000000", "--out", &b.d("x.parquet")]),
+            vec!["N = 4000000000", "GB", "available"],
+        ),
+        (
+            b.md(&["--checkpoint-secs", "-1"]),
+            vec!["checkpoint_secs", "at least 0.05"],
+        ),
+        (
+            b.md(&["--checkpoint-secs", "NaN"]),
+            vec!["checkpoint_secs", "NaN"],
+        ),
+        (
+            b.md(&["--snapshots-per-decade", "100000"]),
+            vec!["snapshots_per_decade", "at most 100"],
+        ),
+        (
+            own(&[
+                "scale",
+                "--input",
+                &b.d("c"),
+                &b.d("c"),
+                "--out",
+                &b.d("s.parquet"),
+            ]),
+            vec!["--input", "same file"],
+        ),
+        (
+            own(&[
+                "scale",
+                "--input",
+                &b.d("c1"),
+                &b.d("c2"),
+                "--out",
+                &b.d("s.parquet"),
+                "--n-boot",
+                "0",
+            ]),
+            vec!["--n-boot", "use 50 to 100000"],
+        ),
+        (
+            own(&[
+                "scale",
+                "--input",
+                &b.d("c1"),
+                &b.d("c2"),
+                "--out",
+                &b.d("s.parquet"),
+                "--t-min",
+                "nan",
+            ]),
+            vec!["--t-min", "NaN"],
+        ),
+        (
+            own(&["correlate", "--input", &b.g8, &b.g8, "--out", &b.d("c")]),
+            vec!["--input", "same file"],
+        ),
+        (
+            own(&["correlate", "--input", &b.g8, &b.g10, "--out", &b.d("c")]),
+            vec!["10³ grid", "8³ grid"],
+        ),
+    ]
+}
+
+/// The second half of the cases.
+fn bad_input_cases_flags(b: &BadInputs) -> Cases {
+    vec![
+        (
+            own(&[
+                "correlate",
+                "--input",
+                &b.d("gm32.parquet"),
+                "--out",
+                &b.d("c"),
+            ]),
+            vec!["gm32.parquet", "`m`", "4 to 2048"],
+        ),
+        (
+            own(&[
+                "correlate",
+                "--input",
+                &b.d("gm2.parquet"),
+                "--out",
+                &b.d("c"),
+            ]),
+            vec!["gm2.parquet", "`m`", "4 to 2048"],
+        ),
+        (
+            own(&[
+                "correlate",
+                "--input",
+                &b.d("gnan.parquet"),
+                "--out",
+                &b.d("c"),
+            ]),
+            vec!["gnan.parquet", "`l`", "finite and > 0"],
+        ),
+        (
+            own(&[
+                "correlate",
+                "--input",
+                &b.g8,
+                &b.d("g8copy.parquet"),
+                "--out",
+                &b.d("c"),
+            ]),
+            vec!["g8copy.parquet", "each time once"],
+        ),
+        (
+            own(&[
+                "correlate",
+                "--input",
+                &b.g8,
+                &b.d("g8s4.parquet"),
+                "--out",
+                &b.d("c"),
+            ]),
+            vec!["of seed 4", "one correlate is one run"],
+        ),
+        (
+            own(&[
+                "coarse",
+                "--input",
+                &b.i,
+                &b.d("s4/init.parquet"),
+                "--grid",
+                "8",
+                "--out",
+                &b.d("gg"),
+            ]),
+            vec!["have one file name"],
+        ),
+        (
+            own(&[
+                "scale",
+                "--input",
+                &b.d("c8"),
+                &b.d("c8copy"),
+                "--out",
+                &b.d("s.parquet"),
+            ]),
+            vec!["c8copy", "the same run twice"],
+        ),
+        (
+            own(&[
+                "scale",
+                "--input",
+                &b.d("c8"),
+                &b.d("c10"),
+                "--out",
+                &b.d("s.parquet"),
+            ]),
+            vec!["one box and one grid"],
+        ),
+        (
+            own(&[
+                "scale",
+                "--input",
+                &b.d("c8"),
+                "--thermo",
+                &b.g8,
+                "--out",
+                &b.d("s.parquet"),
+            ]),
+            vec!["a `grid/1` file, not a thermo table"],
+        ),
+        (
+            own(&["run", b.yaml.as_str(), "--stage", "md", "--force", "coarse"]),
+            vec!["'--stage <STAGE>' cannot be used with '--force <FORCE>'"],
+        ),
+    ]
 }
 
 #[test]
@@ -1753,7 +1813,6 @@ fn gsd_readers_read_the_selected_frames_with_their_particles() {
 }
 
 // A table of cases with its setup: one case a few lines.
-#[allow(clippy::too_many_lines)]
 #[test]
 fn extreme_values_and_special_files_are_refused_not_panicked_on() {
     // Issue #43's cases 4, 10, 11, 13 and 14: each exits 2 within 10 s with
@@ -1874,6 +1933,14 @@ fn extreme_values_and_special_files_are_refused_not_panicked_on() {
     }
     assert!(std::fs::metadata(&fifo).unwrap().file_type().is_fifo());
     assert!(!dir.path().join("x.parquet").exists() && !dir.path().join("md").exists());
+}
+
+#[test]
+fn long_runs_on_request_huge_intervals_and_a_full_stderr_are_no_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let d = |n: &str| dir.path().join(n).to_str().unwrap().to_string();
+    let input = init(dir.path(), "500", "1.0");
+    let i = input.to_str().unwrap().to_string();
     // --allow-long-runs lets the same run start (killed here after 3 s).
     let o = grancool_within(
         3,
