@@ -117,8 +117,7 @@ pub(crate) fn run(a: ExportArgs, ui: Ui) -> Result<()> {
     let picked = pick_frames(&a, &files)?;
     let mut text = Vec::new();
     // Per id: (last wrapped position, unwrapped position).
-    let mut track: std::collections::HashMap<u32, ([f64; 3], [f64; 3])> =
-        std::collections::HashMap::default();
+    let mut track = Track::default();
     let mut worst: f64 = 0.0;
     let mut gsd_frames = Vec::new();
     for f in &picked {
@@ -158,18 +157,7 @@ pub(crate) fn run(a: ExportArgs, ui: Ui) -> Result<()> {
         let m = meta.model.mass;
         for i in 0..p.len() {
             let r = p.pos(i);
-            let u = match track.get(&p.id[i]) {
-                Some((prev, u)) => {
-                    let mut d = [0.0; 3];
-                    for q in 0..3 {
-                        d[q] = meta.simbox.min_image(r[q] - prev[q]);
-                        worst = worst.max(d[q].abs() / l);
-                    }
-                    [u[0] + d[0], u[1] + d[1], u[2] + d[2]]
-                }
-                None => r,
-            };
-            track.insert(p.id[i], (r, u));
+            let u = unwrapped(&mut track, p.id[i], r, meta.simbox, &mut worst);
             match format {
                 Format::Xyz => writeln!(
                     text,
@@ -272,6 +260,31 @@ fn pick_frames<'f>(a: &ExportArgs, files: &'f [PathBuf]) -> Result<Vec<&'f PathB
 /// Per id: (last wrapped position, unwrapped position).
 type Track = std::collections::HashMap<u32, ([f64; 3], [f64; 3])>;
 
+/// Particle `id`'s unwrapped position at wrapped `r`: its last one plus
+/// the minimum-image displacement since (`r` itself at its first frame);
+/// `worst` keeps the largest displacement a component made, in boxes.
+fn unwrapped(
+    track: &mut Track,
+    id: u32,
+    r: [f64; 3],
+    simbox: grancool_core::SimBox,
+    worst: &mut f64,
+) -> [f64; 3] {
+    let u = match track.get(&id) {
+        Some((prev, u)) => {
+            let mut d = [0.0f64; 3];
+            for q in 0..3 {
+                d[q] = simbox.min_image(r[q] - prev[q]);
+                *worst = worst.max(d[q].abs() / simbox.l);
+            }
+            [u[0] + d[0], u[1] + d[1], u[2] + d[2]]
+        }
+        None => r,
+    };
+    track.insert(id, (r, u));
+    u
+}
+
 /// One snapshot as a GSD frame of the hoomd schema (module docs), the
 /// unwrapped positions carried in `track` as the text formats carry them.
 fn gsd_frame(
@@ -287,18 +300,7 @@ fn gsd_frame(
     let (mut pos, mut vel, mut image) = (Vec::new(), Vec::new(), Vec::new());
     for &i in &order {
         let r = p.pos(i);
-        let u = match track.get(&p.id[i]) {
-            Some((prev, u)) => {
-                let mut d = [0.0f64; 3];
-                for q in 0..3 {
-                    d[q] = meta.simbox.min_image(r[q] - prev[q]);
-                    *worst = worst.max(d[q].abs() / l);
-                }
-                [u[0] + d[0], u[1] + d[1], u[2] + d[2]]
-            }
-            None => r,
-        };
-        track.insert(p.id[i], (r, u));
+        let u = unwrapped(track, p.id[i], r, meta.simbox, worst);
         for q in 0..3 {
             pos.push((r[q] - 0.5 * l) as f32);
             image.push(((u[q] - r[q]) / l).round() as i32);
