@@ -48,6 +48,15 @@ pub enum ScaleError {
     },
     #[error("{0}")]
     Bad(String),
+    /// An analysis of one part (a run, a seed) failed: which, and why.
+    #[error("{what}: {cause}")]
+    Within { what: String, cause: Box<ScaleError> },
+    /// A Student-t distribution could not be made (its degrees of freedom).
+    #[error("{what}: {cause}")]
+    StudentT {
+        what: &'static str,
+        cause: statrs::distribution::StudentsTError,
+    },
 }
 
 fn too_little(what: &str, need: usize, of: &str, got: usize) -> ScaleError {

@@ -76,7 +76,10 @@ pub fn run_exponents(runs: &[Run], lo: f64, hi: f64) -> Result<Vec<f64>, ScaleEr
         .map(|r| {
             power_fit(&r.t, &r.l, lo, hi)
                 .map(|f| f.slope)
-                .map_err(|e| ScaleError::Bad(format!("seed {}: {e}", r.seed)))
+                .map_err(|e| ScaleError::Within {
+                    what: format!("seed {}", r.seed),
+                    cause: Box::new(e),
+                })
         })
         .collect()
 }
