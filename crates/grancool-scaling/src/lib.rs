@@ -50,7 +50,10 @@ pub enum ScaleError {
     Bad(String),
     /// An analysis of one part (a run, a seed) failed: which, and why.
     #[error("{what}: {cause}")]
-    Within { what: String, cause: Box<ScaleError> },
+    Within {
+        what: String,
+        cause: Box<ScaleError>,
+    },
     /// A Student-t distribution could not be made (its degrees of freedom).
     #[error("{what}: {cause}")]
     StudentT {

@@ -83,11 +83,10 @@ pub fn welch(a: &[f64], b: &[f64]) -> Result<Welch, ScaleError> {
     }
     let df = (va + vb).powi(2) / (va * va / (ma.n - 1) as f64 + vb * vb / (mb.n - 1) as f64);
     let z = diff / se;
-    let dist = StudentsT::new(0.0, 1.0, df)
-        .map_err(|cause| ScaleError::StudentT {
-            what: "two-sample test",
-            cause,
-        })?;
+    let dist = StudentsT::new(0.0, 1.0, df).map_err(|cause| ScaleError::StudentT {
+        what: "two-sample test",
+        cause,
+    })?;
     Ok(Welch {
         a: ma,
         b: mb,
@@ -132,8 +131,8 @@ pub fn paired(a: &[f64], b: &[f64]) -> Result<Paired, ScaleError> {
         });
     }
     let z = m.mean / m.err;
-    let dist = StudentsT::new(0.0, 1.0, (d.len() - 1) as f64)
-        .map_err(|cause| ScaleError::StudentT {
+    let dist =
+        StudentsT::new(0.0, 1.0, (d.len() - 1) as f64).map_err(|cause| ScaleError::StudentT {
             what: "paired test",
             cause,
         })?;
