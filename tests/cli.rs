@@ -2374,6 +2374,17 @@ fn a_study_recovers_known_exponents_and_their_shift() {
     let md = std::fs::read_to_string(folder.join("study.md")).unwrap();
     let first: String = md.lines().take(4).collect::<Vec<_>>().join("\n");
     assert!(first.contains("α = 0.300 ± 0.000"), "{first}");
+    // Beside the per-run fits, the ensemble mean's fit and its bootstrap:
+    // a pure power law of one exponent a run gives it with no spread.
+    let ex = std::fs::read_to_string(folder.join("exponents.csv")).unwrap();
+    let row: Vec<&str> = ex
+        .lines()
+        .find(|l| l.starts_with("a,l_v,all,"))
+        .unwrap()
+        .split(',')
+        .collect();
+    let (fit, sd): (f64, f64) = (row[9].parse().unwrap(), row[10].parse().unwrap());
+    assert!((fit - 0.3).abs() < 1e-9 && sd.abs() < 1e-9, "{row:?}");
     let budget = std::fs::read_to_string(folder.join("budget.csv")).unwrap();
     // question, source, what, a, b, delta, err, half95, counted.
     let row = budget

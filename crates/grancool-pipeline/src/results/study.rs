@@ -607,23 +607,42 @@ fn check(s: &StudyFile, file: &Path) -> Result<()> {
 /// Every pipeline × estimator × window's exponent: the CSV and the
 /// Markdown rows.
 fn exponents(ens: &[Ensemble], s: &StudyFile, prov: &str) -> (String, String) {
-    // Exponents: every pipeline, estimator, window.
+    // Exponents: every pipeline, estimator, window; beside the per-run fits
+    // with Student-t, the ensemble mean's fit with a bootstrap over runs
+    // (the analysis's way, which few runs make too narrow).
     let mut csv = prov.to_string();
-    csv += "pipeline,estimator,window,t_from,t_to,alpha,half95,err,n\n";
+    csv += "pipeline,estimator,window,t_from,t_to,alpha,half95,err,n,alpha_mean_fit,boot_sd\n";
     let mut rows_md = String::new();
     for e in ens {
         for est in &s.estimators {
             for w in &s.windows {
+                let series: Vec<grancool_scaling::Series> = e
+                    .runs(est)
+                    .iter()
+                    .map(|r| grancool_scaling::Series {
+                        t: r.t.clone(),
+                        y: r.l.clone(),
+                    })
+                    .collect();
+                let boot = grancool_scaling::growth(&series, (w.from, w.to), BOOTSTRAPS, 7).ok();
+                let (bm, bs) = boot
+                    .as_ref()
+                    .map_or((f64::NAN, f64::NAN), |g| (g.alpha, g.alpha_err));
                 match study::exponent(e.runs(est), w.from, w.to) {
                     Ok(a) => {
                         let _ = writeln!(
                             csv,
-                            "{},{est},{},{},{},{},{},{},{}",
+                            "{},{est},{},{},{},{},{},{},{},{bm},{bs}",
                             e.label, w.name, w.from, w.to, a.mean, a.half95, a.err, a.n
                         );
+                        let boot_md = if bm.is_finite() {
+                            format!("{bm:.3} ± {bs:.3}")
+                        } else {
+                            "-".into()
+                        };
                         let _ = writeln!(
                             rows_md,
-                            "| {} | {est} | {} ({}-{}) | {} |",
+                            "| {} | {est} | {} ({}-{}) | {} | {boot_md} |",
                             e.label,
                             w.name,
                             w.from,
@@ -634,7 +653,7 @@ fn exponents(ens: &[Ensemble], s: &StudyFile, prov: &str) -> (String, String) {
                     Err(err) => {
                         let _ = writeln!(
                             rows_md,
-                            "| {} | {est} | {} ({}-{}) | not measurable: {err} |",
+                            "| {} | {est} | {} ({}-{}) | not measurable: {err} | |",
                             e.label, w.name, w.from, w.to
                         );
                     }
@@ -644,6 +663,9 @@ fn exponents(ens: &[Ensemble], s: &StudyFile, prov: &str) -> (String, String) {
     }
     (csv, rows_md)
 }
+
+/// Resamplings of the runs for the bootstrap column (fixed seed 7).
+const BOOTSTRAPS: usize = 1000;
 
 /// The headline's error budget: the CSV, the Markdown table, the total
 /// and the systematics counted.
@@ -1293,7 +1315,10 @@ fn page(
         }
     }
     md += "\n## Exponents\n\nEach run's log-log fit over the window, averaged; ± the Student-t \
-           95 % half-width on n − 1 degrees of freedom.\n\n| pipeline | estimator | window | α |\n|---|---|---|---|\n";
+           95 % half-width on n − 1 degrees of freedom. Beside it, the fit of the mean ln L over \
+           runs with the standard deviation of 1000 bootstrap resamplings of the runs (the \
+           analysis's error, which few runs make too narrow).\n\n| pipeline | estimator | window | \
+           α (per-run fits, Student-t 95 %) | α of the mean ± bootstrap sd |\n|---|---|---|---|---|\n";
     md += rows_md;
     md += "\n## Effective exponents\n\n![effective exponent](local.png)\n\n\
            ![against 1 / L](local_vs_length.png)\n\nd ln L / d ln t of each run between \
