@@ -1,6 +1,6 @@
 # paper-long-mu015.yaml's members (the same cache entries: only the scale
 # stage runs) analysed over the window clear of grid and box only, t =
-# 251-1000 (docs/study/STUDY.md): the collapse of C and S and the Porod
+# 251-1000 (docs/study/EARLIER.md): the collapse of C and S and the Porod
 # tail there, not over the whole late stage.
 # The paper's box (N = 400000, L = 92, the 64^3 grid of cells 1.4375) run
 # ten times longer than the paper, to t = 3000, for the late-time growth

@@ -1,6 +1,6 @@
 # paper-long-nc12.yaml's members (the same cache entries: only the scale
 # stage runs) analysed over the window clear of grid and box only, t =
-# 251-1000 (docs/study/STUDY.md): the collapse of C and S and the Porod
+# 251-1000 (docs/study/EARLIER.md): the collapse of C and S and the Porod
 # tail there at mu = 0.1, as paper-long-mu015-late.yaml does at 0.15.
 name: paper-long-nc12-late
 data: ../../grancool-data/study

@@ -1,4 +1,4 @@
-# As study-published.yaml at mu = 0.15: the earlier, published study of docs/study/STUDY.md (melted lattice,
+# As study-published.yaml at mu = 0.15: the earlier, published study of docs/study/EARLIER.md (melted lattice,
 # t_relax 10, the adaptive step, 4 runs a pipeline) as a study: its grid,
 # box and step checks (each pair's lengths at every time, parted by how
 # many errors), every estimator's exponent over its windows (the clear
