@@ -128,4 +128,36 @@ mod tests {
         }
         assert!(seen > 30, "only {seen} imports read");
     }
+
+    /// `super::` paths obey the same rule: one that climbs to the crate
+    /// root and names a room names one its room may import.
+    #[test]
+    fn super_paths_reach_only_the_rooms_a_room_may_import() {
+        let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
+        let rooms: BTreeSet<&str> = MAY_IMPORT.iter().map(|r| r.0).collect();
+        for (room, allowed) in MAY_IMPORT {
+            let mut files = Vec::new();
+            sources(&src.join(room), &mut files);
+            for (path, text) in &files {
+                for (k, _) in text.match_indices("super::") {
+                    // The first word after the run of `super::`.
+                    let mut rest = &text[k..];
+                    while let Some(r) = rest.strip_prefix("super::") {
+                        rest = r;
+                    }
+                    let word: String = rest
+                        .chars()
+                        .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                        .collect();
+                    if rooms.contains(word.as_str()) {
+                        assert!(
+                            word == room || allowed.contains(&word.as_str()),
+                            "{path}: `super::…{word}`: the {room} room imports {word}, which \
+                             sits above it"
+                        );
+                    }
+                }
+            }
+        }
+    }
 }
