@@ -122,7 +122,7 @@ enum Command {
         #[arg(long, value_name = "K", num_args = 0..=1, default_value_t = 0, default_missing_value = "1")]
         thermo: u64,
     },
-    /// Snapshots as extended XYZ (OVITO, VMD, ase): a pipeline member's, or given files.
+    /// Snapshots as extended XYZ, a LAMMPS dump or GSD (OVITO, VMD, ase, HOOMD-blue): a pipeline member's, or given files.
     Export(cmd_export::ExportArgs),
     /// The long waves of snapshots: particle S(k) at the smallest shells and the void fraction.
     Structure(cmd_structure::StructureArgs),
@@ -199,9 +199,10 @@ enum Command {
         out: Option<std::path::PathBuf>,
     },
     /// Several pipelines as one study (a study file: the pipelines by label,
-    /// the baseline, estimators, windows, the pairs that differ in one
-    /// thing): exponents with Student-t intervals, the error budget, the
-    /// effective exponents against t, a page that opens with the answer.
+    /// the baseline, estimators, windows, the questions, the pairs that
+    /// differ in one thing): one number a question with its error budget,
+    /// exponents with Student-t intervals, the effective exponents against
+    /// t, a page that opens with the answers.
     Study {
         /// The study YAML file (its pipelines' results must exist).
         file: std::path::PathBuf,
