@@ -863,8 +863,7 @@ impl Engine {
             .iter()
             .filter(|c| {
                 let (vi, vj) = (ev.hot[c.i as usize].v, ev.hot[c.j as usize].v);
-                let d: [f64; 3] = std::array::from_fn(|k| c.n[k] * c.r - h * (vj[k] - vi[k]));
-                d[0] * d[0] + d[1] * d[1] + d[2] * d[2] >= r2 * r2
+                c.entered(std::array::from_fn(|k| vj[k] - vi[k]), h, r2)
             })
             .count() as u64
     }

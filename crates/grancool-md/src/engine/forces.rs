@@ -175,8 +175,7 @@ impl Engine {
                     .filter(|c| {
                         let (i, j) = (c.i as usize, c.j as usize);
                         let u = [p.vx[j] - p.vx[i], p.vy[j] - p.vy[i], p.vz[j] - p.vz[i]];
-                        let d: [f64; 3] = std::array::from_fn(|k| c.n[k] * c.r - h * u[k]);
-                        d[0] * d[0] + d[1] * d[1] + d[2] * d[2] >= r2 * r2
+                        c.entered(u, h, r2)
                     })
                     .count() as u64
             })

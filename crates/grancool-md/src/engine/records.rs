@@ -14,6 +14,14 @@ pub struct Contact {
 }
 
 impl Contact {
+    /// Whether the contact began in the last drift of length `h`: the pair
+    /// was at r2 or beyond at x − h u (u the relative velocity j − i the
+    /// drift used). Both engines count collisions by it.
+    pub(super) fn entered(&self, u: [f64; 3], h: f64, r2: f64) -> bool {
+        let d: [f64; 3] = std::array::from_fn(|k| self.n[k] * self.r - h * u[k]);
+        d[0] * d[0] + d[1] * d[1] + d[2] * d[2] >= r2 * r2
+    }
+
     pub(super) const ZERO: Contact = Contact {
         i: 0,
         j: 0,

@@ -491,11 +491,10 @@ pub fn run(file: &Path, out: Option<PathBuf>, ui: Ui) -> Result<()> {
     }
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let local_csv = local_figure(&ens, (est0, w0.from), &out, &prov)?;
-    let (cost_md, cost_csv) = cost_tables(&ens, &prov);
+    let (cost_md, cost_csv, dec_csv) = cost_tables(&ens, &prov);
     let (pairs_md, pairs_csv) = length_comparisons(&ens, &s, &prov);
     let (offset_md, offset_csv) = offset_fits(&ens, &s, &prov);
     let cost_md = format!("{offset_md}{pairs_md}{cost_md}");
-    let dec_csv = decade_costs(&ens).1;
     let md = page(&s, &answers, [&rows_md, &cost_md], &prov);
     for (name, body) in [
         ("study.md", md.as_str()),
@@ -900,8 +899,8 @@ fn local_figure(
 }
 
 /// The md stage's cost of each pipeline whose tables carry manifests: the
-/// Markdown table and the CSV.
-fn cost_tables(ens: &[Ensemble], prov: &str) -> (String, String) {
+/// Markdown table (with the cost per decade), its CSV and the per-decade CSV.
+fn cost_tables(ens: &[Ensemble], prov: &str) -> (String, String, String) {
     let mut csv = prov.to_string();
     csv += "pipeline,members,md_seconds_mean,md_seconds_min,md_seconds_max,md_seconds_total\n";
     let mut md = String::new();
@@ -925,7 +924,7 @@ fn cost_tables(ens: &[Ensemble], prov: &str) -> (String, String) {
             total / 3600.0
         );
     }
-    let dec_md = decade_costs(ens).0;
+    let (dec_md, dec_csv) = decade_costs(ens);
     if !md.is_empty() {
         md = format!(
             "{dec_md}\n## Cost\n\nThe md stage's wall seconds per member, from the manifests beside \
@@ -934,7 +933,7 @@ fn cost_tables(ens: &[Ensemble], prov: &str) -> (String, String) {
              | range s | total h |\n|---|---|---|---|---|\n{md}"
         );
     }
-    (md, csv)
+    (md, csv, dec_csv)
 }
 
 /// The correction to scaling of each question: L = L0 + A t^α fitted to
