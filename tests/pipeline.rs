@@ -1002,6 +1002,28 @@ fn dry_run_computes_nothing_and_dag_draws_the_stages() {
     assert!(again.contains("0 stages to compute, 8 cached"), "{again}");
     // The estimate now comes from the cached runs' measured rates.
     assert!(again.contains("cached md runs"), "{again}");
+    // A larger box with no runs of its own is estimated from this one's
+    // (--costs-from); a pipeline with none to lend is refused by name.
+    let far = tempfile::tempdir().unwrap();
+    let big = pipeline(far.path(), "big", 1.0, "");
+    let yaml = std::fs::read_to_string(&big).unwrap();
+    std::fs::write(&big, yaml.replace("n: 1200", "n: 2400")).unwrap();
+    let bs = big.to_str().unwrap();
+    let alone = run(&["run", bs, "--dry-run"]);
+    assert!(!alone.contains("cost records"), "{alone}");
+    let lent = run(&["run", bs, "--dry-run", "--costs-from", ps]);
+    assert!(
+        lent.contains("cost records, scaled by N, this pipeline's and --costs-from's"),
+        "{lent}"
+    );
+    let o = grancool(&["run", ps, "--dry-run", "--costs-from", bs]);
+    let msg = text(&o);
+    assert!(
+        !o.status.success()
+            && msg.contains("big.yaml")
+            && msg.contains("no md run with a cost record"),
+        "{msg}"
+    );
     let dot = run(&["dag", ps, "--dot"]);
     assert!(
         dot.starts_with("digraph \"dry\"") && dot.contains("palegreen"),

@@ -121,6 +121,11 @@ enum Command {
         /// the table each md entry keeps in thermo.log.
         #[arg(long, value_name = "K", num_args = 0..=1, default_value_t = 0, default_missing_value = "1")]
         thermo: u64,
+        /// With --dry-run: also estimate md from the cost records of this
+        /// pipeline file's cached md runs (scaled by N: a larger box from a
+        /// smaller one's runs; repeatable).
+        #[arg(long, value_name = "PIPELINE", requires = "dry_run")]
+        costs_from: Vec<std::path::PathBuf>,
     },
     /// Snapshots as extended XYZ, a LAMMPS dump or GSD (OVITO, VMD, ase, HOOMD-blue): a pipeline member's, or given files.
     Export(cmd_export::ExportArgs),
@@ -479,6 +484,7 @@ fn main() -> ExitCode {
             jobs,
             executor,
             thermo,
+            costs_from,
         } => {
             let ui = Ui { thermo, ..ui };
             let start = std::time::Instant::now();
@@ -490,6 +496,7 @@ fn main() -> ExitCode {
                 only,
                 executor,
                 jobs,
+                costs_from,
             };
             grancool_pipeline::run(&pipeline, &opts, ui).map(|s| {
                 // A dry run has said what it would do; a submission, its jobs.

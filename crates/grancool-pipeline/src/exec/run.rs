@@ -36,6 +36,10 @@ pub struct RunOpts {
     /// Members computed at once by the local executor (default: the file's
     /// `executor.jobs`).
     pub jobs: Option<usize>,
+    /// Other pipeline files whose cached md runs' cost records also serve
+    /// a dry run's estimates (a larger box estimated from a smaller one's
+    /// runs, scaled by N).
+    pub costs_from: Vec<std::path::PathBuf>,
 }
 
 /// What a run did.
@@ -95,7 +99,22 @@ pub(crate) fn run_with(
     let todo = job.todo(&members);
     if opts.dry_run {
         let fresh = members.len() * 4 - todo.len();
-        dry_run(&p, &cache, &todo, fresh, ui);
+        let mut records = crate::exec::estimate::records(&cache);
+        let local = records.len();
+        for other in &opts.costs_from {
+            let q = crate::file::config::load(other)?;
+            let found = crate::exec::estimate::records(&Cache::new(&q.data));
+            if found.is_empty() {
+                anyhow::bail!(
+                    "{}: --costs-from: its data folder {} holds no md run with a cost record \
+                     (cost.csv)",
+                    other.display(),
+                    q.data.display()
+                );
+            }
+            records.extend(found);
+        }
+        dry_run(&p, &cache, (&records, local), &todo, fresh, ui);
         return Ok(Summary {
             cached: fresh,
             ..Summary::default()
@@ -222,8 +241,14 @@ fn analyse_and_publish(
 /// with the member's engine and step first) or, with none, from the
 /// particle-steps per second of the cached md runs, or from 1e8 (the order
 /// measured on a 2-core machine).
-fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, Stage)], fresh: usize, ui: Ui) {
-    let records = crate::exec::estimate::records(cache);
+fn dry_run(
+    p: &Pipeline,
+    cache: &Cache,
+    (records, local): (&[crate::exec::estimate::Record], usize),
+    todo: &[(&Member, Stage)],
+    fresh: usize,
+    ui: Ui,
+) {
     let (rate, basis) = steps_rate(p, cache);
     let mut total = 0.0;
     let mut used_records = 0;
@@ -251,7 +276,7 @@ fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, Stage)], fresh: usize,
             .then(|| {
                 let params = crate::cache::plan::stage_params(p, m, Stage::Md);
                 let span = (proto.time_of(start), proto.t_end);
-                crate::exec::estimate::md_seconds(&records, &params, m.n as f64, span)
+                crate::exec::estimate::md_seconds(records, &params, m.n as f64, span)
             })
             .flatten();
         let secs = match *stage {
@@ -272,7 +297,12 @@ fn dry_run(p: &Pipeline, cache: &Cache, todo: &[(&Member, Stage)], fresh: usize,
     let basis = if used_records > 0 {
         format!(
             "md from the wall time of {used_records} cached md runs of the same kind (their \
-             cost records, scaled by N)"
+             cost records, scaled by N{})",
+            if records.len() > local {
+                ", this pipeline's and --costs-from's"
+            } else {
+                ""
+            }
         )
     } else {
         format!("md at {basis}")
