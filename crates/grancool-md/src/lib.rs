@@ -249,7 +249,7 @@ mod warm;
 
 pub use engine::{
     CollisionCounts, Collisions, Contact, DEFAULT_SKIN, Engine, EngineMode, EngineState, Flight,
-    HeldRecord, MdError, MdParams, Scheme, StepCost, Timings, VelocityMoments,
+    HeldRecord, MdError, MdParams, Scheme, StateError, StepCost, Timings, VelocityMoments,
 };
 pub use protocol::{
     DEFAULT_STEPS_PER_CONTACT, MAX_STEPS, MIN_CHECKPOINT_SECS, Observer, OutputError, Protocol,

@@ -3,7 +3,9 @@
 
 use grancool_core::{ParamError, validate_positive};
 
-use crate::{Collisions, DEFAULT_SKIN, DtRule, Engine, EngineMode, MdError, MdParams, Scheme};
+use crate::{
+    Collisions, DEFAULT_SKIN, DtRule, Engine, EngineMode, MdError, MdParams, Scheme, StateError,
+};
 
 /// Times, step, engine and output schedule of one run: the md stage's
 /// parameters.
@@ -363,17 +365,19 @@ fn run_steps(
     obs: &mut dyn Observer,
 ) -> Result<bool, RunError> {
     let in_event = engine.in_event();
-    let input = |e: String| RunError::Md(MdError::Input(e));
     let params = |e: ParamError| RunError::Md(MdError::Params(e));
     proto.validate().map_err(params)?;
     let rule = proto.dt_rule().map_err(params)?;
     if engine.params().dt_rule != rule || engine.params().dt != proto.dt {
-        return Err(input(format!(
-            "the engine's step (dt {}, rule {:?}) is not the protocol's (dt {}, rule {rule:?})",
-            engine.params().dt,
-            engine.params().dt_rule,
-            proto.dt
-        )));
+        return Err(RunError::Md(
+            StateError::OtherStep {
+                dt: engine.params().dt,
+                rule: engine.params().dt_rule,
+                proto_dt: proto.dt,
+                proto_rule: rule,
+            }
+            .into(),
+        ));
     }
     let total = proto.n_total();
     let n_relax = proto.n_relax();

@@ -224,7 +224,9 @@ fn too_small_a_box_is_a_clear_error() {
     let (p, b) = two(2.5, [[0.5, 0.5, 0.5], [1.8, 0.5, 0.5]], [[0.0; 3]; 2]);
     let e = grancool_md::Engine::new(p, b, grancool_md::MdParams::new(Model::default(), 0.0005));
     match e {
-        Err(grancool_md::MdError::Input(msg)) => assert!(msg.contains("minimum-image"), "{msg}"),
+        Err(grancool_md::MdError::Input(e @ grancool_md::StateError::BoxTooSmall { .. })) => {
+            assert!(e.to_string().contains("minimum-image"), "{e}");
+        }
         Err(other) => panic!("wrong error: {other}"),
         Ok(_) => panic!("a 2.5 box was accepted"),
     }

@@ -396,9 +396,7 @@ pub fn analyse(
     a: &AnalysisParams,
 ) -> Result<Vec<Row>, ScaleError> {
     if runs.is_empty() {
-        return Err(ScaleError::Bad(
-            "the analysis needs at least one run".into(),
-        ));
+        return Err(ScaleError::NoRuns);
     }
     let mut mus: Vec<f64> = runs.iter().map(|r| r.mu).collect();
     mus.sort_by(f64::total_cmp);
@@ -413,14 +411,13 @@ pub fn analyse(
         let t_all = runs[0].t.clone();
         // Everything below indexes every run by the first run's times.
         if let Some(k) = runs.iter().position(|r| r.t != t_all) {
-            return Err(ScaleError::Bad(format!(
-                "mu = {mu}: the runs' snapshot times differ ({} in {}, {} in {}); an ensemble \
-                 needs one schedule",
-                t_all.len(),
-                runs[0].name,
-                runs[k].t.len(),
-                runs[k].name
-            )));
+            return Err(ScaleError::Schedules {
+                mu: *mu,
+                first: runs[0].name.clone(),
+                n_first: t_all.len(),
+                other: runs[k].name.clone(),
+                n_other: runs[k].t.len(),
+            });
         }
         let t_max = a
             .t_max

@@ -68,8 +68,7 @@ pub fn offset_power_fit(t: &[f64], l: &[f64]) -> Result<OffsetFit, ScaleError> {
         if c1 < c2 { hi_b = m2 } else { lo_b = m1 }
     }
     let l0 = 0.5 * (lo_b + hi_b);
-    let (ss, amplitude, alpha) =
-        cost(l0).ok_or_else(|| ScaleError::Bad("fit of L0 + A t^alpha failed".into()))?;
+    let (ss, amplitude, alpha) = cost(l0).ok_or(ScaleError::OffsetFitFailed)?;
     let mean = pts.iter().map(|p| p.1).sum::<f64>() / pts.len() as f64;
     Ok(OffsetFit {
         l0,
@@ -98,9 +97,9 @@ pub fn offset_growth(
     }
     let t = &runs[0].t;
     if runs.iter().any(|r| r.t != *t || r.y.len() != t.len()) {
-        return Err(ScaleError::Bad(
-            "offset growth fit: the runs do not share their times".into(),
-        ));
+        return Err(ScaleError::TimesDiffer {
+            what: "offset growth fit",
+        });
     }
     let idx: Vec<usize> = (0..t.len())
         .filter(|&k| t[k] >= window.0 && t[k] <= window.1 && t[k] > 0.0)

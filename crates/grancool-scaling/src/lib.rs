@@ -46,8 +46,46 @@ pub enum ScaleError {
         of: String,
         got: usize,
     },
+    /// The runs of one analysis were not sampled at the same times.
+    #[error("{what}: the runs do not share their times")]
+    TimesDiffer { what: &'static str },
+    /// The runs of one μ follow different snapshot schedules.
+    #[error(
+        "mu = {mu}: the runs' snapshot times differ ({n_first} in {first}, {n_other} in {other}); \
+         an ensemble needs one schedule"
+    )]
+    Schedules {
+        mu: f64,
+        first: String,
+        n_first: usize,
+        other: String,
+        n_other: usize,
+    },
+    #[error("the analysis needs at least one run")]
+    NoRuns,
+    #[error("line fit: all x equal")]
+    AllXEqual,
+    /// A length that is missing or not positive where a fit needs it.
+    #[error("{what}: L missing or not positive {at}")]
+    NotPositive { what: &'static str, at: String },
+    /// Curves that share no x range.
     #[error("{0}")]
-    Bad(String),
+    NoOverlap(&'static str),
+    #[error("fit of L0 + A t^alpha failed")]
+    OffsetFitFailed,
+    #[error("two-sample test: the {name} ensemble has a value that is not finite")]
+    NonFinite { name: String },
+    #[error("a Student-t interval over {n} runs: a value is not finite")]
+    NonFiniteRun { n: usize },
+    /// Two samples to be paired that are not the same runs.
+    #[error("{what}: {a} against {b}")]
+    Unpaired {
+        what: &'static str,
+        a: usize,
+        b: usize,
+    },
+    #[error("an extrapolation in the cell side: no seed is in every series")]
+    NoCommonSeed,
     /// An analysis of one part (a run, a seed) failed: which, and why.
     #[error("{what}: {cause}")]
     Within {
@@ -91,7 +129,7 @@ pub fn line_fit(x: &[f64], y: &[f64]) -> Result<Line, ScaleError> {
     let my = y.iter().sum::<f64>() / n as f64;
     let sxx: f64 = x.iter().map(|v| (v - mx) * (v - mx)).sum();
     if sxx <= 0.0 {
-        return Err(ScaleError::Bad("line fit: all x equal".into()));
+        return Err(ScaleError::AllXEqual);
     }
     let sxy: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
     let slope = sxy / sxx;
@@ -179,9 +217,9 @@ pub fn growth(
     }
     let t = &runs[0].t;
     if runs.iter().any(|r| r.t != *t || r.y.len() != t.len()) {
-        return Err(ScaleError::Bad(
-            "growth exponent: the runs do not share their times".into(),
-        ));
+        return Err(ScaleError::TimesDiffer {
+            what: "growth exponent",
+        });
     }
     if t.len() < 2 {
         return Err(too_little("growth exponent", 2, "times", t.len()));
@@ -200,10 +238,10 @@ pub fn growth(
     for r in runs {
         for &k in &idx {
             if !(r.y[k] > 0.0 && r.y[k].is_finite()) {
-                return Err(ScaleError::Bad(format!(
-                    "growth exponent: L missing or not positive at t = {} (C never fell to 0.5?)",
-                    t[k]
-                )));
+                return Err(ScaleError::NotPositive {
+                    what: "growth exponent",
+                    at: format!("at t = {} (C never fell to 0.5?)", t[k]),
+                });
             }
         }
     }
@@ -276,9 +314,9 @@ pub fn extrapolated_exponent(
     }
     let t = &runs[0].t;
     if runs.iter().any(|r| r.t != *t || r.y.len() != t.len()) {
-        return Err(ScaleError::Bad(
-            "extrapolated exponent: the runs do not share their times".into(),
-        ));
+        return Err(ScaleError::TimesDiffer {
+            what: "extrapolated exponent",
+        });
     }
     let idx: Vec<usize> = (0..t.len())
         .filter(|&k| t[k] >= window.0 && t[k] <= window.1 && t[k] > 0.0)
@@ -298,9 +336,10 @@ pub fn extrapolated_exponent(
         .iter()
         .any(|r| idx.iter().any(|&k| !(r.y[k] > 0.0 && r.y[k].is_finite())))
     {
-        return Err(ScaleError::Bad(
-            "extrapolated exponent: L missing or not positive in the window".into(),
-        ));
+        return Err(ScaleError::NotPositive {
+            what: "extrapolated exponent",
+            at: "in the window".into(),
+        });
     }
     let lt: Vec<f64> = idx.iter().map(|&k| t[k].ln()).collect();
     let all: Vec<&Series> = runs.iter().collect();
@@ -403,8 +442,8 @@ pub fn collapse_quality(curves: &[Curve]) -> Result<(f64, usize), ScaleError> {
         }
     }
     if n == 0 {
-        return Err(ScaleError::Bad(
-            "collapse quality: the curves do not overlap in x".into(),
+        return Err(ScaleError::NoOverlap(
+            "collapse quality: the curves do not overlap in x",
         ));
     }
     Ok((sum / n as f64, n))
@@ -441,8 +480,8 @@ pub fn best_collapse_exponent(
             |b, s| if s.1 < b.1 { s } else { b },
         );
     if !s_min.is_finite() {
-        return Err(ScaleError::Bad(
-            "best collapse: no exponent gives overlapping curves".into(),
+        return Err(ScaleError::NoOverlap(
+            "best collapse: no exponent gives overlapping curves",
         ));
     }
     let inside: Vec<f64> = scores

@@ -36,10 +36,7 @@ pub fn estimate(x: &[f64]) -> Result<Estimate, ScaleError> {
         return Err(too_little("a Student-t interval", 2, "runs", x.len()));
     }
     if x.iter().any(|v| !v.is_finite()) {
-        return Err(ScaleError::Bad(format!(
-            "a Student-t interval over {} runs: a value is not finite",
-            x.len()
-        )));
+        return Err(ScaleError::NonFiniteRun { n: x.len() });
     }
     let m = two_sample::moments(x);
     let q = t975(x.len() - 1);
@@ -245,9 +242,7 @@ pub fn extrapolate_to_zero(series: &[(f64, &[Run])]) -> Result<Vec<Run>, ScaleEr
         });
     }
     if out.is_empty() {
-        return Err(ScaleError::Bad(
-            "an extrapolation in the cell side: no seed is in every series".into(),
-        ));
+        return Err(ScaleError::NoCommonSeed);
     }
     Ok(out)
 }
@@ -281,11 +276,11 @@ pub fn shift(a: &[f64], b: &[f64]) -> Result<Shift, ScaleError> {
 /// freedom); the runs' exponents in the same seed order.
 pub fn paired_shift(a: &[f64], b: &[f64]) -> Result<Shift, ScaleError> {
     if a.len() != b.len() {
-        return Err(ScaleError::Bad(format!(
-            "a paired shift needs the same runs: {} against {}",
-            a.len(),
-            b.len()
-        )));
+        return Err(ScaleError::Unpaired {
+            what: "a paired shift needs the same runs",
+            a: a.len(),
+            b: b.len(),
+        });
     }
     let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| y - x).collect();
     let e = estimate(&d)?;

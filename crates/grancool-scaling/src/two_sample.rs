@@ -58,9 +58,9 @@ pub fn welch(a: &[f64], b: &[f64]) -> Result<Welch, ScaleError> {
             });
         }
         if x.iter().any(|v| !v.is_finite()) {
-            return Err(ScaleError::Bad(format!(
-                "two-sample test: the {name} ensemble has a value that is not finite"
-            )));
+            return Err(ScaleError::NonFinite {
+                name: name.to_string(),
+            });
         }
     }
     let (ma, mb) = (moments(a), moments(b));
@@ -110,11 +110,11 @@ pub struct Paired {
 
 pub fn paired(a: &[f64], b: &[f64]) -> Result<Paired, ScaleError> {
     if a.len() != b.len() || a.len() < 2 {
-        return Err(ScaleError::Bad(format!(
-            "paired test: needs two equal samples of at least 2, got {} and {}",
-            a.len(),
-            b.len()
-        )));
+        return Err(ScaleError::Unpaired {
+            what: "paired test: needs two equal samples of at least 2",
+            a: a.len(),
+            b: b.len(),
+        });
     }
     let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| y - x).collect();
     let m = moments(&d);

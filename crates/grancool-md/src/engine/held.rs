@@ -27,7 +27,7 @@ use grancool_core::{Model, SimBox, min_image};
 use crate::exact::{self, Relative};
 
 use super::event::Event;
-use super::{Engine, MdError};
+use super::{Engine, MdError, StateError};
 
 /// A hold as a checkpoint keeps it: the two particles (engine order,
 /// i < j), the step at which the contact was found, their flights before
@@ -468,10 +468,12 @@ impl Engine {
         for rec in recs {
             let n = ev.hot.len() as u32;
             if rec.i >= n || rec.j >= n || rec.i == rec.j {
-                return Err(MdError::Input(format!(
-                    "a held pair ({}, {}) names no two particles of the {n}",
-                    rec.i, rec.j
-                )));
+                return Err(StateError::HeldPairIndex {
+                    i: rec.i,
+                    j: rec.j,
+                    n,
+                }
+                .into());
             }
             for (q, p) in [rec.i, rec.j].into_iter().enumerate() {
                 let hp = &mut ev.hot[p as usize];
@@ -480,10 +482,7 @@ impl Engine {
                 hp.stamp = rec.stamp[q];
             }
             if !self.try_hold(ev, *rec, false) {
-                return Err(MdError::Input(format!(
-                    "the held pair ({}, {}) of the state does not solve",
-                    rec.i, rec.j
-                )));
+                return Err(StateError::HeldPairUnsolved { i: rec.i, j: rec.j }.into());
             }
         }
         Ok(())

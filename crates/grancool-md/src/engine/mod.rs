@@ -27,7 +27,7 @@ use rayon::prelude::*;
 
 pub use held::{CollisionCounts, HeldRecord};
 use list::{Grid, VerletList};
-pub use params::{Collisions, DEFAULT_SKIN, EngineMode, MdError, MdParams, Scheme};
+pub use params::{Collisions, DEFAULT_SKIN, EngineMode, MdError, MdParams, Scheme, StateError};
 pub use records::Contact;
 use records::Records;
 
@@ -246,53 +246,50 @@ impl Engine {
         params.validate()?;
         let n = state.particles.len();
         if n == 0 {
-            return Err(MdError::Input("no particles".into()));
+            return Err(StateError::NoParticles.into());
         }
         if n > u32::MAX as usize / 64 {
-            return Err(MdError::Input(format!(
-                "{n} particles is more than the engine indexes"
-            )));
+            return Err(StateError::TooMany { n }.into());
         }
         if state.x_ref.iter().any(|c| c.len() != n) {
-            return Err(MdError::Input(
-                "reference positions do not match the particles".into(),
-            ));
+            return Err(StateError::Length {
+                what: "reference positions",
+                n,
+            }
+            .into());
         }
         let max_level = params.dt_rule.map_or(1, |r| r.max_stride);
         if state.dt_level == 0 || state.dt_level > max_level {
-            return Err(MdError::Input(format!(
-                "step level {} is outside 1..={max_level} for this time-step rule",
-                state.dt_level
-            )));
+            return Err(StateError::StepLevel {
+                level: state.dt_level,
+                max: max_level,
+            }
+            .into());
         }
         if let Some(f) = &state.flight {
             if f.stamp.len() != n || f.x0.iter().any(|c| c.len() != n) {
-                return Err(MdError::Input(
-                    "the free flights do not match the particles".into(),
-                ));
+                return Err(StateError::Length {
+                    what: "free flights",
+                    n,
+                }
+                .into());
             }
             if f.stamp.iter().any(|&s| s > state.step) {
-                return Err(MdError::Input(format!(
-                    "a flight's stamp lies after the state's step {}",
-                    state.step
-                )));
+                return Err(StateError::StampAhead { step: state.step }.into());
             }
         }
         if state.disp_bound.is_nan() || state.disp_bound < 0.0 {
-            return Err(MdError::Input(format!(
-                "displacement bound must be >= 0, got {}",
-                state.disp_bound
-            )));
+            return Err(StateError::DisplacementBound(state.disp_bound).into());
         }
         let l = simbox.l;
         let r_cut = params.model.r2 + params.skin;
         // Below this the nearest image of a pair within reach is not unique.
         if l < 2.0 * r_cut {
-            return Err(MdError::Input(format!(
-                "the box side {l:.4} is below 2 (r2 + skin) = {:.4}: the minimum-image \
-                 convention breaks; use more particles or a lower density",
-                2.0 * r_cut
-            )));
+            return Err(StateError::BoxTooSmall {
+                l,
+                min: 2.0 * r_cut,
+            }
+            .into());
         }
         // Cells of side >= r_cut, at most about 2N of them, at least 3 a side.
         let nc_max = ((2 * n) as f64).cbrt().ceil().max(3.0) as usize;

@@ -202,6 +202,46 @@ pub enum MdError {
     /// The engine's parameters are out of range (the error names the field).
     #[error(transparent)]
     Params(#[from] ParamError),
+    /// The state given to the engine is not one it can continue.
     #[error("bad input state: {0}")]
-    Input(String),
+    Input(#[from] StateError),
+}
+
+/// What is wrong with a state given to [`crate::Engine::from_state`] (a
+/// snapshot or checkpoint read back).
+#[derive(Debug, Clone, PartialEq, Error)]
+pub enum StateError {
+    #[error("no particles")]
+    NoParticles,
+    #[error("{n} particles is more than the engine indexes")]
+    TooMany { n: usize },
+    /// An array of the state has another length than the particles.
+    #[error("the {what} do not match the {n} particles")]
+    Length { what: &'static str, n: usize },
+    #[error("step level {level} is outside 1..={max} for this time-step rule")]
+    StepLevel { level: u64, max: u64 },
+    #[error("a flight's stamp lies after the state's step {step}")]
+    StampAhead { step: u64 },
+    #[error("displacement bound must be >= 0, got {0}")]
+    DisplacementBound(f64),
+    #[error(
+        "the box side {l:.4} is below 2 (r2 + skin) = {min:.4}: the minimum-image convention \
+         breaks; use more particles or a lower density"
+    )]
+    BoxTooSmall { l: f64, min: f64 },
+    #[error("a held pair ({i}, {j}) names no two particles of the {n}")]
+    HeldPairIndex { i: u32, j: u32, n: u32 },
+    #[error("the held pair ({i}, {j}) of the state does not solve")]
+    HeldPairUnsolved { i: u32, j: u32 },
+    /// A protocol run on an engine made for another step.
+    #[error(
+        "the engine's step (dt {dt}, rule {rule:?}) is not the protocol's (dt {proto_dt}, rule \
+         {proto_rule:?})"
+    )]
+    OtherStep {
+        dt: f64,
+        rule: Option<crate::DtRule>,
+        proto_dt: f64,
+        proto_rule: Option<crate::DtRule>,
+    },
 }
