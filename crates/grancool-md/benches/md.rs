@@ -154,14 +154,88 @@ fn main() {
     if std::env::args().any(|a| a == "--fork-join") {
         return;
     }
+    let stream = stream_bandwidth();
+    println!(
+        "memory bandwidth (STREAM-like, arrays of {} MiB, best of {STREAM_REPS}): copy {:.1} GB/s \
+         on 1 thread, {:.1} on 2; triad {:.1} and {:.1} GB/s",
+        (STREAM_LEN * 8) >> 20,
+        stream[0][0] / 1e9,
+        stream[0][1] / 1e9,
+        stream[1][0] / 1e9,
+        stream[1][1] / 1e9
+    );
     for &(n, steps) in &[(50_000usize, 2000usize), (400_000, 600)] {
-        bench_size(n, steps, quick);
+        bench_size(n, steps, quick, &stream);
     }
+}
+
+/// Elements of each STREAM array: 256 MiB of f64, eight times this
+/// machine's 32 MiB L3, so the loops run from memory.
+const STREAM_LEN: usize = 1 << 25;
+const STREAM_REPS: usize = 5;
+
+/// Bytes per second of `c = a` (copy: 16 B an element, read and write, as
+/// STREAM counts them) and `a = b + s c` (triad: 24 B), on 1 and 2 threads
+/// (rayon, each thread its half of the arrays): `[copy, triad][threads]`.
+fn stream_bandwidth() -> [[f64; 2]; 2] {
+    use rayon::prelude::*;
+    let mut a = vec![1.0f64; STREAM_LEN];
+    let b = vec![2.0f64; STREAM_LEN];
+    let mut c = vec![0.5f64; STREAM_LEN];
+    let mut out = [[0.0f64; 2]; 2];
+    for (k, threads) in [1usize, 2].into_iter().enumerate() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let part = STREAM_LEN / threads;
+        pool.install(|| {
+            for _ in 0..STREAM_REPS {
+                let t = Instant::now();
+                c.par_chunks_mut(part)
+                    .zip(a.par_chunks(part))
+                    .for_each(|(c, a)| c.copy_from_slice(a));
+                let copy = 16.0 * STREAM_LEN as f64 / t.elapsed().as_secs_f64();
+                let t = Instant::now();
+                a.par_chunks_mut(part)
+                    .zip(b.par_chunks(part).zip(c.par_chunks(part)))
+                    .for_each(|(a, (b, c))| {
+                        for ((a, b), c) in a.iter_mut().zip(b).zip(c) {
+                            *a = b + 3.0 * c;
+                        }
+                    });
+                let triad = 24.0 * STREAM_LEN as f64 / t.elapsed().as_secs_f64();
+                out[0][k] = out[0][k].max(copy);
+                out[1][k] = out[1][k].max(triad);
+            }
+        });
+        std::hint::black_box(&a);
+    }
+    out
+}
+
+/// Bytes a stepped step streams per particle at μ = 0, counted from the
+/// arrays its passes read and write once each (a model: what the caches
+/// hold is not subtracted, so at N = 50000, whose arrays fit the L3, it is
+/// an upper bound on memory traffic): the fused half-kick and drift (x and
+/// v read and written, 96 B, and the force records of the particles in
+/// contact), the contact search (each list pair's indices and wake, 12 B,
+/// the positions it reads, 24 B a particle, the contacts it writes), the
+/// force gather with the second half-kick (contacts read, v read and
+/// written, 48 B, force records written).
+fn streamed_bytes(list_pairs_per_n: f64, contacts_per_n: f64) -> f64 {
+    let contact = std::mem::size_of::<grancool_md::Contact>() as f64;
+    // (u32, [f64; 3]) per particle in contact, two particles a contact.
+    let force_rec = std::mem::size_of::<(u32, [f64; 3])>() as f64 * 2.0 * contacts_per_n;
+    let kick_drift = 96.0 + force_rec;
+    let search = 12.0 * list_pairs_per_n + 24.0 + contact * contacts_per_n;
+    let gather = contact * contacts_per_n + 48.0 + force_rec;
+    kick_drift + search + gather
 }
 
 /// One size's figures: the baseline, 1 and 2 threads hot and cold, the
 /// steady state and a really cooled gas.
-fn bench_size(n: usize, steps: usize, quick: bool) {
+fn bench_size(n: usize, steps: usize, quick: bool, stream: &[[f64; 2]; 2]) {
     let (n, steps) = if quick {
         (n / 10, steps / 4)
     } else {
@@ -240,7 +314,7 @@ fn bench_size(n: usize, steps: usize, quick: bool) {
         base.iter().copied().fold(f64::INFINITY, f64::min) / 1e6,
         base.iter().copied().fold(0.0, f64::max) / 1e6,
     );
-    print_threads(&runs, base_med, n, steps);
+    print_threads(&runs, base_med, n, steps, stream);
     // Steady state: mu = 0 at T = 1 (no cooling), 1 and 2 threads.
     let steady: Vec<f64> = pools
         .iter()
@@ -293,7 +367,13 @@ fn bench_size(n: usize, steps: usize, quick: bool) {
 
 /// Each thread count's rate, its ratio to the baseline and where its time
 /// went.
-fn print_threads(runs: &[Vec<Run>; 2], base_med: f64, n: usize, steps: usize) {
+fn print_threads(
+    runs: &[Vec<Run>; 2],
+    base_med: f64,
+    n: usize,
+    steps: usize,
+    stream: &[[f64; 2]; 2],
+) {
     for (k, rs) in runs.iter().enumerate() {
         let rates: Vec<f64> = rs.iter().map(|r| r.rate).collect();
         let med = median(&rates);
@@ -329,6 +409,18 @@ fn print_threads(runs: &[Vec<Run>; 2], base_med: f64, n: usize, steps: usize) {
             100.0 * tm.friction / total,
             r.bytes,
             r.rss_growth / n as f64
+        );
+        let bytes = streamed_bytes(
+            r.listed as f64 / (steps * n) as f64,
+            r.contacts as f64 / n as f64,
+        );
+        println!(
+            "     streamed: {bytes:.0} B a particle-step (counted from the passes' arrays), {:.1} GB/s \
+             at this rate = {:.2} of the STREAM copy on {} thread(s); {:.1} M particle-steps/s a core",
+            bytes * med / 1e9,
+            bytes * med / stream[0][k],
+            k + 1,
+            med / 1e6 / (k + 1) as f64
         );
     }
 }
