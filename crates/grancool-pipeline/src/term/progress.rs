@@ -76,9 +76,31 @@ pub(crate) struct Bar {
 struct Lines {
     every: Duration,
     last: Instant,
+    /// The position at the last line (None before the first).
+    last_pos: Option<u64>,
     started: Instant,
     start_pos: u64,
     msg: String,
+}
+
+/// Seconds left for `remaining` units: at the rate since the last line
+/// (`recent`: its seconds and units), where there is one, else at the rate
+/// since the start (`whole`). The rate of a long run changes by orders of
+/// magnitude (md's hot steps against its late event steps, the last
+/// placements of a random sequential addition), so the recent one says
+/// more.
+fn eta_secs(remaining: u64, recent: Option<(f64, u64)>, whole: (f64, u64)) -> f64 {
+    let at = |(secs, units): (f64, u64)| {
+        if units > 0 {
+            remaining as f64 * secs / units as f64
+        } else {
+            f64::NAN
+        }
+    };
+    match recent {
+        Some(r) if r.1 > 0 => at(r),
+        _ => at(whole),
+    }
 }
 
 fn fmt_secs(s: f64) -> String {
@@ -122,6 +144,7 @@ pub(crate) fn bar(name: &str, len: u64, template: &str) -> Bar {
         Mode::Lines(every) => Some(Lines {
             every,
             last: Instant::now(),
+            last_pos: None,
             started: Instant::now(),
             start_pos: 0,
             msg: String::new(),
@@ -168,15 +191,14 @@ impl Bar {
                 l.start_pos = pos;
             }
             if due {
+                let since_last = l.last.elapsed().as_secs_f64();
                 l.last = Instant::now();
                 let len = self.pb.length().unwrap_or(0).max(1);
                 let el = l.started.elapsed().as_secs_f64();
-                let done = pos.saturating_sub(l.start_pos) as f64;
-                let eta = if done > 0.0 {
-                    (len.saturating_sub(pos)) as f64 * el / done
-                } else {
-                    f64::NAN
-                };
+                let recent = l.last_pos.map(|p| (since_last, pos.saturating_sub(p)));
+                let whole = (el, pos.saturating_sub(l.start_pos));
+                let eta = eta_secs(len.saturating_sub(pos), recent, whole);
+                l.last_pos = Some(pos);
                 crate::term::ui::err_line(&format!(
                     "progress: {}: {:.1} % ({pos} of {len}), {}, elapsed {}, ETA {}",
                     self.name,
@@ -336,5 +358,21 @@ mod tests {
             hs.into_iter().map(|h| h.join().unwrap()).collect()
         });
         assert_eq!(names, ["md of mu=0.1 seed=1", "md of mu=0.1 seed=2"]);
+    }
+
+    #[test]
+    fn the_eta_follows_the_recent_rate_once_there_is_one() {
+        // 100 units in the first 10 s, then 10 units in the last 10 s (a
+        // rate falling as a random placement fills its box): 890 units left.
+        assert_eq!(eta_secs(890, None, (10.0, 100)), 89.0);
+        assert_eq!(eta_secs(890, Some((10.0, 10)), (20.0, 110)), 890.0);
+        // No progress since the last line: the whole run's rate; none at all:
+        // unknown.
+        assert_eq!(
+            eta_secs(890, Some((10.0, 0)), (20.0, 110)),
+            890.0 * 20.0 / 110.0
+        );
+        assert!(eta_secs(890, None, (10.0, 0)).is_nan());
+        assert_eq!(eta_secs(0, Some((10.0, 5)), (20.0, 110)), 0.0);
     }
 }
