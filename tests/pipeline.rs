@@ -1013,7 +1013,8 @@ fn dry_run_computes_nothing_and_dag_draws_the_stages() {
     assert!(!alone.contains("cost records"), "{alone}");
     let lent = run(&["run", bs, "--dry-run", "--costs-from", ps]);
     assert!(
-        lent.contains("cost records, scaled by N, this pipeline's and --costs-from's"),
+        lent.contains("cost records, scaled by N, this pipeline's and --costs-from's")
+            && lent.contains("init from the largest cached placement scaled by N"),
         "{lent}"
     );
     let o = grancool(&["run", ps, "--dry-run", "--costs-from", bs]);

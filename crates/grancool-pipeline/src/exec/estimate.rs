@@ -55,6 +55,40 @@ fn record_of(dir: &Path) -> Option<Record> {
     (rows.len() >= 2).then_some(Record { n, keys, rows })
 }
 
+/// The cached init entries' (N, wall seconds), from their manifests.
+pub(crate) fn init_records(cache: &Cache) -> Vec<(f64, f64)> {
+    let Ok(entries) = std::fs::read_dir(cache.stage_root(Stage::Init)) else {
+        return Vec::new();
+    };
+    entries
+        .filter_map(std::result::Result::ok)
+        .filter_map(|e| {
+            let manifest = read_manifest(&e.path())?;
+            let find = |head: &str| {
+                manifest
+                    .lines()
+                    .find_map(|l| l.strip_prefix(head)?.trim().parse::<f64>().ok())
+            };
+            Some((find("param init.n=")?, find("seconds ")?))
+        })
+        .filter(|&(n, s)| n > 0.0 && s > 0.0)
+        .collect()
+}
+
+/// Wall seconds of a placement of `n` particles from the init records of
+/// the largest N among them (a placement's cost a particle grows with N,
+/// as its grids leave the caches: the nearest record is the best guide),
+/// scaled by N; None without one.
+pub(crate) fn init_seconds(records: &[(f64, f64)], n: f64) -> Option<f64> {
+    let top = records.iter().map(|r| r.0).fold(f64::NAN, f64::max);
+    let per: Vec<f64> = records
+        .iter()
+        .filter(|r| r.0 == top)
+        .map(|r| r.1 / r.0)
+        .collect();
+    (!per.is_empty()).then(|| n * per.iter().sum::<f64>() / per.len() as f64)
+}
+
 /// Wall seconds of a run of `n` particles from t_a to t_b with the
 /// protocol keys `keys` (as manifests write them), from the records that
 /// share the most of those keys (each scaled by n over its own N, then
@@ -178,5 +212,15 @@ mod tests {
         let (s, _) = md_seconds(&recs, &keys("stepped"), 1000.0, (0.0, 1.0)).unwrap();
         assert!((s - 10.0).abs() < 1e-9, "{s}");
         assert!(md_seconds(&[], &keys("auto"), 1.0, (0.0, 1.0)).is_none());
+    }
+
+    #[test]
+    fn a_placement_is_estimated_from_the_largest_cached_one_scaled_by_n() {
+        // 1000 particles in 1 s, 4000 in 8 s and 6 s: the larger ones'
+        // 1.75 ms a particle.
+        let recs = [(1000.0, 1.0), (4000.0, 8.0), (4000.0, 6.0)];
+        let s = init_seconds(&recs, 8000.0).unwrap();
+        assert!((s - 14.0).abs() < 1e-9, "{s}");
+        assert!(init_seconds(&[], 8000.0).is_none());
     }
 }

@@ -100,10 +100,13 @@ pub(crate) fn run_with(
     if opts.dry_run {
         let fresh = members.len() * 4 - todo.len();
         let mut records = crate::exec::estimate::records(&cache);
+        let mut inits = crate::exec::estimate::init_records(&cache);
         let local = records.len();
         for other in &opts.costs_from {
             let q = crate::file::config::load(other)?;
-            let found = crate::exec::estimate::records(&Cache::new(&q.data));
+            let lent = Cache::new(&q.data);
+            let found = crate::exec::estimate::records(&lent);
+            inits.extend(crate::exec::estimate::init_records(&lent));
             if found.is_empty() {
                 anyhow::bail!(
                     "{}: --costs-from: its data folder {} holds no md run with a cost record \
@@ -114,7 +117,7 @@ pub(crate) fn run_with(
             }
             records.extend(found);
         }
-        dry_run(&p, &cache, (&records, local), &todo, fresh, ui);
+        dry_run(&p, &cache, (&records, local, &inits), &todo, fresh, ui);
         return Ok(Summary {
             cached: fresh,
             ..Summary::default()
@@ -240,11 +243,12 @@ fn analyse_and_publish(
 /// wall time between the member's start and end times, scaled by N; those
 /// with the member's engine and step first) or, with none, from the
 /// particle-steps per second of the cached md runs, or from 1e8 (the order
-/// measured on a 2-core machine).
+/// measured on a 2-core machine); a placement from the cached init entry of
+/// the largest N, scaled by N.
 fn dry_run(
     p: &Pipeline,
     cache: &Cache,
-    (records, local): (&[crate::exec::estimate::Record], usize),
+    (records, local, inits): (&[crate::exec::estimate::Record], usize, &[(f64, f64)]),
     todo: &[(&Member, Stage)],
     fresh: usize,
     ui: Ui,
@@ -281,7 +285,10 @@ fn dry_run(
             .flatten();
         let secs = match *stage {
             Stage::Md => from_records.map_or(m.n as f64 * steps / rate, |e| e.0),
-            Stage::Init => 6.5e-5 * m.n as f64,
+            // A placement's cost measured here (6.5e-5 s a particle at
+            // N = 400000, 2026-12-24) without a record.
+            Stage::Init => crate::exec::estimate::init_seconds(inits, m.n as f64)
+                .unwrap_or(6.5e-5 * m.n as f64),
             _ => 1.0,
         };
         if let Some((_, k)) = from_records {
@@ -307,9 +314,14 @@ fn dry_run(
     } else {
         format!("md at {basis}")
     };
+    let init_basis = if inits.is_empty() {
+        ""
+    } else {
+        ", init from the largest cached placement scaled by N"
+    };
     ui.say(format!(
-        "dry run: {} stages to compute, {fresh} cached; about {:.0} s in all, {basis}; then the \
-         analysis, publishing and report",
+        "dry run: {} stages to compute, {fresh} cached; about {:.0} s in all, {basis}{init_basis}; \
+         then the analysis, publishing and report",
         todo.len(),
         total
     ));
