@@ -1,12 +1,60 @@
 //! `run --dry-run`'s md estimates from the cost records of cached md
 //! entries (`cost.csv`): each record's wall time as a function of t, read
-//! between the member's start and end and scaled by the particle count.
+//! between the member's start and end and scaled by the particle count;
+//! and its placements' from the cached init entries' seconds.
 
 use std::path::Path;
 
 use crate::cache::plan::Stage;
-use crate::cache::store::{Cache, read_manifest};
+use crate::cache::store::{Cache, read_manifest, stage_seconds};
 use crate::formats::cost::{COST_FILE, CostRow, read_cost};
+
+/// What a dry run estimates from: the md cost records and the placements'
+/// (N, seconds) of this pipeline's cache and of the caches lent to it.
+pub(crate) struct Sources {
+    pub md: Vec<Record>,
+    /// How many of `md` are this pipeline's own.
+    pub own_md: usize,
+    pub init: Vec<(f64, f64)>,
+}
+
+impl Sources {
+    /// `own`'s records, then those of each lent pipeline (its file and its
+    /// data folder); a lent one without md cost records is an error naming
+    /// it.
+    pub(crate) fn gather(
+        own: &Cache,
+        lent: &[(&Path, std::path::PathBuf)],
+    ) -> anyhow::Result<Self> {
+        let mut md = records(own);
+        let own_md = md.len();
+        let mut init = init_records(own);
+        for (file, data) in lent {
+            let cache = Cache::new(data);
+            let found = records(&cache);
+            if found.is_empty() {
+                anyhow::bail!(
+                    "{}: --costs-from: its data folder {} holds no md run with a cost record \
+                     (cost.csv)",
+                    file.display(),
+                    data.display()
+                );
+            }
+            md.extend(found);
+            init.extend(init_records(&cache));
+        }
+        Ok(Self { md, own_md, init })
+    }
+}
+
+/// A manifest's `param KEY=VALUE` value.
+fn manifest_param<'a>(manifest: &'a str, key: &str) -> Option<&'a str> {
+    manifest.lines().find_map(|l| {
+        l.strip_prefix("param ")?
+            .strip_prefix(key)?
+            .strip_prefix('=')
+    })
+}
 
 /// One cached md run's record: its N, the protocol keys it ran with
 /// (`engine`, `dt`, `dt_max`, `collisions`, `mu`, as its manifest writes
@@ -27,7 +75,7 @@ const MATCH: [&str; 5] = [
 ];
 
 /// The cost records of every md entry in the cache that has one.
-pub(crate) fn records(cache: &Cache) -> Vec<Record> {
+fn records(cache: &Cache) -> Vec<Record> {
     let Ok(entries) = std::fs::read_dir(cache.stage_root(Stage::Md)) else {
         return Vec::new();
     };
@@ -40,36 +88,27 @@ pub(crate) fn records(cache: &Cache) -> Vec<Record> {
 fn record_of(dir: &Path) -> Option<Record> {
     let manifest = read_manifest(dir)?;
     let rows = read_cost(&dir.join(COST_FILE)).ok()?;
-    let param = |k: &str| {
-        let head = format!("param {k}=");
-        manifest
-            .lines()
-            .find_map(|l| l.strip_prefix(head.as_str()))
-            .map(str::to_string)
-    };
-    let n = param("init.n")?.parse().ok()?;
+    let n = manifest_param(&manifest, "init.n")?.parse().ok()?;
     let keys = MATCH
         .iter()
-        .filter_map(|k| param(k).map(|v| ((*k).to_string(), v)))
+        .filter_map(|k| manifest_param(&manifest, k).map(|v| ((*k).to_string(), v.to_string())))
         .collect();
     (rows.len() >= 2).then_some(Record { n, keys, rows })
 }
 
 /// The cached init entries' (N, wall seconds), from their manifests.
-pub(crate) fn init_records(cache: &Cache) -> Vec<(f64, f64)> {
+fn init_records(cache: &Cache) -> Vec<(f64, f64)> {
     let Ok(entries) = std::fs::read_dir(cache.stage_root(Stage::Init)) else {
         return Vec::new();
     };
     entries
         .filter_map(std::result::Result::ok)
         .filter_map(|e| {
-            let manifest = read_manifest(&e.path())?;
-            let find = |head: &str| {
-                manifest
-                    .lines()
-                    .find_map(|l| l.strip_prefix(head)?.trim().parse::<f64>().ok())
-            };
-            Some((find("param init.n=")?, find("seconds ")?))
+            let dir = e.path();
+            let n = manifest_param(&read_manifest(&dir)?, "init.n")?
+                .parse()
+                .ok()?;
+            Some((n, stage_seconds(&dir)?))
         })
         .filter(|&(n, s)| n > 0.0 && s > 0.0)
         .collect()

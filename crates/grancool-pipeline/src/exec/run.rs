@@ -99,25 +99,13 @@ pub(crate) fn run_with(
     let todo = job.todo(&members);
     if opts.dry_run {
         let fresh = members.len() * 4 - todo.len();
-        let mut records = crate::exec::estimate::records(&cache);
-        let mut inits = crate::exec::estimate::init_records(&cache);
-        let local = records.len();
-        for other in &opts.costs_from {
-            let q = crate::file::config::load(other)?;
-            let lent = Cache::new(&q.data);
-            let found = crate::exec::estimate::records(&lent);
-            inits.extend(crate::exec::estimate::init_records(&lent));
-            if found.is_empty() {
-                anyhow::bail!(
-                    "{}: --costs-from: its data folder {} holds no md run with a cost record \
-                     (cost.csv)",
-                    other.display(),
-                    q.data.display()
-                );
-            }
-            records.extend(found);
-        }
-        dry_run(&p, &cache, (&records, local, &inits), &todo, fresh, ui);
+        let lent = opts
+            .costs_from
+            .iter()
+            .map(|f| Ok((f.as_path(), crate::file::config::load(f)?.data)))
+            .collect::<Result<Vec<_>>>()?;
+        let sources = crate::exec::estimate::Sources::gather(&cache, &lent)?;
+        dry_run(&p, &cache, &sources, &todo, fresh, ui);
         return Ok(Summary {
             cached: fresh,
             ..Summary::default()
@@ -248,7 +236,7 @@ fn analyse_and_publish(
 fn dry_run(
     p: &Pipeline,
     cache: &Cache,
-    (records, local, inits): (&[crate::exec::estimate::Record], usize, &[(f64, f64)]),
+    sources: &crate::exec::estimate::Sources,
     todo: &[(&Member, Stage)],
     fresh: usize,
     ui: Ui,
@@ -280,14 +268,14 @@ fn dry_run(
             .then(|| {
                 let params = crate::cache::plan::stage_params(p, m, Stage::Md);
                 let span = (proto.time_of(start), proto.t_end);
-                crate::exec::estimate::md_seconds(records, &params, m.n as f64, span)
+                crate::exec::estimate::md_seconds(&sources.md, &params, m.n as f64, span)
             })
             .flatten();
         let secs = match *stage {
             Stage::Md => from_records.map_or(m.n as f64 * steps / rate, |e| e.0),
             // A placement's cost measured here (6.5e-5 s a particle at
             // N = 400000, 2026-12-24) without a record.
-            Stage::Init => crate::exec::estimate::init_seconds(inits, m.n as f64)
+            Stage::Init => crate::exec::estimate::init_seconds(&sources.init, m.n as f64)
                 .unwrap_or(6.5e-5 * m.n as f64),
             _ => 1.0,
         };
@@ -305,7 +293,7 @@ fn dry_run(
         format!(
             "md from the wall time of {used_records} cached md runs of the same kind (their \
              cost records, scaled by N{})",
-            if records.len() > local {
+            if sources.md.len() > sources.own_md {
                 ", this pipeline's and --costs-from's"
             } else {
                 ""
@@ -314,7 +302,7 @@ fn dry_run(
     } else {
         format!("md at {basis}")
     };
-    let init_basis = if inits.is_empty() {
+    let init_basis = if sources.init.is_empty() {
         ""
     } else {
         ", init from the largest cached placement scaled by N"
