@@ -147,10 +147,11 @@ pub(crate) fn from_yaml<T: DeserializeOwned>(text: &str) -> Result<T, serde_saph
 }
 
 /// The fields of a flat parameter struct (scalars, options, unit enums,
-/// lists), in declaration order, without the ones it does not serialise.
+/// lists), in declaration order, without the ones it does not serialise:
+/// from its `Serialize` directly, no text in between (every section of the
+/// pipeline file is flat: a test says so).
 pub(crate) fn fields<T: Serialize>(x: &T) -> Vec<(String, Leaf)> {
-    let text = serde_saphyr::to_string(x).unwrap_or_default();
-    from_yaml::<Fields>(&text).map_or_else(|_| Vec::new(), |f| f.0)
+    super::fields::struct_fields(x).unwrap_or_default()
 }
 
 /// `x` with the fields in `set` (field, YAML value) replaced, read back
@@ -233,6 +234,106 @@ mod tests {
                 .unwrap()
                 .1,
             Leaf::Null
+        );
+    }
+
+    /// The route the keys took before the direct one: the struct printed
+    /// as YAML and read back.
+    fn fields_through_yaml<T: Serialize>(x: &T) -> Vec<(String, Leaf)> {
+        let text = serde_saphyr::to_string(x).unwrap();
+        from_yaml::<Fields>(&text).unwrap().0
+    }
+
+    /// Each field as the key spells it, with its kind: the keys' lines.
+    fn spelled(f: &[(String, Leaf)]) -> Vec<(String, String, String)> {
+        f.iter()
+            .map(|(k, v)| {
+                let kind = format!("{v:?}").split('(').next().unwrap().to_string();
+                (k.clone(), kind, v.key_text())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn every_pipeline_file_gives_the_keys_it_gave_through_yaml() {
+        // Every section of every committed pipeline file, through the direct
+        // route and the YAML one: the same fields, kinds and key texts, so
+        // every cache entry keeps its key.
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../pipelines");
+        let mut files = 0;
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let path = e.unwrap().path();
+            if path.extension().is_none_or(|x| x != "yaml") {
+                continue;
+            }
+            let Ok(p) = crate::file::config::load(&path) else {
+                continue;
+            };
+            files += 1;
+            let check = |name: &str, direct: Vec<(String, Leaf)>, yaml: Vec<(String, Leaf)>| {
+                assert!(
+                    !direct.is_empty(),
+                    "{}: {name} gave no fields",
+                    path.display()
+                );
+                assert_eq!(
+                    spelled(&direct),
+                    spelled(&yaml),
+                    "{}: {name}",
+                    path.display()
+                );
+            };
+            check("model", fields(&p.model), fields_through_yaml(&p.model));
+            check("init", fields(&p.init), fields_through_yaml(&p.init));
+            check(
+                "ensemble",
+                fields(&p.ensemble),
+                fields_through_yaml(&p.ensemble),
+            );
+            check(
+                "protocol",
+                fields(&p.protocol),
+                fields_through_yaml(&p.protocol),
+            );
+            check("grid", fields(&p.grid), fields_through_yaml(&p.grid));
+            check(
+                "analysis",
+                fields(&p.analysis),
+                fields_through_yaml(&p.analysis),
+            );
+            check(
+                "executor",
+                fields(&p.executor),
+                fields_through_yaml(&p.executor),
+            );
+        }
+        assert!(
+            files >= 10,
+            "{files} pipeline files read from {}",
+            dir.display()
+        );
+    }
+
+    #[test]
+    fn a_nested_value_is_not_a_flat_field() {
+        #[derive(Serialize)]
+        struct Inner {
+            a: f64,
+        }
+        #[derive(Serialize)]
+        struct Outer {
+            x: f64,
+            inner: Inner,
+        }
+        let e = super::super::fields::struct_fields(&Outer {
+            x: 1.0,
+            inner: Inner { a: 2.0 },
+        })
+        .unwrap_err();
+        assert!(e.to_string().contains("Inner"), "{e}");
+        assert_eq!(
+            super::super::fields::struct_fields(&Inner { a: 0.1 }).unwrap(),
+            vec![("a".to_string(), Leaf::Float(0.1))]
         );
     }
 
