@@ -537,6 +537,61 @@ fn md_with_the_event_engine_resumes_bit_identically() {
 }
 
 #[test]
+fn md_with_exact_collisions_resumes_bit_identically() {
+    // The checkpoint's collision count once took the protocol's
+    // `md.collisions` key (the mode, `exact`), and every resume of such a
+    // run was refused as another protocol's.
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "4000", "0.15");
+    let extra = [
+        "--dt-max",
+        "0.002",
+        "--t-end",
+        "12",
+        "--engine",
+        "event",
+        "--collisions",
+        "exact",
+    ];
+    let ra = killed_and_resumed(dir.path(), input.to_str().unwrap(), &extra);
+    let t = &ra.iter().find(|(n, _)| n == "thermo.parquet").unwrap().1;
+    assert!(*t.u64("collisions").unwrap().last().unwrap() > 0);
+}
+
+#[test]
+fn md_with_a_relaxation_step_of_its_own_resumes_bit_identically() {
+    // dt_relax = 4 dt: the relaxation in a quarter of the steps, the
+    // cooling at dt; killed and resumed inside both.
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "3000", "1.732");
+    // Thermo rows every 100 base steps, a multiple of the stride (at 50 a
+    // step of 2 lands on every second row: 13 steps a row, not 12.5).
+    let extra = [
+        "--dt-relax",
+        "0.002",
+        "--t-relax",
+        "2",
+        "--thermo-every",
+        "100",
+    ];
+    let ra = killed_and_resumed(dir.path(), input.to_str().unwrap(), &extra);
+    let t = &ra.iter().find(|(n, _)| n == "thermo.parquet").unwrap().1;
+    let (steps, taken, dts) = (
+        t.u64("step").unwrap(),
+        t.u64("n_steps").unwrap(),
+        t.f64("dt").unwrap(),
+    );
+    let at0 = steps
+        .iter()
+        .position(|&s| s == 4000)
+        .expect("a row at t = 0");
+    assert_eq!(steps[1], 100);
+    assert_eq!(taken[at0], 1000, "the relaxation's 4000 base steps in 1000");
+    assert_eq!(*taken.last().unwrap(), 1000 + 8000);
+    assert!(dts[1..at0].iter().all(|&d| d == 0.002), "{:?}", &dts[..at0]);
+}
+
+#[test]
 fn md_with_the_adaptive_step_lands_on_every_output_time_and_resumes_bit_identically() {
     // A cold start (v0 = 0.15, T about 0.0075), where the rule lengthens the step.
     let dir = tempfile::tempdir().unwrap();

@@ -40,6 +40,13 @@ pub struct Protocol {
     /// [default: none: every step is dt, the paper's protocol].
     #[arg(long)]
     pub dt_max: Option<f64>,
+    /// The elastic relaxation's step, a whole multiple of dt [default:
+    /// none: dt, or the rule's, as the cooling]. The relaxation only has to
+    /// reach the equilibrium elastic gas (docs/timestep.md measures the
+    /// relaxed states against dt's); left out of the md cache key when
+    /// unset.
+    #[arg(long)]
+    pub dt_relax: Option<f64>,
     /// Steps per contact n_c of the adaptive rule (module `timestep`).
     #[arg(long, default_value_t = Protocol::default().dt_steps_per_contact)]
     pub dt_steps_per_contact: f64,
@@ -87,6 +94,7 @@ impl Default for Protocol {
             t_end: 300.0,
             dt: 0.0005,
             dt_max: None,
+            dt_relax: None,
             dt_steps_per_contact: DEFAULT_STEPS_PER_CONTACT,
             thermo_every: 200,
             snapshots_per_decade: 4,
@@ -111,6 +119,11 @@ pub(crate) const MAX_CHECKPOINT_SECS: f64 = 1e9;
 /// mistake in dt or t_end, refused with its size before anything starts.
 pub const MAX_STEPS: f64 = 1e10;
 
+/// The longest relaxation step, in base steps: at 8 (dt_relax = 0.004 at
+/// the paper's dt) the hot gas's mean collision gets about 3 steps, and the
+/// fastest ones fewer.
+pub(crate) const MAX_RELAX_STRIDE: u64 = 8;
+
 /// Steps per contact of the adaptive rule unless set (chosen from the
 /// measurements in the crate docs).
 pub const DEFAULT_STEPS_PER_CONTACT: f64 = 12.0;
@@ -125,6 +138,30 @@ impl Protocol {
         self.dt_max
             .map(|m| DtRule::new(self.dt, m, self.dt_steps_per_contact))
             .transpose()
+    }
+
+    /// The relaxation's stride in base steps: `dt_relax` / dt, a whole
+    /// number, at most [`MAX_RELAX_STRIDE`]; `None` without `dt_relax` (the
+    /// relaxation steps as the cooling does).
+    pub fn relax_stride(&self) -> Result<Option<u64>, ParamError> {
+        let Some(d) = self.dt_relax else {
+            return Ok(None);
+        };
+        let k = d / self.dt;
+        let whole = k.round();
+        if !(d.is_finite() && d > 0.0)
+            || (k - whole).abs() > 1e-9 * k.max(1.0)
+            || !(1.0..=MAX_RELAX_STRIDE as f64).contains(&whole)
+        {
+            return Err(ParamError::new(
+                "dt_relax",
+                format!(
+                    "{d} must be a whole multiple of dt = {} from 1 to {MAX_RELAX_STRIDE} times it",
+                    self.dt
+                ),
+            ));
+        }
+        Ok(Some(whole as u64))
     }
 
     /// The engine's parameters for a run of this protocol with `model`
@@ -142,6 +179,7 @@ impl Protocol {
     pub fn validate(&self) -> Result<(), ParamError> {
         validate_positive("dt", self.dt)?;
         self.dt_rule()?;
+        self.relax_stride()?;
         validate_positive("skin", self.skin)?;
         let ck = self.checkpoint_secs;
         if !(ck.is_finite() && (MIN_CHECKPOINT_SECS..=MAX_CHECKPOINT_SECS).contains(&ck)) {
@@ -200,6 +238,16 @@ impl Protocol {
             ));
         }
         Ok(())
+    }
+
+    /// The stride the next step asks for at the engine's step: the
+    /// relaxation's own or the engine's rule's (before the output times
+    /// shorten it).
+    pub fn stride_at(&self, engine: &Engine) -> u64 {
+        match self.relax_stride() {
+            Ok(Some(k)) if engine.step() < self.n_relax() => k,
+            _ => engine.dt_level(),
+        }
     }
 
     pub fn n_relax(&self) -> u64 {
@@ -268,8 +316,9 @@ pub struct ThermoRow {
     pub contacts: u64,
     pub min_distance: f64,
     pub rebuilds: u64,
-    /// The step the time-step rule asks for now (dt · stride; `dt` at a fixed
-    /// step). Steps that land on an output time are shorter.
+    /// The step asked for now: dt · stride, the relaxation's (`dt_relax`)
+    /// or the time-step rule's (`dt` at a fixed step). Steps that land on
+    /// an output time are shorter.
     pub dt: f64,
     /// Integration steps taken so far.
     pub n_steps: u64,
@@ -303,7 +352,7 @@ impl ThermoRow {
             contacts: engine.n_contacts() as u64,
             min_distance: engine.min_pair_distance(),
             rebuilds: engine.n_rebuilds(),
-            dt: proto.dt * engine.dt_level() as f64,
+            dt: proto.dt * proto.stride_at(engine) as f64,
             n_steps: engine.n_steps(),
             stuck: engine.last_cost().stuck as u64,
             event_steps: engine.event_steps(),
@@ -368,6 +417,7 @@ fn run_steps(
     let params = |e: ParamError| RunError::Md(MdError::Params(e));
     proto.validate().map_err(params)?;
     let rule = proto.dt_rule().map_err(params)?;
+    let relax_stride = proto.relax_stride().map_err(params)?;
     if engine.params().dt_rule != rule || engine.params().dt != proto.dt {
         return Err(RunError::Md(
             StateError::OtherStep {
@@ -397,7 +447,12 @@ fn run_steps(
         if let Some(&s) = snaps.get(next_snap) {
             event = event.min(s);
         }
-        let stride = engine.dt_level().min(event - step);
+        // The relaxation at its own step if it has one, the rule's otherwise.
+        let level = match relax_stride {
+            Some(k) if step < n_relax => k,
+            _ => engine.dt_level(),
+        };
+        let stride = level.min(event - step);
         // Friction acts in the cooling only.
         engine
             .step_with(stride, step >= n_relax)

@@ -159,11 +159,18 @@ pub(crate) const NOT_IN_KEY: [(&str, &str); 4] = [
 /// Fields added after cache entries were made with them at this value:
 /// in the key only when they differ from it, so those entries keep their
 /// keys (the value is what every such entry computed).
-pub(crate) const IN_KEY_UNLESS: [(&str, &str, &str); 1] = [(
-    "protocol.collisions",
-    "stepped",
-    "md 0.5's only way (an exact contact is new in md 0.5.1's event engine)",
-)];
+pub(crate) const IN_KEY_UNLESS: [(&str, &str, &str); 2] = [
+    (
+        "protocol.collisions",
+        "stepped",
+        "md 0.5's only way (an exact contact is new in md 0.5.1's event engine)",
+    ),
+    (
+        "protocol.dt_relax",
+        "none",
+        "the relaxation at the cooling's step, the only way before dt_relax",
+    ),
+];
 
 /// A parameter struct's fields as `section.field=value` lines, in order,
 /// less [`NOT_IN_KEY`], [`IN_KEY_UNLESS`] at its value, and the fields
@@ -621,6 +628,7 @@ mod tests {
             "ensemble.seeds" => "[2]".into(),
             "ensemble.n" => "[600, 700]".into(),
             "protocol.dt_max" => "0.003".into(),
+            "protocol.dt_relax" => "0.001".into(),
             "protocol.scheme" if value == "split" => "half-step".into(),
             "protocol.scheme" => "split".into(),
             "protocol.engine" if value == "auto" => "stepped".into(),

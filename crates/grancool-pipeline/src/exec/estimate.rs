@@ -66,10 +66,11 @@ pub(crate) struct Record {
 }
 
 /// The protocol keys a record is matched on, most telling first.
-const MATCH: [&str; 5] = [
+const MATCH: [&str; 6] = [
     "protocol.engine",
     "protocol.dt_max",
     "protocol.dt",
+    "protocol.dt_relax",
     "protocol.collisions",
     "ensemble.mu",
 ];

@@ -33,7 +33,9 @@ pub(crate) fn checkpoint_table(state: EngineState, meta: &RunMeta) -> Table {
     t.set_meta("md.n_steps", state.n_steps);
     t.set_meta("md.dt_level", state.dt_level);
     t.set_meta("md.event_steps", state.event_steps);
-    t.set_meta("md.collisions", state.collisions);
+    // Not `md.collisions`: that key is the protocol's collision mode (the
+    // runs with `collisions: exact` carry it), which a count overwrote.
+    t.set_meta("md.n_collisions", state.collisions);
     if let Some(f) = state.flight {
         let [xs, ys, zs] = f.x0;
         t.push("xs", Column::F64(xs));
@@ -130,11 +132,15 @@ pub(crate) fn checkpoint_state(t: &Table) -> Result<(EngineState, RunMeta), File
         } else {
             0
         },
-        // Checkpoints from before md counted collisions count from here.
-        collisions: if t.meta_str("md.collisions").is_ok() {
-            t.meta_parse("md.collisions")?
+        // The count was `md.collisions` before 2026-12-24 (a stepped run's
+        // checkpoint has no mode there); before md counted, none: from here.
+        collisions: if t.meta_str("md.n_collisions").is_ok() {
+            t.meta_parse("md.n_collisions")?
         } else {
-            0
+            t.meta_str("md.collisions")
+                .ok()
+                .and_then(|c| c.parse().ok())
+                .unwrap_or(0)
         },
         flight: if t.has_column("stamp") {
             Some(Flight {

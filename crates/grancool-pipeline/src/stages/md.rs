@@ -138,6 +138,9 @@ impl MdStage {
         if p.collisions != grancool_md::Collisions::Stepped {
             meta.push(("md.collisions", p.collisions.name().to_string()));
         }
+        if let Some(d) = p.dt_relax {
+            meta.push(("md.dt_relax", d.to_string()));
+        }
         meta
     }
 
