@@ -366,7 +366,7 @@ impl MdStage {
             ckpt_steps,
             last_ckpt: Instant::now(),
             last_ckpt_step: engine.step(),
-            rate: (Instant::now(), engine.n_steps()),
+            rate: (Instant::now(), engine.n_steps(), engine.step()),
             fresh: true,
             stop: stop_flag()?,
             n,
@@ -718,7 +718,9 @@ struct Files<'a> {
     ckpt_steps: Option<u64>,
     last_ckpt: Instant,
     last_ckpt_step: u64,
-    rate: (Instant, u64),
+    /// When the last progress message was made, with the integration
+    /// steps and the base step then.
+    rate: (Instant, u64, u64),
     fresh: bool,
     /// Set by SIGTERM, SIGUSR1 or SIGINT: checkpoint and stop.
     stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
@@ -851,7 +853,7 @@ impl Observer for Files<'_> {
     }
 
     fn progress(&mut self, engine: &Engine, step: u64, _total: u64) {
-        let (t0, s0) = self.rate;
+        let (t0, s0, b0) = self.rate;
         let el = t0.elapsed().as_secs_f64();
         // The first call sets a message at once (a log's first line has one),
         // and a log line gets the t of the step it is written at.
@@ -866,17 +868,32 @@ impl Observer for Files<'_> {
             let t = proto.time_of(step);
             let temp = 2.0 * engine.kinetic_energy() / (3.0 * n);
             let dt = proto.dt * engine.last_cost().stride as f64;
-            format!(
+            let mut msg = format!(
                 "t = {t:.2}, T = {temp:.3e}, dt = {dt:.2e}, {} contacts, {:.1} M particle-steps/s",
                 engine.n_contacts(),
                 rate / 1e6
-            )
+            );
+            // The bar's ETA counts base steps, which cost orders of
+            // magnitude less late than hot: the relaxation's own end, at
+            // its recent rate, is what can be told.
+            if let Some(s) = relax_left_secs(proto.n_relax(), (b0, step), el) {
+                msg.push_str(&format!(", t = 0 in {}", progress::fmt_secs(s)));
+            }
+            msg
         });
         if made {
             self.fresh = false;
-            self.rate = (Instant::now(), engine.n_steps());
+            self.rate = (Instant::now(), engine.n_steps(), step);
         }
     }
+}
+
+/// Wall seconds left to the relaxation's end (base step `n_relax`) at the
+/// rate of the base steps `from`..`to` made in `secs`; None past it or
+/// without a rate.
+fn relax_left_secs(n_relax: u64, (from, to): (u64, u64), secs: f64) -> Option<f64> {
+    (to < n_relax && to > from && secs > 0.0)
+        .then(|| (n_relax - to) as f64 * secs / (to - from) as f64)
 }
 
 /// A flag set when SIGTERM or SIGUSR1 arrives (the signals Slurm sends at
@@ -884,4 +901,22 @@ impl Observer for Files<'_> {
 /// stops cleanly instead of dying mid-step.
 fn stop_flag() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
     crate::term::stop::flag()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::relax_left_secs;
+
+    #[test]
+    fn the_relaxations_end_at_its_recent_rate() {
+        // 1000 base steps in 10 s, 9000 left: 90 s.
+        assert_eq!(relax_left_secs(10_000, (0, 1000), 10.0), Some(90.0));
+        // The recent rate, not the average since the start.
+        assert_eq!(relax_left_secs(10_000, (8000, 9000), 2.0), Some(2.0));
+        // Past the relaxation, without one, or no steps made: nothing.
+        assert_eq!(relax_left_secs(10_000, (9000, 10_000), 2.0), None);
+        assert_eq!(relax_left_secs(0, (0, 10), 2.0), None);
+        assert_eq!(relax_left_secs(10_000, (500, 500), 2.0), None);
+        assert_eq!(relax_left_secs(10_000, (0, 500), 0.0), None);
+    }
 }

@@ -103,7 +103,8 @@ fn eta_secs(remaining: u64, recent: Option<(f64, u64)>, whole: (f64, u64)) -> f6
     }
 }
 
-fn fmt_secs(s: f64) -> String {
+/// Seconds as `1h02m`, `3m05s` or `42s` (`?` if not finite).
+pub(crate) fn fmt_secs(s: f64) -> String {
     if !s.is_finite() {
         return "?".into();
     }
