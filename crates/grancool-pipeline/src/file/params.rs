@@ -244,6 +244,13 @@ mod tests {
         from_yaml::<Fields>(&text).unwrap().0
     }
 
+    type Named = Vec<(String, Leaf)>;
+
+    /// A struct's fields by both routes: direct, then through YAML.
+    fn both<T: Serialize>(x: &T) -> (Named, Named) {
+        (fields(x), fields_through_yaml(x))
+    }
+
     /// Each field as the key spells it, with its kind: the keys' lines.
     fn spelled(f: &[(String, Leaf)]) -> Vec<(String, String, String)> {
         f.iter()
@@ -270,7 +277,7 @@ mod tests {
                 continue;
             };
             files += 1;
-            let check = |name: &str, direct: Vec<(String, Leaf)>, yaml: Vec<(String, Leaf)>| {
+            let check = |name: &str, (direct, yaml): (Named, Named)| {
                 assert!(
                     !direct.is_empty(),
                     "{}: {name} gave no fields",
@@ -283,29 +290,13 @@ mod tests {
                     path.display()
                 );
             };
-            check("model", fields(&p.model), fields_through_yaml(&p.model));
-            check("init", fields(&p.init), fields_through_yaml(&p.init));
-            check(
-                "ensemble",
-                fields(&p.ensemble),
-                fields_through_yaml(&p.ensemble),
-            );
-            check(
-                "protocol",
-                fields(&p.protocol),
-                fields_through_yaml(&p.protocol),
-            );
-            check("grid", fields(&p.grid), fields_through_yaml(&p.grid));
-            check(
-                "analysis",
-                fields(&p.analysis),
-                fields_through_yaml(&p.analysis),
-            );
-            check(
-                "executor",
-                fields(&p.executor),
-                fields_through_yaml(&p.executor),
-            );
+            check("model", both(&p.model));
+            check("init", both(&p.init));
+            check("ensemble", both(&p.ensemble));
+            check("protocol", both(&p.protocol));
+            check("grid", both(&p.grid));
+            check("analysis", both(&p.analysis));
+            check("executor", both(&p.executor));
         }
         assert!(
             files >= 10,
