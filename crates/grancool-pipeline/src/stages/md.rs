@@ -108,40 +108,11 @@ pub fn input_fingerprint(p: &grancool_core::Particles) -> String {
 }
 
 impl MdStage {
-    fn protocol_meta(&self) -> Vec<(&'static str, String)> {
-        let p = &self.proto;
-        let mut meta = vec![
-            ("md.t_relax", p.t_relax.to_string()),
-            ("md.t_end", p.t_end.to_string()),
-            ("md.mu", self.params.model.mu.to_string()),
-            ("md.dt", p.dt.to_string()),
-            (
-                "md.dt_max",
-                p.dt_max.map_or("none".to_string(), |m| m.to_string()),
-            ),
-            (
-                "md.dt_steps_per_contact",
-                p.dt_steps_per_contact.to_string(),
-            ),
-            ("md.skin", self.params.skin.to_string()),
-            ("md.scheme", self.params.scheme.name().to_string()),
-            ("md.engine", self.params.engine.name().to_string()),
-            ("md.thermo_every", p.thermo_every.to_string()),
-            (
-                "md.snapshots_per_decade",
-                p.snapshots_per_decade.to_string(),
-            ),
-            ("md.snapshot_t_min", p.snapshot_t_min.to_string()),
-        ];
-        // Only when not the default, so that the states of md 0.5 (which
-        // have no such key) resume and extend as before.
-        if p.collisions != grancool_md::Collisions::Stepped {
-            meta.push(("md.collisions", p.collisions.name().to_string()));
-        }
-        if let Some(d) = p.dt_relax {
-            meta.push(("md.dt_relax", d.to_string()));
-        }
-        meta
+    /// The run's parameters as its files' `md.*` keys (what a resume and
+    /// an extension check): μ and every protocol field the md key holds,
+    /// from the protocol's own fields (no list of them here).
+    fn protocol_meta(&self) -> Vec<(String, String)> {
+        protocol_meta(self.params.model.mu, &self.proto)
     }
 
     pub fn checkpoint_path(&self) -> PathBuf {
@@ -216,7 +187,7 @@ impl MdStage {
         t.set_meta("n", n);
         t.set_meta("l", self.base.simbox.l);
         for (k, v) in self.protocol_meta() {
-            t.set_meta(k, v);
+            t.set_meta(&k, v);
         }
         t.write(&self.out.join("thermo.parquet"))?;
         // The same rows as text, like LAMMPS's log: written whole each
@@ -600,7 +571,7 @@ impl MdStage {
     /// to extend) equal to this run's.
     fn check_protocol(&self, t: &Table, path: &Path) -> Result<()> {
         for (k, v) in self.protocol_meta() {
-            let have = t.meta_str(k)?;
+            let have = t.meta_str(&k)?;
             if have != v {
                 bail!(
                     "{}: `{k}` is {have} there but {v} in this run; resume with the same \
@@ -703,7 +674,7 @@ impl MdStage {
         m.writer = "grancool md".into();
         m.extra.clear();
         for (k, v) in self.protocol_meta() {
-            m.extra.insert(k.into(), v);
+            m.extra.insert(k, v);
         }
         m.extra.insert("md.input".into(), self.input_sha.clone());
         m
@@ -888,6 +859,24 @@ impl Observer for Files<'_> {
     }
 }
 
+/// The `md.*` keys of a run with friction `mu` and protocol `p`: every
+/// field of `p` but `checkpoint_secs` (when a checkpoint is written, not
+/// what is computed), the ones the md key leaves out at their default
+/// (`IN_KEY_UNLESS`: the files of md 0.5 have no such keys) left out
+/// there too.
+fn protocol_meta(mu: f64, p: &Protocol) -> Vec<(String, String)> {
+    let mut meta = vec![("md.mu".to_string(), mu.to_string())];
+    for (k, v) in crate::file::params::fields(p) {
+        let v = v.key_text();
+        let unless =
+            |(n, d, _): &(&str, &str, &str)| n.strip_prefix("protocol.") == Some(&k) && *d == v;
+        if k != "checkpoint_secs" && !crate::cache::plan::IN_KEY_UNLESS.iter().any(unless) {
+            meta.push((format!("md.{k}"), v));
+        }
+    }
+    meta
+}
+
 /// Wall seconds left to the relaxation's end (base step `n_relax`) at the
 /// rate of the base steps `from`..`to` made in `secs`; None past it or
 /// without a rate.
@@ -905,7 +894,72 @@ fn stop_flag() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
 
 #[cfg(test)]
 mod tests {
-    use super::relax_left_secs;
+    use super::{protocol_meta, relax_left_secs};
+    use grancool_md::{Collisions, EngineMode, Protocol, Scheme};
+
+    /// The files' keys as md 0.5.1 listed them by hand: the list the
+    /// fields must give, so that every file and checkpoint written before
+    /// reads back.
+    fn by_hand(mu: f64, p: &Protocol) -> Vec<(String, String)> {
+        let mut v = vec![
+            ("md.t_relax", p.t_relax.to_string()),
+            ("md.t_end", p.t_end.to_string()),
+            ("md.mu", mu.to_string()),
+            ("md.dt", p.dt.to_string()),
+            (
+                "md.dt_max",
+                p.dt_max.map_or("none".into(), |m| m.to_string()),
+            ),
+            (
+                "md.dt_steps_per_contact",
+                p.dt_steps_per_contact.to_string(),
+            ),
+            ("md.skin", p.skin.to_string()),
+            ("md.scheme", p.scheme.name().to_string()),
+            ("md.engine", p.engine.name().to_string()),
+            ("md.thermo_every", p.thermo_every.to_string()),
+            (
+                "md.snapshots_per_decade",
+                p.snapshots_per_decade.to_string(),
+            ),
+            ("md.snapshot_t_min", p.snapshot_t_min.to_string()),
+        ];
+        if p.collisions != Collisions::Stepped {
+            v.push(("md.collisions", p.collisions.name().to_string()));
+        }
+        if let Some(d) = p.dt_relax {
+            v.push(("md.dt_relax", d.to_string()));
+        }
+        let mut v: Vec<(String, String)> = v.into_iter().map(|(k, x)| (k.to_string(), x)).collect();
+        v.sort();
+        v
+    }
+
+    #[test]
+    fn the_files_keys_are_the_protocols_fields_as_listed_before() {
+        let other = Protocol {
+            t_relax: 10.0,
+            t_end: 3000.0,
+            dt: 0.00025,
+            dt_max: Some(0.004),
+            dt_relax: Some(0.001),
+            dt_steps_per_contact: 16.0,
+            thermo_every: 100,
+            snapshots_per_decade: 7,
+            snapshot_t_min: 1e-5,
+            skin: 0.3,
+            scheme: Scheme::HalfStep,
+            engine: EngineMode::Event,
+            collisions: Collisions::Exact,
+            checkpoint_secs: 5.0,
+            ..Protocol::default()
+        };
+        for (mu, p) in [(0.1, Protocol::default()), (0.15, other)] {
+            let mut got = protocol_meta(mu, &p);
+            got.sort();
+            assert_eq!(got, by_hand(mu, &p));
+        }
+    }
 
     #[test]
     fn the_relaxations_end_at_its_recent_rate() {
