@@ -542,6 +542,18 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
         ] {
             assert!(t.meta.contains_key(k), "{name} lacks {k}");
         }
+        // And every parameter, spelled as the keys spell it.
+        for (k, v) in [
+            ("protocol.t_relax", None),
+            ("protocol.dt_relax", Some("none")),
+            ("init.placement", Some("random")),
+            ("model.r2", Some("1.1")),
+            ("grid.m", None),
+            ("analysis.t_min", None),
+        ] {
+            let got = t.meta_str(k).unwrap_or_else(|_| panic!("{name} lacks {k}"));
+            assert!(v.is_none_or(|v| got == v), "{name}: {k} = {got}");
+        }
     }
     // The frames table: one row per member snapshot, with its file and t.
     let fr = grancool_io::Table::read(&dir.path().join("data/results/t6/frames.parquet")).unwrap();

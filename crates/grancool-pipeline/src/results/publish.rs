@@ -13,6 +13,7 @@ use grancool_io::{Column, Table};
 use crate::cache::plan::{Member, Stage};
 use crate::cache::store::{Cache, sha_hex, sorted_files};
 use crate::file::config::{Pipeline, results_dir, sizes};
+use crate::file::params::{Leaf, fields};
 use crate::term::ui::Ui;
 
 /// The cache files a published result was made from, handed to the report
@@ -218,7 +219,21 @@ pub(crate) fn provenance(
     // The file, then each --set as a line of its own.
     let text = sets.iter().fold(text, |t, s| format!("{t}--set {s}\n"));
     let list = |v: Vec<String>| format!("[{}]", v.join(", "));
-    BTreeMap::from([
+    // Every parameter of what was computed, spelled as the cache keys and
+    // `--set` spell it (`protocol.dt_relax`, `init.placement`, ...).
+    let sections: [(&str, Vec<(String, Leaf)>); 6] = [
+        ("model", fields(&p.model)),
+        ("init", fields(&p.init)),
+        ("ensemble", fields(&p.ensemble)),
+        ("protocol", fields(&p.protocol)),
+        ("grid", fields(&p.grid)),
+        ("analysis", fields(&p.analysis)),
+    ];
+    let params = sections.into_iter().flat_map(|(name, f)| {
+        f.into_iter()
+            .map(move |(k, v)| (format!("{name}.{k}"), v.key_text()))
+    });
+    let mut prov = BTreeMap::from([
         (
             "provenance.grancool_version".into(),
             grancool_core::VERSION.to_string(),
@@ -259,7 +274,9 @@ pub(crate) fn provenance(
                     .collect(),
             ),
         ),
-    ])
+    ]);
+    prov.extend(params);
+    prov
 }
 
 /// Concatenates the members' tables into `out` (`results_dir`), each with
