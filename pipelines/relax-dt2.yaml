@@ -14,7 +14,8 @@ init:
   placement: random
 ensemble:
   mu: [0.1]
-  seeds: [1, 2, 3, 4, 5, 6, 7, 8]
+  # 32 seeds: 8 left the question open.
+  seeds: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32]
 protocol:
   t_relax: 50.0
   t_end: 300.0

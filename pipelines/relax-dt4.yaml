@@ -14,7 +14,7 @@ init:
   placement: random
 ensemble:
   mu: [0.1]
-  # 32 seeds (relax-dt2: the first 8): 8 left the question open.
+  # 32 seeds: 8 left the question open.
   seeds: [1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30, 31, 32]
 protocol:
   t_relax: 50.0
