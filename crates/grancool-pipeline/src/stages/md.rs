@@ -936,6 +936,37 @@ mod tests {
     }
 
     #[test]
+    fn a_checkpoint_keeps_every_protocol_key_its_run_is_checked_by() {
+        // The engine's own keys once took the protocol's `md.collisions`
+        // (the collision count over the mode), and no run of
+        // `collisions: exact` could resume: no counter may overwrite one.
+        use grancool_core::{Model, Particles, RunMeta, SimBox};
+        let b = SimBox::new(10.0).unwrap();
+        let mut pts = Particles::default();
+        pts.push(0, [1.0, 1.0, 1.0], [0.1, 0.0, 0.0]);
+        pts.push(1, [5.0, 5.0, 5.0], [-0.1, 0.0, 0.0]);
+        let p = Protocol {
+            dt_max: Some(0.004),
+            dt_relax: Some(0.001),
+            collisions: Collisions::Exact,
+            engine: EngineMode::Event,
+            ..Protocol::default()
+        };
+        let model = Model {
+            mu: 0.1,
+            ..Model::default()
+        };
+        let engine = grancool_md::Engine::new(pts, b, p.md_params(model).unwrap()).unwrap();
+        let mut meta = RunMeta::new(b, 1, model, p.dt, "test");
+        let keys = protocol_meta(0.1, &p);
+        meta.extra.extend(keys.iter().cloned());
+        let t = crate::formats::checkpoint::checkpoint_table(engine.state(), &meta);
+        for (k, v) in keys {
+            assert_eq!(t.meta_str(&k).unwrap(), v, "{k}");
+        }
+    }
+
+    #[test]
     fn the_files_keys_are_the_protocols_fields_as_listed_before() {
         let other = Protocol {
             t_relax: 10.0,
