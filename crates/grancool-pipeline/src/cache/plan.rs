@@ -15,6 +15,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use sha2::{Digest, Sha256};
 
 use crate::file::config::{Pipeline, init_params, sizes};
+use crate::file::params::IN_KEY_UNLESS;
 
 /// A stage of the pipeline, in order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -153,22 +154,6 @@ pub(crate) const NOT_IN_KEY: [(&str, &str); 4] = [
     (
         "protocol.checkpoint_secs",
         "when a checkpoint is written, not what is computed (resume is bit-identical)",
-    ),
-];
-
-/// Fields added after cache entries were made with them at this value:
-/// in the key only when they differ from it, so those entries keep their
-/// keys (the value is what every such entry computed).
-pub(crate) const IN_KEY_UNLESS: [(&str, &str, &str); 2] = [
-    (
-        "protocol.collisions",
-        "stepped",
-        "md 0.5's only way (an exact contact is new in md 0.5.1's event engine)",
-    ),
-    (
-        "protocol.dt_relax",
-        "none",
-        "the relaxation at the cooling's step, the only way before dt_relax",
     ),
 ];
 

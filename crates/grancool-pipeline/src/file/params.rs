@@ -12,6 +12,22 @@ use std::fmt;
 use serde::de::{self, DeserializeOwned, MapAccess, SeqAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize};
 
+/// Fields added after cache entries were made with them at this value:
+/// in the cache key (and the md files' keys) only when they differ from it, so those entries keep their
+/// keys (the value is what every such entry computed).
+pub(crate) const IN_KEY_UNLESS: [(&str, &str, &str); 2] = [
+    (
+        "protocol.collisions",
+        "stepped",
+        "md 0.5's only way (an exact contact is new in md 0.5.1's event engine)",
+    ),
+    (
+        "protocol.dt_relax",
+        "none",
+        "the relaxation at the cooling's step, the only way before dt_relax",
+    ),
+];
+
 /// One field's value, as a flat parameter struct serialises it.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) enum Leaf {

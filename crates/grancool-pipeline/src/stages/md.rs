@@ -870,7 +870,7 @@ fn protocol_meta(mu: f64, p: &Protocol) -> Vec<(String, String)> {
         let v = v.key_text();
         let unless =
             |(n, d, _): &(&str, &str, &str)| n.strip_prefix("protocol.") == Some(&k) && *d == v;
-        if k != "checkpoint_secs" && !crate::cache::plan::IN_KEY_UNLESS.iter().any(unless) {
+        if k != "checkpoint_secs" && !crate::file::params::IN_KEY_UNLESS.iter().any(unless) {
             meta.push((format!("md.{k}"), v));
         }
     }
