@@ -964,6 +964,13 @@ mod tests {
         for (k, v) in keys {
             assert_eq!(t.meta_str(&k).unwrap(), v, "{k}");
         }
+        // A checkpoint of before 2026-12-24 (a stepped run: no mode key)
+        // held its count as `md.collisions`: read as the count.
+        let mut old = crate::formats::checkpoint::checkpoint_table(engine.state(), &meta);
+        old.meta.remove("md.n_collisions");
+        old.set_meta("md.collisions", 123_u64);
+        let (state, _) = crate::formats::checkpoint::checkpoint_state(&old).unwrap();
+        assert_eq!(state.collisions, 123);
     }
 
     #[test]
