@@ -244,10 +244,9 @@ impl Protocol {
     /// relaxation's own or the engine's rule's (before the output times
     /// shorten it).
     pub fn stride_at(&self, engine: &Engine) -> u64 {
-        match self.relax_stride() {
-            Ok(Some(k)) if engine.step() < self.n_relax() => k,
-            _ => engine.dt_level(),
-        }
+        // validate() has refused a bad dt_relax before any step.
+        let relax = self.relax_stride().ok().flatten();
+        stride_for(relax, self.n_relax(), engine)
     }
 
     pub fn n_relax(&self) -> u64 {
@@ -447,12 +446,7 @@ fn run_steps(
         if let Some(&s) = snaps.get(next_snap) {
             event = event.min(s);
         }
-        // The relaxation at its own step if it has one, the rule's otherwise.
-        let level = match relax_stride {
-            Some(k) if step < n_relax => k,
-            _ => engine.dt_level(),
-        };
-        let stride = level.min(event - step);
+        let stride = stride_for(relax_stride, n_relax, engine).min(event - step);
         // Friction acts in the cooling only.
         engine
             .step_with(stride, step >= n_relax)
@@ -475,6 +469,15 @@ fn run_steps(
     }
     obs.progress(engine, engine.step(), total);
     Ok(true)
+}
+
+/// The stride asked for at the engine's step: the relaxation's own
+/// (`relax`, while the step is before `n_relax`) or the rule's.
+fn stride_for(relax: Option<u64>, n_relax: u64, engine: &Engine) -> u64 {
+    match relax {
+        Some(k) if engine.step() < n_relax => k,
+        _ => engine.dt_level(),
+    }
 }
 
 fn emit(

@@ -12,9 +12,10 @@ use std::fmt;
 use serde::de::{self, DeserializeOwned, MapAccess, SeqAccess, Visitor};
 use serde::{Deserialize, Deserializer, Serialize};
 
-/// Fields added after cache entries were made with them at this value:
-/// in the cache key (and the md files' keys) only when they differ from it, so those entries keep their
-/// keys (the value is what every such entry computed).
+/// Fields added after cache entries were made with them at this value: in
+/// the cache key (and the md files' keys) only when they differ from it, so
+/// those entries keep their keys (the value is what every such entry
+/// computed).
 pub(crate) const IN_KEY_UNLESS: [(&str, &str, &str); 2] = [
     (
         "protocol.collisions",
