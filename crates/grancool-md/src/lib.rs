@@ -248,8 +248,9 @@ pub mod timestep;
 mod warm;
 
 pub use engine::{
-    CollisionCounts, Collisions, Contact, DEFAULT_SKIN, Engine, EngineMode, EngineState, Flight,
-    HeldRecord, MdError, MdParams, Scheme, StateError, StepCost, Timings, VelocityMoments,
+    CollisionCounts, Collisions, Contact, DEFAULT_SKIN, Edmd, EdmdCounts, EdmdEnergy, EdmdError,
+    Engine, EngineMode, EngineState, Flight, HeldRecord, MdError, MdParams, Scheme, StateError,
+    StepCost, Timings, VelocityMoments,
 };
 pub use protocol::{
     DEFAULT_STEPS_PER_CONTACT, MAX_STEPS, MIN_CHECKPOINT_SECS, Observer, OutputError, Protocol,

@@ -9,6 +9,7 @@
 //! - `turn`: a binary contact's friction in the step where it turns;
 //! - `event`: the event-aware engine for the dilute late stage.
 
+mod edmd;
 mod event;
 mod forces;
 mod held;
@@ -25,6 +26,7 @@ use grancool_core::{Particles, SimBox, min_image};
 
 use rayon::prelude::*;
 
+pub use edmd::{Edmd, EdmdCounts, EdmdEnergy, EdmdError};
 pub use held::{CollisionCounts, HeldRecord};
 use list::{Grid, VerletList};
 pub use params::{Collisions, DEFAULT_SKIN, EngineMode, MdError, MdParams, Scheme, StateError};

@@ -79,3 +79,70 @@ pub(crate) fn bits(e: &Engine) -> Vec<u64> {
     out.push(e.n_rebuilds());
     out
 }
+
+/// The relative motion d' = u, u' = (2F/m)(d̂ − μ û) by classical RK4 at a
+/// fixed step from a state outside the shell (free flight until inside),
+/// until the pair is outside again going apart; the last step bisected to
+/// the crossing, then free flight to `t_end`.
+pub(crate) fn rk4_relative(m: &Model, d0: [f64; 3], u0: [f64; 3], t_end: f64, h: f64) -> [f64; 3] {
+    let f = |y: &[f64; 6]| -> [f64; 6] {
+        let r = (y[0] * y[0] + y[1] * y[1] + y[2] * y[2]).sqrt();
+        let s = (y[3] * y[3] + y[4] * y[4] + y[5] * y[5]).sqrt();
+        let b = r - m.r1;
+        let fr = 2.0 * m.v0_shell * (m.r2 - r) * (m.r2 - m.r1) / (b * b * b);
+        let a = 2.0 * fr / m.mass;
+        let mut o = [0.0; 6];
+        for k in 0..3 {
+            o[k] = y[3 + k];
+            o[3 + k] = a * (y[k] / r - m.mu * y[3 + k] / s);
+        }
+        o
+    };
+    let step = |y: &[f64; 6], h: f64| -> [f64; 6] {
+        let add = |a: &[f64; 6], b: &[f64; 6], c: f64| -> [f64; 6] {
+            std::array::from_fn(|k| a[k] + c * b[k])
+        };
+        let k1 = f(y);
+        let k2 = f(&add(y, &k1, 0.5 * h));
+        let k3 = f(&add(y, &k2, 0.5 * h));
+        let k4 = f(&add(y, &k3, h));
+        std::array::from_fn(|k| y[k] + h / 6.0 * (k1[k] + 2.0 * k2[k] + 2.0 * k3[k] + k4[k]))
+    };
+    let rad = |y: &[f64; 6]| (y[0] * y[0] + y[1] * y[1] + y[2] * y[2]).sqrt();
+    // Free flight to the entry (exact, as the engine's).
+    let a: f64 = u0.iter().map(|x| x * x).sum();
+    let b: f64 = (0..3).map(|k| d0[k] * u0[k]).sum();
+    let c: f64 = d0.iter().map(|x| x * x).sum::<f64>() - m.r2 * m.r2;
+    let t_in = c / (-b + (b * b - a * c).sqrt());
+    let mut y = [0.0; 6];
+    for k in 0..3 {
+        y[k] = d0[k] + u0[k] * t_in;
+        y[3 + k] = u0[k];
+    }
+    let mut t = t_in;
+    loop {
+        let next = step(&y, h);
+        let rd: f64 = (0..3).map(|k| next[k] * next[3 + k]).sum();
+        if rad(&next) >= m.r2 && rd > 0.0 {
+            let (mut lo, mut hi) = (0.0, h);
+            for _ in 0..80 {
+                let mid = 0.5 * (lo + hi);
+                if rad(&step(&y, mid)) < m.r2 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            y = step(&y, lo);
+            t += lo;
+            break;
+        }
+        y = next;
+        t += h;
+    }
+    assert!(
+        t < t_end,
+        "the reference contact ends at {t}, after t_end = {t_end} (d0 {d0:?}, u0 {u0:?})"
+    );
+    [y[3], y[4], y[5]]
+}

@@ -1,0 +1,1283 @@
+//! The event-driven engine without a global step (issue "Each collision
+//! one exact event"): every particle flies freely between events, and the
+//! events come at their own times from one queue.
+//!
+//! - **Free flights.** A free particle is kept as (x, v, tp): x is exact at
+//!   its own time tp, so a flight costs nothing until something needs it.
+//!   Its events are the first touch (|d| = r2 going in) with each free
+//!   particle of the 27 cells around it and the crossing of its cell's
+//!   faces (cells of side ≥ r2 + a margin, so two particles within r2 are
+//!   always in neighbouring cells); a crossing predicts against the layer
+//!   of nine cells it newly borders. Predictions read only the two
+//!   particles' stored flights, so the queue is a pure function of the
+//!   state: a rebuilt queue holds the same events.
+//! - **A contact is one event.** When two free particles touch, their
+//!   relative motion through the shell is solved whole by
+//!   [`crate::exact::contact_path`] (physics §1 with its friction, to about
+//!   1e-10): both particles are then a *pair* until the contact's end,
+//!   their centre of mass flying freely, and free again after it with the
+//!   outgoing velocities. Momentum is exact; the friction work is the
+//!   solve's.
+//! - **Everything else falls back, counted.** While a pair is in contact
+//!   its particles stay within r2 / 2 of its centre of mass, so no third
+//!   particle can reach them outside the ball of radius 1.5 r2 around it
+//!   (two pairs: 2 r2 between their centres). A free particle predicted to
+//!   enter that ball before the contact's end, or a second pair within 2 r2,
+//!   *interrupts* the pair: it is put on its solved path at that time and
+//!   becomes a *cluster*. Clusters are stepped by the paper's scheme
+//!   (velocity Verlet, the friction sub-step of [`super::law`]) on a global
+//!   grid of step `h`, the ticks; at each tick their members take in the
+//!   free particles that came within r2, merge with clusters they touch, and
+//!   release the members left without contact. A tick comes only while a
+//!   cluster exists.
+//!
+//! The state at a tick time is returned by [`Edmd::particles`]: free
+//! flights advanced to it, pairs on their solved paths.
+
+use std::cmp::Ordering;
+use std::collections::{BTreeMap, BTreeSet, BinaryHeap, HashMap};
+
+use grancool_core::{Model, Particles, SimBox};
+
+use super::law::contact_friction;
+use crate::exact::{self, Path};
+
+/// Cells are at least r2 plus this: a particle registered one cell off by
+/// the rounding of a face crossing is still in its neighbours' cells.
+const CELL_MARGIN: f64 = 0.05;
+/// Added to the pair's ball when a cluster's members are checked at a tick
+/// (they move between ticks; a pair absorbed early costs only its exactness).
+const TICK_MARGIN: f64 = 0.01;
+/// Largest flight of a pair's centre of mass during its contact: beyond it
+/// the contact is stepped (the pair's registration covers only this).
+const DRIFT_MAX: f64 = 0.5;
+
+/// What a particle is doing.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Role {
+    Free,
+    Pair(u32),
+    Cluster(u32),
+}
+
+/// Why the engine stopped.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum EdmdError {
+    #[error("the box side {l} holds fewer than 3 cells of side {side} (r2 + {CELL_MARGIN})")]
+    BoxTooSmall { l: f64, side: f64 },
+    #[error(
+        "particles {id_i} and {id_j} are {r:.6} apart, inside the hard core r1 = {r1}, at t = {t}"
+    )]
+    Overlap {
+        id_i: u32,
+        id_j: u32,
+        r: f64,
+        r1: f64,
+        t: f64,
+    },
+    #[error("the tick step h = {h} must be positive and finite")]
+    BadStep { h: f64 },
+}
+
+/// A contact solved whole.
+#[derive(Debug, Clone)]
+struct PairContact {
+    i: u32,
+    j: u32,
+    serial: u32,
+    t0: f64,
+    t_end: f64,
+    /// The centre of mass at t0 (i's image) and its velocity.
+    cm0: [f64; 3],
+    v_cm: [f64; 3],
+    /// How far each particle strays from its *anchor* (its position at t0,
+    /// carried with v_cm) during the contact: a bound from the deepest
+    /// reach the energy allows and the angle the pair turns (`reach`).
+    delta: f64,
+    /// x_j − x_i at t0.
+    d0: [f64; 3],
+    path: Path,
+    /// The outgoing relative state and the contact's friction work.
+    d_end: [f64; 3],
+    u_end: [f64; 3],
+    w_end: f64,
+}
+
+impl PairContact {
+    /// The particles' anchors at time t: their positions at t0 carried
+    /// with the centre of mass (i's image first).
+    fn anchors(&self, t: f64) -> [[f64; 3]; 2] {
+        let c = axpy(self.cm0, t - self.t0, self.v_cm);
+        [axpy(c, -0.5, self.d0), axpy(c, 0.5, self.d0)]
+    }
+}
+
+/// A bound on |d(t) − d0| / 2 over a contact, the distance each particle
+/// strays from its anchor: |d − d0|² = (r2 − r)² + 4 r r2 sin²(θ/2) with θ
+/// the angle d has turned, which grows monotonically (friction slows the
+/// sideways motion but never reverses it) to its value at the end, and
+/// r ≥ r_min, where the shell's energy V(r_min) equals the relative
+/// kinetic energy at entry (friction only takes energy away): V(r) = E
+/// gives (r2 − r) / (r − r1) = √(E / V0).
+fn reach(m: &Model, u0: [f64; 3], d0: [f64; 3], d_end: [f64; 3]) -> f64 {
+    let e = 0.25 * m.mass * dot(u0, u0);
+    let q = (e / m.v0_shell).sqrt();
+    let depth = q * (m.r2 - m.r1) / (1.0 + q);
+    let c = dot(d0, d_end) / (dot(d0, d0) * dot(d_end, d_end)).sqrt();
+    let sin2 = (0.5 * (1.0 - c.clamp(-1.0, 1.0))).max(0.0);
+    let turned = 4.0 * m.r2 * m.r2 * sin2;
+    // A relative 1e-6 and 1e-9 for the rounding of the solve's end state.
+    0.5 * (depth * depth + turned).sqrt() * (1.0 + 1e-6) + 1e-9
+}
+
+#[derive(Debug, Clone)]
+struct Cluster {
+    /// Members by index (sorted).
+    members: Vec<u32>,
+    /// The time the members' (x, v) hold.
+    t: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Kind {
+    /// The clusters' step to the grid time.
+    Tick,
+    End {
+        p: u32,
+        serial: u32,
+    },
+    InterruptPair {
+        p: u32,
+        gp: u32,
+        q: u32,
+        gq: u32,
+    },
+    Interrupt {
+        p: u32,
+        serial: u32,
+        k: u32,
+        ek: u32,
+    },
+    Touch {
+        i: u32,
+        j: u32,
+        ei: u32,
+        ej: u32,
+    },
+    Cross {
+        i: u32,
+        ei: u32,
+        axis: u8,
+        up: bool,
+    },
+}
+
+impl Kind {
+    /// A total order of simultaneous events from their content alone.
+    fn key(&self) -> (u8, u32, u32, u32, u32) {
+        match *self {
+            Kind::Tick => (0, 0, 0, 0, 0),
+            Kind::End { p, serial } => (1, p, serial, 0, 0),
+            Kind::InterruptPair { p, gp, q, gq } => (2, p, gp, q, gq),
+            Kind::Interrupt { p, serial, k, ek } => (3, p, serial, k, ek),
+            Kind::Touch { i, j, ei, ej } => (4, i, j, ei, ej),
+            Kind::Cross { i, ei, axis, up } => (5, i, ei, u32::from(axis), u32::from(up)),
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug)]
+struct Ev {
+    t: f64,
+    kind: Kind,
+}
+
+impl PartialEq for Ev {
+    fn eq(&self, o: &Self) -> bool {
+        self.cmp(o) == Ordering::Equal
+    }
+}
+impl Eq for Ev {}
+impl PartialOrd for Ev {
+    fn partial_cmp(&self, o: &Self) -> Option<Ordering> {
+        Some(self.cmp(o))
+    }
+}
+impl Ord for Ev {
+    /// Reversed: the heap's top is the earliest event.
+    fn cmp(&self, o: &Self) -> Ordering {
+        o.t.total_cmp(&self.t)
+            .then_with(|| o.kind.key().cmp(&self.kind.key()))
+    }
+}
+
+/// A contact inside a cluster: the members' places in its list, the unit
+/// normal from the first to the second, the normal force.
+type MemberContact = (usize, usize, [f64; 3], f64);
+
+/// Counts of what the engine did (cumulative).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct EdmdCounts {
+    /// Contacts begun between two free particles: the collisions.
+    pub touches: u64,
+    /// Of those, solved whole and ended as one event.
+    pub exact: u64,
+    /// Pairs interrupted into a cluster (a third body within reach).
+    pub interrupted: u64,
+    /// Contacts the solve refused or whose drift was too long: stepped.
+    pub refused: u64,
+    /// Free particles taken into a cluster at a tick (contacts begun there).
+    pub joined: u64,
+    /// Cell-face crossings.
+    pub crossings: u64,
+    /// Events processed (stale ones included) and ticks.
+    pub events: u64,
+    pub stale: u64,
+    pub ticks: u64,
+}
+
+/// The energies of the current state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EdmdEnergy {
+    pub e_kin: f64,
+    pub e_pot: f64,
+    pub w_friction: f64,
+}
+
+/// The event-driven engine (module docs).
+pub struct Edmd {
+    model: Model,
+    l: f64,
+    half: f64,
+    nc: i32,
+    side: f64,
+    /// Tick step and the grid index of the current time.
+    h: f64,
+    n_now: u64,
+    t: f64,
+    ids: Vec<u32>,
+    x: Vec<[f64; 3]>,
+    v: Vec<[f64; 3]>,
+    tp: Vec<f64>,
+    epoch: Vec<u32>,
+    role: Vec<Role>,
+    /// Unwrapped cell coordinates of free particles (the registration of
+    /// the others), and each cell's particles.
+    ci: Vec<[i32; 3]>,
+    cells: Vec<Vec<u32>>,
+    /// Per cell, the pairs whose ball (radius 1.5 r2 + TICK_MARGIN around
+    /// the centre's path) reaches into it.
+    near_pairs: Vec<Vec<u32>>,
+    pairs: Vec<Option<PairContact>>,
+    free_pairs: Vec<u32>,
+    clusters: Vec<Option<Cluster>>,
+    free_clusters: Vec<u32>,
+    next_gen: u32,
+    tick_at: Option<u64>,
+    queue: BinaryHeap<Ev>,
+    w_friction: f64,
+    counts: EdmdCounts,
+}
+
+#[inline]
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+#[inline]
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+#[inline]
+fn axpy(x: [f64; 3], s: f64, v: [f64; 3]) -> [f64; 3] {
+    [x[0] + s * v[0], x[1] + s * v[1], x[2] + s * v[2]]
+}
+
+/// The first s ≥ 0 at which |d + u s| = rr: while approaching (`inside`
+/// false: a pair already inside and receding has none), or at once when
+/// already inside (`inside` true: entering a ball, whatever the direction).
+#[inline]
+fn entry(d: [f64; 3], u: [f64; 3], rr: f64, inside: bool) -> Option<f64> {
+    let c = dot(d, d) - rr * rr;
+    let b = dot(d, u);
+    if c <= 0.0 {
+        return (inside || b < 0.0).then_some(0.0);
+    }
+    if b >= 0.0 {
+        return None;
+    }
+    let uu = dot(u, u);
+    let disc = b * b - uu * c;
+    if disc <= 0.0 {
+        return None;
+    }
+    // The smaller root, without cancellation.
+    Some(c / (-b + disc.sqrt()))
+}
+
+impl Edmd {
+    /// The engine from `particles` at time `n0 · h` (`h` the clusters' tick
+    /// step, the paper's dt). Pairs already inside r2 start as clusters.
+    ///
+    /// # Errors
+    /// A box too small for the cell grid, a bad `h`, a core overlap.
+    pub fn new(
+        particles: &Particles,
+        simbox: SimBox,
+        model: Model,
+        h: f64,
+        n0: u64,
+    ) -> Result<Self, EdmdError> {
+        if !(h > 0.0 && h.is_finite()) {
+            return Err(EdmdError::BadStep { h });
+        }
+        let l = simbox.l;
+        let nc = (l / (model.r2 + CELL_MARGIN)).floor() as i32;
+        if nc < 3 {
+            return Err(EdmdError::BoxTooSmall {
+                l,
+                side: model.r2 + CELL_MARGIN,
+            });
+        }
+        let n = particles.len();
+        let ncell = (nc as usize).pow(3);
+        let t = n0 as f64 * h;
+        let mut e = Self {
+            model,
+            l,
+            half: 0.5 * l,
+            nc,
+            side: l / f64::from(nc),
+            h,
+            n_now: n0,
+            t,
+            ids: particles.id.clone(),
+            x: (0..n).map(|i| particles.pos(i)).collect(),
+            v: (0..n).map(|i| particles.vel(i)).collect(),
+            tp: vec![t; n],
+            epoch: vec![0; n],
+            role: vec![Role::Free; n],
+            ci: vec![[0; 3]; n],
+            cells: vec![Vec::new(); ncell],
+            near_pairs: vec![Vec::new(); ncell],
+            pairs: Vec::new(),
+            free_pairs: Vec::new(),
+            clusters: Vec::new(),
+            free_clusters: Vec::new(),
+            next_gen: 0,
+            tick_at: None,
+            queue: BinaryHeap::new(),
+            w_friction: 0.0,
+            counts: EdmdCounts::default(),
+        };
+        for i in 0..n {
+            e.x[i] = e.x[i].map(|c| simbox.wrap(c));
+            let c = e.cell_of(e.x[i]);
+            e.ci[i] = c;
+            let k = e.cell_index(c);
+            e.cells[k].push(i as u32);
+        }
+        // Contacts in the initial state: their connected groups are clusters.
+        let mut parent: Vec<u32> = (0..n as u32).collect();
+        fn find(p: &mut [u32], mut a: u32) -> u32 {
+            while p[a as usize] != a {
+                p[a as usize] = p[p[a as usize] as usize];
+                a = p[a as usize];
+            }
+            a
+        }
+        let mut in_contact = vec![false; n];
+        for i in 0..n {
+            for j in e.neighbours(e.ci[i]) {
+                if j as usize <= i {
+                    continue;
+                }
+                let d = e.min_image(sub(e.x[j as usize], e.x[i]));
+                let r2 = dot(d, d);
+                if r2 < e.model.r2 * e.model.r2 {
+                    e.check_core(i as u32, j, r2.sqrt())?;
+                    in_contact[i] = true;
+                    in_contact[j as usize] = true;
+                    let (a, b) = (find(&mut parent, i as u32), find(&mut parent, j));
+                    parent[a.max(b) as usize] = a.min(b);
+                }
+            }
+        }
+        let mut groups: BTreeMap<u32, Vec<u32>> = BTreeMap::new();
+        for (i, _) in in_contact.iter().enumerate().filter(|c| *c.1) {
+            let r = find(&mut parent, i as u32);
+            groups.entry(r).or_default().push(i as u32);
+        }
+        for (_, members) in groups {
+            e.new_cluster(members, t);
+        }
+        for i in 0..n as u32 {
+            if e.role[i as usize] == Role::Free {
+                e.predict(i);
+            }
+        }
+        Ok(e)
+    }
+
+    fn check_core(&self, i: u32, j: u32, r: f64) -> Result<(), EdmdError> {
+        if r < self.model.r1 {
+            return Err(EdmdError::Overlap {
+                id_i: self.ids[i as usize],
+                id_j: self.ids[j as usize],
+                r,
+                r1: self.model.r1,
+                t: self.t,
+            });
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn min_image(&self, d: [f64; 3]) -> [f64; 3] {
+        d.map(|c| grancool_core::min_image(c, self.l, self.half))
+    }
+
+    #[inline]
+    fn wrap(&self, c: f64) -> f64 {
+        let y = c.rem_euclid(self.l);
+        if y >= self.l { 0.0 } else { y }
+    }
+
+    #[inline]
+    fn cell_of(&self, x: [f64; 3]) -> [i32; 3] {
+        x.map(|c| ((c / self.side) as i32).clamp(0, self.nc - 1))
+    }
+
+    #[inline]
+    fn cell_index(&self, c: [i32; 3]) -> usize {
+        let w = |a: i32| a.rem_euclid(self.nc) as usize;
+        let nc = self.nc as usize;
+        (w(c[0]) * nc + w(c[1])) * nc + w(c[2])
+    }
+
+    /// The particles of the 27 cells around cell `c`.
+    fn neighbours(&self, c: [i32; 3]) -> Vec<u32> {
+        let mut out = Vec::with_capacity(32);
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    let k = self.cell_index([c[0] + dx, c[1] + dy, c[2] + dz]);
+                    out.extend_from_slice(&self.cells[k]);
+                }
+            }
+        }
+        out
+    }
+
+    #[inline]
+    fn at(&self, i: usize, t: f64) -> [f64; 3] {
+        axpy(self.x[i], t - self.tp[i], self.v[i])
+    }
+
+    fn push(&mut self, t: f64, kind: Kind) {
+        self.queue.push(Ev {
+            t: t.max(self.t),
+            kind,
+        });
+    }
+
+    /// Moves particle i's registration to cell `c` (unwrapped coordinates).
+    fn set_cell(&mut self, i: u32, c: [i32; 3]) {
+        let old = self.cell_index(self.ci[i as usize]);
+        let new = self.cell_index(c);
+        self.ci[i as usize] = c;
+        if old != new {
+            let cell = &mut self.cells[old];
+            let at = cell.iter().position(|&q| q == i).expect("registered");
+            cell.swap_remove(at);
+            self.cells[new].push(i);
+        }
+    }
+
+    /// Puts particle i's flight at time t (wrapped), a new epoch.
+    fn rebase(&mut self, i: u32, t: f64) {
+        let iu = i as usize;
+        let x = self.at(iu, t).map(|c| self.wrap(c));
+        self.x[iu] = x;
+        self.tp[iu] = t;
+        self.epoch[iu] = self.epoch[iu].wrapping_add(1);
+        let c = self.cell_of(x);
+        self.set_cell(i, c);
+    }
+
+    /// Every event of free particle i: touches with the free particles
+    /// around it, the pairs whose ball reaches its cell, its next crossing.
+    fn predict(&mut self, i: u32) {
+        let c = self.ci[i as usize];
+        for j in self.neighbours(c) {
+            if j != i {
+                self.predict_touch(i, j);
+            }
+        }
+        self.predict_balls(i);
+        self.predict_cross(i);
+    }
+
+    fn predict_touch(&mut self, i: u32, j: u32) {
+        let (iu, ju) = (i as usize, j as usize);
+        if i == j || self.role[ju] != Role::Free {
+            return;
+        }
+        let tau = self.tp[iu].max(self.tp[ju]);
+        let (a, b) = if i < j { (iu, ju) } else { (ju, iu) };
+        let d = self.min_image(sub(self.at(b, tau), self.at(a, tau)));
+        let u = sub(self.v[b], self.v[a]);
+        if let Some(s) = entry(d, u, self.model.r2, false) {
+            let kind = Kind::Touch {
+                i: a as u32,
+                j: b as u32,
+                ei: self.epoch[a],
+                ej: self.epoch[b],
+            };
+            self.push(tau + s, kind);
+        }
+    }
+
+    /// Free particle i against the pairs registered in its cell.
+    fn predict_balls(&mut self, i: u32) {
+        let cell = self.cell_index(self.ci[i as usize]);
+        for k in 0..self.near_pairs[cell].len() {
+            let p = self.near_pairs[cell][k];
+            self.predict_ball(p, i);
+        }
+    }
+
+    fn predict_ball(&mut self, p: u32, k: u32) {
+        let Some(pc) = self.pairs[p as usize].as_ref() else {
+            return;
+        };
+        let ku = k as usize;
+        let tau = pc.t0.max(self.tp[ku]);
+        let u = sub(self.v[ku], pc.v_cm);
+        let rb = self.model.r2 + pc.delta + 1e-9;
+        let first = pc
+            .anchors(tau)
+            .into_iter()
+            .filter_map(|a| entry(self.min_image(sub(self.at(ku, tau), a)), u, rb, true))
+            .min_by(f64::total_cmp);
+        let (t_end, serial) = (pc.t_end, pc.serial);
+        if let Some(s) = first
+            && tau + s < t_end
+        {
+            let ek = self.epoch[ku];
+            self.push(tau + s, Kind::Interrupt { p, serial, k, ek });
+        }
+    }
+
+    fn predict_pair_pair(&mut self, p: u32, q: u32) {
+        let (Some(a), Some(b)) = (
+            self.pairs[p as usize].as_ref(),
+            self.pairs[q as usize].as_ref(),
+        ) else {
+            return;
+        };
+        let tau = a.t0.max(b.t0);
+        let u = sub(b.v_cm, a.v_cm);
+        let rb = self.model.r2 + a.delta + b.delta + 1e-9;
+        let mut first: Option<f64> = None;
+        for xa in a.anchors(tau) {
+            for xb in b.anchors(tau) {
+                if let Some(s) = entry(self.min_image(sub(xb, xa)), u, rb, true) {
+                    first = Some(first.map_or(s, |f: f64| f.min(s)));
+                }
+            }
+        }
+        let until = a.t_end.min(b.t_end);
+        let (gp, gq) = (a.serial, b.serial);
+        if let Some(s) = first
+            && tau + s < until
+        {
+            let (p, gp, q, gq) = if p < q {
+                (p, gp, q, gq)
+            } else {
+                (q, gq, p, gp)
+            };
+            self.push(tau + s, Kind::InterruptPair { p, gp, q, gq });
+        }
+    }
+
+    fn predict_cross(&mut self, i: u32) {
+        let iu = i as usize;
+        let mut best: Option<(f64, u8, bool)> = None;
+        for a in 0..3 {
+            let va = self.v[iu][a];
+            let (face, up) = if va > 0.0 {
+                (f64::from(self.ci[iu][a] + 1) * self.side, true)
+            } else if va < 0.0 {
+                (f64::from(self.ci[iu][a]) * self.side, false)
+            } else {
+                continue;
+            };
+            let t = self.tp[iu] + (face - self.x[iu][a]) / va;
+            if best.is_none_or(|b| t < b.0) {
+                best = Some((t, a as u8, up));
+            }
+        }
+        if let Some((t, axis, up)) = best {
+            let ei = self.epoch[iu];
+            self.push(t, Kind::Cross { i, ei, axis, up });
+        }
+    }
+
+    fn schedule_tick(&mut self) {
+        if self.tick_at.is_none() {
+            // The grid point after now (or now itself, by rounding: a step
+            // of length zero).
+            let n = (self.t / self.h).floor() as u64 + 1;
+            self.tick_at = Some(n);
+            self.queue.push(Ev {
+                t: n as f64 * self.h,
+                kind: Kind::Tick,
+            });
+        }
+    }
+
+    fn new_cluster(&mut self, members: Vec<u32>, t: f64) -> u32 {
+        let mut members = members;
+        members.sort_unstable();
+        members.dedup();
+        let id = if let Some(id) = self.free_clusters.pop() {
+            id
+        } else {
+            self.clusters.push(None);
+            (self.clusters.len() - 1) as u32
+        };
+        for &m in &members {
+            let mu = m as usize;
+            if self.role[mu] == Role::Free {
+                self.rebase(m, t);
+            }
+            self.role[mu] = Role::Cluster(id);
+        }
+        self.clusters[id as usize] = Some(Cluster { members, t });
+        self.schedule_tick();
+        id
+    }
+
+    /// The cells that pair p's ball may reach (around the centre's path).
+    fn pair_cells(&self, pc: &PairContact) -> Vec<usize> {
+        let rb = self.model.r2 + pc.delta + TICK_MARGIN;
+        let ends = [pc.anchors(pc.t0), pc.anchors(pc.t_end)];
+        let mut lo = [0i32; 3];
+        let mut hi = [0i32; 3];
+        for a in 0..3 {
+            let xs = ends.iter().flatten().map(|x| x[a]);
+            let l = xs.clone().fold(f64::INFINITY, f64::min) - rb;
+            let h = xs.fold(f64::NEG_INFINITY, f64::max) + rb;
+            lo[a] = (l / self.side).floor() as i32;
+            hi[a] = ((h / self.side).floor() as i32).min(lo[a] + self.nc - 1);
+        }
+        let mut out = Vec::with_capacity(64);
+        for cx in lo[0]..=hi[0] {
+            for cy in lo[1]..=hi[1] {
+                for cz in lo[2]..=hi[2] {
+                    out.push(self.cell_index([cx, cy, cz]));
+                }
+            }
+        }
+        out
+    }
+
+    /// Free particles i < j touch at time t: their contact, solved whole.
+    fn start_pair(&mut self, i: u32, j: u32, t: f64) {
+        self.counts.touches += 1;
+        self.rebase(i, t);
+        self.rebase(j, t);
+        let (iu, ju) = (i as usize, j as usize);
+        let d0 = self.min_image(sub(self.x[ju], self.x[iu]));
+        let u0 = sub(self.v[ju], self.v[iu]);
+        let r0 = dot(d0, d0).sqrt();
+        let dn = d0.map(|c| c * (self.model.r2 / r0));
+        let v_cm = [0, 1, 2].map(|a| 0.5 * (self.v[iu][a] + self.v[ju][a]));
+        let solved = exact::contact_path(&self.model, dn, u0)
+            .ok()
+            .filter(|(out, _)| out.t * dot(v_cm, v_cm).sqrt() <= DRIFT_MAX);
+        let Some((out, path)) = solved else {
+            self.counts.refused += 1;
+            self.new_cluster(vec![i, j], t);
+            return;
+        };
+        self.counts.exact += 1;
+        let serial = self.next_gen;
+        self.next_gen = self.next_gen.wrapping_add(1);
+        let pc = PairContact {
+            i,
+            j,
+            serial,
+            t0: t,
+            t_end: t + out.t,
+            cm0: axpy(self.x[iu], 0.5, d0),
+            v_cm,
+            delta: reach(&self.model, u0, d0, out.d),
+            d0,
+            path,
+            d_end: out.d,
+            u_end: out.u,
+            w_end: out.w_friction,
+        };
+        let p = if let Some(p) = self.free_pairs.pop() {
+            p
+        } else {
+            self.pairs.push(None);
+            (self.pairs.len() - 1) as u32
+        };
+        let cells = self.pair_cells(&pc);
+        let t_end = pc.t_end;
+        self.pairs[p as usize] = Some(pc);
+        self.role[iu] = Role::Pair(p);
+        self.role[ju] = Role::Pair(p);
+        self.push(t_end, Kind::End { p, serial });
+        // Who can reach the ball: the free particles in its cells now (a
+        // later one enters by a crossing or a new flight, and checks), and
+        // the pairs whose balls share a cell with it.
+        let mut others: Vec<u32> = Vec::new();
+        for &c in &cells {
+            for k in 0..self.cells[c].len() {
+                let q = self.cells[c][k];
+                if self.role[q as usize] == Role::Free {
+                    self.predict_ball(p, q);
+                }
+            }
+            others.extend_from_slice(&self.near_pairs[c]);
+            self.near_pairs[c].push(p);
+        }
+        others.sort_unstable();
+        others.dedup();
+        for q in others {
+            if q != p {
+                self.predict_pair_pair(p, q);
+            }
+        }
+    }
+
+    fn unregister_pair(&mut self, p: u32) -> PairContact {
+        let pc = self.pairs[p as usize].take().expect("live pair");
+        for c in self.pair_cells(&pc) {
+            let v = &mut self.near_pairs[c];
+            if let Some(at) = v.iter().position(|&q| q == p) {
+                v.swap_remove(at);
+            }
+        }
+        self.free_pairs.push(p);
+        pc
+    }
+
+    /// Puts both particles of a pair on their flight from state (d, u) of
+    /// relative motion at time t.
+    fn place_pair(&mut self, pc: &PairContact, t: f64, d: [f64; 3], u: [f64; 3]) {
+        let cm = axpy(pc.cm0, t - pc.t0, pc.v_cm);
+        for (q, s) in [(pc.i, -0.5), (pc.j, 0.5)] {
+            let qu = q as usize;
+            self.x[qu] = axpy(cm, s, d).map(|c| self.wrap(c));
+            self.v[qu] = axpy(pc.v_cm, s, u);
+            self.tp[qu] = t;
+            self.epoch[qu] = self.epoch[qu].wrapping_add(1);
+            let c = self.cell_of(self.x[qu]);
+            self.set_cell(q, c);
+        }
+    }
+
+    fn end_pair(&mut self, p: u32) {
+        let pc = self.unregister_pair(p);
+        let t = pc.t_end;
+        self.place_pair(&pc, t, pc.d_end, pc.u_end);
+        self.w_friction += pc.w_end;
+        for q in [pc.i, pc.j] {
+            self.role[q as usize] = Role::Free;
+        }
+        self.predict(pc.i);
+        self.predict(pc.j);
+    }
+
+    /// Pair p at time t, off its path, as particles for a cluster.
+    fn break_pair(&mut self, p: u32, t: f64) -> [u32; 2] {
+        self.counts.interrupted += 1;
+        let pc = self.unregister_pair(p);
+        let rel = pc.path.at(t - pc.t0);
+        self.place_pair(&pc, t, rel.d, rel.u);
+        self.w_friction += rel.w_friction;
+        [pc.i, pc.j]
+    }
+
+    fn cross(&mut self, i: u32, axis: u8, up: bool) {
+        self.counts.crossings += 1;
+        let iu = i as usize;
+        let a = axis as usize;
+        let mut c = self.ci[iu];
+        c[a] += if up { 1 } else { -1 };
+        self.set_cell(i, c);
+        // The layer of nine cells that the new cell borders and the old did not.
+        let mut layer = c;
+        layer[a] += if up { 1 } else { -1 };
+        let (b1, b2) = ((a + 1) % 3, (a + 2) % 3);
+        for o1 in -1..=1 {
+            for o2 in -1..=1 {
+                let mut k = layer;
+                k[b1] += o1;
+                k[b2] += o2;
+                let cell = self.cell_index(k);
+                for m in 0..self.cells[cell].len() {
+                    let j = self.cells[cell][m];
+                    self.predict_touch(i, j);
+                }
+            }
+        }
+        self.predict_balls(i);
+        self.predict_cross(i);
+    }
+
+    /// Every cluster to grid time g, then joins, merges and releases.
+    fn tick(&mut self, n: u64) -> Result<(), EdmdError> {
+        self.counts.ticks += 1;
+        let g = n as f64 * self.h;
+        for c in 0..self.clusters.len() {
+            if self.clusters[c].is_some() {
+                self.step_cluster(c as u32, g)?;
+            }
+        }
+        // Joins and merges, decided from the stepped state, applied in order.
+        let mut join_free: Vec<(u32, u32)> = Vec::new();
+        let mut join_pair: Vec<(u32, u32)> = Vec::new();
+        let mut merge: Vec<(u32, u32)> = Vec::new();
+        let rr = self.model.r2 * self.model.r2;
+        for c in 0..self.clusters.len() {
+            let Some(cl) = self.clusters[c].as_ref() else {
+                continue;
+            };
+            for &m in &cl.members {
+                let mu = m as usize;
+                for k in self.neighbours(self.ci[mu]) {
+                    let ku = k as usize;
+                    match self.role[ku] {
+                        Role::Free => {
+                            let d = self.min_image(sub(self.at(ku, g), self.x[mu]));
+                            if dot(d, d) < rr {
+                                join_free.push((c as u32, k));
+                            }
+                        }
+                        Role::Cluster(c2) if c2 as usize != c && k > m => {
+                            let d = self.min_image(sub(self.x[ku], self.x[mu]));
+                            if dot(d, d) < rr {
+                                merge.push((c as u32, c2));
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+                let cell = self.cell_index(self.ci[mu]);
+                for &p in &self.near_pairs[cell] {
+                    let pc = self.pairs[p as usize].as_ref().expect("registered pair");
+                    let rb = self.model.r2 + pc.delta + TICK_MARGIN;
+                    let near = pc.anchors(g).into_iter().any(|a| {
+                        let d = self.min_image(sub(a, self.x[mu]));
+                        dot(d, d) < rb * rb
+                    });
+                    if near {
+                        join_pair.push((c as u32, p));
+                    }
+                }
+            }
+        }
+        // Union of clusters: the smallest id takes the others.
+        let mut parent: Vec<u32> = (0..self.clusters.len() as u32).collect();
+        fn find(p: &mut [u32], mut a: u32) -> u32 {
+            while p[a as usize] != a {
+                a = p[a as usize];
+            }
+            a
+        }
+        merge.sort_unstable();
+        for &(a, b) in &merge {
+            let (ra, rb) = (find(&mut parent, a), find(&mut parent, b));
+            parent[ra.max(rb) as usize] = ra.min(rb);
+        }
+        // By particle (pair), the smallest cluster first: the same choice
+        // whatever order the cells list their particles in.
+        join_free.sort_unstable_by_key(|&(c, k)| (k, c));
+        join_free.dedup_by_key(|&mut (_, k)| k);
+        join_pair.sort_unstable_by_key(|&(c, p)| (p, c));
+        join_pair.dedup_by_key(|&mut (_, p)| p);
+        // Where each newcomer came from: contacts between particles of
+        // different origins began inside the step just taken.
+        let mut add: Vec<(u32, u32)> = Vec::new();
+        let mut origin: HashMap<u32, u64> = HashMap::new();
+        for (c, k) in join_free {
+            self.counts.joined += 1;
+            self.rebase(k, g);
+            add.push((find(&mut parent, c), k));
+            origin.insert(k, (1 << 40) + u64::from(k));
+        }
+        for (c, p) in join_pair {
+            let two = self.break_pair(p, g);
+            let root = find(&mut parent, c);
+            add.extend(two.map(|q| (root, q)));
+            for q in two {
+                origin.insert(q, (1 << 41) + u64::from(p));
+            }
+        }
+        for c in 0..self.clusters.len() as u32 {
+            let root = find(&mut parent, c);
+            if root != c
+                && let Some(cl) = self.clusters[c as usize].take()
+            {
+                self.free_clusters.push(c);
+                for &q in &cl.members {
+                    origin.insert(q, u64::from(c));
+                }
+                add.extend(cl.members.into_iter().map(|q| (root, q)));
+            }
+        }
+        let grown: BTreeSet<u32> = add.iter().map(|&(r, _)| r).collect();
+        for (root, q) in add {
+            self.role[q as usize] = Role::Cluster(root);
+            self.clusters[root as usize]
+                .as_mut()
+                .expect("live root")
+                .members
+                .push(q);
+        }
+        self.release(g, &grown, &origin)?;
+        self.tick_at = None;
+        if self.clusters.iter().any(Option::is_some) {
+            self.tick_at = Some(n + 1);
+            self.queue.push(Ev {
+                t: (n + 1) as f64 * self.h,
+                kind: Kind::Tick,
+            });
+        }
+        Ok(())
+    }
+
+    /// Releases the cluster members left without contact at grid time g;
+    /// contacts between particles of different `origin` (a cluster's own
+    /// members by default) began in the step just taken and get its second
+    /// half-kick.
+    fn release(
+        &mut self,
+        g: f64,
+        grown: &BTreeSet<u32>,
+        origin: &HashMap<u32, u64>,
+    ) -> Result<(), EdmdError> {
+        let rr = self.model.r2 * self.model.r2;
+        for c in 0..self.clusters.len() {
+            let Some(mut cl) = self.clusters[c].take() else {
+                continue;
+            };
+            cl.members.sort_unstable();
+            cl.members.dedup();
+            let mut touching = vec![false; cl.members.len()];
+            let grew = grown.contains(&(c as u32));
+            for (a, &m) in cl.members.iter().enumerate() {
+                for (b, &k) in cl.members.iter().enumerate().skip(a + 1) {
+                    let d = self.min_image(sub(self.x[k as usize], self.x[m as usize]));
+                    let r2 = dot(d, d);
+                    if r2 < rr {
+                        touching[a] = true;
+                        touching[b] = true;
+                        let from = |q: u32| origin.get(&q).copied().unwrap_or(c as u64);
+                        if grew && from(m) != from(k) {
+                            // The second half-kick of velocity Verlet that
+                            // the step just taken gave its own contacts.
+                            let r = r2.sqrt();
+                            self.check_core(m, k, r)?;
+                            let s = 0.5 * self.h * self.model.force(r) / (r * self.model.mass);
+                            self.v[m as usize] = axpy(self.v[m as usize], -s, d);
+                            self.v[k as usize] = axpy(self.v[k as usize], s, d);
+                        }
+                    }
+                }
+            }
+            let mut keep = Vec::with_capacity(cl.members.len());
+            for (a, &m) in cl.members.iter().enumerate() {
+                if touching[a] {
+                    keep.push(m);
+                } else {
+                    self.role[m as usize] = Role::Free;
+                    self.epoch[m as usize] = self.epoch[m as usize].wrapping_add(1);
+                    self.tp[m as usize] = g;
+                }
+            }
+            let released: Vec<u32> = cl
+                .members
+                .iter()
+                .zip(&touching)
+                .filter(|&(_, &t)| !t)
+                .map(|(&m, _)| m)
+                .collect();
+            if keep.is_empty() {
+                self.free_clusters.push(c as u32);
+            } else {
+                cl.members = keep;
+                self.clusters[c] = Some(cl);
+            }
+            for m in released {
+                self.predict(m);
+            }
+        }
+        Ok(())
+    }
+
+    /// The contacts among a cluster's members: (a, b, unit normal a → b,
+    /// normal force) by member position.
+    fn cluster_contacts(&self, members: &[u32]) -> Result<Vec<MemberContact>, EdmdError> {
+        let rr = self.model.r2 * self.model.r2;
+        let mut out = Vec::new();
+        for (a, &m) in members.iter().enumerate() {
+            for (b, &k) in members.iter().enumerate().skip(a + 1) {
+                let d = self.min_image(sub(self.x[k as usize], self.x[m as usize]));
+                let r2 = dot(d, d);
+                if r2 < rr {
+                    let r = r2.sqrt();
+                    self.check_core(m, k, r)?;
+                    out.push((a, b, d.map(|c| c / r), self.model.force(r)));
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// One step of the paper's scheme (physics §2, split) from the
+    /// cluster's time to g: kick, drift, kick, friction.
+    fn step_cluster(&mut self, c: u32, g: f64) -> Result<(), EdmdError> {
+        let cl = self.clusters[c as usize].take().expect("live cluster");
+        let hh = g - cl.t;
+        if hh > 0.0 {
+            let m = self.model.mass;
+            let kick = |e: &mut Self, cs: &[(usize, usize, [f64; 3], f64)]| {
+                for &(a, b, n, f) in cs {
+                    let s = 0.5 * hh * f / m;
+                    let (ia, ib) = (cl.members[a] as usize, cl.members[b] as usize);
+                    e.v[ia] = axpy(e.v[ia], -s, n);
+                    e.v[ib] = axpy(e.v[ib], s, n);
+                }
+            };
+            let cs = self.cluster_contacts(&cl.members)?;
+            kick(self, &cs);
+            for &q in &cl.members {
+                let qu = q as usize;
+                self.x[qu] = axpy(self.x[qu], hh, self.v[qu]).map(|x| self.wrap(x));
+                self.tp[qu] = g;
+                let cc = self.cell_of(self.x[qu]);
+                self.set_cell(q, cc);
+            }
+            let cs = self.cluster_contacts(&cl.members)?;
+            kick(self, &cs);
+            let mut ncont = vec![0u32; cl.members.len()];
+            for &(a, b, _, _) in &cs {
+                ncont[a] += 1;
+                ncont[b] += 1;
+            }
+            let ke = |e: &Self| -> f64 {
+                cl.members
+                    .iter()
+                    .map(|&q| dot(e.v[q as usize], e.v[q as usize]))
+                    .sum::<f64>()
+                    * 0.5
+                    * m
+            };
+            let before = ke(self);
+            let ws: Vec<[f64; 3]> = cs
+                .iter()
+                .map(|&(a, b, n, f)| {
+                    let (ia, ib) = (cl.members[a] as usize, cl.members[b] as usize);
+                    let vr = sub(self.v[ia], self.v[ib]);
+                    let fr = contact_friction(
+                        vr,
+                        n,
+                        f,
+                        m,
+                        self.model.mu,
+                        hh,
+                        ncont[a] + ncont[b],
+                        false,
+                    );
+                    fr.w
+                })
+                .collect();
+            for (&(a, b, _, _), w) in cs.iter().zip(ws) {
+                let (ia, ib) = (cl.members[a] as usize, cl.members[b] as usize);
+                self.v[ia] = sub(self.v[ia], w);
+                self.v[ib] = axpy(self.v[ib], 1.0, w);
+            }
+            self.w_friction += before - ke(self);
+            for &q in &cl.members {
+                self.epoch[q as usize] = self.epoch[q as usize].wrapping_add(1);
+            }
+        }
+        self.clusters[c as usize] = Some(Cluster {
+            members: cl.members,
+            t: g,
+        });
+        Ok(())
+    }
+
+    /// Runs every event up to grid time n · h (the clusters stepped to it).
+    ///
+    /// # Errors
+    /// A core overlap in a cluster.
+    pub fn advance(&mut self, n: u64) -> Result<(), EdmdError> {
+        let t_end = n as f64 * self.h;
+        while let Some(ev) = self.queue.peek().copied() {
+            if ev.t > t_end {
+                break;
+            }
+            self.queue.pop();
+            self.counts.events += 1;
+            self.t = ev.t;
+            match ev.kind {
+                Kind::Tick => {
+                    let k = (ev.t / self.h).round() as u64;
+                    if self.tick_at == Some(k) {
+                        self.n_now = k;
+                        self.tick(k)?;
+                    } else {
+                        self.counts.stale += 1;
+                    }
+                }
+                Kind::End { p, serial } => {
+                    if self.pair_live(p, serial) {
+                        self.end_pair(p);
+                    } else {
+                        self.counts.stale += 1;
+                    }
+                }
+                Kind::InterruptPair { p, gp, q, gq } => {
+                    if self.pair_live(p, gp) && self.pair_live(q, gq) {
+                        let mut m = self.break_pair(p, ev.t).to_vec();
+                        m.extend(self.break_pair(q, ev.t));
+                        self.new_cluster(m, ev.t);
+                    } else {
+                        self.counts.stale += 1;
+                    }
+                }
+                Kind::Interrupt { p, serial, k, ek } => {
+                    if self.pair_live(p, serial) && self.free_at(k, ek) {
+                        let m = self.break_pair(p, ev.t).to_vec();
+                        self.new_cluster(m, ev.t);
+                    } else {
+                        self.counts.stale += 1;
+                    }
+                }
+                Kind::Touch { i, j, ei, ej } => {
+                    if self.free_at(i, ei) && self.free_at(j, ej) {
+                        self.start_pair(i, j, ev.t);
+                    } else {
+                        self.counts.stale += 1;
+                    }
+                }
+                Kind::Cross { i, ei, axis, up } => {
+                    if self.free_at(i, ei) {
+                        self.cross(i, axis, up);
+                    } else {
+                        self.counts.stale += 1;
+                    }
+                }
+            }
+        }
+        self.t = t_end;
+        self.n_now = n;
+        Ok(())
+    }
+
+    fn pair_live(&self, p: u32, serial: u32) -> bool {
+        self.pairs
+            .get(p as usize)
+            .and_then(Option::as_ref)
+            .is_some_and(|pc| pc.serial == serial)
+    }
+
+    fn free_at(&self, i: u32, e: u32) -> bool {
+        self.role[i as usize] == Role::Free && self.epoch[i as usize] == e
+    }
+
+    /// The time now.
+    #[must_use]
+    pub fn t(&self) -> f64 {
+        self.t
+    }
+
+    #[must_use]
+    pub fn counts(&self) -> EdmdCounts {
+        self.counts
+    }
+
+    /// Pairs in an exact contact and particles in clusters now.
+    #[must_use]
+    pub fn in_contact(&self) -> (usize, usize) {
+        let pairs = self.pairs.iter().flatten().count();
+        let clustered = self
+            .clusters
+            .iter()
+            .flatten()
+            .map(|c| c.members.len())
+            .sum();
+        (pairs, clustered)
+    }
+
+    /// Per particle (in the input's order): in a contact now, whole or in
+    /// a cluster (a free particle never is: its touches are events).
+    #[must_use]
+    pub fn busy(&self) -> Vec<bool> {
+        self.role.iter().map(|r| *r != Role::Free).collect()
+    }
+
+    /// Positions and velocities now (the last `advance`'s grid time).
+    #[must_use]
+    pub fn particles(&self) -> Particles {
+        let n = self.x.len();
+        let mut x = self.x.clone();
+        let mut v = self.v.clone();
+        for (i, xi) in x.iter_mut().enumerate() {
+            if self.role[i] == Role::Free {
+                *xi = self.at(i, self.t).map(|c| self.wrap(c));
+            }
+        }
+        for pc in self.pairs.iter().flatten() {
+            let rel = pc.path.at(self.t - pc.t0);
+            let cm = axpy(pc.cm0, self.t - pc.t0, pc.v_cm);
+            for (q, s) in [(pc.i, -0.5), (pc.j, 0.5)] {
+                x[q as usize] = axpy(cm, s, rel.d).map(|c| self.wrap(c));
+                v[q as usize] = axpy(pc.v_cm, s, rel.u);
+            }
+        }
+        let mut out = Particles::with_capacity(n);
+        for i in 0..n {
+            out.push(self.ids[i], x[i], v[i]);
+        }
+        out
+    }
+
+    /// Kinetic and shell energy now and the friction work so far.
+    #[must_use]
+    pub fn energy(&self) -> EdmdEnergy {
+        let m = self.model.mass;
+        let p = self.particles();
+        let e_kin = 0.5 * m * (0..p.len()).map(|i| dot(p.vel(i), p.vel(i))).sum::<f64>();
+        let mut e_pot = 0.0;
+        let mut w = self.w_friction;
+        for pc in self.pairs.iter().flatten() {
+            let rel = pc.path.at(self.t - pc.t0);
+            e_pot += self.model.energy(dot(rel.d, rel.d).sqrt());
+            w += rel.w_friction;
+        }
+        for cl in self.clusters.iter().flatten() {
+            for (a, &q) in cl.members.iter().enumerate() {
+                for &k in &cl.members[a + 1..] {
+                    let d = self.min_image(sub(self.x[k as usize], self.x[q as usize]));
+                    e_pot += self.model.energy(dot(d, d).sqrt());
+                }
+            }
+        }
+        EdmdEnergy {
+            e_kin,
+            e_pot,
+            w_friction: w,
+        }
+    }
+}
