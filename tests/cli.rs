@@ -2573,3 +2573,58 @@ fn questions_are_answered_each_with_its_budget(study: &Path, folder: &Path) {
         stderr(&out)
     );
 }
+
+#[test]
+fn edmd_runs_a_cold_snapshot_keeps_its_momentum_and_refuses_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "3000", "0.1");
+    let i = input.to_str().unwrap();
+    let out = dir.path().join("late.parquet");
+    let o = grancool(&[
+        "edmd",
+        "--input",
+        i,
+        "--mu",
+        "0.1",
+        "--time",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let t = text(&o);
+    assert!(
+        t.contains("collisions") && t.contains("solved whole"),
+        "{t}"
+    );
+    let (p0, _) = grancool_io::read_snapshot(&input).unwrap();
+    let (p1, m1) = grancool_io::read_snapshot(&out).unwrap();
+    assert_eq!(p1.len(), 3000);
+    assert!((m1.t - 1.0).abs() < 1e-12, "{}", m1.t);
+    let (a, b) = (p0.momentum(1.0), p1.momentum(1.0));
+    for k in 0..3 {
+        assert!((a[k] - b[k]).abs() < 1e-11, "{a:?} {b:?}");
+    }
+    assert!(
+        p1.temperature(1.0) < p0.temperature(1.0),
+        "the gas did not cool"
+    );
+    assert_fails(
+        &["edmd", "--input", i, "--mu", "0.1", "--time", "0"],
+        &["--time"],
+    );
+    assert_fails(&["edmd", "--input", i, "--mu=-1", "--time", "1"], &["--mu"]);
+    let missing = dir.path().join("none.parquet");
+    assert_fails(
+        &[
+            "edmd",
+            "--input",
+            missing.to_str().unwrap(),
+            "--mu",
+            "0.1",
+            "--time",
+            "1",
+        ],
+        &["none.parquet"],
+    );
+}

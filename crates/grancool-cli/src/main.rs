@@ -9,6 +9,7 @@
 
 mod cmd_coarse;
 mod cmd_correlate;
+mod cmd_edmd;
 mod cmd_export;
 mod cmd_init;
 mod cmd_md;
@@ -79,6 +80,8 @@ enum Command {
     Init(cmd_init::InitArgs),
     /// Elastic relaxation then frictional cooling, with snapshots, thermo and checkpoints (physics §3).
     Md(cmd_md::MdArgs),
+    /// A snapshot's late stage by the event-driven engine without a global step (each isolated contact one exact event): its speed and how its contacts went.
+    Edmd(cmd_edmd::EdmdArgs),
     /// Snapshots onto the M³ grid: counts, mean velocities, order parameter (physics §4).
     Coarse(cmd_coarse::CoarseArgs),
     /// C(r), S(k) and L_v of grid files, by FFT (physics §5).
@@ -514,6 +517,7 @@ fn main() -> ExitCode {
         Command::Report { pipeline, n, sets } => grancool_pipeline::report(&pipeline, &sets, n, ui),
         Command::Export(a) => cmd_export::run(a, ui),
         Command::Structure(a) => cmd_structure::run(a, ui),
+        Command::Edmd(a) => cmd_edmd::run(&a, ui),
         Command::Gc {
             pipelines,
             yes,

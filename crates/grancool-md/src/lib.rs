@@ -200,6 +200,19 @@
 //! than the stepped contacts today (docs/benchmarks.md); it is opt-in, and
 //! `stepped` stays the default and the md 0.5 cache keys.
 //!
+//! ## Without a global step ([`Edmd`])
+//! A third engine, not yet one of md's (`grancool edmd` runs it from a
+//! snapshot): every particle flies at its own time, events (touches, cell
+//! crossings, contact ends, interrupts, cluster ticks) come from one queue,
+//! an isolated contact is one event solved by [`exact::contact_path`], and
+//! a contact a third body can reach (a rigorous bound on how far each
+//! particle strays from its entry position carried with the centre of mass:
+//! the deepest reach its energy allows and the angle the pair turns) is
+//! stepped in a cluster by the scheme above on a grid of ticks. Its module
+//! docs (engine/edmd.rs) say how; docs/benchmarks.md what it costs. It has
+//! no thermo rows, checkpoints or relaxation yet, and is not faster than
+//! the event engine (its queue and the solve are its bill).
+//!
 //! ## How the hot loops are written
 //! The crate forbids `unsafe`, so there are no intrinsics: the loops are
 //! shaped so that the compiler keeps them in registers or vectorises them

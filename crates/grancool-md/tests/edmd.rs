@@ -185,31 +185,3 @@ fn a_cold_gas_cools_as_with_the_stepped_engine() {
         );
     }
 }
-
-#[test]
-#[ignore = "diagnostic print"]
-fn print_balance_against_stepped() {
-    let (p, b) = cold(3000, 0.02, 5);
-    let m = model(0.1);
-    let mut st = engine(p.clone(), b, 0.1);
-    let mut e = Edmd::new(&p, b, m, DT, 0).unwrap();
-    let e0 = balance(&e);
-    let s0 = st.kinetic_energy() + st.potential_energy();
-    let mut n = 0;
-    for _ in 0..10 {
-        n += 500;
-        e.advance(n).unwrap();
-        while st.step() < n {
-            st.step_once().unwrap();
-        }
-        let bs = (st.kinetic_energy() + st.potential_energy() + st.w_friction() - s0) / s0;
-        eprintln!(
-            "t {} edmd {:e} stepped {:e} {:?} {:?}",
-            e.t(),
-            (balance(&e) - e0) / e0,
-            bs,
-            e.counts(),
-            e.in_contact()
-        );
-    }
-}

@@ -62,7 +62,7 @@ pub use results::compare::run as compare;
 pub use results::page::run as report;
 pub use results::publish::result_tables;
 pub use results::study::{cost_report, run as study};
-pub use term::progress::init as init_progress;
+pub use term::progress::{Bar, bar as progress_bar, init as init_progress};
 pub use term::stop::flag as stop_flag;
 pub use term::ui::{Ui, err_line, out, shown, stdout_error};
 

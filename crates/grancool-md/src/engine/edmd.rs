@@ -508,18 +508,39 @@ impl Edmd {
 
     /// Every event of free particle i: touches with the free particles
     /// around it, the pairs whose ball reaches its cell, its next crossing.
+    ///
+    /// Only events before its next crossing are queued: at each crossing
+    /// (and each new flight) a particle predicts against its whole new
+    /// neighbourhood, so a touch is queued by whichever of the two
+    /// particles last predicted, within that particle's horizon, and the
+    /// queue holds a few events a particle instead of every far approach.
     fn predict(&mut self, i: u32) {
-        let c = self.ci[i as usize];
-        for j in self.neighbours(c) {
-            if j != i {
-                self.predict_touch(i, j);
+        let horizon = self.predict_cross(i);
+        for c in self.around(self.ci[i as usize]) {
+            for m in 0..self.cells[c].len() {
+                let j = self.cells[c][m];
+                self.predict_touch(i, j, horizon);
             }
         }
-        self.predict_balls(i);
-        self.predict_cross(i);
+        self.predict_balls(i, horizon);
     }
 
-    fn predict_touch(&mut self, i: u32, j: u32) {
+    /// The 27 cells around cell `c`.
+    fn around(&self, c: [i32; 3]) -> [usize; 27] {
+        let mut out = [0; 27];
+        let mut k = 0;
+        for dx in -1..=1 {
+            for dy in -1..=1 {
+                for dz in -1..=1 {
+                    out[k] = self.cell_index([c[0] + dx, c[1] + dy, c[2] + dz]);
+                    k += 1;
+                }
+            }
+        }
+        out
+    }
+
+    fn predict_touch(&mut self, i: u32, j: u32, horizon: f64) {
         let (iu, ju) = (i as usize, j as usize);
         if i == j || self.role[ju] != Role::Free {
             return;
@@ -528,7 +549,9 @@ impl Edmd {
         let (a, b) = if i < j { (iu, ju) } else { (ju, iu) };
         let d = self.min_image(sub(self.at(b, tau), self.at(a, tau)));
         let u = sub(self.v[b], self.v[a]);
-        if let Some(s) = entry(d, u, self.model.r2, false) {
+        if let Some(s) = entry(d, u, self.model.r2, false)
+            && tau + s <= horizon
+        {
             let kind = Kind::Touch {
                 i: a as u32,
                 j: b as u32,
@@ -540,15 +563,15 @@ impl Edmd {
     }
 
     /// Free particle i against the pairs registered in its cell.
-    fn predict_balls(&mut self, i: u32) {
+    fn predict_balls(&mut self, i: u32, horizon: f64) {
         let cell = self.cell_index(self.ci[i as usize]);
         for k in 0..self.near_pairs[cell].len() {
             let p = self.near_pairs[cell][k];
-            self.predict_ball(p, i);
+            self.predict_ball(p, i, horizon);
         }
     }
 
-    fn predict_ball(&mut self, p: u32, k: u32) {
+    fn predict_ball(&mut self, p: u32, k: u32, horizon: f64) {
         let Some(pc) = self.pairs[p as usize].as_ref() else {
             return;
         };
@@ -564,6 +587,7 @@ impl Edmd {
         let (t_end, serial) = (pc.t_end, pc.serial);
         if let Some(s) = first
             && tau + s < t_end
+            && tau + s <= horizon
         {
             let ek = self.epoch[ku];
             self.push(tau + s, Kind::Interrupt { p, serial, k, ek });
@@ -602,7 +626,17 @@ impl Edmd {
         }
     }
 
-    fn predict_cross(&mut self, i: u32) {
+    /// Queues particle i's next crossing; its time (+inf at rest).
+    fn predict_cross(&mut self, i: u32) -> f64 {
+        let Some((t, axis, up)) = self.cross_time(i) else {
+            return f64::INFINITY;
+        };
+        let ei = self.epoch[i as usize];
+        self.push(t, Kind::Cross { i, ei, axis, up });
+        t
+    }
+
+    fn cross_time(&self, i: u32) -> Option<(f64, u8, bool)> {
         let iu = i as usize;
         let mut best: Option<(f64, u8, bool)> = None;
         for a in 0..3 {
@@ -619,10 +653,7 @@ impl Edmd {
                 best = Some((t, a as u8, up));
             }
         }
-        if let Some((t, axis, up)) = best {
-            let ei = self.epoch[iu];
-            self.push(t, Kind::Cross { i, ei, axis, up });
-        }
+        best
     }
 
     fn schedule_tick(&mut self) {
@@ -741,7 +772,9 @@ impl Edmd {
             for k in 0..self.cells[c].len() {
                 let q = self.cells[c][k];
                 if self.role[q as usize] == Role::Free {
-                    self.predict_ball(p, q);
+                    // No horizon here: one event more is cheaper than the
+                    // particle's crossing time.
+                    self.predict_ball(p, q, f64::INFINITY);
                 }
             }
             others.extend_from_slice(&self.near_pairs[c]);
@@ -812,24 +845,7 @@ impl Edmd {
         let mut c = self.ci[iu];
         c[a] += if up { 1 } else { -1 };
         self.set_cell(i, c);
-        // The layer of nine cells that the new cell borders and the old did not.
-        let mut layer = c;
-        layer[a] += if up { 1 } else { -1 };
-        let (b1, b2) = ((a + 1) % 3, (a + 2) % 3);
-        for o1 in -1..=1 {
-            for o2 in -1..=1 {
-                let mut k = layer;
-                k[b1] += o1;
-                k[b2] += o2;
-                let cell = self.cell_index(k);
-                for m in 0..self.cells[cell].len() {
-                    let j = self.cells[cell][m];
-                    self.predict_touch(i, j);
-                }
-            }
-        }
-        self.predict_balls(i);
-        self.predict_cross(i);
+        self.predict(i);
     }
 
     /// Every cluster to grid time g, then joins, merges and releases.
@@ -1205,6 +1221,12 @@ impl Edmd {
     #[must_use]
     pub fn counts(&self) -> EdmdCounts {
         self.counts
+    }
+
+    /// Events in the queue (stale ones included).
+    #[must_use]
+    pub fn queue_len(&self) -> usize {
+        self.queue.len()
     }
 
     /// Pairs in an exact contact and particles in clusters now.

@@ -67,7 +67,7 @@ pub(crate) fn label() -> String {
 }
 
 /// One unit of work with a length: an indicatif bar, or periodic lines.
-pub(crate) struct Bar {
+pub struct Bar {
     pb: ProgressBar,
     name: String,
     lines: Option<Lines>,
@@ -119,7 +119,7 @@ pub(crate) fn fmt_secs(s: f64) -> String {
 }
 
 /// A bar named `name` (the stage) of `len` units; `template` is indicatif's.
-pub(crate) fn bar(name: &str, len: u64, template: &str) -> Bar {
+pub fn bar(name: &str, len: u64, template: &str) -> Bar {
     let mode = mode();
     let target = if mode == Mode::Bars {
         ProgressDrawTarget::stderr()
@@ -169,7 +169,7 @@ impl Bar {
     /// [`Bar::set_position`] with the message made first where a log line
     /// is due or `refresh` asks for it: whether a line is written is decided
     /// once, so the line always says the state of this position.
-    pub(crate) fn set_position_with(
+    pub fn set_position_with(
         &mut self,
         pos: u64,
         refresh: bool,
@@ -226,7 +226,7 @@ impl Bar {
         self.pb.set_message(msg);
     }
 
-    pub(crate) fn finish_and_clear(&self) {
+    pub fn finish_and_clear(&self) {
         self.pb.finish_and_clear();
     }
 
