@@ -33,12 +33,21 @@
 //!
 //! The state at a tick time is returned by [`Edmd::particles`]: free
 //! flights advanced to it, pairs on their solved paths.
+//!
+//! The queue is a calendar (module `calendar`: buckets of one tick, the
+//! far future in a heap), the particles' flights one record each, the
+//! cells fixed slots. Together they measured no faster than the plain
+//! forms (a binary heap, arrays per field, a Vec per cell): against the
+//! event engine the same 0.93-1.05 at N = 50000 and 0.61-0.69 at 400000
+//! (docs/benchmarks.md). They stay as the layout for the next levers.
 
 use std::cmp::Ordering;
-use std::collections::{BTreeMap, BTreeSet, BinaryHeap, HashMap};
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::hash::{BuildHasherDefault, Hasher};
 
 use grancool_core::{Model, Particles, SimBox};
 
+use super::calendar::{Calendar, Timed};
 use super::law::contact_friction;
 use crate::exact::{self, Path};
 
@@ -48,6 +57,10 @@ const CELL_MARGIN: f64 = 0.05;
 /// Added to the pair's ball when a cluster's members are checked at a tick
 /// (they move between ticks; a pair absorbed early costs only its exactness).
 const TICK_MARGIN: f64 = 0.01;
+/// The event calendar: buckets of the tick step, 2^16 of them (33 time
+/// units at the paper's dt) before the far heap (2^18 measured the same at
+/// N = 400000: 6.55-8.21 s against 6.74-7.66 s for 4 time units).
+const CALENDAR_LOG2: u32 = 16;
 /// Largest flight of a pair's centre of mass during its contact: beyond it
 /// the contact is stepped (the pair's registration covers only this).
 const DRIFT_MAX: f64 = 0.5;
@@ -58,6 +71,92 @@ enum Role {
     Free,
     Pair(u32),
     Cluster(u32),
+}
+
+/// A cell number's hash: one multiplication (the default SipHash cost a
+/// tenth of a late run at N = 400000 in the pairs' registrations).
+#[derive(Default)]
+struct CellHash(u64);
+
+impl Hasher for CellHash {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for &b in bytes {
+            self.0 = (self.0.rotate_left(8) ^ u64::from(b)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+        }
+    }
+    fn write_u32(&mut self, i: u32) {
+        self.0 = (u64::from(i) ^ self.0).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+}
+
+/// The cells' particles in fixed slots (`cap` a cell) with a count each:
+/// a scan of the 27 cells around a particle reads 9 runs of 3 neighbouring
+/// cells, where a Vec a cell cost a header and a heap block apiece. `cap`
+/// holds every cell: centres at least r1 = 1 apart in a cube of side s fill
+/// at most 0.7405 (s + 1)³ / (π / 6) of it (Kepler's bound), 16 for
+/// s ≤ 1.25 and 22 for s ≤ 1.55 (a grid of at least 3 cells of side ≥ 1.15).
+struct Cells {
+    cap: usize,
+    count: Vec<u8>,
+    slot: Vec<u32>,
+}
+
+impl Cells {
+    fn new(ncell: usize, side: f64) -> Self {
+        let cap = if side <= 1.25 { 16 } else { 32 };
+        Self {
+            cap,
+            count: vec![0; ncell],
+            slot: vec![u32::MAX; ncell * cap],
+        }
+    }
+
+    #[inline]
+    fn get(&self, c: usize) -> &[u32] {
+        let at = c * self.cap;
+        &self.slot[at..at + self.count[c] as usize]
+    }
+
+    /// Adds particle i to cell c (a full cell would mean two cores
+    /// overlapping, which the engine refuses before: the particle is then
+    /// dropped from the scans, and `full` says so).
+    #[inline]
+    fn insert(&mut self, c: usize, i: u32) -> bool {
+        let k = self.count[c] as usize;
+        if k == self.cap {
+            return false;
+        }
+        self.slot[c * self.cap + k] = i;
+        self.count[c] += 1;
+        true
+    }
+
+    #[inline]
+    fn remove(&mut self, c: usize, i: u32) {
+        let at = c * self.cap;
+        let k = self.count[c] as usize;
+        if let Some(q) = self.slot[at..at + k].iter().position(|&x| x == i) {
+            self.slot[at + q] = self.slot[at + k - 1];
+            self.count[c] -= 1;
+        }
+    }
+}
+
+/// A particle: its flight x + v (t − tp), exact at its own time tp; the
+/// epoch that tells a prediction made before the flight changed; what it
+/// is doing; its cell's unwrapped coordinates (a free particle's exact
+/// cell, the others' registration).
+#[derive(Clone, Copy, Debug)]
+struct Fl {
+    x: [f64; 3],
+    v: [f64; 3],
+    tp: f64,
+    epoch: u32,
+    role: Role,
+    ci: [i32; 3],
 }
 
 /// Why the engine stopped.
@@ -75,6 +174,11 @@ pub enum EdmdError {
         r1: f64,
         t: f64,
     },
+    #[error(
+        "particle {id} finds its cell full: more particles in a cell than hard cores can \
+         hold, a core overlap"
+    )]
+    CellFull { id: u32 },
     #[error("the tick step h = {h} must be positive and finite")]
     BadStep { h: f64 },
 }
@@ -192,6 +296,12 @@ struct Ev {
     kind: Kind,
 }
 
+impl Timed for Ev {
+    fn time(&self) -> f64 {
+        self.t
+    }
+}
+
 impl PartialEq for Ev {
     fn eq(&self, o: &Self) -> bool {
         self.cmp(o) == Ordering::Equal
@@ -256,25 +366,23 @@ pub struct Edmd {
     n_now: u64,
     t: f64,
     ids: Vec<u32>,
-    x: Vec<[f64; 3]>,
-    v: Vec<[f64; 3]>,
-    tp: Vec<f64>,
-    epoch: Vec<u32>,
-    role: Vec<Role>,
-    /// Unwrapped cell coordinates of free particles (the registration of
-    /// the others), and each cell's particles.
-    ci: Vec<[i32; 3]>,
-    cells: Vec<Vec<u32>>,
+    /// Each particle's flight and state, in one record: a prediction reads
+    /// its partners' at random.
+    f: Vec<Fl>,
+    /// Each cell's particles.
+    cells: Cells,
     /// Per cell, the pairs whose ball (radius 1.5 r2 + TICK_MARGIN around
     /// the centre's path) reaches into it.
-    near_pairs: Vec<Vec<u32>>,
+    near_pairs: HashMap<u32, Vec<u32>, BuildHasherDefault<CellHash>>,
     pairs: Vec<Option<PairContact>>,
     free_pairs: Vec<u32>,
     clusters: Vec<Option<Cluster>>,
     free_clusters: Vec<u32>,
     next_gen: u32,
     tick_at: Option<u64>,
-    queue: BinaryHeap<Ev>,
+    /// A particle that found its cell full (see [`Cells`]).
+    cell_full: Option<u32>,
+    queue: Calendar<Ev>,
     w_friction: f64,
     counts: EdmdCounts,
 }
@@ -353,30 +461,37 @@ impl Edmd {
             n_now: n0,
             t,
             ids: particles.id.clone(),
-            x: (0..n).map(|i| particles.pos(i)).collect(),
-            v: (0..n).map(|i| particles.vel(i)).collect(),
-            tp: vec![t; n],
-            epoch: vec![0; n],
-            role: vec![Role::Free; n],
-            ci: vec![[0; 3]; n],
-            cells: vec![Vec::new(); ncell],
-            near_pairs: vec![Vec::new(); ncell],
+            f: (0..n)
+                .map(|i| Fl {
+                    x: particles.pos(i),
+                    v: particles.vel(i),
+                    tp: t,
+                    epoch: 0,
+                    role: Role::Free,
+                    ci: [0; 3],
+                })
+                .collect(),
+            cells: Cells::new(ncell, l / f64::from(nc)),
+            near_pairs: HashMap::default(),
             pairs: Vec::new(),
             free_pairs: Vec::new(),
             clusters: Vec::new(),
             free_clusters: Vec::new(),
             next_gen: 0,
             tick_at: None,
-            queue: BinaryHeap::new(),
+            cell_full: None,
+            queue: Calendar::new(h, CALENDAR_LOG2),
             w_friction: 0.0,
             counts: EdmdCounts::default(),
         };
         for i in 0..n {
-            e.x[i] = e.x[i].map(|c| simbox.wrap(c));
-            let c = e.cell_of(e.x[i]);
-            e.ci[i] = c;
+            e.f[i].x = e.f[i].x.map(|c| simbox.wrap(c));
+            let c = e.cell_of(e.f[i].x);
+            e.f[i].ci = c;
             let k = e.cell_index(c);
-            e.cells[k].push(i as u32);
+            if !e.cells.insert(k, i as u32) {
+                return Err(EdmdError::CellFull { id: e.ids[i] });
+            }
         }
         // Contacts in the initial state: their connected groups are clusters.
         let mut parent: Vec<u32> = (0..n as u32).collect();
@@ -389,11 +504,11 @@ impl Edmd {
         }
         let mut in_contact = vec![false; n];
         for i in 0..n {
-            for j in e.neighbours(e.ci[i]) {
+            for j in e.neighbours(e.f[i].ci) {
                 if j as usize <= i {
                     continue;
                 }
-                let d = e.min_image(sub(e.x[j as usize], e.x[i]));
+                let d = e.min_image(sub(e.f[j as usize].x, e.f[i].x));
                 let r2 = dot(d, d);
                 if r2 < e.model.r2 * e.model.r2 {
                     e.check_core(i as u32, j, r2.sqrt())?;
@@ -413,7 +528,7 @@ impl Edmd {
             e.new_cluster(members, t);
         }
         for i in 0..n as u32 {
-            if e.role[i as usize] == Role::Free {
+            if e.f[i as usize].role == Role::Free {
                 e.predict(i);
             }
         }
@@ -463,7 +578,7 @@ impl Edmd {
             for dy in -1..=1 {
                 for dz in -1..=1 {
                     let k = self.cell_index([c[0] + dx, c[1] + dy, c[2] + dz]);
-                    out.extend_from_slice(&self.cells[k]);
+                    out.extend_from_slice(self.cells.get(k));
                 }
             }
         }
@@ -472,7 +587,7 @@ impl Edmd {
 
     #[inline]
     fn at(&self, i: usize, t: f64) -> [f64; 3] {
-        axpy(self.x[i], t - self.tp[i], self.v[i])
+        axpy(self.f[i].x, t - self.f[i].tp, self.f[i].v)
     }
 
     fn push(&mut self, t: f64, kind: Kind) {
@@ -484,14 +599,14 @@ impl Edmd {
 
     /// Moves particle i's registration to cell `c` (unwrapped coordinates).
     fn set_cell(&mut self, i: u32, c: [i32; 3]) {
-        let old = self.cell_index(self.ci[i as usize]);
+        let old = self.cell_index(self.f[i as usize].ci);
         let new = self.cell_index(c);
-        self.ci[i as usize] = c;
+        self.f[i as usize].ci = c;
         if old != new {
-            let cell = &mut self.cells[old];
-            let at = cell.iter().position(|&q| q == i).expect("registered");
-            cell.swap_remove(at);
-            self.cells[new].push(i);
+            self.cells.remove(old, i);
+            if !self.cells.insert(new, i) {
+                self.cell_full.get_or_insert(i);
+            }
         }
     }
 
@@ -499,9 +614,9 @@ impl Edmd {
     fn rebase(&mut self, i: u32, t: f64) {
         let iu = i as usize;
         let x = self.at(iu, t).map(|c| self.wrap(c));
-        self.x[iu] = x;
-        self.tp[iu] = t;
-        self.epoch[iu] = self.epoch[iu].wrapping_add(1);
+        self.f[iu].x = x;
+        self.f[iu].tp = t;
+        self.f[iu].epoch = self.f[iu].epoch.wrapping_add(1);
         let c = self.cell_of(x);
         self.set_cell(i, c);
     }
@@ -516,9 +631,9 @@ impl Edmd {
     /// queue holds a few events a particle instead of every far approach.
     fn predict(&mut self, i: u32) {
         let horizon = self.predict_cross(i);
-        for c in self.around(self.ci[i as usize]) {
-            for m in 0..self.cells[c].len() {
-                let j = self.cells[c][m];
+        for c in self.around(self.f[i as usize].ci) {
+            for m in 0..self.cells.get(c).len() {
+                let j = self.cells.get(c)[m];
                 self.predict_touch(i, j, horizon);
             }
         }
@@ -542,21 +657,21 @@ impl Edmd {
 
     fn predict_touch(&mut self, i: u32, j: u32, horizon: f64) {
         let (iu, ju) = (i as usize, j as usize);
-        if i == j || self.role[ju] != Role::Free {
+        if i == j || self.f[ju].role != Role::Free {
             return;
         }
-        let tau = self.tp[iu].max(self.tp[ju]);
+        let tau = self.f[iu].tp.max(self.f[ju].tp);
         let (a, b) = if i < j { (iu, ju) } else { (ju, iu) };
         let d = self.min_image(sub(self.at(b, tau), self.at(a, tau)));
-        let u = sub(self.v[b], self.v[a]);
+        let u = sub(self.f[b].v, self.f[a].v);
         if let Some(s) = entry(d, u, self.model.r2, false)
             && tau + s <= horizon
         {
             let kind = Kind::Touch {
                 i: a as u32,
                 j: b as u32,
-                ei: self.epoch[a],
-                ej: self.epoch[b],
+                ei: self.f[a].epoch,
+                ej: self.f[b].epoch,
             };
             self.push(tau + s, kind);
         }
@@ -564,9 +679,12 @@ impl Edmd {
 
     /// Free particle i against the pairs registered in its cell.
     fn predict_balls(&mut self, i: u32, horizon: f64) {
-        let cell = self.cell_index(self.ci[i as usize]);
-        for k in 0..self.near_pairs[cell].len() {
-            let p = self.near_pairs[cell][k];
+        let cell = self.cell_index(self.f[i as usize].ci);
+        let Some(ps) = self.near_pairs.get(&(cell as u32)) else {
+            return;
+        };
+        for k in 0..ps.len() {
+            let p = self.near_pairs[&(cell as u32)][k];
             self.predict_ball(p, i, horizon);
         }
     }
@@ -576,8 +694,8 @@ impl Edmd {
             return;
         };
         let ku = k as usize;
-        let tau = pc.t0.max(self.tp[ku]);
-        let u = sub(self.v[ku], pc.v_cm);
+        let tau = pc.t0.max(self.f[ku].tp);
+        let u = sub(self.f[ku].v, pc.v_cm);
         let rb = self.model.r2 + pc.delta + 1e-9;
         let first = pc
             .anchors(tau)
@@ -589,7 +707,7 @@ impl Edmd {
             && tau + s < t_end
             && tau + s <= horizon
         {
-            let ek = self.epoch[ku];
+            let ek = self.f[ku].epoch;
             self.push(tau + s, Kind::Interrupt { p, serial, k, ek });
         }
     }
@@ -631,7 +749,7 @@ impl Edmd {
         let Some((t, axis, up)) = self.cross_time(i) else {
             return f64::INFINITY;
         };
-        let ei = self.epoch[i as usize];
+        let ei = self.f[i as usize].epoch;
         self.push(t, Kind::Cross { i, ei, axis, up });
         t
     }
@@ -640,15 +758,15 @@ impl Edmd {
         let iu = i as usize;
         let mut best: Option<(f64, u8, bool)> = None;
         for a in 0..3 {
-            let va = self.v[iu][a];
+            let va = self.f[iu].v[a];
             let (face, up) = if va > 0.0 {
-                (f64::from(self.ci[iu][a] + 1) * self.side, true)
+                (f64::from(self.f[iu].ci[a] + 1) * self.side, true)
             } else if va < 0.0 {
-                (f64::from(self.ci[iu][a]) * self.side, false)
+                (f64::from(self.f[iu].ci[a]) * self.side, false)
             } else {
                 continue;
             };
-            let t = self.tp[iu] + (face - self.x[iu][a]) / va;
+            let t = self.f[iu].tp + (face - self.f[iu].x[a]) / va;
             if best.is_none_or(|b| t < b.0) {
                 best = Some((t, a as u8, up));
             }
@@ -681,10 +799,10 @@ impl Edmd {
         };
         for &m in &members {
             let mu = m as usize;
-            if self.role[mu] == Role::Free {
+            if self.f[mu].role == Role::Free {
                 self.rebase(m, t);
             }
-            self.role[mu] = Role::Cluster(id);
+            self.f[mu].role = Role::Cluster(id);
         }
         self.clusters[id as usize] = Some(Cluster { members, t });
         self.schedule_tick();
@@ -721,11 +839,11 @@ impl Edmd {
         self.rebase(i, t);
         self.rebase(j, t);
         let (iu, ju) = (i as usize, j as usize);
-        let d0 = self.min_image(sub(self.x[ju], self.x[iu]));
-        let u0 = sub(self.v[ju], self.v[iu]);
+        let d0 = self.min_image(sub(self.f[ju].x, self.f[iu].x));
+        let u0 = sub(self.f[ju].v, self.f[iu].v);
         let r0 = dot(d0, d0).sqrt();
         let dn = d0.map(|c| c * (self.model.r2 / r0));
-        let v_cm = [0, 1, 2].map(|a| 0.5 * (self.v[iu][a] + self.v[ju][a]));
+        let v_cm = [0, 1, 2].map(|a| 0.5 * (self.f[iu].v[a] + self.f[ju].v[a]));
         let solved = exact::contact_path(&self.model, dn, u0)
             .ok()
             .filter(|(out, _)| out.t * dot(v_cm, v_cm).sqrt() <= DRIFT_MAX);
@@ -743,7 +861,7 @@ impl Edmd {
             serial,
             t0: t,
             t_end: t + out.t,
-            cm0: axpy(self.x[iu], 0.5, d0),
+            cm0: axpy(self.f[iu].x, 0.5, d0),
             v_cm,
             delta: reach(&self.model, u0, d0, out.d),
             d0,
@@ -761,24 +879,25 @@ impl Edmd {
         let cells = self.pair_cells(&pc);
         let t_end = pc.t_end;
         self.pairs[p as usize] = Some(pc);
-        self.role[iu] = Role::Pair(p);
-        self.role[ju] = Role::Pair(p);
+        self.f[iu].role = Role::Pair(p);
+        self.f[ju].role = Role::Pair(p);
         self.push(t_end, Kind::End { p, serial });
         // Who can reach the ball: the free particles in its cells now (a
         // later one enters by a crossing or a new flight, and checks), and
         // the pairs whose balls share a cell with it.
         let mut others: Vec<u32> = Vec::new();
         for &c in &cells {
-            for k in 0..self.cells[c].len() {
-                let q = self.cells[c][k];
-                if self.role[q as usize] == Role::Free {
+            for k in 0..self.cells.get(c).len() {
+                let q = self.cells.get(c)[k];
+                if self.f[q as usize].role == Role::Free {
                     // No horizon here: one event more is cheaper than the
                     // particle's crossing time.
                     self.predict_ball(p, q, f64::INFINITY);
                 }
             }
-            others.extend_from_slice(&self.near_pairs[c]);
-            self.near_pairs[c].push(p);
+            let ps = self.near_pairs.entry(c as u32).or_default();
+            others.extend_from_slice(ps);
+            ps.push(p);
         }
         others.sort_unstable();
         others.dedup();
@@ -792,9 +911,13 @@ impl Edmd {
     fn unregister_pair(&mut self, p: u32) -> PairContact {
         let pc = self.pairs[p as usize].take().expect("live pair");
         for c in self.pair_cells(&pc) {
-            let v = &mut self.near_pairs[c];
-            if let Some(at) = v.iter().position(|&q| q == p) {
-                v.swap_remove(at);
+            if let Some(v) = self.near_pairs.get_mut(&(c as u32)) {
+                if let Some(at) = v.iter().position(|&q| q == p) {
+                    v.swap_remove(at);
+                }
+                if v.is_empty() {
+                    self.near_pairs.remove(&(c as u32));
+                }
             }
         }
         self.free_pairs.push(p);
@@ -807,11 +930,11 @@ impl Edmd {
         let cm = axpy(pc.cm0, t - pc.t0, pc.v_cm);
         for (q, s) in [(pc.i, -0.5), (pc.j, 0.5)] {
             let qu = q as usize;
-            self.x[qu] = axpy(cm, s, d).map(|c| self.wrap(c));
-            self.v[qu] = axpy(pc.v_cm, s, u);
-            self.tp[qu] = t;
-            self.epoch[qu] = self.epoch[qu].wrapping_add(1);
-            let c = self.cell_of(self.x[qu]);
+            self.f[qu].x = axpy(cm, s, d).map(|c| self.wrap(c));
+            self.f[qu].v = axpy(pc.v_cm, s, u);
+            self.f[qu].tp = t;
+            self.f[qu].epoch = self.f[qu].epoch.wrapping_add(1);
+            let c = self.cell_of(self.f[qu].x);
             self.set_cell(q, c);
         }
     }
@@ -822,7 +945,7 @@ impl Edmd {
         self.place_pair(&pc, t, pc.d_end, pc.u_end);
         self.w_friction += pc.w_end;
         for q in [pc.i, pc.j] {
-            self.role[q as usize] = Role::Free;
+            self.f[q as usize].role = Role::Free;
         }
         self.predict(pc.i);
         self.predict(pc.j);
@@ -842,7 +965,7 @@ impl Edmd {
         self.counts.crossings += 1;
         let iu = i as usize;
         let a = axis as usize;
-        let mut c = self.ci[iu];
+        let mut c = self.f[iu].ci;
         c[a] += if up { 1 } else { -1 };
         self.set_cell(i, c);
         self.predict(i);
@@ -868,17 +991,17 @@ impl Edmd {
             };
             for &m in &cl.members {
                 let mu = m as usize;
-                for k in self.neighbours(self.ci[mu]) {
+                for k in self.neighbours(self.f[mu].ci) {
                     let ku = k as usize;
-                    match self.role[ku] {
+                    match self.f[ku].role {
                         Role::Free => {
-                            let d = self.min_image(sub(self.at(ku, g), self.x[mu]));
+                            let d = self.min_image(sub(self.at(ku, g), self.f[mu].x));
                             if dot(d, d) < rr {
                                 join_free.push((c as u32, k));
                             }
                         }
                         Role::Cluster(c2) if c2 as usize != c && k > m => {
-                            let d = self.min_image(sub(self.x[ku], self.x[mu]));
+                            let d = self.min_image(sub(self.f[ku].x, self.f[mu].x));
                             if dot(d, d) < rr {
                                 merge.push((c as u32, c2));
                             }
@@ -886,12 +1009,12 @@ impl Edmd {
                         _ => {}
                     }
                 }
-                let cell = self.cell_index(self.ci[mu]);
-                for &p in &self.near_pairs[cell] {
+                let cell = self.cell_index(self.f[mu].ci);
+                for &p in self.near_pairs.get(&(cell as u32)).into_iter().flatten() {
                     let pc = self.pairs[p as usize].as_ref().expect("registered pair");
                     let rb = self.model.r2 + pc.delta + TICK_MARGIN;
                     let near = pc.anchors(g).into_iter().any(|a| {
-                        let d = self.min_image(sub(a, self.x[mu]));
+                        let d = self.min_image(sub(a, self.f[mu].x));
                         dot(d, d) < rb * rb
                     });
                     if near {
@@ -951,7 +1074,7 @@ impl Edmd {
         }
         let grown: BTreeSet<u32> = add.iter().map(|&(r, _)| r).collect();
         for (root, q) in add {
-            self.role[q as usize] = Role::Cluster(root);
+            self.f[q as usize].role = Role::Cluster(root);
             self.clusters[root as usize]
                 .as_mut()
                 .expect("live root")
@@ -991,7 +1114,7 @@ impl Edmd {
             let grew = grown.contains(&(c as u32));
             for (a, &m) in cl.members.iter().enumerate() {
                 for (b, &k) in cl.members.iter().enumerate().skip(a + 1) {
-                    let d = self.min_image(sub(self.x[k as usize], self.x[m as usize]));
+                    let d = self.min_image(sub(self.f[k as usize].x, self.f[m as usize].x));
                     let r2 = dot(d, d);
                     if r2 < rr {
                         touching[a] = true;
@@ -1003,8 +1126,8 @@ impl Edmd {
                             let r = r2.sqrt();
                             self.check_core(m, k, r)?;
                             let s = 0.5 * self.h * self.model.force(r) / (r * self.model.mass);
-                            self.v[m as usize] = axpy(self.v[m as usize], -s, d);
-                            self.v[k as usize] = axpy(self.v[k as usize], s, d);
+                            self.f[m as usize].v = axpy(self.f[m as usize].v, -s, d);
+                            self.f[k as usize].v = axpy(self.f[k as usize].v, s, d);
                         }
                     }
                 }
@@ -1014,9 +1137,9 @@ impl Edmd {
                 if touching[a] {
                     keep.push(m);
                 } else {
-                    self.role[m as usize] = Role::Free;
-                    self.epoch[m as usize] = self.epoch[m as usize].wrapping_add(1);
-                    self.tp[m as usize] = g;
+                    self.f[m as usize].role = Role::Free;
+                    self.f[m as usize].epoch = self.f[m as usize].epoch.wrapping_add(1);
+                    self.f[m as usize].tp = g;
                 }
             }
             let released: Vec<u32> = cl
@@ -1046,7 +1169,7 @@ impl Edmd {
         let mut out = Vec::new();
         for (a, &m) in members.iter().enumerate() {
             for (b, &k) in members.iter().enumerate().skip(a + 1) {
-                let d = self.min_image(sub(self.x[k as usize], self.x[m as usize]));
+                let d = self.min_image(sub(self.f[k as usize].x, self.f[m as usize].x));
                 let r2 = dot(d, d);
                 if r2 < rr {
                     let r = r2.sqrt();
@@ -1069,17 +1192,17 @@ impl Edmd {
                 for &(a, b, n, f) in cs {
                     let s = 0.5 * hh * f / m;
                     let (ia, ib) = (cl.members[a] as usize, cl.members[b] as usize);
-                    e.v[ia] = axpy(e.v[ia], -s, n);
-                    e.v[ib] = axpy(e.v[ib], s, n);
+                    e.f[ia].v = axpy(e.f[ia].v, -s, n);
+                    e.f[ib].v = axpy(e.f[ib].v, s, n);
                 }
             };
             let cs = self.cluster_contacts(&cl.members)?;
             kick(self, &cs);
             for &q in &cl.members {
                 let qu = q as usize;
-                self.x[qu] = axpy(self.x[qu], hh, self.v[qu]).map(|x| self.wrap(x));
-                self.tp[qu] = g;
-                let cc = self.cell_of(self.x[qu]);
+                self.f[qu].x = axpy(self.f[qu].x, hh, self.f[qu].v).map(|x| self.wrap(x));
+                self.f[qu].tp = g;
+                let cc = self.cell_of(self.f[qu].x);
                 self.set_cell(q, cc);
             }
             let cs = self.cluster_contacts(&cl.members)?;
@@ -1092,7 +1215,7 @@ impl Edmd {
             let ke = |e: &Self| -> f64 {
                 cl.members
                     .iter()
-                    .map(|&q| dot(e.v[q as usize], e.v[q as usize]))
+                    .map(|&q| dot(e.f[q as usize].v, e.f[q as usize].v))
                     .sum::<f64>()
                     * 0.5
                     * m
@@ -1102,7 +1225,7 @@ impl Edmd {
                 .iter()
                 .map(|&(a, b, n, f)| {
                     let (ia, ib) = (cl.members[a] as usize, cl.members[b] as usize);
-                    let vr = sub(self.v[ia], self.v[ib]);
+                    let vr = sub(self.f[ia].v, self.f[ib].v);
                     let fr = contact_friction(
                         vr,
                         n,
@@ -1118,12 +1241,12 @@ impl Edmd {
                 .collect();
             for (&(a, b, _, _), w) in cs.iter().zip(ws) {
                 let (ia, ib) = (cl.members[a] as usize, cl.members[b] as usize);
-                self.v[ia] = sub(self.v[ia], w);
-                self.v[ib] = axpy(self.v[ib], 1.0, w);
+                self.f[ia].v = sub(self.f[ia].v, w);
+                self.f[ib].v = axpy(self.f[ib].v, 1.0, w);
             }
             self.w_friction += before - ke(self);
             for &q in &cl.members {
-                self.epoch[q as usize] = self.epoch[q as usize].wrapping_add(1);
+                self.f[q as usize].epoch = self.f[q as usize].epoch.wrapping_add(1);
             }
         }
         self.clusters[c as usize] = Some(Cluster {
@@ -1139,11 +1262,7 @@ impl Edmd {
     /// A core overlap in a cluster.
     pub fn advance(&mut self, n: u64) -> Result<(), EdmdError> {
         let t_end = n as f64 * self.h;
-        while let Some(ev) = self.queue.peek().copied() {
-            if ev.t > t_end {
-                break;
-            }
-            self.queue.pop();
+        while let Some(ev) = self.queue.pop_until(t_end) {
             self.counts.events += 1;
             self.t = ev.t;
             match ev.kind {
@@ -1198,7 +1317,12 @@ impl Edmd {
         }
         self.t = t_end;
         self.n_now = n;
-        Ok(())
+        match self.cell_full {
+            Some(i) => Err(EdmdError::CellFull {
+                id: self.ids[i as usize],
+            }),
+            None => Ok(()),
+        }
     }
 
     fn pair_live(&self, p: u32, serial: u32) -> bool {
@@ -1209,7 +1333,7 @@ impl Edmd {
     }
 
     fn free_at(&self, i: u32, e: u32) -> bool {
-        self.role[i as usize] == Role::Free && self.epoch[i as usize] == e
+        self.f[i as usize].role == Role::Free && self.f[i as usize].epoch == e
     }
 
     /// The time now.
@@ -1246,17 +1370,17 @@ impl Edmd {
     /// a cluster (a free particle never is: its touches are events).
     #[must_use]
     pub fn busy(&self) -> Vec<bool> {
-        self.role.iter().map(|r| *r != Role::Free).collect()
+        self.f.iter().map(|q| q.role != Role::Free).collect()
     }
 
     /// Positions and velocities now (the last `advance`'s grid time).
     #[must_use]
     pub fn particles(&self) -> Particles {
-        let n = self.x.len();
-        let mut x = self.x.clone();
-        let mut v = self.v.clone();
+        let n = self.f.len();
+        let mut x: Vec<[f64; 3]> = self.f.iter().map(|q| q.x).collect();
+        let mut v: Vec<[f64; 3]> = self.f.iter().map(|q| q.v).collect();
         for (i, xi) in x.iter_mut().enumerate() {
-            if self.role[i] == Role::Free {
+            if self.f[i].role == Role::Free {
                 *xi = self.at(i, self.t).map(|c| self.wrap(c));
             }
         }
@@ -1291,7 +1415,7 @@ impl Edmd {
         for cl in self.clusters.iter().flatten() {
             for (a, &q) in cl.members.iter().enumerate() {
                 for &k in &cl.members[a + 1..] {
-                    let d = self.min_image(sub(self.x[k as usize], self.x[q as usize]));
+                    let d = self.min_image(sub(self.f[k as usize].x, self.f[q as usize].x));
                     e_pot += self.model.energy(dot(d, d).sqrt());
                 }
             }

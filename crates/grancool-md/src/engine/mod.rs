@@ -9,6 +9,7 @@
 //! - `turn`: a binary contact's friction in the step where it turns;
 //! - `event`: the event-aware engine for the dilute late stage.
 
+mod calendar;
 mod edmd;
 mod event;
 mod forces;
