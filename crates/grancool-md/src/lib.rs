@@ -209,9 +209,11 @@
 //! particle strays from its entry position carried with the centre of mass:
 //! the deepest reach its energy allows and the angle the pair turns) is
 //! stepped in a cluster by the scheme above on a grid of ticks. Its module
-//! docs (engine/edmd.rs) say how; docs/benchmarks.md what it costs. It has
-//! no thermo rows, checkpoints or relaxation yet, and is not faster than
-//! the event engine (its queue and the solve are its bill).
+//! docs (engine/edmd.rs) say how; docs/benchmarks.md what it costs. Its
+//! state ([`EdmdState`]) continues bit-identically from anywhere, inside
+//! contacts and clusters too (the queue predicted again from it; a test
+//! restores five times along a run). It has no thermo rows, checkpoint
+//! files or relaxation yet, and is not faster than the event engine.
 //!
 //! ## How the hot loops are written
 //! The crate forbids `unsafe`, so there are no intrinsics: the loops are
@@ -262,8 +264,8 @@ mod warm;
 
 pub use engine::{
     CollisionCounts, Collisions, Contact, DEFAULT_SKIN, Edmd, EdmdCounts, EdmdEnergy, EdmdError,
-    Engine, EngineMode, EngineState, Flight, HeldRecord, MdError, MdParams, Scheme, StateError,
-    StepCost, Timings, VelocityMoments,
+    EdmdPair, EdmdState, Engine, EngineMode, EngineState, Flight, HeldRecord, MdError, MdParams,
+    Scheme, StateError, StepCost, Timings, VelocityMoments,
 };
 pub use protocol::{
     DEFAULT_STEPS_PER_CONTACT, MAX_STEPS, MIN_CHECKPOINT_SECS, Observer, OutputError, Protocol,

@@ -185,3 +185,66 @@ fn a_cold_gas_cools_as_with_the_stepped_engine() {
         );
     }
 }
+
+fn bits(e: &Edmd) -> Vec<u64> {
+    let p = e.particles();
+    let mut out: Vec<u64> = Vec::new();
+    for c in [&p.x, &p.y, &p.z, &p.vx, &p.vy, &p.vz] {
+        out.extend(c.iter().map(|v| v.to_bits()));
+    }
+    out.push(e.energy().w_friction.to_bits());
+    out
+}
+
+#[test]
+fn a_state_taken_anywhere_continues_bit_identically() {
+    // The queue is predicted again from the state: the run must not notice.
+    // States taken at odd times, with pairs mid-contact and clusters.
+    let (p, b) = cold(3000, 0.005, 7);
+    let m = model(0.1);
+    let mut whole = Edmd::new(&p, b, m, DT, 0).unwrap();
+    whole.advance(30000).unwrap();
+    let mut e = Edmd::new(&p, b, m, DT, 0).unwrap();
+    let (mut with_pairs, mut with_clusters) = (0, 0);
+    for stop in [3001, 7777, 12345, 20000, 26001] {
+        e.advance(stop).unwrap();
+        let (pairs, clustered) = e.in_contact();
+        with_pairs += usize::from(pairs > 0);
+        with_clusters += usize::from(clustered > 0);
+        let st = e.state();
+        e = Edmd::from_state(&st).unwrap();
+        assert_eq!(e.state(), st, "the state survives a restore");
+    }
+    e.advance(30000).unwrap();
+    assert!(
+        with_pairs >= 4 && with_clusters >= 1,
+        "{with_pairs} {with_clusters}"
+    );
+    assert_eq!(bits(&e), bits(&whole));
+    let quiet = |e: &Edmd| grancool_md::EdmdCounts {
+        events: 0,
+        stale: 0,
+        ..e.counts()
+    };
+    assert_eq!(quiet(&e), quiet(&whole));
+    assert!(whole.counts().exact > 500, "{:?}", whole.counts());
+}
+
+#[test]
+fn a_state_that_does_not_hold_together_is_refused() {
+    let (p, b) = cold(1000, 0.005, 8);
+    let mut e = Edmd::new(&p, b, model(0.1), DT, 0).unwrap();
+    e.advance(2000).unwrap();
+    let mut st = e.state();
+    st.tp.pop();
+    assert!(matches!(
+        Edmd::from_state(&st),
+        Err(grancool_md::EdmdError::BadState { .. })
+    ));
+    let mut st = e.state();
+    st.role[0] = (1, 999_999);
+    assert!(matches!(
+        Edmd::from_state(&st),
+        Err(grancool_md::EdmdError::BadState { .. })
+    ));
+}

@@ -179,6 +179,8 @@ pub enum EdmdError {
          hold, a core overlap"
     )]
     CellFull { id: u32 },
+    #[error("the state does not hold together: {what}")]
+    BadState { what: &'static str },
     #[error("the tick step h = {h} must be positive and finite")]
     BadStep { h: f64 },
 }
@@ -198,8 +200,9 @@ struct PairContact {
     /// carried with v_cm) during the contact: a bound from the deepest
     /// reach the energy allows and the angle the pair turns (`reach`).
     delta: f64,
-    /// x_j − x_i at t0.
+    /// x_j − x_i and v_j − v_i at t0.
     d0: [f64; 3],
+    u0: [f64; 3],
     path: Path,
     /// The outgoing relative state and the contact's friction work.
     d_end: [f64; 3],
@@ -214,6 +217,48 @@ impl PairContact {
         let c = axpy(self.cm0, t - self.t0, self.v_cm);
         [axpy(c, -0.5, self.d0), axpy(c, 0.5, self.d0)]
     }
+}
+
+/// A pair's contact as it began: what [`solved`] needs to solve it again
+/// (bit for bit: the solve is deterministic).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EdmdPair {
+    pub i: u32,
+    pub j: u32,
+    pub serial: u32,
+    pub t0: f64,
+    /// The centre of mass at t0 (i's image) and its velocity.
+    pub cm0: [f64; 3],
+    pub v_cm: [f64; 3],
+    /// x_j − x_i and v_j − v_i at t0.
+    pub d0: [f64; 3],
+    pub u0: [f64; 3],
+}
+
+/// A contact as it began, solved whole; None where the solve refuses it or
+/// its centre flies further than the registration covers.
+fn solved(model: &Model, rec: &EdmdPair) -> Option<PairContact> {
+    let r0 = dot(rec.d0, rec.d0).sqrt();
+    let dn = rec.d0.map(|c| c * (model.r2 / r0));
+    let (out, path) = exact::contact_path(model, dn, rec.u0)
+        .ok()
+        .filter(|(out, _)| out.t * dot(rec.v_cm, rec.v_cm).sqrt() <= DRIFT_MAX)?;
+    Some(PairContact {
+        i: rec.i,
+        j: rec.j,
+        serial: rec.serial,
+        t0: rec.t0,
+        t_end: rec.t0 + out.t,
+        cm0: rec.cm0,
+        v_cm: rec.v_cm,
+        delta: reach(model, rec.u0, rec.d0, out.d),
+        d0: rec.d0,
+        u0: rec.u0,
+        path,
+        d_end: out.d,
+        u_end: out.u,
+        w_end: out.w_friction,
+    })
 }
 
 /// A bound on |d(t) − d0| / 2 over a contact, the distance each particle
@@ -346,6 +391,37 @@ pub struct EdmdCounts {
     pub ticks: u64,
 }
 
+/// Everything a continuation needs, bit for bit ([`Edmd::state`],
+/// [`Edmd::from_state`]): the flights and what each particle is doing, the
+/// pairs as they began (solved again on restore) and the clusters, in
+/// their slots; the queue is not kept: it is a pure function of these
+/// (module docs) and is predicted again.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EdmdState {
+    pub model: Model,
+    pub simbox: SimBox,
+    pub h: f64,
+    pub n_now: u64,
+    pub ids: Vec<u32>,
+    /// Per particle: x, v and tp.
+    pub x: Vec<[f64; 3]>,
+    pub v: Vec<[f64; 3]>,
+    pub tp: Vec<f64>,
+    pub epoch: Vec<u32>,
+    /// Per particle: 0 free, 1 in pair slot `id`, 2 in cluster slot `id`.
+    pub role: Vec<(u8, u32)>,
+    pub ci: Vec<[i32; 3]>,
+    pub pairs: Vec<Option<EdmdPair>>,
+    pub free_pairs: Vec<u32>,
+    /// Per slot: the members and their time.
+    pub clusters: Vec<Option<(Vec<u32>, f64)>>,
+    pub free_clusters: Vec<u32>,
+    pub next_serial: u32,
+    pub tick_at: Option<u64>,
+    pub w_friction: f64,
+    pub counts: EdmdCounts,
+}
+
 /// The energies of the current state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EdmdEnergy {
@@ -437,53 +513,20 @@ impl Edmd {
         h: f64,
         n0: u64,
     ) -> Result<Self, EdmdError> {
-        if !(h > 0.0 && h.is_finite()) {
-            return Err(EdmdError::BadStep { h });
-        }
-        let l = simbox.l;
-        let nc = (l / (model.r2 + CELL_MARGIN)).floor() as i32;
-        if nc < 3 {
-            return Err(EdmdError::BoxTooSmall {
-                l,
-                side: model.r2 + CELL_MARGIN,
-            });
-        }
         let n = particles.len();
-        let ncell = (nc as usize).pow(3);
-        let t = n0 as f64 * h;
-        let mut e = Self {
-            model,
-            l,
-            half: 0.5 * l,
-            nc,
-            side: l / f64::from(nc),
-            h,
-            n_now: n0,
-            t,
-            ids: particles.id.clone(),
-            f: (0..n)
-                .map(|i| Fl {
-                    x: particles.pos(i),
-                    v: particles.vel(i),
-                    tp: t,
-                    epoch: 0,
-                    role: Role::Free,
-                    ci: [0; 3],
-                })
-                .collect(),
-            cells: Cells::new(ncell, l / f64::from(nc)),
-            near_pairs: HashMap::default(),
-            pairs: Vec::new(),
-            free_pairs: Vec::new(),
-            clusters: Vec::new(),
-            free_clusters: Vec::new(),
-            next_gen: 0,
-            tick_at: None,
-            cell_full: None,
-            queue: Calendar::new(h, CALENDAR_LOG2),
-            w_friction: 0.0,
-            counts: EdmdCounts::default(),
-        };
+        let mut e = Self::empty(simbox, model, h, n0, n)?;
+        let t = e.t;
+        e.ids.clone_from(&particles.id);
+        e.f = (0..n)
+            .map(|i| Fl {
+                x: particles.pos(i),
+                v: particles.vel(i),
+                tp: t,
+                epoch: 0,
+                role: Role::Free,
+                ci: [0; 3],
+            })
+            .collect();
         for i in 0..n {
             e.f[i].x = e.f[i].x.map(|c| simbox.wrap(c));
             let c = e.cell_of(e.f[i].x);
@@ -531,6 +574,188 @@ impl Edmd {
             if e.f[i as usize].role == Role::Free {
                 e.predict(i);
             }
+        }
+        Ok(e)
+    }
+
+    /// An engine with no particles yet, its grid and queue made.
+    fn empty(simbox: SimBox, model: Model, h: f64, n0: u64, n: usize) -> Result<Self, EdmdError> {
+        if !(h > 0.0 && h.is_finite()) {
+            return Err(EdmdError::BadStep { h });
+        }
+        let l = simbox.l;
+        let nc = (l / (model.r2 + CELL_MARGIN)).floor() as i32;
+        if nc < 3 {
+            return Err(EdmdError::BoxTooSmall {
+                l,
+                side: model.r2 + CELL_MARGIN,
+            });
+        }
+        let ncell = (nc as usize).pow(3);
+        Ok(Self {
+            model,
+            l,
+            half: 0.5 * l,
+            nc,
+            side: l / f64::from(nc),
+            h,
+            n_now: n0,
+            t: n0 as f64 * h,
+            ids: Vec::with_capacity(n),
+            f: Vec::with_capacity(n),
+            cells: Cells::new(ncell, l / f64::from(nc)),
+            near_pairs: HashMap::default(),
+            pairs: Vec::new(),
+            free_pairs: Vec::new(),
+            clusters: Vec::new(),
+            free_clusters: Vec::new(),
+            next_gen: 0,
+            tick_at: None,
+            cell_full: None,
+            queue: Calendar::new(h, CALENDAR_LOG2),
+            w_friction: 0.0,
+            counts: EdmdCounts::default(),
+        })
+    }
+
+    /// The state to continue from bit-identically ([`Edmd::from_state`]).
+    #[must_use]
+    pub fn state(&self) -> EdmdState {
+        let role = |r: Role| match r {
+            Role::Free => (0, 0),
+            Role::Pair(p) => (1, p),
+            Role::Cluster(c) => (2, c),
+        };
+        EdmdState {
+            model: self.model,
+            simbox: SimBox { l: self.l },
+            h: self.h,
+            n_now: self.n_now,
+            ids: self.ids.clone(),
+            x: self.f.iter().map(|q| q.x).collect(),
+            v: self.f.iter().map(|q| q.v).collect(),
+            tp: self.f.iter().map(|q| q.tp).collect(),
+            epoch: self.f.iter().map(|q| q.epoch).collect(),
+            role: self.f.iter().map(|q| role(q.role)).collect(),
+            ci: self.f.iter().map(|q| q.ci).collect(),
+            pairs: self
+                .pairs
+                .iter()
+                .map(|p| {
+                    p.as_ref().map(|pc| EdmdPair {
+                        i: pc.i,
+                        j: pc.j,
+                        serial: pc.serial,
+                        t0: pc.t0,
+                        cm0: pc.cm0,
+                        v_cm: pc.v_cm,
+                        d0: pc.d0,
+                        u0: pc.u0,
+                    })
+                })
+                .collect(),
+            free_pairs: self.free_pairs.clone(),
+            clusters: self
+                .clusters
+                .iter()
+                .map(|c| c.as_ref().map(|c| (c.members.clone(), c.t)))
+                .collect(),
+            free_clusters: self.free_clusters.clone(),
+            next_serial: self.next_gen,
+            tick_at: self.tick_at,
+            w_friction: self.w_friction,
+            counts: self.counts,
+        }
+    }
+
+    /// The engine from [`Edmd::state`]: it continues as the one that gave
+    /// the state would have (the queue predicted again from the state).
+    ///
+    /// # Errors
+    /// A state whose parts do not fit together (lengths, roles, slots), or
+    /// whose box is too small for the cell grid.
+    pub fn from_state(st: &EdmdState) -> Result<Self, EdmdError> {
+        let bad = |what| EdmdError::BadState { what };
+        let n = st.ids.len();
+        if [
+            st.x.len(),
+            st.v.len(),
+            st.tp.len(),
+            st.epoch.len(),
+            st.role.len(),
+            st.ci.len(),
+        ]
+        .iter()
+        .any(|&k| k != n)
+        {
+            return Err(bad("the per-particle columns differ in length"));
+        }
+        let mut e = Self::empty(st.simbox, st.model, st.h, st.n_now, 0)?;
+        e.ids.clone_from(&st.ids);
+        e.f = (0..n)
+            .map(|i| {
+                let role = match st.role[i] {
+                    (0, _) => Role::Free,
+                    (1, p) if st.pairs.get(p as usize).is_some_and(Option::is_some) => {
+                        Role::Pair(p)
+                    }
+                    (2, c) if st.clusters.get(c as usize).is_some_and(Option::is_some) => {
+                        Role::Cluster(c)
+                    }
+                    _ => return Err(bad("a particle's role names no live pair or cluster")),
+                };
+                Ok(Fl {
+                    x: st.x[i],
+                    v: st.v[i],
+                    tp: st.tp[i],
+                    epoch: st.epoch[i],
+                    role,
+                    ci: st.ci[i],
+                })
+            })
+            .collect::<Result<_, _>>()?;
+        for i in 0..n {
+            let c = e.cell_index(e.f[i].ci);
+            if !e.cells.insert(c, i as u32) {
+                return Err(EdmdError::CellFull { id: e.ids[i] });
+            }
+        }
+        e.pairs = vec![None; st.pairs.len()];
+        e.free_pairs.clone_from(&st.free_pairs);
+        e.clusters = st
+            .clusters
+            .iter()
+            .map(|c| {
+                c.as_ref().map(|(m, t)| Cluster {
+                    members: m.clone(),
+                    t: *t,
+                })
+            })
+            .collect();
+        e.free_clusters.clone_from(&st.free_clusters);
+        e.next_gen = st.next_serial;
+        e.w_friction = st.w_friction;
+        e.counts = st.counts;
+        for (p, rec) in st.pairs.iter().enumerate() {
+            if let Some(rec) = rec {
+                if rec.i as usize >= n || rec.j as usize >= n {
+                    return Err(bad("a pair names a particle past the last"));
+                }
+                let pc = solved(&e.model, rec).ok_or(bad("a pair's contact no longer solves"))?;
+                e.enter_pair(p as u32, pc);
+            }
+        }
+        for i in 0..n as u32 {
+            if e.f[i as usize].role == Role::Free {
+                e.predict(i);
+            }
+        }
+        e.tick_at = st.tick_at;
+        if let Some(k) = st.tick_at {
+            e.queue.push(Ev {
+                t: k as f64 * e.h,
+                kind: Kind::Tick,
+            });
         }
         Ok(e)
     }
@@ -841,50 +1066,44 @@ impl Edmd {
         let (iu, ju) = (i as usize, j as usize);
         let d0 = self.min_image(sub(self.f[ju].x, self.f[iu].x));
         let u0 = sub(self.f[ju].v, self.f[iu].v);
-        let r0 = dot(d0, d0).sqrt();
-        let dn = d0.map(|c| c * (self.model.r2 / r0));
         let v_cm = [0, 1, 2].map(|a| 0.5 * (self.f[iu].v[a] + self.f[ju].v[a]));
-        let solved = exact::contact_path(&self.model, dn, u0)
-            .ok()
-            .filter(|(out, _)| out.t * dot(v_cm, v_cm).sqrt() <= DRIFT_MAX);
-        let Some((out, path)) = solved else {
+        let rec = EdmdPair {
+            i,
+            j,
+            serial: self.next_gen,
+            t0: t,
+            cm0: axpy(self.f[iu].x, 0.5, d0),
+            v_cm,
+            d0,
+            u0,
+        };
+        let Some(pc) = solved(&self.model, &rec) else {
             self.counts.refused += 1;
             self.new_cluster(vec![i, j], t);
             return;
         };
         self.counts.exact += 1;
-        let serial = self.next_gen;
         self.next_gen = self.next_gen.wrapping_add(1);
-        let pc = PairContact {
-            i,
-            j,
-            serial,
-            t0: t,
-            t_end: t + out.t,
-            cm0: axpy(self.f[iu].x, 0.5, d0),
-            v_cm,
-            delta: reach(&self.model, u0, d0, out.d),
-            d0,
-            path,
-            d_end: out.d,
-            u_end: out.u,
-            w_end: out.w_friction,
-        };
         let p = if let Some(p) = self.free_pairs.pop() {
             p
         } else {
             self.pairs.push(None);
             (self.pairs.len() - 1) as u32
         };
-        let cells = self.pair_cells(&pc);
-        let t_end = pc.t_end;
-        self.pairs[p as usize] = Some(pc);
         self.f[iu].role = Role::Pair(p);
         self.f[ju].role = Role::Pair(p);
+        self.enter_pair(p, pc);
+    }
+
+    /// Pair p's registration and events: its end, and who can reach it:
+    /// the free particles in its cells now (a later one enters by a
+    /// crossing or a new flight, and checks), and the pairs whose balls
+    /// share a cell with it.
+    fn enter_pair(&mut self, p: u32, pc: PairContact) {
+        let cells = self.pair_cells(&pc);
+        let (t_end, serial) = (pc.t_end, pc.serial);
+        self.pairs[p as usize] = Some(pc);
         self.push(t_end, Kind::End { p, serial });
-        // Who can reach the ball: the free particles in its cells now (a
-        // later one enters by a crossing or a new flight, and checks), and
-        // the pairs whose balls share a cell with it.
         let mut others: Vec<u32> = Vec::new();
         for &c in &cells {
             for k in 0..self.cells.get(c).len() {

@@ -27,7 +27,7 @@ use grancool_core::{Particles, SimBox, min_image};
 
 use rayon::prelude::*;
 
-pub use edmd::{Edmd, EdmdCounts, EdmdEnergy, EdmdError};
+pub use edmd::{Edmd, EdmdCounts, EdmdEnergy, EdmdError, EdmdPair, EdmdState};
 pub use held::{CollisionCounts, HeldRecord};
 use list::{Grid, VerletList};
 pub use params::{Collisions, DEFAULT_SKIN, EngineMode, MdError, MdParams, Scheme, StateError};
