@@ -536,15 +536,25 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
             "provenance.pipeline_sha256",
             "provenance.n",
             "provenance.l",
+        ] {
+            assert!(t.meta.contains_key(k), "{name} lacks {k}");
+        }
+        // One spelling a parameter: the section's, not a second one.
+        for k in [
             "provenance.dt",
+            "provenance.dt_max",
             "provenance.mu",
             "provenance.seeds",
         ] {
-            assert!(t.meta.contains_key(k), "{name} lacks {k}");
+            assert!(!t.meta.contains_key(k), "{name} spells {k} twice");
         }
         // And every parameter, spelled as the keys spell it.
         for (k, v) in [
             ("protocol.t_relax", None),
+            ("protocol.dt", Some("0.0005")),
+            ("protocol.dt_max", None),
+            ("ensemble.mu", None),
+            ("ensemble.seeds", None),
             ("protocol.dt_relax", Some("none")),
             ("init.placement", Some("random")),
             ("model.r2", Some("1.1")),

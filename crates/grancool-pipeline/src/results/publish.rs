@@ -220,7 +220,9 @@ pub(crate) fn provenance(
     let text = sets.iter().fold(text, |t, s| format!("{t}--set {s}\n"));
     let list = |v: Vec<String>| format!("[{}]", v.join(", "));
     // Every parameter of what was computed, spelled as the cache keys and
-    // `--set` spell it (`protocol.dt_relax`, `init.placement`, ...).
+    // `--set` spell it (`protocol.dt_relax`, `init.placement`, ...): the
+    // one spelling (dt, dt_max, mu and seeds had a `provenance.*` second
+    // until 2026-12-24).
     let sections: [(&str, Vec<(String, Leaf)>); 6] = [
         ("model", fields(&p.model)),
         ("init", fields(&p.init)),
@@ -248,31 +250,6 @@ pub(crate) fn provenance(
         (
             "provenance.l".into(),
             (n as f64 / p.init.density).cbrt().to_string(),
-        ),
-        ("provenance.dt".into(), p.protocol.dt.to_string()),
-        (
-            "provenance.dt_max".into(),
-            p.protocol.dt_max.map_or("none".into(), |x| x.to_string()),
-        ),
-        (
-            "provenance.mu".into(),
-            list(
-                p.ensemble
-                    .mu
-                    .iter()
-                    .map(std::string::ToString::to_string)
-                    .collect(),
-            ),
-        ),
-        (
-            "provenance.seeds".into(),
-            list(
-                p.ensemble
-                    .seeds
-                    .iter()
-                    .map(std::string::ToString::to_string)
-                    .collect(),
-            ),
         ),
     ]);
     prov.extend(params);
