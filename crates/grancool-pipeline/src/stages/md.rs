@@ -325,8 +325,11 @@ impl MdStage {
         let mut pb = progress::bar(
             "md",
             total,
-            "{prefix} md [{bar:30}] {percent}% {msg} ETA {eta} [{elapsed_precise}]",
+            "{prefix} md [{bar:30}] {percent}% {msg} [{elapsed_precise}]",
         );
+        // A base step costs orders of magnitude less late than hot: the
+        // steps' rate says nothing of the end, md's cost model does.
+        pb.own_eta();
         pb.set_position(engine.step());
         let n = engine.n_particles() as f64;
         let mut obs = Files {
@@ -844,11 +847,21 @@ impl Observer for Files<'_> {
                 engine.n_contacts(),
                 rate / 1e6
             );
-            // The bar's ETA counts base steps, which cost orders of
-            // magnitude less late than hot: the relaxation's own end, at
-            // its recent rate, is what can be told.
+            // Base steps cost orders of magnitude less late than hot: in
+            // the relaxation its own end at its recent rate is what can be
+            // told; in the cooling, the end at the recent cost per decade
+            // of t.
             if let Some(s) = relax_left_secs(proto.n_relax(), (b0, step), el) {
-                msg.push_str(&format!(", t = 0 in {}", progress::fmt_secs(s)));
+                msg.push_str(&format!(", t = 0 in {}, ETA ?", progress::fmt_secs(s)));
+            } else {
+                let left = cooling_left_secs(proto.time_of(b0), t, el, proto.t_end);
+                msg.push_str(&match left {
+                    Some(s) => format!(
+                        ", ETA ~{} (at this cost per decade of t)",
+                        progress::fmt_secs(s)
+                    ),
+                    None => ", ETA ?".to_string(),
+                });
             }
             msg
         });
@@ -885,6 +898,18 @@ fn relax_left_secs(n_relax: u64, (from, to): (u64, u64), secs: f64) -> Option<f6
         .then(|| (n_relax - to) as f64 * secs / (to - from) as f64)
 }
 
+/// Seconds left to `t_end` from a window that took `secs` from time `from`
+/// to `to` of the cooling, at the window's cost per decade of t. In free
+/// cooling the collision rate falls as √T ∝ 1 / t (Haff's law), so the
+/// late stage, which costs its collisions, costs about the same per decade
+/// (docs/benchmarks.md measured 448 s for t = 100-1000 and 535 s for
+/// 0.46 of the next decade in one member: within 3x). None before t = 1,
+/// where the dense gas costs its steps instead.
+fn cooling_left_secs(from: f64, to: f64, secs: f64, t_end: f64) -> Option<f64> {
+    (from >= 1.0 && to > from && secs > 0.0 && t_end >= to)
+        .then(|| secs * (t_end / to).ln() / (to / from).ln())
+}
+
 /// A flag set when SIGTERM or SIGUSR1 arrives (the signals Slurm sends at
 /// a time limit, `sbatch --signal=USR1@120`): the run then checkpoints and
 /// stops cleanly instead of dying mid-step.
@@ -894,7 +919,28 @@ fn stop_flag() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
 
 #[cfg(test)]
 mod tests {
-    use super::{protocol_meta, relax_left_secs};
+    use super::{cooling_left_secs, protocol_meta, relax_left_secs};
+
+    #[test]
+    fn the_cooling_eta_follows_the_cost_per_decade() {
+        // A run whose wall time grows as 60 s per decade of t: from any
+        // window, the rest of the run to t = 1e4.
+        let wall = |t: f64| 60.0 * t.log10();
+        for (a, b) in [(1.0, 2.0), (30.0, 31.0), (500.0, 900.0)] {
+            let left = cooling_left_secs(a, b, wall(b) - wall(a), 1e4).unwrap();
+            let want = wall(1e4) - wall(b);
+            assert!(
+                (left - want).abs() < 1e-9 * want,
+                "{a}-{b}: {left} against {want}"
+            );
+        }
+        // Nothing from the dense start, an empty window or past the end.
+        assert_eq!(cooling_left_secs(0.5, 2.0, 3.0, 1e4), None);
+        assert_eq!(cooling_left_secs(5.0, 5.0, 3.0, 1e4), None);
+        assert_eq!(cooling_left_secs(5.0, 6.0, 0.0, 1e4), None);
+        assert_eq!(cooling_left_secs(5.0, 6.0, 3.0, 5.5), None);
+        assert_eq!(cooling_left_secs(5.0, 6.0, 3.0, 6.0), Some(0.0));
+    }
     use grancool_md::{Collisions, EngineMode, Protocol, Scheme};
 
     /// The files' keys as md 0.5.1 listed them by hand: the list the

@@ -71,6 +71,9 @@ pub struct Bar {
     pb: ProgressBar,
     name: String,
     lines: Option<Lines>,
+    /// The message carries the ETA (md's, from a cost model): the lines
+    /// then print none of their own.
+    own_eta: bool,
 }
 
 struct Lines {
@@ -157,7 +160,12 @@ pub fn bar(name: &str, len: u64, template: &str) -> Bar {
     } else {
         format!("{name} of {label}")
     };
-    Bar { pb, name, lines }
+    Bar {
+        pb,
+        name,
+        lines,
+        own_eta: false,
+    }
 }
 
 impl Bar {
@@ -200,13 +208,17 @@ impl Bar {
                 let whole = (el, pos.saturating_sub(l.start_pos));
                 let eta = eta_secs(len.saturating_sub(pos), recent, whole);
                 l.last_pos = Some(pos);
+                let eta = if self.own_eta {
+                    String::new()
+                } else {
+                    format!(", ETA {}", fmt_secs(eta))
+                };
                 crate::term::ui::err_line(&format!(
-                    "progress: {}: {:.1} % ({pos} of {len}), {}, elapsed {}, ETA {}",
+                    "progress: {}: {:.1} % ({pos} of {len}), {}, elapsed {}{eta}",
                     self.name,
                     100.0 * pos as f64 / len as f64,
                     l.msg,
                     fmt_secs(el),
-                    fmt_secs(eta)
                 ));
             }
         }
@@ -224,6 +236,11 @@ impl Bar {
             l.msg.clone_from(&msg);
         }
         self.pb.set_message(msg);
+    }
+
+    /// The message says the ETA from here on (see `own_eta`).
+    pub(crate) fn own_eta(&mut self) {
+        self.own_eta = true;
     }
 
     pub fn finish_and_clear(&self) {
