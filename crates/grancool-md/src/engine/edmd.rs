@@ -1322,7 +1322,6 @@ impl Edmd {
         grown: &BTreeSet<u32>,
         origin: &HashMap<u32, u64>,
     ) -> Result<(), EdmdError> {
-        let rr = self.model.r2 * self.model.r2;
         for c in 0..self.clusters.len() {
             let Some(mut cl) = self.clusters[c].take() else {
                 continue;
@@ -1331,24 +1330,19 @@ impl Edmd {
             cl.members.dedup();
             let mut touching = vec![false; cl.members.len()];
             let grew = grown.contains(&(c as u32));
-            for (a, &m) in cl.members.iter().enumerate() {
-                for (b, &k) in cl.members.iter().enumerate().skip(a + 1) {
-                    let d = self.min_image(sub(self.f[k as usize].x, self.f[m as usize].x));
-                    let r2 = dot(d, d);
-                    if r2 < rr {
-                        touching[a] = true;
-                        touching[b] = true;
-                        let from = |q: u32| origin.get(&q).copied().unwrap_or(c as u64);
-                        if grew && from(m) != from(k) {
-                            // The second half-kick of velocity Verlet that
-                            // the step just taken gave its own contacts.
-                            let r = r2.sqrt();
-                            self.check_core(m, k, r)?;
-                            let s = 0.5 * self.h * self.model.force(r) / (r * self.model.mass);
-                            self.f[m as usize].v = axpy(self.f[m as usize].v, -s, d);
-                            self.f[k as usize].v = axpy(self.f[k as usize].v, s, d);
-                        }
-                    }
+            for (a, b, d, r2) in self.member_pairs(c as u32, &cl.members) {
+                let (m, k) = (cl.members[a], cl.members[b]);
+                touching[a] = true;
+                touching[b] = true;
+                let from = |q: u32| origin.get(&q).copied().unwrap_or(c as u64);
+                if grew && from(m) != from(k) {
+                    // The second half-kick of velocity Verlet that the step
+                    // just taken gave its own contacts.
+                    let r = r2.sqrt();
+                    self.check_core(m, k, r)?;
+                    let s = 0.5 * self.h * self.model.force(r) / (r * self.model.mass);
+                    self.f[m as usize].v = axpy(self.f[m as usize].v, -s, d);
+                    self.f[k as usize].v = axpy(self.f[k as usize].v, s, d);
                 }
             }
             let mut keep = Vec::with_capacity(cl.members.len());
@@ -1383,21 +1377,50 @@ impl Edmd {
 
     /// The contacts among a cluster's members: (a, b, unit normal a → b,
     /// normal force) by member position.
-    fn cluster_contacts(&self, members: &[u32]) -> Result<Vec<MemberContact>, EdmdError> {
+    fn cluster_contacts(&self, c: u32, members: &[u32]) -> Result<Vec<MemberContact>, EdmdError> {
+        let mut out = Vec::new();
+        for (a, b, d, r2) in self.member_pairs(c, members) {
+            let r = r2.sqrt();
+            self.check_core(members[a], members[b], r)?;
+            out.push((a, b, d.map(|x| x / r), self.model.force(r)));
+        }
+        Ok(out)
+    }
+
+    /// The pairs of cluster c's `members` (sorted) within r2: their places
+    /// in the list, d = x_b − x_a and r², in the order of the places (so
+    /// the sums do not depend on the order the cells list particles in).
+    /// A large cluster (a hot gas's) is searched through the cells.
+    fn member_pairs(&self, c: u32, members: &[u32]) -> Vec<(usize, usize, [f64; 3], f64)> {
         let rr = self.model.r2 * self.model.r2;
         let mut out = Vec::new();
+        let mut add = |a: usize, b: usize, m: u32, k: u32| {
+            let d = self.min_image(sub(self.f[k as usize].x, self.f[m as usize].x));
+            let r2 = dot(d, d);
+            if r2 < rr {
+                out.push((a, b, d, r2));
+            }
+        };
+        if members.len() <= 24 {
+            for (a, &m) in members.iter().enumerate() {
+                for (b, &k) in members.iter().enumerate().skip(a + 1) {
+                    add(a, b, m, k);
+                }
+            }
+            return out;
+        }
         for (a, &m) in members.iter().enumerate() {
-            for (b, &k) in members.iter().enumerate().skip(a + 1) {
-                let d = self.min_image(sub(self.f[k as usize].x, self.f[m as usize].x));
-                let r2 = dot(d, d);
-                if r2 < rr {
-                    let r = r2.sqrt();
-                    self.check_core(m, k, r)?;
-                    out.push((a, b, d.map(|c| c / r), self.model.force(r)));
+            for k in self.neighbours(self.f[m as usize].ci) {
+                if k > m
+                    && self.f[k as usize].role == Role::Cluster(c)
+                    && let Ok(b) = members.binary_search(&k)
+                {
+                    add(a, b, m, k);
                 }
             }
         }
-        Ok(out)
+        out.sort_unstable_by_key(|&(a, b, _, _)| (a, b));
+        out
     }
 
     /// One step of the paper's scheme (physics §2, split) from the
@@ -1415,7 +1438,7 @@ impl Edmd {
                     e.f[ib].v = axpy(e.f[ib].v, s, n);
                 }
             };
-            let cs = self.cluster_contacts(&cl.members)?;
+            let cs = self.cluster_contacts(c, &cl.members)?;
             kick(self, &cs);
             for &q in &cl.members {
                 let qu = q as usize;
@@ -1424,7 +1447,7 @@ impl Edmd {
                 let cc = self.cell_of(self.f[qu].x);
                 self.set_cell(q, cc);
             }
-            let cs = self.cluster_contacts(&cl.members)?;
+            let cs = self.cluster_contacts(c, &cl.members)?;
             kick(self, &cs);
             let mut ncont = vec![0u32; cl.members.len()];
             for &(a, b, _, _) in &cs {
@@ -1631,11 +1654,10 @@ impl Edmd {
             e_pot += self.model.energy(dot(rel.d, rel.d).sqrt());
             w += rel.w_friction;
         }
-        for cl in self.clusters.iter().flatten() {
-            for (a, &q) in cl.members.iter().enumerate() {
-                for &k in &cl.members[a + 1..] {
-                    let d = self.min_image(sub(self.f[k as usize].x, self.f[q as usize].x));
-                    e_pot += self.model.energy(dot(d, d).sqrt());
+        for (c, cl) in self.clusters.iter().enumerate() {
+            if let Some(cl) = cl {
+                for (_, _, _, r2) in self.member_pairs(c as u32, &cl.members) {
+                    e_pot += self.model.energy(r2.sqrt());
                 }
             }
         }
