@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
-"""Cold two-body collisions through every engine mode against an independent
-ODE solution (scipy's DOP853, rtol 1e-11): the worst and median relative
-error of the outgoing relative velocity per mode.
+"""Two-body collisions through every engine mode against an independent ODE
+solution (scipy's DOP853, rtol 1e-11): the worst and median relative error
+of the outgoing relative velocity per mode, for the cold cases (relative
+speed <= 0.2, the late stage's) and the hot ones (1 and 3) apart.
 
     cargo test -p grancool-md --test exact_engine print_two_body -- --ignored --nocapture \
         | grep '^case' | scripts/two-body-check.py
@@ -42,6 +43,7 @@ for line in sys.stdin:
     mu, s, dx, bimp = float(mu), float(s), float(dx), float(bimp)
     want = outgoing(mu, np.array([dx, bimp, 0.0]), np.array([-s, 0.0, 0.0]))
     got = np.array([float(ux), float(uy), float(uz)])
-    errs[mode].append(np.linalg.norm(got - want) / np.linalg.norm(want))
-for mode, e in errs.items():
-    print(f"{mode}: {len(e)} collisions, worst {max(e):.2e}, median {np.median(e):.2e}")
+    phase = "cold" if s <= 0.2 else "hot"
+    errs[(mode, phase)].append(np.linalg.norm(got - want) / np.linalg.norm(want))
+for (mode, phase), e in errs.items():
+    print(f"{mode} {phase}: {len(e)} collisions, worst {max(e):.2e}, median {np.median(e):.2e}")

@@ -5,7 +5,10 @@
 //! steady state at μ = 0; a gas cooled by a real run (N = 50000: μ = 0.1
 //! with the adaptive step down to T = 0.01, then timed at the fixed step)
 //! and the warm gas with its velocities scaled by 0.1. Each figure is the
-//! median of three runs, engine and baseline interleaved.
+//! median of three runs, engine and baseline interleaved. `-- --thermo`:
+//! a late thermo row's velocity moments in the event engine (running sums)
+//! against the pass over every velocity (md 0.5.1's), at N = 4000, 50000
+//! and 400000, in the same run.
 
 use std::time::Instant;
 
@@ -152,6 +155,12 @@ fn main() {
         );
     }
     if std::env::args().any(|a| a == "--fork-join") {
+        return;
+    }
+    if std::env::args().any(|a| a == "--thermo") {
+        for n in [4_000usize, 50_000, 400_000] {
+            bench_thermo(n);
+        }
         return;
     }
     let stream = stream_bandwidth();
@@ -537,4 +546,67 @@ fn measure_with(
         bytes: e.bytes_per_particle(),
         rss_growth,
     }
+}
+
+/// A thermo row's velocity moments in the event engine on a cold gas
+/// (T = 1e-4, μ = 0.1, 2000 steps in): the running sums against the pass
+/// over every velocity, interleaved, 200 rows each, one thread.
+fn bench_thermo(n: usize) {
+    let (mut p, b) = initial_state(&InitParams {
+        n,
+        density: 0.514,
+        max_sweeps: 10,
+        melt_bragg: 0.0,
+        ..InitParams::default()
+    })
+    .unwrap();
+    let s = (1e-4 / p.temperature(1.0)).sqrt();
+    for v in [&mut p.vx, &mut p.vy, &mut p.vz] {
+        v.iter_mut().for_each(|x| *x *= s);
+    }
+    let mut params = MdParams::new(
+        Model {
+            mu: 0.1,
+            ..Model::default()
+        },
+        0.0005,
+    );
+    params.engine = grancool_md::EngineMode::Event;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let mut e = Engine::new(p, b, params).unwrap();
+        for _ in 0..2000 {
+            e.step_once().unwrap();
+        }
+        let (mut fast, mut pass) = (Vec::new(), Vec::new());
+        let mut sink = 0.0;
+        for _ in 0..REPS {
+            let t = Instant::now();
+            for _ in 0..200 {
+                sink += std::hint::black_box(e.velocity_moments()).e_kin;
+            }
+            fast.push(t.elapsed().as_secs_f64() / 200.0);
+            let t = Instant::now();
+            for _ in 0..200 {
+                sink += std::hint::black_box(e.velocity_moments_pass()).e_kin;
+            }
+            pass.push(t.elapsed().as_secs_f64() / 200.0);
+        }
+        let (f, q) = (median(&fast), median(&pass));
+        let (a, z) = (e.velocity_moments(), e.velocity_moments_pass());
+        println!(
+            "thermo row, N = {n}, event engine {}, {} contacts: running sums {:.2} µs, pass over every velocity \
+             {:.2} µs ({:.1}x); E_kin {:.15e} against {:.15e} (checksum {sink:.3e})",
+            e.in_event(),
+            e.n_contacts(),
+            1e6 * f,
+            1e6 * q,
+            q / f,
+            a.e_kin,
+            z.e_kin
+        );
+    });
 }

@@ -200,6 +200,22 @@
 //! than the stepped contacts today (docs/benchmarks.md); it is opt-in, and
 //! `stepped` stays the default and the md 0.5 cache keys.
 //!
+//! ## Thermo rows late (md 0.5.2)
+//! While the event engine runs, a thermo row's velocity moments (E_kin, the
+//! momentum, the kurtosis) come from running sums of Σ v_k, Σ v_k², Σ v_k⁴
+//! kept exactly in fixed point (engine module `moments`): updated when a
+//! particle's velocity leaves a contact, recounted at list builds, plus the
+//! particles in contact now (a scan of one bit a particle) and the held
+//! pairs on their paths. So a row reads O(contacts) velocities, not N: on a
+//! cold gas (T = 10⁻⁴) a row took 683 µs against the full pass's 9137 µs at
+//! N = 400000 (13.4x), 21.9x at 50000 (`cargo bench --bench md -- --thermo`,
+//! docs/benchmarks.md, 2026-12-24, one thread). Exact sums do not drift
+//! and do not depend on the order of updates: they equal a recount bit for
+//! bit (checked at every checkpoint, [`MdError::SumsDrifted`] if not), and
+//! a restored run's rows are the uninterrupted run's (tests/exact_engine.rs).
+//! Against md 0.5.1's f64 pass the rows differ in the last bits only; the
+//! trajectories are the same.
+//!
 //! ## Without a global step ([`Edmd`])
 //! A third engine, not yet one of md's (`grancool edmd` runs it from a
 //! snapshot): every particle flies at its own time, events (touches, cell

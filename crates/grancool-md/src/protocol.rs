@@ -519,6 +519,11 @@ fn emit(
         *next_snap += 1;
     }
     if obs.checkpoint_due(step) {
+        // The thermo rows' running sums against a recount (issue #38 item
+        // 5): equal by construction, so a difference is a fault, not drift.
+        if engine.running_sums_agree() == Some(false) {
+            return Err(RunError::at(MdError::SumsDrifted { step }, proto));
+        }
         obs.checkpoint(engine).map_err(RunError::Output)?;
     }
     Ok(())
@@ -544,7 +549,8 @@ impl RunError {
         let step = match &err {
             MdError::Overlap { step, .. }
             | MdError::NonFinite { step, .. }
-            | MdError::Blowup { step, .. } => *step,
+            | MdError::Blowup { step, .. }
+            | MdError::SumsDrifted { step } => *step,
             MdError::Input(_) | MdError::Params(_) => 0,
         };
         RunError::MdAt {

@@ -270,12 +270,15 @@ fn moments_of_reported(e: &Engine) -> (f64, [f64; 3], f64) {
 
 #[test]
 fn thermo_sums_follow_the_flights_velocities_at_every_step() {
-    // The thermo's pass over all velocities reads the engine's packed copy,
-    // which the event engine updates only for the particles in contact
-    // before or after a step: after every step it must give the sums of the
-    // velocities the engine reports, bit for bit. With the adaptive rule
-    // (the kinks where contacts begin and end), across list builds, and
-    // across the automatic switch into the event engine.
+    // The thermo rows must follow the velocities the engine reports, which
+    // the event engine updates only for the particles in contact before or
+    // after a step. The stepped engine sums them in a pass (bit for bit the
+    // sums below); the event engine from running sums kept exactly (md
+    // 0.5.2), which equal an exact recount (`running_sums_agree`) and so
+    // the plain float sums to rounding: a stale velocity would move them
+    // by far more. With the adaptive rule (the kinks where contacts begin
+    // and end), across list builds, and across the automatic switch into
+    // the event engine.
     let check = |e: &mut Engine, steps: usize| {
         let mut in_event = 0;
         for _ in 0..steps {
@@ -284,16 +287,39 @@ fn thermo_sums_follow_the_flights_velocities_at_every_step() {
             let vm = e.velocity_moments();
             let (ek, mom, ku) = moments_of_reported(e);
             let step = e.step();
-            assert_eq!(vm.e_kin.to_bits(), ek.to_bits(), "e_kin at step {step}");
-            assert_eq!(e.kinetic_energy().to_bits(), ek.to_bits(), "step {step}");
-            let bits3 = |a: [f64; 3]| a.map(f64::to_bits);
-            assert_eq!(bits3(vm.momentum), bits3(mom), "momentum at step {step}");
             assert_eq!(
-                vm.kurtosis.to_bits(),
-                ku.to_bits(),
-                "kurtosis at step {step}"
+                e.kinetic_energy().to_bits(),
+                vm.e_kin.to_bits(),
+                "step {step}"
             );
-            in_event += usize::from(e.in_event());
+            if e.in_event() {
+                in_event += 1;
+                assert_eq!(e.running_sums_agree(), Some(true), "step {step}");
+                let close = |a: f64, b: f64, scale: f64| (a - b).abs() <= 1e-12 * scale;
+                assert!(
+                    close(vm.e_kin, ek, ek),
+                    "e_kin at step {step}: {} {ek}",
+                    vm.e_kin
+                );
+                assert!(close(vm.kurtosis, ku, ku), "kurtosis at step {step}");
+                // Σ v_k is near zero: its rounding scales with Σ |v_k|.
+                let scale = (2.0 * ek * e.n_particles() as f64).sqrt();
+                for k in 0..3 {
+                    assert!(
+                        close(vm.momentum[k], mom[k], scale),
+                        "momentum at step {step}"
+                    );
+                }
+            } else {
+                assert_eq!(vm.e_kin.to_bits(), ek.to_bits(), "e_kin at step {step}");
+                let bits3 = |a: [f64; 3]| a.map(f64::to_bits);
+                assert_eq!(bits3(vm.momentum), bits3(mom), "momentum at step {step}");
+                assert_eq!(
+                    vm.kurtosis.to_bits(),
+                    ku.to_bits(),
+                    "kurtosis at step {step}"
+                );
+            }
         }
         in_event
     };

@@ -170,7 +170,8 @@ fn a_state_with_held_pairs_restores_bit_identically_on_any_thread_count() {
 }
 
 /// The 27 cold two-body collisions (relative speed 0.02, 0.06, 0.2; impact
-/// parameter 0, 0.45, 0.9 r2; μ 0.1, 0.15, 0.3) through every engine mode,
+/// parameter 0, 0.45, 0.9 r2; μ 0.1, 0.15, 0.3) and 18 hot ones (relative
+/// speed 1 and 3, as in the hot gas at T = 1) through every engine mode,
 /// their outgoing relative velocities printed for an independent ODE
 /// solution to judge (scripts/two-body-check.py, scipy's DOP853).
 #[test]
@@ -178,7 +179,7 @@ fn a_state_with_held_pairs_restores_bit_identically_on_any_thread_count() {
 fn print_two_body_collisions_for_an_ode_check() {
     use grancool_md::DtRule;
     for mu in [0.1, 0.15, 0.3] {
-        for s in [0.02, 0.06, 0.2] {
+        for s in [0.02, 0.06, 0.2, 1.0, 3.0] {
             for bfrac in [0.0, 0.45, 0.9] {
                 let r2 = Model::default().r2;
                 let (gap, x0, bimp) = (0.02, 3.0, bfrac * r2);
@@ -218,5 +219,79 @@ fn print_two_body_collisions_for_an_ode_check() {
                 }
             }
         }
+    }
+}
+
+/// Σ v_k, Σ v_k², Σ v_k⁴ (k = x, y, z) by a plain pass over the velocities.
+fn recount(e: &Engine) -> [f64; 9] {
+    let p = e.particles();
+    let mut s = [0.0; 9];
+    for i in 0..p.len() {
+        let v = [p.vx[i], p.vy[i], p.vz[i]];
+        for k in 0..3 {
+            s[k] += v[k];
+            s[3 + k] += v[k] * v[k];
+            s[6 + k] += v[k].powi(4);
+        }
+    }
+    s
+}
+
+#[test]
+fn the_event_engines_thermo_sums_are_a_recounts_and_restore_bit_identically() {
+    // Thermo rows in O(contacts) (#38 item 5): the running sums against a
+    // plain recount of the materialised velocities at every 25th step, with
+    // stepped and with exact collisions (pairs held mid-contact included);
+    // then a restore mid-run gives the uninterrupted run's moments bit for
+    // bit.
+    for mode in [Collisions::Stepped, Collisions::Exact] {
+        let (p, b) = cold(4000, 0.01, 5);
+        let prm = MdParams {
+            collisions: mode,
+            ..params(0.1)
+        };
+        let mut e = Engine::new(p.clone(), b, prm).unwrap();
+        let mut rows = Vec::new();
+        let mut saved = None;
+        for k in 0..3000u64 {
+            e.step_once().unwrap();
+            if k % 25 != 0 {
+                continue;
+            }
+            assert_eq!(e.running_sums_agree(), Some(true), "{mode:?} step {k}");
+            let m = e.velocity_moments();
+            let s = recount(&e);
+            let n = e.n_particles() as f64;
+            let e_kin = 0.5 * (s[3] + s[4] + s[5]);
+            assert!((m.e_kin / e_kin - 1.0).abs() < 1e-12, "{mode:?} step {k}");
+            assert_eq!(m.e_kin, e.kinetic_energy());
+            let kurt: f64 = (0..3)
+                .map(|q| s[6 + q] / n / (s[3 + q] / n).powi(2) / 3.0)
+                .sum();
+            assert!((m.kurtosis / kurt - 1.0).abs() < 1e-12, "{mode:?} step {k}");
+            for q in 0..3 {
+                assert!((m.momentum[q] - s[q]).abs() < 1e-12, "{mode:?} step {k}");
+            }
+            rows.push(m);
+            if k >= 1500 && saved.is_none() {
+                let st = e.state();
+                if mode == Collisions::Stepped
+                    || st.flight.as_ref().is_some_and(|f| !f.held.is_empty())
+                {
+                    saved = Some((st, rows.len()));
+                }
+            }
+        }
+        let (st, at) = saved.expect("a state to restore");
+        let from = st.step;
+        let mut d = Engine::from_state(st, b, prm).unwrap();
+        let mut again = Vec::new();
+        for k in from..3000 {
+            d.step_once().unwrap();
+            if k % 25 == 0 {
+                again.push(d.velocity_moments());
+            }
+        }
+        assert_eq!(again, rows[at..], "{mode:?} restored at step {from}");
     }
 }

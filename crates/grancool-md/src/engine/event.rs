@@ -23,6 +23,7 @@ use rayon::prelude::*;
 use super::held::{CollisionCounts, Held, HeldRecord, PairState};
 use super::law::contact_friction;
 use super::list::{due_limit, wake_at};
+use super::moments::MomentSums;
 use super::turn::{kink_dv, kink_reach};
 use super::{Contact, Engine, MdError, Scheme, max_nan};
 
@@ -92,6 +93,11 @@ pub(super) struct Event {
     /// One bit per particle: its velocity in the engine's `Particles` is
     /// not current (read it from `hot`).
     pub(super) v_moved: Vec<u64>,
+    /// The velocity moments of the engine's `Particles` (the packed
+    /// arrays, stale ones included), exact (module `moments`): a thermo row
+    /// adds the marked particles' changes and the held pairs' paths, so it
+    /// reads O(contacts), not N velocities. None: not representable.
+    pub(super) sums: Option<MomentSums>,
     /// Full neighbour lists (both directions) of the half list, CSR.
     pub(super) nbr_start: Vec<u32>,
     pub(super) nbr: Vec<u32>,
@@ -249,6 +255,7 @@ impl Event {
     fn new(hot: Vec<Hot>) -> Self {
         Self {
             v_moved: vec![0; hot.len().div_ceil(64)],
+            sums: None,
             hot,
             nbr_start: Vec::new(),
             nbr: Vec::new(),
@@ -312,6 +319,7 @@ impl Engine {
         });
         self.write_back(ev);
         ev.v_moved.fill(0);
+        ev.sums = MomentSums::of(&self.p);
     }
 
     /// Marks particle i's velocity as changed since the write-back.
@@ -844,6 +852,7 @@ impl Engine {
         let mut ev = Event::new(hot);
         self.build_neighbours(&mut ev);
         self.restore_holds(&mut ev, held)?;
+        ev.sums = MomentSums::of(&self.p);
         self.event_full_scan(&mut ev)?;
         Self::event_gather(&mut ev);
         Self::fill_speeds(&mut ev);
@@ -1330,6 +1339,11 @@ impl Engine {
             for &i in &old_active {
                 let (iu, h) = (i as usize, &ev.hot[i as usize]);
                 if !h.active {
+                    if let Some(s) = &mut ev.sums
+                        && !s.replace([p.vx[iu], p.vy[iu], p.vz[iu]], h.v)
+                    {
+                        ev.sums = None;
+                    }
                     (p.vx[iu], p.vy[iu], p.vz[iu]) = (h.v[0], h.v[1], h.v[2]);
                     ev.v_moved[iu >> 6] &= !(1 << (i & 63));
                 }

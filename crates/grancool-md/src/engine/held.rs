@@ -438,6 +438,12 @@ impl Engine {
             for p in [h.rec.i, h.rec.j] {
                 let pu = p as usize;
                 let v = ev.hot[pu].v;
+                let old = [self.p.vx[pu], self.p.vy[pu], self.p.vz[pu]];
+                if let Some(s) = &mut ev.sums
+                    && !s.replace(old, v)
+                {
+                    ev.sums = None;
+                }
                 (self.p.vx[pu], self.p.vy[pu], self.p.vz[pu]) = (v[0], v[1], v[2]);
                 ev.v_moved[pu >> 6] &= !(1 << (p & 63));
                 let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];

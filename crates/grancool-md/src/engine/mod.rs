@@ -7,7 +7,8 @@
 //! - `forces`: the contact search and the normal forces;
 //! - `integrate`: the kicks, the drift, the friction sub-step, the step;
 //! - `turn`: a binary contact's friction in the step where it turns;
-//! - `event`: the event-aware engine for the dilute late stage.
+//! - `event`: the event-aware engine for the dilute late stage;
+//! - `moments`: its thermo rows' velocity sums, kept exactly as it runs.
 
 mod calendar;
 mod edmd;
@@ -17,6 +18,7 @@ mod held;
 mod integrate;
 mod law;
 mod list;
+mod moments;
 mod params;
 mod records;
 mod turn;
@@ -544,6 +546,9 @@ impl Engine {
     }
 
     pub fn kinetic_energy(&self) -> f64 {
+        if let Some(m) = self.running_moments() {
+            return m.e_kin;
+        }
         let sum = chunked_sum(self.p.len(), |i| {
             let v = self.vel(i);
             v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
@@ -605,12 +610,22 @@ impl Engine {
         self.velocity_moments().momentum
     }
 
-    /// The kinetic energy, the momentum and the velocity kurtosis in one
-    /// pass over the velocities (a thermo row's worth). Every sum runs over
-    /// the fixed chunks of [`chunked_sum`] in their order, so `e_kin` equals
-    /// [`Engine::kinetic_energy`] (the one sum, kept for callers that need
-    /// only it) bit for bit.
+    /// The kinetic energy, the momentum and the velocity kurtosis (a thermo
+    /// row's worth): in the event engine from its running sums (crate docs,
+    /// "Thermo rows late"), else in one pass over the velocities. Every sum
+    /// of the pass runs over the fixed chunks of [`chunked_sum`] in their
+    /// order, so `e_kin` equals [`Engine::kinetic_energy`] (the one sum,
+    /// kept for callers that need only it) bit for bit.
     pub fn velocity_moments(&self) -> VelocityMoments {
+        self.running_moments()
+            .unwrap_or_else(|| self.velocity_moments_pass())
+    }
+
+    /// [`Engine::velocity_moments`] by a pass over every velocity, as md
+    /// 0.5.1 took every thermo row (the stepped engine's way, and the
+    /// event engine's where its running sums cannot hold a velocity; the
+    /// benchmark's baseline).
+    pub fn velocity_moments_pass(&self) -> VelocityMoments {
         let n = self.p.len();
         // Per chunk: Σ v², Σ v_k, Σ v_k², Σ v_k⁴ (k = x, y, z).
         let parts: Vec<[f64; 10]> = (0..n.div_ceil(SUM_CHUNK))
@@ -644,6 +659,51 @@ impl Engine {
             momentum: [m * total(1), m * total(2), m * total(3)],
             kurtosis,
         }
+    }
+
+    /// [`Engine::velocity_moments`] from the event engine's running sums
+    /// (None outside it, or where they are not representable): the packed
+    /// arrays' sums, the marked particles' changes (a scan of one bit a
+    /// particle) and the held pairs' paths, in fixed point but for the last.
+    fn running_moments(&self) -> Option<VelocityMoments> {
+        let ev = self.event.as_ref()?;
+        let mut s = ev.sums?;
+        for (w, &bits) in ev.v_moved.iter().enumerate() {
+            let mut b = bits;
+            while b != 0 {
+                let i = w * 64 + b.trailing_zeros() as usize;
+                b &= b - 1;
+                let old = [self.p.vx[i], self.p.vy[i], self.p.vz[i]];
+                if !s.replace(old, ev.hot[i].v) {
+                    return None;
+                }
+            }
+        }
+        let f = s.to_f64();
+        let held = self.held_moments();
+        let n = self.p.len() as f64;
+        let m = self.params.model.mass;
+        let mut kurtosis = 0.0;
+        let mut v2 = 0.0;
+        for k in 0..3 {
+            let m2 = f[3 + k] + held[4 + k];
+            v2 += f[3 + k];
+            kurtosis += (f[6 + k] + held[7 + k]) / n / (m2 / n * (m2 / n)) / 3.0;
+        }
+        Some(VelocityMoments {
+            e_kin: 0.5 * m * (v2 + held[0]),
+            momentum: [0, 1, 2].map(|k| m * (f[k] + held[1 + k])),
+            kurtosis,
+        })
+    }
+
+    /// The event engine's running velocity sums against a recount from
+    /// the velocities (None outside the event engine): equal by
+    /// construction (fixed point), so anything but `Some(true)` there is a
+    /// bookkeeping fault; md checks it at every checkpoint.
+    pub fn running_sums_agree(&self) -> Option<bool> {
+        let ev = self.event.as_ref()?;
+        Some(ev.sums == moments::MomentSums::of(&self.p))
     }
 
     /// Smallest distance among neighbour-list pairs (exact whenever it is

@@ -199,6 +199,14 @@ pub enum MdError {
         limit: f64,
         step: u64,
     },
+    /// The event engine's running velocity sums (its thermo rows) differ
+    /// from a recount at a checkpoint: a fault in its bookkeeping.
+    #[error(
+        "the event engine's running velocity sums differ from a recount at step {step}: \
+         a bookkeeping fault (the thermo rows since the last checkpoint are suspect); \
+         rerun with --engine stepped and report it"
+    )]
+    SumsDrifted { step: u64 },
     /// The engine's parameters are out of range (the error names the field).
     #[error(transparent)]
     Params(#[from] ParamError),
