@@ -562,7 +562,9 @@ fn bench_thermo(n: usize) {
     .unwrap();
     let s = (1e-4 / p.temperature(1.0)).sqrt();
     for v in [&mut p.vx, &mut p.vy, &mut p.vz] {
-        v.iter_mut().for_each(|x| *x *= s);
+        for x in v.iter_mut() {
+            *x *= s;
+        }
     }
     let mut params = MdParams::new(
         Model {

@@ -304,11 +304,8 @@ fn thermo_sums_follow_the_flights_velocities_at_every_step() {
                 assert!(close(vm.kurtosis, ku, ku), "kurtosis at step {step}");
                 // Σ v_k is near zero: its rounding scales with Σ |v_k|.
                 let scale = (2.0 * ek * e.n_particles() as f64).sqrt();
-                for k in 0..3 {
-                    assert!(
-                        close(vm.momentum[k], mom[k], scale),
-                        "momentum at step {step}"
-                    );
+                for (&got, &want) in vm.momentum.iter().zip(&mom) {
+                    assert!(close(got, want, scale), "momentum at step {step}");
                 }
             } else {
                 assert_eq!(vm.e_kin.to_bits(), ek.to_bits(), "e_kin at step {step}");

@@ -269,8 +269,8 @@ fn the_event_engines_thermo_sums_are_a_recounts_and_restore_bit_identically() {
                 .map(|q| s[6 + q] / n / (s[3 + q] / n).powi(2) / 3.0)
                 .sum();
             assert!((m.kurtosis / kurt - 1.0).abs() < 1e-12, "{mode:?} step {k}");
-            for q in 0..3 {
-                assert!((m.momentum[q] - s[q]).abs() < 1e-12, "{mode:?} step {k}");
+            for (got, want) in m.momentum.iter().zip(&s[..3]) {
+                assert!((got - want).abs() < 1e-12, "{mode:?} step {k}");
             }
             rows.push(m);
             if k >= 1500 && saved.is_none() {

@@ -29,11 +29,11 @@ pub(super) struct MomentSums(pub(super) [i128; 9]);
 
 /// x · 2^80 rounded to the nearest integer, half away from zero (what
 /// `(x * SCALE).round() as i128` gives, exactly) from x's bits: the float
-/// to i128 conversion is a library call that cost a late thermo row at
-/// N = 400000 about 1.4 ms, ten times the rest.
+/// to i128 conversion is a library call, about half of a late thermo row's
+/// 1.4 ms at N = 400000 (0.68 ms without it).
 #[inline]
 fn fixed(x: f64) -> Option<i128> {
-    if !(x.abs() < LIMIT) {
+    if x.is_nan() || x.abs() >= LIMIT {
         return None;
     }
     let bits = x.to_bits();
@@ -100,7 +100,7 @@ impl MomentSums {
     }
 
     /// The sums as f64 (each rounded once).
-    pub(super) fn to_f64(&self) -> [f64; 9] {
+    pub(super) fn to_f64(self) -> [f64; 9] {
         self.0.map(|s| s as f64 / SCALE)
     }
 }
