@@ -12,11 +12,14 @@
 //! - `file/`: the pipeline file (`config`: sections, validation, `--set`),
 //!   the parameter structs as data (`params`: fields for keys and sets), the
 //!   single-stage `--params` layers (`paramfile`).
-//! - `cache/`: the typed stages, the members and their keys (`plan`), the
-//!   entries, manifests, freshness checks and locks (`store`).
+//! - `cache/`: the typed stages, the members and their keys (`plan`), one
+//!   typed record per stage, what its key is made of and its manifest reads
+//!   back as (`record`), the entries, manifests, freshness checks and locks
+//!   (`store`).
 //! - `exec/`: who computes the members' chains (`executor`: the local one,
 //!   K members at once; `slurm`: a job array and a dependent ensemble job),
-//!   one pass over the plan (`run`), and `status`/`dag`/`gc` (`inspect`).
+//!   each stage's computation from its typed record (`stage`), one pass
+//!   over the plan (`run`), and `status`/`dag`/`gc` (`inspect`).
 //! - `results/`: the results folder, swapped in whole (`publish`), the
 //!   report page (`page`) and two ensembles side by side (`compare`).
 //! - `term/`: messages and stdout (`ui`), progress bars (`progress`),

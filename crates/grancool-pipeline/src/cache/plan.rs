@@ -14,7 +14,8 @@ use anyhow::{Context, Result, anyhow, bail};
 
 use sha2::{Digest, Sha256};
 
-use crate::file::config::{Pipeline, init_params, sizes};
+use super::record::{MdRecord, Record, StageRecord, scale_record};
+use crate::file::config::{Pipeline, sizes};
 use crate::file::params::IN_KEY_UNLESS;
 
 /// A stage of the pipeline, in order.
@@ -136,7 +137,7 @@ pub(crate) fn sha_hex(bytes: &[u8]) -> String {
 /// Canonical `name=value` lines.
 pub(crate) type Params = Vec<(String, String)>;
 
-fn kv(k: &str, v: impl ToString) -> (String, String) {
+pub(super) fn kv(k: &str, v: impl ToString) -> (String, String) {
     (k.to_string(), v.to_string())
 }
 
@@ -160,7 +161,7 @@ pub(crate) const NOT_IN_KEY: [(&str, &str); 4] = [
 /// A parameter struct's fields as `section.field=value` lines, in order,
 /// less [`NOT_IN_KEY`], [`IN_KEY_UNLESS`] at its value, and the fields
 /// `skip` names (given by the member).
-fn section(name: &str, x: &impl serde::Serialize, skip: &[&str]) -> Params {
+pub(super) fn section(name: &str, x: &impl serde::Serialize, skip: &[&str]) -> Params {
     crate::file::params::fields(x)
         .into_iter()
         .filter(|(k, _)| !skip.contains(&k.as_str()))
@@ -174,43 +175,13 @@ fn section(name: &str, x: &impl serde::Serialize, skip: &[&str]) -> Params {
 /// field of the sections it reads and every constant that changes its
 /// output.
 pub(crate) fn own_params(p: &Pipeline, m: &Member, stage: Stage) -> Params {
-    match stage {
-        Stage::Init => {
-            let ip = init_params(p, m.n, m.seed);
-            let mut v = vec![kv("init.n", m.n)];
-            v.extend(section("init", &p.init, &["n"]));
-            v.extend(section("model", &p.model, &[]));
-            v.push(kv("ensemble.seeds", m.seed));
-            v.push(kv("protocol.dt", p.protocol.dt));
-            v.push(kv("const.init.min_distance", ip.min_distance));
-            v.push(kv("const.init.melt_bragg", ip.melt_bragg));
-            v
-        }
-        Stage::Md => {
-            let mut v = vec![kv("ensemble.mu", m.mu)];
-            v.extend(section("protocol", &p.protocol, &[]));
-            v.push(kv("const.md.blowup", p.protocol.blowup));
-            v
-        }
-        Stage::Coarse => {
-            let mut v = section("grid", &p.grid, &[]);
-            v.push(kv("const.coarse.void_policy", grancool_coarse::VOID_POLICY));
-            v
-        }
-        Stage::Correlate => vec![kv(
-            "const.correlate.schema",
-            crate::formats::correlation::LENGTHS_SCHEMA,
-        )],
-        Stage::Scale => scale_params(p),
-    }
+    StageRecord::of(p, m, stage).key_lines()
 }
 
 /// The ensemble analysis's parameters (every field of
 /// [`grancool_scaling::analysis::AnalysisParams`]) and its table's tag.
 pub(crate) fn scale_params(p: &Pipeline) -> Params {
-    let mut v = vec![kv("const.scale.tag", SCALE_TAG)];
-    v.extend(section("analysis", &p.analysis, &[]));
-    v
+    StageRecord::Scale(scale_record(p)).key_lines()
 }
 
 /// Changes whenever the analysis adds or changes rows.
@@ -241,9 +212,40 @@ fn key_of(stage: Stage, crates: &[CrateVersion], params: &Params, inputs: &[&str
     sha_hex(text.as_bytes())
 }
 
-/// The keys whose values differ between `now` and the `param` lines of a
-/// manifest: "key: old -> new".
-pub(crate) fn changed(now: &[(String, String)], manifest: &str) -> Vec<KeyChange> {
+/// The parameters whose values differ between a member's `stage` now (its
+/// lines `now`, through its inputs) and the `param` lines of a manifest:
+/// each stage's record read back from both and compared value against
+/// value ([`StageRecord::changes`]). Where a manifest's lines do not read
+/// back (an entry of a version with other fields), their texts are
+/// compared instead, key by key.
+pub(crate) fn changed(stage: Stage, now: &[(String, String)], manifest: &str) -> Vec<KeyChange> {
+    let old: Vec<(&str, &str)> = manifest_params(manifest).into_iter().collect();
+    let new: Vec<(&str, &str)> = now.iter().map(|(k, v)| (k.as_str(), v.as_str())).collect();
+    let stages: Vec<Stage> = if stage == Stage::Scale {
+        vec![Stage::Scale]
+    } else {
+        Stage::MEMBER.into_iter().filter(|s| *s <= stage).collect()
+    };
+    let mut out: Vec<KeyChange> = Vec::new();
+    for s in stages {
+        let (Ok(n), Ok(o)) = (
+            StageRecord::from_lines(s, &new),
+            StageRecord::from_lines(s, &old),
+        ) else {
+            return changed_texts(now, manifest);
+        };
+        for c in n.changes(&o) {
+            // protocol.dt is in the init record and the md record.
+            if !out.iter().any(|x| x.field == c.field) {
+                out.push(c);
+            }
+        }
+    }
+    out
+}
+
+/// The keys whose texts differ between `now` and a manifest's lines.
+fn changed_texts(now: &[(String, String)], manifest: &str) -> Vec<KeyChange> {
     let old = manifest_params(manifest);
     now.iter()
         .filter_map(|(k, v)| match old.get(k.as_str()) {
@@ -273,8 +275,34 @@ impl std::fmt::Display for KeyChange {
     }
 }
 
+/// Whether a key line belongs to the md record.
+fn in_md_record(k: &str) -> bool {
+    k == "ensemble.mu" || k == "const.md.blowup" || k.starts_with("protocol.")
+}
+
+/// The md records of `now` and of a manifest's lines, if they hold the
+/// same keys and the same values outside the record (the inputs'
+/// parameters, compared as their key texts).
+fn md_records(now: &[(String, String)], manifest: &str) -> Option<(MdRecord, MdRecord)> {
+    let old = manifest_params(manifest);
+    let same_rest = old.len() == now.len()
+        && now.iter().all(|(k, v)| {
+            old.get(k.as_str())
+                .is_some_and(|o| in_md_record(k) || o == v)
+        });
+    if !same_rest {
+        return None;
+    }
+    let now: Vec<(&str, &str)> = now.iter().map(|(k, v)| (k.as_str(), v.as_str())).collect();
+    let old: Vec<(&str, &str)> = old.into_iter().collect();
+    Some((
+        MdRecord::from_lines(&now).ok()?,
+        MdRecord::from_lines(&old).ok()?,
+    ))
+}
+
 /// The `param key=value` lines of a manifest, by key.
-fn manifest_params(manifest: &str) -> BTreeMap<&str, &str> {
+pub(super) fn manifest_params(manifest: &str) -> BTreeMap<&str, &str> {
     manifest
         .lines()
         .filter_map(|l| l.strip_prefix("param "))
@@ -284,32 +312,21 @@ fn manifest_params(manifest: &str) -> BTreeMap<&str, &str> {
 
 /// The t_end of the finished md run a manifest describes, if the md run
 /// with parameters `now` extends it: the same stage version and crates,
-/// the same parameters, and an earlier `protocol.t_end` (the md stage
+/// the same parameters (the md record's as typed values: [`MdRecord`]),
+/// and an earlier `protocol.t_end` (the md stage
 /// continues a finished run from its final state bit-identically, so a
 /// study run to t = 1000 and then to 3000 computes t = 0-1000 once).
 pub(crate) fn extends(now: &[(String, String)], manifest: &str) -> Option<f64> {
-    const T_END: &str = "protocol.t_end";
     if !same_md_build(manifest) {
         return None;
     }
-    let old = manifest_params(manifest);
-    if old.len() != now.len() {
-        return None;
-    }
-    let mut t_old = None;
-    for (k, v) in now {
-        let o = *old.get(k.as_str())?;
-        if k == T_END {
-            let (o, n) = (o.parse::<f64>().ok()?, v.parse::<f64>().ok()?);
-            if o >= n {
-                return None;
-            }
-            t_old = Some(o);
-        } else if o != v {
-            return None;
+    let (n, o) = md_records(now, manifest)?;
+    match n.changes(&o).as_slice() {
+        [c] if c.field == "protocol.t_end" && o.protocol.t_end < n.protocol.t_end => {
+            Some(o.protocol.t_end)
         }
+        _ => None,
     }
-    t_old
 }
 
 /// Whether a manifest is of an md entry of this build: the same stage
@@ -333,24 +350,21 @@ fn same_md_build(manifest: &str) -> bool {
 
 /// Whether the md run with parameters `now` relaxes exactly as the one a
 /// manifest describes: the same stage version and crates, and the same
-/// parameters but for `ensemble.mu` and `protocol.t_end`, which the
-/// relaxation does not see (friction acts after it, and t_end only ends
-/// the run), with a relaxation at all. The run then starts from that one's
+/// parameters (the md record's as typed values) but for `ensemble.mu` and
+/// `protocol.t_end`, which the relaxation does not see (friction acts after
+/// it, and t_end only ends the run), with a relaxation at all. The run then starts from that one's
 /// relaxed state instead of relaxing again.
 pub(crate) fn relaxes_alike(now: &[(String, String)], manifest: &str) -> bool {
     const FREE: [&str; 2] = ["ensemble.mu", "protocol.t_end"];
     if !same_md_build(manifest) {
         return false;
     }
-    let old = manifest_params(manifest);
-    old.len() == now.len()
-        && now.iter().all(|(k, v)| {
-            old.get(k.as_str())
-                .is_some_and(|o| o == v || FREE.contains(&k.as_str()))
-        })
-        && now
-            .iter()
-            .any(|(k, v)| k == "protocol.t_relax" && v.parse::<f64>().is_ok_and(|t| t > 0.0))
+    md_records(now, manifest).is_some_and(|(n, o)| {
+        n.protocol.t_relax > 0.0
+            && n.changes(&o)
+                .iter()
+                .all(|c| FREE.contains(&c.field.as_str()))
+    })
 }
 
 /// One ensemble member and the cache keys of its stages.
@@ -778,8 +792,9 @@ mod tests {
         let params = |t_end: &str, mu: &str| -> Params {
             vec![
                 kv("init.n", 1200),
-                kv("model.mu", mu),
+                kv("ensemble.mu", mu),
                 kv("protocol.t_end", t_end),
+                kv("const.md.blowup", 0.05),
             ]
         };
         let manifest = |p: &Params, version: &str| {
@@ -792,6 +807,14 @@ mod tests {
         };
         let old = manifest(&params("1000", "0.1"), Stage::Md.version());
         assert_eq!(extends(&params("3000", "0.1"), &old), Some(1000.0));
+        // Values, not texts: 0.10 is 0.1, 1e3 is 1000.
+        assert_eq!(extends(&params("3000", "0.10"), &old), Some(1000.0));
+        let old_e = manifest(&params("1e3", "0.1"), Stage::Md.version());
+        assert_eq!(extends(&params("3000", "0.1"), &old_e), Some(1000.0));
+        // The inputs' lines must be equal.
+        let mut other_n = params("3000", "0.1");
+        other_n[0] = kv("init.n", 1201);
+        assert_eq!(extends(&other_n, &old), None);
         // A later or equal t_end, another parameter, another md version,
         // a parameter more or less: not the same run.
         assert_eq!(extends(&params("640", "0.1"), &old), None);
@@ -822,6 +845,7 @@ mod tests {
                 kv("protocol.t_relax", t_relax),
                 kv("protocol.t_end", t_end),
                 kv("protocol.dt_max", dt_max),
+                kv("const.md.blowup", 0.05),
             ]
         };
         let manifest = |p: &Params, version: &str| {

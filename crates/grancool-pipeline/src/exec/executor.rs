@@ -14,9 +14,10 @@ use std::sync::Mutex;
 use anyhow::{Result, anyhow, bail};
 
 use crate::cache::plan::{Member, Stage, stage_params};
+use crate::cache::record::StageRecord;
 use crate::cache::store::{Cache, Entry};
-use crate::file::config::{Pipeline, init_params, md_params, model};
-use crate::stages;
+use crate::exec::stage::{Compute, Cx};
+use crate::file::config::Pipeline;
 use crate::term::progress;
 use crate::term::ui::Ui;
 
@@ -158,64 +159,18 @@ impl Job<'_> {
                 continue;
             }
             crate::term::stop::check(&format!("{stage} of {}", m.label()))?;
-            let prev = |s: Stage| cache.dir(s, m.key(s));
             ui.detail(format!("{stage} of {} ...", m.label()));
             let token = lock_bar(bar).start(stage.name(), &m.label());
             let params = stage_params(p, m, stage);
-            let did = cache.compute(stage, key, forced, &params, |dir| match stage {
-                Stage::Init => stages::init::make(
-                    &init_params(p, m.n, m.seed),
-                    model(p),
-                    p.protocol.dt,
-                    &dir.join("init.parquet"),
-                    ui.for_stages(),
-                ),
-                Stage::Md => {
-                    // Killed after md finished and before the commit.
-                    if stages::md::MdStage::finished_in(dir, &p.protocol) {
-                        return Ok(());
-                    }
-                    let input = prev(Stage::Init).join("init.parquet");
-                    let (p0, base) = grancool_io::read_snapshot(&input)?;
-                    let run = stages::md::MdStage {
-                        input: input.clone(),
-                        out: dir.to_path_buf(),
-                        proto: p.protocol.clone(),
-                        params: md_params(p, m.mu)?,
-                        input_sha: stages::md::input_fingerprint(&p0),
-                        base,
-                    };
-                    if std::fs::read_dir(dir)?.next().is_none() {
-                        seed_new_md(cache, &params, dir, &run, m, ui)?;
-                    }
-                    run.execute(p0, true, p.protocol.checkpoint_secs, None, ui.for_stages())
-                }
-                Stage::Coarse => {
-                    for snap in crate::cache::store::sorted_files(&prev(Stage::Md), "snap_")? {
-                        crate::term::stop::check(&format!("coarse of {}", snap.display()))?;
-                        let name = snap
-                            .file_name()
-                            .map(|n| n.to_string_lossy().replace("snap_", "grid_"))
-                            .unwrap_or_default();
-                        stages::coarse::coarse_file(
-                            &snap,
-                            &dir.join(name),
-                            p.grid.m,
-                            p.grid.cell_side,
-                        )?;
-                    }
-                    Ok(())
-                }
-                Stage::Correlate => {
-                    let mut t = stages::correlate::Tables::default();
-                    for g in crate::cache::store::sorted_files(&prev(Stage::Coarse), "grid_")? {
-                        crate::term::stop::check(&format!("correlate of {}", g.display()))?;
-                        t.add(&crate::formats::grid::read_grid(&g)?);
-                    }
-                    t.write(dir)
-                }
-                Stage::Scale => unreachable!("not a member's stage"),
-            })?;
+            let record = StageRecord::of(p, m, stage);
+            let cx = Cx {
+                p,
+                m,
+                cache,
+                params: &params,
+                ui,
+            };
+            let did = cache.compute(stage, key, forced, &params, |dir| record.compute(&cx, dir))?;
             if did {
                 computed += 1;
             } else {
@@ -232,35 +187,6 @@ impl Job<'_> {
 }
 
 /// The pipeline's progress bar, even if a worker panicked holding it.
-/// Fills a new md run's empty folder from a finished run where one fits:
-/// one that it continues to a later t_end, or one of its placement at
-/// another μ whose relaxed state it starts from.
-fn seed_new_md(
-    cache: &Cache,
-    params: &crate::cache::plan::Params,
-    dir: &std::path::Path,
-    run: &stages::md::MdStage,
-    m: &Member,
-    ui: Ui,
-) -> Result<()> {
-    if let Some((t_old, src)) = cache.shorter_md_run(params) {
-        ui.say(format!(
-            "md of {}: continues the finished run to t = {t_old} in {}",
-            m.label(),
-            crate::term::ui::shown(&src)
-        ));
-        Cache::seed_from(&src, dir)?;
-    } else if let Some(src) = cache.relaxed_sibling(params) {
-        ui.say(format!(
-            "md of {}: starts from the relaxed state in {}",
-            m.label(),
-            crate::term::ui::shown(&src)
-        ));
-        run.seed_relaxed(&src)?;
-    }
-    Ok(())
-}
-
 fn lock_bar(bar: &Mutex<progress::RunBars>) -> std::sync::MutexGuard<'_, progress::RunBars> {
     bar.lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner)

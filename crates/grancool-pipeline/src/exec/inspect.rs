@@ -464,7 +464,7 @@ pub(crate) fn dirty(
             {
                 Dirty::Relaxed
             } else if let Some(old) = nearest_entry(cache, stage, m) {
-                let diff = changed(&stage_params(p, m, stage), &old);
+                let diff = changed(stage, &stage_params(p, m, stage), &old);
                 if diff.is_empty() {
                     Dirty::OtherInputsOrVersion
                 } else {

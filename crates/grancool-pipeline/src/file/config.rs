@@ -10,7 +10,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use grancool_coarse::GridParams;
 use grancool_core::Model;
 use grancool_init::InitParams;
-use grancool_md::{MdParams, Protocol};
+use grancool_md::Protocol;
 use grancool_scaling::analysis::AnalysisParams;
 use serde::{Deserialize, Serialize};
 
@@ -471,11 +471,6 @@ pub(crate) fn available_memory() -> Option<u64> {
     Some(kb * 1024)
 }
 
-/// The model of every member, μ = 0 (each member's cooling sets its own).
-pub(crate) fn model(p: &Pipeline) -> Model {
-    Model { mu: 0.0, ..p.model }
-}
-
 /// The box sizes of the ensemble: `ensemble.n`, or `init.n` alone.
 pub(crate) fn sizes(p: &Pipeline) -> Vec<usize> {
     if p.ensemble.n.is_empty() {
@@ -543,12 +538,6 @@ pub(crate) fn init_params(p: &Pipeline, n: usize, seed: u64) -> InitParams {
         min_distance: p.model.r2,
         ..p.init.clone()
     }
-}
-
-/// The engine's parameters of a member with friction `mu`: its cooling
-/// model is the one home of mu.
-pub(crate) fn md_params(p: &Pipeline, mu: f64) -> Result<MdParams> {
-    Ok(p.protocol.md_params(Model { mu, ..p.model })?)
 }
 
 /// Which executor.

@@ -203,6 +203,43 @@ pub(crate) fn with_fields<T: Serialize + DeserializeOwned>(
     })
 }
 
+/// `x` with fields replaced from their key texts (the `name=value` lines
+/// of a cache key or a manifest, [`Leaf::key_text`]), read back through
+/// `T`'s own types: the inverse of [`fields`] and `key_text` for every
+/// value a key holds (a float's shortest text, `none`, `inf`, a variant's
+/// name), so a manifest gives back the struct it was written from.
+pub(crate) fn with_key_texts<T: Serialize + DeserializeOwned>(
+    x: &T,
+    texts: &[(String, String)],
+) -> Result<T, SetError> {
+    let kinds = fields(x);
+    let sets: Vec<(String, String)> = texts
+        .iter()
+        .map(|(k, t)| {
+            let kind = kinds.iter().find(|(n, _)| n == k).map(|(_, l)| l);
+            (k.clone(), yaml_of_key_text(kind, t))
+        })
+        .collect();
+    with_fields(x, &sets)
+}
+
+/// A key text as YAML of the kind the field's current value has (an
+/// option at `None` may hold an integer or a float: an integer's text
+/// stays one, which a float field reads too).
+fn yaml_of_key_text(kind: Option<&Leaf>, text: &str) -> String {
+    let float = || {
+        text.parse::<f64>()
+            .map_or_else(|_| Leaf::Str(text.into()).yaml(), |x| Leaf::Float(x).yaml())
+    };
+    match kind {
+        _ if text == "none" => Leaf::Null.yaml(),
+        Some(Leaf::Str(_)) => Leaf::Str(text.into()).yaml(),
+        Some(Leaf::Null) if text.parse::<i128>().is_ok() => text.to_string(),
+        Some(Leaf::Float(_) | Leaf::Null) => float(),
+        _ => text.to_string(),
+    }
+}
+
 /// The parser's message without its position in the text it was given
 /// (which is not the user's).
 fn problem(msg: &str) -> String {

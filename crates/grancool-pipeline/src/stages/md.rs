@@ -572,14 +572,44 @@ impl MdStage {
     /// protocol key must match this run's.
     /// Every protocol key of a saved state (a checkpoint, or a final state
     /// to extend) equal to this run's.
+    /// The saved keys are read back as a protocol and μ and compared value
+    /// against value (a key written `0.10` is this run's 0.1).
     fn check_protocol(&self, t: &Table, path: &Path) -> Result<()> {
-        for (k, v) in self.protocol_meta() {
-            let have = t.meta_str(&k)?;
-            if have != v {
+        let meta = self.protocol_meta();
+        let mut texts = Vec::new();
+        let mut mu = None;
+        for (k, _) in &meta {
+            let have = t.meta_str(k)?;
+            match k.strip_prefix("md.") {
+                Some("mu") => mu = have.parse::<f64>().ok(),
+                Some(f) => texts.push((f.to_string(), have.to_string())),
+                None => {}
+            }
+        }
+        let saved = crate::file::params::with_key_texts(&Protocol::default(), &texts)
+            .map_err(|e| anyhow::anyhow!("{}: md.{e}", path.display()))?;
+        let differs = |k: &str| -> bool {
+            match k.strip_prefix("md.") {
+                Some("mu") => mu != Some(self.params.model.mu),
+                Some(f) => {
+                    let field = |p: &Protocol| {
+                        crate::file::params::fields(p)
+                            .into_iter()
+                            .find(|(n, _)| n == f)
+                            .map(|(_, v)| v)
+                    };
+                    field(&saved) != field(&self.proto)
+                }
+                None => false,
+            }
+        };
+        for (k, v) in &meta {
+            if differs(k) {
                 bail!(
-                    "{}: `{k}` is {have} there but {v} in this run; resume with the same \
+                    "{}: `{k}` is {} there but {v} in this run; resume with the same \
                      parameters, or remove the folder to start again",
-                    path.display()
+                    path.display(),
+                    t.meta_str(k)?
                 );
             }
         }
