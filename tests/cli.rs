@@ -698,11 +698,11 @@ fn md_refuses_to_overwrite_a_checkpoint_and_bad_inputs() {
     ];
     assert_fails(
         &[&args[..], &["--mu", "0.3"]].concat(),
-        &["`md.mu` is 0.1 there but 0.3 in this run"],
+        &["`ensemble.mu` is 0.1 there but 0.3 in this run"],
     );
     assert_fails(
         &[&args[..], &["--mu", "0.1", "--skin", "0.3"]].concat(),
-        &["`md.skin` is 0.2 there but 0.3 in this run"],
+        &["`protocol.skin` is 0.2 there but 0.3 in this run"],
     );
     // The same parameters resume (the mismatch above was the only fault).
     let ok = grancool(&[&args[..], &["--mu", "0.1"]].concat());
@@ -1028,8 +1028,13 @@ fn md_and_coarse_refuse_inputs_and_folders_they_cannot_use() {
 fn a_finished_run_extends_to_a_later_t_end_bit_identically() {
     // Like a LAMMPS restart: run to t = 2, then --resume --t-end 4; every
     // file equals an uninterrupted run to t = 4, at the fixed step and with
-    // the adaptive one.
-    for extra in [&[][..], &["--dt-max", "0.002"][..]] {
+    // the adaptive one, and from a run whose files spell its parameters as
+    // md's files did before 2026-12-24 (`md.mu`, `md.t_end`, ...).
+    for (extra, legacy) in [
+        (&[][..], false),
+        (&["--dt-max", "0.002"][..], false),
+        (&[][..], true),
+    ] {
         let dir = tempfile::tempdir().unwrap();
         let input = init(dir.path(), "800", "0.3");
         let i = input.to_str().unwrap();
@@ -1063,6 +1068,9 @@ fn a_finished_run_extends_to_a_later_t_end_bit_identically() {
         };
         go(args(&a, "4"));
         go(args(&b, "2"));
+        if legacy {
+            spell_as_before(&b);
+        }
         go([args(&b, "4"), vec!["--resume".to_string()]].concat());
         let (ra, rb) = (md_outputs(&a), md_outputs(&b));
         let names =
@@ -1078,6 +1086,34 @@ fn a_finished_run_extends_to_a_later_t_end_bit_identically() {
             }
         }
     }
+}
+
+/// Rewrites every table of an md folder with its run parameters under the
+/// keys md's files had before 2026-12-24: `ensemble.mu` as `md.mu`,
+/// `protocol.<field>` as `md.<field>`.
+fn spell_as_before(dir: &Path) {
+    let mut renamed = 0;
+    for e in std::fs::read_dir(dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_none_or(|x| x != "parquet") {
+            continue;
+        }
+        let mut t = grancool_io::Table::read(&p).unwrap();
+        let keys: Vec<String> = t.meta.keys().cloned().collect();
+        for k in keys {
+            let old = match k.strip_prefix("protocol.") {
+                Some(f) => format!("md.{f}"),
+                None if k == "ensemble.mu" => "md.mu".to_string(),
+                None => continue,
+            };
+            let v = t.meta.remove(&k).unwrap();
+            t.meta.insert(old, v);
+            renamed += 1;
+        }
+        t.source = None;
+        t.write(&p).unwrap();
+    }
+    assert!(renamed > 20, "{renamed} keys renamed");
 }
 
 /// Every file of a folder, by name, with its bytes.
@@ -1115,9 +1151,9 @@ fn a_refused_extension_leaves_the_finished_run_as_it_was() {
     let before = folder_bytes(&out);
     assert!(before.iter().any(|(n, _)| n == "final.parquet"));
     for (flag, value, key) in [
-        ("--mu", "0.3", "md.mu"),
-        ("--thermo-every", "100", "md.thermo_every"),
-        ("--dt", "0.00025", "md.dt"),
+        ("--mu", "0.3", "ensemble.mu"),
+        ("--thermo-every", "100", "protocol.thermo_every"),
+        ("--dt", "0.00025", "protocol.dt"),
     ] {
         let args = [with_flags(base("3"), &[flag, value]), vec!["--resume"]].concat();
         let r = grancool(&args);

@@ -586,7 +586,7 @@ fn report_draws_every_figure_and_quotes_the_scaling_table() {
         );
     }
     let th = grancool_io::Table::read(&dir.path().join("data/results/t6/thermo.parquet")).unwrap();
-    assert_eq!(th.meta_str("md.t_end").unwrap(), "3");
+    assert_eq!(th.meta_str("protocol.t_end").unwrap(), "3");
     let scaling =
         grancool_io::Table::read(&dir.path().join("data/results/t6/scaling.parquet")).unwrap();
     let (q, v) = (

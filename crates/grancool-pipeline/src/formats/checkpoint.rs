@@ -33,8 +33,9 @@ pub(crate) fn checkpoint_table(state: EngineState, meta: &RunMeta) -> Table {
     t.set_meta("md.n_steps", state.n_steps);
     t.set_meta("md.dt_level", state.dt_level);
     t.set_meta("md.event_steps", state.event_steps);
-    // Not `md.collisions`: that key is the protocol's collision mode (the
-    // runs with `collisions: exact` carry it), which a count overwrote.
+    // Not `md.collisions`: that key was the protocol's collision mode in
+    // files before 2026-12-24 (`protocol.collisions` now), which a count
+    // overwrote.
     t.set_meta("md.n_collisions", state.collisions);
     if let Some(f) = state.flight {
         let [xs, ys, zs] = f.x0;

@@ -108,9 +108,10 @@ pub fn input_fingerprint(p: &grancool_core::Particles) -> String {
 }
 
 impl MdStage {
-    /// The run's parameters as its files' `md.*` keys (what a resume and
-    /// an extension check): μ and every protocol field the md key holds,
-    /// from the protocol's own fields (no list of them here).
+    /// The run's parameters as its files' keys, spelled as the cache keys
+    /// and `--set` spell them (`ensemble.mu`, `protocol.dt_max`, ...; what a
+    /// resume and an extension check): μ and every protocol field the md
+    /// key holds, from the protocol's own fields (no list of them here).
     fn protocol_meta(&self) -> Vec<(String, String)> {
         protocol_meta(self.params.model.mu, &self.proto)
     }
@@ -133,8 +134,9 @@ impl MdStage {
     pub fn seed_relaxed(&self, src: &Path) -> Result<()> {
         let path = src.join(RELAXED_FILE);
         let mut t = Table::read(&path)?;
-        t.set_meta("md.mu", self.params.model.mu);
-        t.set_meta("md.t_end", self.proto.t_end);
+        respell(&mut t);
+        t.set_meta("ensemble.mu", self.params.model.mu);
+        t.set_meta("protocol.t_end", self.proto.t_end);
         self.check_protocol(&t, &path)?;
         let (state, meta) = checkpoint_state(&t)?;
         let n_relax = self.proto.n_relax();
@@ -235,7 +237,8 @@ impl MdStage {
             );
         }
         let mut t = Table::read(&fin)?;
-        let old_end: f64 = t.meta_parse("md.t_end")?;
+        respell(&mut t);
+        let old_end: f64 = t.meta_parse("protocol.t_end")?;
         if self.proto.t_end <= old_end {
             bail!(
                 "{}: holds a finished run to t = {old_end}, so there is nothing to resume; pass a \
@@ -257,7 +260,7 @@ impl MdStage {
         // Every other protocol key must match, checked here, before anything
         // in the folder changes: a refused extension leaves the finished run
         // as it was.
-        t.set_meta("md.t_end", self.proto.t_end);
+        t.set_meta("protocol.t_end", self.proto.t_end);
         self.check_protocol(&t, &fin)?;
         let (state, meta) = checkpoint_state(&t)?;
         if meta.simbox != self.base.simbox || state.particles.len() != n {
@@ -286,7 +289,8 @@ impl MdStage {
                 .collect();
             let mut th = thermo_table(&rows);
             th.meta = Table::read(&path)?.meta;
-            th.set_meta("md.t_end", self.proto.t_end);
+            respell(&mut th);
+            th.set_meta("protocol.t_end", self.proto.t_end);
             th.write(&path)?;
         }
         // The snapshots and the relaxed state carry the protocol; theirs is
@@ -296,7 +300,8 @@ impl MdStage {
             if (name.starts_with("snap_") && name.ends_with(".parquet")) || name == RELAXED_FILE {
                 let mut snap = Table::read(&e.path())?;
                 snap.source = None;
-                snap.set_meta("md.t_end", self.proto.t_end);
+                respell(&mut snap);
+                snap.set_meta("protocol.t_end", self.proto.t_end);
                 snap.write(&e.path())?;
             }
         }
@@ -579,18 +584,18 @@ impl MdStage {
         let mut texts = Vec::new();
         let mut mu = None;
         for (k, _) in &meta {
-            let have = t.meta_str(k)?;
-            match k.strip_prefix("md.") {
-                Some("mu") => mu = have.parse::<f64>().ok(),
+            let have = saved_param(t, k)?;
+            match k.strip_prefix("protocol.") {
                 Some(f) => texts.push((f.to_string(), have.to_string())),
+                None if k == MU => mu = have.parse::<f64>().ok(),
                 None => {}
             }
         }
         let saved = crate::file::params::with_key_texts(&Protocol::default(), &texts)
-            .map_err(|e| anyhow::anyhow!("{}: md.{e}", path.display()))?;
+            .map_err(|e| anyhow::anyhow!("{}: protocol.{e}", path.display()))?;
         let differs = |k: &str| -> bool {
-            match k.strip_prefix("md.") {
-                Some("mu") => mu != Some(self.params.model.mu),
+            match k.strip_prefix("protocol.") {
+                None if k == MU => mu != Some(self.params.model.mu),
                 Some(f) => {
                     let field = |p: &Protocol| {
                         crate::file::params::fields(p)
@@ -609,7 +614,7 @@ impl MdStage {
                     "{}: `{k}` is {} there but {v} in this run; resume with the same \
                      parameters, or remove the folder to start again",
                     path.display(),
-                    t.meta_str(k)?
+                    saved_param(t, k)?
                 );
             }
         }
@@ -902,22 +907,65 @@ impl Observer for Files<'_> {
     }
 }
 
-/// The `md.*` keys of a run with friction `mu` and protocol `p`: every
-/// field of `p` but `checkpoint_secs` (when a checkpoint is written, not
-/// what is computed), the ones the md key leaves out at their default
-/// (`IN_KEY_UNLESS`: the files of md 0.5 have no such keys) left out
-/// there too.
+/// The key of μ in md's files, as in the cache keys.
+const MU: &str = "ensemble.mu";
+
+/// The keys of a run with friction `mu` and protocol `p`, spelled as the
+/// cache keys spell them (`ensemble.mu`, `protocol.<field>`): every field
+/// of `p` but `checkpoint_secs` (when a checkpoint is written, not what is
+/// computed), the ones the md key leaves out at their default
+/// (`IN_KEY_UNLESS`: the files of md 0.5 have no such keys) left out there
+/// too.
 fn protocol_meta(mu: f64, p: &Protocol) -> Vec<(String, String)> {
-    let mut meta = vec![("md.mu".to_string(), mu.to_string())];
+    let mut meta = vec![(MU.to_string(), mu.to_string())];
     for (k, v) in crate::file::params::fields(p) {
         let v = v.key_text();
         let unless =
             |(n, d, _): &(&str, &str, &str)| n.strip_prefix("protocol.") == Some(&k) && *d == v;
         if k != "checkpoint_secs" && !crate::file::params::IN_KEY_UNLESS.iter().any(unless) {
-            meta.push((format!("md.{k}"), v));
+            meta.push((format!("protocol.{k}"), v));
         }
     }
     meta
+}
+
+/// The spelling of a run parameter in md's files written before
+/// 2026-12-24 (`md.mu`, `md.dt_max`, ...), read where a file lacks the
+/// one spelling.
+fn legacy_key(k: &str) -> Option<String> {
+    if k == MU {
+        return Some("md.mu".into());
+    }
+    k.strip_prefix("protocol.").map(|f| format!("md.{f}"))
+}
+
+/// A run parameter of a saved file: its key, or in a file written
+/// before, the legacy key ([`legacy_key`]).
+pub(crate) fn saved_param<'t>(t: &'t Table, k: &str) -> Result<&'t str, grancool_io::FileError> {
+    t.meta_str(k)
+        .or_else(|e| legacy_key(k).and_then(|old| t.meta_str(&old).ok()).ok_or(e))
+}
+
+/// A file's run parameters in the one spelling: each legacy key of μ and
+/// of a protocol field renamed, its value kept, so that a file of before
+/// is rewritten as a new one is written. A numeric `md.collisions` is the
+/// collision count checkpoints once stored under that key, not the
+/// protocol's collision mode: it stays.
+fn respell(t: &mut Table) {
+    let fields = crate::file::params::fields(&Protocol::default());
+    let keys = std::iter::once(MU.to_string())
+        .chain(fields.into_iter().map(|(k, _)| format!("protocol.{k}")));
+    for k in keys {
+        let Some(old) = legacy_key(&k) else { continue };
+        let count = k == "protocol.collisions"
+            && t.meta.get(&old).is_some_and(|v| v.parse::<u64>().is_ok());
+        if !count
+            && !t.meta.contains_key(&k)
+            && let Some(v) = t.meta.remove(&old)
+        {
+            t.meta.insert(k, v);
+        }
+    }
 }
 
 /// Wall seconds left to the relaxation's end (base step `n_relax`) at the
@@ -949,7 +997,9 @@ fn stop_flag() -> Result<std::sync::Arc<std::sync::atomic::AtomicBool>> {
 
 #[cfg(test)]
 mod tests {
-    use super::{cooling_left_secs, protocol_meta, relax_left_secs};
+    use super::{
+        MU, cooling_left_secs, legacy_key, protocol_meta, relax_left_secs, respell, saved_param,
+    };
 
     #[test]
     fn the_cooling_eta_follows_the_cost_per_decade() {
@@ -1069,10 +1119,49 @@ mod tests {
             ..Protocol::default()
         };
         for (mu, p) in [(0.1, Protocol::default()), (0.15, other)] {
-            let mut got = protocol_meta(mu, &p);
+            // The one spelling now; the same keys once spelled as before.
+            let meta = protocol_meta(mu, &p);
+            assert!(
+                meta.iter()
+                    .all(|(k, _)| k == MU || k.starts_with("protocol.")),
+                "{meta:?}"
+            );
+            let mut got: Vec<(String, String)> = meta
+                .into_iter()
+                .map(|(k, v)| (legacy_key(&k).unwrap(), v))
+                .collect();
             got.sort();
             assert_eq!(got, by_hand(mu, &p));
         }
+    }
+
+    #[test]
+    fn a_file_of_before_reads_and_is_respelled_with_its_values() {
+        let p = Protocol {
+            dt_max: Some(0.004),
+            collisions: Collisions::Exact,
+            ..Protocol::default()
+        };
+        let mut t = grancool_io::Table::default();
+        for (k, v) in by_hand(0.1, &p) {
+            t.set_meta(&k, v);
+        }
+        // Each key of the one spelling reads its legacy value.
+        for (k, v) in protocol_meta(0.1, &p) {
+            assert_eq!(saved_param(&t, &k).unwrap(), v, "{k}");
+        }
+        assert!(saved_param(&t, "protocol.no_such").is_err());
+        respell(&mut t);
+        let mut want = protocol_meta(0.1, &p);
+        want.sort();
+        let got: Vec<(String, String)> = t.meta.clone().into_iter().collect();
+        assert_eq!(got, want, "every key renamed, every value kept");
+        // A checkpoint's collision count under `md.collisions` stays put.
+        let mut c = grancool_io::Table::default();
+        c.set_meta("md.collisions", 123_u64);
+        respell(&mut c);
+        assert_eq!(c.meta_str("md.collisions").unwrap(), "123");
+        assert!(c.meta_str("protocol.collisions").is_err());
     }
 
     #[test]

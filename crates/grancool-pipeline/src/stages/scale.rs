@@ -66,7 +66,9 @@ pub fn read_cooling(path: &Path, mu: Option<f64>) -> Result<Cooling> {
     }
     let mu = match mu {
         Some(mu) => mu,
-        None => t.meta_parse("md.mu")?,
+        None => crate::stages::md::saved_param(&t, "ensemble.mu")?
+            .parse()
+            .map_err(|_| anyhow::anyhow!("{}: `ensemble.mu` is not a number", path.display()))?,
     };
     Ok(Cooling {
         mu,
