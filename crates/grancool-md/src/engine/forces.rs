@@ -10,7 +10,7 @@ use grancool_core::min_image;
 
 use super::list::{due_limit, wake_at};
 use super::turn::{Kinks, kink_dv, kink_reach};
-use super::{CHUNK_MAX, Contact, Engine, MdError, chunks3};
+use super::{CHUNK_MAX, Contact, Engine, MdError, chunks3, with_acc};
 
 /// What the distance loop needs besides the arrays, passed by value so that
 /// it stays in registers.
@@ -323,53 +323,54 @@ impl Engine {
         let lanes: Vec<_> = chunks3(&mut v, cl)
             .into_iter()
             .zip(self.ncont.chunks_mut(cl))
-            .zip(self.scratch.chunks_mut(cl))
             .zip(force.iter_mut())
             .collect();
         lanes
             .into_par_iter()
             .enumerate()
-            .for_each(|(ch, (((vc, nc), acc), fc))| {
-                // On the stack: no allocation per chunk and step.
-                let mut mask_buf = [0u64; CHUNK_MAX / 64];
-                let bits = &mut mask_buf[..nc.len().div_ceil(64)];
-                // The counts serve the friction's stick limit alone.
-                let counts = if counted {
-                    nc.fill(0);
-                    Some(nc)
-                } else {
-                    None
-                };
-                rec.gather(ch, acc, Some(&mut *bits), counts, |c, k| {
-                    let ct = &rec.contacts[c][k];
-                    [ct.f * ct.n[0], ct.f * ct.n[1], ct.f * ct.n[2]]
-                });
-                // The contacted particles in index order, so that the kicks
-                // stream through memory: the set bits of the touched mask (no
-                // branch per particle), each kicked at once.
-                let lo = ch * cl;
-                let [vx, vy, vz] = vc;
-                let m = acc.len();
-                let (vx, vy, vz) = (&mut vx[..m], &mut vy[..m], &mut vz[..m]);
-                fc.clear();
-                for (w, &word) in bits.iter().enumerate() {
-                    let mut mask = word;
-                    while mask != 0 {
-                        let k = w * 64 + mask.trailing_zeros() as usize;
-                        mask &= mask - 1;
-                        // Copied out by value and zeroed in place: taking
-                        // the element (mem::take) went through the stack
-                        // with a stalled 16-byte reload, 27 % of the gather.
-                        let f = acc[k];
-                        acc[k] = [0.0; 3];
-                        fc.push(((lo + k) as u32, [f[0], f[1], f[2]]));
-                        if kick {
-                            vx[k] += h * f[0];
-                            vy[k] += h * f[1];
-                            vz[k] += h * f[2];
+            .for_each(|(ch, ((vc, nc), fc))| {
+                with_acc(nc.len(), |acc| {
+                    // On the stack: no allocation per chunk and step.
+                    let mut mask_buf = [0u64; CHUNK_MAX / 64];
+                    let bits = &mut mask_buf[..nc.len().div_ceil(64)];
+                    // The counts serve the friction's stick limit alone.
+                    let counts = if counted {
+                        nc.fill(0);
+                        Some(nc)
+                    } else {
+                        None
+                    };
+                    rec.gather(ch, acc, Some(&mut *bits), counts, |c, k| {
+                        let ct = &rec.contacts[c][k];
+                        [ct.f * ct.n[0], ct.f * ct.n[1], ct.f * ct.n[2]]
+                    });
+                    // The contacted particles in index order, so that the kicks
+                    // stream through memory: the set bits of the touched mask (no
+                    // branch per particle), each kicked at once.
+                    let lo = ch * cl;
+                    let [vx, vy, vz] = vc;
+                    let m = acc.len();
+                    let (vx, vy, vz) = (&mut vx[..m], &mut vy[..m], &mut vz[..m]);
+                    fc.clear();
+                    for (w, &word) in bits.iter().enumerate() {
+                        let mut mask = word;
+                        while mask != 0 {
+                            let k = w * 64 + mask.trailing_zeros() as usize;
+                            mask &= mask - 1;
+                            // Copied out by value and zeroed in place: taking
+                            // the element (mem::take) went through the stack
+                            // with a stalled 16-byte reload, 27 % of the gather.
+                            let f = acc[k];
+                            acc[k] = [0.0; 3];
+                            fc.push(((lo + k) as u32, [f[0], f[1], f[2]]));
+                            if kick {
+                                vx[k] += h * f[0];
+                                vy[k] += h * f[1];
+                                vz[k] += h * f[2];
+                            }
                         }
                     }
-                }
+                });
             });
         self.rec.force = force;
         let [a, b, c] = v;

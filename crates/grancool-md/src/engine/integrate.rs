@@ -8,7 +8,7 @@ use rayon::prelude::*;
 
 use super::law::contact_friction;
 use super::turn::{Kinks, kink_dv, kink_reach};
-use super::{Engine, EngineMode, MdError, Scheme, chunks3, max_nan};
+use super::{Engine, EngineMode, MdError, Scheme, chunks3, max_nan, with_acc};
 
 /// Lanes of the drift's maximum of v²: independent maxima, so that the
 /// compiler keeps them in vector registers (SSE2 has a max of f64 but none
@@ -222,35 +222,34 @@ impl Engine {
             std::mem::take(&mut self.p.vy),
             std::mem::take(&mut self.p.vz),
         ];
-        let lanes: Vec<_> = chunks3(&mut vel, cl)
-            .into_iter()
-            .zip(self.scratch.chunks_mut(cl))
-            .collect();
+        let lanes = chunks3(&mut vel, cl);
         let de: Vec<f64> = lanes
             .into_par_iter()
             .enumerate()
-            .map(|(ch, (vc, acc))| {
-                rec.gather(ch, acc, None, None, |c, k| rec.impulse[c][k]);
-                let lo = ch * cl;
-                let [vx, vy, vz] = vc;
-                let m = acc.len();
-                let (vx, vy, vz) = (&mut vx[..m], &mut vy[..m], &mut vz[..m]);
-                let mut de = 0.0;
-                // The contacted particles: those with a force record. The
-                // change is copied out and zeroed in place (as in the force
-                // gather: `mem::take` stalled on a 16-byte reload).
-                for &(i, _) in &rec.force[ch] {
-                    let k = i as usize - lo;
-                    let dv = acc[k];
-                    acc[k] = [0.0; 3];
-                    de += dv[0] * (2.0 * vx[k] + dv[0]);
-                    vx[k] += dv[0];
-                    de += dv[1] * (2.0 * vy[k] + dv[1]);
-                    vy[k] += dv[1];
-                    de += dv[2] * (2.0 * vz[k] + dv[2]);
-                    vz[k] += dv[2];
-                }
-                de
+            .map(|(ch, vc)| {
+                with_acc(vc[0].len(), |acc| {
+                    rec.gather(ch, acc, None, None, |c, k| rec.impulse[c][k]);
+                    let lo = ch * cl;
+                    let [vx, vy, vz] = vc;
+                    let m = acc.len();
+                    let (vx, vy, vz) = (&mut vx[..m], &mut vy[..m], &mut vz[..m]);
+                    let mut de = 0.0;
+                    // The contacted particles: those with a force record. The
+                    // change is copied out and zeroed in place (as in the force
+                    // gather: `mem::take` stalled on a 16-byte reload).
+                    for &(i, _) in &rec.force[ch] {
+                        let k = i as usize - lo;
+                        let dv = acc[k];
+                        acc[k] = [0.0; 3];
+                        de += dv[0] * (2.0 * vx[k] + dv[0]);
+                        vx[k] += dv[0];
+                        de += dv[1] * (2.0 * vy[k] + dv[1]);
+                        vy[k] += dv[1];
+                        de += dv[2] * (2.0 * vz[k] + dv[2]);
+                        vz[k] += dv[2];
+                    }
+                    de
+                })
             })
             .collect();
         let [a, b, c] = vel;

@@ -56,6 +56,29 @@ fn chunk_for(n: usize) -> usize {
     (1usize << target.ilog2()).clamp(2048, CHUNK_MAX)
 }
 
+thread_local! {
+    /// The gathers' accumulator of the chunk a worker thread is on, all
+    /// zero between uses (each gather zeroes what it touched). One a thread,
+    /// not a slice of an N-long array: reused chunk after chunk it stays in
+    /// the core's L2, where a chunk's slice of the long array had gone cold
+    /// since the last step (at N = 400000 the scattered adds into it were
+    /// 12 % of a hot step, perf).
+    static ACC: std::cell::RefCell<Vec<[f64; 3]>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// Runs `f` with this thread's accumulator, `len` entries, all zero; `f`
+/// must leave them zero.
+fn with_acc<R>(len: usize, f: impl FnOnce(&mut [[f64; 3]]) -> R) -> R {
+    ACC.with_borrow_mut(|acc| {
+        if acc.len() < len {
+            acc.resize(len, [0.0; 3]);
+        }
+        let acc = &mut acc[..len];
+        debug_assert!(acc.iter().all(|a| *a == [0.0; 3]));
+        f(acc)
+    })
+}
+
 /// The largest chunk [`chunk_for`] gives: per-chunk scratch of a pass (the
 /// force gather's touched mask) fits a fixed buffer on the stack.
 const CHUNK_MAX: usize = 16384;
@@ -154,8 +177,6 @@ pub struct Engine {
     rec: Records,
     /// Particles per chunk of the step's parallel passes ([`chunk_for`]).
     chunk: usize,
-    /// Per-particle accumulator of the gathers; all zero between passes.
-    scratch: Vec<[f64; 3]>,
     step: u64,
     n_steps: u64,
     dt_level: u64,
@@ -327,7 +348,6 @@ impl Engine {
             ncont: vec![0; n],
             rec: Records::new(n, chunk_for(n)),
             chunk: chunk_for(n),
-            scratch: vec![[0.0; 3]; n],
             step: state.step,
             n_steps: state.n_steps,
             dt_level: state.dt_level,
@@ -525,7 +545,8 @@ impl Engine {
     pub fn bytes_per_particle(&self) -> f64 {
         let f64s = 3 * self.list.xr[0].capacity() + 6 * self.p.x.capacity();
         let u32s = self.p.id.capacity() + self.ncont.capacity();
-        let scratch = self.scratch.capacity() * std::mem::size_of::<[f64; 3]>();
+        // The gathers' accumulators: one chunk per worker thread.
+        let scratch = rayon::current_num_threads() * CHUNK_MAX * std::mem::size_of::<[f64; 3]>();
         let pairs: usize = self.list.pairs.iter().map(|a| 8 * a.capacity()).sum();
         let wake: usize = self.list.wake.iter().map(|a| 4 * a.capacity()).sum();
         let event = self.event.as_ref().map_or(0, event::Event::bytes);
