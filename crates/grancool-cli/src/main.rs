@@ -465,14 +465,42 @@ fn main() -> ExitCode {
     }
     // Everything runs on a worker of one rayon pool, so the engine's short
     // parallel passes don't each pay a wake-up of the main thread.
-    let work = move || match cli.command {
-        Command::Init(a) => cmd_init::run(a, &init_given, ui),
+    let command = cli.command;
+    let work = move || dispatch(command, &md_given, &init_given, ui);
+    let result = match rayon::ThreadPoolBuilder::new().build() {
+        Ok(pool) => pool.install(work),
+        Err(_) => work(),
+    };
+    // A stdout that failed (other than a reader gone) fails the command.
+    let result = result.and_then(|()| match grancool_pipeline::stdout_error() {
+        Some(e) => Err(anyhow::Error::new(e).context("writing to stdout")),
+        None => Ok(()),
+    });
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            grancool_pipeline::err_line(&format!("error: {}", chain(&e)));
+            ExitCode::from(2)
+        }
+    }
+}
+
+/// Runs one subcommand; `md_given` and `init_given` name the flags given on
+/// the command line (they win over a params file).
+fn dispatch(
+    command: Command,
+    md_given: &[String],
+    init_given: &[String],
+    ui: Ui,
+) -> anyhow::Result<()> {
+    match command {
+        Command::Init(a) => cmd_init::run(a, init_given, ui),
         Command::Md(a) => {
             let ui = Ui {
                 thermo: a.thermo,
                 ..ui
             };
-            cmd_md::run(a, &md_given, ui)
+            cmd_md::run(a, md_given, ui)
         }
         Command::Coarse(a) => cmd_coarse::run(a, ui),
         Command::Correlate(a) => cmd_correlate::run(a, ui),
@@ -564,22 +592,6 @@ fn main() -> ExitCode {
                     std::process::exit(1);
                 }
             })
-        }
-    };
-    let result = match rayon::ThreadPoolBuilder::new().build() {
-        Ok(pool) => pool.install(work),
-        Err(_) => work(),
-    };
-    // A stdout that failed (other than a reader gone) fails the command.
-    let result = result.and_then(|()| match grancool_pipeline::stdout_error() {
-        Some(e) => Err(anyhow::Error::new(e).context("writing to stdout")),
-        None => Ok(()),
-    });
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            grancool_pipeline::err_line(&format!("error: {}", chain(&e)));
-            ExitCode::from(2)
         }
     }
 }
