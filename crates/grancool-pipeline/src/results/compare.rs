@@ -24,8 +24,19 @@ use crate::file::config as pipeline;
 use crate::term::ui::Ui;
 
 /// The length estimators compared (columns of the lengths table): the
-/// paper's, the amplitude-free one and the masked field's.
-const LENGTHS: [&str; 3] = ["l_v", "l_v_norm", "l_vm"];
+/// paper's, the amplitude-free one, the masked field's and the density
+/// field's 2π/⟨k⟩ of S_ρ (a results table of before it has none: skipped).
+const LENGTHS: [&str; 4] = ["l_v", "l_v_norm", "l_vm", "l_rho_k"];
+
+/// Every quantity compared: the thermo rows' two, then the lengths.
+const QUANTITIES: [&str; 6] = [
+    "temperature",
+    "kurtosis",
+    "l_v",
+    "l_v_norm",
+    "l_vm",
+    "l_rho_k",
+];
 
 /// Per seed, per base step: a value.
 type BySeed = BTreeMap<u64, BTreeMap<u64, f64>>;
@@ -116,7 +127,7 @@ fn read(p: &pipeline::Pipeline) -> Result<Ensemble> {
         le.u64("step")?,
         le.f64("t")?,
     );
-    for name in LENGTHS {
+    for name in LENGTHS.into_iter().filter(|n| le.has_column(n)) {
         let lv = le.f64(name)?;
         for k in 0..le.n_rows() {
             if t[k] > 0.0 && lv[k].is_finite() {
@@ -261,7 +272,7 @@ fn compare_rows(ea: &Ensemble, eb: &Ensemble) -> Result<Vec<Row>> {
             continue;
         };
         let mu = f64::from_bits(mu_bits);
-        for quantity in ["temperature", "kurtosis", "l_v", "l_v_norm", "l_vm"] {
+        for quantity in QUANTITIES {
             let (Some(sa), Some(sb)) = (qa.get(quantity), qb.get(quantity)) else {
                 continue;
             };
@@ -375,7 +386,7 @@ fn summary(
             worst(runs_b),
             worst(runs_b) / worst(runs_a)
         );
-        for quantity in ["temperature", "kurtosis", "l_v", "l_v_norm", "l_vm"] {
+        for quantity in QUANTITIES {
             let rs: Vec<&Row> = rows
                 .iter()
                 .filter(|r| r.quantity == quantity && r.mu.to_bits() == mu_bits)
@@ -514,7 +525,7 @@ fn figure(path: &Path, rows: &[Row], a: &str, b: &str) -> Result<()> {
     grancool_report::chart_pair(path, &top, &bottom)?;
     // The differences in units of their combined standard error (Welch's
     // t), with the band of two errors.
-    let diff: Vec<Series> = ["temperature", "kurtosis", "l_v", "l_v_norm", "l_vm"]
+    let diff: Vec<Series> = QUANTITIES
         .iter()
         .map(|q| Series {
             label: q.to_string(),
