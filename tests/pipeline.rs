@@ -1362,7 +1362,14 @@ fn compare_names_the_differing_keys_and_pairs_shared_trajectories() {
         "{indep}"
     );
     // Each quantity tested at its times, the density field's length too.
-    for q in ["temperature", "kurtosis", "l_v", "l_v_norm", "l_vm", "l_rho_k"] {
+    for q in [
+        "temperature",
+        "kurtosis",
+        "l_v",
+        "l_v_norm",
+        "l_vm",
+        "l_rho_k",
+    ] {
         assert!(indep.contains(&format!("  {q}: ")), "{q}:\n{indep}");
     }
     let out = dir.path().join("data/results/compare-ca-cc");

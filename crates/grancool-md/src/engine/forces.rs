@@ -156,32 +156,6 @@ impl Engine {
             .collect()
     }
 
-    /// The contacts that began in this step's drift: the pair was at r2 or
-    /// beyond before it (x − h v, v the drift's velocities). Only pairs
-    /// within the drift's reach of r2 can have; a pair whose velocity an
-    /// exit kink changed after the drift (the adaptive step's corrections)
-    /// is judged from its new one.
-    fn count_entries(&self) -> u64 {
-        let r2 = self.params.model.r2;
-        let h = self.cur_dt;
-        let edge = r2 - 2.0 * self.v2max.sqrt() * h;
-        let p = &self.p;
-        self.rec
-            .contacts
-            .par_iter()
-            .map(|cs| {
-                cs.iter()
-                    .filter(|c| c.r > edge)
-                    .filter(|c| {
-                        let (i, j) = (c.i as usize, c.j as usize);
-                        let u = [p.vx[j] - p.vx[i], p.vy[j] - p.vy[i], p.vz[j] - p.vz[i]];
-                        c.entered(u, h, r2)
-                    })
-                    .count() as u64
-            })
-            .sum()
-    }
-
     /// Finds the contacts at the current positions, then gathers each
     /// particle's contact count and total normal force; with `kick`, applies
     /// the half-kick at once. With `kinks` (whether friction acts), the
@@ -192,10 +166,8 @@ impl Engine {
         kick: bool,
         kinks: Option<bool>,
     ) -> Result<(), MdError> {
-        let checked = self.search_contacts()?;
-        if kinks.is_some() {
-            self.collisions += self.count_entries();
-        }
+        let (checked, entered) = self.search_contacts(kinks.is_some())?;
+        self.collisions += entered;
         // The contacts that began in this step's drift (module `turn`),
         // from the drift's velocities, applied after the gather.
         let entered = match kinks {
@@ -215,8 +187,16 @@ impl Engine {
 
     /// The contact search of [`Engine::compute_forces`]: every list pair
     /// whose wake has come measured, the contacts with their normals and
-    /// forces per chunk; returns the pairs measured.
-    fn search_contacts(&mut self) -> Result<usize, MdError> {
+    /// forces per chunk; returns the pairs measured and, with `count` (a
+    /// drift came before), the contacts that began in that drift.
+    ///
+    /// Those are the pairs that were at r2 or beyond before the drift
+    /// (x − h v, v the drift's velocities); only pairs within the drift's
+    /// reach of r2 can be. A pair whose velocity an exit kink changed after
+    /// the drift (the adaptive step's corrections) is judged from its new
+    /// one. Counted here, while the chunk's contacts are in cache: a pass
+    /// of its own over them was about 6 % of a hot step (perf, N = 50000).
+    fn search_contacts(&mut self, count: bool) -> Result<(usize, u64), MdError> {
         let cl = self.chunk;
         let model = self.params.model;
         let r2sq = model.r2 * model.r2;
@@ -227,7 +207,10 @@ impl Engine {
         let r2 = model.r2;
         let sweep = self.list.sweep;
         let limit = due_limit(sweep);
-        let found: Vec<Result<usize, (u32, u32, f64)>> = self
+        let h = self.cur_dt;
+        let edge = r2 - 2.0 * self.v2max.sqrt() * h;
+        let (vx, vy, vz) = (&self.p.vx[..], &self.p.vy[..], &self.p.vz[..]);
+        let found: Vec<Result<(usize, u64), (u32, u32, f64)>> = self
             .rec
             .contacts
             .par_iter_mut()
@@ -266,6 +249,7 @@ impl Engine {
                     cs.extend_from_slice(&cand[..m]);
                     checked += nd;
                 }
+                let mut entered = 0;
                 for c in cs.iter_mut() {
                     let r = c.r;
                     if r.is_nan() || r < model.r1 {
@@ -276,6 +260,11 @@ impl Engine {
                         c.n[q] *= inv;
                     }
                     c.f = model.force(r);
+                    if count && r > edge {
+                        let (i, j) = (c.i as usize, c.j as usize);
+                        let u = [vx[j] - vx[i], vy[j] - vy[i], vz[j] - vz[i]];
+                        entered += c.entered(u, h, r2) as u64;
+                    }
                 }
                 fr.clear();
                 fr.extend(
@@ -285,13 +274,16 @@ impl Engine {
                         .map(|(k, c)| ((c.j as usize / cl) as u32, k as u32)),
                 );
                 fr.sort_unstable();
-                Ok(checked)
+                Ok((checked, entered))
             })
             .collect();
-        let mut checked = 0;
+        let (mut checked, mut entered) = (0, 0);
         for r in found {
             match r {
-                Ok(c) => checked += c,
+                Ok((c, e)) => {
+                    checked += c;
+                    entered += e;
+                }
                 Err((i, j, r)) => {
                     return Err(MdError::Overlap {
                         id_i: self.p.id[i as usize],
@@ -303,7 +295,7 @@ impl Engine {
                 }
             }
         }
-        Ok(checked)
+        Ok((checked, entered))
     }
 
     /// The gather of [`Engine::compute_forces`]: each chunk's contacts
