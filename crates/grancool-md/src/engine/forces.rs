@@ -23,6 +23,10 @@ struct Geometry {
     sweep: f64,
 }
 
+/// A chunk's contact search: the pairs measured and the contacts begun in
+/// the drift, or the pair found closer than r1 (i, j, r).
+type ChunkSearch = Result<(usize, u64), (u32, u32, f64)>;
+
 /// Pairs per block of the contact search: the block's due indices and
 /// contact candidates live in fixed buffers (a few KiB, in L1), so the
 /// branch-free loops need no per-pair room in the engine's arrays.
@@ -210,7 +214,7 @@ impl Engine {
         let h = self.cur_dt;
         let edge = r2 - 2.0 * self.v2max.sqrt() * h;
         let (vx, vy, vz) = (&self.p.vx[..], &self.p.vy[..], &self.p.vz[..]);
-        let found: Vec<Result<(usize, u64), (u32, u32, f64)>> = self
+        let found: Vec<ChunkSearch> = self
             .rec
             .contacts
             .par_iter_mut()
