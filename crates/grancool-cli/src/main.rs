@@ -195,8 +195,9 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         sets: Vec<String>,
     },
-    /// Two pipelines' ensembles side by side: T, kurtosis and L_v per time with
-    /// Welch's two-sample test, alpha, energy residuals, steps taken.
+    /// Two pipelines' ensembles side by side: T, kurtosis, L_v, L_v,norm, L_vm
+    /// and the density's 2π/⟨k⟩ per time with Welch's and the paired test,
+    /// alpha, energy residuals, steps taken.
     Compare {
         /// The first pipeline YAML file (its results must exist).
         a: std::path::PathBuf,
