@@ -181,12 +181,16 @@
 //! straight). Such a pair is *held*: nothing measures it until the first
 //! step at or after its end. Reachability is bounded conservatively (each
 //! particle stays within (|u0| / 2)(t − t_c) of a point flying with the
-//! centre of mass; a neighbour strays at most (v_cap + |v_k|) T from its
-//! straight flight, v_cap twice the fastest speed at the start, which every
-//! step checks while holds last). Everything else is stepped as before,
-//! and counted: `grancool md -v` reports the contacts solved whole, the
-//! stepped ones, those the solve refused (μ ≥ 1) and the holds a list build
-//! ended on their path (the pair's path state becomes a stepped contact).
+//! centre of mass; a neighbour in a stepped contact strays at most
+//! (v_cap + |v_k|) T from its straight flight, v_cap twice the fastest
+//! speed at the start, which every step checks while holds last; a free
+//! neighbour flies straight until the engine finds it in a contact, and
+//! then the hold is checked again with it as one in a stepped contact and
+//! ended on its path if it fails: md 0.5.3). Everything else is stepped as
+//! before, and counted: `grancool md -v` reports the contacts solved whole,
+//! the stepped ones, those the solve refused (μ ≥ 1), the holds ended on
+//! their path (by a list build, the speed bound or a recheck: the pair's
+//! path state becomes a stepped contact) and those a recheck ended.
 //! Thermo rows, snapshots and checkpoints read a held pair on its path at
 //! their time (from the solve's stored steps, one short step each), so T,
 //! E_pot and W_friction are those of that time; a checkpoint keeps each

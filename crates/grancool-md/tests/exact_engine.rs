@@ -169,6 +169,49 @@ fn a_state_with_held_pairs_restores_bit_identically_on_any_thread_count() {
     assert_eq!(bits(&d), whole, "restored at step {done}");
 }
 
+#[test]
+fn a_hold_is_ended_when_a_neighbour_is_knocked_towards_it() {
+    // A head-on pair (0, 1) whose contact begins at t = 0.01; particle 2
+    // rests beside particle 0, 0.015 outside its shell's reach, so its
+    // straight flight cannot touch the pair and the pair is held; particle
+    // 3, outside both lists, hits 2 at t ≈ 0.015 and knocks it into 0
+    // while the pair is still held. The engine must see that and step the
+    // pair on: the four velocities against the stepped engine at a tenth
+    // of the step (whose own error is about 1e-5 here).
+    let m = Model {
+        mu: 0.1,
+        ..Model::default()
+    };
+    let r2 = m.r2;
+    let c = [4.0, 4.0, 4.0];
+    let y2 = c[1] + r2 + 0.015;
+    let mut p = Particles::default();
+    p.push(0, c, [0.1, 0.0, 0.0]);
+    p.push(1, [c[0] + r2 + 0.002, c[1], c[2]], [-0.1, 0.0, 0.0]);
+    p.push(2, [c[0], y2, c[2]], [0.0; 3]);
+    p.push(3, [c[0], y2 + r2 + 0.03, c[2]], [0.0, -2.0, 0.0]);
+    let b = grancool_core::SimBox::new(12.0).unwrap();
+    let run = |prm: MdParams| {
+        let mut e = Engine::new(p.clone(), b, prm).unwrap();
+        let steps = (0.3 / prm.dt).round() as u64;
+        for _ in 0..steps {
+            e.step_once().unwrap();
+        }
+        let v: Vec<[f64; 3]> = (0..4).map(|id| vel_of(&e, id)).collect();
+        (v, e.collision_counts())
+    };
+    let (want, _) = run(MdParams::new(m, 0.00005));
+    // The knock reaches the pair: 0 leaves with a sizeable sideways speed.
+    assert!(want[0][1] < -0.1, "{want:?}");
+    let (got, counts) = run(params(0.1));
+    assert!(counts.rechecked >= 1, "{counts:?}");
+    for id in 0..4 {
+        let n = want[id].iter().map(|x| x * x).sum::<f64>().sqrt();
+        let err = (0..3).map(|k| (got[id][k] - want[id][k]).powi(2)).sum::<f64>().sqrt();
+        assert!(err < 2e-3 * n.max(0.1), "particle {id}: {:?} against {:?}", got[id], want[id]);
+    }
+}
+
 /// The 27 cold two-body collisions (relative speed 0.02, 0.06, 0.2; impact
 /// parameter 0, 0.45, 0.9 r2; μ 0.1, 0.15, 0.3) and 18 hot ones (relative
 /// speed 1 and 3, as in the hot gas at T = 1) through every engine mode,

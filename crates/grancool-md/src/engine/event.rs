@@ -133,7 +133,8 @@ pub(super) struct Event {
     pub(super) speeds: BinaryHeap<(u64, u32, u32)>,
     /// The pairs in exact contacts (module `held`), the smallest speed
     /// bound their isolation assumed, and how the contacts went.
-    pub(super) held: Vec<Held>,
+    /// Boxed: a step's releases move pointers, not the solves' records.
+    pub(super) held: Vec<Box<Held>>,
     pub(super) v_cap_min: f64,
     pub(super) counts: CollisionCounts,
     /// The held pairs' states at a (step, steps taken), for the readers of
@@ -1063,7 +1064,7 @@ impl Engine {
             if d > half_skin {
                 // Holds end at a build (it renumbers the particles): the
                 // pairs still touching are found by the build's scan.
-                self.end_holds(ev, s1);
+                self.end_holds(ev, s1, false);
                 // The contacts that ended in this drift, before the build
                 // renumbers the particles.
                 let ended = self.near_edge(&ev.contacts);
@@ -1107,7 +1108,7 @@ impl Engine {
         let mut unheld = Vec::new();
         if !ev.held.is_empty() {
             if self.v2max.sqrt() > ev.v_cap_min {
-                unheld = self.end_holds(ev, s1);
+                unheld = self.end_holds(ev, s1, true);
                 for &(i, j) in &unheld {
                     self.repredict_around(ev, i, s1);
                     self.repredict_around(ev, j, s1);
@@ -1286,6 +1287,22 @@ impl Engine {
                 ev.counts.clustered += 1;
             }
             stepped_new.push(*c);
+        }
+        // A free neighbour of a held pair that now enters a contact may
+        // bend its flight towards the pair: the hold is checked again.
+        if exact && !ev.held.is_empty() {
+            let entering: Vec<u32> = fresh
+                .iter()
+                .flat_map(|(c, _)| [c.i, c.j])
+                .chain(stepped_new.iter().flat_map(|c| [c.i, c.j]))
+                .collect();
+            for (i, j) in self.recheck_holds(ev, &entering, s1) {
+                match self.measure(ev, i, j, s1) {
+                    Ok((_, Some(c))) => stepped_new.push(c),
+                    Ok((_, None)) => {}
+                    Err(e) => return Err(e),
+                }
+            }
         }
         for c in stepped_new {
             let kk = [Self::entry(ev, c.i, c.j), Self::entry(ev, c.j, c.i)];

@@ -15,12 +15,18 @@
 //! Isolation: during the hold either particle stays within r2 / 2 of the
 //! pair's centre of mass (plus its outgoing flight's share after the end),
 //! whose flight is straight; a third particle k of either's neighbour list
-//! must be free and its straight flight must stay farther from the centre
-//! than r2 plus that reach plus what k can deviate from a straight line in
-//! the interval, (v_cap + |v_k|) T with v_cap twice the fastest speed in
-//! the gas at the start (checked at every step while holds last). A
-//! particle outside both lists cannot come within r2 before the list's
-//! next build.
+//! must not be held itself, and its flight must stay farther from the
+//! pair's particles than r2 plus their reach plus what k can stray from a
+//! straight line in the interval. A free k flies straight until the engine
+//! finds it in a contact: it strays only where its flight began after the
+//! pair's contact did, (v_cap + |v_k|) times that lag. A k in a stepped
+//! contact strays at most (v_cap + |v_k|) T, with v_cap twice the fastest
+//! speed in the gas at the start (checked at every step while holds last).
+//! When a free neighbour of a held pair enters a contact, the hold is
+//! checked again with that neighbour as one in a stepped contact, and ended
+//! on its path at that step if it fails ([`Engine::recheck_holds`]). A
+//! particle outside both lists cannot come within r2 before the list's next
+//! build.
 
 use grancool_core::{Model, SimBox, min_image};
 
@@ -57,9 +63,12 @@ pub struct CollisionCounts {
     pub clustered: u64,
     /// Contacts the exact solve refused (μ ≥ 1, or its step control gave up).
     pub refused: u64,
-    /// Holds ended on their path before their end: by a list build, or by
-    /// a speed above the isolation's bound.
+    /// Holds ended on their path before their end: by a list build, by a
+    /// speed above the isolation's bound, or by a recheck.
     pub interrupted: u64,
+    /// Holds ended because a free neighbour entered a contact and could
+    /// then reach the pair (in contact or past it: counted once here).
+    pub rechecked: u64,
 }
 
 /// A held pair.
@@ -92,6 +101,19 @@ pub(super) struct PairState {
     pub(super) w: f64,
     pub(super) r: f64,
     pub(super) touching: bool,
+}
+
+/// A neighbour of a held pair as the isolation check sees it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) enum Nearby {
+    /// A free flight, straight since `since` (time) until the engine finds
+    /// the particle in a contact (when the hold is checked again).
+    Free { since: f64 },
+    /// In a stepped contact (or entering one): its flight may bend at any
+    /// time of the hold.
+    Moving,
+    /// Held itself: its path is not looked at, the hold is refused.
+    Held,
 }
 
 fn norm(a: &[f64; 3]) -> f64 {
@@ -209,18 +231,18 @@ impl Held {
 
     /// Whether no third particle can reach the pair before the engine
     /// releases it: `others` gives each listed neighbour's position at the
-    /// found step, velocity and whether its position there is known (not
-    /// held itself).
+    /// found step (on its current straight flight), velocity and state.
     ///
     /// Particle i stays within (|u0| / 2)(t − t_c) of its frozen point
     /// X(t) − d0 / 2, which flies straight with the centre of mass (|d − d0|
     /// grows at most as fast as |u| ≤ |u0|: the shell and the friction only
     /// take energy from the relative motion); j likewise. A neighbour k,
-    /// moving at most v_cap, strays at most (v_cap + |v_k|) T from its own
-    /// straight flight.
+    /// moving at most v_cap, strays from its straight flight at most
+    /// (v_cap + |v_k|) times the part of the interval in which it may bend
+    /// ([`Nearby`]).
     pub(super) fn isolated(
         &self,
-        others: impl Iterator<Item = ([f64; 3], [f64; 3], bool)>,
+        others: impl Iterator<Item = ([f64; 3], [f64; 3], Nearby)>,
         dt: f64,
         dt_longest: f64,
         simbox: SimBox,
@@ -237,13 +259,15 @@ impl Held {
             std::array::from_fn(|k| cm[k] + 0.5 * self.d0[k]),
         ];
         let (ta, tb) = (self.t_c - t_found, t_last - t_found);
-        for (x, v, known) in others {
-            if !known {
-                return false;
-            }
+        for (x, v, state) in others {
+            let bends = match state {
+                Nearby::Held => return false,
+                Nearby::Moving => span,
+                Nearby::Free { since } => (since - self.t_c).clamp(0.0, span),
+            };
             let w: [f64; 3] = std::array::from_fn(|k| v[k] - self.vc[k]);
             let ww = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
-            let need = model.r2 + spread + (self.rec.v_cap + norm(&v)) * span + 1e-9;
+            let need = model.r2 + spread + (self.rec.v_cap + norm(&v)) * bends + 1e-9;
             for f in &frozen {
                 let e0: [f64; 3] = std::array::from_fn(|k| min_image(x[k] - f[k], l, half));
                 let tau = if ww > 0.0 {
@@ -293,47 +317,139 @@ impl Engine {
             .iter()
             .zip(states)
             .filter(|(h, _)| t < h.t_end())
-            .map(|(h, st)| (h, st.clone()))
+            .map(|(h, st)| (&**h, st.clone()))
             .collect()
     }
 
     /// Ends every hold at step `s`, in the step's contact search (before
-    /// its second half-kick): each pair is put on its path at that time
-    /// (positions exact at `s`, the friction work its own so far), a
-    /// stepped contact from now on if it is still inside r2. The velocity
-    /// of such a pair is its path's less the half-kick of the step's force
-    /// that the step is still to give it. Returns the pairs still in
-    /// contact.
-    pub(super) fn end_holds(&mut self, ev: &mut Event, s: u64) -> Vec<(u32, u32)> {
+    /// its second half-kick), each as [`Engine::end_hold`]. Returns the
+    /// pairs still in contact.
+    pub(super) fn end_holds(&mut self, ev: &mut Event, s: u64, free_now: bool) -> Vec<(u32, u32)> {
+        let touching = std::mem::take(&mut ev.held)
+            .into_iter()
+            .filter_map(|h| self.end_hold(ev, h, s, free_now))
+            .collect();
+        ev.v_cap_min = f64::INFINITY;
+        touching
+    }
+
+    /// Ends one hold (taken out of `ev.held`) at step `s`: the pair is put
+    /// on its path at that time (positions exact at `s`, the friction work
+    /// its own so far), a stepped contact from now on if it is still inside
+    /// r2. The velocity of such a pair is its path's less the half-kick of
+    /// the step's force that the step is still to give it. A pair past its
+    /// contact flies freely from `s`, released as at its stamp when
+    /// `free_now` (a list build predicts everyone afresh instead). Returns
+    /// the pair if it is still in contact.
+    pub(super) fn end_hold(
+        &mut self,
+        ev: &mut Event,
+        h: Box<Held>,
+        s: u64,
+        free_now: bool,
+    ) -> Option<(u32, u32)> {
         let t = s as f64 * self.params.dt;
         let b = self.simbox;
         let hk = 0.5 * self.cur_dt / self.params.model.mass;
-        let mut touching = Vec::new();
-        for h in std::mem::take(&mut ev.held) {
-            let mut st = h.at(t);
-            self.w_friction += st.w - h.w_total();
-            if st.touching {
-                ev.counts.interrupted += 1;
-                touching.push((h.rec.i, h.rec.j));
-                // The force on j is +F d̂, on i −F d̂.
-                let d: [f64; 3] = std::array::from_fn(|k| st.x[1][k] - st.x[0][k]);
-                let g = hk * self.params.model.force(st.r) / st.r;
-                for (k, dk) in d.iter().enumerate() {
-                    st.v[0][k] += g * dk;
-                    st.v[1][k] -= g * dk;
-                }
-            }
-            for (q, p) in [h.rec.i, h.rec.j].into_iter().enumerate() {
-                let hp = &mut ev.hot[p as usize];
-                hp.x = st.x[q].map(|c| b.wrap(c));
-                hp.v = st.v[q];
-                hp.stamp = s;
-                hp.held = false;
-                hp.epoch = hp.epoch.wrapping_add(1);
-                Self::mark_moved(&mut ev.v_moved, p);
+        let mut st = h.at(t);
+        self.w_friction += st.w - h.w_total();
+        if st.touching {
+            ev.counts.interrupted += 1;
+            // The force on j is +F d̂, on i −F d̂.
+            let d: [f64; 3] = std::array::from_fn(|k| st.x[1][k] - st.x[0][k]);
+            let g = hk * self.params.model.force(st.r) / st.r;
+            for (k, dk) in d.iter().enumerate() {
+                st.v[0][k] += g * dk;
+                st.v[1][k] -= g * dk;
             }
         }
-        ev.v_cap_min = f64::INFINITY;
+        for (q, p) in [h.rec.i, h.rec.j].into_iter().enumerate() {
+            let hp = &mut ev.hot[p as usize];
+            hp.x = st.x[q].map(|c| b.wrap(c));
+            hp.v = st.v[q];
+            hp.stamp = s;
+            hp.held = false;
+            hp.epoch = hp.epoch.wrapping_add(1);
+            Self::mark_moved(&mut ev.v_moved, p);
+        }
+        if st.touching {
+            Some((h.rec.i, h.rec.j))
+        } else {
+            if free_now {
+                self.fly_free(ev, &[h], s);
+            }
+            None
+        }
+    }
+
+    /// The holds that a particle now entering a contact (`entering`, free
+    /// until this step) could reach, checked again with it as a particle in
+    /// a stepped contact ([`Nearby::Moving`]); those that fail are ended at
+    /// `s` ([`Engine::end_hold`]). Called in the contact search of the step
+    /// that found the contacts, so the particle's flight was straight until
+    /// then. Returns the ended pairs still touching.
+    pub(super) fn recheck_holds(
+        &mut self,
+        ev: &mut Event,
+        entering: &[u32],
+        s: u64,
+    ) -> Vec<(u32, u32)> {
+        if ev.held.is_empty() {
+            return Vec::new();
+        }
+        let longest = self.params.dt * self.params.dt_rule.map_or(1, |r| r.max_stride) as f64;
+        let mut fail: Vec<usize> = Vec::new();
+        for &k in entering {
+            let ku = k as usize;
+            if ev.hot[ku].held || ev.hot[ku].active {
+                continue;
+            }
+            for e in ev.nbr_start[ku]..ev.nbr_start[ku + 1] {
+                let q = ev.nbr[e as usize];
+                if !ev.hot[q as usize].held {
+                    continue;
+                }
+                let Some(at) = ev.held.iter().position(|h| h.rec.i == q || h.rec.j == q) else {
+                    continue;
+                };
+                if fail.contains(&at) {
+                    continue;
+                }
+                let h = &ev.held[at];
+                let x = self.pos_at(ev, ku, h.rec.found);
+                let me = std::iter::once((x, ev.hot[ku].v, Nearby::Moving));
+                if !h.isolated(me, self.params.dt, longest, self.simbox) {
+                    fail.push(at);
+                }
+            }
+        }
+        if fail.is_empty() {
+            return Vec::new();
+        }
+        fail.sort_unstable();
+        let mut ended = Vec::with_capacity(fail.len());
+        let mut keep = Vec::with_capacity(ev.held.len());
+        for (at, h) in std::mem::take(&mut ev.held).into_iter().enumerate() {
+            if fail.binary_search(&at).is_ok() {
+                ended.push(h);
+            } else {
+                keep.push(h);
+            }
+        }
+        ev.held = keep;
+        ev.counts.rechecked += ended.len() as u64;
+        ev.v_cap_min = ev
+            .held
+            .iter()
+            .fold(f64::INFINITY, |m, h| m.min(h.rec.v_cap));
+        let touching: Vec<(u32, u32)> = ended
+            .into_iter()
+            .filter_map(|h| self.end_hold(ev, h, s, true))
+            .collect();
+        for &(i, j) in &touching {
+            self.repredict_around(ev, i, s);
+            self.repredict_around(ev, j, s);
+        }
         touching
     }
 
@@ -357,9 +473,19 @@ impl Engine {
                 ev.nbr[k0..k1].iter().copied()
             });
             let ev_ref = &*ev;
+            let dt = self.params.dt;
             let others = others.filter(|&k| k != rec.i && k != rec.j).map(|k| {
                 let hk = &ev_ref.hot[k as usize];
-                (self.pos_at(ev_ref, k as usize, s), hk.v, !hk.held)
+                let state = if hk.held {
+                    Nearby::Held
+                } else if hk.active {
+                    Nearby::Moving
+                } else {
+                    Nearby::Free {
+                        since: hk.stamp as f64 * dt,
+                    }
+                };
+                (self.pos_at(ev_ref, k as usize, s), hk.v, state)
             });
             if !held.isolated(others, self.params.dt, longest, self.simbox) {
                 ev.counts.clustered += 1;
@@ -385,7 +511,7 @@ impl Engine {
             self.w_friction += held.w_total();
             ev.counts.exact += 1;
         }
-        ev.held.push(held);
+        ev.held.push(Box::new(held));
         true
     }
 
@@ -419,7 +545,7 @@ impl Engine {
         if ev.held.iter().all(|h| h.release > s) {
             return;
         }
-        let (due, keep): (Vec<Held>, Vec<Held>) = std::mem::take(&mut ev.held)
+        let (due, keep): (Vec<Box<Held>>, Vec<Box<Held>>) = std::mem::take(&mut ev.held)
             .into_iter()
             .partition(|h| h.release <= s);
         ev.held = keep;
@@ -434,7 +560,14 @@ impl Engine {
                 hp.epoch = hp.epoch.wrapping_add(1);
             }
         }
-        for h in &due {
+        self.fly_free(ev, &due, s);
+    }
+
+    /// The pairs of `holds`, no longer held, fly freely from step `s`:
+    /// their velocities go to the packed arrays and they are predicted
+    /// against their free neighbours.
+    fn fly_free(&mut self, ev: &mut Event, holds: &[Box<Held>], s: u64) {
+        for h in holds {
             for p in [h.rec.i, h.rec.j] {
                 let pu = p as usize;
                 let v = ev.hot[pu].v;

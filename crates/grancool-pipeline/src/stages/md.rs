@@ -563,12 +563,14 @@ impl MdStage {
             ui.detail(format!(
                 "md {}: collisions: {} solved whole as one event, {} stepped (a third \
                  particle within reach, or another contact), {} refused by the solve, {} holds \
-                 ended on their path by a list build",
+                 ended on their path (a list build, a speed bound, a neighbour entering a \
+                 contact), {} holds ended by such a neighbour",
                 crate::term::ui::shown(&self.out),
                 c.exact,
                 c.clustered,
                 c.refused,
                 c.interrupted,
+                c.rechecked,
             ));
         }
     }
