@@ -8,7 +8,10 @@
 //! median of three runs, engine and baseline interleaved. `-- --thermo`:
 //! a late thermo row's velocity moments in the event engine (running sums)
 //! against the pass over every velocity (md 0.5.1's), at N = 4000, 50000
-//! and 400000, in the same run.
+//! and 400000, in the same run. `-- --solve`: the exact contact solve
+//! (module `exact`) over late-stage collisions (relative speed 0.02-0.2,
+//! impact parameter 0-0.95 r2, μ = 0.1): solves per second, right-hand
+//! sides a solve, against one right-hand side's cost.
 
 use std::time::Instant;
 
@@ -157,6 +160,10 @@ fn main() {
     if std::env::args().any(|a| a == "--fork-join") {
         return;
     }
+    if std::env::args().any(|a| a == "--solve") {
+        bench_solve();
+        return;
+    }
     if std::env::args().any(|a| a == "--thermo") {
         for n in [4_000usize, 50_000, 400_000] {
             bench_thermo(n);
@@ -175,6 +182,43 @@ fn main() {
     );
     for &(n, steps) in &[(50_000usize, 2000usize), (400_000, 600)] {
         bench_size(n, steps, quick, &stream);
+    }
+}
+
+/// The exact solve over a grid of late-stage collisions, three rounds.
+fn bench_solve() {
+    use grancool_md::exact;
+    let m = Model {
+        mu: 0.1,
+        ..Model::default()
+    };
+    let mut cases = Vec::new();
+    for a in 0..16 {
+        let s = 0.02 * 10f64.powf(f64::from(a) / 15.0);
+        for k in 0..20 {
+            let b = 0.95 * m.r2 * (f64::from(k) + 0.5) / 20.0;
+            let d0 = [-(m.r2 * m.r2 - b * b).sqrt(), b, 0.0];
+            cases.push((d0, [s, 0.0, 0.0]));
+        }
+    }
+    for round in 1..=3 {
+        let t = Instant::now();
+        let (mut evals, mut w) = (0u64, 0.0);
+        for &(d0, u0) in &cases {
+            let r = exact::contact(&m, d0, u0).expect("a late contact solves");
+            evals += u64::from(r.evals);
+            w += r.w_friction;
+        }
+        let secs = t.elapsed().as_secs_f64();
+        let n = cases.len() as f64;
+        println!(
+            "exact solve, round {round}: {n} contacts in {:.2} ms, {:.2} µs a contact, {:.0} \
+             right-hand sides a contact, {:.1} ns a right-hand side (friction sum {w:.6e})",
+            secs * 1e3,
+            secs / n * 1e6,
+            evals as f64 / n,
+            secs / evals as f64 * 1e9
+        );
     }
 }
 

@@ -207,8 +207,16 @@ fn a_hold_is_ended_when_a_neighbour_is_knocked_towards_it() {
     assert!(counts.rechecked >= 1, "{counts:?}");
     for id in 0..4 {
         let n = want[id].iter().map(|x| x * x).sum::<f64>().sqrt();
-        let err = (0..3).map(|k| (got[id][k] - want[id][k]).powi(2)).sum::<f64>().sqrt();
-        assert!(err < 2e-3 * n.max(0.1), "particle {id}: {:?} against {:?}", got[id], want[id]);
+        let err = (0..3)
+            .map(|k| (got[id][k] - want[id][k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(
+            err < 2e-3 * n.max(0.1),
+            "particle {id}: {:?} against {:?}",
+            got[id],
+            want[id]
+        );
     }
 }
 
