@@ -541,7 +541,12 @@ fn solve_inner(
         h: h0,
         evals: 0,
         steps: [0; 3],
-        points: record.then(|| vec![(0.0, y0, rhs.line)]),
+        // A late contact takes about 15 steps: no regrowth on the way.
+        points: record.then(|| {
+            let mut p = Vec::with_capacity(32);
+            p.push((0.0, y0, rhs.line));
+            p
+        }),
     };
     let finish = |y: &Y, t: f64, drv: &Driver<'_>, frame: &Frame| {
         let (d, u) = frame.cart(y);

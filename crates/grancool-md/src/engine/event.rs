@@ -44,7 +44,8 @@ type Due = Reverse<(u64, u32, u32, u32, u32)>;
 /// engine's steps visit scattered particles, and the stepped layout (one
 /// array per coordinate and per quantity) cost a cache miss per array and
 /// visit at N = 400000. The first line is all a free particle's flight
-/// needs; a particle in contact uses the second as well.
+/// needs, with the flags every visit of a neighbour reads (in contact,
+/// held); a particle in contact uses the second as well.
 #[derive(Clone, Copy, Debug, Default)]
 #[repr(C, align(64))]
 pub(super) struct Hot {
@@ -55,19 +56,6 @@ pub(super) struct Hot {
     pub(super) stamp: u64,
     /// Bumped whenever the particle's velocity or stamp changes.
     pub(super) epoch: u32,
-    /// Contacts at the current step (the stick limit's share).
-    ncont: u32,
-    /// Total normal force (zero unless in contact).
-    force: [f64; 3],
-    /// Friction velocity change (zero between steps).
-    dv: [f64; 3],
-    /// Displacement from the build position at the last exact list check.
-    disp: f64,
-    /// Lower bound on the wakes of the particle's list entries (those of
-    /// its current contacts are +inf: the contacts are measured from the
-    /// contact list), so a particle in contact scans its neighbours only
-    /// when one of them may have come within r2.
-    pmin: f32,
     /// In contact at the current step.
     pub(super) active: bool,
     /// In an exact contact (module `held`): `x` and `v` are the outgoing
@@ -75,7 +63,22 @@ pub(super) struct Hot {
     pub(super) held: bool,
     /// Scratch: in contact at the last step, while a step predicts.
     was: bool,
+    /// Total normal force (zero unless in contact).
+    force: [f64; 3],
+    /// Friction velocity change (zero between steps).
+    dv: [f64; 3],
+    /// Displacement from the build position at the last exact list check.
+    disp: f64,
+    /// Contacts at the current step (the stick limit's share).
+    ncont: u32,
+    /// Lower bound on the wakes of the particle's list entries (those of
+    /// its current contacts are +inf: the contacts are measured from the
+    /// contact list), so a particle in contact scans its neighbours only
+    /// when one of them may have come within r2.
+    pmin: f32,
 }
+
+const _: () = assert!(std::mem::offset_of!(Hot, was) < 64 && std::mem::size_of::<Hot>() == 128);
 
 /// What the event engine keeps besides the particles and the list. While
 /// it runs, the particles' positions and velocities live in `hot`. The
