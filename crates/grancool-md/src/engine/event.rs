@@ -137,6 +137,10 @@ pub(super) struct Event {
     /// The pairs in exact contacts (module `held`), the smallest speed
     /// bound their isolation assumed, and how the contacts went.
     /// Boxed: a step's releases move pointers, not the solves' records.
+    #[expect(
+        clippy::vec_box,
+        reason = "a step partitions the holds, each hundreds of bytes"
+    )]
     pub(super) held: Vec<Box<Held>>,
     pub(super) v_cap_min: f64,
     pub(super) counts: CollisionCounts,
