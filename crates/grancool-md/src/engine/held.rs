@@ -116,6 +116,11 @@ pub(super) enum Nearby {
     Held,
 }
 
+/// The smallest speed bound the holds' isolation assumed.
+fn v_cap_min(held: &[Box<Held>]) -> f64 {
+    held.iter().fold(f64::INFINITY, |m, h| m.min(h.rec.v_cap))
+}
+
 fn norm(a: &[f64; 3]) -> f64 {
     (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt()
 }
@@ -382,6 +387,12 @@ impl Engine {
         }
     }
 
+    /// The longest step the engine may take (the isolation's look-ahead
+    /// past a hold's release).
+    fn longest_step(&self) -> f64 {
+        self.params.dt * self.params.dt_rule.map_or(1, |r| r.max_stride) as f64
+    }
+
     /// The holds that a particle now entering a contact (`entering`, free
     /// until this step) could reach, checked again with it as a particle in
     /// a stepped contact ([`Nearby::Moving`]); those that fail are ended at
@@ -397,7 +408,7 @@ impl Engine {
         if ev.held.is_empty() {
             return Vec::new();
         }
-        let longest = self.params.dt * self.params.dt_rule.map_or(1, |r| r.max_stride) as f64;
+        let longest = self.longest_step();
         let mut fail: Vec<usize> = Vec::new();
         for &k in entering {
             let ku = k as usize;
@@ -438,10 +449,7 @@ impl Engine {
         }
         ev.held = keep;
         ev.counts.rechecked += ended.len() as u64;
-        ev.v_cap_min = ev
-            .held
-            .iter()
-            .fold(f64::INFINITY, |m, h| m.min(h.rec.v_cap));
+        ev.v_cap_min = v_cap_min(&ev.held);
         let touching: Vec<(u32, u32)> = ended
             .into_iter()
             .filter_map(|h| self.end_hold(ev, h, s, true))
@@ -463,7 +471,7 @@ impl Engine {
             return false;
         };
         if check {
-            let longest = self.params.dt * self.params.dt_rule.map_or(1, |r| r.max_stride) as f64;
+            let longest = self.longest_step();
             let s = rec.found;
             let others = [rec.i, rec.j].into_iter().flat_map(|p| {
                 let (k0, k1) = (
@@ -549,10 +557,7 @@ impl Engine {
             .into_iter()
             .partition(|h| h.release <= s);
         ev.held = keep;
-        ev.v_cap_min = ev
-            .held
-            .iter()
-            .fold(f64::INFINITY, |m, h| m.min(h.rec.v_cap));
+        ev.v_cap_min = v_cap_min(&ev.held);
         for h in &due {
             for p in [h.rec.i, h.rec.j] {
                 let hp = &mut ev.hot[p as usize];
