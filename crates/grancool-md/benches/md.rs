@@ -204,20 +204,28 @@ fn bench_solve() {
     for round in 1..=3 {
         let t = Instant::now();
         let (mut evals, mut w) = (0u64, 0.0);
+        let mut steps = [0u64; 3];
         for &(d0, u0) in &cases {
             let r = exact::contact(&m, d0, u0).expect("a late contact solves");
             evals += u64::from(r.evals);
             w += r.w_friction;
+            for (s, &k) in steps.iter_mut().zip(&r.steps) {
+                *s += u64::from(k);
+            }
         }
         let secs = t.elapsed().as_secs_f64();
         let n = cases.len() as f64;
         println!(
             "exact solve, round {round}: {n} contacts in {:.2} ms, {:.2} µs a contact, {:.0} \
-             right-hand sides a contact, {:.1} ns a right-hand side (friction sum {w:.6e})",
+             right-hand sides a contact, {:.1} ns a right-hand side; steps accepted {:.1}, \
+             rejected {:.1}, root iterations {:.1} a contact (friction sum {w:.6e})",
             secs * 1e3,
             secs / n * 1e6,
             evals as f64 / n,
-            secs / evals as f64 * 1e9
+            secs / evals as f64 * 1e9,
+            steps[0] as f64 / n,
+            steps[1] as f64 / n,
+            steps[2] as f64 / n,
         );
     }
 }

@@ -129,6 +129,55 @@ fn axpy(y: &Y, h: f64, f: &Y) -> Y {
 /// sequence's first five, 30 evaluations a step, order 10).
 const K_AIM: usize = 4;
 
+/// The columns whose midpoint sequences run side by side: those up to the
+/// aimed one, which nearly every accepted step needs.
+const LOCK: usize = K_AIM + 1;
+
+/// Gragg's modified midpoint rule over `h` in `n` substeps, with the
+/// smoothing step: T(j, 0) of the extrapolation.
+fn midpoint(rhs: &Rhs, y: &Y, f0: &Y, h: f64, n: u32, evals: &mut u32) -> Y {
+    let hs = h / f64::from(n);
+    let mut z0 = *y;
+    let mut z1 = axpy(y, hs, f0);
+    for _ in 1..n {
+        let f = rhs.eval(&z1);
+        *evals += 1;
+        let z2 = axpy(&z0, 2.0 * hs, &f);
+        z0 = z1;
+        z1 = z2;
+    }
+    let f = rhs.eval(&z1);
+    *evals += 1;
+    std::array::from_fn(|k| 0.5 * (z1[k] + z0[k] + hs * f[k]))
+}
+
+/// [`midpoint`] for the first [`LOCK`] columns at once, bit for bit: each
+/// sequence is a chain of dependent right-hand sides, so one sequence at a
+/// time waits on every evaluation's latency (a square root and a
+/// division), while the sequences side by side overlap.
+fn midpoint_columns(rhs: &Rhs, y: &Y, f0: &Y, h: f64, evals: &mut u32) -> [Y; LOCK] {
+    let hs: [f64; LOCK] = std::array::from_fn(|c| h / f64::from(SEQ[c]));
+    let mut z0 = [*y; LOCK];
+    let mut z1: [Y; LOCK] = std::array::from_fn(|c| axpy(y, hs[c], f0));
+    let mut out = [[0.0; 5]; LOCK];
+    for i in 1..=SEQ[LOCK - 1] {
+        for c in 0..LOCK {
+            let n = SEQ[c];
+            if i < n {
+                let f = rhs.eval(&z1[c]);
+                let z2 = axpy(&z0[c], 2.0 * hs[c], &f);
+                z0[c] = z1[c];
+                z1[c] = z2;
+            } else if i == n {
+                let f = rhs.eval(&z1[c]);
+                out[c] = std::array::from_fn(|k| 0.5 * (z1[c][k] + z0[c][k] + hs[c] * f[k]));
+            }
+        }
+    }
+    *evals += SEQ[..LOCK].iter().sum::<u32>();
+    out
+}
+
 /// One extrapolated step of length `h` from `y` (its derivative `f0`): the
 /// state with the scaled error estimate and the column accepted, or the
 /// scaled error of the aimed column when no column up to the one past it
@@ -141,34 +190,29 @@ fn gbs_step(
     scale: &Y,
     evals: &mut u32,
 ) -> Result<(Y, f64, usize), f64> {
-    // prev[k] = T(j − 1, k), cur[k] = T(j, k): Neville's scheme in h².
-    let mut prev: [Y; SEQ.len()] = [[0.0; 5]; SEQ.len()];
-    let mut cur: [Y; SEQ.len()] = [[0.0; 5]; SEQ.len()];
+    let first = midpoint_columns(rhs, y, f0, h, evals);
+    // Neville's scheme in h², one row kept: before row j, t[k] = T(j − 1, k).
+    let mut t: [Y; SEQ.len()] = [[0.0; 5]; SEQ.len()];
     let mut err_aim = f64::INFINITY;
     for (j, &n) in SEQ.iter().enumerate().take(K_AIM + 2) {
-        let hs = h / f64::from(n);
-        let mut z0 = *y;
-        let mut z1 = axpy(y, hs, f0);
-        for _ in 1..n {
-            let f = rhs.eval(&z1);
-            *evals += 1;
-            let z2 = axpy(&z0, 2.0 * hs, &f);
-            z0 = z1;
-            z1 = z2;
-        }
-        let f = rhs.eval(&z1);
-        *evals += 1;
-        // Gragg's smoothing step.
-        cur[0] = std::array::from_fn(|k| 0.5 * (z1[k] + z0[k] + hs * f[k]));
+        let mut carry = if j < LOCK {
+            first[j]
+        } else {
+            midpoint(rhs, y, f0, h, n, evals)
+        };
+        let mut below = carry;
         for k in 1..=j {
             let ratio = f64::from(n) / f64::from(SEQ[j - k]);
             let den = ratio * ratio - 1.0;
-            let (a, b) = (cur[k - 1], prev[k - 1]);
-            cur[k] = std::array::from_fn(|q| a[q] + (a[q] - b[q]) / den);
+            let old = t[k - 1];
+            t[k - 1] = carry;
+            below = carry;
+            carry = std::array::from_fn(|q| carry[q] + (carry[q] - old[q]) / den);
         }
+        t[j] = carry;
         if j >= 2 {
             let err = (0..5)
-                .map(|q| ((cur[j][q] - cur[j - 1][q]) / scale[q]).abs())
+                .map(|q| ((carry[q] - below[q]) / scale[q]).abs())
                 .fold(0.0, f64::max);
             if !err.is_finite() {
                 return Err(f64::INFINITY);
@@ -177,10 +221,9 @@ fn gbs_step(
                 err_aim = err;
             }
             if err <= 1.0 {
-                return Ok((cur[j], err, j));
+                return Ok((carry, err, j));
             }
         }
-        prev = cur;
     }
     Err(err_aim)
 }
@@ -606,4 +649,46 @@ fn solve_inner(
 /// As [`solve`].
 pub fn contact(model: &Model, d0: [f64; 3], u0: [f64; 3]) -> Result<Relative, Refused> {
     solve(model, d0, u0, f64::INFINITY)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The side-by-side sequences are the one-at-a-time ones, bit for bit
+    /// (so the solve's results do not depend on how they are scheduled).
+    #[test]
+    fn midpoint_columns_equal_one_sequence_at_a_time() {
+        let rhs = Rhs {
+            r1: 1.0,
+            r2: 1.1,
+            k: 2.0,
+            two_over_m: 2.0,
+            mu: 0.15,
+            line: None,
+        };
+        for (i, y) in [
+            [1.099, 0.0, -0.2, 0.05, 0.0],
+            [1.05, 0.3, 0.01, 0.7, 1e-3],
+            [1.02, -1.0, 1e-9, -3.0, 0.2],
+        ]
+        .iter()
+        .enumerate()
+        {
+            let f0 = rhs.eval(y);
+            let h = 1e-3 * (i + 1) as f64;
+            let mut evals = 0;
+            let all = midpoint_columns(&rhs, y, &f0, h, &mut evals);
+            let mut one_by_one = 0;
+            for (c, col) in all.iter().enumerate() {
+                let alone = midpoint(&rhs, y, &f0, h, SEQ[c], &mut one_by_one);
+                assert_eq!(
+                    col.map(f64::to_bits),
+                    alone.map(f64::to_bits),
+                    "state {i}, column {c}"
+                );
+            }
+            assert_eq!(evals, one_by_one);
+        }
+    }
 }
