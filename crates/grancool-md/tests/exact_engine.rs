@@ -220,6 +220,59 @@ fn a_hold_is_ended_when_a_neighbour_is_knocked_towards_it() {
     }
 }
 
+#[test]
+fn holds_are_ended_when_a_speed_passes_their_bound() {
+    // A head-on pair (0, 1) entering its contact in the first step is held
+    // with a speed bound of twice the gas's fastest speed then. Far away,
+    // particles 2 and 3 start at rest deep in each other's shell
+    // (separation r1 + 0.05, shell energy 10, a tenth of it to friction):
+    // they fly apart at 3.0 each within 0.01 time units, past the bound while the pair is
+    // still in contact, so the engine must end the hold and step the pair
+    // on. The four velocities against the stepped engine at a tenth of
+    // the step, with the ended hold counted.
+    let m = Model {
+        mu: 0.1,
+        ..Model::default()
+    };
+    let (r1, r2) = (m.r1, m.r2);
+    let c = [4.0, 4.0, 4.0];
+    let mut p = Particles::default();
+    p.push(0, c, [0.1, 0.0, 0.0]);
+    p.push(1, [c[0] + r2 + 1e-5, c[1], c[2]], [-0.1, 0.0, 0.0]);
+    p.push(2, [9.0, 8.0, 8.0], [0.0; 3]);
+    p.push(3, [9.0 + r1 + 0.05, 8.0, 8.0], [0.0; 3]);
+    let b = grancool_core::SimBox::new(14.0).unwrap();
+    let run = |prm: MdParams| {
+        let mut e = Engine::new(p.clone(), b, prm).unwrap();
+        let steps = (0.2 / prm.dt).round() as u64;
+        for _ in 0..steps {
+            e.step_once().unwrap();
+        }
+        let v: Vec<[f64; 3]> = (0..4).map(|id| vel_of(&e, id)).collect();
+        (v, e.collision_counts())
+    };
+    let (want, _) = run(MdParams::new(m, 0.00005));
+    // The shell's energy went into 2 and 3, half each.
+    let speed = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    assert!(speed(want[2]) > 2.5, "{want:?}");
+    let (got, counts) = run(params(0.1));
+    assert!(counts.speed_bound >= 1, "{counts:?}");
+    assert!(counts.interrupted >= 1, "{counts:?}");
+    for id in 0..4 {
+        let n = speed(want[id]);
+        let err = (0..3)
+            .map(|k| (got[id][k] - want[id][k]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        assert!(
+            err < 2e-3 * n.max(0.1),
+            "particle {id}: {:?} against {:?}",
+            got[id],
+            want[id]
+        );
+    }
+}
+
 /// The 27 cold two-body collisions (relative speed 0.02, 0.06, 0.2; impact
 /// parameter 0, 0.45, 0.9 r2; μ 0.1, 0.15, 0.3) and 18 hot ones (relative
 /// speed 1 and 3, as in the hot gas at T = 1) through every engine mode,

@@ -1115,6 +1115,7 @@ impl Engine {
         let mut unheld = Vec::new();
         if !ev.held.is_empty() {
             if self.v2max.sqrt() > ev.v_cap_min {
+                ev.counts.speed_bound += ev.held.len() as u64;
                 unheld = self.end_holds(ev, s1, true);
                 for &(i, j) in &unheld {
                     self.repredict_around(ev, i, s1);

@@ -69,6 +69,9 @@ pub struct CollisionCounts {
     /// Holds ended because a free neighbour entered a contact and could
     /// then reach the pair (in contact or past it: counted once here).
     pub rechecked: u64,
+    /// Holds ended because some particle's speed passed the bound their
+    /// isolation assumed (in contact or past it: counted once here).
+    pub speed_bound: u64,
 }
 
 /// A held pair.

@@ -564,13 +564,14 @@ impl MdStage {
                 "md {}: collisions: {} solved whole as one event, {} stepped (a third \
                  particle within reach, or another contact), {} refused by the solve, {} holds \
                  ended on their path (a list build, a speed bound, a neighbour entering a \
-                 contact), {} holds ended by such a neighbour",
+                 contact), {} holds ended by such a neighbour, {} by a speed past their bound",
                 crate::term::ui::shown(&self.out),
                 c.exact,
                 c.clustered,
                 c.refused,
                 c.interrupted,
                 c.rechecked,
+                c.speed_bound,
             ));
         }
     }
