@@ -190,7 +190,8 @@
 //! before, and counted: `grancool md -v` reports the contacts solved whole,
 //! the stepped ones, those the solve refused (μ ≥ 1), the holds ended on
 //! their path (by a list build, the speed bound or a recheck: the pair's
-//! path state becomes a stepped contact) and those a recheck ended.
+//! path state becomes a stepped contact), those a recheck ended and those
+//! the speed bound ended.
 //! Thermo rows, snapshots and checkpoints read a held pair on its path at
 //! their time (from the solve's stored steps, one short step each), so T,
 //! E_pot and W_friction are those of that time; a checkpoint keeps each
@@ -199,10 +200,12 @@
 //! (tests/exact_engine.rs): 27 two-body collisions through the engine
 //! (relative speed 0.02-3, impact parameter 0-0.9 r2, μ = 0.1-0.3) within
 //! 1e-10 of an independent RK4 and of the head-on closed form
-//! |u_out| = |u_in| ((1 − μ)/(1 + μ))^½. The solve costs about 520
-//! right-hand sides (10-15 µs): on a cooled gas the exact mode is slower
-//! than the stepped contacts today (docs/benchmarks.md); it is opt-in, and
-//! `stepped` stays the default and the md 0.5 cache keys.
+//! |u_out| = |u_in| ((1 − μ)/(1 + μ))^½. The solve costs about 480
+//! right-hand sides (about 8 µs a late contact; its five midpoint
+//! sequences run side by side, which the processor overlaps): on a cooled
+//! gas the exact mode is slower than the stepped contacts today
+//! (docs/benchmarks.md); it is opt-in, and `stepped` stays the default and
+//! the md 0.5 cache keys.
 //!
 //! ## Thermo rows late (md 0.5.2)
 //! While the event engine runs, a thermo row's velocity moments (E_kin, the
