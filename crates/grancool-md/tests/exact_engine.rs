@@ -169,6 +169,33 @@ fn a_state_with_held_pairs_restores_bit_identically_on_any_thread_count() {
     assert_eq!(bits(&d), whole, "restored at step {done}");
 }
 
+/// Runs the engine on `p` to time `t` with `prm`, step by step: every
+/// particle's velocity (by id) and the collision counts.
+fn run_to(
+    p: &Particles,
+    b: grancool_core::SimBox,
+    prm: MdParams,
+    t: f64,
+) -> (Vec<[f64; 3]>, grancool_md::CollisionCounts) {
+    let mut e = Engine::new(p.clone(), b, prm).unwrap();
+    let steps = (t / prm.dt).round() as u64;
+    for _ in 0..steps {
+        e.step_once().unwrap();
+    }
+    let v = (0..p.len() as u32).map(|id| vel_of(&e, id)).collect();
+    (v, e.collision_counts())
+}
+
+/// Each particle's velocity within `rel` of the reference's (or of 0.1,
+/// for a slow one).
+fn assert_velocities_close(got: &[[f64; 3]], want: &[[f64; 3]], rel: f64) {
+    for (id, (g, w)) in got.iter().zip(want).enumerate() {
+        let n = w.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let err = (0..3).map(|k| (g[k] - w[k]).powi(2)).sum::<f64>().sqrt();
+        assert!(err < rel * n.max(0.1), "particle {id}: {g:?} against {w:?}");
+    }
+}
+
 #[test]
 fn a_hold_is_ended_when_a_neighbour_is_knocked_towards_it() {
     // A head-on pair (0, 1) whose contact begins at t = 0.01; particle 2
@@ -191,33 +218,12 @@ fn a_hold_is_ended_when_a_neighbour_is_knocked_towards_it() {
     p.push(2, [c[0], y2, c[2]], [0.0; 3]);
     p.push(3, [c[0], y2 + r2 + 0.03, c[2]], [0.0, -2.0, 0.0]);
     let b = grancool_core::SimBox::new(12.0).unwrap();
-    let run = |prm: MdParams| {
-        let mut e = Engine::new(p.clone(), b, prm).unwrap();
-        let steps = (0.3 / prm.dt).round() as u64;
-        for _ in 0..steps {
-            e.step_once().unwrap();
-        }
-        let v: Vec<[f64; 3]> = (0..4).map(|id| vel_of(&e, id)).collect();
-        (v, e.collision_counts())
-    };
-    let (want, _) = run(MdParams::new(m, 0.00005));
+    let (want, _) = run_to(&p, b, MdParams::new(m, 0.00005), 0.3);
     // The knock reaches the pair: 0 leaves with a sizeable sideways speed.
     assert!(want[0][1] < -0.1, "{want:?}");
-    let (got, counts) = run(params(0.1));
+    let (got, counts) = run_to(&p, b, params(0.1), 0.3);
     assert!(counts.rechecked >= 1, "{counts:?}");
-    for id in 0..4 {
-        let n = want[id].iter().map(|x| x * x).sum::<f64>().sqrt();
-        let err = (0..3)
-            .map(|k| (got[id][k] - want[id][k]).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        assert!(
-            err < 2e-3 * n.max(0.1),
-            "particle {id}: {:?} against {:?}",
-            got[id],
-            want[id]
-        );
-    }
+    assert_velocities_close(&got, &want, 2e-3);
 }
 
 #[test]
@@ -226,9 +232,9 @@ fn holds_are_ended_when_a_speed_passes_their_bound() {
     // with a speed bound of twice the gas's fastest speed then. Far away,
     // particles 2 and 3 start at rest deep in each other's shell
     // (separation r1 + 0.05, shell energy 10, a tenth of it to friction):
-    // they fly apart at 3.0 each within 0.01 time units, past the bound while the pair is
-    // still in contact, so the engine must end the hold and step the pair
-    // on. The four velocities against the stepped engine at a tenth of
+    // they fly apart at 3.0 each within 0.01 time units, past the bound
+    // while the pair is still in contact, so the engine must end the hold
+    // and step the pair on. The four velocities against the stepped engine at a tenth of
     // the step, with the ended hold counted.
     let m = Model {
         mu: 0.1,
@@ -242,35 +248,14 @@ fn holds_are_ended_when_a_speed_passes_their_bound() {
     p.push(2, [9.0, 8.0, 8.0], [0.0; 3]);
     p.push(3, [9.0 + r1 + 0.05, 8.0, 8.0], [0.0; 3]);
     let b = grancool_core::SimBox::new(14.0).unwrap();
-    let run = |prm: MdParams| {
-        let mut e = Engine::new(p.clone(), b, prm).unwrap();
-        let steps = (0.2 / prm.dt).round() as u64;
-        for _ in 0..steps {
-            e.step_once().unwrap();
-        }
-        let v: Vec<[f64; 3]> = (0..4).map(|id| vel_of(&e, id)).collect();
-        (v, e.collision_counts())
-    };
-    let (want, _) = run(MdParams::new(m, 0.00005));
+    let (want, _) = run_to(&p, b, MdParams::new(m, 0.00005), 0.2);
     // The shell's energy went into 2 and 3, half each.
-    let speed = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-    assert!(speed(want[2]) > 2.5, "{want:?}");
-    let (got, counts) = run(params(0.1));
+    let speed = want[2].iter().map(|x| x * x).sum::<f64>().sqrt();
+    assert!(speed > 2.5, "{want:?}");
+    let (got, counts) = run_to(&p, b, params(0.1), 0.2);
     assert!(counts.speed_bound >= 1, "{counts:?}");
     assert!(counts.interrupted >= 1, "{counts:?}");
-    for id in 0..4 {
-        let n = speed(want[id]);
-        let err = (0..3)
-            .map(|k| (got[id][k] - want[id][k]).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        assert!(
-            err < 2e-3 * n.max(0.1),
-            "particle {id}: {:?} against {:?}",
-            got[id],
-            want[id]
-        );
-    }
+    assert_velocities_close(&got, &want, 2e-3);
 }
 
 /// The 27 cold two-body collisions (relative speed 0.02, 0.06, 0.2; impact
