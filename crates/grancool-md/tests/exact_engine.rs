@@ -234,8 +234,8 @@ fn holds_are_ended_when_a_speed_passes_their_bound() {
     // (separation r1 + 0.05, shell energy 10, a tenth of it to friction):
     // they fly apart at 3.0 each within 0.01 time units, past the bound
     // while the pair is still in contact, so the engine must end the hold
-    // and step the pair on. The four velocities against the stepped engine at a tenth of
-    // the step, with the ended hold counted.
+    // and step the pair on. The four velocities against the stepped engine
+    // at a tenth of the step, with the ended hold counted.
     let m = Model {
         mu: 0.1,
         ..Model::default()
