@@ -164,6 +164,12 @@ fn main() {
         bench_solve();
         return;
     }
+    if std::env::args().any(|a| a == "--rebuild") {
+        for n in [50_000usize, 400_000] {
+            bench_rebuild(n);
+        }
+        return;
+    }
     if std::env::args().any(|a| a == "--thermo") {
         for n in [4_000usize, 50_000, 400_000] {
             bench_thermo(n);
@@ -182,6 +188,58 @@ fn main() {
     );
     for &(n, steps) in &[(50_000usize, 2000usize), (400_000, 600)] {
         bench_size(n, steps, quick, &stream);
+    }
+}
+
+/// The list build alone (`Engine::rebuild`) in the hot gas at μ = 0 (as
+/// [`bench_size`] makes it), on 1 and 2 threads: each timed build follows
+/// 20 steps, so the particles' cell order has moved as in a run. Prints the
+/// median and range of 30 builds a pool, in µs a build and ns a particle.
+fn bench_rebuild(n: usize) {
+    let (p, b) = initial_state(&InitParams {
+        n,
+        density: 0.514,
+        max_sweeps: 10,
+        melt_bragg: 0.0,
+        ..InitParams::default()
+    })
+    .unwrap();
+    let params = MdParams::new(
+        Model {
+            mu: 0.0,
+            ..Model::default()
+        },
+        0.0005,
+    );
+    let mut e = Engine::new(p, b, params).unwrap();
+    for _ in 0..300 {
+        e.step_once().unwrap();
+    }
+    for threads in [1usize, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        let mut us: Vec<f64> = pool.install(|| {
+            (0..30)
+                .map(|_| {
+                    for _ in 0..20 {
+                        e.step_once().unwrap();
+                    }
+                    let t = Instant::now();
+                    e.rebuild();
+                    t.elapsed().as_secs_f64() * 1e6
+                })
+                .collect()
+        });
+        us.sort_by(f64::total_cmp);
+        println!(
+            "list build, N = {n}, {threads} thread(s): {:.0} µs a build (median of 30, range {:.0}-{:.0}), {:.1} ns a particle",
+            us[15],
+            us[0],
+            us[29],
+            us[15] * 1e3 / n as f64
+        );
     }
 }
 

@@ -115,6 +115,9 @@ fn cell_runs(c: usize, nc: usize, l: f64, cstart: &[u32], runs: &mut Vec<Run>) {
     }
 }
 
+/// The width of [`candidates`]'s blocks.
+const CAND_BLOCK: usize = 4;
+
 /// The list candidates of particle `i` (j > i in the runs, closer than
 /// r_cut) as (d², j) into `cand`; returns how many. Branch-free: every
 /// candidate is written, kept if close. `SHIFTED`: the runs' image shifts
@@ -135,8 +138,32 @@ fn candidates<const SHIFTED: bool>(
         if a >= r.b {
             continue;
         }
-        let (px, py, pz) = (&x[a..r.b], &y[a..r.b], &z[a..r.b]);
         let [sx, sy, sz] = r.shift;
+        let mut a = a;
+        if SHIFTED {
+            // Blocks of a fixed width, the last masked at the run's end: a
+            // run holds about 3.6 particles, and a loop of that many ended
+            // in a mispredicted branch per run.
+            while a < r.b && a + CAND_BLOCK <= x.len() {
+                let left = r.b - a;
+                let (bx, by, bz) = (
+                    &x[a..a + CAND_BLOCK],
+                    &y[a..a + CAND_BLOCK],
+                    &z[a..a + CAND_BLOCK],
+                );
+                for q in 0..CAND_BLOCK {
+                    let (dx, dy, dz) = ((bx[q] - xi) + sx, (by[q] - yi) + sy, (bz[q] - zi) + sz);
+                    let d2 = dx * dx + dy * dy + dz * dz;
+                    cand[kept] = (d2, (a + q) as u32);
+                    kept += usize::from(d2 < rc2) & usize::from(q < left);
+                }
+                a += CAND_BLOCK;
+            }
+            if a >= r.b {
+                continue;
+            }
+        }
+        let (px, py, pz) = (&x[a..r.b], &y[a..r.b], &z[a..r.b]);
         for (q, ((&xj, &yj), &zj)) in px.iter().zip(py).zip(pz).enumerate() {
             let (dx, dy, dz) = if SHIFTED {
                 ((xj - xi) + sx, (yj - yi) + sy, (zj - zi) + sz)
@@ -153,6 +180,25 @@ fn candidates<const SHIFTED: bool>(
         }
     }
     kept
+}
+
+/// Sorts a particle's candidates by d², then j: an insertion sort, since a
+/// particle keeps about two (the library's sort cost as much as the
+/// candidates' distances). A d² is a sum of squares, never −0 or NaN (the
+/// positions are finite at a build), so its bits order as its values; the
+/// keys are distinct (j), so the order is that of any sort by them.
+#[inline]
+fn sort_candidates(cand: &mut [(f64, u32)]) {
+    let key = |e: &(f64, u32)| (e.0.to_bits(), e.1);
+    for k in 1..cand.len() {
+        let e = cand[k];
+        let mut q = k;
+        while q > 0 && key(&cand[q - 1]) > key(&e) {
+            cand[q] = cand[q - 1];
+            q -= 1;
+        }
+        cand[q] = e;
+    }
 }
 
 impl Engine {
@@ -220,11 +266,9 @@ impl Engine {
         // filter, so trajectories stay as they were).
         let sort_push =
             |cand: &mut [(f64, u32)], i: usize, pairs: &mut Vec<[u32; 2]>, wake: &mut Vec<f32>| {
-                cand.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                for &(d2, j) in cand.iter() {
-                    pairs.push([i as u32, j]);
-                    wake.push(wake_at(0.0, d2.sqrt(), r2));
-                }
+                sort_candidates(cand);
+                pairs.extend(cand.iter().map(|&(_, j)| [i as u32, j]));
+                wake.extend(cand.iter().map(|&(d2, _)| wake_at(0.0, d2.sqrt(), r2)));
             };
         let mut pairs = std::mem::take(&mut self.list.pairs);
         let mut wake = std::mem::take(&mut self.list.wake);
@@ -410,6 +454,37 @@ mod tests {
                 total += want.len();
             }
             assert!(total > pts.len(), "nc {nc}: only {total} pairs");
+        }
+    }
+
+    /// The insertion sort against the library's sort by (total order of
+    /// d², then j), on short and long lists with ties in d² and zeros.
+    #[test]
+    fn candidate_sort_matches_the_library_sort() {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(7);
+        for len in [0usize, 1, 2, 3, 5, 8, 17, 40] {
+            for _ in 0..200 {
+                let mut js: Vec<u32> = (0..1000).collect();
+                let mut cand: Vec<(f64, u32)> = (0..len)
+                    .map(|k| {
+                        let j = js.swap_remove(rng.random_range(0..js.len()));
+                        // A few ties and exact zeros among the distances.
+                        let d2 = match k % 4 {
+                            0 => 0.0,
+                            1 => 0.5,
+                            _ => rng.random::<f64>() * 1.69,
+                        };
+                        (d2, j)
+                    })
+                    .collect();
+                let mut want = cand.clone();
+                want.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                sort_candidates(&mut cand);
+                let bits =
+                    |v: &[(f64, u32)]| v.iter().map(|e| (e.0.to_bits(), e.1)).collect::<Vec<_>>();
+                assert_eq!(bits(&cand), bits(&want), "length {len}");
+            }
         }
     }
 
