@@ -498,7 +498,10 @@ impl Engine {
                 };
                 (self.pos_at(ev_ref, k as usize, s), hk.v, state)
             });
-            if !held.isolated(others, self.params.dt, longest, self.simbox) {
+            // Gathered before the checks: the neighbours' flights are cache
+            // misses at N = 400000, and loaded apart they overlap.
+            let others: Vec<_> = others.collect();
+            if !held.isolated(others.into_iter(), self.params.dt, longest, self.simbox) {
                 ev.counts.clustered += 1;
                 return false;
             }
@@ -576,12 +579,25 @@ impl Engine {
     /// against their free neighbours.
     fn fly_free(&mut self, ev: &mut Event, holds: &[Box<Held>], s: u64) {
         for h in holds {
-            for p in [h.rec.i, h.rec.j] {
+            // Both particles' neighbours' flags first, in one pass of
+            // independent loads: each is a cache miss at N = 400000, and
+            // interleaved with the predictions they came one after another.
+            let mut free = [0u64; 2];
+            let mut old = [[0.0; 3]; 2];
+            for (q, p) in [h.rec.i, h.rec.j].into_iter().enumerate() {
+                let pu = p as usize;
+                old[q] = [self.p.vx[pu], self.p.vy[pu], self.p.vz[pu]];
+                let (k0, k1) = (ev.nbr_start[pu] as usize, ev.nbr_start[pu + 1] as usize);
+                for (b, &o) in ev.nbr[k0..k1.min(k0 + 64)].iter().enumerate() {
+                    let ho = &ev.hot[o as usize];
+                    free[q] |= u64::from(!(ho.active || ho.held)) << b;
+                }
+            }
+            for (q, p) in [h.rec.i, h.rec.j].into_iter().enumerate() {
                 let pu = p as usize;
                 let v = ev.hot[pu].v;
-                let old = [self.p.vx[pu], self.p.vy[pu], self.p.vz[pu]];
                 if let Some(s) = &mut ev.sums
-                    && !s.replace(old, v)
+                    && !s.replace(old[q], v)
                 {
                     ev.sums = None;
                 }
@@ -589,17 +605,21 @@ impl Engine {
                 ev.v_moved[pu >> 6] &= !(1 << (p & 63));
                 let v2 = v[0] * v[0] + v[1] * v[1] + v[2] * v[2];
                 ev.speeds.push((v2.to_bits(), p, ev.hot[pu].epoch));
-                for k in ev.nbr_start[pu]..ev.nbr_start[pu + 1] {
-                    let q = ev.nbr[k as usize];
-                    let hq = &ev.hot[q as usize];
-                    if hq.active || hq.held {
-                        continue;
-                    }
+                let k0 = ev.nbr_start[pu];
+                for k in k0..ev.nbr_start[pu + 1] {
+                    let o = ev.nbr[k as usize];
+                    let b = k - k0;
+                    let is_free = if b < 64 {
+                        free[q] >> b & 1 == 1
+                    } else {
+                        let ho = &ev.hot[o as usize];
+                        !(ho.active || ho.held)
+                    };
                     // The pair itself: once, from its lower particle.
-                    if q == h.rec.i && p == h.rec.j {
+                    if !is_free || (o == h.rec.i && p == h.rec.j) {
                         continue;
                     }
-                    self.push_prediction(ev, p, q, s);
+                    self.push_prediction(ev, p, o, s);
                 }
             }
         }
