@@ -11,7 +11,9 @@
 //! and 400000, in the same run. `-- --solve`: the exact contact solve
 //! (module `exact`) over late-stage collisions (relative speed 0.02-0.2,
 //! impact parameter 0-0.95 r2, μ = 0.1): solves per second, right-hand
-//! sides a solve, against one right-hand side's cost.
+//! sides a solve, against one right-hand side's cost. `-- --rebuild`: the
+//! list build alone (`Engine::rebuild`) in the hot gas at N = 50000 and
+//! 400000 on 1 and 2 threads, µs a build and ns a particle.
 
 use std::time::Instant;
 
