@@ -198,25 +198,7 @@ fn main() {
 /// 20 steps, so the particles' cell order has moved as in a run. Prints the
 /// median and range of 30 builds a pool, in µs a build and ns a particle.
 fn bench_rebuild(n: usize) {
-    let (p, b) = initial_state(&InitParams {
-        n,
-        density: 0.514,
-        max_sweeps: 10,
-        melt_bragg: 0.0,
-        ..InitParams::default()
-    })
-    .unwrap();
-    let params = MdParams::new(
-        Model {
-            mu: 0.0,
-            ..Model::default()
-        },
-        0.0005,
-    );
-    let mut e = Engine::new(p, b, params).unwrap();
-    for _ in 0..300 {
-        e.step_once().unwrap();
-    }
+    let mut e = hot_gas(n, 300);
     for threads in [1usize, 2] {
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
@@ -354,16 +336,10 @@ fn streamed_bytes(list_pairs_per_n: f64, contacts_per_n: f64) -> f64 {
     kick_drift + search + gather
 }
 
-/// One size's figures: the baseline, 1 and 2 threads hot and cold, the
-/// steady state and a really cooled gas.
-fn bench_size(n: usize, steps: usize, quick: bool, stream: &[[f64; 2]; 2]) {
-    let (n, steps) = if quick {
-        (n / 10, steps / 4)
-    } else {
-        (n, steps)
-    };
-    // A lattice melted only briefly is enough for timing; 1000 MD steps
-    // then bring the contact count to its T = 1 level.
+/// The hot gas the benches time: a lattice melted only briefly (enough for
+/// timing), then `warm` MD steps at μ = 0 and the paper's dt, which bring
+/// the contact count to its T = 1 level (1000 do).
+fn hot_gas(n: usize, warm: usize) -> Engine {
     let (p, b) = initial_state(&InitParams {
         n,
         density: 0.514,
@@ -385,10 +361,23 @@ fn bench_size(n: usize, steps: usize, quick: bool, stream: &[[f64; 2]; 2]) {
         },
         0.0005,
     );
-    let mut warm = Engine::new(p, b, params).unwrap();
-    for _ in 0..1000 {
-        warm.step_once().unwrap();
+    let mut e = Engine::new(p, b, params).unwrap();
+    for _ in 0..warm {
+        e.step_once().unwrap();
     }
+    e
+}
+
+/// One size's figures: the baseline, 1 and 2 threads hot and cold, the
+/// steady state and a really cooled gas.
+fn bench_size(n: usize, steps: usize, quick: bool, stream: &[[f64; 2]; 2]) {
+    let (n, steps) = if quick {
+        (n / 10, steps / 4)
+    } else {
+        (n, steps)
+    };
+    let warm = hot_gas(n, 1000);
+    let b = warm.simbox();
     let state = warm.state();
     let t_warm = 2.0 * warm.kinetic_energy() / (3.0 * n as f64);
     drop(warm);
