@@ -233,7 +233,7 @@ impl Engine {
             self.list.xr[k].copy_from_slice(src);
         }
         self.list.disp_bound = 0.0;
-        self.build_list();
+        self.build_list(true);
         self.n_rebuilds += 1;
     }
 
@@ -242,7 +242,11 @@ impl Engine {
     /// entries by increasing distance. A state restored from a checkpoint is
     /// already in this order, so the sort is the identity. Invalidates the
     /// per-chunk records (their indices).
-    pub(super) fn build_list(&mut self) {
+    ///
+    /// `own`: the reference positions are a copy of the particles' (a
+    /// rebuild), so after the sort they are copied again rather than
+    /// permuted (three of the ten gathers a sort costs).
+    pub(super) fn build_list(&mut self, own: bool) {
         let cl = self.chunk;
         let n = self.p.len();
         let r_cut = self.params.model.r2 + self.params.skin;
@@ -319,8 +323,19 @@ impl Engine {
         drop(fill);
         if perm.iter().enumerate().any(|(k, &p)| k as u32 != p) {
             self.p.permute(&perm);
-            for a in &mut self.list.xr {
-                grancool_core::gather(a, &perm);
+            if own {
+                for (a, src) in self
+                    .list
+                    .xr
+                    .iter_mut()
+                    .zip([&self.p.x, &self.p.y, &self.p.z])
+                {
+                    a.copy_from_slice(src);
+                }
+            } else {
+                for a in &mut self.list.xr {
+                    grancool_core::gather(a, &perm);
+                }
             }
         }
         let cell_sorted: Vec<u32> = perm.iter().map(|&q| cell[q as usize]).collect();

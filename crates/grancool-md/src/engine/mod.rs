@@ -362,7 +362,7 @@ impl Engine {
             event_steps: state.event_steps,
             collisions: state.collisions,
         };
-        e.build_list();
+        e.build_list(false);
         match flight {
             Some(f) => e.enter_event(f.stamp, &f.held)?,
             None if params.engine == EngineMode::Event => {
