@@ -80,6 +80,14 @@ pub(super) struct Hot {
 
 const _: () = assert!(std::mem::offset_of!(Hot, was) < 64 && std::mem::size_of::<Hot>() == 128);
 
+impl Hot {
+    /// Flying freely: neither in a contact of the step nor held.
+    #[inline]
+    pub(super) fn flies_free(&self) -> bool {
+        !(self.active || self.held)
+    }
+}
+
 /// What the event engine keeps besides the particles and the list. While
 /// it runs, the particles' positions and velocities live in `hot`. The
 /// engine's `Particles` keep the ids, the positions as of the last
@@ -814,7 +822,7 @@ impl Engine {
         let mut m = 0.0;
         while let Some(&(bits, i, e)) = ev.speeds.peek() {
             let iu = i as usize;
-            if !ev.hot[iu].active && !ev.hot[iu].held && ev.hot[iu].epoch == e {
+            if ev.hot[iu].flies_free() && ev.hot[iu].epoch == e {
                 m = f64::from_bits(bits);
                 break;
             }
@@ -834,7 +842,7 @@ impl Engine {
         let ev_ref = &*ev;
         let v: Vec<(u64, u32, u32)> = (0..ev.hot.len())
             .into_par_iter()
-            .filter(|&i| !ev_ref.hot[i].active && !ev_ref.hot[i].held)
+            .filter(|&i| ev_ref.hot[i].flies_free())
             .map(|i| {
                 (
                     Self::v2_of(ev_ref, i).to_bits(),
@@ -890,7 +898,7 @@ impl Engine {
         let s = self.step;
         let ev_ref = &*ev;
         let all = self.predict_free_pairs(
-            |i| ev_ref.hot[i as usize].active || ev_ref.hot[i as usize].held,
+            |i| !ev_ref.hot[i as usize].flies_free(),
             |i, j| self.prediction(ev_ref, i, j, s),
         );
         self.fresh_queue(ev, all);

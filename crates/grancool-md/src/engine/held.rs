@@ -589,8 +589,7 @@ impl Engine {
                 old[q] = [self.p.vx[pu], self.p.vy[pu], self.p.vz[pu]];
                 let (k0, k1) = (ev.nbr_start[pu] as usize, ev.nbr_start[pu + 1] as usize);
                 for (b, &o) in ev.nbr[k0..k1.min(k0 + 64)].iter().enumerate() {
-                    let ho = &ev.hot[o as usize];
-                    free[q] |= u64::from(!(ho.active || ho.held)) << b;
+                    free[q] |= u64::from(ev.hot[o as usize].flies_free()) << b;
                 }
             }
             for (q, p) in [h.rec.i, h.rec.j].into_iter().enumerate() {
@@ -612,8 +611,7 @@ impl Engine {
                     let is_free = if b < 64 {
                         free[q] >> b & 1 == 1
                     } else {
-                        let ho = &ev.hot[o as usize];
-                        !(ho.active || ho.held)
+                        ev.hot[o as usize].flies_free()
                     };
                     // The pair itself: once, from its lower particle.
                     if !is_free || (o == h.rec.i && p == h.rec.j) {
@@ -666,8 +664,7 @@ impl Engine {
         ev.speeds.push((v2.to_bits(), p, ev.hot[pu].epoch));
         for k in ev.nbr_start[pu]..ev.nbr_start[pu + 1] {
             let q = ev.nbr[k as usize];
-            let hq = &ev.hot[q as usize];
-            if !hq.active && !hq.held {
+            if ev.hot[q as usize].flies_free() {
                 self.push_prediction(ev, p, q, s);
             }
         }
