@@ -453,7 +453,7 @@ fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
 /// # Errors
 /// [`Refused`] when the contact is not one this solve takes.
 pub fn solve(model: &Model, d0: [f64; 3], u0: [f64; 3], t_until: f64) -> Result<Relative, Refused> {
-    solve_inner(model, d0, u0, t_until, false).map(|(r, _)| r)
+    solve_inner(model, d0, u0, t_until, false, false).map(|(r, _)| r)
 }
 
 /// A solved contact's path: the accepted steps' states, from which the
@@ -511,7 +511,32 @@ pub fn contact_path(
     d0: [f64; 3],
     u0: [f64; 3],
 ) -> Result<(Relative, Path), Refused> {
-    solve_inner(model, d0, u0, f64::INFINITY, true).map(|(r, p)| (r, p.expect("recorded")))
+    solve_inner(model, d0, u0, f64::INFINITY, true, false).map(|(r, p)| (r, p.expect("recorded")))
+}
+
+/// [`contact_path`] from a state inside the shell (|d0| < r2, going in or
+/// out): the rest of a contact that began elsewhere (a stepped contact
+/// taken whole once no third particle can reach it). Time and friction
+/// work count from this state.
+///
+/// # Errors
+/// [`Refused::NotEntering`] if |d0| ≥ r2; otherwise as [`solve`].
+pub fn contact_path_inside(
+    model: &Model,
+    d0: [f64; 3],
+    u0: [f64; 3],
+) -> Result<(Relative, Path), Refused> {
+    solve_inner(model, d0, u0, f64::INFINITY, true, true).map(|(r, p)| (r, p.expect("recorded")))
+}
+
+/// The largest relative speed a contact from (`d0`, `u0`) can reach: the
+/// shell's energy at |d0| turned into relative motion (friction only takes
+/// energy away). |u0| at the shell's edge.
+pub fn speed_bound(model: &Model, d0: [f64; 3], u0: [f64; 3]) -> f64 {
+    let r0 = dot(&d0, &d0).sqrt();
+    let e = if r0 < model.r2 { model.energy(r0) } else { 0.0 };
+    // ½ (m / 2) u² + V(r) never grows.
+    (dot(&u0, &u0) + 4.0 * e / model.mass).sqrt()
 }
 
 fn solve_inner(
@@ -520,16 +545,32 @@ fn solve_inner(
     u0: [f64; 3],
     t_until: f64,
     record: bool,
+    inside: bool,
 ) -> Result<(Relative, Option<Path>), Refused> {
     if model.mu >= 1.0 {
         return Err(Refused::Sticky);
     }
     let r0 = dot(&d0, &d0).sqrt();
     let udotd = dot(&u0, &d0);
-    if udotd.is_nan() || udotd >= 0.0 || !r0.is_finite() {
+    let starts = if inside {
+        r0 < model.r2 && !udotd.is_nan()
+    } else {
+        udotd < 0.0
+    };
+    if !starts || !r0.is_finite() {
         return Err(Refused::NotEntering);
     }
+    // Going out already (from inside): the turn is behind.
+    let past_turn = inside && udotd >= 0.0;
     let s0 = dot(&u0, &u0).sqrt();
+    // The scales follow the fastest the relative motion can get (|u0| at
+    // the edge; more from inside, where the shell's energy is still to come
+    // out).
+    let s_scale = if inside {
+        speed_bound(model, d0, u0)
+    } else {
+        s0
+    };
     let e1 = d0.map(|c| c / r0);
     let un = dot(&u0, &e1);
     let perp: [f64; 3] = std::array::from_fn(|k| u0[k] - un * e1[k]);
@@ -560,14 +601,14 @@ fn solve_inner(
         k: 2.0 * model.v0_shell * (model.r2 - model.r1),
         two_over_m: 2.0 / model.mass,
         mu: model.mu,
-        line: on_line.then_some(-1.0),
+        line: on_line.then_some(if past_turn { 1.0 } else { -1.0 }),
     };
-    let e0 = 0.25 * model.mass * s0 * s0;
+    let e0 = 0.25 * model.mass * s_scale * s_scale;
     let scale: Y = [
         TOL * model.r2,
         TOL,
-        TOL * s0,
-        TOL * s0,
+        TOL * s_scale,
+        TOL * s_scale,
         TOL * e0.max(f64::MIN_POSITIVE),
     ];
     // A first step of a sixteenth of the period of the shell's edge (the
@@ -577,7 +618,7 @@ fn solve_inner(
     // parameters 0.05-0.9 r2, 521 on average against 548 at an eighth).
     let k_s = 2.0 * model.v0_shell / ((model.r2 - model.r1) * (model.r2 - model.r1));
     let omega = (2.0 * k_s / model.mass).sqrt();
-    let h0 = (std::f64::consts::PI / (8.0 * omega)).min(0.5 * (model.r2 - model.r1) / s0);
+    let h0 = (std::f64::consts::PI / (8.0 * omega)).min(0.5 * (model.r2 - model.r1) / s_scale);
     let mut drv = Driver {
         rhs: &rhs,
         scale,
@@ -606,7 +647,7 @@ fn solve_inner(
     // friction's direction flips there, so the solve stops at it.
     let mut y1 = y0;
     let mut t1 = 0.0;
-    if on_line {
+    if on_line && !past_turn {
         let (y, t, stopped) =
             phase(&mut drv, &y0, 0.0, Stop::Turn, t_until).ok_or(Refused::Diverged)?;
         if stopped {
@@ -618,7 +659,10 @@ fn solve_inner(
     let (h, evals, steps) = (drv.h, drv.evals, drv.steps);
     let mut points = drv.points.take();
     rhs.line = rhs.line.map(|_| 1.0);
-    if on_line && let Some(p) = points.as_mut() {
+    if on_line
+        && !past_turn
+        && let Some(p) = points.as_mut()
+    {
         p.push((t1, y1, rhs.line));
     }
     let mut drv = Driver {
@@ -654,6 +698,52 @@ pub fn contact(model: &Model, d0: [f64; 3], u0: [f64; 3]) -> Result<Relative, Re
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// From inside the shell, the rest of a contact: the state a whole
+    /// solve passes through at some time, solved again from there, leaves
+    /// with the whole solve's velocity at its end time (going in, going
+    /// out, head on through the turn), and the friction work adds up.
+    #[test]
+    fn a_contact_solved_from_inside_ends_as_the_whole_solve() {
+        let model = Model {
+            mu: 0.15,
+            ..Model::default()
+        };
+        for (s, b) in [
+            (0.05, 0.3),
+            (0.2, 0.0),
+            (0.1, 0.85),
+            (2.0, 0.5),
+            (0.02, 1e-3),
+        ] {
+            let bb = b * model.r2;
+            let d0 = [(model.r2 * model.r2 - bb * bb).sqrt(), bb, 0.0];
+            let u0 = [-s, 0.0, 0.0];
+            let (whole, path) = contact_path(&model, d0, u0).unwrap();
+            for frac in [0.1, 0.5, 0.9] {
+                let mid = path.at(frac * whole.t);
+                let (rest, _) = contact_path_inside(&model, mid.d, mid.u).unwrap();
+                let err = (0..3)
+                    .map(|k| (rest.u[k] - whole.u[k]).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+                    / dot(&whole.u, &whole.u).sqrt();
+                assert!(err < 1e-9, "s {s} b {b} at {frac}: {err:e}");
+                let dt = (mid.t + rest.t - whole.t).abs() / whole.t;
+                assert!(dt < 1e-9, "s {s} b {b} at {frac}: end time off by {dt:e}");
+                let dw = (mid.w_friction + rest.w_friction - whole.w_friction).abs();
+                assert!(
+                    dw < 1e-9 * whole.w_friction,
+                    "s {s} b {b} at {frac}: {dw:e}"
+                );
+                // The speed bound holds on the whole rest of the path.
+                assert!(dot(&rest.u, &rest.u).sqrt() <= speed_bound(&model, mid.d, mid.u));
+            }
+        }
+        // Not inside: refused.
+        let out = contact_path_inside(&model, [model.r2, 0.0, 0.0], [-0.1, 0.0, 0.0]);
+        assert_eq!(out.err(), Some(Refused::NotEntering));
+    }
 
     /// The side-by-side sequences are the one-at-a-time ones, bit for bit
     /// (so the solve's results do not depend on how they are scheduled).

@@ -180,7 +180,7 @@
 //! with the outgoing velocities (momentum exact: the centre of mass flies
 //! straight). Such a pair is *held*: nothing measures it until the first
 //! step at or after its end. Reachability is bounded conservatively (each
-//! particle stays within (|u0| / 2)(t − t_c) of a point flying with the
+//! particle stays within (u_max / 2)(t − t_c) of a point flying with the
 //! centre of mass; a neighbour in a stepped contact strays at most
 //! (v_cap + |v_k|) T from its straight flight, v_cap twice the fastest
 //! speed at the start, which every step checks while holds last; a free
@@ -190,13 +190,21 @@
 //! before, and counted: `grancool md -v` reports the contacts solved whole,
 //! the stepped ones, those the solve refused (μ ≥ 1), the holds ended on
 //! their path (by a list build, the speed bound or a recheck: the pair's
-//! path state becomes a stepped contact), those a recheck ended and those
-//! the speed bound ended.
+//! path state becomes a stepped contact), those a recheck ended, those
+//! the speed bound ended, and the stepped contacts held whole from inside
+//! the shell at a list build: since md 0.5.4 the holds a build ends (it
+//! renumbers the particles) are held again in that step from their solved
+//! state, if still isolated, and the build step's other stepped contacts of
+//! two particles in no other contact from their state at its end, so a
+//! build no longer turns the rest of ~900 contacts (N = 400000, late) into
+//! stepped ones; the solve then starts inside the shell, its speed bound
+//! counting the shell's energy there.
 //! Thermo rows, snapshots and checkpoints read a held pair on its path at
 //! their time (from the solve's stored steps, one short step each), so T,
 //! E_pot and W_friction are those of that time; a checkpoint keeps each
-//! hold's record (the flights before the contact and the step it was
-//! found), so a restore solves it again bit for bit. Measured
+//! hold's record (the flights before the contact, or the state where it was
+//! held from inside, and the step it was found), so a restore solves it
+//! again bit for bit. Measured
 //! (tests/exact_engine.rs): 27 two-body collisions through the engine
 //! (relative speed 0.02-3, impact parameter 0-0.9 r2, μ = 0.1-0.3) within
 //! 1e-10 of an independent RK4 and of the head-on closed form

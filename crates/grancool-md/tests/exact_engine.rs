@@ -7,7 +7,7 @@
 mod common;
 use common::*;
 
-use grancool_core::{Model, Particles};
+use grancool_core::{Model, Particles, SimBox};
 use grancool_md::{Collisions, Engine, EngineMode, EngineState, MdParams};
 
 fn params(mu: f64) -> MdParams {
@@ -167,6 +167,98 @@ fn a_state_with_held_pairs_restores_bit_identically_on_any_thread_count() {
         d.step_once().unwrap();
     }
     assert_eq!(bits(&d), whole, "restored at step {done}");
+}
+
+/// A slow pair colliding in a big box while a fast third particle far
+/// from it sets off a list build every 17 steps or so: each build ends the
+/// pair's hold mid-contact (it renumbers the particles) and the pair is held
+/// again from its solved state (md 0.5.4).
+fn pair_with_a_fast_bystander(s: f64, bfrac: f64) -> (Particles, SimBox, [f64; 3], f64) {
+    let r2 = Model::default().r2;
+    let gap = 0.01;
+    let bimp = bfrac * r2;
+    let dx = (r2 * r2 - bimp * bimp).sqrt() + gap;
+    let mut p = Particles::default();
+    p.push(0, [3.0, 3.0, 3.0], [0.5 * s, 0.0, 0.0]);
+    p.push(1, [3.0 + dx, 3.0 + bimp, 3.0], [-0.5 * s, 0.0, 0.0]);
+    // Never within 12 of the pair (minimum image in the box of 20).
+    p.push(2, [10.0, 12.0, 15.0], [12.0, 0.0, 0.0]);
+    (
+        p,
+        SimBox::new(20.0).unwrap(),
+        [dx, bimp, 0.0],
+        gap / s + 0.1,
+    )
+}
+
+#[test]
+fn list_builds_in_mid_contact_leave_the_collision_exact() {
+    for mu in [0.1, 0.3] {
+        for (s, bfrac) in [(0.05, 0.45), (0.2, 0.8), (0.1, 0.0)] {
+            let (p, b, d0, t_end) = pair_with_a_fast_bystander(s, bfrac);
+            let mut e = Engine::new(p, b, params(mu)).unwrap();
+            let e0 = e.kinetic_energy();
+            for _ in 0..(t_end / 0.0005).ceil() as u64 {
+                e.step_once().unwrap();
+                let bal = e.kinetic_energy() + e.potential_energy() + e.w_friction() - e0;
+                assert!(bal.abs() < 1e-10 * e0, "balance {bal:e} of {e0:e}");
+            }
+            let c = e.collision_counts();
+            assert!(c.interrupted >= 2 && c.reheld == c.interrupted, "{c:?}");
+            assert_eq!((c.exact, c.clustered, c.refused), (1, 0, 0), "{c:?}");
+            let (vi, vj) = (vel_of(&e, 0), vel_of(&e, 1));
+            let u: [f64; 3] = std::array::from_fn(|k| vj[k] - vi[k]);
+            let m = Model {
+                mu,
+                ..Model::default()
+            };
+            let want = if bfrac == 0.0 {
+                [s * ((1.0 - mu) / (1.0 + mu)).sqrt(), 0.0, 0.0]
+            } else {
+                rk4_relative(
+                    &m,
+                    d0,
+                    [-s, 0.0, 0.0],
+                    t_end,
+                    5e-8 * (0.05f64).min(0.1 / s) / 0.05,
+                )
+            };
+            let n = want.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let err = (0..3).map(|k| (u[k] - want[k]).powi(2)).sum::<f64>().sqrt() / n;
+            // Stepped from the first build on (md 0.5.3) it was about 1e-3.
+            assert!(err < 1e-8, "mu {mu}, s {s}, b {bfrac}: {err:e} after {c:?}");
+        }
+    }
+}
+
+#[test]
+fn a_state_held_from_inside_the_shell_restores_bit_identically() {
+    let (p, b, _, _) = pair_with_a_fast_bystander(0.05, 0.45);
+    let prm = params(0.15);
+    let steps = 600;
+    let whole = {
+        let mut a = Engine::new(p.clone(), b, prm).unwrap();
+        for _ in 0..steps {
+            a.step_once().unwrap();
+        }
+        bits(&a)
+    };
+    let mut c = Engine::new(p, b, prm).unwrap();
+    let mut restored = 0;
+    for _ in 0..steps {
+        c.step_once().unwrap();
+        let s = c.state();
+        if s.flight
+            .as_ref()
+            .is_some_and(|f| f.held.iter().any(|r| r.inside))
+        {
+            // Restore here and go on from the restored engine.
+            c = Engine::from_state(s, b, prm).unwrap();
+            restored += 1;
+        }
+    }
+    assert!(restored >= 10, "held from inside at {restored} steps");
+    assert_eq!(bits(&c), whole, "restored at {restored} steps");
 }
 
 /// Runs the engine on `p` to time `t` with `prm`, step by step: every

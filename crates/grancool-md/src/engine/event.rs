@@ -998,9 +998,9 @@ impl Engine {
         self.v2max = Self::event_v2max(&mut ev);
         let t1 = Instant::now();
         // 2. The list.
-        let rebuilt = match self.event_list_step(&mut ev, s1, h, friction) {
-            Ok(ListStep::Kept) => false,
-            Ok(ListStep::Rebuilt) => true,
+        let (rebuilt, ended) = match self.event_list_step(&mut ev, s1, h, friction) {
+            Ok(ListStep::Kept) => (false, Vec::new()),
+            Ok(ListStep::Rebuilt(ended)) => (true, ended),
             Ok(ListStep::Left) => {
                 self.event_steps -= 1;
                 self.timings.drift += (t1 - t0).as_secs_f64();
@@ -1021,6 +1021,7 @@ impl Engine {
             self.event_full_scan(&mut ev)?;
             self.collisions += self.entered_in_drift(&ev);
             Self::event_gather(&mut ev);
+            self.rehold_ended(&mut ev, s1, &ended, friction);
             edges = self.near_edge(&ev.contacts);
             Vec::new()
         } else {
@@ -1034,6 +1035,9 @@ impl Engine {
         };
         // 4-5. The end of the step.
         let t3 = self.event_close(&mut ev, s1, friction, (old_active, &edges, retry), rebuilt);
+        if rebuilt {
+            self.rehold_after_build(&mut ev, s1, friction);
+        }
         self.last.contacts = ev.contacts.len();
         self.last.list_pairs = ev.nbr.len() / 2;
         self.event = Some(ev);
@@ -1078,8 +1082,13 @@ impl Engine {
             }
             if d > half_skin {
                 // Holds end at a build (it renumbers the particles): the
-                // pairs still touching are found by the build's scan.
-                self.end_holds(ev, s1, false);
+                // pairs still touching are found by the build's scan, and
+                // held again after it (by their ids).
+                let touching = self.end_holds(ev, s1, false);
+                let ended_ids: Vec<[u32; 2]> = touching
+                    .iter()
+                    .map(|&(i, j)| [self.p.id[i as usize], self.p.id[j as usize]])
+                    .collect();
                 // The contacts that ended in this drift, before the build
                 // renumbers the particles.
                 let ended = self.near_edge(&ev.contacts);
@@ -1109,7 +1118,7 @@ impl Engine {
                 };
                 ev.touched_max = 0.0;
                 ev.sweep_check = ev.sweep;
-                return Ok(ListStep::Rebuilt);
+                return Ok(ListStep::Rebuilt(ended_ids));
             }
         }
         Ok(ListStep::Kept)
@@ -1426,6 +1435,107 @@ impl Engine {
         t3
     }
 
+    /// In the step of a list build, before its second half-kick: the holds
+    /// the build ended inside the shell (`ended`, by particle id: the build
+    /// renumbers) held again from their solved state now, each if it is in
+    /// no other contact and no third particle can reach it. Their velocity
+    /// here is the solved one less the half-kick still to come, which is
+    /// given back, so the rest of the contact starts from the solved state.
+    fn rehold_ended(&mut self, ev: &mut Event, s1: u64, ended: &[[u32; 2]], friction: bool) {
+        if ended.is_empty() {
+            return;
+        }
+        let at = indices_of(&self.p.id, ended.iter().flatten().copied().collect());
+        let index = |id: u32| {
+            at.binary_search_by_key(&id, |&(w, _)| w)
+                .ok()
+                .map(|q| at[q].1)
+        };
+        let mut pairs: Vec<(u32, u32)> = ended
+            .iter()
+            .filter_map(|&[a, b]| {
+                let (i, j) = (index(a)?, index(b)?);
+                Some((i.min(j), i.max(j)))
+            })
+            .collect();
+        pairs.sort_unstable();
+        let hk = 0.5 * self.cur_dt / self.params.model.mass;
+        let mut taken = Vec::new();
+        for (i, j) in pairs {
+            if ev.hot[i as usize].ncont != 1 || ev.hot[j as usize].ncont != 1 {
+                continue;
+            }
+            let mut rec = HeldRecord {
+                inside: true,
+                ..self.held_record(ev, i, j, s1, friction)
+            };
+            for (q, p) in [i, j].into_iter().enumerate() {
+                let f = ev.hot[p as usize].force;
+                for (v, fk) in rec.v[q].iter_mut().zip(f) {
+                    *v += hk * fk;
+                }
+            }
+            if self.try_hold(ev, rec, true) {
+                taken.push((i, j));
+            }
+        }
+        self.drop_held_contacts(ev, &taken);
+    }
+
+    /// The contacts of `pairs` (now held) out of the step's contacts and
+    /// active set; their list entries measured again after the release.
+    fn drop_held_contacts(&self, ev: &mut Event, pairs: &[(u32, u32)]) {
+        if pairs.is_empty() {
+            return;
+        }
+        let r2 = self.params.model.r2;
+        let contacts = std::mem::take(&mut ev.contacts);
+        let ck = std::mem::take(&mut ev.ck);
+        for (c, kk) in contacts.into_iter().zip(ck) {
+            if pairs.binary_search(&(c.i, c.j)).is_ok() {
+                Self::release(ev, &c, kk, c.r, r2);
+                for p in [c.i, c.j] {
+                    let h = &mut ev.hot[p as usize];
+                    h.force = [0.0; 3];
+                    h.ncont = 0;
+                }
+            } else {
+                ev.contacts.push(c);
+                ev.ck.push(kk);
+            }
+        }
+        let hot = &ev.hot;
+        ev.active.retain(|&i| !hot[i as usize].held);
+    }
+
+    /// At the end of a step that built the list: each stepped contact of
+    /// two particles in no other contact is held from its state now, if no
+    /// third particle can reach it (module `held`). Most are the holds the
+    /// build ended (it renumbers the particles): the rest of their contact
+    /// is solved again instead of stepped.
+    fn rehold_after_build(&mut self, ev: &mut Event, s1: u64, friction: bool) {
+        if self.params.collisions != super::Collisions::Exact {
+            return;
+        }
+        let lone: Vec<(u32, u32)> = ev
+            .contacts
+            .iter()
+            .filter(|c| ev.hot[c.i as usize].ncont == 1 && ev.hot[c.j as usize].ncont == 1)
+            .map(|c| (c.i, c.j))
+            .collect();
+        let mut taken = Vec::new();
+        for (i, j) in lone {
+            let rec = HeldRecord {
+                inside: true,
+                ..self.held_record(ev, i, j, s1, friction)
+            };
+            if self.try_hold(ev, rec, true) {
+                taken.push((i, j));
+            }
+        }
+        self.drop_held_contacts(ev, &taken);
+    }
+
     /// The impulses velocity Verlet misses at the pairs of `pairs` that
     /// crossed r2 in this step's drift (module `turn`), with their
     /// friction: all measured from the current velocities, then applied.
@@ -1508,10 +1618,35 @@ impl Engine {
 /// Two particles, by index.
 type Pair = (u32, u32);
 
+/// The engine index of each id of `want` that `ids` holds, as (id, index)
+/// sorted by id, by one pass over the ids (a bitset of the wanted ones, so
+/// the pass costs a load a particle).
+fn indices_of(ids: &[u32], mut want: Vec<u32>) -> Vec<(u32, u32)> {
+    want.sort_unstable();
+    want.dedup();
+    let Some(&max) = want.last() else {
+        return Vec::new();
+    };
+    let mut bits = vec![0u64; max as usize / 64 + 1];
+    for &w in &want {
+        bits[w as usize >> 6] |= 1 << (w & 63);
+    }
+    let mut at: Vec<(u32, u32)> = ids
+        .iter()
+        .enumerate()
+        .filter(|&(_, &id)| id <= max && bits[id as usize >> 6] >> (id & 63) & 1 == 1)
+        .map(|(k, &id)| (id, k as u32))
+        .collect();
+    at.sort_unstable();
+    at
+}
+
 /// What step 2 of an event step did with the list.
 enum ListStep {
     Kept,
-    Rebuilt,
+    /// Rebuilt: the ids of the pairs whose hold the build ended inside the
+    /// shell.
+    Rebuilt(Vec<[u32; 2]>),
     /// Rebuilt, and the automatic choice went back to the stepped engine.
     Left,
 }

@@ -8,9 +8,13 @@
 //! contact's friction work is counted from its start, and nothing measures
 //! the pair until the engine's first step at or after that stamp releases
 //! it. Thermo rows, snapshots and checkpoints read a held pair on its
-//! solved path at their time. A list build ends every hold (the pair's
-//! state on its path becomes a stepped contact), as does a speed above the
-//! bound the holds' isolation assumed.
+//! solved path at their time. A list build ends every hold (it renumbers
+//! the particles; the pair's state on its path becomes a stepped contact),
+//! as does a speed above the bound the holds' isolation assumed. At the end
+//! of a build's step, each stepped contact of two particles in no other
+//! contact is held again from its state then if it is isolated (the record
+//! found `inside`; since md 0.5.4), so a build costs its holds' rest one
+//! stepped step, not the rest of their contacts.
 //!
 //! Isolation: during the hold either particle stays within r2 / 2 of the
 //! pair's centre of mass (plus its outgoing flight's share after the end),
@@ -51,6 +55,10 @@ pub struct HeldRecord {
     pub v_cap: f64,
     /// The friction of the solve (0 in the elastic relaxation).
     pub mu: f64,
+    /// Found inside the shell (a stepped contact taken whole after a list
+    /// build): the flights are the pair's state at `found`, and the solve
+    /// starts there instead of at the crossing of r2.
+    pub inside: bool,
 }
 
 /// How the event engine's contacts went (crate docs, "Exact collisions").
@@ -72,6 +80,9 @@ pub struct CollisionCounts {
     /// Holds ended because some particle's speed passed the bound their
     /// isolation assumed (in contact or past it: counted once here).
     pub speed_bound: u64,
+    /// Stepped contacts taken whole from inside the shell, at a list build
+    /// (most are holds the build ended: their rest is solved again).
+    pub reheld: u64,
 }
 
 /// A held pair.
@@ -80,19 +91,22 @@ pub(super) struct Held {
     pub(super) rec: HeldRecord,
     /// The model with the record's μ.
     model: Model,
-    /// The contact's start (time), the relative state then, the centre of
-    /// mass then (near i's image) and its velocity.
+    /// The contact's start (time; for a record found inside, the found
+    /// step), the relative position then, the centre of mass then (near i's
+    /// image) and its velocity.
     t_c: f64,
     d0: [f64; 3],
-    u0: [f64; 3],
     xc: [f64; 3],
     vc: [f64; 3],
     out: Relative,
     path: exact::Path,
     /// The first base step at or after the contact's end.
     pub(super) release: u64,
-    /// Bound on either particle's speed while held: |v_c| + |u| / 2.
+    /// Bound on either particle's speed while held: |v_c| + u_max / 2.
     pub(super) vbound: f64,
+    /// Bound on the relative speed while held: |u0|, more from inside the
+    /// shell ([`exact::speed_bound`]).
+    u_max: f64,
 }
 
 /// A pair's state at one time: positions (unwrapped), velocities, the
@@ -150,6 +164,9 @@ impl Held {
         let d1: [f64; 3] = std::array::from_fn(|k| min_image(xj[k] - xi[k], l, half));
         let (vi, vj) = (rec.v[0], rec.v[1]);
         let u: [f64; 3] = std::array::from_fn(|k| vj[k] - vi[k]);
+        if rec.inside {
+            return Self::solve_inside(rec, model, dt, (xi, d1), (vi, vj, u));
+        }
         // |d1 + u τ| = r2 at the entering root τ_c <= 0 (|d1| < r2).
         let a = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
         let b = d1[0] * u[0] + d1[1] * u[1] + d1[2] * u[2];
@@ -175,13 +192,44 @@ impl Held {
             model: *model,
             t_c,
             d0,
-            u0: u,
             xc,
             vc,
             out,
             path,
             release,
             vbound: norm(&vc) + 0.5 * a.sqrt(),
+            u_max: a.sqrt(),
+        })
+    }
+
+    /// [`Held::solve`] for a record found inside the shell: the contact's
+    /// rest from the pair's state at the found step.
+    fn solve_inside(
+        rec: HeldRecord,
+        model: &Model,
+        dt: f64,
+        (xi, d0): ([f64; 3], [f64; 3]),
+        (vi, vj, u): ([f64; 3], [f64; 3], [f64; 3]),
+    ) -> Result<Self, exact::Refused> {
+        let (out, path) = exact::contact_path_inside(model, d0, u)?;
+        let t_c = rec.found as f64 * dt;
+        let xc: [f64; 3] = std::array::from_fn(|k| xi[k] + 0.5 * d0[k]);
+        let vc: [f64; 3] = std::array::from_fn(|k| 0.5 * (vi[k] + vj[k]));
+        let t_e = t_c + out.t;
+        let release = ((t_e / dt).ceil().max(0.0) as u64).max(rec.found);
+        let u_max = exact::speed_bound(model, d0, u);
+        Ok(Self {
+            rec,
+            model: *model,
+            t_c,
+            d0,
+            xc,
+            vc,
+            out,
+            path,
+            release,
+            vbound: norm(&vc) + 0.5 * u_max,
+            u_max,
         })
     }
 
@@ -241,10 +289,11 @@ impl Held {
     /// releases it: `others` gives each listed neighbour's position at the
     /// found step (on its current straight flight), velocity and state.
     ///
-    /// Particle i stays within (|u0| / 2)(t − t_c) of its frozen point
+    /// Particle i stays within (u_max / 2)(t − t_c) of its frozen point
     /// X(t) − d0 / 2, which flies straight with the centre of mass (|d − d0|
-    /// grows at most as fast as |u| ≤ |u0|: the shell and the friction only
-    /// take energy from the relative motion); j likewise. A neighbour k,
+    /// grows at most as fast as |u| ≤ u_max: the friction only takes energy
+    /// from the relative motion, and u_max counts the shell's energy at the
+    /// start, none at its edge); j likewise. A neighbour k,
     /// moving at most v_cap, strays from its straight flight at most
     /// (v_cap + |v_k|) times the part of the interval in which it may bend
     /// ([`Nearby`]).
@@ -260,7 +309,7 @@ impl Held {
         let t_found = self.rec.found as f64 * dt;
         let t_last = self.release as f64 * dt + dt_longest;
         let span = t_last - self.t_c;
-        let spread = 0.5 * norm(&self.u0) * span;
+        let spread = 0.5 * self.u_max * span;
         let cm: [f64; 3] = std::array::from_fn(|k| self.xc[k] + self.vc[k] * (t_found - self.t_c));
         let frozen: [[f64; 3]; 2] = [
             std::array::from_fn(|k| cm[k] - 0.5 * self.d0[k]),
@@ -523,7 +572,11 @@ impl Engine {
         // A restored hold's friction is in the state's count already.
         if check {
             self.w_friction += held.w_total();
-            ev.counts.exact += 1;
+            if rec.inside {
+                ev.counts.reheld += 1;
+            } else {
+                ev.counts.exact += 1;
+            }
         }
         ev.held.push(Box::new(held));
         true
@@ -549,6 +602,7 @@ impl Engine {
             stamp: [a.stamp, b.stamp],
             v_cap: 2.0 * self.v2max.sqrt(),
             mu: if friction { self.params.model.mu } else { 0.0 },
+            inside: false,
         }
     }
 

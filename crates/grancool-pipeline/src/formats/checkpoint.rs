@@ -64,6 +64,7 @@ fn held_text(held: &[HeldRecord]) -> String {
         for x in floats {
             out.push_str(&format!(",{:x}", x.to_bits()));
         }
+        out.push_str(if r.inside { ",1" } else { ",0" });
     }
     out
 }
@@ -78,9 +79,15 @@ fn held_records(t: &Table) -> Result<Vec<HeldRecord>, FileError> {
     let mut out = Vec::new();
     for (q, rec) in text.split(';').enumerate() {
         let f: Vec<&str> = rec.split(',').collect();
-        if f.len() != 19 {
-            return Err(bad(q, &format!("{} fields, expected 19", f.len())));
+        // 19 before md 0.5.4 (no holds found inside the shell).
+        if f.len() != 20 && f.len() != 19 {
+            return Err(bad(q, &format!("{} fields, expected 20", f.len())));
         }
+        let inside = match f.get(19) {
+            None | Some(&"0") => false,
+            Some(&"1") => true,
+            Some(_) => return Err(bad(q, "field 20 (inside) is not 0 or 1")),
+        };
         let int = |k: usize| {
             f[k].parse::<u64>()
                 .map_err(|_| bad(q, &format!("field {} is not an integer", k + 1)))
@@ -105,6 +112,7 @@ fn held_records(t: &Table) -> Result<Vec<HeldRecord>, FileError> {
             v: [v3(11)?, v3(14)?],
             v_cap: float(17)?,
             mu: float(18)?,
+            inside,
         });
     }
     Ok(out)
@@ -175,15 +183,23 @@ mod tests {
             stamp: [123_456_700, 0],
             v_cap: 0.123,
             mu: 0.15,
+            inside: true,
         };
+        let q = HeldRecord { inside: false, ..r };
         let mut t = Table::default();
-        t.set_meta("md.held", held_text(&[r, r]));
+        t.set_meta("md.held", held_text(&[r, q]));
         let back = held_records(&t).unwrap();
-        assert_eq!(back.len(), 2);
+        assert_eq!(back, [r, q]);
         for b in back {
-            assert_eq!(b, r);
             assert_eq!(b.x[1][2].to_bits(), r.x[1][2].to_bits(), "the sign of zero");
         }
+        // A record of before md 0.5.4 (19 fields) was found at the shell's edge.
+        let old = held_text(&[q]);
+        t.set_meta("md.held", old.strip_suffix(",0").expect("the flag last"));
+        assert_eq!(held_records(&t).unwrap(), [q]);
+        t.set_meta("md.held", format!("{},2", old.strip_suffix(",0").unwrap()));
+        let e = held_records(&t).unwrap_err().to_string();
+        assert!(e.contains("field 20"), "{e}");
         let mut t = Table::default();
         t.set_meta("md.held", "1,2,3");
         let e = held_records(&t).unwrap_err().to_string();

@@ -564,7 +564,8 @@ impl MdStage {
                 "md {}: collisions: {} solved whole as one event, {} stepped (a third \
                  particle within reach, or another contact), {} refused by the solve, {} holds \
                  ended on their path (a list build, a speed bound, a neighbour entering a \
-                 contact), {} holds ended by such a neighbour, {} by a speed past their bound",
+                 contact), {} holds ended by such a neighbour, {} by a speed past their bound, \
+                 {} stepped contacts held whole from inside the shell at a list build",
                 crate::term::ui::shown(&self.out),
                 c.exact,
                 c.clustered,
@@ -572,6 +573,7 @@ impl MdStage {
                 c.interrupted,
                 c.rechecked,
                 c.speed_bound,
+                c.reheld,
             ));
         }
     }
