@@ -191,14 +191,13 @@
 //! the stepped ones, those the solve refused (μ ≥ 1), the holds ended on
 //! their path (by a list build, the speed bound or a recheck: the pair's
 //! path state becomes a stepped contact), those a recheck ended, those
-//! the speed bound ended, and the stepped contacts held whole from inside
-//! the shell at a list build: since md 0.5.4 the holds a build ends (it
-//! renumbers the particles) are held again in that step from their solved
-//! state, if still isolated, and the build step's other stepped contacts of
-//! two particles in no other contact from their state at its end, so a
-//! build no longer turns the rest of ~900 contacts (N = 400000, late) into
-//! stepped ones; the solve then starts inside the shell, its speed bound
-//! counting the shell's energy there.
+//! the speed bound ended, and the holds held again from inside the shell
+//! at a list build: since md 0.5.4 the holds a build ends (it renumbers the
+//! particles) are held again in that step from their solved state, where
+//! still in no other contact and isolated, so a build no longer turns the
+//! rest of ~900 contacts (N = 400000, late) into stepped ones; the solve
+//! then starts inside the shell, its speed bound counting the shell's
+//! energy there.
 //! Thermo rows, snapshots and checkpoints read a held pair on its path at
 //! their time (from the solve's stored steps, one short step each), so T,
 //! E_pot and W_friction are those of that time; a checkpoint keeps each

@@ -1035,9 +1035,6 @@ impl Engine {
         };
         // 4-5. The end of the step.
         let t3 = self.event_close(&mut ev, s1, friction, (old_active, &edges, retry), rebuilt);
-        if rebuilt {
-            self.rehold_after_build(&mut ev, s1, friction);
-        }
         self.last.contacts = ev.contacts.len();
         self.last.list_pairs = ev.nbr.len() / 2;
         self.event = Some(ev);
@@ -1506,34 +1503,6 @@ impl Engine {
         }
         let hot = &ev.hot;
         ev.active.retain(|&i| !hot[i as usize].held);
-    }
-
-    /// At the end of a step that built the list: each stepped contact of
-    /// two particles in no other contact is held from its state now, if no
-    /// third particle can reach it (module `held`). Most are the holds the
-    /// build ended (it renumbers the particles): the rest of their contact
-    /// is solved again instead of stepped.
-    fn rehold_after_build(&mut self, ev: &mut Event, s1: u64, friction: bool) {
-        if self.params.collisions != super::Collisions::Exact {
-            return;
-        }
-        let lone: Vec<(u32, u32)> = ev
-            .contacts
-            .iter()
-            .filter(|c| ev.hot[c.i as usize].ncont == 1 && ev.hot[c.j as usize].ncont == 1)
-            .map(|c| (c.i, c.j))
-            .collect();
-        let mut taken = Vec::new();
-        for (i, j) in lone {
-            let rec = HeldRecord {
-                inside: true,
-                ..self.held_record(ev, i, j, s1, friction)
-            };
-            if self.try_hold(ev, rec, true) {
-                taken.push((i, j));
-            }
-        }
-        self.drop_held_contacts(ev, &taken);
     }
 
     /// The impulses velocity Verlet misses at the pairs of `pairs` that

@@ -10,11 +10,11 @@
 //! it. Thermo rows, snapshots and checkpoints read a held pair on its
 //! solved path at their time. A list build ends every hold (it renumbers
 //! the particles; the pair's state on its path becomes a stepped contact),
-//! as does a speed above the bound the holds' isolation assumed. At the end
-//! of a build's step, each stepped contact of two particles in no other
-//! contact is held again from its state then if it is isolated (the record
-//! found `inside`; since md 0.5.4), so a build costs its holds' rest one
-//! stepped step, not the rest of their contacts.
+//! as does a speed above the bound the holds' isolation assumed. In the
+//! build's step, the pairs still touching are held again from their solved
+//! state (the record found `inside`; since md 0.5.4) where they are in no
+//! other contact and isolated, so a build no longer steps the rest of their
+//! contacts.
 //!
 //! Isolation: during the hold either particle stays within r2 / 2 of the
 //! pair's centre of mass (plus its outgoing flight's share after the end),
@@ -80,8 +80,8 @@ pub struct CollisionCounts {
     /// Holds ended because some particle's speed passed the bound their
     /// isolation assumed (in contact or past it: counted once here).
     pub speed_bound: u64,
-    /// Stepped contacts taken whole from inside the shell, at a list build
-    /// (most are holds the build ended: their rest is solved again).
+    /// Holds a list build ended inside the shell, held again from their
+    /// solved state in the build's step (their rest solved whole).
     pub reheld: u64,
 }
 

@@ -565,7 +565,7 @@ impl MdStage {
                  particle within reach, or another contact), {} refused by the solve, {} holds \
                  ended on their path (a list build, a speed bound, a neighbour entering a \
                  contact), {} holds ended by such a neighbour, {} by a speed past their bound, \
-                 {} stepped contacts held whole from inside the shell at a list build",
+                 {} of the holds a list build ended held again from inside the shell",
                 crate::term::ui::shown(&self.out),
                 c.exact,
                 c.clustered,
