@@ -186,7 +186,10 @@
 //! speed at the start, which every step checks while holds last; a free
 //! neighbour flies straight until the engine finds it in a contact, and
 //! then the hold is checked again with it as one in a stepped contact and
-//! ended on its path if it fails: md 0.5.3). Everything else is stepped as
+//! ended on its path if it fails: md 0.5.3; a held neighbour counts by its
+//! own hold's end and speed bound, and that hold is checked again with the
+//! new pair held, in turn until no check ends a hold: md 0.5.4, where 0.5.3
+//! refused a hold beside a held pair, 46 % of its stepped contacts late). Everything else is stepped as
 //! before, and counted: `grancool md -v` reports the contacts solved whole,
 //! the stepped ones, those the solve refused (μ ≥ 1), the holds ended on
 //! their path (by a list build, the speed bound or a recheck: the pair's

@@ -261,6 +261,58 @@ fn a_state_held_from_inside_the_shell_restores_bit_identically() {
     assert_eq!(bits(&c), whole, "restored at {restored} steps");
 }
 
+#[test]
+fn two_pairs_colliding_side_by_side_are_both_held_and_exact() {
+    // Two pairs 1.25 apart across their paths (list neighbours: r2 + skin
+    // = 1.3, never closer than r2), the second contact beginning 2 steps
+    // after the first: md 0.5.3 refused a hold beside a held pair and
+    // stepped it (clustered 1); since 0.5.4 the held pair counts by its
+    // own hold's bound, and both are exact.
+    let mu = 0.15;
+    let (s, bfrac) = (0.05, 0.45);
+    let r2 = Model::default().r2;
+    let bimp = bfrac * r2;
+    let dx = (r2 * r2 - bimp * bimp).sqrt();
+    let mut p = Particles::default();
+    let gaps = [0.01, 0.0101];
+    for (q, gap) in gaps.into_iter().enumerate() {
+        let z = 3.0 + 1.25 * q as f64;
+        p.push(2 * q as u32, [3.0, 3.0, z], [0.5 * s, 0.0, 0.0]);
+        p.push(
+            2 * q as u32 + 1,
+            [3.0 + dx + gap, 3.0 + bimp, z],
+            [-0.5 * s, 0.0, 0.0],
+        );
+    }
+    let b = SimBox::new(12.0).unwrap();
+    let mut e = Engine::new(p, b, params(mu)).unwrap();
+    let e0 = e.kinetic_energy();
+    let t_end = 0.0101 / s + 0.1;
+    let mut both_held = false;
+    for _ in 0..(t_end / 0.0005).ceil() as u64 {
+        e.step_once().unwrap();
+        let held = e.state().flight.map_or(0, |f| f.held.len());
+        both_held |= held == 2;
+        let bal = e.kinetic_energy() + e.potential_energy() + e.w_friction() - e0;
+        assert!(bal.abs() < 1e-10 * e0, "balance {bal:e} of {e0:e}");
+    }
+    let c = e.collision_counts();
+    assert_eq!((c.exact, c.clustered, c.interrupted), (2, 0, 0), "{c:?}");
+    assert!(both_held, "never both held at once");
+    let m = Model {
+        mu,
+        ..Model::default()
+    };
+    for (q, gap) in gaps.into_iter().enumerate() {
+        let (vi, vj) = (vel_of(&e, 2 * q as u32), vel_of(&e, 2 * q as u32 + 1));
+        let u: [f64; 3] = std::array::from_fn(|k| vj[k] - vi[k]);
+        let want = rk4_relative(&m, [dx + gap, bimp, 0.0], [-s, 0.0, 0.0], t_end, 5e-8);
+        let n = want.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let err = (0..3).map(|k| (u[k] - want[k]).powi(2)).sum::<f64>().sqrt() / n;
+        assert!(err < 1e-8, "pair {q}: {err:e}");
+    }
+}
+
 /// Runs the engine on `p` to time `t` with `prm`, step by step: every
 /// particle's velocity (by id) and the collision counts.
 fn run_to(

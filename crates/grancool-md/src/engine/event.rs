@@ -1298,11 +1298,13 @@ impl Engine {
                 + ff.iter().filter(|c| c.i == p || c.j == p).count()
                 == 1
         };
+        // Holds beside a new hold that it ended still touching.
+        let mut beside = Vec::new();
         for c in &free_fresh {
             let lone = exact && single(c.i, fresh, &free_fresh) && single(c.j, fresh, &free_fresh);
             if lone {
                 let rec = self.held_record(ev, c.i, c.j, s1, friction);
-                if self.try_hold(ev, rec, true) {
+                if self.try_hold(ev, rec, true, Some(&mut beside)) {
                     continue;
                 }
             } else if exact {
@@ -1310,21 +1312,35 @@ impl Engine {
             }
             stepped_new.push(*c);
         }
+        for (i, j) in beside {
+            match self.measure(ev, i, j, s1) {
+                Ok((_, Some(c))) => stepped_new.push(c),
+                Ok((_, None)) => {}
+                Err(e) => return Err(e),
+            }
+        }
         // A free neighbour of a held pair that now enters a contact may
-        // bend its flight towards the pair: the hold is checked again.
-        if exact && !ev.held.is_empty() {
-            let entering: Vec<u32> = fresh
-                .iter()
-                .flat_map(|(c, _)| [c.i, c.j])
-                .chain(stepped_new.iter().flat_map(|c| [c.i, c.j]))
-                .collect();
+        // bend its flight towards the pair: the hold is checked again; so
+        // are the holds beside a hold that this ends still touching (holds
+        // may be neighbours since md 0.5.4), until none ends.
+        let mut entering: Vec<u32> = fresh
+            .iter()
+            .flat_map(|(c, _)| [c.i, c.j])
+            .chain(stepped_new.iter().flat_map(|c| [c.i, c.j]))
+            .collect();
+        while exact && !ev.held.is_empty() && !entering.is_empty() {
+            let mut next = Vec::new();
             for (i, j) in self.recheck_holds(ev, &entering, s1) {
                 match self.measure(ev, i, j, s1) {
-                    Ok((_, Some(c))) => stepped_new.push(c),
+                    Ok((_, Some(c))) => {
+                        stepped_new.push(c);
+                        next.extend([i, j]);
+                    }
                     Ok((_, None)) => {}
                     Err(e) => return Err(e),
                 }
             }
+            entering = next;
         }
         for c in stepped_new {
             let kk = [Self::entry(ev, c.i, c.j), Self::entry(ev, c.j, c.i)];
@@ -1472,7 +1488,7 @@ impl Engine {
                     *v += hk * fk;
                 }
             }
-            if self.try_hold(ev, rec, true) {
+            if self.try_hold(ev, rec, true, None) {
                 taken.push((i, j));
             }
         }

@@ -19,13 +19,20 @@
 //! Isolation: during the hold either particle stays within r2 / 2 of the
 //! pair's centre of mass (plus its outgoing flight's share after the end),
 //! whose flight is straight; a third particle k of either's neighbour list
-//! must not be held itself, and its flight must stay farther from the
-//! pair's particles than r2 plus their reach plus what k can stray from a
-//! straight line in the interval. A free k flies straight until the engine
+//! must stay farther from the pair's particles than r2 plus their reach
+//! plus what k can stray from a straight line in the interval. A free k
+//! flies straight until the engine
 //! finds it in a contact: it strays only where its flight began after the
 //! pair's contact did, (v_cap + |v_k|) times that lag. A k in a stepped
 //! contact strays at most (v_cap + |v_k|) T, with v_cap twice the fastest
 //! speed in the gas at the start (checked at every step while holds last).
+//! A held k (md 0.5.4; before, it refused the hold) is on its outgoing
+//! flight from its contact's end, and before it within (its speed bound +
+//! |v_k|) times the time to that end of the flight read backwards; its own
+//! hold is then checked again with this pair held, and a hold that a check
+//! ends still touching has the holds beside it checked again in turn, until
+//! none ends. A build's holds held again from inside still refuse a held
+//! neighbour.
 //! When a free neighbour of a held pair enters a contact, the hold is
 //! checked again with that neighbour as one in a stepped contact, and ended
 //! on its path at that step if it fails ([`Engine::recheck_holds`]). A
@@ -129,8 +136,11 @@ pub(super) enum Nearby {
     /// In a stepped contact (or entering one): its flight may bend at any
     /// time of the hold.
     Moving,
-    /// Held itself: its path is not looked at, the hold is refused.
-    Held,
+    /// Held itself, its contact ending at `until` (time) with `vbound` its
+    /// speed bound: on its outgoing flight from then, before it within
+    /// (vbound + |v|) (until − t) of that flight read backwards (md 0.5.4;
+    /// before, a held neighbour refused the hold).
+    Held { until: f64, vbound: f64 },
 }
 
 /// The smallest speed bound the holds' isolation assumed.
@@ -317,14 +327,16 @@ impl Held {
         ];
         let (ta, tb) = (self.t_c - t_found, t_last - t_found);
         for (x, v, state) in others {
-            let bends = match state {
-                Nearby::Held => return false,
-                Nearby::Moving => span,
-                Nearby::Free { since } => (since - self.t_c).clamp(0.0, span),
+            let (bends, cap) = match state {
+                Nearby::Held { until, vbound } => {
+                    ((until - self.t_c).max(0.0), self.rec.v_cap.max(vbound))
+                }
+                Nearby::Moving => (span, self.rec.v_cap),
+                Nearby::Free { since } => ((since - self.t_c).clamp(0.0, span), self.rec.v_cap),
             };
             let w: [f64; 3] = std::array::from_fn(|k| v[k] - self.vc[k]);
             let ww = w[0] * w[0] + w[1] * w[1] + w[2] * w[2];
-            let need = model.r2 + spread + (self.rec.v_cap + norm(&v)) * bends + 1e-9;
+            let need = model.r2 + spread + (cap + norm(&v)) * bends + 1e-9;
             for f in &frozen {
                 let e0: [f64; 3] = std::array::from_fn(|k| min_image(x[k] - f[k], l, half));
                 let tau = if ww > 0.0 {
@@ -457,16 +469,31 @@ impl Engine {
         entering: &[u32],
         s: u64,
     ) -> Vec<(u32, u32)> {
+        let moving: Vec<(u32, Option<Nearby>)> = entering
+            .iter()
+            .filter(|&&k| !(ev.hot[k as usize].held || ev.hot[k as usize].active))
+            .map(|&k| (k, None))
+            .collect();
+        self.recheck_beside(ev, &moving, s)
+    }
+
+    /// [`Engine::recheck_holds`] for particles that now bend their flights
+    /// in the way `Some` names (a new hold's pair), `None` as in a stepped
+    /// contact ([`Nearby::Moving`]); the other holds they may reach checked
+    /// again. Ended pairs still touching are returned.
+    fn recheck_beside(
+        &mut self,
+        ev: &mut Event,
+        entering: &[(u32, Option<Nearby>)],
+        s: u64,
+    ) -> Vec<(u32, u32)> {
         if ev.held.is_empty() {
             return Vec::new();
         }
         let longest = self.longest_step();
         let mut fail: Vec<usize> = Vec::new();
-        for &k in entering {
+        for &(k, how) in entering {
             let ku = k as usize;
-            if ev.hot[ku].held || ev.hot[ku].active {
-                continue;
-            }
             for e in ev.nbr_start[ku]..ev.nbr_start[ku + 1] {
                 let q = ev.nbr[e as usize];
                 if !ev.hot[q as usize].held {
@@ -479,8 +506,11 @@ impl Engine {
                     continue;
                 }
                 let h = &ev.held[at];
+                if h.rec.i == k || h.rec.j == k {
+                    continue;
+                }
                 let x = self.pos_at(ev, ku, h.rec.found);
-                let me = std::iter::once((x, ev.hot[ku].v, Nearby::Moving));
+                let me = std::iter::once((x, ev.hot[ku].v, how.unwrap_or(Nearby::Moving)));
                 if !h.isolated(me, self.params.dt, longest, self.simbox) {
                     fail.push(at);
                 }
@@ -515,8 +545,17 @@ impl Engine {
 
     /// Holds the pair of `rec` if its contact solves and no third particle
     /// can reach it (`check`; a restored hold was checked by the run that
-    /// wrote it); returns whether it did.
-    pub(super) fn try_hold(&mut self, ev: &mut Event, rec: HeldRecord, check: bool) -> bool {
+    /// wrote it); returns whether it did. With `beside`, a held neighbour
+    /// counts by its own hold's bound (and that hold is checked again with
+    /// this pair held: the pairs of those it ends still touching are pushed
+    /// to `beside`); without, a held neighbour refuses the hold.
+    pub(super) fn try_hold(
+        &mut self,
+        ev: &mut Event,
+        rec: HeldRecord,
+        check: bool,
+        beside: Option<&mut Vec<(u32, u32)>>,
+    ) -> bool {
         let model = self.params.model;
         let Ok(held) = Held::solve(rec, &model, self.params.dt, self.simbox) else {
             ev.counts.refused += 1;
@@ -537,7 +576,7 @@ impl Engine {
             let others = others.filter(|&k| k != rec.i && k != rec.j).map(|k| {
                 let hk = &ev_ref.hot[k as usize];
                 let state = if hk.held {
-                    Nearby::Held
+                    Self::held_nearby(ev_ref, k)
                 } else if hk.active {
                     Nearby::Moving
                 } else {
@@ -550,7 +589,9 @@ impl Engine {
             // Gathered before the checks: the neighbours' flights are cache
             // misses at N = 400000, and loaded apart they overlap.
             let others: Vec<_> = others.collect();
-            if !held.isolated(others.into_iter(), self.params.dt, longest, self.simbox) {
+            let refused =
+                beside.is_none() && others.iter().any(|o| matches!(o.2, Nearby::Held { .. }));
+            if refused || !held.isolated(others.into_iter(), self.params.dt, longest, self.simbox) {
                 ev.counts.clustered += 1;
                 return false;
             }
@@ -579,7 +620,25 @@ impl Engine {
             }
         }
         ev.held.push(Box::new(held));
+        if check && let Some(out) = beside {
+            // The holds beside it took this pair for free flights.
+            let me = [rec.i, rec.j].map(|p| (p, Some(Self::held_nearby(ev, p))));
+            let ended = self.recheck_beside(ev, &me, rec.found);
+            out.extend(ended);
+        }
         true
+    }
+
+    /// A held particle as a neighbour's isolation sees it: its hold's end
+    /// and speed bound.
+    fn held_nearby(ev: &Event, p: u32) -> Nearby {
+        ev.held
+            .iter()
+            .find(|h| h.rec.i == p || h.rec.j == p)
+            .map_or(Nearby::Moving, |h| Nearby::Held {
+                until: h.t_end(),
+                vbound: h.vbound,
+            })
     }
 
     /// The record of a hold of (i, j) found at step `s`, from their current
@@ -700,7 +759,7 @@ impl Engine {
                 hp.v = rec.v[q];
                 hp.stamp = rec.stamp[q];
             }
-            if !self.try_hold(ev, *rec, false) {
+            if !self.try_hold(ev, *rec, false, None) {
                 return Err(StateError::HeldPairUnsolved { i: rec.i, j: rec.j }.into());
             }
         }
