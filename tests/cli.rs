@@ -1088,6 +1088,71 @@ fn a_finished_run_extends_to_a_later_t_end_bit_identically() {
     }
 }
 
+#[test]
+fn exact_collisions_extend_bit_identically_from_any_time() {
+    // A cold gas with exact collisions at the adaptive step, run to t = 12
+    // and extended to it from t = 9, 11 and 11.8: the final states equal,
+    // metadata included. md 0.5.4 as first written differed from t = 11 (a
+    // new hold's bound outran the list check's schedule, which a restore
+    // starts afresh, so the build came 4 steps apart) and, like 0.5.3, in
+    // md.disp_bound from t = 11.8 (tightened on that schedule).
+    let dir = tempfile::tempdir().unwrap();
+    let input = init(dir.path(), "4000", "0.15");
+    let i = input.to_str().unwrap();
+    let run = |out: &Path, t_end: &str, resume: bool| {
+        let mut v = vec![
+            "md",
+            "--input",
+            i,
+            "--out",
+            out.to_str().unwrap(),
+            "--t-relax",
+            "1",
+            "--t-end",
+            t_end,
+            "--mu",
+            "0.1",
+            "--thermo-every",
+            "50",
+            "--snapshot-t-min",
+            "0.5",
+            "--dt-max",
+            "0.002",
+            "--engine",
+            "event",
+            "--collisions",
+            "exact",
+        ];
+        if resume {
+            v.push("--resume");
+        }
+        let o = grancool(&v);
+        assert!(o.status.success(), "{}", stderr(&o));
+    };
+    let whole = dir.path().join("whole");
+    run(&whole, "12", false);
+    let want = grancool_io::Table::read(&whole.join("final.parquet")).unwrap();
+    for t1 in ["9", "11", "11.8"] {
+        let b = dir.path().join(format!("from-{t1}"));
+        run(&b, t1, false);
+        run(&b, "12", true);
+        let got = grancool_io::Table::read(&b.join("final.parquet")).unwrap();
+        let keys: std::collections::BTreeSet<&String> =
+            got.meta.keys().chain(want.meta.keys()).collect();
+        let differ: Vec<&&String> = keys
+            .iter()
+            .filter(|k| got.meta.get(**k) != want.meta.get(**k))
+            .collect();
+        assert!(
+            differ.is_empty(),
+            "extended from t = {t1}: metadata {differ:?} differ"
+        );
+        for ((c, va), (_, vb)) in got.columns.iter().zip(&want.columns) {
+            assert!(va == vb, "extended from t = {t1}: column {c} differs");
+        }
+    }
+}
+
 /// Rewrites every table of an md folder with its run parameters under the
 /// keys md's files had before 2026-12-24: `ensemble.mu` as `md.mu`,
 /// `protocol.<field>` as `md.<field>`.

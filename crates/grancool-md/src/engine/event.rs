@@ -493,6 +493,34 @@ impl Engine {
         (m, s + steps)
     }
 
+    /// The list check's schedule made to cover a new hold: its particles'
+    /// displacement is bounded from now on by the hold's speed bound from
+    /// the contact's start (as [`Engine::event_check_displacement`] bounds
+    /// it), which the horizon of their free flights at the last check did
+    /// not allow for. Without it a run and its restore (which checks at
+    /// once) could find the same passing of skin / 2 at different steps.
+    pub(super) fn cover_hold(&self, ev: &mut Event, hd: &Held) {
+        let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
+        let half_skin = 0.5 * self.params.skin;
+        let dt = self.params.dt;
+        let s = self.step.max(hd.rec.found);
+        let now = s as f64 * dt;
+        let xr = &self.list.xr;
+        for (q, p) in [hd.rec.i, hd.rec.j].into_iter().enumerate() {
+            let x0 = hd.start_position(q);
+            let e = [0, 1, 2].map(|k| min_image(x0[k] - xr[k][p as usize], l, half));
+            let di = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()
+                + hd.vbound * (now - hd.start_time()).max(0.0);
+            let t = (half_skin - di - 1e-9) / hd.vbound;
+            let steps = if t.is_nan() || t <= 0.0 {
+                0
+            } else {
+                (t / dt).floor().min(1e15) as u64
+            };
+            ev.free_until = ev.free_until.min(s + steps);
+        }
+    }
+
     /// The full neighbour lists from the half list.
     fn build_neighbours(&self, ev: &mut Event) {
         let n = self.p.len();
@@ -1072,7 +1100,9 @@ impl Engine {
             ev.free_until = until;
             ev.sweep_check = ev.sweep;
             ev.touched_max = 0.0;
-            self.list.disp_bound = self.list.disp_bound.min(d);
+            // The bound is not tightened to `d` here: these checks come on
+            // the event engine's own schedule, which a restore starts
+            // afresh, and the bound is saved with the state (md 0.5.4).
             if !d.is_finite() {
                 self.write_back(ev);
                 return Err(self.non_finite(s1));

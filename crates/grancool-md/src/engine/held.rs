@@ -619,6 +619,7 @@ impl Engine {
                 ev.counts.exact += 1;
             }
         }
+        self.cover_hold(ev, &held);
         ev.held.push(Box::new(held));
         if check && let Some(out) = beside {
             // The holds beside it took this pair for free flights.
