@@ -192,24 +192,17 @@ impl Held {
         }
         let d0: [f64; 3] = std::array::from_fn(|k| d1[k] + u[k] * tau);
         let (out, path) = exact::contact_path(model, d0, u)?;
-        let t_c = rec.found as f64 * dt + tau;
-        let xc: [f64; 3] = std::array::from_fn(|k| xi[k] + vi[k] * tau + 0.5 * d0[k]);
-        let vc: [f64; 3] = std::array::from_fn(|k| 0.5 * (vi[k] + vj[k]));
-        let t_e = t_c + out.t;
-        let release = ((t_e / dt).ceil().max(0.0) as u64).max(rec.found);
-        Ok(Self {
+        let x0: [f64; 3] = std::array::from_fn(|k| xi[k] + vi[k] * tau);
+        let start = (rec.found as f64 * dt + tau, x0, d0);
+        Ok(Self::from_solve(
             rec,
-            model: *model,
-            t_c,
-            d0,
-            xc,
-            vc,
-            out,
-            path,
-            release,
-            vbound: norm(&vc) + 0.5 * a.sqrt(),
-            u_max: a.sqrt(),
-        })
+            model,
+            dt,
+            start,
+            (vi, vj),
+            (out, path),
+            a.sqrt(),
+        ))
     }
 
     /// [`Held::solve`] for a record found inside the shell: the contact's
@@ -221,14 +214,36 @@ impl Held {
         (xi, d0): ([f64; 3], [f64; 3]),
         (vi, vj, u): ([f64; 3], [f64; 3], [f64; 3]),
     ) -> Result<Self, exact::Refused> {
-        let (out, path) = exact::contact_path_inside(model, d0, u)?;
-        let t_c = rec.found as f64 * dt;
+        let solved = exact::contact_path_inside(model, d0, u)?;
+        let start = (rec.found as f64 * dt, xi, d0);
+        let u_max = exact::speed_bound(model, d0, u);
+        Ok(Self::from_solve(
+            rec,
+            model,
+            dt,
+            start,
+            (vi, vj),
+            solved,
+            u_max,
+        ))
+    }
+
+    /// A hold from its solve: `start` is the solve's start (time, i's
+    /// position, d = x_j − x_i), `v` the two velocities then.
+    fn from_solve(
+        rec: HeldRecord,
+        model: &Model,
+        dt: f64,
+        (t_c, xi, d0): (f64, [f64; 3], [f64; 3]),
+        (vi, vj): ([f64; 3], [f64; 3]),
+        (out, path): (Relative, exact::Path),
+        u_max: f64,
+    ) -> Self {
         let xc: [f64; 3] = std::array::from_fn(|k| xi[k] + 0.5 * d0[k]);
         let vc: [f64; 3] = std::array::from_fn(|k| 0.5 * (vi[k] + vj[k]));
         let t_e = t_c + out.t;
         let release = ((t_e / dt).ceil().max(0.0) as u64).max(rec.found);
-        let u_max = exact::speed_bound(model, d0, u);
-        Ok(Self {
+        Self {
             rec,
             model: *model,
             t_c,
@@ -240,7 +255,7 @@ impl Held {
             release,
             vbound: norm(&vc) + 0.5 * u_max,
             u_max,
-        })
+        }
     }
 
     /// The contact's start (time).
