@@ -515,9 +515,9 @@ pub fn contact_path(
 }
 
 /// [`contact_path`] from a state inside the shell (|d0| < r2, going in or
-/// out): the rest of a contact that began elsewhere (a stepped contact
-/// taken whole once no third particle can reach it). Time and friction
-/// work count from this state.
+/// out): the rest of a contact that began elsewhere (a hold a list build
+/// ended, held again from its solved state). Time and friction work count
+/// from this state.
 ///
 /// # Errors
 /// [`Refused::NotEntering`] if |d0| ≥ r2; otherwise as [`solve`].

@@ -471,10 +471,7 @@ impl Engine {
         let now = s as f64 * dt;
         for hd in &ev.held {
             for (q, p) in [hd.rec.i, hd.rec.j].into_iter().enumerate() {
-                let x0 = hd.start_position(q);
-                let e = [0, 1, 2].map(|k| min_image(x0[k] - xr[k][p as usize], l, half));
-                let di = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()
-                    + hd.vbound * (now - hd.start_time()).max(0.0);
+                let di = self.held_displacement(hd, q, now);
                 ev.hot[p as usize].disp = di + 1e-12;
                 m = max_nan(m, di);
                 let t = (half_skin - di - 1e-9) / hd.vbound;
@@ -493,6 +490,19 @@ impl Engine {
         (m, s + steps)
     }
 
+    /// The bound on held particle q's (0: i, 1: j) displacement since the
+    /// list build at time `now`: exact at the contact's start, then at most
+    /// the hold's speed bound.
+    fn held_displacement(&self, hd: &Held, q: usize, now: f64) -> f64 {
+        let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
+        let p = [hd.rec.i, hd.rec.j][q] as usize;
+        let x0 = hd.start_position(q);
+        let xr = &self.list.xr;
+        let e = [0, 1, 2].map(|k| min_image(x0[k] - xr[k][p], l, half));
+        (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()
+            + hd.vbound * (now - hd.start_time()).max(0.0)
+    }
+
     /// The list check's schedule made to cover a new hold: its particles'
     /// displacement is bounded from now on by the hold's speed bound from
     /// the contact's start (as [`Engine::event_check_displacement`] bounds
@@ -500,17 +510,12 @@ impl Engine {
     /// not allow for. Without it a run and its restore (which checks at
     /// once) could find the same passing of skin / 2 at different steps.
     pub(super) fn cover_hold(&self, ev: &mut Event, hd: &Held) {
-        let (l, half) = (self.simbox.l, 0.5 * self.simbox.l);
         let half_skin = 0.5 * self.params.skin;
         let dt = self.params.dt;
         let s = self.step.max(hd.rec.found);
         let now = s as f64 * dt;
-        let xr = &self.list.xr;
-        for (q, p) in [hd.rec.i, hd.rec.j].into_iter().enumerate() {
-            let x0 = hd.start_position(q);
-            let e = [0, 1, 2].map(|k| min_image(x0[k] - xr[k][p as usize], l, half));
-            let di = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt()
-                + hd.vbound * (now - hd.start_time()).max(0.0);
+        for q in 0..2 {
+            let di = self.held_displacement(hd, q, now);
             let t = (half_skin - di - 1e-9) / hd.vbound;
             let steps = if t.is_nan() || t <= 0.0 {
                 0
